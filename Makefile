@@ -1,0 +1,77 @@
+# cohray - volume render server. `make` builds bin/; see README.md for every target.
+CC      ?= cc
+CXX     ?= c++
+OPT     ?= -O2
+CFLAGS  += -std=c11 $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP
+CXXFLAGS+= -std=c++17 $(OPT) -g -Wall -Wextra -pthread -MMD -MP
+LDLIBS  += -lteem -lcjson -lOpenImageIO -lOpenImageIO_Util -lz -lm -lpthread -lstdc++
+BUILD   ?= build
+BIN     ?= bin
+
+CORE_SRC  := $(wildcard core/*.c)
+PROTO_SRC := $(wildcard proto/*.c)
+PROTO_CXX := $(wildcard proto/*.cpp)
+SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c,$(wildcard server/*.c))
+
+LIB_OBJ := $(CORE_SRC:%.c=$(BUILD)/%.o) $(PROTO_SRC:%.c=$(BUILD)/%.o) \
+           $(PROTO_CXX:%.cpp=$(BUILD)/%.o) $(SERVER_LIB_SRC:%.c=$(BUILD)/%.o)
+LIB     := $(BUILD)/libcohray.a
+
+TEST_SRC  := $(wildcard tests/test_*.c)
+TEST_BIN  := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
+BENCH_SRC := $(wildcard bench/*.c)
+BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
+PROGS     := $(BIN)/cohray-render
+
+.PHONY: all deps test asan bench run format lint clean
+all: $(PROGS) $(TEST_BIN) $(BENCH_BIN)
+
+deps:
+	@sh scripts/deps.sh
+
+$(BUILD)/%.o: %.c | deps
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -c $< -o $@
+$(BUILD)/%.o: %.cpp | deps
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) -c $< -o $@
+
+$(LIB): $(LIB_OBJ)
+	@rm -f $@
+	ar rcs $@ $^
+
+$(BIN)/cohray-render: $(BUILD)/server/render_main.o $(LIB)
+	@mkdir -p $(BIN)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
+
+$(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIB)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
+$(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIB)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
+
+test: all
+	@sh tests/run.sh $(BUILD) $(BIN)
+
+# The same tests under AddressSanitizer + UndefinedBehaviorSanitizer, in their own build tree.
+asan: | deps
+	$(MAKE) BUILD=build-asan BIN=build-asan/bin OPT="-O1 -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
+	    LDFLAGS="-fsanitize=address,undefined" COHRAY_SANITIZED=1 test
+
+bench: all
+	@sh bench/run.sh $(BUILD) $(BIN)
+
+run: all
+	$(BIN)/cohray-render config/demo.json -o demo.png
+	@echo "wrote demo.png"
+
+format:
+	clang-format -i core/*.[ch] proto/*.[ch] proto/*.cpp server/*.[ch] tests/*.[ch] bench/*.[ch]
+
+lint: | deps
+	cppcheck --quiet --error-exitcode=1 --enable=warning,performance,portability \
+	    --inline-suppr --std=c11 -D__GNUC__ --suppress=missingIncludeSystem core proto server tests bench
+
+clean:
+	rm -rf build build-asan bin
+
+-include $(shell find build build-asan -name '*.d' 2>/dev/null)

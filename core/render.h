@@ -1,0 +1,94 @@
+/* render.h - one frame, rendered a tile (band of scanlines) at a time by one of three algorithms.
+ *
+ * rc_frame holds everything a render reads: the volume, the camera, the materials, the algorithm
+ * and its knobs, and what is derived from them once per frame (each brick's class under these
+ * materials). It is immutable after rc_frame_init(): any number of threads call
+ * rc_render_tile() on one frame at once, each on its own rows, with its own rc_scratch (the
+ * tile's coherence state) and its own rc_stats. No locks on the hot path.
+ *
+ * Algorithms (DESIGN.md "core contracts"):
+ *   RC_COHERENT  the paper's method and ours beyond it: Cyrus-Beck clip, incremental plane-family
+ *                traversal, blank/voxel bricks taken whole, cells classified blank/voxel/complex,
+ *                complex cells split exactly (cubic roots) or by the paper's bisection, split
+ *                points seeded from the neighbouring ray, exact segment integration.
+ *   RC_FIXED     the paper's "simple ray casting": equal steps, trilinear value per step.
+ *   RC_REFERENCE the exact answer the slow safe way: double precision, every cell, no coherence,
+ *                no skipping, no early termination.
+ *
+ * Memory: rc_frame_init() allocates (the brick classes); rc_frame_destroy() frees. rc_scratch_new()
+ * returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one per thread. */
+#ifndef COHRAY_RENDER_H
+#define COHRAY_RENDER_H
+
+#include <stdint.h>
+
+#include "camera.h"
+#include "materials.h"
+#include "volume.h"
+
+typedef enum { RC_COHERENT = 0, RC_FIXED, RC_REFERENCE } rc_algorithm;
+typedef enum { RC_SPLIT_EXACT = 0, RC_SPLIT_BISECT } rc_split;
+
+/* Early termination default: a pixel changes by at most the transmittance left (colours <= 1),
+ * and 1/512 < 1/510 keeps 8-bit output within half a step of exact. */
+#define RC_DEFAULT_MIN_TRANSMITTANCE (1.0 / 512.0)
+
+typedef struct rc_options {
+    rc_algorithm algorithm;
+    rc_split split;
+    double step;              /* RC_FIXED: step length in world units, > 0 */
+    double bisect_tol;        /* RC_SPLIT_BISECT: merge tolerance e, world units, > 0 */
+    double min_transmittance; /* early termination threshold, [0, 1); RC_REFERENCE ignores it */
+    int reuse;                /* 1: seed split points from the neighbouring ray (coherent) */
+    float background[4];      /* linear RGBA, each in [0,1] */
+} rc_options;
+
+void rc_options_default(rc_options *o);
+
+typedef struct rc_frame {
+    const vol *v;       /* borrowed; must outlive the frame */
+    cam camera;
+    mat_set mats;
+    rc_options opt;
+    int width, height;
+    unsigned char *brick_class; /* per brick: BRICK_* in render.c (owned) */
+} rc_frame;
+
+/* Counters of one tile (or, summed, of one frame). */
+typedef struct rc_stats {
+    uint64_t rays;             /* pixels rendered */
+    uint64_t rays_hit;         /* rays that met the box */
+    uint64_t early_terminated; /* rays stopped at min_transmittance */
+    uint64_t cells_blank, cells_voxel, cells_complex; /* cells visited, by class */
+    uint64_t bricks_skipped;   /* blank bricks passed whole */
+    uint64_t bricks_uniform;   /* one-material bricks integrated whole */
+    uint64_t splits_computed;  /* split points found from scratch */
+    uint64_t splits_reused;    /* split points found from a neighbour's seed */
+    uint64_t samples;          /* fixed-step samples */
+    uint64_t segments;         /* homogeneous segments integrated (exp evaluations) */
+} rc_stats;
+
+void rc_stats_add(rc_stats *acc, const rc_stats *s);
+
+/* Builds a frame. `cp` is set up against the volume's box and the image size. Returns 0, or -1
+ * with err filled (bad camera, bad options). The materials are copied. */
+int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
+                  const rc_options *opt, int width, int height, char err[256]);
+void rc_frame_destroy(rc_frame *f);
+
+typedef struct rc_scratch rc_scratch;
+rc_scratch *rc_scratch_new(void);
+void rc_scratch_free(rc_scratch *s);
+
+/* Renders rows [y0, y1) into rgba (the whole frame's width*height*4 floats, linear, straight
+ * alpha). Writes only those rows. Adds its counters to *st. The tile's coherence state starts
+ * empty in `s`, so the result depends only on the frame and [y0, y1). */
+void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
+                    rc_scratch *s);
+
+const char *rc_algorithm_name(rc_algorithm a);
+int rc_algorithm_parse(const char *s, rc_algorithm *out);
+const char *rc_split_name(rc_split s);
+int rc_split_parse(const char *s, rc_split *out);
+
+#endif

@@ -1,0 +1,78 @@
+/* volume.h - an immutable regular 3D grid of scalar samples, and what is derived from it.
+ *
+ * A volume is built once (by a loader or a phantom generator), finished with vol_finish(), and
+ * from then on only read: any number of threads may read one volume at once without locks.
+ * Conventions (DESIGN.md "World space"): sample (i, j, k) sits at (i*sx, j*sy, k*sz), x fastest
+ * in memory; the box is [0,(nx-1)sx] x [0,(ny-1)sy] x [0,(nz-1)sz]; between samples the value is
+ * the trilinear interpolant of the cell's 8 corners. Values are in data units.
+ *
+ * Memory: vol_new() returns a volume the caller owns and frees with vol_free() (NULL safe). The
+ * sample buffer and the brick grid belong to the volume. */
+#ifndef COHRAY_VOLUME_H
+#define COHRAY_VOLUME_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum { VOL_U8 = 0, VOL_U16, VOL_I16, VOL_F32 } vol_type;
+
+/* Largest accepted extent per axis and total sample count (guards allocations made from
+ * user-given dimensions). */
+#define VOL_MAX_DIM 16384
+#define VOL_MAX_SAMPLES ((size_t)1 << 32)
+
+/* Bricks: the cells are grouped into blocks of VOL_BRICK^3 cells; each brick stores the min and
+ * max over the samples its cells touch (so a brick's interval bounds every trilinear value in
+ * it). Built by vol_finish(). */
+#define VOL_BRICK 8
+
+typedef struct vol_bricks {
+    int bx, by, bz;   /* brick counts per axis */
+    float *min, *max; /* bx*by*bz each, x fastest */
+} vol_bricks;
+
+typedef struct vol {
+    int nx, ny, nz;       /* samples per axis, each >= 2 */
+    double sx, sy, sz;    /* spacing, world units, each > 0 and finite */
+    vol_type type;
+    void *data;           /* nx*ny*nz samples of `type`, x fastest */
+    size_t bytes;         /* size of data */
+    float vmin, vmax;     /* value range, set by vol_finish() */
+    vol_bricks bricks;    /* set by vol_finish() */
+} vol;
+
+/* Allocates a volume with zeroed samples. Fails (returns NULL, fills err) on dims < 2 or
+ * > VOL_MAX_DIM, a sample count over VOL_MAX_SAMPLES, bad spacing or out of memory. */
+vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double sz,
+             char err[256]);
+void vol_free(vol *v);
+
+/* Computes the value range and the brick grid. Call once after the samples are written.
+ * Returns 0, or -1 (err filled) when out of memory or a sample is NaN/infinite. */
+int vol_finish(vol *v, char err[256]);
+
+const char *vol_type_name(vol_type t);           /* "u8", "u16", "i16", "f32" */
+int vol_type_parse(const char *s, vol_type *out); /* 0 on success, -1 if unknown */
+size_t vol_type_size(vol_type t);
+
+/* Value of one sample (no bounds check: callers pass valid indices). */
+static inline float vol_at(const vol *v, size_t idx) {
+    switch (v->type) {
+    case VOL_U8: return (float)((const uint8_t *)v->data)[idx];
+    case VOL_U16: return (float)((const uint16_t *)v->data)[idx];
+    case VOL_I16: return (float)((const int16_t *)v->data)[idx];
+    default: return ((const float *)v->data)[idx];
+    }
+}
+
+static inline size_t vol_index(const vol *v, int i, int j, int k) {
+    return ((size_t)k * (size_t)v->ny + (size_t)j) * (size_t)v->nx + (size_t)i;
+}
+
+/* The 8 corner values of cell (i, j, k), 0 <= i < nx-1 etc., in the order c[x + 2y + 4z]. */
+void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]);
+
+/* Box extent in world units: (n-1)*s per axis. */
+void vol_extent(const vol *v, double ext[3]);
+
+#endif

@@ -1,0 +1,21 @@
+#!/bin/sh
+# deps.sh - installs the Debian packages cohray needs, only those missing (a no-op when all are
+# there). Called by `make deps`, which every target that needs the packages depends on.
+set -eu
+PKGS="build-essential pkg-config libmicrohttpd-dev libcjson-dev libopenimageio-dev libteem-dev
+zlib1g-dev"
+[ $# -gt 0 ] && PKGS="$*"
+missing=""
+for p in $PKGS; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+        missing="$missing $p"
+    fi
+done
+[ -z "$missing" ] && exit 0
+echo "deps: installing$missing"
+SUDO=""
+[ "$(id -u)" -ne 0 ] && SUDO="sudo"
+export DEBIAN_FRONTEND=noninteractive
+# A fresh machine has no package lists yet; a stale list may miss packages: update once.
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends $missing
