@@ -1,0 +1,85 @@
+/* integrate.h - exact integration of homogeneous segments and front-to-back compositing.
+ *
+ * A segment of length d in material m (colour c, extinction w) adds c * (1 - e^{-w d}) times the
+ * transmittance so far and multiplies the transmittance by e^{-w d} (DESIGN.md "Materials";
+ * the paper's I = E/w (1 - T) with E = c w). Consecutive segments in one material are merged
+ * before the exponential is taken (exact: the exponentials multiply), so a ray pays one exp per
+ * change of material, not one per cell or step. Early termination: once the optical depth
+ * passes ln(1/min_transmittance) the rest of the ray cannot change the pixel by more than that
+ * transmittance, and the ray stops.
+ *
+ * Header-only (static inline): it sits in every algorithm's inner loop. State is per ray. */
+#ifndef COHRAY_INTEGRATE_H
+#define COHRAY_INTEGRATE_H
+
+#include <math.h>
+
+#include "materials.h"
+
+typedef struct integ {
+    double T;         /* transmittance so far (of flushed segments) */
+    double rgb[3];    /* accumulated colour */
+    double depth;     /* optical depth so far, -ln T */
+    double stop;      /* optical depth at which the ray stops (INFINITY: never) */
+    int m;            /* material of the pending segment, -1 for none */
+    unsigned segments; /* exponentials taken */
+    double len;       /* its length */
+    const mat_set *ms;
+} integ;
+
+static inline void integ_begin(integ *I, const mat_set *ms, double min_transmittance) {
+    I->T = 1;
+    I->rgb[0] = I->rgb[1] = I->rgb[2] = 0;
+    I->depth = 0;
+    I->stop = min_transmittance > 0 ? -log(min_transmittance) : INFINITY;
+    I->m = -1;
+    I->len = 0;
+    I->segments = 0;
+    I->ms = ms;
+}
+
+/* Integrates the pending segment. */
+static inline void integ_flush(integ *I) {
+    if (I->m >= 0 && I->len > 0) {
+        const mat *m = &I->ms->m[I->m];
+        double od = m->extinction * I->len;
+        double a = -expm1(-od); /* 1 - e^{-od}, accurate for thin segments */
+        double k = I->T * a;
+        I->rgb[0] += k * m->color[0];
+        I->rgb[1] += k * m->color[1];
+        I->rgb[2] += k * m->color[2];
+        I->T *= 1 - a;
+        I->depth += od;
+        I->segments++;
+    }
+    I->m = -1;
+    I->len = 0;
+}
+
+/* Adds a segment of length len in material m (-1: transparent). Returns 1 when the ray may stop
+ * (early termination), 0 otherwise. A transparent segment changes nothing, not even the merging:
+ * m, gap, m integrates exactly as one segment of m of the summed length. */
+static inline int integ_add(integ *I, int m, double len) {
+    if (m < 0) return 0;
+    if (m != I->m) {
+        integ_flush(I);
+        I->m = m;
+    }
+    I->len += len;
+    if (I->depth + I->ms->m[m].extinction * I->len >= I->stop) {
+        integ_flush(I);
+        return 1;
+    }
+    return 0;
+}
+
+/* Flushes and writes the pixel: colour plus transmittance x background (DESIGN.md "Pixels"). */
+static inline void integ_end(integ *I, const float bg[4], float out[4]) {
+    integ_flush(I);
+    out[0] = (float)(I->rgb[0] + I->T * bg[0]);
+    out[1] = (float)(I->rgb[1] + I->T * bg[1]);
+    out[2] = (float)(I->rgb[2] + I->T * bg[2]);
+    out[3] = (float)(1 - I->T * (1 - bg[3]));
+}
+
+#endif

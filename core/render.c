@@ -1,0 +1,398 @@
+/* render.c - the frame, and the coherent and fixed-step tile renderers (the reference is in
+ * reference.c, kept apart so that it shares no traversal or root-finding code with these).
+ *
+ * Coherent, per ray: clip to the box (clip.c); walk the brick grid (walk.h, scale VOL_BRICK);
+ * a blank brick is passed whole, a brick holding one material throughout is integrated whole,
+ * any other brick is walked cell by cell. A cell is classified by its corners' [min, max]
+ * against the material slots: blank, voxel (one material: integrated as a segment), or complex:
+ * then the cubic along the ray decides, exactly, whether the segment crosses a boundary at all
+ * and where (split.c), seeded by the neighbouring ray's split points (coherence.h). Segments go
+ * through integrate.h, which merges runs of one material and stops at min_transmittance.
+ * Orthographic rays of a scanline share a direction: each ray's origin and plane-crossing phases
+ * are the previous ray's plus constants. */
+#include "render.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "clip.h"
+#include "coherence.h"
+#include "integrate.h"
+#include "render_internal.h"
+#include "split.h"
+#include "walk.h"
+
+/* brick_class values: a material index below BRICK_BLANK. */
+#define BRICK_BLANK 254
+#define BRICK_COMPLEX 255
+
+struct rc_scratch {
+    coh_table coh;
+};
+
+void rc_options_default(rc_options *o) {
+    memset(o, 0, sizeof *o);
+    o->algorithm = RC_COHERENT;
+    o->split = RC_SPLIT_EXACT;
+    o->step = 0.5;
+    o->bisect_tol = 0.01;
+    o->min_transmittance = RC_DEFAULT_MIN_TRANSMITTANCE;
+    o->reuse = 1;
+    o->background[3] = 1;
+}
+
+static const char *const alg_names[] = {"coherent", "fixed", "reference"};
+static const char *const split_names[] = {"exact", "bisect"};
+
+const char *rc_algorithm_name(rc_algorithm a) { return (unsigned)a < 3 ? alg_names[a] : "?"; }
+const char *rc_split_name(rc_split s) { return (unsigned)s < 2 ? split_names[s] : "?"; }
+
+int rc_algorithm_parse(const char *s, rc_algorithm *out) {
+    for (int i = 0; i < 3; i++)
+        if (strcmp(s, alg_names[i]) == 0) return *out = (rc_algorithm)i, 0;
+    return -1;
+}
+int rc_split_parse(const char *s, rc_split *out) {
+    for (int i = 0; i < 2; i++)
+        if (strcmp(s, split_names[i]) == 0) return *out = (rc_split)i, 0;
+    return -1;
+}
+
+void rc_stats_add(rc_stats *a, const rc_stats *s) {
+    a->rays += s->rays;
+    a->rays_hit += s->rays_hit;
+    a->early_terminated += s->early_terminated;
+    a->cells_blank += s->cells_blank;
+    a->cells_voxel += s->cells_voxel;
+    a->cells_complex += s->cells_complex;
+    a->bricks_skipped += s->bricks_skipped;
+    a->bricks_uniform += s->bricks_uniform;
+    a->splits_computed += s->splits_computed;
+    a->splits_reused += s->splits_reused;
+    a->samples += s->samples;
+    a->segments += s->segments;
+}
+
+int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
+                  const rc_options *opt, int width, int height, char err[256]) {
+    memset(f, 0, sizeof *f);
+    if (opt->algorithm == RC_FIXED && !(isfinite(opt->step) && opt->step > 0)) {
+        snprintf(err, 256, "step must be > 0 for the fixed algorithm");
+        return -1;
+    }
+    if (opt->split == RC_SPLIT_BISECT && !(isfinite(opt->bisect_tol) && opt->bisect_tol > 0)) {
+        snprintf(err, 256, "bisect_tol must be > 0");
+        return -1;
+    }
+    if (!(opt->min_transmittance >= 0 && opt->min_transmittance < 1)) {
+        snprintf(err, 256, "min_transmittance must be in [0, 1)");
+        return -1;
+    }
+    for (int c = 0; c < 4; c++)
+        if (!(opt->background[c] >= 0 && opt->background[c] <= 1)) {
+            snprintf(err, 256, "background: each component must be in [0, 1]");
+            return -1;
+        }
+    double ext[3];
+    vol_extent(v, ext);
+    if (cam_setup(&f->camera, cp, ext, width, height, err) != 0) return -1;
+    f->v = v;
+    f->mats = *mats;
+    f->opt = *opt;
+    f->width = width;
+    f->height = height;
+    const vol_bricks *b = &v->bricks;
+    size_t nb = (size_t)b->bx * b->by * b->bz;
+    f->brick_class = malloc(nb ? nb : 1);
+    if (!f->brick_class) {
+        snprintf(err, 256, "out of memory for %zu brick classes", nb);
+        return -1;
+    }
+    for (size_t i = 0; i < nb; i++) {
+        int s0 = mat_slot(mats, b->min[i]), s1 = mat_slot(mats, b->max[i]);
+        int m = mats->slot_mat[s0];
+        f->brick_class[i] = s0 != s1 ? BRICK_COMPLEX : m < 0 ? BRICK_BLANK : (unsigned char)m;
+    }
+    return 0;
+}
+
+void rc_frame_destroy(rc_frame *f) {
+    free(f->brick_class);
+    f->brick_class = NULL;
+}
+
+rc_scratch *rc_scratch_new(void) { return calloc(1, sizeof(rc_scratch)); }
+void rc_scratch_free(rc_scratch *s) { free(s); }
+
+/* Per-ray context of the coherent walk. */
+typedef struct ray_ctx {
+    const rc_frame *f;
+    const walk_ray *r;
+    integ *I;
+    rc_stats *st;
+    coh_table *coh;
+} ray_ctx;
+
+/* Integrates the segments of a split cell: slot `cur` up to s[0], then each split's new slot. */
+static int integrate_splits(ray_ctx *x, int cur, const double *s, const int *to, int n,
+                            double L) {
+    const mat_set *ms = &x->f->mats;
+    double prev = 0;
+    for (int i = 0; i < n; i++) {
+        if (integ_add(x->I, ms->slot_mat[cur], s[i] - prev)) return 1;
+        cur = to[i];
+        prev = s[i];
+    }
+    return integ_add(x->I, ms->slot_mat[cur], L - prev);
+}
+
+/* A complex cell, exact splitting. t: ray parameter at cell entry, L: length in the cell. */
+static int complex_exact(ray_ctx *x, uint64_t cell, const split_cubic *q, double t, double L) {
+    const mat_set *ms = &x->f->mats;
+    split_plan plan;
+    if (split_plan_make(q, L, ms, &plan) == 0)
+        return integ_add(x->I, ms->slot_mat[plan.slot_in], L); /* one material: rule 1, exact */
+    double seeds[SPLIT_MAX], s[SPLIT_MAX];
+    int to[SPLIT_MAX];
+    const double *seed = NULL;
+    coh_entry *e = x->f->opt.reuse ? coh_find(x->coh, cell) : NULL;
+    /* Rules 2 and 3: the neighbour's points seed ours only when it entered and left in the same
+     * slots and crossed the same boundaries in the same order. */
+    if (e && e->n == plan.n && e->slot_in == plan.slot_in && e->slot_out == plan.slot_out) {
+        int i = 0;
+        while (i < plan.n && e->code[i] == plan.x[i].boundary * 2 + plan.x[i].up) i++;
+        if (i == plan.n) {
+            for (i = 0; i < plan.n; i++) seeds[i] = e->t[i] - t;
+            seed = seeds;
+        }
+    }
+    split_solve(q, ms, &plan, seed, s);
+    if (seed)
+        x->st->splits_reused += (uint64_t)plan.n;
+    else
+        x->st->splits_computed += (uint64_t)plan.n;
+    if (x->f->opt.reuse && plan.n <= COH_SEEDS) {
+        e = coh_slot(x->coh, cell);
+        e->cell = cell;
+        e->epoch = x->coh->epoch;
+        e->slot_in = (signed char)plan.slot_in;
+        e->slot_out = (signed char)plan.slot_out;
+        e->n = (signed char)plan.n;
+        for (int i = 0; i < plan.n; i++) {
+            e->code[i] = (short)(plan.x[i].boundary * 2 + plan.x[i].up);
+            e->t[i] = t + s[i];
+        }
+    }
+    for (int i = 0; i < plan.n; i++)
+        to[i] = plan.x[i].up ? plan.x[i].boundary + 1 : plan.x[i].boundary;
+    return integrate_splits(x, plan.slot_in, s, to, plan.n, L);
+}
+
+/* A complex cell, the paper's bisection splitting, with its reuse: a neighbour's split point is
+ * taken when the samples e/2 either side of it still show the same change of slot. */
+static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, double t, double L) {
+    const mat_set *ms = &x->f->mats;
+    double e = x->f->opt.bisect_tol, s[SPLIT_MAX];
+    int to[SPLIT_MAX], slot_in, n = -1;
+    coh_entry *c = x->f->opt.reuse ? coh_find(x->coh, cell) : NULL;
+    if (c) {
+        slot_in = mat_slot_d(ms, split_eval(q, 0));
+        int slot_out = mat_slot_d(ms, split_eval(q, L));
+        if (c->slot_in == slot_in && c->slot_out == slot_out) {
+            int i, cur = slot_in;
+            for (i = 0; i < c->n; i++) {
+                double si = c->t[i] - t;
+                if (!(si > 0 && si < L) || (i > 0 && si < s[i - 1])) break;
+                if (mat_slot_d(ms, split_eval(q, si - 0.5 * e)) != cur ||
+                    mat_slot_d(ms, split_eval(q, si + 0.5 * e)) != c->code[i])
+                    break;
+                s[i] = si;
+                cur = to[i] = c->code[i];
+            }
+            if (i == c->n) {
+                n = c->n;
+                x->st->splits_reused += (uint64_t)n;
+            }
+        }
+    }
+    if (n < 0) {
+        n = split_bisect(q, L, ms, e, s, to, SPLIT_MAX, &slot_in);
+        x->st->splits_computed += (uint64_t)n;
+    }
+    if (x->f->opt.reuse && n <= COH_SEEDS) {
+        c = coh_slot(x->coh, cell);
+        c->cell = cell;
+        c->epoch = x->coh->epoch;
+        c->slot_in = (signed char)slot_in;
+        c->slot_out = (signed char)(n ? to[n - 1] : slot_in);
+        c->n = (signed char)n;
+        for (int i = 0; i < n; i++) c->code[i] = (short)to[i], c->t[i] = t + s[i];
+    }
+    return integrate_splits(x, slot_in, s, to, n, L);
+}
+
+/* Walks the cells of one brick between t0 and t1. Returns 1 when the ray terminated. */
+static int walk_cells(ray_ctx *x, const int bc[3], double t0, double t1) {
+    const vol *v = x->f->v;
+    const mat_set *ms = &x->f->mats;
+    const walk_ray *r = x->r;
+    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
+    for (int k = 0; k < 3; k++) {
+        lo[k] = bc[k] * VOL_BRICK;
+        hi[k] = lo[k] + VOL_BRICK < n[k] ? lo[k] + VOL_BRICK - 1 : n[k] - 1;
+    }
+    walk w;
+    walk_begin(&w, r, t0, 1.0, lo, hi);
+    for (;;) {
+        int ax = walk_axis(&w);
+        double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
+        double len = te - w.t;
+        if (len > 0) {
+            float c[8];
+            vol_cell_corners(v, w.c[0], w.c[1], w.c[2], c);
+            float mn = c[0], mx = c[0];
+            for (int i = 1; i < 8; i++) {
+                mn = c[i] < mn ? c[i] : mn;
+                mx = c[i] > mx ? c[i] : mx;
+            }
+            int s0 = mat_slot(ms, mn), s1 = mat_slot(ms, mx);
+            if (s0 == s1) {
+                int m = ms->slot_mat[s0];
+                if (m < 0) {
+                    x->st->cells_blank++;
+                } else {
+                    x->st->cells_voxel++;
+                    if (integ_add(x->I, m, len)) return 1;
+                }
+            } else {
+                x->st->cells_complex++;
+                double p[3];
+                for (int k = 0; k < 3; k++) p[k] = r->p0[k] + w.t * r->v[k] - w.c[k];
+                split_cubic q;
+                split_cubic_from_cell(c, p, r->v, &q);
+                uint64_t cell = vol_index(v, w.c[0], w.c[1], w.c[2]);
+                int stop = x->f->opt.split == RC_SPLIT_EXACT ? complex_exact(x, cell, &q, w.t, len)
+                                                             : complex_bisect(x, cell, &q, w.t, len);
+                if (stop) return 1;
+            }
+        }
+        if (te >= t1 || !walk_next(&w, ax)) return 0;
+    }
+}
+
+/* The coherent algorithm along one clipped ray [t0, t1]. Returns 1 when terminated early. */
+static int coherent_ray(ray_ctx *x, double t0, double t1) {
+    const vol_bricks *b = &x->f->v->bricks;
+    int lo[3] = {0, 0, 0}, hi[3] = {b->bx - 1, b->by - 1, b->bz - 1};
+    walk w;
+    walk_begin(&w, x->r, t0, VOL_BRICK, lo, hi);
+    for (;;) {
+        int ax = walk_axis(&w);
+        double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
+        if (te > w.t) {
+            size_t bi = ((size_t)w.c[2] * b->by + w.c[1]) * b->bx + w.c[0];
+            unsigned cls = x->f->brick_class[bi];
+            if (cls == BRICK_BLANK) {
+                x->st->bricks_skipped++;
+            } else if (cls != BRICK_COMPLEX) {
+                x->st->bricks_uniform++;
+                if (integ_add(x->I, (int)cls, te - w.t)) return 1;
+            } else if (walk_cells(x, w.c, w.t, te)) {
+                return 1;
+            }
+        }
+        if (te >= t1 || !walk_next(&w, ax)) return 0;
+    }
+}
+
+/* Trilinear value at grid point q (grid units), clamped into the volume. */
+static double trilinear(const vol *v, const double q[3]) {
+    int n[3] = {v->nx, v->ny, v->nz}, c[3];
+    double fr[3];
+    for (int k = 0; k < 3; k++) {
+        double fl = floor(q[k]);
+        int i = fl < 0 ? 0 : fl > n[k] - 2 ? n[k] - 2 : (int)fl;
+        c[k] = i;
+        fr[k] = q[k] - i;
+        fr[k] = fr[k] < 0 ? 0 : fr[k] > 1 ? 1 : fr[k];
+    }
+    float s[8];
+    vol_cell_corners(v, c[0], c[1], c[2], s);
+    double x = fr[0], y = fr[1], z = fr[2];
+    double a = s[0] + x * (s[1] - s[0]), b = s[2] + x * (s[3] - s[2]);
+    double d = s[4] + x * (s[5] - s[4]), e = s[6] + x * (s[7] - s[6]);
+    double ab = a + y * (b - a), de = d + y * (e - d);
+    return ab + z * (de - ab);
+}
+
+/* The fixed-step algorithm: steps of `step` from the entry, each integrated in the material of
+ * the trilinear value at its midpoint (the last step is the remainder). */
+static int fixed_ray(ray_ctx *x, double t0, double t1) {
+    const vol *v = x->f->v;
+    double step = x->f->opt.step;
+    double span = t1 - t0;
+    double nsteps = ceil(span / step);
+    for (double k = 0; k < nsteps; k++) {
+        double ta = t0 + k * step, tb = ta + step < t1 ? ta + step : t1;
+        double tm = 0.5 * (ta + tb), q[3];
+        for (int a = 0; a < 3; a++) q[a] = x->r->p0[a] + tm * x->r->v[a];
+        x->st->samples++;
+        if (integ_add(x->I, mat_of(&x->f->mats, trilinear(v, q)), tb - ta)) return 1;
+    }
+    return 0;
+}
+
+void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
+                    rc_scratch *s) {
+    if (y0 < 0) y0 = 0;
+    if (y1 > f->height) y1 = f->height;
+    if (f->opt.algorithm == RC_REFERENCE) {
+        rc_reference_tile(f, y0, y1, rgba, st);
+        return;
+    }
+    const vol *v = f->v;
+    const cam *c = &f->camera;
+    double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3];
+    vol_extent(v, hi);
+    coh_reset(&s->coh);
+    int ortho = c->projection == CAM_ORTHO;
+    /* Orthographic: the step from one pixel's origin to the next, in world and grid units. */
+    double dorg[3], dp0[3], dphase[3];
+    for (int k = 0; k < 3; k++) {
+        dorg[k] = c->du * c->right[k];
+        dp0[k] = dorg[k] / sp[k];
+    }
+    for (int j = y0; j < y1; j++) {
+        double org[3], dir[3];
+        walk_ray r;
+        float *row = rgba + (size_t)j * f->width * 4;
+        for (int i = 0; i < f->width; i++) {
+            if (!ortho || i == 0) {
+                cam_ray(c, i, j, org, dir);
+                walk_ray_set(&r, org, dir, sp);
+                for (int k = 0; k < 3; k++) dphase[k] = -dp0[k] * r.inv[k];
+            } else {
+                for (int k = 0; k < 3; k++) {
+                    org[k] += dorg[k];
+                    r.p0[k] += dp0[k];
+                    r.phase[k] += dphase[k];
+                }
+            }
+            integ I;
+            integ_begin(&I, &f->mats, f->opt.min_transmittance);
+            st->rays++;
+            double t0, t1;
+            if (clip_ray(org, dir, lo, hi, &t0, &t1)) {
+                st->rays_hit++;
+                ray_ctx x = {f, &r, &I, st, &s->coh};
+                int stop = f->opt.algorithm == RC_COHERENT ? coherent_ray(&x, t0, t1)
+                                                           : fixed_ray(&x, t0, t1);
+                if (stop) st->early_terminated++;
+            }
+            integ_end(&I, f->opt.background, row + (size_t)i * 4);
+            st->segments += I.segments;
+        }
+    }
+}

@@ -1,0 +1,156 @@
+/* split.c - split points of a cubic along a ray in a cell (see split.h). */
+#include "split.h"
+
+#include <math.h>
+
+void split_cubic_from_cell(const float c[8], const double p[3], const double u[3],
+                           split_cubic *q) {
+    /* f = A + Bx + Cy + Dz + Exy + Fxz + Gyz + Hxyz (DESIGN.md "The math"). */
+    double A = c[0], B = (double)c[1] - c[0], C = (double)c[2] - c[0], D = (double)c[4] - c[0];
+    double E = (double)c[3] - c[1] - c[2] + c[0];
+    double F = (double)c[5] - c[1] - c[4] + c[0];
+    double G = (double)c[6] - c[2] - c[4] + c[0];
+    double H = (double)c[7] - c[3] - c[5] - c[6] + c[1] + c[2] + c[4] - c[0];
+    double x = p[0], y = p[1], z = p[2], ux = u[0], uy = u[1], uz = u[2];
+    q->c0 = A + B * x + C * y + D * z + E * x * y + F * x * z + G * y * z + H * x * y * z;
+    q->c1 = ux * (B + E * y + F * z + H * y * z) + uy * (C + E * x + G * z + H * x * z) +
+            uz * (D + F * x + G * y + H * x * y);
+    q->c2 = ux * uy * (E + H * z) + ux * uz * (F + H * y) + uy * uz * (G + H * x);
+    q->c3 = H * ux * uy * uz;
+}
+
+int split_quadratic_roots(double a, double b, double c, double lo, double hi, double r[2]) {
+    double t[2];
+    int n = 0;
+    if (c == 0) {
+        if (b != 0) t[n++] = -a / b;
+    } else {
+        double disc = b * b - 4 * c * a;
+        if (disc >= 0) {
+            /* The stable pair: q/c and a/q never subtract nearly equal numbers. */
+            double sq = sqrt(disc);
+            double qq = -0.5 * (b + (b >= 0 ? sq : -sq));
+            if (qq != 0) {
+                t[n++] = qq / c;
+                t[n++] = a / qq;
+            } else {
+                t[n++] = 0; /* b = 0 and disc = 0: a double root at 0 */
+            }
+        }
+    }
+    int m = 0;
+    for (int i = 0; i < n; i++)
+        if (t[i] > lo && t[i] < hi) r[m++] = t[i];
+    if (m == 2 && r[0] > r[1]) {
+        double s = r[0];
+        r[0] = r[1];
+        r[1] = s;
+    }
+    if (m == 2 && r[0] == r[1]) m = 1;
+    return m;
+}
+
+int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan) {
+    double p[4], f[4], r[2];
+    int nr = split_quadratic_roots(q->c1, 2 * q->c2, 3 * q->c3, 0, L, r);
+    int np = 0;
+    p[np++] = 0;
+    for (int i = 0; i < nr; i++) p[np++] = r[i];
+    p[np++] = L;
+    for (int i = 0; i < np; i++) f[i] = split_eval(q, p[i]);
+    int n = 0, sa = mat_slot_d(ms, f[0]);
+    plan->slot_in = sa;
+    for (int i = 0; i + 1 < np; i++) {
+        int sb = mat_slot_d(ms, f[i + 1]);
+        /* Slot k -> k+1 crosses boundary k upwards; k+1 -> k crosses it downwards. */
+        if (sa < sb)
+            for (int k = sa; k < sb && n < SPLIT_MAX; k++)
+                plan->x[n++] = (split_crossing){p[i], p[i + 1], (short)k, 1};
+        else
+            for (int k = sa - 1; k >= sb && n < SPLIT_MAX; k--)
+                plan->x[n++] = (split_crossing){p[i], p[i + 1], (short)k, 0};
+        sa = sb;
+    }
+    plan->slot_out = sa;
+    plan->n = n;
+    return n;
+}
+
+/* The root of f(s) = v in [a, b], where f is monotone and changes side of v: safeguarded
+ * Newton. "Below" means f <= v (the lower slot, ranges are closed above). Converges to a few
+ * ulps of the cell segment, so the result does not depend on the seed in any visible way. */
+static double solve_one(const split_cubic *q, double v, double a, double b, int up, double x,
+                        int *iters) {
+    double lo = a, hi = b; /* invariant: below at lo and above at hi when up, reversed else */
+    double tol = 1e-12 * (b - a) + 1e-300;
+    if (!(x > lo && x < hi)) {
+        double ga = split_eval(q, a) - v, gb = split_eval(q, b) - v;
+        x = (ga != gb) ? a - ga * (b - a) / (gb - ga) : 0.5 * (a + b);
+        if (!(x > lo && x < hi)) x = 0.5 * (a + b);
+    }
+    for (int it = 0; it < 100; it++) {
+        (*iters)++;
+        double g = split_eval(q, x) - v;
+        if ((g <= 0) == (up != 0))
+            lo = x;
+        else
+            hi = x;
+        if (g == 0) return x;
+        double d = split_deriv(q, x);
+        double xn = (d != 0) ? x - g / d : 0.5 * (lo + hi);
+        if (!(xn > lo && xn < hi)) xn = 0.5 * (lo + hi);
+        if (fabs(xn - x) <= tol || hi - lo <= tol) return xn;
+        x = xn;
+    }
+    return x;
+}
+
+int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
+                const double *seeds, double *s) {
+    int iters = 0;
+    double prev = 0;
+    for (int i = 0; i < plan->n; i++) {
+        const split_crossing *c = &plan->x[i];
+        double seed = seeds ? seeds[i] : NAN;
+        double r = solve_one(q, ms->bd[c->boundary], c->a, c->b, c->up, seed, &iters);
+        /* Roots of neighbouring boundaries in one piece can tie within rounding: keep order. */
+        if (r < prev) r = prev;
+        s[i] = prev = r;
+    }
+    return iters;
+}
+
+typedef struct bisect_ctx {
+    const split_cubic *q;
+    const mat_set *ms;
+    double e;
+    double *s;
+    int *to;
+    int n, max;
+} bisect_ctx;
+
+static void bisect_rec(bisect_ctx *b, double a, int sa, double c, int sc, int depth) {
+    if (c - a <= b->e) {
+        if (sa != sc && b->n < b->max) {
+            b->s[b->n] = 0.5 * (a + c);
+            b->to[b->n++] = sc;
+        }
+        return;
+    }
+    /* The first halving always happens (the paper samples the midpoint); below that only an
+     * interval whose end samples differ is refined. */
+    if (sa == sc && depth > 0) return;
+    double m = 0.5 * (a + c);
+    int sm = mat_slot_d(b->ms, split_eval(b->q, m));
+    bisect_rec(b, a, sa, m, sm, depth + 1);
+    bisect_rec(b, m, sm, c, sc, depth + 1);
+}
+
+int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s,
+                 int *to, int max, int *slot_in) {
+    bisect_ctx b = {q, ms, e, s, to, 0, max};
+    int s0 = mat_slot_d(ms, split_eval(q, 0)), s1 = mat_slot_d(ms, split_eval(q, L));
+    *slot_in = s0;
+    bisect_rec(&b, 0, s0, L, s1, 0);
+    return b.n;
+}

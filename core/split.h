@@ -1,0 +1,70 @@
+/* split.h - split points: where the value along a ray inside one cell crosses a material
+ * boundary.
+ *
+ * Inside a cell the trilinear value along the ray is a cubic in the ray parameter s (DESIGN.md
+ * "The math"). split_plan() finds the cubic's monotone pieces (between the roots of its
+ * derivative) and, from the values at the piece ends alone, which boundaries are crossed, in
+ * order and in which direction: the cell's "signature". No crossing means the ray sees one
+ * material through the cell, exactly. split_solve() then finds each crossing's root in its
+ * monotone bracket by safeguarded Newton, started from a seed when a neighbouring ray gives one
+ * (the paper's reuse of split points, made exact) or from the secant otherwise.
+ * split_bisect() is the paper's own method, kept for comparison: bisection of the segment with
+ * trilinear values, merging samples closer than the tolerance e.
+ *
+ * All functions are pure (no allocation, no globals) and thread-safe. */
+#ifndef COHRAY_SPLIT_H
+#define COHRAY_SPLIT_H
+
+#include "materials.h"
+
+/* Most crossings one cell segment can hold: 3 monotone pieces x every boundary. */
+#define SPLIT_MAX (3 * 2 * MAT_MAX)
+
+typedef struct split_cubic {
+    double c0, c1, c2, c3; /* f(s) = c0 + c1 s + c2 s^2 + c3 s^3 */
+} split_cubic;
+
+static inline double split_eval(const split_cubic *q, double s) {
+    return q->c0 + s * (q->c1 + s * (q->c2 + s * q->c3));
+}
+static inline double split_deriv(const split_cubic *q, double s) {
+    return q->c1 + s * (2 * q->c2 + s * 3 * q->c3);
+}
+
+/* The cubic along x(s) = p[0] + u[0] s (likewise y, z) through the cell with corners
+ * c[x + 2y + 4z]; p in cell-local coordinates, u per unit s. */
+void split_cubic_from_cell(const float c[8], const double p[3], const double u[3],
+                           split_cubic *q);
+
+typedef struct split_crossing {
+    double a, b;     /* monotone bracket holding the root */
+    short boundary;  /* index into mat_set.bd */
+    signed char up;  /* 1: value rises through it (slot boundary -> boundary+1), 0: falls */
+} split_crossing;
+
+typedef struct split_plan {
+    int slot_in, slot_out; /* slots at s = 0 and s = L */
+    int n;                 /* crossings, in ray order */
+    split_crossing x[SPLIT_MAX];
+} split_plan;
+
+/* Plans the segment s in [0, L]. Returns the number of crossings (plan->n). */
+int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan);
+
+/* Solves every crossing of `plan`: s[i] is the root of crossing i, ascending. seeds (NULL: none)
+ * holds one starting guess per crossing. Returns the Newton iterations spent. */
+int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
+                const double *seeds, double *s);
+
+/* The paper's bisection splitting on [0, L] with merge tolerance e (> 0): samples at the ends
+ * and midpoints, an interval whose ends lie in different slots is halved until shorter than e
+ * and split at its midpoint. Fills s[] (ascending) and to[] (the slot after each split), sets
+ * *slot_in; returns the number of splits (at most max). Misses crossings that re-cross inside
+ * one sampled interval: that is the paper's method's error, and why it is only a comparison. */
+int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s,
+                 int *to, int max, int *slot_in);
+
+/* Roots of a + b s + c s^2 in the open interval (lo, hi), ascending. Returns how many (0..2). */
+int split_quadratic_roots(double a, double b, double c, double lo, double hi, double r[2]);
+
+#endif

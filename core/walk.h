@@ -1,0 +1,95 @@
+/* walk.h - incremental plane-family traversal of a grid along a ray (the paper's section 2).
+ *
+ * The ray is taken in grid units: P(t) = P0 + t V per axis, with sample i at coordinate i. The
+ * crossings of one plane family are t_m = m * invV + phase (phase = -P0 * invV), so the next
+ * crossing is the last one plus the constant |invV| (an addition per step), and for parallel rays
+ * the phase of the next ray in a scanline is this ray's plus a constant (the paper's "additions
+ * only" across rays). The same walker runs on cells (scale 1) and on bricks (scale VOL_BRICK):
+ * it visits the grid units between [t, t_end] in order, each once, with the parameter interval
+ * the ray spends in it. Zero-length visits (a ray through an edge) are possible and harmless.
+ *
+ * Header-only (static inline): the renderers' innermost loop. State is per ray. */
+#ifndef COHRAY_WALK_H
+#define COHRAY_WALK_H
+
+#include <math.h>
+
+/* |V| below this is treated as zero: the ray moves less than 1e-12 units per world unit, so its
+ * coordinate on that axis is constant for all practical t, and 1/V would overflow. */
+#define WALK_TINY 1e-12
+
+typedef struct walk_ray {
+    double p0[3];    /* origin in grid units */
+    double v[3];     /* direction in grid units per world unit (0 when |V| < WALK_TINY) */
+    double inv[3];   /* 1/v, or 0 when v = 0 */
+    double phase[3]; /* -p0 * inv */
+} walk_ray;
+
+static inline void walk_ray_set(walk_ray *r, const double org[3], const double dir[3],
+                                const double spacing[3]) {
+    for (int k = 0; k < 3; k++) {
+        r->p0[k] = org[k] / spacing[k];
+        double v = dir[k] / spacing[k];
+        if (fabs(v) < WALK_TINY) v = 0;
+        r->v[k] = v;
+        r->inv[k] = v != 0 ? 1.0 / v : 0;
+        r->phase[k] = -r->p0[k] * r->inv[k];
+    }
+}
+
+typedef struct walk {
+    int c[3];      /* current unit (cell or brick) */
+    int step[3];   /* -1, 0, +1 */
+    int lim[3];    /* the walk ends when c[k] would pass this (exclusive) */
+    double tn[3];  /* parameter of the next crossing per axis (INFINITY when v = 0) */
+    double dt[3];  /* |scale * inv| */
+    double t;      /* parameter where the current unit starts */
+} walk;
+
+/* Starts a walk at parameter t over units of `scale` grid units, restricted to units
+ * [lo[k], hi[k]] per axis (inclusive). The unit holding P(t) is found by floor, clamped into the
+ * range, so entry points on a face land in the unit the ray is going into. */
+static inline void walk_begin(walk *w, const walk_ray *r, double t, double scale,
+                              const int lo[3], const int hi[3]) {
+    w->t = t;
+    for (int k = 0; k < 3; k++) {
+        double p = (r->p0[k] + t * r->v[k]) / scale;
+        double f = floor(p);
+        int c = f < lo[k] ? lo[k] : f > hi[k] ? hi[k] : (int)f;
+        /* On a plane and moving down: the unit below is the one entered. */
+        if (r->v[k] < 0 && f == p && c > lo[k] && (double)c == p) c--;
+        w->c[k] = c;
+        if (r->v[k] > 0) {
+            w->step[k] = 1;
+            w->lim[k] = hi[k] + 1;
+            w->tn[k] = (c + 1) * scale * r->inv[k] + r->phase[k];
+            w->dt[k] = scale * r->inv[k];
+        } else if (r->v[k] < 0) {
+            w->step[k] = -1;
+            w->lim[k] = lo[k] - 1;
+            w->tn[k] = c * scale * r->inv[k] + r->phase[k];
+            w->dt[k] = -scale * r->inv[k];
+        } else {
+            w->step[k] = 0;
+            w->lim[k] = 0x7fffffff;
+            w->tn[k] = INFINITY;
+            w->dt[k] = 0;
+        }
+    }
+}
+
+/* The axis whose plane the ray crosses next. */
+static inline int walk_axis(const walk *w) {
+    return w->tn[0] <= w->tn[1] ? (w->tn[0] <= w->tn[2] ? 0 : 2) : (w->tn[1] <= w->tn[2] ? 1 : 2);
+}
+
+/* Moves to the next unit along `axis` (from walk_axis), whose crossing ends the current one.
+ * Returns 0 when that leaves the range. */
+static inline int walk_next(walk *w, int axis) {
+    w->t = w->tn[axis];
+    w->tn[axis] += w->dt[axis];
+    w->c[axis] += w->step[axis];
+    return w->c[axis] != w->lim[axis];
+}
+
+#endif
