@@ -97,6 +97,12 @@ int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set
         }
     double ext[3];
     vol_extent(v, ext);
+    double diag = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
+    if (opt->algorithm == RC_FIXED && diag / opt->step > RC_MAX_STEPS) {
+        snprintf(err, 256, "step %g is too small for this volume: at most %d steps per ray "
+                 "(step >= %g)", opt->step, RC_MAX_STEPS, diag / RC_MAX_STEPS);
+        return -1;
+    }
     if (cam_setup(&f->camera, cp, ext, width, height, err) != 0) return -1;
     f->v = v;
     f->mats = *mats;

@@ -33,6 +33,10 @@ typedef enum { RC_SPLIT_EXACT = 0, RC_SPLIT_BISECT } rc_split;
  * and 1/512 < 1/510 keeps 8-bit output within half a step of exact. */
 #define RC_DEFAULT_MIN_TRANSMITTANCE (1.0 / 512.0)
 
+/* The fixed-step algorithm's limit on steps per ray (the box diagonal / step), so that no
+ * request can ask for unbounded work. */
+#define RC_MAX_STEPS (1 << 17)
+
 typedef struct rc_options {
     rc_algorithm algorithm;
     rc_split split;

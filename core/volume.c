@@ -89,17 +89,25 @@ void vol_extent(const vol *v, double ext[3]) {
     ext[2] = (v->nz - 1) * v->sz;
 }
 
+/* One switch per cell, not per sample: this sits in the renderers' inner loop. */
+#define CORNERS(T)                                                                             \
+    do {                                                                                       \
+        const T *p = (const T *)v->data + b;                                                   \
+        c[0] = (float)p[0], c[1] = (float)p[1];                                                \
+        c[2] = (float)p[sy], c[3] = (float)p[sy + 1];                                          \
+        c[4] = (float)p[sz], c[5] = (float)p[sz + 1];                                          \
+        c[6] = (float)p[sz + sy], c[7] = (float)p[sz + sy + 1];                                \
+    } while (0)
+
 void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]) {
-    size_t sx = 1, sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
     size_t b = vol_index(v, i, j, k);
-    c[0] = vol_at(v, b);
-    c[1] = vol_at(v, b + sx);
-    c[2] = vol_at(v, b + sy);
-    c[3] = vol_at(v, b + sy + sx);
-    c[4] = vol_at(v, b + sz);
-    c[5] = vol_at(v, b + sz + sx);
-    c[6] = vol_at(v, b + sz + sy);
-    c[7] = vol_at(v, b + sz + sy + sx);
+    switch (v->type) {
+    case VOL_U8: CORNERS(uint8_t); break;
+    case VOL_U16: CORNERS(uint16_t); break;
+    case VOL_I16: CORNERS(int16_t); break;
+    default: CORNERS(float); break;
+    }
 }
 
 /* Min and max along x of each row of samples, per brick column, are folded into the brick

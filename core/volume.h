@@ -24,7 +24,7 @@ typedef enum { VOL_U8 = 0, VOL_U16, VOL_I16, VOL_F32 } vol_type;
 /* Bricks: the cells are grouped into blocks of VOL_BRICK^3 cells; each brick stores the min and
  * max over the samples its cells touch (so a brick's interval bounds every trilinear value in
  * it). Built by vol_finish(). */
-#define VOL_BRICK 8
+#define VOL_BRICK 4
 
 typedef struct vol_bricks {
     int bx, by, bz;   /* brick counts per axis */

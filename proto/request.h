@@ -37,7 +37,9 @@ typedef struct proto_request {
 
 /* Parses `len` bytes of JSON (need not be NUL-terminated). Returns 0, or -1 with `err` a message
  * naming the field and `field` the field's path ("camera.zoom", "materials[1].range"), "" when
- * the whole body is at fault. Unknown fields are errors (they are usually typos). */
+ * the whole body is at fault. Unknown fields are errors (they are usually typos); so are
+ * duplicate keys, trailing bytes after the JSON, control characters and "\u0000". On error *r
+ * holds defaults and whatever was read before the fault: do not use it. */
 int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
                         char field[64]);
 

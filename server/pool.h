@@ -5,11 +5,14 @@
  * worker takes one task from the job at the head of the run list and moves that job to the
  * tail, so a small request never waits behind all the tiles of a large one. When the last task
  * of a job has finished (or been skipped by pool_cancel), `done(arg)` runs once, on the worker
- * that finished it; after done returns the pool no longer touches the job.
+ * that finished it (or on the thread of pool_cancel / pool_free, see there); once done has been
+ * called the pool no longer touches the job, so done may free it. fn and done run with no pool
+ * lock held: they may call pool_submit, pool_cancel and pool_jobs, but not pool_run or
+ * pool_free (those would wait for the very worker that runs them).
  *
  * The pool_job struct is caller-owned storage (it must live until done has run); the pool only
  * links it in. All functions are thread-safe. The pool itself is owned by its creator:
- * pool_new() / pool_free(). */
+ * pool_new() / pool_free(). Workers run with all signals blocked. */
 #ifndef COHRAY_POOL_H
 #define COHRAY_POOL_H
 
@@ -30,6 +33,7 @@ typedef struct pool_job {
     int finished;  /* tasks run to completion */
     int skipped;   /* tasks dropped by pool_cancel */
     int cancelled;
+    int completed; /* done has been (or is being) called; guards against a second call */
     struct pool_job *link; /* run list */
     struct pool *pool;
 } pool_job;
@@ -39,8 +43,9 @@ typedef struct pool pool;
 /* threads <= 0: one per online core. max_jobs: most jobs queued or running at once (0 = no
  * limit); pool_submit refuses more. Returns NULL with err on failure. */
 pool *pool_new(int threads, int max_jobs, char err[256]);
-/* Stops the workers after the tasks being run finish; queued jobs are cancelled (their done
- * callbacks run, from pool_free's thread). NULL safe. */
+/* Stops the workers after the tasks being run finish (their jobs' done runs on the worker as
+ * usual if that was the last task); jobs still queued are cancelled and their done callbacks
+ * run from pool_free's thread. Submits during pool_free are refused. NULL safe. */
 void pool_free(pool *p);
 int pool_threads(const pool *p);
 
@@ -49,12 +54,17 @@ int pool_threads(const pool *p);
 int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done,
                 void *arg);
 
-/* Drops the job's tasks not yet started; done still runs once the running ones end. Safe to
- * call from any thread, also from inside fn, and more than once; not after done has run. */
+/* Drops the job's tasks not yet started (counted in skipped, so finished + skipped == ntasks
+ * at done); done still runs once the running ones end, on the worker that ends the last one.
+ * If none is running, done runs right here, on the cancelling thread, before pool_cancel
+ * returns: do not hold a lock that done takes. Safe from any thread, also from inside fn of the
+ * same job, and more than once. Calling it once the job is complete (even after done) does
+ * nothing, provided the job's storage is still alive and not resubmitted. */
 void pool_cancel(pool_job *job);
 
-/* Runs a job and waits for it: submit + block until done. Returns 0, or -1 if refused. The
- * blocking convenience the CLI and the benchmarks use. */
+/* Runs a job and waits for it: submit + block until done. Returns 0, or -1 if refused (or if
+ * pool_free dropped some of its tasks meanwhile). The blocking convenience the CLI and the
+ * benchmarks use; not from inside a task. */
 int pool_run(pool *p, int ntasks, pool_task_fn fn, void *arg);
 
 /* Jobs queued or running now (for stats and the server's queue limit). */

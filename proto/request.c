@@ -1,0 +1,681 @@
+/* request.c - the render request: JSON text -> a validated proto_request (see request.h).
+ *
+ * Every byte a user sends goes through here before anything else sees it, so the checks are
+ * strict and the errors precise: each names the field at fault, both in `err` (which always
+ * starts with the field's path, or "request body" for the body as a whole) and in `field`.
+ *
+ * How a body is read:
+ *   1. A scan of the raw bytes rejects control characters (cJSON treats any byte <= 32, NUL
+ *      included, as whitespace, so "{\"a\":1}\0junk" or "\x01" between tokens would slip by).
+ *   2. cJSON parses a NUL-terminated copy with require_null_terminated, which rejects trailing
+ *      garbage; the `end` pointer (not cJSON's global error pointer) gives the byte offset.
+ *   3. A scan of the now well-formed text rejects the escape \u0000 (cJSON would silently cut
+ *      the string there, so "width\u0000x" would read as "width").
+ *   4. Each object's keys are checked first, against the list of known keys: unknown keys and
+ *      duplicates (cJSON keeps both, and its lookups return the first) are errors. Then the
+ *      values are checked in a fixed order, so the error reported does not depend on key order.
+ *   5. Cross-field checks (tile_rows against height, eye/center/up together), then
+ *      mat_set_init() derives the material set.
+ *
+ * Numbers are always validated through valuedouble (finite, whole where needed, in range):
+ * cJSON's valueint truncates and saturates. No globals: parsing is thread-safe, except that
+ * cJSON itself stores a failed parse's position in a global it never reads back for us. */
+#include "request.h"
+
+#include <cjson/cJSON.h>
+#include <ctype.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Where errors go: the caller's buffers. */
+typedef struct pctx {
+    char *err;   /* [256] */
+    char *field; /* [64] */
+} pctx;
+
+/* Records an error for `path`: field = path, err = the formatted message (which, by convention
+ * in this file, starts with the path itself). Always returns -1 so callers can `return fail()`. */
+static int fail(pctx *c, const char *path, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+static int fail(pctx *c, const char *path, const char *fmt, ...) {
+    va_list ap;
+    snprintf(c->field, 64, "%s", path);
+    va_start(ap, fmt);
+    vsnprintf(c->err, 256, fmt, ap);
+    va_end(ap);
+    return -1;
+}
+
+/* Copies user text (a key, a string value) into out for an error message: printable ASCII only
+ * (others become '?'), at most 40 characters, so messages stay readable and safe to log. */
+static void sanitize(char out[48], const char *s) {
+    size_t i = 0;
+    for (; i < 40 && s[i]; i++) {
+        unsigned char ch = (unsigned char)s[i];
+        out[i] = (ch >= 0x20 && ch < 0x7f && ch != '"' && ch != '\\') ? (char)ch : '?';
+    }
+    if (s[i]) {
+        out[i++] = '.';
+        out[i++] = '.';
+        out[i++] = '.';
+    }
+    out[i] = '\0';
+}
+
+/* prefix + "." + key ("camera.zoom"), or just key at the top level. */
+static void path_key(char out[64], const char *prefix, const char *key) {
+    size_t n = 0; /* by hand: truncation is fine here, and snprintf would draw warnings */
+    for (const char *s = prefix; *s && n < 63; s++) out[n++] = *s;
+    if (prefix[0] && n < 63) out[n++] = '.';
+    for (const char *s = key; *s && n < 63; s++) out[n++] = *s;
+    out[n] = '\0';
+}
+
+/* What a JSON value is, for "(got a string)". */
+static const char *type_name(const cJSON *v) {
+    if (cJSON_IsNumber(v)) return "a number";
+    if (cJSON_IsString(v)) return "a string";
+    if (cJSON_IsBool(v)) return "a boolean";
+    if (cJSON_IsNull(v)) return "null";
+    if (cJSON_IsArray(v)) return "an array";
+    if (cJSON_IsObject(v)) return "an object";
+    return "an invalid value";
+}
+
+/* "got 1.5" for numbers (inf for 1e999), "got \"mip\"" for strings, "got an array" otherwise:
+ * the tail of most messages, so users see what they sent. */
+#define GOT_LEN 64
+static void got(char out[GOT_LEN], const cJSON *v) {
+    if (cJSON_IsNumber(v)) {
+        snprintf(out, GOT_LEN, "got %.15g", v->valuedouble);
+    } else if (cJSON_IsString(v) && v->valuestring) {
+        char s[48];
+        sanitize(s, v->valuestring);
+        snprintf(out, GOT_LEN, "got \"%s\"", s);
+    } else {
+        snprintf(out, GOT_LEN, "got %s", type_name(v));
+    }
+}
+
+/* ---- keys ---------------------------------------------------------------------------------- */
+
+#define MAX_KEYS 32
+
+/* Edit distance between a and b, counting a swap of neighbours as one edit (optimal string
+ * alignment), case-insensitive; anything above 2 is reported as 3. Keys are short (cut at 40). */
+static int edit_distance(const char *a, const char *b) {
+    int la = (int)strlen(a), lb = (int)strlen(b);
+    if (la > 40 || lb > 40 || abs(la - lb) > 2) return 3;
+    int d[41][41];
+    for (int i = 0; i <= la; i++) d[i][0] = i;
+    for (int j = 0; j <= lb; j++) d[0][j] = j;
+    for (int i = 1; i <= la; i++)
+        for (int j = 1; j <= lb; j++) {
+            int ca = tolower((unsigned char)a[i - 1]), cb = tolower((unsigned char)b[j - 1]);
+            int v = d[i - 1][j - 1] + (ca != cb);
+            if (d[i - 1][j] + 1 < v) v = d[i - 1][j] + 1;
+            if (d[i][j - 1] + 1 < v) v = d[i][j - 1] + 1;
+            if (i > 1 && j > 1 && ca == tolower((unsigned char)b[j - 2]) &&
+                tolower((unsigned char)a[i - 2]) == cb && d[i - 2][j - 2] + 1 < v)
+                v = d[i - 2][j - 2] + 1;
+            d[i][j] = v;
+        }
+    return d[la][lb] > 2 ? 3 : d[la][lb];
+}
+
+/* The known key an unknown one was probably meant to be, or NULL: the same up to case, one a
+ * prefix of the other ("azim" -> "azimuth"), or one or two edits away ("widht" -> "width"). */
+static const char *typo_hint(const char *k, const char *const *keys, int nkeys) {
+    size_t kl = strlen(k);
+    if (kl < 3) return NULL;
+    for (int i = 0; i < nkeys; i++) {
+        size_t nl = strlen(keys[i]);
+        if (strncasecmp(k, keys[i], kl < nl ? kl : nl) == 0) return keys[i];
+    }
+    const char *best = NULL;
+    int bd = kl >= 5 ? 2 : 1; /* two edits turn any short word into another */
+    for (int i = 0; i < nkeys; i++) {
+        int e = edit_distance(k, keys[i]);
+        if (e <= bd) {
+            best = keys[i];
+            bd = e - 1; /* a later key must be strictly closer */
+        }
+    }
+    return best;
+}
+
+/* Checks that every key of `obj` is one of `keys` and none repeats; unknown keys get a hint. */
+static int check_keys(pctx *c, const cJSON *obj, const char *prefix, const char *const *keys,
+                      int nkeys) {
+    unsigned char seen[MAX_KEYS] = {0};
+    for (const cJSON *it = obj->child; it; it = it->next) {
+        const char *k = it->string ? it->string : "";
+        int idx = -1;
+        for (int i = 0; i < nkeys; i++)
+            if (strcmp(k, keys[i]) == 0) {
+                idx = i;
+                break;
+            }
+        char name[48], path[64];
+        sanitize(name, k);
+        path_key(path, prefix, name);
+        if (idx < 0) {
+            const char *hint = typo_hint(k, keys, nkeys);
+            if (hint) return fail(c, path, "%s: unknown field (did you mean \"%s\"?)", path, hint);
+            return fail(c, path, "%s: unknown field", path);
+        }
+        if (seen[idx]) return fail(c, path, "%s: duplicate field", path);
+        seen[idx] = 1;
+    }
+    return 0;
+}
+
+/* The value of key `k` (case-sensitive; keys are unique once check_keys() has passed). */
+static const cJSON *item(const cJSON *obj, const char *k) {
+    return cJSON_GetObjectItemCaseSensitive(obj, k);
+}
+
+/* ---- values -------------------------------------------------------------------------------- */
+
+/* A finite number. */
+static int get_number(pctx *c, const cJSON *v, const char *path, double *out) {
+    char g[GOT_LEN];
+    if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble)) {
+        got(g, v);
+        return fail(c, path, "%s must be a finite number (%s)", path, g);
+    }
+    *out = v->valuedouble;
+    return 0;
+}
+
+/* A whole number in [lo, hi]. */
+static int get_whole(pctx *c, const cJSON *v, const char *path, int lo, int hi, int *out) {
+    char g[GOT_LEN];
+    double d = cJSON_IsNumber(v) ? v->valuedouble : NAN;
+    if (!cJSON_IsNumber(v) || !isfinite(d) || d != floor(d) || d < lo || d > hi) {
+        got(g, v);
+        return fail(c, path, "%s must be a whole number in %d..%d (%s)", path, lo, hi, g);
+    }
+    *out = (int)d;
+    return 0;
+}
+
+/* A string from a closed set: *out = the index in `names`, or an error listing them. */
+static int get_choice(pctx *c, const cJSON *v, const char *path, const char *const *names, int n,
+                      const char *list, int *out) {
+    char g[GOT_LEN];
+    if (cJSON_IsString(v) && v->valuestring)
+        for (int i = 0; i < n; i++)
+            if (strcmp(v->valuestring, names[i]) == 0) {
+                *out = i;
+                return 0;
+            }
+    got(g, v);
+    if (n == 1) return fail(c, path, "%s must be %s (%s)", path, list, g);
+    return fail(c, path, "%s must be one of %s (%s)", path, list, g);
+}
+
+/* An array of exactly n finite numbers, each in [lo, hi]. Errors name the array as the field
+ * and the element in the message ("background[3] must be in [0, 1] (got 2)"). */
+static int get_vec(pctx *c, const cJSON *v, const char *path, int n, double lo, double hi,
+                   double *out) {
+    char g[GOT_LEN];
+    if (!cJSON_IsArray(v) || cJSON_GetArraySize(v) != n) {
+        if (cJSON_IsArray(v))
+            snprintf(g, sizeof g, "got %d", cJSON_GetArraySize(v));
+        else
+            got(g, v);
+        return fail(c, path, "%s must be an array of %d numbers (%s)", path, n, g);
+    }
+    int i = 0;
+    for (const cJSON *e = v->child; e; e = e->next, i++) {
+        if (!cJSON_IsNumber(e) || !isfinite(e->valuedouble)) {
+            got(g, e);
+            return fail(c, path, "%s[%d] must be a finite number (%s)", path, i, g);
+        }
+        double d = e->valuedouble;
+        if (d < lo || d > hi) {
+            got(g, e);
+            return fail(c, path, "%s[%d] must be in [%g, %g] (%s)", path, i, lo, hi, g);
+        }
+        out[i] = d;
+    }
+    return 0;
+}
+
+/* ---- camera -------------------------------------------------------------------------------- */
+
+static const char *const camera_keys[] = {"projection", "azimuth", "elevation", "roll", "zoom",
+                                          "fov",        "eye",     "center",    "up"};
+
+static double dot3(const double a[3], const double b[3]) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
+    static const char *const proj[] = {"orthographic", "perspective"};
+    const cJSON *v;
+    int k = 0;
+    if (!cJSON_IsObject(o)) {
+        char g[GOT_LEN];
+        got(g, o);
+        return fail(c, "camera", "camera must be an object (%s)", g);
+    }
+    if (check_keys(c, o, "camera", camera_keys, (int)(sizeof camera_keys / sizeof *camera_keys)))
+        return -1;
+
+    if ((v = item(o, "projection"))) {
+        if (get_choice(c, v, "camera.projection", proj, 2, "orthographic, perspective", &k))
+            return -1;
+        p->projection = k == 0 ? CAM_ORTHO : CAM_PERSPECTIVE;
+    }
+    if ((v = item(o, "azimuth")) && get_number(c, v, "camera.azimuth", &p->azimuth)) return -1;
+    if ((v = item(o, "elevation")) && get_number(c, v, "camera.elevation", &p->elevation))
+        return -1;
+    if ((v = item(o, "roll")) && get_number(c, v, "camera.roll", &p->roll)) return -1;
+    if ((v = item(o, "zoom"))) {
+        if (get_number(c, v, "camera.zoom", &p->zoom)) return -1;
+        if (!(p->zoom > 0))
+            return fail(c, "camera.zoom", "camera.zoom must be > 0 (got %.15g)", p->zoom);
+    }
+    if ((v = item(o, "fov"))) {
+        if (get_number(c, v, "camera.fov", &p->fov)) return -1;
+        if (!(p->fov > 0 && p->fov < 180))
+            return fail(c, "camera.fov", "camera.fov must be in (0, 180) degrees (got %.15g)",
+                        p->fov);
+    }
+
+    /* eye/center/up: all three or none, and then no angles (they would be ignored, which is
+     * worse than an error). */
+    const cJSON *eye = item(o, "eye"), *center = item(o, "center"), *up = item(o, "up");
+    if (!eye && !center && !up) return 0;
+    static const char *const vec_names[] = {"eye", "center", "up"};
+    const cJSON *vecs[3] = {eye, center, up};
+    for (int i = 0; i < 3; i++) {
+        if (vecs[i]) continue;
+        char path[64];
+        path_key(path, "camera", vec_names[i]);
+        return fail(c, path,
+                    "%s is required when any of camera.eye, camera.center, camera.up is given",
+                    path);
+    }
+    static const char *const angle_names[] = {"azimuth", "elevation", "roll"};
+    for (int i = 0; i < 3; i++) {
+        if (!item(o, angle_names[i])) continue;
+        char path[64];
+        path_key(path, "camera", angle_names[i]);
+        return fail(c, path, "%s cannot be combined with camera.eye/center/up", path);
+    }
+    double e[3], ce[3], u[3];
+    if (get_vec(c, eye, "camera.eye", 3, -HUGE_VAL, HUGE_VAL, e) ||
+        get_vec(c, center, "camera.center", 3, -HUGE_VAL, HUGE_VAL, ce) ||
+        get_vec(c, up, "camera.up", 3, -HUGE_VAL, HUGE_VAL, u))
+        return -1;
+    /* Degenerate views are caught here too (cam_setup() checks again) so the user learns which
+     * field is wrong. */
+    double f[3] = {ce[0] - e[0], ce[1] - e[1], ce[2] - e[2]};
+    double fl = sqrt(dot3(f, f)), ul = sqrt(dot3(u, u));
+    if (!(fl > 0) || !isfinite(fl))
+        return fail(c, "camera.center",
+                    "camera.center must differ from camera.eye by a finite nonzero distance");
+    if (!(ul > 0) || !isfinite(ul))
+        return fail(c, "camera.up", "camera.up must be a finite nonzero vector");
+    for (int i = 0; i < 3; i++) {
+        f[i] /= fl;
+        u[i] /= ul;
+    }
+    double x[3] = {f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2], f[0] * u[1] - f[1] * u[0]};
+    if (!(sqrt(dot3(x, x)) > 1e-9))
+        return fail(c, "camera.up", "camera.up must not be parallel to the view direction");
+    p->explicit_eye = 1;
+    memcpy(p->eye, e, sizeof e);
+    memcpy(p->center, ce, sizeof ce);
+    memcpy(p->up, u, sizeof u); /* normalized: same direction, friendlier for cam_setup */
+    return 0;
+}
+
+/* ---- materials ----------------------------------------------------------------------------- */
+
+static const char *const material_keys[] = {"range", "color", "extinction", "opacity"};
+
+static int parse_material(pctx *c, const cJSON *o, int idx, mat *m) {
+    char pre[64], path[64], g[GOT_LEN];
+    const cJSON *v;
+    snprintf(pre, sizeof pre, "materials[%d]", idx);
+    if (!cJSON_IsObject(o)) {
+        got(g, o);
+        return fail(c, pre, "%s must be an object (%s)", pre, g);
+    }
+    if (check_keys(c, o, pre, material_keys, (int)(sizeof material_keys / sizeof *material_keys)))
+        return -1;
+
+    double r[2], col[3];
+    path_key(path, pre, "range");
+    if (!(v = item(o, "range"))) return fail(c, path, "%s is required ([lo, hi])", path);
+    if (get_vec(c, v, path, 2, -HUGE_VAL, HUGE_VAL, r)) return -1;
+    if (!(r[0] < r[1]))
+        return fail(c, path, "%s must have lo < hi (got [%.15g, %.15g])", path, r[0], r[1]);
+
+    path_key(path, pre, "color");
+    if (!(v = item(o, "color"))) return fail(c, path, "%s is required ([r, g, b])", path);
+    if (get_vec(c, v, path, 3, 0.0, 1.0, col)) return -1;
+
+    const cJSON *ext = item(o, "extinction"), *op = item(o, "opacity");
+    if (!ext == !op)
+        return fail(c, pre, "%s must have exactly one of extinction, opacity (has %s)", pre,
+                    ext ? "both" : "neither");
+    double w = 0;
+    if (ext) {
+        path_key(path, pre, "extinction");
+        if (get_number(c, ext, path, &w)) return -1;
+        if (!(w >= 0)) return fail(c, path, "%s must be >= 0 (got %.15g)", path, w);
+    } else {
+        double a = 0;
+        path_key(path, pre, "opacity");
+        if (get_number(c, op, path, &a)) return -1;
+        if (!(a >= 0 && a < 1)) return fail(c, path, "%s must be in [0, 1) (got %.15g)", path, a);
+        w = mat_extinction_from_opacity(a);
+        if (!isfinite(w) || w < 0) /* a just below 1 is fine (w ~ 37); guard anyway */
+            return fail(c, path, "%s gives no finite extinction (got %.15g)", path, a);
+    }
+    m->lo = r[0];
+    m->hi = r[1];
+    for (int i = 0; i < 3; i++) m->color[i] = (float)col[i];
+    m->extinction = w;
+    return 0;
+}
+
+static int parse_materials(pctx *c, const cJSON *a, proto_request *r) {
+    char g[GOT_LEN];
+    int n = cJSON_IsArray(a) ? cJSON_GetArraySize(a) : -1;
+    if (n < 1 || n > MAT_MAX) {
+        if (n >= 0)
+            snprintf(g, sizeof g, "got %d", n);
+        else
+            got(g, a);
+        return fail(c, "materials", "materials must be an array of 1..%d materials (%s)", MAT_MAX,
+                    g);
+    }
+    int i = 0;
+    for (const cJSON *e = a->child; e; e = e->next, i++)
+        if (parse_material(c, e, i, &r->materials[i])) return -1;
+    r->nmat = n;
+
+    /* Overlap, checked here (n <= MAT_MAX, so pairwise is cheap) so the error names the later
+     * material's range as the field. Ranges are (lo, hi]: [30, 100] and [100, 255] touch but
+     * do not overlap. */
+    for (int j = 1; j < n; j++)
+        for (int k = 0; k < j; k++) {
+            const mat *x = &r->materials[j], *y = &r->materials[k];
+            if (x->lo < y->hi && y->lo < x->hi) {
+                char path[64];
+                snprintf(path, sizeof path, "materials[%d].range", j);
+                return fail(c, path, "%s (%.15g, %.15g] overlaps materials[%d] (%.15g, %.15g]",
+                            path, x->lo, x->hi, k, y->lo, y->hi);
+            }
+        }
+
+    char merr[256];
+    if (mat_set_init(&r->mats, r->materials, n, merr)) {
+        /* Its message starts with the path ("materials[2].range ..."): make that the field. */
+        char path[64] = "materials";
+        if (strncmp(merr, "materials", 9) == 0) {
+            size_t k = strspn(merr, "abcdefghijklmnopqrstuvwxyz_.[]0123456789");
+            if (k >= sizeof path) k = sizeof path - 1;
+            memcpy(path, merr, k);
+            path[k] = '\0';
+            return fail(c, path, "%s", merr);
+        }
+        return fail(c, path, "materials: %s", merr);
+    }
+    return 0;
+}
+
+/* ---- the body ------------------------------------------------------------------------------ */
+
+static const char *const top_keys[] = {
+    "volume", "width",     "height", "camera",  "materials",  "background",
+    "mode",   "algorithm", "split",  "step",    "bisect_tol", "min_transmittance",
+    "reuse",  "tile_rows", "format", "quality", "response",   "transfer"};
+
+/* Step 1: raw control characters, which JSON allows only escaped inside strings and cJSON would
+ * take for whitespace anywhere. */
+static int scan_control(pctx *c, const char *s, size_t len) {
+    for (size_t i = 0; i < len; i++) {
+        unsigned char ch = (unsigned char)s[i];
+        if (ch < 0x20 && ch != ' ' && ch != '\t' && ch != '\n' && ch != '\r')
+            return fail(c, "", "request body: invalid JSON: control character 0x%02x at byte %zu",
+                        ch, i);
+    }
+    return 0;
+}
+
+/* Step 3: the escape \u0000 in any string. Runs on text cJSON accepted, so quotes and escapes
+ * are well formed and a simple state machine suffices. */
+static int scan_nul_escape(pctx *c, const char *s, size_t len) {
+    int in_str = 0;
+    for (size_t i = 0; i < len; i++) {
+        if (!in_str) {
+            if (s[i] == '"') in_str = 1;
+            continue;
+        }
+        if (s[i] == '"') {
+            in_str = 0;
+        } else if (s[i] == '\\' && i + 1 < len) {
+            if (s[i + 1] == 'u' && i + 5 < len && strncmp(s + i + 2, "0000", 4) == 0)
+                return fail(c, "", "request body: strings must not contain \\u0000 (byte %zu)", i);
+            i++; /* skip the escaped character; \uXXXX's hex digits are plain characters */
+        }
+    }
+    return 0;
+}
+
+static int parse_body(pctx *c, const cJSON *root, proto_request *r) {
+    const cJSON *v;
+    char g[GOT_LEN];
+    int k = 0;
+    if (!cJSON_IsObject(root)) {
+        got(g, root);
+        return fail(c, "", "request body must be a JSON object (%s)", g);
+    }
+    if (check_keys(c, root, "", top_keys, (int)(sizeof top_keys / sizeof *top_keys))) return -1;
+
+    if (!(v = item(root, "volume"))) return fail(c, "volume", "volume is required");
+    if (!cJSON_IsString(v) || !v->valuestring) {
+        got(g, v);
+        return fail(c, "volume", "volume must be a string (%s)", g);
+    }
+    size_t vl = strlen(v->valuestring);
+    if (vl == 0) return fail(c, "volume", "volume must not be empty");
+    if (vl >= REQ_MAX_VOLUME)
+        return fail(c, "volume", "volume must be shorter than %d bytes (got %zu)", REQ_MAX_VOLUME,
+                    vl);
+    for (size_t i = 0; i < vl; i++)
+        if ((unsigned char)v->valuestring[i] < 0x20 || v->valuestring[i] == 0x7f)
+            return fail(c, "volume", "volume must not contain control characters");
+    memcpy(r->volume, v->valuestring, vl + 1);
+
+    if (!(v = item(root, "width"))) return fail(c, "width", "width is required");
+    if (get_whole(c, v, "width", 1, REQ_MAX_SIDE, &r->width)) return -1;
+    if (!(v = item(root, "height"))) return fail(c, "height", "height is required");
+    if (get_whole(c, v, "height", 1, REQ_MAX_SIDE, &r->height)) return -1;
+    if ((long)r->width * r->height > REQ_MAX_PIXELS)
+        return fail(c, "width", "width x height must be at most %ld pixels", REQ_MAX_PIXELS);
+
+    if ((v = item(root, "camera")) && parse_camera(c, v, &r->camera)) return -1;
+
+    if ((v = item(root, "transfer")))
+        return fail(c, "transfer", "transfer: not supported yet (use materials)");
+    if (!(v = item(root, "materials"))) return fail(c, "materials", "materials is required");
+    if (parse_materials(c, v, r)) return -1;
+
+    if ((v = item(root, "background"))) {
+        double bg[4];
+        if (get_vec(c, v, "background", 4, 0.0, 1.0, bg)) return -1;
+        for (int i = 0; i < 4; i++) r->opt.background[i] = (float)bg[i];
+    }
+    if ((v = item(root, "mode"))) {
+        static const char *const modes[] = {"composite"};
+        if (get_choice(c, v, "mode", modes, 1, "\"composite\", the only mode so far", &k))
+            return -1;
+    }
+    if ((v = item(root, "algorithm"))) {
+        if (!cJSON_IsString(v) || !v->valuestring ||
+            rc_algorithm_parse(v->valuestring, &r->opt.algorithm)) {
+            got(g, v);
+            return fail(c, "algorithm", "algorithm must be one of coherent, fixed, reference (%s)",
+                        g);
+        }
+    }
+    if ((v = item(root, "split"))) {
+        if (!cJSON_IsString(v) || !v->valuestring ||
+            rc_split_parse(v->valuestring, &r->opt.split)) {
+            got(g, v);
+            return fail(c, "split", "split must be one of exact, bisect (%s)", g);
+        }
+    }
+    if ((v = item(root, "step"))) {
+        if (get_number(c, v, "step", &r->opt.step)) return -1;
+        if (!(r->opt.step > 0)) return fail(c, "step", "step must be > 0 (got %.15g)", r->opt.step);
+    }
+    if ((v = item(root, "bisect_tol"))) {
+        if (get_number(c, v, "bisect_tol", &r->opt.bisect_tol)) return -1;
+        if (!(r->opt.bisect_tol > 0))
+            return fail(c, "bisect_tol", "bisect_tol must be > 0 (got %.15g)", r->opt.bisect_tol);
+    }
+    if ((v = item(root, "min_transmittance"))) {
+        double t = 0;
+        if (get_number(c, v, "min_transmittance", &t)) return -1;
+        if (!(t >= 0 && t < 1))
+            return fail(c, "min_transmittance", "min_transmittance must be in [0, 1) (got %.15g)",
+                        t);
+        r->opt.min_transmittance = t;
+    }
+    if ((v = item(root, "reuse"))) {
+        if (!cJSON_IsBool(v)) {
+            got(g, v);
+            return fail(c, "reuse", "reuse must be true or false (%s)", g);
+        }
+        r->opt.reuse = cJSON_IsTrue(v) ? 1 : 0;
+    }
+    /* Explicit 0 is an error, not "the default": a client that sends a number means it. */
+    if ((v = item(root, "tile_rows")) && get_whole(c, v, "tile_rows", 1, r->height, &r->tile_rows))
+        return -1;
+    if ((v = item(root, "format"))) {
+        if (!cJSON_IsString(v) || !v->valuestring ||
+            proto_format_parse(v->valuestring, &r->format)) {
+            got(g, v);
+            return fail(c, "format", "format must be one of png, jpeg, exr, raw (%s)", g);
+        }
+        r->format_given = 1;
+    }
+    if ((v = item(root, "quality")) && get_whole(c, v, "quality", 1, 100, &r->quality)) return -1;
+    if ((v = item(root, "response"))) {
+        static const char *const resp[] = {"image", "json"};
+        if (get_choice(c, v, "response", resp, 2, "image, json", &k)) return -1;
+        r->response = k == 0 ? REQ_RESP_IMAGE : REQ_RESP_JSON;
+    }
+    return 0;
+}
+
+void proto_request_default(proto_request *r) {
+    memset(r, 0, sizeof *r);
+    cam_params_default(&r->camera);
+    rc_options_default(&r->opt);
+    r->tile_rows = 0;
+    r->format = REQ_FMT_PNG;
+    r->format_given = 0;
+    r->quality = 90;
+    r->response = REQ_RESP_IMAGE;
+}
+
+int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
+                        char field[64]) {
+    pctx c = {err, field};
+    err[0] = '\0';
+    field[0] = '\0';
+    proto_request_default(r);
+    if (!json) len = 0;
+
+    size_t i = 0;
+    while (i < len && (json[i] == ' ' || json[i] == '\t' || json[i] == '\n' || json[i] == '\r'))
+        i++;
+    if (i == len) return fail(&c, "", "request body is empty");
+    if (scan_control(&c, json, len)) return -1;
+    if (len == (size_t)-1) return fail(&c, "", "request body is too large");
+
+    /* cJSON wants a NUL-terminated buffer for require_null_terminated to reject trailing
+     * garbage; the caller's bytes need not be. */
+    char *buf = malloc(len + 1);
+    if (!buf) return fail(&c, "", "request body: out of memory");
+    memcpy(buf, json, len);
+    buf[len] = '\0';
+
+    const char *end = NULL;
+    cJSON *root = cJSON_ParseWithLengthOpts(buf, len + 1, &end, 1);
+    if (!root) {
+        size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : 0;
+        char near[48];
+        sanitize(near, buf + off);
+        near[16] = '\0'; /* a short excerpt is enough to spot the place */
+        if (!near[0])
+            fail(&c, "", "request body: invalid JSON at byte %zu (unexpected end)", off);
+        else
+            fail(&c, "", "request body: invalid JSON at byte %zu (near \"%s\")", off, near);
+        free(buf);
+        return -1;
+    }
+    int rc = scan_nul_escape(&c, buf, len);
+    free(buf);
+    if (rc == 0) rc = parse_body(&c, root, r);
+    cJSON_Delete(root);
+    return rc;
+}
+
+/* ---- formats ------------------------------------------------------------------------------- */
+
+const char *proto_format_name(req_format f) {
+    switch (f) {
+    case REQ_FMT_PNG:
+        return "png";
+    case REQ_FMT_JPEG:
+        return "jpeg";
+    case REQ_FMT_EXR:
+        return "exr";
+    case REQ_FMT_RAW:
+        return "raw";
+    }
+    return "unknown";
+}
+
+int proto_format_parse(const char *s, req_format *f) {
+    static const struct {
+        const char *name;
+        req_format f;
+    } tab[] = {{"png", REQ_FMT_PNG}, {"jpeg", REQ_FMT_JPEG}, {"jpg", REQ_FMT_JPEG},
+               {"exr", REQ_FMT_EXR}, {"raw", REQ_FMT_RAW},   {"f32", REQ_FMT_RAW}};
+    if (!s) return -1;
+    for (size_t i = 0; i < sizeof tab / sizeof *tab; i++)
+        if (strcmp(s, tab[i].name) == 0) {
+            *f = tab[i].f;
+            return 0;
+        }
+    return -1;
+}
+
+const char *proto_format_mime(req_format f) {
+    switch (f) {
+    case REQ_FMT_PNG:
+        return "image/png";
+    case REQ_FMT_JPEG:
+        return "image/jpeg";
+    case REQ_FMT_EXR:
+        return "image/x-exr";
+    case REQ_FMT_RAW:
+        return "application/octet-stream";
+    }
+    return "application/octet-stream";
+}

@@ -1,0 +1,293 @@
+/* test_render.c - the three algorithms against each other on small volumes.
+ *
+ * The reference (reference.c) is checked against brute-force quadrature (fixed steps of 1/500
+ * of a cell); the coherent renderer is checked against the reference over phantoms, random
+ * volumes of every sample type, both projections and many cameras; reuse of split points and
+ * tile height must not change the image. Tolerances are stated where they are used. */
+#include <stdlib.h>
+#include <string.h>
+
+#include "../core/image.h"
+#include "../core/phantom.h"
+#include "../core/render.h"
+#include "check.h"
+
+static uint64_t rng = 88172645463325252ull;
+static double rnd(void) {
+    rng ^= rng << 13, rng ^= rng >> 7, rng ^= rng << 17;
+    return (double)(rng >> 11) / 9007199254740992.0;
+}
+
+static float *render(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
+                     int w, int h, int tile_rows, rc_stats *st) {
+    char err[256];
+    rc_frame f;
+    if (rc_frame_init(&f, v, cp, ms, o, w, h, err)) {
+        fprintf(stderr, "frame: %s\n", err);
+        return NULL;
+    }
+    float *img = calloc((size_t)w * h * 4, sizeof(float));
+    rc_scratch *s = rc_scratch_new();
+    rc_stats local = {0};
+    for (int y = 0; y < h; y += tile_rows) rc_render_tile(&f, y, y + tile_rows, img, &local, s);
+    if (st) *st = local;
+    rc_scratch_free(s);
+    rc_frame_destroy(&f);
+    return img;
+}
+
+static double diff(const float *a, const float *b, int w, int h) {
+    img_diff d;
+    img_compare(a, b, (size_t)w * h, &d);
+    return d.max_abs;
+}
+
+static vol *random_vol(vol_type t, int nx, int ny, int nz, double lo, double hi, int smooth) {
+    char err[256];
+    vol *v = vol_new(nx, ny, nz, t, 0.7 + rnd(), 0.7 + rnd(), 0.7 + rnd(), err);
+    size_t n = (size_t)nx * ny * nz;
+    for (size_t i = 0; i < n; i++) {
+        double x = lo + (hi - lo) * rnd();
+        if (smooth) { /* a blob: values fall off from the centre, plus noise */
+            int a = (int)(i % nx), b = (int)(i / nx % ny), c = (int)(i / nx / ny);
+            double dx = (a - nx / 2.0) / nx, dy = (b - ny / 2.0) / ny, dz = (c - nz / 2.0) / nz;
+            double r = sqrt(dx * dx + dy * dy + dz * dz);
+            x = lo + (hi - lo) * (1 - 1.6 * r) + 0.15 * (hi - lo) * (rnd() - 0.5);
+            if (x < lo) x = lo;
+            if (x > hi) x = hi;
+        }
+        switch (t) {
+        case VOL_U8: ((uint8_t *)v->data)[i] = (uint8_t)x; break;
+        case VOL_U16: ((uint16_t *)v->data)[i] = (uint16_t)x; break;
+        case VOL_I16: ((int16_t *)v->data)[i] = (int16_t)x; break;
+        default: ((float *)v->data)[i] = (float)x; break;
+        }
+    }
+    vol_finish(v, err);
+    return v;
+}
+
+static void random_camera(cam_params *cp) {
+    cam_params_default(cp);
+    cp->projection = rnd() < 0.5 ? CAM_ORTHO : CAM_PERSPECTIVE;
+    cp->azimuth = 360 * rnd() - 180;
+    cp->elevation = 180 * rnd() - 90;
+    cp->roll = 360 * rnd();
+    cp->zoom = 0.7 + 1.5 * rnd();
+    cp->fov = 15 + 50 * rnd();
+}
+
+static mat_set sphere_mats(void) {
+    mat m[3] = {{30, 100, {0.2f, 0.4f, 1.0f}, 0.05},
+                {100, 180, {1, 0.9f, 0.6f}, 0.2},
+                {180, 255, {1, 0.2f, 0.2f}, 0.5}};
+    mat_set ms;
+    char err[256];
+    mat_set_init(&ms, m, 3, err);
+    return ms;
+}
+
+/* The reference against quadrature: fixed steps of 0.002 world units on a volume of unit-ish
+ * spacing. The midpoint rule misclassifies at most one step per boundary crossing, so per
+ * crossing the error is at most w * step (< 0.002 here); rays cross at most ~8 boundaries, so
+ * 0.02 bounds it, and a wrong reference (a missed crossing, a wrong cell) errs by far more. */
+static void test_reference_vs_quadrature(void) {
+    vol *v = random_vol(VOL_U8, 9, 8, 7, 0, 255, 1);
+    mat_set ms = sphere_mats();
+    cam_params cp;
+    cam_params_default(&cp);
+    cp.azimuth = 20, cp.elevation = 35;
+    rc_options o;
+    rc_options_default(&o);
+    o.min_transmittance = 0;
+    o.algorithm = RC_REFERENCE;
+    float *ref = render(v, &cp, &ms, &o, 24, 20, 4, NULL);
+    o.algorithm = RC_FIXED;
+    o.step = 0.002;
+    float *quad = render(v, &cp, &ms, &o, 24, 20, 4, NULL);
+    CHECK(diff(ref, quad, 24, 20) < 0.02, "reference vs quadrature: %g", diff(ref, quad, 24, 20));
+    o.step = 0.5; /* and a coarse step is measurably worse, so the check has teeth */
+    float *coarse = render(v, &cp, &ms, &o, 24, 20, 4, NULL);
+    CHECK(diff(ref, coarse, 24, 20) > diff(ref, quad, 24, 20), "coarse step should be worse");
+    free(ref), free(quad), free(coarse);
+    vol_free(v);
+}
+
+/* Coherent (exact splits) against the reference with early termination off. Both are exact;
+ * what separates them is rounding: the cubic expansion against direct trilinear evaluation
+ * (~1e-12 relative), roots to 1e-12 of a cell, merged against separate exponentials, and the
+ * float output (6e-8). 1e-5 leaves two orders of margin and is 400 times finer than one 8-bit
+ * step, so any geometric mistake (a missed cell, a misplaced split) fails it. */
+#define EXACT_TOL 1e-5
+
+static void compare_coherent(const vol *v, const cam_params *cp, const mat_set *ms, int w, int h,
+                             const char *what) {
+    rc_options o;
+    rc_options_default(&o);
+    o.min_transmittance = 0;
+    o.background[0] = 0.1f, o.background[1] = 0.2f, o.background[2] = 0.3f, o.background[3] = 0.5f;
+    o.algorithm = RC_REFERENCE;
+    float *ref = render(v, cp, ms, &o, w, h, h, NULL);
+    o.algorithm = RC_COHERENT;
+    rc_stats st;
+    float *coh = render(v, cp, ms, &o, w, h, 4, &st);
+    double e = diff(ref, coh, w, h);
+    CHECK(e <= EXACT_TOL, "%s: coherent vs reference max error %g (az %g el %g roll %g %s)", what,
+          e, cp->azimuth, cp->elevation, cp->roll,
+          cp->projection == CAM_ORTHO ? "ortho" : "persp");
+    /* With the default early termination the error stays within the transmittance left. */
+    o.min_transmittance = RC_DEFAULT_MIN_TRANSMITTANCE;
+    float *early = render(v, cp, ms, &o, w, h, 4, NULL);
+    e = diff(ref, early, w, h);
+    CHECK(e <= RC_DEFAULT_MIN_TRANSMITTANCE + EXACT_TOL, "%s: early termination error %g", what,
+          e);
+    free(ref), free(coh), free(early);
+}
+
+static void test_phantoms(void) {
+    char err[256];
+    mat_set ms = sphere_mats();
+    mat mml[2] = {{0.3, 0.5, {0.2f, 0.8f, 0.3f}, 0.8}, {0.5, 1.0, {0.9f, 0.9f, 0.9f}, 3.0}};
+    mat_set msml;
+    mat_set_init(&msml, mml, 2, err);
+    ph_kind kinds[3] = {PH_TANGENT, PH_NESTED, PH_ML};
+    for (int k = 0; k < 3; k++) {
+        vol *v = ph_new(kinds[k], 24, err);
+        CHECK(v != NULL, "phantom: %s", err);
+        if (!v) continue;
+        if (kinds[k] == PH_ML) v->sx = v->sy = v->sz = 1.0 / 12; /* small box, real extinctions */
+        double angles[][3] = {{0, 0, 0}, {90, 0, 0}, {0, 90, 0}, {30, 20, 0}, {-135, -40, 25}};
+        for (int p = 0; p < 2; p++)
+            for (int a = 0; a < 5; a++) {
+                cam_params cp;
+                cam_params_default(&cp);
+                cp.projection = p ? CAM_PERSPECTIVE : CAM_ORTHO;
+                cp.azimuth = angles[a][0], cp.elevation = angles[a][1], cp.roll = angles[a][2];
+                compare_coherent(v, &cp, kinds[k] == PH_ML ? &msml : &ms, 40, 32, "phantom");
+            }
+        vol_free(v);
+    }
+}
+
+/* Random volumes of every type with several materials and gaps: many complex cells, many
+ * boundaries per cell, random cameras (eye sometimes inside the box). */
+static void test_random_volumes(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    double lo[4] = {0, 0, -1000, -1}, hi[4] = {255, 4000, 1000, 1};
+    for (int t = 0; t < 4; t++)
+        for (int rep = 0; rep < 6; rep++) {
+            vol *v = random_vol(types[t], 5 + (int)(rnd() * 10), 5 + (int)(rnd() * 10),
+                                5 + (int)(rnd() * 10), lo[t], hi[t], rep % 2);
+            mat m[4];
+            int n = 1 + (int)(rnd() * 4);
+            double span = hi[t] - lo[t], at = lo[t] + span * 0.1 * rnd();
+            for (int i = 0; i < n; i++) {
+                double a = at + span * 0.05 * rnd(), b = a + span * (0.05 + 0.2 * rnd());
+                if (rnd() < 0.3) a = at; /* touching ranges: a shared boundary */
+                m[i] = (mat){a, b, {(float)rnd(), (float)rnd(), (float)rnd()}, 2.0 * rnd()};
+                at = b;
+            }
+            mat_set ms;
+            char err[256];
+            CHECK(mat_set_init(&ms, m, n, err) == 0, "materials: %s", err);
+            for (int c = 0; c < 3; c++) {
+                cam_params cp;
+                random_camera(&cp);
+                if (c == 2 && cp.projection == CAM_PERSPECTIVE) { /* eye inside the box */
+                    double ext[3];
+                    vol_extent(v, ext);
+                    cp.explicit_eye = 1;
+                    for (int k = 0; k < 3; k++) {
+                        cp.eye[k] = ext[k] * (0.3 + 0.4 * rnd());
+                        cp.center[k] = ext[k] * rnd();
+                        cp.up[k] = rnd() - 0.5;
+                    }
+                    cp.center[0] += 1; /* never equal to the eye */
+                }
+                compare_coherent(v, &cp, &ms, 24, 20, vol_type_name(types[t]));
+            }
+            vol_free(v);
+        }
+}
+
+/* Reuse on/off and the tile height change only which neighbour seeds a root; roots converge to
+ * 1e-12 of a cell, so images agree far below 1e-5 (the issue's bound for tile heights). */
+static void test_reuse_and_tiles(void) {
+    char err[256];
+    vol *v = ph_new(PH_NESTED, 40, err);
+    enum { W = 160, H = 120 }; /* about two rays per cell, so neighbours share cells */
+    mat_set ms = sphere_mats();
+    for (int p = 0; p < 2; p++) {
+        cam_params cp;
+        cam_params_default(&cp);
+        cp.projection = p ? CAM_PERSPECTIVE : CAM_ORTHO;
+        cp.azimuth = 25, cp.elevation = 15;
+        rc_options o;
+        rc_options_default(&o);
+        rc_stats on, off;
+        float *a = render(v, &cp, &ms, &o, W, H, 8, &on);
+        o.reuse = 0;
+        float *b = render(v, &cp, &ms, &o, W, H, 8, &off);
+        CHECK(diff(a, b, W, H) < 1e-6, "reuse on/off differ by %g", diff(a, b, W, H));
+        CHECK(on.splits_reused > 0, "reuse on: no split point was reused");
+        CHECK(off.splits_reused == 0, "reuse off: %llu reused",
+              (unsigned long long)off.splits_reused);
+        CHECK(on.splits_reused + on.splits_computed == off.splits_computed,
+              "the same split points are found either way (%llu+%llu vs %llu)",
+              (unsigned long long)on.splits_reused, (unsigned long long)on.splits_computed,
+              (unsigned long long)off.splits_computed);
+        o.reuse = 1;
+        int rows[4] = {1, 3, 7, H};
+        for (int r = 0; r < 4; r++) {
+            float *c = render(v, &cp, &ms, &o, W, H, rows[r], NULL);
+            CHECK(diff(a, c, W, H) < 1e-5, "tile rows %d differ by %g", rows[r],
+                  diff(a, c, W, H));
+            free(c);
+        }
+        /* The bisection method too: its reuse test keeps the same tolerance e. */
+        o.split = RC_SPLIT_BISECT;
+        o.bisect_tol = 1e-3;
+        o.min_transmittance = 0;
+        float *bi = render(v, &cp, &ms, &o, W, H, 8, NULL);
+        o.algorithm = RC_REFERENCE;
+        float *ref = render(v, &cp, &ms, &o, W, H, 48, NULL);
+        /* Bisection is not exact (it misses crossings that re-cross between samples), but on
+         * these smooth spheres it stays within a few 8-bit steps. */
+        CHECK(diff(bi, ref, W, H) < 0.05, "bisect vs reference %g", diff(bi, ref, W, H));
+        free(a), free(b), free(bi), free(ref);
+    }
+    vol_free(v);
+}
+
+/* Frame validation: bad options are refused with a message naming them. */
+static void test_frame_errors(void) {
+    char err[256];
+    vol *v = ph_new(PH_TANGENT, 16, err);
+    mat_set ms = sphere_mats();
+    cam_params cp;
+    cam_params_default(&cp);
+    rc_options o;
+    rc_options_default(&o);
+    rc_frame f;
+    o.algorithm = RC_FIXED;
+    o.step = 0;
+    CHECK(rc_frame_init(&f, v, &cp, &ms, &o, 8, 8, err) != 0 && strstr(err, "step"), "step 0");
+    o.step = 1e-9;
+    CHECK(rc_frame_init(&f, v, &cp, &ms, &o, 8, 8, err) != 0 && strstr(err, "step"), "tiny step");
+    rc_options_default(&o);
+    o.min_transmittance = 1;
+    CHECK(rc_frame_init(&f, v, &cp, &ms, &o, 8, 8, err) != 0 && strstr(err, "min_trans"), "tau");
+    rc_options_default(&o);
+    cp.zoom = 0;
+    CHECK(rc_frame_init(&f, v, &cp, &ms, &o, 8, 8, err) != 0 && strstr(err, "zoom"), "zoom");
+    vol_free(v);
+}
+
+int main(void) {
+    test_reference_vs_quadrature();
+    test_phantoms();
+    test_random_volumes();
+    test_reuse_and_tiles();
+    test_frame_errors();
+    return CHECK_DONE();
+}
