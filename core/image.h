@@ -11,7 +11,7 @@
 static inline uint8_t img_to_u8(float v) {
     if (!(v > 0.0f)) return 0; /* also NaN */
     if (v >= 1.0f) return 255;
-    return (uint8_t)(v * 255.0f + 0.5f);
+    return (uint8_t)((double)v * 255.0 + 0.5); /* in double: exact at half steps */
 }
 
 /* Converts n pixels of RGBA float to RGBA (channels = 4) or RGB (channels = 3) bytes. */

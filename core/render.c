@@ -318,8 +318,9 @@ static double trilinear(const vol *v, const double q[3]) {
     int n[3] = {v->nx, v->ny, v->nz}, c[3];
     double fr[3];
     for (int k = 0; k < 3; k++) {
-        double fl = floor(q[k]);
-        int i = fl < 0 ? 0 : fl > n[k] - 2 ? n[k] - 2 : (int)fl;
+        double qk = q[k] < 0 ? 0 : q[k] > n[k] ? n[k] : q[k];
+        int fl = walk_floor(qk);
+        int i = fl < 0 ? 0 : fl > n[k] - 2 ? n[k] - 2 : fl;
         c[k] = i;
         fr[k] = q[k] - i;
         fr[k] = fr[k] < 0 ? 0 : fr[k] > 1 ? 1 : fr[k];

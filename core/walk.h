@@ -18,6 +18,13 @@
  * coordinate on that axis is constant for all practical t, and 1/V would overflow. */
 #define WALK_TINY 1e-12
 
+/* floor() for values well inside int range, without a libm call (baseline x86-64 has no
+ * rounding instruction): the walker is only started at points inside the clipped box. */
+static inline int walk_floor(double x) {
+    int i = (int)x;
+    return i - (x < (double)i);
+}
+
 typedef struct walk_ray {
     double p0[3];    /* origin in grid units */
     double v[3];     /* direction in grid units per world unit (0 when |V| < WALK_TINY) */
@@ -49,15 +56,17 @@ typedef struct walk {
 /* Starts a walk at parameter t over units of `scale` grid units, restricted to units
  * [lo[k], hi[k]] per axis (inclusive). The unit holding P(t) is found by floor, clamped into the
  * range, so entry points on a face land in the unit the ray is going into. */
-static inline void walk_begin(walk *w, const walk_ray *r, double t, double scale,
+__attribute__((always_inline)) static inline void walk_begin(walk *w, const walk_ray *r, double t, double scale,
                               const int lo[3], const int hi[3]) {
     w->t = t;
     for (int k = 0; k < 3; k++) {
-        double p = (r->p0[k] + t * r->v[k]) / scale;
-        double f = floor(p);
-        int c = f < lo[k] ? lo[k] : f > hi[k] ? hi[k] : (int)f;
+        double p = (r->p0[k] + t * r->v[k]) * (1.0 / scale);
+        /* Clamp before converting: a point far outside must not overflow the int. */
+        p = p < lo[k] - 1.0 ? lo[k] - 1.0 : p > hi[k] + 1.0 ? hi[k] + 1.0 : p;
+        int f = walk_floor(p);
+        int c = f < lo[k] ? lo[k] : f > hi[k] ? hi[k] : f;
         /* On a plane and moving down: the unit below is the one entered. */
-        if (r->v[k] < 0 && f == p && c > lo[k] && (double)c == p) c--;
+        if (r->v[k] < 0 && c > lo[k] && (double)c == p) c--;
         w->c[k] = c;
         if (r->v[k] > 0) {
             w->step[k] = 1;
@@ -85,7 +94,7 @@ static inline int walk_axis(const walk *w) {
 
 /* Moves to the next unit along `axis` (from walk_axis), whose crossing ends the current one.
  * Returns 0 when that leaves the range. */
-static inline int walk_next(walk *w, int axis) {
+__attribute__((always_inline)) static inline int walk_next(walk *w, int axis) {
     w->t = w->tn[axis];
     w->tn[axis] += w->dt[axis];
     w->c[axis] += w->step[axis];

@@ -17,13 +17,15 @@ extern "C" {
 
 typedef enum { ENC_PNG = 0, ENC_JPEG, ENC_EXR, ENC_RAW } enc_format;
 
-/* Returns 0 and sets *out/*out_len, or -1 with err filled. */
+/* Returns 0 and sets *out and *out_len, or -1 with err filled. quality (1..100) is used by
+ * JPEG only; the other formats ignore it. */
 int enc_encode(enc_format fmt, const float *rgba, int width, int height, int quality,
                unsigned char **out, size_t *out_len, char err[256]);
 
 /* Decodes an in-memory PNG/JPEG/EXR (format detected from the bytes) into a malloc'd float RGBA
  * buffer (*rgba, width*height*4; 8-bit channels come back as v/255; a missing alpha is 1).
- * ENC_RAW needs the size: pass fmt_hint = ENC_RAW and *width, *height set. Returns 0 or -1. */
+ * ENC_RAW needs the size: pass fmt_hint = ENC_RAW and *width, *height set; any other hint
+ * (-1, ENC_PNG, ENC_JPEG, ENC_EXR) detects the format from the bytes. Returns 0 or -1. */
 int enc_decode(const unsigned char *data, size_t len, int fmt_hint, float **rgba, int *width,
                int *height, char err[256]);
 
