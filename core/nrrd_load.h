@@ -1,9 +1,19 @@
-/* nrrd_load.h - NRRD volumes through teem's nrrd library.
+/* nrrd_load.h - NRRD volumes: teem's nrrd library parses the header, core/nrrd_load.c reads.
  *
- * Attached and detached headers, raw and gzip encodings, both endians, spacing from `spacings`
- * or from the norms of `space directions`. Sample types u8, u16, i16 and f32 load as they are;
- * i8 becomes i16; i32, u32, i64, u64 and f64 become f32 (range kept, precision may not be).
- * Thread-safe (teem's nrrd calls used here keep no global state we touch).
+ * Attached and detached headers; raw, gzip, ascii and hex encodings (bzip2 if teem has it);
+ * both endians; `line skip`, `byte skip`; data in one file or split over several.
+ * Shape: 3-D data; data with more axes loads when dropping its size-1 axes leaves three (a
+ * leading one-component axis, a single time step). Each kept axis needs 2..VOL_MAX_DIM samples.
+ * Spacing: the norm of the axis's `space directions` vector (orientation and `space origin` are
+ * ignored: only lengths are used), else its `spacings` entry, else 1; NaN ("unknown") counts
+ * as absent; a negative, zero or infinite spacing is an error.
+ * Types: u8, u16, i16 and f32 load as they are; i8 becomes i16; i32, u32, i64, u64 and f64
+ * become f32 (range kept, precision may not be; a finite f64 beyond the f32 range is an error).
+ * A NaN or infinite sample is an error.
+ * Trust: a header may name any file as its data file, absolute paths included (the format
+ * allows it), so load headers you trust; `data file: -` (standard input) is refused.
+ * Thread-safe: teem's global error state is only touched under a mutex inside; raw and gzip
+ * samples are read outside it, so loads run in parallel.
  * Returns a finished volume owned by the caller, or NULL with err naming the file. */
 #ifndef COHRAY_NRRD_LOAD_H
 #define COHRAY_NRRD_LOAD_H

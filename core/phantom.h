@@ -1,10 +1,19 @@
 /* phantom.h - procedural test volumes, generated in memory at any size.
  *
- * PH_TANGENT  the paper's figure 2: two tangent spheres inside a cube.
- * PH_NESTED   the paper's figure 3: a sphere containing a smaller sphere, inside a cube.
- * PH_ML       the Marschner-Lobb test signal (f32, values in [0,1]).
- * The sphere scenes are u8 with values 0 (outside), 60 (cube), 150 / 220 (spheres), edges
- * smoothed over about one sample so the trilinear surfaces are not staircases. Spacing 1.
+ * An n^3 phantom (2 <= n <= 1024, spacing 1) puts sample (i, j, k) at the normalized point
+ * u = (i, j, k) / (n - 1) in [0,1]^3.
+ * PH_TANGENT  the paper's figure 2: in the cube [0.1, 0.9]^3 (value 60), sphere A at
+ *             (0.3, 0.5, 0.5) and sphere B at (0.7, 0.5, 0.5), radius 0.2 each (150, 220),
+ *             tangent at x = 0.5.
+ * PH_NESTED   the paper's figure 3: in the same cube, a sphere of radius 0.35 (150) holding
+ *             one of radius 0.18 (220), both centred at (0.5, 0.5, 0.5).
+ * PH_ML       the Marschner-Lobb test signal over [-1,1]^3 (x = 2u - 1 ...), fM = 6,
+ *             alpha = 0.25: f32, values in [0,1].
+ * The sphere scenes are u8, 0 outside. Each shape's occupancy ramps linearly across its surface
+ * over 1.5 samples, occ = clamp(0.5 - sd * (n-1) / 1.5, 0, 1) for the signed distance sd in
+ * normalized units, so the trilinear surfaces are smooth, not staircases; shapes are painted in
+ * order, v += (value - v) * occ, and the sample is round(v). core/phantom.c has the exact spec;
+ * tests/test_phantom.c re-derives it.
  * Returns a finished volume (vol_finish done) owned by the caller, or NULL with err. */
 #ifndef COHRAY_PHANTOM_H
 #define COHRAY_PHANTOM_H

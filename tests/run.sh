@@ -9,7 +9,10 @@ mkdir -p tests/out
 for t in "$BUILD"/tests/test_*; do
     [ -x "$t" ] || continue
     case "$t" in *.o|*.d) continue;; esac
-    out=$("$t" 2>&1); rc=$?
+    # A hung test (a deadlock) must fail the run, not stall it.
+    out=$(timeout 600 "$t" 2>&1); rc=$?
+    [ $rc -eq 124 ] && out="$out
+$(basename "$t"): timed out after 600 s"
     printf '%s\n' "$out" | tail -n 40
     line=$(printf '%s\n' "$out" | grep -E '[0-9]+ passed, [0-9]+ failed' | tail -n 1)
     p=$(printf '%s' "$line" | sed -E 's/.* ([0-9]+) passed.*/\1/')
@@ -22,7 +25,7 @@ for t in "$BUILD"/tests/test_*; do
 done
 for s in tests/test_*.sh; do
     [ -f "$s" ] || continue
-    out=$(sh "$s" "$BUILD" "$BIN" 2>&1); rc=$?
+    out=$(timeout 900 sh "$s" "$BUILD" "$BIN" 2>&1); rc=$?
     printf '%s\n' "$out" | tail -n 40
     line=$(printf '%s\n' "$out" | grep -E '[0-9]+ passed, [0-9]+ failed' | tail -n 1)
     p=$(printf '%s' "$line" | sed -E 's/.* ([0-9]+) passed.*/\1/'); [ -n "$p" ] || p=0

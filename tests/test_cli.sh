@@ -1,0 +1,43 @@
+#!/bin/sh
+# test_cli.sh BUILD BIN - cohray-render as a user runs it: renders, writes every format, prints
+# stats JSON, gives the same bytes for any thread count, refuses bad input with the field named.
+BIN=${2:-bin}
+R="$BIN/cohray-render"
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+pass=0; fail=0
+ok() { if "$@"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAIL: $*"; fi; }
+has() { grep -q -- "$2" "$1"; }
+
+cat > "$T/req.json" <<'J'
+{"volume": "phantom:tangent:40", "width": 64, "height": 48,
+ "camera": {"projection": "perspective", "azimuth": 30, "elevation": 20},
+ "materials": [{"range": [30, 100], "color": [0.2, 0.4, 1.0], "extinction": 0.05},
+               {"range": [100, 255], "color": [1.0, 0.9, 0.6], "opacity": 0.18}]}
+J
+ok "$R" --quiet "$T/req.json" -o "$T/a.png" > "$T/stats.json"
+ok has "$T/stats.json" '"rays":3072'
+ok has "$T/stats.json" '"cells":{"blank"'
+ok test "$(head -c 4 "$T/a.png" | od -An -c | tr -d ' ')" = "211PNG"
+for ext in jpg exr raw; do ok "$R" --quiet "$T/req.json" -o "$T/a.$ext" > /dev/null; done
+ok test "$(wc -c < "$T/a.raw")" -eq $((64 * 48 * 16))
+# Thread count and tile rows 8 vs 8: bit-identical float output.
+ok "$R" --quiet --threads 1 "$T/req.json" -o "$T/t1.raw" > /dev/null
+ok "$R" --quiet --threads 2 "$T/req.json" -o "$T/t2.raw" > /dev/null
+ok cmp -s "$T/t1.raw" "$T/t2.raw"
+# stdin, and the request's format overriding the file name.
+sed 's/"width"/"format": "jpeg", "width"/' "$T/req.json" | "$R" --quiet - -o "$T/b.png" > /dev/null
+ok test "$(head -c 2 "$T/b.png" | od -An -tx1 | tr -d ' ')" = "ffd8"
+# Bad input: exit 1 and a message naming the field.
+sed 's/"width": 64/"width": 0/' "$T/req.json" > "$T/bad.json"
+"$R" --quiet "$T/bad.json" -o "$T/bad.png" > /dev/null 2> "$T/err.txt"
+ok test $? -eq 1
+ok has "$T/err.txt" width
+sed 's/phantom:tangent:40/phantom:cube/' "$T/req.json" > "$T/bad2.json"
+"$R" --quiet "$T/bad2.json" > /dev/null 2> "$T/err2.txt"
+ok test $? -eq 1
+ok has "$T/err2.txt" phantom
+"$R" --bogus > /dev/null 2>&1
+ok test $? -eq 2
+echo "test_cli.sh: $pass passed, $fail failed"
+[ "$fail" -eq 0 ]
