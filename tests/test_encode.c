@@ -172,7 +172,9 @@ static void test_jpeg(const char *name, const float *img, int w, int h, int q, i
 }
 
 /* The 8-bit rule on its own terms (not only "same as img_to_u8"): below 0 and NaN -> 0,
- * at or above 1 -> 255, halves round up. */
+ * at or above 1 -> 255, halves round up. The rule applies to the float as stored: 0.9f is
+ * 0.89999998, 255 times that is 229.49999 -> 229; 254.5f/255 is just below 254.5/255 -> 254
+ * (rounding in float arithmetic would wrongly give 230 and 255). */
 static void test_clamp_rule(void) {
     const float in[8][4] = {{-1.0f, -0.0f, NAN, -INFINITY},
                             {1.0f, 1.5f, 1e30f, INFINITY},
@@ -182,9 +184,9 @@ static void test_clamp_rule(void) {
                             {0.0f, 0.0f, 0.0f, 0.0f},
                             {1.0f, 0.0f, 1.0f, 0.5f},
                             {0.1f, 0.9f, 0.3f, 1.0f}};
-    const unsigned char want[8][4] = {{0, 0, 0, 0},       {255, 255, 255, 255}, {1, 0, 1, 255},
+    const unsigned char want[8][4] = {{0, 0, 0, 0},       {255, 255, 255, 255}, {1, 0, 1, 254},
                                       {128, 64, 191, 0},  {51, 102, 153, 0},    {0, 0, 0, 0},
-                                      {255, 0, 255, 128}, {26, 230, 77, 255}};
+                                      {255, 0, 255, 128}, {26, 229, 77, 255}};
     unsigned char *bytes = NULL;
     size_t len = 0;
     char err[256];
