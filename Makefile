@@ -23,7 +23,7 @@ BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 PROGS     := $(BIN)/cohray-render
 
-.PHONY: all deps test asan bench run format lint clean
+.PHONY: all deps data test asan bench run format lint clean
 all: $(PROGS) $(TEST_BIN) $(BENCH_BIN)
 
 deps:
@@ -57,7 +57,11 @@ asan: | deps
 	$(MAKE) BUILD=build-asan BIN=build-asan/bin OPT="-O1 -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
 	    LDFLAGS="-fsanitize=address,undefined" COHRAY_SANITIZED=1 test
 
-bench: all
+# Real volumes from Debian packages, prepared once into data/ (not in git).
+data:
+	@sh scripts/prepare-data.sh data
+
+bench: all data
 	@sh bench/run.sh $(BUILD) $(BIN)
 
 run: all
