@@ -121,17 +121,19 @@ static void ref_cell(const ref_ray *r, const mat_set *ms, double ta, double tb, 
     double pts[64];
     int np = 0;
     pts[np++] = ta;
-    if (qa != 0) {
-        double disc = qb * qb - 4 * qa * qc;
-        if (disc >= 0) {
-            double u1 = (-qb - sqrt(disc)) / (2 * qa), u2 = (-qb + sqrt(disc)) / (2 * qa);
-            if (u1 > 0 && u1 < 3) pts[np++] = ta + u1 * h;
-            if (u2 > 0 && u2 < 3) pts[np++] = ta + u2 * h;
-        }
-    } else if (qb != 0) {
-        double u = -qc / qb;
-        if (u > 0 && u < 3) pts[np++] = ta + u * h;
+    /* Roots of qa u^2 + qb u + qc by the cancellation-free pair (q/qa, qc/q): when qa is
+     * rounding noise (the cubic is really a quadratic or less), the textbook formula divides
+     * noise by noise. */
+    double disc = qb * qb - 4 * qa * qc, u[2];
+    int nu = 0;
+    if (qa != 0 && disc >= 0) {
+        double q = -0.5 * (qb + copysign(sqrt(disc), qb));
+        if (q != 0) u[nu++] = q / qa, u[nu++] = qc / q;
+    } else if (qa == 0 && qb != 0) {
+        u[nu++] = -qc / qb;
     }
+    for (int i = 0; i < nu; i++)
+        if (u[i] > 0 && u[i] < 3) pts[np++] = ta + u[i] * h;
     pts[np++] = tb;
     qsort(pts, (size_t)np, sizeof *pts, cmp_double);
     /* Split points: every boundary whose side differs between the ends of a monotone piece. */

@@ -84,8 +84,10 @@ typedef struct rc_scratch rc_scratch;
 rc_scratch *rc_scratch_new(void);
 void rc_scratch_free(rc_scratch *s);
 
-/* Renders rows [y0, y1) into rgba (the whole frame's width*height*4 floats, linear, straight
- * alpha). Writes only those rows. Adds its counters to *st. The tile's coherence state starts
+/* Renders rows [y0, y1) into rgba (the whole frame's width*height*4 floats, linear). A pixel is
+ * DESIGN.md "Pixels": RGB = accumulated colour + transmittance x background RGB, alpha =
+ * 1 - transmittance x (1 - background alpha); over a transparent background the RGB is thus the
+ * colour premultiplied by alpha. Writes only those rows. Adds its counters to *st. The tile's coherence state starts
  * empty in `s`, so the result depends only on the frame and [y0, y1). */
 void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
                     rc_scratch *s);

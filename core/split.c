@@ -113,8 +113,11 @@ static double solve_one(const split_cubic *q, double v, double a, double b, int 
         if (g == 0) return x;
         double d = split_deriv(q, x);
         double xn = (d != 0) ? x - g / d : 0.5 * (lo + hi);
+        /* Converged: the step is below tolerance (x has just become a bracket end, so this
+         * must be tested before the bracket check, or a found root is thrown away). */
+        if (fabs(xn - x) <= tol && xn >= lo && xn <= hi) return xn;
         if (!(xn > lo && xn < hi)) xn = 0.5 * (lo + hi);
-        if (fabs(xn - x) <= tol || hi - lo <= tol) return xn;
+        if (hi - lo <= tol) return xn;
         x = xn;
     }
     return x;
@@ -145,7 +148,10 @@ typedef struct bisect_ctx {
 } bisect_ctx;
 
 static void bisect_rec(bisect_ctx *b, double a, int sa, double c, int sc, int depth) {
-    if (c - a <= b->e) {
+    double m = 0.5 * (a + c);
+    /* Shorter than e, or no double left between the ends (e below the spacing of doubles
+     * there): this interval is as fine as it gets. */
+    if (c - a <= b->e || !(m > a && m < c) || depth > 200) {
         if (sa != sc && b->n < b->max) {
             b->s[b->n] = 0.5 * (a + c);
             b->to[b->n++] = sc;
@@ -155,7 +161,6 @@ static void bisect_rec(bisect_ctx *b, double a, int sa, double c, int sc, int de
     /* The first halving always happens (the paper samples the midpoint); below that only an
      * interval whose end samples differ is refined. */
     if (sa == sc && depth > 0) return;
-    double m = 0.5 * (a + c);
     int sm = mat_slot_d(b->ms, split_eval(b->q, m));
     bisect_rec(b, a, sa, m, sm, depth + 1);
     bisect_rec(b, m, sm, c, sc, depth + 1);

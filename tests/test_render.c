@@ -132,6 +132,19 @@ static void compare_coherent(const vol *v, const cam_params *cp, const mat_set *
     rc_stats st;
     float *coh = render(v, cp, ms, &o, w, h, 4, &st);
     double e = diff(ref, coh, w, h);
+    if (e > EXACT_TOL) { /* say where, and what a 0.001 step quadrature says there */
+        img_diff dd;
+        img_compare(ref, coh, (size_t)w * h, &dd);
+        size_t px = dd.worst;
+        o.algorithm = RC_FIXED;
+        o.step = 0.001;
+        float *fx = render(v, cp, ms, &o, w, h, h, NULL);
+        fprintf(stderr, "worst pixel %zu (%zu,%zu): ref %.6f %.6f %.6f %.6f coh %.6f %.6f %.6f %.6f fixed %.6f %.6f %.6f %.6f\n",
+                px, px % w, px / w, ref[px*4], ref[px*4+1], ref[px*4+2], ref[px*4+3], coh[px*4], coh[px*4+1], coh[px*4+2], coh[px*4+3],
+                fx[px*4], fx[px*4+1], fx[px*4+2], fx[px*4+3]);
+        free(fx);
+        o.algorithm = RC_COHERENT;
+    }
     CHECK(e <= EXACT_TOL, "%s: coherent vs reference max error %g (az %g el %g roll %g %s)", what,
           e, cp->azimuth, cp->elevation, cp->roll,
           cp->projection == CAM_ORTHO ? "ortho" : "persp");
@@ -208,6 +221,50 @@ static void test_random_volumes(void) {
             }
             vol_free(v);
         }
+}
+
+/* Blocks of constant value (5 samples wide, so their edges fall across brick boundaries):
+ * many blank and one-material bricks, which the coherent walker passes in single jumps, mixed
+ * with complex cells at the block edges. Exercises the jumps against the reference. */
+static void test_brick_jumps(void) {
+    char err[256];
+    for (int rep = 0; rep < 4; rep++) {
+        int n = 30 + rep * 7;
+        vol *v = vol_new(n, n + 3, n - 4, VOL_U8, 1, 1.3, 0.8, err);
+        uint8_t levels[4] = {0, 0, 70, 200};
+        uint8_t *d = v->data;
+        uint64_t seed = rng;
+        for (int k = 0; k < v->nz; k++)
+            for (int j = 0; j < v->ny; j++)
+                for (int i = 0; i < v->nx; i++) {
+                    uint64_t h = (uint64_t)(i / 5) * 73856093u ^ (uint64_t)(j / 5) * 19349663u ^
+                                 (uint64_t)(k / 5) * 83492791u ^ seed;
+                    h ^= h >> 13, h *= 0x9E3779B97F4A7C15ull, h ^= h >> 29;
+                    d[vol_index(v, i, j, k)] = levels[h % 4];
+                }
+        vol_finish(v, err);
+        mat m[2] = {{50, 100, {0.3f, 0.6f, 1.0f}, 0.05}, {100, 255, {1.0f, 0.8f, 0.3f}, 0.02}};
+        mat_set ms;
+        mat_set_init(&ms, m, 2, err);
+        for (int c = 0; c < 4; c++) {
+            cam_params cp;
+            random_camera(&cp);
+            if (c == 0) cp.azimuth = 0, cp.elevation = 0, cp.roll = 0; /* axis-aligned rays */
+            compare_coherent(v, &cp, &ms, 40, 36, "brick jumps");
+        }
+        rc_options o;
+        rc_options_default(&o);
+        cam_params cp;
+        cam_params_default(&cp);
+        cp.azimuth = 33, cp.elevation = 21;
+        rc_stats st;
+        float *img = render(v, &cp, &ms, &o, 40, 36, 4, &st);
+        CHECK(st.bricks_skipped > 0 && st.bricks_uniform > 0,
+              "blocks: %llu bricks skipped, %llu uniform (want both > 0)",
+              (unsigned long long)st.bricks_skipped, (unsigned long long)st.bricks_uniform);
+        free(img);
+        vol_free(v);
+    }
 }
 
 /* Reuse on/off and the tile height change only which neighbour seeds a root; roots converge to
@@ -287,6 +344,7 @@ int main(void) {
     test_reference_vs_quadrature();
     test_phantoms();
     test_random_volumes();
+    test_brick_jumps();
     test_reuse_and_tiles();
     test_frame_errors();
     return CHECK_DONE();
