@@ -249,16 +249,13 @@ static int cell(ray_ctx *x, const walk *w, double te) {
     if (!(len > 0)) return 0;
     float c[8];
     vol_cell_corners(v, w->c[0], w->c[1], w->c[2], c);
-    /* A min/max tree (no loop, no branches), then one slot scan: the interval holds one slot
-     * exactly when the first boundary at or above the minimum is not below the maximum. */
-    float a0 = c[0] < c[1] ? c[0] : c[1], a1 = c[0] < c[1] ? c[1] : c[0];
-    float b0 = c[2] < c[3] ? c[2] : c[3], b1 = c[2] < c[3] ? c[3] : c[2];
-    float d0 = c[4] < c[5] ? c[4] : c[5], d1 = c[4] < c[5] ? c[5] : c[4];
-    float e0 = c[6] < c[7] ? c[6] : c[7], e1 = c[6] < c[7] ? c[7] : c[6];
-    a0 = a0 < b0 ? a0 : b0, d0 = d0 < e0 ? d0 : e0, a1 = a1 > b1 ? a1 : b1, d1 = d1 > e1 ? d1 : e1;
-    float mn = a0 < d0 ? a0 : d0, mx = a1 > d1 ? a1 : d1;
-    int s0 = mat_slot(ms, mn);
-    if (s0 == ms->nb || !(ms->b[s0] < mx)) {
+    float mn = c[0], mx = c[0];
+    for (int i = 1; i < 8; i++) {
+        mn = c[i] < mn ? c[i] : mn;
+        mx = c[i] > mx ? c[i] : mx;
+    }
+    int s0 = mat_slot(ms, mn), s1 = mat_slot(ms, mx);
+    if (s0 == s1) {
         int m = ms->slot_mat[s0];
         if (m < 0) {
             x->st->cells_blank++;
@@ -277,82 +274,50 @@ static int cell(ray_ctx *x, const walk *w, double te) {
                                              : complex_bisect(x, id, &q, w->t, len);
 }
 
-/* The coherent algorithm along one clipped ray [t0, t1]: one cell walker for the whole ray.
- * Entering a brick (the walker crosses a plane that is a multiple of VOL_BRICK) looks up its
- * class; a blank or one-material brick is passed in one jump: its exit is where the walker's
- * next crossings plus the cells left in the brick meet, and the walker is advanced there by
- * counting the crossings on each axis - additions and one multiply per axis, no restart.
- * Returns 1 when terminated early. */
-static int coherent_ray(ray_ctx *x, double t0, double t1) {
+/* Walks the cells of brick bc between t0 and t1. Returns 1 when the ray terminated. */
+static int walk_cells(ray_ctx *x, const int bc[3], double t0, double t1) {
     const vol *v = x->f->v;
-    const vol_bricks *b = &v->bricks;
-    const walk_ray *r = x->r;
-    int lo[3] = {0, 0, 0}, hi[3] = {v->nx - 2, v->ny - 2, v->nz - 2};
+    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
+    for (int k = 0; k < 3; k++) {
+        lo[k] = bc[k] * VOL_BRICK;
+        hi[k] = lo[k] + VOL_BRICK < n[k] ? lo[k] + VOL_BRICK - 1 : n[k] - 1;
+    }
     walk w;
-    walk_begin(&w, r, t0, 1.0, lo, hi);
-    int bc[3] = {w.c[0] / VOL_BRICK, w.c[1] / VOL_BRICK, w.c[2] / VOL_BRICK};
-    const unsigned char *classes = x->f->brick_class;
-    size_t bstride[3] = {1, (size_t)b->bx, (size_t)b->bx * b->by};
-    size_t bi = bc[2] * bstride[2] + bc[1] * bstride[1] + bc[0];
+    walk_begin(&w, x->r, t0, 1.0, lo, hi);
     for (;;) {
-        unsigned cls = classes[bi];
-        if (cls != BRICK_COMPLEX) {
-            /* Cells left in this brick along each axis, and the brick's exit. */
-            int left[3];
-            double te = t1;
-            int ax = -1;
-            for (int k = 0; k < 3; k++) {
-                if (w.step[k] > 0) {
-                    int last = bc[k] * VOL_BRICK + VOL_BRICK - 1;
-                    left[k] = (last < hi[k] ? last : hi[k]) - w.c[k];
-                } else if (w.step[k] < 0) {
-                    left[k] = w.c[k] - bc[k] * VOL_BRICK;
-                } else {
-                    left[k] = 0;
-                    continue;
-                }
-                double tk = w.tn[k] + left[k] * w.dt[k];
-                if (tk < te) te = tk, ax = k;
-            }
-            if (te > w.t) {
-                if (cls == BRICK_BLANK) {
-                    x->st->bricks_skipped++;
-                } else {
-                    x->st->bricks_uniform++;
-                    if (integ_add(x->I, (int)cls, te - w.t)) return 1;
-                }
-            }
-            if (ax < 0 || te >= t1) return 0;
-            /* Advance to the exit: across the exit axis, out of the brick; along the others,
-             * past every crossing before te, staying inside the brick. */
-            for (int k = 0; k < 3; k++) {
-                if (w.step[k] == 0) continue;
-                int n;
-                if (k == ax) {
-                    n = left[k] + 1;
-                } else {
-                    n = w.tn[k] <= te ? (int)((te - w.tn[k]) * fabs(r->v[k])) + 1 : 0;
-                    if (n > left[k]) n = left[k];
-                }
-                w.c[k] += w.step[k] * n;
-                w.tn[k] += n * w.dt[k];
-            }
-            w.t = te;
-            if (w.c[ax] == w.lim[ax]) return 0;
-            for (int k = 0; k < 3; k++) bc[k] = w.c[k] / VOL_BRICK;
-            bi = bc[2] * bstride[2] + bc[1] * bstride[1] + bc[0];
-            continue;
-        }
         int ax = walk_axis(&w);
         double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
         if (cell(x, &w, te)) return 1;
         if (te >= t1 || !walk_next(&w, ax)) return 0;
-        /* A new brick only when the crossing was a brick plane. */
-        int cc = w.c[ax];
-        if (cc % VOL_BRICK == (w.step[ax] > 0 ? 0 : VOL_BRICK - 1)) {
-            bc[ax] = cc / VOL_BRICK;
-            bi = bc[2] * bstride[2] + bc[1] * bstride[1] + bc[0];
+    }
+}
+
+/* The coherent algorithm along one clipped ray [t0, t1]: a walk over the brick grid; a blank
+ * brick is passed, a one-material brick integrated whole, any other walked cell by cell.
+ * (Measured: one continuous cell walker that jumps over blank bricks by counting crossings
+ * costs fewer instructions but runs 10-30 % slower than this brick-level walk, which steps
+ * over an empty brick with one addition.) Returns 1 when terminated early. */
+static int coherent_ray(ray_ctx *x, double t0, double t1) {
+    const vol_bricks *b = &x->f->v->bricks;
+    int lo[3] = {0, 0, 0}, hi[3] = {b->bx - 1, b->by - 1, b->bz - 1};
+    walk w;
+    walk_begin(&w, x->r, t0, VOL_BRICK, lo, hi);
+    for (;;) {
+        int ax = walk_axis(&w);
+        double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
+        if (te > w.t) {
+            size_t bi = ((size_t)w.c[2] * b->by + w.c[1]) * b->bx + w.c[0];
+            unsigned cls = x->f->brick_class[bi];
+            if (cls == BRICK_BLANK) {
+                x->st->bricks_skipped++;
+            } else if (cls != BRICK_COMPLEX) {
+                x->st->bricks_uniform++;
+                if (integ_add(x->I, (int)cls, te - w.t)) return 1;
+            } else if (walk_cells(x, w.c, w.t, te)) {
+                return 1;
+            }
         }
+        if (te >= t1 || !walk_next(&w, ax)) return 0;
     }
 }
 
