@@ -72,6 +72,12 @@ void job_destroy(job *j) {
 
 static void run_tile(void *arg, int task, int worker) {
     job *j = arg;
+    if (j->should_stop && j->should_stop(j->user)) {
+        /* This tile is dropped too; pool_cancel skips the ones not started. */
+        atomic_fetch_add(&j->tiles_skipped, 1);
+        pool_cancel(&j->pj);
+        return;
+    }
     long long start = now_ns(), zero = 0;
     atomic_compare_exchange_strong(&j->t_first_ns, &zero, start);
     if (worker >= j->nscratch) worker = j->nscratch - 1; /* cannot happen: sized by the pool */

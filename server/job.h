@@ -40,6 +40,9 @@ struct job {
     pool_job pj;
     job_done_fn on_done;
     void *user;
+    /* Asked before each tile (may be NULL): nonzero cancels the job, e.g. because the client
+     * went away. Runs on the worker, so it must be cheap and thread-safe. */
+    int (*should_stop)(void *user);
     /* job_wait() */
     pthread_mutex_t mu;
     pthread_cond_t cv;
@@ -53,8 +56,10 @@ int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows
              int pool_threads, char err[256]);
 void job_destroy(job *j);
 
-/* Queues the tiles. Returns 0, or -1 when the pool refuses (full queue). */
+/* Queues the tiles. Returns 0, or -1 when the pool refuses (full queue). Set j->should_stop
+ * before this if wanted. */
 int job_start(job *j, pool *p, job_done_fn on_done, void *user);
+/* Skips the tiles not started. Only before on_done has run (the job may be gone after). */
 void job_cancel(job *j);
 
 /* Waits up to timeout_s seconds (< 0: forever) for the job. Returns 1 when finished. */

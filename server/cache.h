@@ -1,0 +1,74 @@
+/* cache.h - the shared volume cache and the catalog of what can be loaded.
+ *
+ * The catalog maps ids to sources: the built-in phantoms ("phantom:tangent", "phantom:nested",
+ * "phantom:ml", each at its default size, and any "phantom:NAME:N" asked for) and every file a
+ * loader supports (core/load.h) in the data directory, under its name without the extension
+ * ("ct-head" for data/ct-head.nhdr). Nothing outside the data directory is ever opened: ids
+ * are names, not paths.
+ *
+ * The cache holds loaded volumes by id, reference-counted. cache_acquire() on a loaded volume
+ * takes a reference at once; on one not loaded it starts the one load (a task on the pool, never
+ * on the caller's thread) and every other acquire of that id while it runs waits for the same
+ * load: the callback of each waiter runs once, on the loading worker, with the volume (and a
+ * reference) or with the load's error. A failed load is not cached: the next acquire tries
+ * again. Volumes beyond the memory budget are evicted least recently used first, never one with
+ * references. All functions are thread-safe. */
+#ifndef COHRAY_CACHE_H
+#define COHRAY_CACHE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "../core/volume.h"
+#include "pool.h"
+
+#define CACHE_ID_MAX 128
+
+typedef struct cache cache;
+
+/* Called once per acquire that did not complete at once: v is the volume with a reference the
+ * caller now holds (release it with cache_release), or NULL and err says why. */
+typedef void (*cache_ready_fn)(void *user, const vol *v, const char *err);
+
+/* data_dir may be NULL (phantoms only). budget_bytes: memory for samples and bricks. The pool
+ * runs the loads. Returns NULL with err. */
+cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[256]);
+void cache_free(cache *c); /* no acquire may be pending; NULL safe */
+
+/* Returns: 1 = loaded, *out set, reference taken (fn is not called); 0 = loading, fn will be
+ * called; -1 = unknown id or the load could not be queued, err filled (404-worthy when the id is
+ * unknown: *not_found set to 1). */
+int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, void *user,
+                  int *not_found, char err[256]);
+void cache_release(cache *c, const vol *v);
+
+/* Evicts a volume now. Returns 0, -1 if unknown or not loaded, -2 if in use (err filled). */
+int cache_evict(cache *c, const char *id, char err[256]);
+
+typedef struct cache_info {
+    char id[CACHE_ID_MAX];
+    char source[512];    /* the spec or file path it loads from */
+    int loaded, loading; /* state now */
+    int refs;
+    /* Known once loaded (zero/NaN before): */
+    int nx, ny, nz;
+    double sx, sy, sz;
+    const char *type;    /* vol_type_name, or NULL */
+    double vmin, vmax;
+    size_t bytes;        /* samples + bricks */
+    double load_ms;      /* how long the last load took */
+} cache_info;
+
+/* The catalog with each entry's state: fills up to max entries, returns how many there are. */
+int cache_list(cache *c, cache_info *out, int max);
+/* One entry. Returns 0, or -1 if the id is unknown. */
+int cache_get(cache *c, const char *id, cache_info *out);
+
+typedef struct cache_stats {
+    uint64_t hits, misses, loads, load_failures, evictions;
+    size_t bytes, budget;
+    int entries_loaded;
+} cache_stats;
+void cache_get_stats(cache *c, cache_stats *s);
+
+#endif
