@@ -149,6 +149,7 @@ static void ref_cell(const ref_ray *r, const mat_set *ms, double ta, double tb, 
             }
         }
     }
+    // cppcheck-suppress uninitvar ; sp[0..ns) is written above, qsort reads no more
     qsort(sp, (size_t)ns, sizeof *sp, cmp_double);
     double prev = ta;
     for (int i = 0; i <= ns; i++) {

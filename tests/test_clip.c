@@ -231,10 +231,9 @@ static void test_random_brute(void) {
         brute_hits += first >= 0;
         double slack = h * (1 + 1e-9);
         if (first >= 0) {
+            CHECK(hit, "ray %d: samples inside from %g to %g but clip_ray misses", r, first, last);
             if (!hit) {
                 bad++;
-                CHECK(hit, "ray %d: samples inside from %g to %g but clip_ray misses", r, first,
-                      last);
                 continue;
             }
             if (fabs(t0 - first) > slack || fabs(t1 - last) > slack) bad++;
