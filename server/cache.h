@@ -12,7 +12,14 @@
  * load: the callback of each waiter runs once, on the loading worker, with the volume (and a
  * reference) or with the load's error. A failed load is not cached: the next acquire tries
  * again. Volumes beyond the memory budget are evicted least recently used first, never one with
- * references. All functions are thread-safe. */
+ * references. All functions are thread-safe.
+ *
+ * Ids: a file's id is its name without the last extension; names other than [A-Za-z0-9._-],
+ * hidden files, non-regular files and files whose real path (symlinks resolved, at
+ * cache_new) lies outside the data directory are not listed; when two files give one id the
+ * first in strcmp order wins. Phantom specs are canonical: "phantom:ml:064" and "phantom:ml:64"
+ * are one entry "phantom:ml:64", "phantom:ml:128" is "phantom:ml"; a size above
+ * CACHE_PHANTOM_MAX_N is refused. The catalog of files is read once, at cache_new. */
 #ifndef COHRAY_CACHE_H
 #define COHRAY_CACHE_H
 
@@ -23,6 +30,8 @@
 #include "pool.h"
 
 #define CACHE_ID_MAX 128
+/* Largest phantom a request may ask for (n^3 samples: 512 MB of f32 for "phantom:ml:512"). */
+#define CACHE_PHANTOM_MAX_N 512
 
 typedef struct cache cache;
 
@@ -30,17 +39,30 @@ typedef struct cache cache;
  * caller now holds (release it with cache_release), or NULL and err says why. */
 typedef void (*cache_ready_fn)(void *user, const vol *v, const char *err);
 
-/* data_dir may be NULL (phantoms only). budget_bytes: memory for samples and bricks. The pool
- * runs the loads. Returns NULL with err. */
+/* data_dir may be NULL (phantoms only). budget_bytes: memory for samples and bricks of the
+ * volumes kept (SIZE_MAX: no limit; 0 keeps nothing once unreferenced). A volume in use is
+ * never evicted, so the total can exceed the budget while references are held (also when one
+ * volume alone is larger than the budget: it lives while referenced). The pool runs the loads
+ * (each a one-task job: it counts toward the pool's max_jobs). Returns NULL with err.
+ * cache_free waits for loads in flight, then frees every volume. Shutdown order: no acquire
+ * after pool_free (the pool is gone); freeing the pool first is fine (queued loads are then
+ * cancelled and their waiters get an error). */
 cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[256]);
 void cache_free(cache *c); /* no acquire may be pending; NULL safe */
 
 /* Returns: 1 = loaded, *out set, reference taken (fn is not called); 0 = loading, fn will be
  * called; -1 = unknown id or the load could not be queued, err filled (404-worthy when the id is
- * unknown: *not_found set to 1). */
+ * unknown: *not_found set to 1). not_found is 1 for every id the catalog does not hold and
+ * cannot add (also a malformed or too large phantom spec); 0 when the pool refused the load
+ * (full: answer "busy") or the arguments are bad. fn may be NULL: a prefetch, which starts the
+ * load (return 0) but takes no reference and is told nothing.
+ * Stats: hits count acquires that returned 1, misses those that returned 0 (the volume was not
+ * ready: they started a load or joined one in flight), loads the loads started; so
+ * misses - loads acquires were spared a load by sharing another's. A refused acquire counts in
+ * none of them. */
 int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, void *user,
                   int *not_found, char err[256]);
-void cache_release(cache *c, const vol *v);
+void cache_release(cache *c, const vol *v); /* v from acquire or a callback; NULL safe */
 
 /* Evicts a volume now. Returns 0, -1 if unknown or not loaded, -2 if in use (err filled). */
 int cache_evict(cache *c, const char *id, char err[256]);
@@ -56,7 +78,8 @@ typedef struct cache_info {
     const char *type;    /* vol_type_name, or NULL */
     double vmin, vmax;
     size_t bytes;        /* samples + bricks */
-    double load_ms;      /* how long the last load took */
+    double load_ms;      /* how long the last load took (also a failed one; NaN: none yet) */
+    char error[256];     /* why the last load failed, "" if it did not */
 } cache_info;
 
 /* The catalog with each entry's state: fills up to max entries, returns how many there are. */
@@ -65,8 +88,8 @@ int cache_list(cache *c, cache_info *out, int max);
 int cache_get(cache *c, const char *id, cache_info *out);
 
 typedef struct cache_stats {
-    uint64_t hits, misses, loads, load_failures, evictions;
-    size_t bytes, budget;
+    uint64_t hits, misses, loads, load_failures, evictions; /* see cache_acquire */
+    size_t bytes, budget; /* bytes of the volumes loaded now */
     int entries_loaded;
 } cache_stats;
 void cache_get_stats(cache *c, cache_stats *s);

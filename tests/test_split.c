@@ -429,9 +429,9 @@ static void test_plan_solve_random(void) {
     /* Cost of seeding (DESIGN.md: "the neighbour's split point is then a seed that converges in
      * one or two Newton steps"): an exact seed (the root itself) must be accepted in one or two
      * iterations, and a seed within 1e-4 of the bracket needs two quadratic steps (1e-4 -> 1e-8
-     * -> 1e-16) plus the one that sees the step below tolerance: <= 4. BUG (see
-     * test_seed_converged): a converged Newton step that rounds onto the bracket end is rejected
-     * and the solver bisects the whole bracket (~40 iterations). */
+     * -> 1e-16) plus the one that sees the step below tolerance: <= 4. (Regression: see
+     * test_seed_converged - a converged step that rounded onto the bracket end used to be
+     * rejected, and the solver bisected the whole bracket, ~40 iterations.) */
     CHECK(st.exact_slow == 0 && st.near_slow == 0,
           "seeds: %d of %d exactly seeded roots take > 2 iterations, %d near-seeded > 4 "
           "(worst %d)",
@@ -735,8 +735,8 @@ static void test_bisect_tiny_tolerance(void) {
     char how[64];
     CHECK(bisect_survives(1, 1e-3, how) == 1, "split_bisect L = 1, e = 1e-3: %s", how);
     CHECK(bisect_survives(1, 1e-15, how) == 1, "split_bisect L = 1, e = 1e-15: %s", how);
-    /* BUG: these crash (infinite recursion in bisect_rec: stack overflow, SIGSEGV; under
-     * AddressSanitizer a stack-overflow report and exit status 1). */
+    /* Regression: these used to crash (infinite recursion in bisect_rec once the interval was
+     * two adjacent doubles: stack overflow, SIGSEGV). */
     CHECK(bisect_survives(1, 1e-17, how) == 1,
           "split_bisect L = 1, e = 1e-17 (below one ulp of the crossing) does not return: %s", how);
     CHECK(bisect_survives(1000, 1e-14, how) == 1,
