@@ -24,6 +24,8 @@ BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 PROGS     := $(BIN)/cohray-render
 
 .PHONY: all deps data test asan bench run format lint clean
+# Keep the objects of tests and benchmarks (intermediate files make would delete).
+.SECONDARY:
 all: $(PROGS) $(TEST_BIN) $(BENCH_BIN)
 
 deps:
