@@ -162,5 +162,10 @@ void job_summary(job *j, rc_stats *total, proto_timing *t) {
     t->height = j->frame.height;
     t->algorithm = rc_algorithm_name(j->frame.opt.algorithm);
     t->split = j->frame.opt.algorithm == RC_COHERENT ? rc_split_name(j->frame.opt.split) : NULL;
-    proto_tile_summary(j->tile_ms, j->ntiles, t);
+    /* Times of the tiles that were rendered (a skipped tile has no rays and no time). */
+    int n = 0;
+    for (int i = 0; i < j->ntiles; i++)
+        if (j->tile_stats[i].rays > 0) j->tile_ms[n++] = j->tile_ms[i];
+    proto_tile_summary(j->tile_ms, n, t);
+    t->tiles = j->ntiles;
 }

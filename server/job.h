@@ -69,7 +69,8 @@ int job_wait(job *j, double timeout_s);
 double job_progress(job *j);
 
 /* Sums the tile counters and fills the timing fields the job knows (queue, render, cpu,
- * threads, tiles, size, algorithm); the caller adds load, encode and total. */
+ * threads, tiles, size, algorithm; tile min/median/max over the tiles rendered); the caller adds
+ * load, encode and total. Call once, after the job finished (it compacts tile_ms). */
 void job_summary(job *j, rc_stats *total, proto_timing *t);
 
 /* Monotonic clock in seconds. */
