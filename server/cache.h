@@ -88,8 +88,9 @@ int cache_list(cache *c, cache_info *out, int max);
 int cache_get(cache *c, const char *id, cache_info *out);
 
 typedef struct cache_stats {
-    uint64_t hits, misses, loads, load_failures, evictions; /* see cache_acquire */
-    size_t bytes, budget; /* bytes of the volumes loaded now */
+    /* hits, misses, loads: see cache_acquire. bytes: of the volumes loaded now. */
+    uint64_t hits, misses, loads, load_failures, evictions;
+    size_t bytes, budget;
     int entries_loaded;
 } cache_stats;
 void cache_get_stats(cache *c, cache_stats *s);

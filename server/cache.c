@@ -1,0 +1,693 @@
+/* cache.c - the volume cache and catalog behind cache.h (DESIGN.md "One request, end to end",
+ * step 2): requests name a volume by id, the cache hands out a shared, reference-counted,
+ * immutable vol, loading it at most once at a time on the worker pool so the HTTP thread never
+ * reads a file or generates a phantom.
+ *
+ * One mutex guards every entry's state, the counters and the LRU clock. vol_load, vol_free and
+ * the waiters' callbacks run without it: a load can take seconds and a callback may call back
+ * into the cache (cache_release) or into the pool. An entry is never removed once in the
+ * catalog (dynamic phantom entries only accumulate, bounded by the canonical spellings), so
+ * pointers to entries stay valid until cache_free, which is what lets a load job live inside
+ * its entry.
+ *
+ * A load is one pool job in two halves: the task runs vol_load into the entry's private result
+ * fields, and the job's done callback publishes the result under the lock and tells the
+ * waiters. Doing the publishing in done, not in the task, means a load cancelled by pool_free
+ * (its task never runs, only done) still tells every waiter instead of leaving them hanging. */
+#include "cache.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "../core/load.h"
+#include "../core/phantom.h"
+
+#define PH_PREFIX  "phantom:"
+#define SOURCE_MAX 512
+
+/* Must match ph_kind's order; used to spell canonical phantom ids. */
+static const char *const ph_kind_names[] = {"tangent", "nested", "ml"};
+static const char *const builtin_ids[] = {"phantom:tangent", "phantom:nested", "phantom:ml"};
+
+typedef enum { ST_NONE = 0, ST_LOADING, ST_LOADED } entry_state;
+
+typedef struct waiter {
+    cache_ready_fn fn;
+    void *user;
+    struct waiter *next;
+} waiter;
+
+typedef struct entry {
+    char id[CACHE_ID_MAX];
+    char source[SOURCE_MAX];
+    struct cache *cache;
+    entry_state state;
+    vol *v; /* while ST_LOADED */
+    int refs;
+    size_t bytes;   /* while ST_LOADED */
+    uint64_t used;  /* LRU clock value of the last acquire/release */
+    double load_ms; /* NaN until a load has finished */
+    char error[256];
+    waiter *wait_head, *wait_tail; /* while ST_LOADING, in arrival order */
+    /* The load in flight. The task writes result_*, done reads them; the pool's own lock
+     * orders the two, and nothing else touches these fields. */
+    pool_job job;
+    vol *result;
+    double result_ms;
+    char result_err[256];
+} entry;
+
+struct cache {
+    pthread_mutex_t mu;
+    pthread_cond_t idle; /* signalled when in_flight drops to 0 */
+    pool *pool;
+    size_t budget, bytes;
+    entry **ents; /* builtins, then files in sorted order, then dynamic phantoms */
+    int n, cap;
+    int in_flight; /* loads submitted whose done has not finished */
+    uint64_t clock;
+    uint64_t hits, misses, loads, load_failures, evictions;
+};
+
+static void set_err(char *err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void set_err(char *err, const char *fmt, ...) {
+    if (!err) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(err, 256, fmt, ap);
+    va_end(ap);
+}
+
+static double now_ms(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
+}
+
+/* Samples plus the two brick arrays. Saturates at SIZE_MAX instead of wrapping, which only
+ * makes the budget evict harder. */
+static size_t vol_footprint(const vol *v) {
+    size_t nb = 0, total = v->bytes;
+    if (v->bricks.bx > 0 && v->bricks.by > 0 && v->bricks.bz > 0) {
+        size_t bx = (size_t)v->bricks.bx, by = (size_t)v->bricks.by, bz = (size_t)v->bricks.bz;
+        if (bx > SIZE_MAX / by || bx * by > SIZE_MAX / bz) return SIZE_MAX;
+        nb = bx * by * bz;
+    }
+    if (nb > SIZE_MAX / (2 * sizeof(float))) return SIZE_MAX;
+    size_t bb = nb * 2 * sizeof(float);
+    return total > SIZE_MAX - bb ? SIZE_MAX : total + bb;
+}
+
+/* ---- the catalog ---- */
+
+static entry *entry_new(cache *c, const char *id, const char *source) {
+    entry *e = calloc(1, sizeof *e);
+    if (!e) return NULL;
+    snprintf(e->id, sizeof e->id, "%s", id);
+    snprintf(e->source, sizeof e->source, "%s", source);
+    e->cache = c;
+    e->load_ms = NAN;
+    return e;
+}
+
+/* Appends e (taking ownership). Returns 0, or -1 (e freed) when out of memory. */
+static int catalog_add(cache *c, entry *e) {
+    if (c->n == c->cap) {
+        int cap = c->cap ? c->cap : 16;
+        if (c->cap) {
+            if (c->cap > INT_MAX / 2) {
+                free(e);
+                return -1;
+            }
+            cap = c->cap * 2;
+        }
+        entry **ne = realloc(c->ents, (size_t)cap * sizeof *ne);
+        if (!ne) {
+            free(e);
+            return -1;
+        }
+        c->ents = ne;
+        c->cap = cap;
+    }
+    c->ents[c->n++] = e;
+    return 0;
+}
+
+static entry *find_id(cache *c, const char *id) {
+    for (int i = 0; i < c->n; i++)
+        if (strcmp(c->ents[i]->id, id) == 0) return c->ents[i];
+    return NULL;
+}
+
+/* Ids are names, and names this restrictive can never be paths or need escaping. */
+static int safe_name(const char *s) {
+    if (!*s || *s == '.') return 0;
+    for (; *s; s++) {
+        char ch = *s;
+        if (!((ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
+              ch == '.' || ch == '_' || ch == '-'))
+            return 0;
+    }
+    return 1;
+}
+
+static int cmp_names(const void *a, const void *b) {
+    return strcmp(*(char *const *)a, *(char *const *)b);
+}
+
+/* Adds every supported file of dir (not recursive). Returns 0, or -1 with err. */
+static int scan_dir(cache *c, const char *data_dir, char err[256]) {
+    char *root = realpath(data_dir, NULL);
+    if (!root) {
+        set_err(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
+        return -1;
+    }
+    DIR *d = opendir(root);
+    if (!d) {
+        set_err(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
+        free(root);
+        return -1;
+    }
+    char **names = NULL;
+    size_t nn = 0, cap = 0;
+    int rc = 0;
+    struct dirent *de;
+    while ((de = readdir(d))) {
+        const char *name = de->d_name;
+        if (!safe_name(name) || !vol_load_supported(name)) continue;
+        if (nn == cap) {
+            size_t ncap = cap ? cap * 2 : 32;
+            char **nb = ncap < SIZE_MAX / sizeof *nb ? realloc(names, ncap * sizeof *nb) : NULL;
+            if (!nb) {
+                rc = -1;
+                break;
+            }
+            names = nb;
+            cap = ncap;
+        }
+        if (!(names[nn] = strdup(name))) {
+            rc = -1;
+            break;
+        }
+        nn++;
+    }
+    closedir(d);
+    if (rc) set_err(err, "cache: out of memory scanning %.200s", data_dir);
+    if (nn) qsort(names, nn, sizeof *names, cmp_names);
+
+    /* A file is inside when its real path is root + "/" + something: a symlink may point
+     * anywhere, and following it out would let a name reach a file the operator did not put
+     * in the data directory. */
+    size_t rlen = strlen(root);
+    int root_is_slash = rlen == 1 && root[0] == '/';
+    for (size_t i = 0; i < nn && rc == 0; i++) {
+        const char *name = names[i];
+        char id[CACHE_ID_MAX];
+        const char *dot = strrchr(name, '.');
+        size_t idlen = dot ? (size_t)(dot - name) : strlen(name);
+        if (idlen == 0 || idlen >= sizeof id) continue;
+        memcpy(id, name, idlen);
+        id[idlen] = '\0';
+        if (find_id(c, id)) continue; /* an earlier name in sorted order has this id */
+
+        char path[PATH_MAX];
+        int pn = snprintf(path, sizeof path, "%s/%s", root_is_slash ? "" : root, name);
+        if (pn < 0 || (size_t)pn >= sizeof path) continue;
+        char *real = realpath(path, NULL);
+        if (!real) continue; /* dangling symlink or vanished meanwhile */
+        struct stat st;
+        int inside = root_is_slash ? real[0] == '/' && real[1] != '\0'
+                                   : strncmp(real, root, rlen) == 0 && real[rlen] == '/';
+        if (inside && strlen(real) < SOURCE_MAX && stat(real, &st) == 0 && S_ISREG(st.st_mode)) {
+            entry *e = entry_new(c, id, real);
+            if (!e || catalog_add(c, e) != 0) {
+                set_err(err, "cache: out of memory scanning %.200s", data_dir);
+                rc = -1;
+            }
+        }
+        free(real);
+    }
+    for (size_t i = 0; i < nn; i++) free(names[i]);
+    free(names);
+    free(root);
+    return rc;
+}
+
+/* Under c->mu. Looks id up; a phantom spec not in the catalog yet is added when `add`.
+ * Returns the entry, or NULL with err and *not_found (0 only when out of memory). */
+static entry *lookup(cache *c, const char *id, int add, char err[256], int *not_found) {
+    *not_found = 0;
+    size_t len = strnlen(id, CACHE_ID_MAX);
+    if (len < CACHE_ID_MAX) {
+        entry *e = find_id(c, id);
+        if (e) return e;
+    }
+    *not_found = 1; /* until an entry turns up */
+    if (len >= CACHE_ID_MAX || strncmp(id, PH_PREFIX, strlen(PH_PREFIX)) != 0) {
+        set_err(err, "volume '%.100s': unknown volume (see GET /api/volumes)", id);
+        return NULL;
+    }
+    ph_kind kind;
+    int n;
+    char perr[256];
+    if (ph_parse(id, &kind, &n, perr) != 1) {
+        /* ph_parse's own limit is the generator's (1024), which would mislead about a size
+         * between this server's limit and that one, or above both: say the server's limit
+         * whenever the name is good and only the size is too large. */
+        const char *name = id + strlen(PH_PREFIX);
+        const char *colon = strchr(name, ':');
+        if (colon) {
+            const char *d = colon + 1;
+            size_t nd = strspn(d, "0123456789");
+            long val = 0;
+            for (size_t i = 0; i < nd && val <= CACHE_PHANTOM_MAX_N; i++)
+                val = val * 10 + (d[i] - '0');
+            char base[CACHE_ID_MAX];
+            snprintf(base, sizeof base, "%.*s", (int)(colon - id), id);
+            if (nd > 0 && d[nd] == '\0' && val > CACHE_PHANTOM_MAX_N &&
+                ph_parse(base, &kind, &n, perr) == 1) {
+                set_err(err,
+                        "volume '%.100s': phantom size %.20s%s is over this server's limit "
+                        "(2..%d)",
+                        id, d, nd > 20 ? "..." : "", CACHE_PHANTOM_MAX_N);
+                return NULL;
+            }
+        }
+        set_err(err, "volume '%.100s': %.140s", id, perr);
+        return NULL;
+    }
+    if (n > CACHE_PHANTOM_MAX_N) {
+        set_err(err, "volume '%.100s': phantom size %d is over this server's limit (2..%d)", id, n,
+                CACHE_PHANTOM_MAX_N);
+        return NULL;
+    }
+    /* One entry per distinct volume, whatever the spelling ("phantom:ml:064", "phantom:ml:128"):
+     * this also bounds how many dynamic entries requests can create. */
+    char canon[CACHE_ID_MAX];
+    if (n == 128)
+        snprintf(canon, sizeof canon, "%s", builtin_ids[kind]);
+    else
+        snprintf(canon, sizeof canon, PH_PREFIX "%s:%d", ph_kind_names[kind], n);
+    entry *e = find_id(c, canon);
+    if (e) {
+        *not_found = 0;
+        return e;
+    }
+    if (!add) {
+        set_err(err, "volume '%.100s': unknown volume (see GET /api/volumes)", id);
+        return NULL;
+    }
+    *not_found = 0;
+    e = entry_new(c, canon, canon);
+    if (!e || catalog_add(c, e) != 0) {
+        set_err(err, "volume '%.100s': out of memory", id);
+        return NULL;
+    }
+    return e;
+}
+
+/* ---- eviction ---- */
+
+/* Under c->mu. Drops e's volume from the cache; the caller vol_frees the return value after
+ * unlocking (freeing hundreds of MB is not free, and nobody can reach it any more). */
+static vol *unload(cache *c, entry *e) {
+    vol *v = e->v;
+    c->bytes -= e->bytes;
+    e->v = NULL;
+    e->bytes = 0;
+    e->state = ST_NONE;
+    c->evictions++;
+    return v;
+}
+
+/* Volumes evicted under the lock, freed after it is released. */
+typedef struct victims {
+    vol **v;
+    int n, cap;
+    vol *inline_v[8];
+} victims;
+
+static void victims_init(victims *vs) {
+    vs->v = vs->inline_v;
+    vs->n = 0;
+    vs->cap = 8;
+}
+
+/* Returns 0, or -1 when out of memory (the caller stops evicting: the volume stays cached). */
+static int victims_push(victims *vs, vol *v) {
+    if (vs->n == vs->cap) {
+        if (vs->cap > INT_MAX / 2) return -1;
+        int cap = vs->cap * 2;
+        vol **nv = malloc((size_t)cap * sizeof *nv);
+        if (!nv) return -1;
+        memcpy(nv, vs->v, (size_t)vs->n * sizeof *nv);
+        if (vs->v != vs->inline_v) free(vs->v);
+        vs->v = nv;
+        vs->cap = cap;
+    }
+    vs->v[vs->n++] = v;
+    return 0;
+}
+
+static void victims_free(victims *vs) {
+    for (int i = 0; i < vs->n; i++) vol_free(vs->v[i]);
+    if (vs->v != vs->inline_v) free(vs->v);
+}
+
+/* Under c->mu. Evicts unreferenced volumes, least recently used first, while over budget.
+ * A linear scan per victim: the catalog is small and evictions are rare next to loads. */
+static void evict_over_budget(cache *c, victims *vs) {
+    while (c->bytes > c->budget) {
+        entry *lru = NULL;
+        for (int i = 0; i < c->n; i++) {
+            entry *e = c->ents[i];
+            if (e->state == ST_LOADED && e->refs == 0 && (!lru || e->used < lru->used)) lru = e;
+        }
+        if (!lru) return; /* everything left is in use */
+        if (victims_push(vs, lru->v) != 0) return;
+        unload(c, lru);
+    }
+}
+
+/* ---- loading ---- */
+
+static void load_task(void *arg, int task, int worker) {
+    (void)task;
+    (void)worker;
+    entry *e = arg;
+    /* e->source never changes once the entry is in the catalog, so it is read unlocked. */
+    double t0 = now_ms();
+    e->result_err[0] = '\0';
+    e->result = vol_load(e->source, e->result_err);
+    e->result_ms = now_ms() - t0;
+    if (!e->result && !e->result_err[0])
+        snprintf(e->result_err, sizeof e->result_err, "%.200s: load failed", e->source);
+}
+
+static void load_done(void *arg) {
+    entry *e = arg;
+    cache *c = e->cache;
+    /* skipped > 0: pool_free (or a cancel) dropped the job before the task ran. */
+    vol *v = e->job.skipped > 0 ? NULL : e->result;
+    char msg[256] = "";
+    if (e->job.skipped > 0)
+        snprintf(msg, sizeof msg, "volume '%.100s': load cancelled (server shutting down)", e->id);
+    else if (!v) {
+        /* The loader's message names the file and then the reason: keep as much as fits. */
+        int l = snprintf(msg, sizeof msg, "volume '%.100s': ", e->id);
+        if (l > 0 && (size_t)l < sizeof msg) {
+            size_t k = strnlen(e->result_err, sizeof msg - (size_t)l - 1);
+            memcpy(msg + l, e->result_err, k);
+            msg[(size_t)l + k] = '\0';
+        }
+    }
+    e->result = NULL;
+
+    victims vs;
+    victims_init(&vs);
+    pthread_mutex_lock(&c->mu);
+    waiter *w = e->wait_head;
+    int nwait = 0;
+    for (waiter *q = w; q; q = q->next) nwait++;
+    e->wait_head = e->wait_tail = NULL;
+    if (e->job.skipped == 0) e->load_ms = e->result_ms;
+    if (v) {
+        e->state = ST_LOADED;
+        e->v = v;
+        e->bytes = vol_footprint(v);
+        e->refs = nwait; /* one reference per waiter, handed over in its callback */
+        e->used = ++c->clock;
+        e->error[0] = '\0';
+        c->bytes = c->bytes > SIZE_MAX - e->bytes ? SIZE_MAX : c->bytes + e->bytes;
+        /* The new volume counts: with no waiters (a prefetch) it may be the one to go. */
+        evict_over_budget(c, &vs);
+        if (e->state != ST_LOADED) v = NULL;
+    } else {
+        e->state = ST_NONE;
+        snprintf(e->error, sizeof e->error, "%s", msg);
+        if (e->job.skipped == 0) c->load_failures++;
+    }
+    pthread_mutex_unlock(&c->mu);
+    victims_free(&vs);
+
+    while (w) {
+        waiter *next = w->next;
+        w->fn(w->user, v, v ? NULL : msg);
+        free(w);
+        w = next;
+    }
+
+    /* Last touch of the entry and cache: once in_flight reaches 0, cache_free may proceed. */
+    pthread_mutex_lock(&c->mu);
+    if (--c->in_flight == 0) pthread_cond_broadcast(&c->idle);
+    pthread_mutex_unlock(&c->mu);
+}
+
+/* ---- the API ---- */
+
+cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[256]) {
+    if (!p) {
+        set_err(err, "cache: no worker pool to load volumes on");
+        return NULL;
+    }
+    cache *c = calloc(1, sizeof *c);
+    if (!c) {
+        set_err(err, "cache: out of memory");
+        return NULL;
+    }
+    int rc = pthread_mutex_init(&c->mu, NULL);
+    if (rc == 0) {
+        rc = pthread_cond_init(&c->idle, NULL);
+        if (rc) pthread_mutex_destroy(&c->mu);
+    }
+    if (rc) {
+        free(c);
+        set_err(err, "cache: mutex/condvar init: %s", strerror(rc));
+        return NULL;
+    }
+    c->pool = p;
+    c->budget = budget_bytes;
+    for (size_t i = 0; i < sizeof builtin_ids / sizeof builtin_ids[0]; i++) {
+        entry *e = entry_new(c, builtin_ids[i], builtin_ids[i]);
+        if (!e || catalog_add(c, e) != 0) {
+            set_err(err, "cache: out of memory");
+            cache_free(c);
+            return NULL;
+        }
+    }
+    if (data_dir && scan_dir(c, data_dir, err) != 0) {
+        cache_free(c);
+        return NULL;
+    }
+    return c;
+}
+
+void cache_free(cache *c) {
+    if (!c) return;
+    pthread_mutex_lock(&c->mu);
+    while (c->in_flight > 0) pthread_cond_wait(&c->idle, &c->mu);
+    pthread_mutex_unlock(&c->mu);
+    for (int i = 0; i < c->n; i++) {
+        entry *e = c->ents[i];
+        vol_free(e->v);
+        for (waiter *w = e->wait_head; w;) { /* none once in_flight is 0; kept for safety */
+            waiter *next = w->next;
+            free(w);
+            w = next;
+        }
+        free(e);
+    }
+    free(c->ents);
+    pthread_cond_destroy(&c->idle);
+    pthread_mutex_destroy(&c->mu);
+    free(c);
+}
+
+int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, void *user,
+                  int *not_found, char err[256]) {
+    int nf_local;
+    if (!not_found) not_found = &nf_local;
+    *not_found = 0;
+    if (out) *out = NULL;
+    if (!c || !id || !out) {
+        set_err(err, "cache_acquire: bad arguments");
+        return -1;
+    }
+    /* Allocated before locking, so the lock is never held across malloc for nothing. */
+    waiter *w = NULL;
+    if (fn) {
+        w = malloc(sizeof *w);
+        if (!w) {
+            set_err(err, "volume '%.100s': out of memory", id);
+            return -1;
+        }
+        w->fn = fn;
+        w->user = user;
+        w->next = NULL;
+    }
+
+    pthread_mutex_lock(&c->mu);
+    entry *e = lookup(c, id, 1, err, not_found);
+    if (!e) {
+        pthread_mutex_unlock(&c->mu);
+        free(w);
+        return -1;
+    }
+    if (e->state == ST_LOADED) {
+        if (e->refs == INT_MAX) {
+            pthread_mutex_unlock(&c->mu);
+            free(w);
+            set_err(err, "volume '%.100s': too many references", e->id);
+            return -1;
+        }
+        e->refs++;
+        e->used = ++c->clock;
+        c->hits++;
+        *out = e->v;
+        pthread_mutex_unlock(&c->mu);
+        free(w);
+        return 1;
+    }
+    if (e->state == ST_NONE) {
+        /* Submitted under our lock: the job's done needs that lock, so it cannot publish
+         * before the entry is fully marked loading. The pool never calls us with its own lock
+         * held, so the order cache -> pool cannot deadlock. */
+        if (c->in_flight == INT_MAX ||
+            pool_submit(c->pool, &e->job, 1, load_task, load_done, e) != 0) {
+            pthread_mutex_unlock(&c->mu);
+            free(w);
+            set_err(err, "volume '%.100s': server busy, cannot queue the load (try again)", e->id);
+            return -1;
+        }
+        e->state = ST_LOADING;
+        c->in_flight++;
+        c->loads++;
+    }
+    if (w) {
+        if (e->wait_tail)
+            e->wait_tail->next = w;
+        else
+            e->wait_head = w;
+        e->wait_tail = w;
+    }
+    c->misses++;
+    pthread_mutex_unlock(&c->mu);
+    return 0;
+}
+
+void cache_release(cache *c, const vol *v) {
+    if (!c || !v) return;
+    victims vs;
+    victims_init(&vs);
+    pthread_mutex_lock(&c->mu);
+    for (int i = 0; i < c->n; i++) {
+        entry *e = c->ents[i];
+        if (e->state != ST_LOADED || e->v != v) continue;
+        if (e->refs > 0) e->refs--;
+        e->used = ++c->clock;
+        if (e->refs == 0) evict_over_budget(c, &vs);
+        break;
+    }
+    pthread_mutex_unlock(&c->mu);
+    victims_free(&vs);
+}
+
+int cache_evict(cache *c, const char *id, char err[256]) {
+    if (!c || !id) {
+        set_err(err, "cache_evict: bad arguments");
+        return -1;
+    }
+    int nf;
+    pthread_mutex_lock(&c->mu);
+    entry *e = lookup(c, id, 0, err, &nf);
+    if (!e) {
+        pthread_mutex_unlock(&c->mu);
+        return -1;
+    }
+    if (e->state != ST_LOADED) {
+        set_err(err, "volume '%.100s': not loaded%s", e->id,
+                e->state == ST_LOADING ? " (loading)" : "");
+        pthread_mutex_unlock(&c->mu);
+        return -1;
+    }
+    if (e->refs > 0) {
+        set_err(err, "volume '%.100s': in use (%d references)", e->id, e->refs);
+        pthread_mutex_unlock(&c->mu);
+        return -2;
+    }
+    vol *v = unload(c, e);
+    pthread_mutex_unlock(&c->mu);
+    vol_free(v);
+    return 0;
+}
+
+/* Under c->mu. */
+static void fill_info(const entry *e, cache_info *out) {
+    memset(out, 0, sizeof *out);
+    snprintf(out->id, sizeof out->id, "%s", e->id);
+    snprintf(out->source, sizeof out->source, "%s", e->source);
+    out->loaded = e->state == ST_LOADED;
+    out->loading = e->state == ST_LOADING;
+    out->refs = e->refs;
+    out->sx = out->sy = out->sz = NAN;
+    out->vmin = out->vmax = NAN;
+    out->load_ms = e->load_ms;
+    snprintf(out->error, sizeof out->error, "%s", e->error);
+    if (e->state == ST_LOADED) {
+        const vol *v = e->v;
+        out->nx = v->nx;
+        out->ny = v->ny;
+        out->nz = v->nz;
+        out->sx = v->sx;
+        out->sy = v->sy;
+        out->sz = v->sz;
+        out->type = vol_type_name(v->type);
+        out->vmin = v->vmin;
+        out->vmax = v->vmax;
+        out->bytes = e->bytes;
+    }
+}
+
+int cache_list(cache *c, cache_info *out, int max) {
+    if (!c) return 0;
+    pthread_mutex_lock(&c->mu);
+    int n = c->n;
+    for (int i = 0; out && i < n && i < max; i++) fill_info(c->ents[i], &out[i]);
+    pthread_mutex_unlock(&c->mu);
+    return n;
+}
+
+int cache_get(cache *c, const char *id, cache_info *out) {
+    if (!c || !id || !out) return -1;
+    char err[256];
+    int nf;
+    pthread_mutex_lock(&c->mu);
+    entry *e = lookup(c, id, 0, err, &nf);
+    if (e) fill_info(e, out);
+    pthread_mutex_unlock(&c->mu);
+    return e ? 0 : -1;
+}
+
+void cache_get_stats(cache *c, cache_stats *s) {
+    if (!s) return;
+    memset(s, 0, sizeof *s);
+    if (!c) return;
+    pthread_mutex_lock(&c->mu);
+    s->hits = c->hits;
+    s->misses = c->misses;
+    s->loads = c->loads;
+    s->load_failures = c->load_failures;
+    s->evictions = c->evictions;
+    s->bytes = c->bytes;
+    s->budget = c->budget;
+    for (int i = 0; i < c->n; i++) s->entries_loaded += c->ents[i]->state == ST_LOADED;
+    pthread_mutex_unlock(&c->mu);
+}

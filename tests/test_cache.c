@@ -1,0 +1,693 @@
+/* test_cache.c - server/cache: the catalog of a data directory this test writes itself (good,
+ * truncated, unsupported, hidden, oddly named and symlinked files, in a mkdtemp directory
+ * removed at the end), one load for many concurrent acquires, failures reported to every
+ * waiter and retried, LRU eviction within the budget but never of a volume in use, the evict
+ * codes, refused ids, a full pool, a pool freed with a load queued, and cache_free with loads
+ * in flight. A "gate" job that occupies every worker makes the concurrent cases deterministic:
+ * the load stays queued until the test opens the gate. Waits have a 10 s deadline, so a cache
+ * bug fails a check instead of hanging the run. */
+#include "../server/cache.h"
+
+#include "../core/phantom.h"
+#include "check.h"
+
+#include <errno.h>
+#include <pthread.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+static void sleep_ms(long ms) {
+    struct timespec ts = {ms / 1000, (ms % 1000) * 1000000L};
+    while (nanosleep(&ts, &ts) != 0) {
+    }
+}
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
+}
+
+/* ---- a counter others can wait on ---- */
+
+typedef struct latch {
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    int n;
+} latch;
+
+static void latch_init(latch *l) {
+    pthread_mutex_init(&l->mu, NULL);
+    pthread_cond_init(&l->cv, NULL);
+    l->n = 0;
+}
+static void latch_destroy(latch *l) {
+    pthread_cond_destroy(&l->cv);
+    pthread_mutex_destroy(&l->mu);
+}
+static void latch_add(latch *l) {
+    pthread_mutex_lock(&l->mu);
+    l->n++;
+    pthread_cond_broadcast(&l->cv);
+    pthread_mutex_unlock(&l->mu);
+}
+static int latch_get(latch *l) {
+    pthread_mutex_lock(&l->mu);
+    int n = l->n;
+    pthread_mutex_unlock(&l->mu);
+    return n;
+}
+/* Waits until the count reaches n or 10 s pass; returns 1 when reached. */
+static int latch_wait(latch *l, int n) {
+    struct timespec dl;
+    clock_gettime(CLOCK_REALTIME, &dl);
+    dl.tv_sec += 10;
+    pthread_mutex_lock(&l->mu);
+    int rc = 0;
+    while (l->n < n && rc == 0) rc = pthread_cond_timedwait(&l->cv, &l->mu, &dl);
+    int ok = l->n >= n;
+    pthread_mutex_unlock(&l->mu);
+    return ok;
+}
+
+/* ---- the gate: a job holding every worker until opened ---- */
+
+typedef struct gate {
+    pool_job job;
+    latch started, done;
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    int open;
+} gate;
+
+static void gate_task(void *arg, int task, int worker) {
+    (void)task;
+    (void)worker;
+    gate *g = arg;
+    latch_add(&g->started);
+    pthread_mutex_lock(&g->mu);
+    while (!g->open) pthread_cond_wait(&g->cv, &g->mu);
+    pthread_mutex_unlock(&g->mu);
+}
+static void gate_done(void *arg) {
+    latch_add(&((gate *)arg)->done);
+}
+
+/* Occupies all `workers` of p; returns 1 once every one is inside the gate. */
+static int gate_close(gate *g, pool *p, int workers) {
+    memset(g, 0, sizeof *g);
+    latch_init(&g->started);
+    latch_init(&g->done);
+    pthread_mutex_init(&g->mu, NULL);
+    pthread_cond_init(&g->cv, NULL);
+    if (pool_submit(p, &g->job, workers, gate_task, gate_done, g) != 0) return 0;
+    return latch_wait(&g->started, workers);
+}
+static void gate_open(gate *g) {
+    pthread_mutex_lock(&g->mu);
+    g->open = 1;
+    pthread_cond_broadcast(&g->cv);
+    pthread_mutex_unlock(&g->mu);
+}
+/* Opens (if not yet) and waits for the gate job to finish, then frees its sync objects. */
+static void gate_finish(gate *g) {
+    gate_open(g);
+    latch_wait(&g->done, 1);
+    latch_destroy(&g->started);
+    latch_destroy(&g->done);
+    pthread_cond_destroy(&g->cv);
+    pthread_mutex_destroy(&g->mu);
+}
+
+/* ---- what one acquire got ---- */
+
+typedef struct slot {
+    latch *l;
+    const vol *v;
+    char err[256];
+    int calls;
+} slot;
+
+static void on_ready(void *user, const vol *v, const char *err) {
+    slot *s = user;
+    s->v = v;
+    snprintf(s->err, sizeof s->err, "%s", err ? err : "");
+    s->calls++;
+    latch_add(s->l); /* last: the test reads the slot once the latch says so */
+}
+
+/* Acquires id and waits for the volume; NULL on failure (err in s->err). */
+static const vol *acquire_wait(cache *c, const char *id) {
+    latch l;
+    latch_init(&l);
+    slot s = {&l, NULL, "", 0};
+    const vol *v = NULL;
+    int nf = 0;
+    int r = cache_acquire(c, id, &v, on_ready, &s, &nf, s.err);
+    if (r == 0) {
+        if (!latch_wait(&l, 1)) fprintf(stderr, "acquire %s: callback never ran\n", id);
+        v = s.v;
+    } else if (r < 0) {
+        fprintf(stderr, "acquire %s: %s\n", id, s.err);
+    }
+    latch_destroy(&l);
+    return v;
+}
+
+static int is_loaded(cache *c, const char *id) {
+    cache_info in;
+    return cache_get(c, id, &in) == 0 && in.loaded;
+}
+
+static size_t footprint(const vol *v) {
+    return v->bytes +
+           2 * (size_t)v->bricks.bx * (size_t)v->bricks.by * (size_t)v->bricks.bz * sizeof(float);
+}
+
+/* ---- the data directory ---- */
+
+static char dir[64], outdir[64];
+static char made[32][128]; /* paths to remove, in creation order */
+static int nmade;
+
+static void track(const char *path) {
+    if (nmade < 32) snprintf(made[nmade++], sizeof made[0], "%s", path);
+}
+
+static int write_file(const char *d, const char *name, const void *a, size_t na, const void *b,
+                      size_t nb) {
+    char path[128];
+    snprintf(path, sizeof path, "%s/%s", d, name);
+    FILE *f = fopen(path, "wb");
+    if (!f) return -1;
+    int ok = fwrite(a, 1, na, f) == na && (nb == 0 || fwrite(b, 1, nb, f) == nb);
+    ok = fclose(f) == 0 && ok;
+    track(path);
+    return ok ? 0 : -1;
+}
+
+static const char hdr8[] = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 8 8 8\nencoding: raw\n\n";
+
+static int make_files(void) {
+    snprintf(dir, sizeof dir, "/tmp/cohray-cache-XXXXXX");
+    snprintf(outdir, sizeof outdir, "/tmp/cohray-cache-out-XXXXXX");
+    if (!mkdtemp(dir) || !mkdtemp(outdir)) return -1;
+    unsigned char s8[512];
+    for (int i = 0; i < 512; i++) s8[i] = (unsigned char)(i & 255);
+    unsigned char s16[4 * 5 * 6 * 2];
+    for (int i = 0; i < 120; i++) {
+        s16[2 * i] = (unsigned char)((1000 + i) & 255); /* little endian, 1000..1119 */
+        s16[2 * i + 1] = (unsigned char)((1000 + i) >> 8);
+    }
+    static const char hdr16[] = "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 4 5 6\n"
+                                "endian: little\nencoding: raw\ndata file: good16.raw\n";
+    int rc = 0;
+    rc |= write_file(dir, "good8.nrrd", hdr8, strlen(hdr8), s8, sizeof s8);
+    rc |= write_file(dir, "good16.nhdr", hdr16, strlen(hdr16), NULL, 0);
+    rc |= write_file(dir, "good16.raw", s16, sizeof s16, NULL, 0);  /* not a volume by itself */
+    rc |= write_file(dir, "bad.nrrd", hdr8, strlen(hdr8), s8, 100); /* truncated */
+    rc |= write_file(dir, "notes.txt", "hello\n", 6, NULL, 0);
+    rc |= write_file(dir, ".hidden.nrrd", hdr8, strlen(hdr8), s8, sizeof s8);
+    rc |= write_file(dir, "bad name.nrrd", hdr8, strlen(hdr8), s8, sizeof s8);
+    /* One id from two names: "dup.NRRD" sorts first ('N' < 'n') and wins. */
+    rc |= write_file(dir, "dup.NRRD", hdr8, strlen(hdr8), s8, sizeof s8);
+    rc |= write_file(dir, "dup.nrrd", hdr8, strlen(hdr8), s8, sizeof s8);
+    rc |= write_file(outdir, "x.nrrd", hdr8, strlen(hdr8), s8, sizeof s8);
+    char p[128], t[128];
+    snprintf(p, sizeof p, "%s/link.nrrd", dir); /* points out of the data dir */
+    snprintf(t, sizeof t, "%s/x.nrrd", outdir);
+    rc |= symlink(t, p);
+    track(p);
+    snprintf(p, sizeof p, "%s/alias.nrrd", dir); /* points inside: allowed */
+    rc |= symlink("good8.nrrd", p);
+    track(p);
+    snprintf(p, sizeof p, "%s/dangle.nrrd", dir);
+    rc |= symlink("nothing-here.nrrd", p);
+    track(p);
+    snprintf(p, sizeof p, "%s/subdir.nrrd", dir); /* a directory, not a file */
+    rc |= mkdir(p, 0700);
+    track(p);
+    return rc ? -1 : 0;
+}
+
+static void remove_files(void) {
+    for (int i = nmade - 1; i >= 0; i--) remove(made[i]);
+    rmdir(dir);
+    rmdir(outdir);
+}
+
+/* ---- the tests ---- */
+
+static int find_info(const cache_info *in, int n, const char *id) {
+    for (int i = 0; i < n; i++)
+        if (strcmp(in[i].id, id) == 0) return i;
+    return -1;
+}
+
+static int ends_with(const char *s, const char *suffix) {
+    size_t n = strlen(s), m = strlen(suffix);
+    return n >= m && strcmp(s + n - m, suffix) == 0;
+}
+
+static void test_catalog(pool *p) {
+    char err[256] = "";
+    cache *c = cache_new(p, dir, SIZE_MAX, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) return;
+    cache_info in[32];
+    int n = cache_list(c, in, 32);
+    const char *want[] = {"phantom:tangent", "phantom:nested", "phantom:ml", "alias", "bad", "dup",
+                          "good16",          "good8"};
+    CHECK(n == 8, "catalog has %d entries, want 8", n);
+    for (int i = 0; i < 8 && i < n; i++)
+        CHECK(strcmp(in[i].id, want[i]) == 0, "entry %d is '%s', want '%s'", i, in[i].id, want[i]);
+    const char *absent[] = {"link",     "x",      ".hidden", "hidden",     "notes",
+                            "bad name", "dangle", "subdir",  "good16.raw", "good8.nrrd"};
+    for (size_t i = 0; i < sizeof absent / sizeof absent[0]; i++)
+        CHECK(find_info(in, n, absent[i]) < 0, "'%s' must not be listed", absent[i]);
+    int k = find_info(in, n, "dup");
+    CHECK(k >= 0 && ends_with(in[k].source, "/dup.NRRD"), "dup comes from %s",
+          k >= 0 ? in[k].source : "?");
+    k = find_info(in, n, "alias");
+    CHECK(k >= 0 && ends_with(in[k].source, "/good8.nrrd"), "alias resolves to %s",
+          k >= 0 ? in[k].source : "?");
+    k = find_info(in, n, "phantom:ml");
+    CHECK(k >= 0 && strcmp(in[k].source, "phantom:ml") == 0, "phantom source %s",
+          k >= 0 ? in[k].source : "?");
+    k = find_info(in, n, "good8");
+    if (k >= 0) {
+        cache_info *g = &in[k];
+        CHECK(!g->loaded && !g->loading && g->refs == 0, "good8 idle before any acquire");
+        CHECK(g->nx == 0 && g->bytes == 0 && g->type == NULL, "no dims before load");
+        CHECK(isnan(g->vmin) && isnan(g->sx) && isnan(g->load_ms), "NaN before load");
+        CHECK(g->error[0] == '\0', "no error before load");
+    }
+    CHECK(cache_list(c, in, 2) == 8, "cache_list returns the total even when max is smaller");
+    CHECK(cache_get(c, "link", &in[0]) == -1, "symlink out of the dir is unknown");
+
+    /* Load the good files; a second acquire of a loaded one completes at once. */
+    const vol *v = acquire_wait(c, "good8");
+    CHECK(v && v->nx == 8 && v->ny == 8 && v->nz == 8 && v->type == VOL_U8, "good8 loaded");
+    if (v) CHECK(((const unsigned char *)v->data)[300] == 300 - 256, "good8 sample 300");
+    const vol *v2 = NULL;
+    int nf = -1;
+    int r = cache_acquire(c, "good8", &v2, on_ready, NULL, &nf, err);
+    CHECK(r == 1 && v2 == v && nf == 0, "loaded: acquire returns 1 at once with the same volume");
+    cache_info g;
+    CHECK(cache_get(c, "good8", &g) == 0, "cache_get good8");
+    CHECK(g.loaded && !g.loading && g.refs == 2, "loaded=%d refs=%d", g.loaded, g.refs);
+    CHECK(g.nx == 8 && g.type && strcmp(g.type, "u8") == 0, "info dims/type");
+    CHECK(g.vmin == 0 && g.vmax == 255 && g.sx == 1, "info range %g..%g", g.vmin, g.vmax);
+    CHECK(v && g.bytes == footprint(v) && g.bytes == 512 + 2 * 8 * sizeof(float), "bytes %zu",
+          g.bytes);
+    CHECK(g.load_ms >= 0, "load_ms %g", g.load_ms);
+    cache_stats st;
+    cache_get_stats(c, &st);
+    CHECK(st.hits == 1 && st.misses == 1 && st.loads == 1 && st.load_failures == 0,
+          "stats after hit: %llu hits %llu misses %llu loads", (unsigned long long)st.hits,
+          (unsigned long long)st.misses, (unsigned long long)st.loads);
+    CHECK(st.entries_loaded == 1 && st.bytes == g.bytes && st.budget == SIZE_MAX, "stats bytes %zu",
+          st.bytes);
+    cache_release(c, v);
+    cache_release(c, v2);
+    CHECK(cache_get(c, "good8", &g) == 0 && g.refs == 0 && g.loaded, "released, still cached");
+
+    const vol *d = acquire_wait(c, "good16");
+    CHECK(d && d->nx == 4 && d->ny == 5 && d->nz == 6 && d->type == VOL_U16,
+          "detached header loads");
+    if (d) CHECK(d->vmin == 1000 && d->vmax == 1119, "good16 range %g..%g", d->vmin, d->vmax);
+    cache_release(c, d);
+    const vol *a = acquire_wait(c, "alias");
+    CHECK(a && a != v && a->nx == 8, "alias is its own entry");
+    cache_release(c, a);
+    const vol *du = acquire_wait(c, "dup");
+    CHECK(du != NULL, "dup loads");
+    cache_release(c, du);
+
+    /* The truncated file: every waiter hears the error, nothing is cached, the next acquire
+     * tries again. */
+    gate gt;
+    CHECK(gate_close(&gt, p, 2), "gate holds both workers");
+    latch l;
+    latch_init(&l);
+    slot s[5];
+    for (int i = 0; i < 5; i++) {
+        s[i] = (slot){&l, NULL, "", 0};
+        const vol *o = NULL;
+        r = cache_acquire(c, "bad", &o, on_ready, &s[i], &nf, err);
+        CHECK(r == 0, "bad acquire %d returns %d (%s)", i, r, err);
+    }
+    CHECK(cache_get(c, "bad", &g) == 0 && g.loading && !g.loaded, "bad is loading");
+    cache_get_stats(c, &st);
+    CHECK(st.loads == 5, "one load for 5 waiters: loads %llu (want 4+1)",
+          (unsigned long long)st.loads);
+    gate_finish(&gt);
+    CHECK(latch_wait(&l, 5), "every waiter of the bad file called back");
+    for (int i = 0; i < 5; i++)
+        CHECK(s[i].calls == 1 && s[i].v == NULL && strstr(s[i].err, "bad") != NULL,
+              "waiter %d: calls %d err '%s'", i, s[i].calls, s[i].err);
+    cache_get_stats(c, &st);
+    CHECK(st.load_failures == 1 && st.loads == 5, "failures %llu",
+          (unsigned long long)st.load_failures);
+    CHECK(cache_get(c, "bad", &g) == 0 && !g.loaded && !g.loading && g.error[0] != '\0',
+          "bad not cached, error kept: '%s'", g.error);
+    CHECK(acquire_wait(c, "bad") == NULL, "second acquire fails again");
+    cache_get_stats(c, &st);
+    CHECK(st.loads == 6 && st.load_failures == 2, "retried: loads %llu failures %llu",
+          (unsigned long long)st.loads, (unsigned long long)st.load_failures);
+    latch_destroy(&l);
+
+    /* Ids that are not in the catalog and cannot be added. */
+    struct {
+        const char *id, *want;
+    } bad_ids[] = {
+        {"nope", "unknown volume"},
+        {"good8.nrrd", "unknown volume"},
+        {"link", "unknown volume"},
+        {"../etc/passwd", "unknown volume"},
+        {"", "unknown volume"},
+        {"phantom:tangent:2000", "512"},
+        {"phantom:tangent:513", "512"},
+        {"phantom:ml:99999999999999999999", "512"},
+        {"phantom:bogus", "unknown phantom"},
+        {"phantom:tangent:", "integer"},
+        {"phantom:tangent:1", "integer"},
+        {"phantom:tangent:12x", "integer"},
+    };
+    for (size_t i = 0; i < sizeof bad_ids / sizeof bad_ids[0]; i++) {
+        const vol *o = (const vol *)1;
+        err[0] = '\0';
+        nf = 0;
+        r = cache_acquire(c, bad_ids[i].id, &o, on_ready, NULL, &nf, err);
+        CHECK(r == -1 && nf == 1 && o == NULL && strstr(err, bad_ids[i].want),
+              "'%s': r=%d nf=%d err '%s'", bad_ids[i].id, r, nf, err);
+    }
+    char longid[300];
+    memset(longid, 'a', sizeof longid - 1);
+    longid[sizeof longid - 1] = '\0';
+    nf = 0;
+    r = cache_acquire(c, longid, &v2, on_ready, NULL, &nf, err);
+    CHECK(r == -1 && nf == 1 && strlen(err) < 256, "long id refused: %d", r);
+    CHECK(cache_list(c, NULL, 0) == 8, "refused ids add nothing");
+
+    /* Dynamic phantoms join the catalog, under one canonical id per volume. */
+    const vol *ph = acquire_wait(c, "phantom:tangent:20");
+    CHECK(ph && ph->nx == 20, "dynamic phantom loads");
+    n = cache_list(c, in, 32);
+    CHECK(n == 9 && find_info(in, n, "phantom:tangent:20") == 8, "dynamic id listed last");
+    const vol *ph2 = NULL;
+    r = cache_acquire(c, "phantom:tangent:020", &ph2, on_ready, NULL, &nf, err);
+    CHECK(r == 1 && ph2 == ph, "phantom:tangent:020 is phantom:tangent:20 (r=%d)", r);
+    CHECK(cache_list(c, NULL, 0) == 9, "no entry for another spelling");
+    CHECK(cache_get(c, "phantom:tangent:128", &g) == 0 && strcmp(g.id, "phantom:tangent") == 0,
+          "phantom:tangent:128 is the built-in");
+    CHECK(cache_get(c, "phantom:nested:30", &g) == -1, "cache_get does not add entries");
+    cache_release(c, ph);
+    cache_release(c, ph2);
+    cache_release(c, NULL); /* ignored */
+    cache_release(c, v);    /* good8 at refs 0: must not go negative */
+    CHECK(cache_get(c, "good8", &g) == 0 && g.refs == 0, "refs stay at 0: %d", g.refs);
+
+    cache_get_stats(c, &st);
+    CHECK(st.entries_loaded == 5, "loaded: good8 good16 alias dup tangent:20 = %d",
+          st.entries_loaded);
+    cache_free(c); /* with five volumes loaded: ASan checks they are freed */
+}
+
+/* 16 threads ask for one unloaded volume at the same moment. */
+typedef struct racer {
+    cache *c;
+    const char *id;
+    pthread_barrier_t *bar;
+    slot s;
+    int r;
+    const vol *direct;
+} racer;
+
+static void *race_main(void *arg) {
+    racer *x = arg;
+    int nf;
+    pthread_barrier_wait(x->bar);
+    x->r = cache_acquire(x->c, x->id, &x->direct, on_ready, &x->s, &nf, x->s.err);
+    if (x->r == 1) latch_add(x->s.l); /* counts as done for the waiting test */
+    return NULL;
+}
+
+static void race(cache *c, const char *id, int gated, pool *p) {
+    enum { N = 16 };
+    racer x[N];
+    pthread_t t[N];
+    pthread_barrier_t bar;
+    latch l;
+    latch_init(&l);
+    pthread_barrier_init(&bar, NULL, N);
+    cache_stats st0, st;
+    cache_get_stats(c, &st0);
+    gate gt;
+    if (gated) CHECK(gate_close(&gt, p, 2), "gate holds both workers");
+    for (int i = 0; i < N; i++) {
+        x[i] = (racer){c, id, &bar, {&l, NULL, "", 0}, -9, NULL};
+        pthread_create(&t[i], NULL, race_main, &x[i]);
+    }
+    for (int i = 0; i < N; i++) pthread_join(t[i], NULL);
+    if (gated) {
+        cache_info g;
+        CHECK(cache_get(c, id, &g) == 0 && g.loading && !g.loaded, "%s loading behind gate", id);
+        for (int i = 0; i < N; i++) CHECK(x[i].r == 0, "gated racer %d: %d", i, x[i].r);
+        gate_finish(&gt);
+    }
+    CHECK(latch_wait(&l, N), "%s: every racer got its volume", id);
+    const vol *v = NULL;
+    int ok = 1;
+    for (int i = 0; i < N; i++) {
+        const vol *got = x[i].r == 1 ? x[i].direct : x[i].s.v;
+        if (x[i].r == 0 && x[i].s.calls != 1) ok = 0;
+        if (x[i].r != 0 && x[i].r != 1) ok = 0;
+        if (!got || (v && got != v)) ok = 0;
+        if (!v) v = got;
+    }
+    CHECK(ok && v, "%s: all 16 got the same volume, callbacks once each", id);
+    cache_get_stats(c, &st);
+    CHECK(st.loads - st0.loads == 1, "%s: %llu loads for 16 acquires", id,
+          (unsigned long long)(st.loads - st0.loads));
+    CHECK(st.hits + st.misses - st0.hits - st0.misses == N, "%s: hits+misses = 16", id);
+    cache_info g;
+    CHECK(cache_get(c, id, &g) == 0 && g.loaded && g.refs == N, "%s: refs %d", id, g.refs);
+    for (int i = 0; i < N; i++) cache_release(c, x[i].r == 1 ? x[i].direct : x[i].s.v);
+    CHECK(cache_get(c, id, &g) == 0 && g.refs == 0 && g.loaded, "%s: all released", id);
+    pthread_barrier_destroy(&bar);
+    latch_destroy(&l);
+}
+
+static void test_concurrent(pool *p) {
+    char err[256];
+    cache *c = cache_new(p, NULL, SIZE_MAX, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) return;
+    CHECK(cache_list(c, NULL, 0) == 3, "no data dir: the three phantoms");
+    race(c, "phantom:nested:24", 1, p); /* all wait on one queued load */
+    race(c, "phantom:ml:40", 0, p);     /* a real race: some may find it loaded */
+    cache_stats st;
+    cache_get_stats(c, &st);
+    CHECK(st.loads == 2 && st.load_failures == 0, "two loads in all");
+    cache_free(c);
+}
+
+static void test_eviction(pool *p) {
+    char err[256];
+    vol *t = ph_new(PH_TANGENT, 32, err);
+    CHECK(t != NULL, "ph_new: %s", err);
+    if (!t) return;
+    size_t fp = footprint(t); /* tangent and nested are both u8 32^3: same footprint */
+    vol_free(t);
+    const char *A = "phantom:tangent:32", *B = "phantom:nested:32", *C = "phantom:ml:20";
+    cache *c = cache_new(p, NULL, fp + fp / 2, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) return;
+    cache_stats st;
+
+    const vol *a = acquire_wait(c, A);
+    cache_release(c, a);
+    cache_get_stats(c, &st);
+    CHECK(a && st.bytes == fp && st.evictions == 0, "A cached: %zu bytes", st.bytes);
+    const vol *b = acquire_wait(c, B); /* over budget with A unreferenced: A goes */
+    cache_get_stats(c, &st);
+    CHECK(b && !is_loaded(c, A) && is_loaded(c, B) && st.evictions == 1 && st.bytes == fp,
+          "B in, A evicted: evictions %llu bytes %zu", (unsigned long long)st.evictions, st.bytes);
+
+    /* Holding B, load A: both in use, so both stay although over budget. */
+    a = acquire_wait(c, A);
+    cache_get_stats(c, &st);
+    CHECK(a && is_loaded(c, A) && is_loaded(c, B) && st.bytes == 2 * fp && st.bytes > st.budget &&
+              st.evictions == 1,
+          "both in use, over budget: %zu > %zu", st.bytes, st.budget);
+    CHECK(cache_evict(c, B, err) == -2 && strstr(err, "in use"), "evict in use: %s", err);
+    cache_release(c, b); /* now B may go */
+    cache_get_stats(c, &st);
+    CHECK(is_loaded(c, A) && !is_loaded(c, B) && st.evictions == 2, "released B evicted");
+    /* Hold A, load B, release A: A evicted. */
+    b = acquire_wait(c, B);
+    CHECK(b && is_loaded(c, A) && is_loaded(c, B), "hold A, load B: both loaded");
+    cache_release(c, a);
+    cache_get_stats(c, &st);
+    CHECK(!is_loaded(c, A) && is_loaded(c, B) && st.evictions == 3 && st.bytes == fp,
+          "released A evicted (evictions %llu)", (unsigned long long)st.evictions);
+    cache_release(c, b);
+    CHECK(is_loaded(c, B), "B alone fits: stays");
+
+    /* cache_evict codes. */
+    CHECK(cache_evict(c, "nope", err) == -1, "evict unknown -1");
+    CHECK(cache_evict(c, A, err) == -1 && strstr(err, "not loaded"), "evict not loaded: %s", err);
+    CHECK(cache_evict(c, B, err) == 0 && !is_loaded(c, B), "evict B");
+    cache_get_stats(c, &st);
+    CHECK(st.evictions == 4 && st.bytes == 0 && st.entries_loaded == 0, "evict counted");
+    CHECK(cache_evict(c, B, err) == -1, "evict twice -1");
+    cache_free(c);
+
+    /* LRU, not FIFO: A loaded first but used last survives C. */
+    c = cache_new(p, NULL, 2 * fp + fp / 2, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) return;
+    a = acquire_wait(c, A);
+    b = acquire_wait(c, B);
+    cache_release(c, a);
+    cache_release(c, b);
+    a = acquire_wait(c, A); /* touch A */
+    cache_release(c, a);
+    const vol *cc = acquire_wait(c, C); /* ml 20^3 f32: 33 KB, over 2.5 fp with A+B */
+    cache_get_stats(c, &st);
+    CHECK(cc && is_loaded(c, A) && !is_loaded(c, B) && is_loaded(c, C) && st.evictions == 1,
+          "LRU evicts B, keeps recently used A");
+    cache_release(c, cc);
+    cache_free(c);
+
+    /* A volume larger than the budget lives while referenced. */
+    c = cache_new(p, NULL, 100, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) return;
+    a = acquire_wait(c, A);
+    CHECK(a && is_loaded(c, A), "over-budget volume kept while referenced");
+    cache_release(c, a);
+    cache_get_stats(c, &st);
+    CHECK(!is_loaded(c, A) && st.bytes == 0 && st.evictions == 1, "and evicted on release");
+    /* A prefetch (no callback) of it is loaded and dropped at once: nobody holds it. */
+    const vol *o = NULL;
+    int nf;
+    CHECK(cache_acquire(c, B, &o, NULL, NULL, &nf, err) == 0 && o == NULL, "prefetch starts");
+    double t0 = now_s();
+    cache_info g;
+    while (cache_get(c, B, &g) == 0 && g.loading && now_s() - t0 < 10) sleep_ms(1);
+    cache_get_stats(c, &st);
+    CHECK(!g.loading && !g.loaded && st.loads == 2 && st.evictions == 2,
+          "prefetch over budget: loaded then evicted");
+    cache_free(c);
+}
+
+static void *pool_free_main(void *p) {
+    pool_free(p);
+    return NULL;
+}
+
+static void test_pool_limits(void) {
+    char err[256];
+    /* A full pool: the acquire fails with "busy" instead of waiting forever. */
+    pool *p = pool_new(1, 1, err);
+    CHECK(p != NULL, "pool_new: %s", err);
+    if (!p) return;
+    cache *c = cache_new(p, NULL, SIZE_MAX, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) {
+        pool_free(p);
+        return;
+    }
+    gate gt;
+    CHECK(gate_close(&gt, p, 1), "gate fills the pool");
+    const vol *o = NULL;
+    int nf = -1;
+    int r = cache_acquire(c, "phantom:tangent:16", &o, on_ready, NULL, &nf, err);
+    CHECK(r == -1 && nf == 0 && strstr(err, "busy"), "full pool: r=%d nf=%d '%s'", r, nf, err);
+    cache_info g;
+    CHECK(cache_get(c, "phantom:tangent:16", &g) == 0 && !g.loading && !g.loaded,
+          "refused load leaves the entry idle");
+    cache_stats st;
+    cache_get_stats(c, &st);
+    CHECK(st.loads == 0 && st.misses == 0 && st.hits == 0, "refused acquire not counted");
+    gate_finish(&gt);
+    const vol *v = acquire_wait(c, "phantom:tangent:16");
+    CHECK(v && v->nx == 16, "after the pool drains the load goes through");
+    cache_release(c, v);
+
+    /* pool_free with a load queued: the waiter hears "cancelled", nothing hangs. The pool
+     * without a job limit, so the load queues behind the gate. */
+    cache_free(c);
+    pool_free(p);
+    p = pool_new(1, 0, err);
+    c = p ? cache_new(p, NULL, SIZE_MAX, err) : NULL;
+    CHECK(c != NULL, "pool/cache: %s", err);
+    if (!c) {
+        pool_free(p);
+        return;
+    }
+    CHECK(gate_close(&gt, p, 1), "gate holds the worker");
+    latch l;
+    latch_init(&l);
+    slot s = {&l, NULL, "", 0};
+    r = cache_acquire(c, "phantom:nested:16", &o, on_ready, &s, &nf, err);
+    CHECK(r == 0, "queued behind the gate: %d", r);
+    pthread_t th;
+    pthread_create(&th, NULL, pool_free_main, p);
+    sleep_ms(100); /* pool_free has set its stop flag: the worker will not take the load */
+    gate_open(&gt);
+    pthread_join(th, NULL);
+    CHECK(latch_wait(&l, 1) && s.calls == 1 && s.v == NULL && strstr(s.err, "cancelled"),
+          "cancelled load reported: calls %d '%s'", s.calls, s.err);
+    CHECK(cache_get(c, "phantom:nested:16", &g) == 0 && !g.loading && !g.loaded,
+          "cancelled load leaves the entry idle");
+    latch_destroy(&l);
+    CHECK(latch_get(&gt.done) == 1, "gate job done");
+    gate_finish(&gt);
+    cache_free(c);
+}
+
+static void test_free_in_flight(pool *p) {
+    char err[256];
+    cache *c = cache_new(p, NULL, SIZE_MAX, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) return;
+    const vol *o = NULL;
+    int nf;
+    CHECK(cache_acquire(c, "phantom:ml:48", &o, NULL, NULL, &nf, err) == 0, "prefetch");
+    CHECK(cache_acquire(c, "phantom:tangent:48", &o, NULL, NULL, &nf, err) == 0, "prefetch");
+    cache_free(c); /* waits for both loads, then frees them */
+    CHECK(1, "cache_free with loads in flight returned");
+
+    CHECK(cache_new(p, "/nonexistent/cohray", SIZE_MAX, err) == NULL && strstr(err, "nonexistent"),
+          "missing data dir: %s", err);
+    CHECK(cache_new(NULL, NULL, SIZE_MAX, err) == NULL, "no pool refused");
+    cache_free(NULL);
+}
+
+int main(void) {
+    if (make_files() != 0) {
+        fprintf(stderr, "cannot set up %s: %s\n", dir, strerror(errno));
+        remove_files();
+        return 1;
+    }
+    char err[256];
+    pool *p = pool_new(2, 0, err);
+    CHECK(p != NULL, "pool_new: %s", err);
+    if (p) {
+        test_catalog(p);
+        test_concurrent(p);
+        test_eviction(p);
+        test_free_in_flight(p);
+        pool_free(p);
+    }
+    test_pool_limits();
+    remove_files();
+    return CHECK_DONE();
+}
