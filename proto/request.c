@@ -1,4 +1,5 @@
-/* request.c - the render request: JSON text -> a validated proto_request (see request.h).
+/* request.c - the render request: JSON text or query parameters -> a validated proto_request
+ * (see request.h).
  *
  * Every byte a user sends goes through here before anything else sees it, so the checks are
  * strict and the errors precise: each names the field at fault, both in `err` (which always
@@ -16,6 +17,11 @@
  *      values are checked in a fixed order, so the error reported does not depend on key order.
  *   5. Cross-field checks (tile_rows against height, eye/center/up together), then
  *      mat_set_init() derives the material set.
+ *
+ * Query parameters (GET /api/render) take a detour through the same code: they are turned into
+ * the cJSON object the equivalent body would parse to, numbers as numbers and anything that is
+ * not a number as a string, and that object goes through steps 4 and 5 above. So the two forms
+ * cannot drift apart, and a bad value is reported by the same check with the same field path.
  *
  * Numbers are always validated through valuedouble (finite, whole where needed, in range):
  * cJSON's valueint truncates and saturates. No globals: parsing is thread-safe, except that
@@ -473,7 +479,9 @@ static int scan_nul_escape(pctx *c, const char *s, size_t len) {
     return 0;
 }
 
-static int parse_body(pctx *c, const cJSON *root, proto_request *r) {
+/* Steps 4 and 5: the one validation of a request object, whichever form it came in (a JSON body,
+ * or the object proto_request_parse_query() builds from query parameters). *r holds defaults. */
+static int validate_request(pctx *c, const cJSON *root, proto_request *r) {
     const cJSON *v;
     char g[GOT_LEN];
     int k = 0;
@@ -630,9 +638,299 @@ int proto_request_parse(const char *json, size_t len, proto_request *r, char err
     }
     int rc = scan_nul_escape(&c, buf, len);
     free(buf);
-    if (rc == 0) rc = parse_body(&c, root, r);
+    if (rc == 0) rc = validate_request(&c, root, r);
     cJSON_Delete(root);
     return rc;
+}
+
+/* ---- query parameters ---------------------------------------------------------------------- */
+
+typedef enum { QK_STRING, QK_NUMBER, QK_BOOL, QK_VECTOR, QK_MATERIALS } qkind;
+
+/* Every parameter: its name, whether it is one of the camera's fields (which go into the
+ * "camera" object), and how its text becomes a JSON value. Values are converted in this order,
+ * whatever the order of the parameters, so the error reported does not depend on it. */
+static const struct qparam {
+    const char *key;
+    int in_camera;
+    qkind kind;
+} qparams[] = {
+    {"volume", 0, QK_STRING},
+    {"width", 0, QK_NUMBER},
+    {"height", 0, QK_NUMBER},
+    {"projection", 1, QK_STRING},
+    {"azimuth", 1, QK_NUMBER},
+    {"elevation", 1, QK_NUMBER},
+    {"roll", 1, QK_NUMBER},
+    {"zoom", 1, QK_NUMBER},
+    {"fov", 1, QK_NUMBER},
+    {"eye", 1, QK_VECTOR},
+    {"center", 1, QK_VECTOR},
+    {"up", 1, QK_VECTOR},
+    {"transfer", 0, QK_STRING},
+    {"materials", 0, QK_MATERIALS},
+    {"background", 0, QK_VECTOR},
+    {"mode", 0, QK_STRING},
+    {"algorithm", 0, QK_STRING},
+    {"split", 0, QK_STRING},
+    {"step", 0, QK_NUMBER},
+    {"bisect_tol", 0, QK_NUMBER},
+    {"min_transmittance", 0, QK_NUMBER},
+    {"reuse", 0, QK_BOOL},
+    {"tile_rows", 0, QK_NUMBER},
+    {"format", 0, QK_STRING},
+    {"quality", 0, QK_NUMBER},
+    {"response", 0, QK_STRING},
+};
+#define NQPARAMS ((int)(sizeof qparams / sizeof *qparams))
+
+/* The JSON path of parameter i: "camera.zoom" for the camera's fields, else the key. */
+static void qparam_path(char out[64], int i) {
+    path_key(out, qparams[i].in_camera ? "camera" : "", qparams[i].key);
+}
+
+/* Whether s is a number and nothing else: only sign, digits, '.' and exponent characters (strtod
+ * alone would also take leading spaces, hex, "inf" and "nan"), all of it consumed, finite. */
+static int q_number_text(const char *s, double *out) {
+    if (!s[0] || strspn(s, "0123456789+-.eE") != strlen(s)) return -1;
+    char *end = NULL;
+    double d = strtod(s, &end);
+    if (end == s || *end || !isfinite(d)) return -1;
+    *out = d;
+    return 0;
+}
+
+/* A number if the text is one, else the text as a string: the validation then rejects it by the
+ * field's own rule, naming the field and showing what was sent ("width must be a whole number
+ * in 1..8192 (got \"12px\")"). NULL only when out of memory. */
+static cJSON *q_number(const char *s) {
+    double d;
+    return q_number_text(s, &d) == 0 ? cJSON_CreateNumber(d) : cJSON_CreateString(s);
+}
+
+/* Cuts s (modified) at each `sep` into at most max pieces; returns how many pieces there are
+ * (possibly more than max, which are then not stored). "" is no pieces. */
+static int q_split(char *s, char sep, char **piece, int max) {
+    if (!s[0]) return 0;
+    int n = 0;
+    for (char *p = s;; n++) {
+        char *q = strchr(p, sep);
+        if (q) *q = '\0';
+        if (n < max) piece[n] = p;
+        if (!q) return n + 1;
+        p = q + 1;
+    }
+}
+
+/* "x,y,z" (any count; the validation checks it) -> an array of q_number()s. "" stays a string,
+ * so the message shows it. */
+static cJSON *q_vector(const char *s) {
+    if (!s[0]) return cJSON_CreateString(s);
+    char *buf = strdup(s);
+    cJSON *a = buf ? cJSON_CreateArray() : NULL;
+    if (!a) {
+        free(buf);
+        return NULL;
+    }
+    for (char *p = buf;;) {
+        char *q = strchr(p, ',');
+        if (q) *q = '\0';
+        cJSON *e = q_number(p);
+        if (!e || !cJSON_AddItemToArray(a, e)) {
+            cJSON_Delete(e);
+            cJSON_Delete(a);
+            a = NULL;
+            break;
+        }
+        if (!q) break;
+        p = q + 1;
+    }
+    free(buf);
+    return a;
+}
+
+/* Adds v to object o under k; false (and v freed) when v is NULL or cannot be added. */
+static int q_add(cJSON *o, const char *k, cJSON *v) {
+    if (v && cJSON_AddItemToObject(o, k, v)) return 1;
+    cJSON_Delete(v);
+    return 0;
+}
+
+/* An array of the numbers pieces[from..to) as q_number()s; NULL when out of memory. */
+static cJSON *q_array(char *const *pieces, int from, int to) {
+    cJSON *a = cJSON_CreateArray();
+    for (int i = from; a && i < to; i++) {
+        cJSON *e = q_number(pieces[i]);
+        if (!e || !cJSON_AddItemToArray(a, e)) {
+            cJSON_Delete(e);
+            cJSON_Delete(a);
+            a = NULL;
+        }
+    }
+    return a;
+}
+
+/* One material "lo,hi,r,g,b,OPACITY" or "lo,hi,r,g,b,wEXTINCTION" (s is modified) ->
+ * {"range": [lo, hi], "color": [r, g, b], "opacity" or "extinction": x}, added to arr. The count
+ * is checked here (which number is which depends on it); the values by the validation. Returns
+ * 0, -1 with the error set, or -2 when out of memory. */
+static int q_material(pctx *c, char *s, int idx, cJSON *arr) {
+    char *piece[6];
+    int n = q_split(s, ',', piece, 6);
+    if (n != 6) {
+        char path[64];
+        snprintf(path, sizeof path, "materials[%d]", idx);
+        return fail(c, path,
+                    "%s must be 6 numbers lo,hi,r,g,b,opacity or lo,hi,r,g,b,wEXTINCTION "
+                    "(got %d)",
+                    path, n);
+    }
+    /* The 'w' prefix: the paper's extinction w, not an opacity. A bad value is shown whole. */
+    int ext = piece[5][0] == 'w';
+    double d = 0;
+    cJSON *x = !ext                              ? q_number(piece[5])
+               : q_number_text(piece[5] + 1, &d) ? cJSON_CreateString(piece[5])
+                                                 : cJSON_CreateNumber(d);
+    cJSON *m = cJSON_CreateObject();
+    if (!m) {
+        cJSON_Delete(x);
+        return -2;
+    }
+    /* && stops at the first failure, so the arrays are made only when they can be added; x,
+     * made above, is freed by q_add() or here. */
+    int ok = q_add(m, "range", q_array(piece, 0, 2)) && q_add(m, "color", q_array(piece, 2, 5));
+    if (ok)
+        ok = q_add(m, ext ? "extinction" : "opacity", x);
+    else
+        cJSON_Delete(x);
+    if (!ok || !cJSON_AddItemToArray(arr, m)) {
+        cJSON_Delete(m);
+        return -2;
+    }
+    return 0;
+}
+
+/* materials=M1;M2;... -> an array of q_material()s. "" stays a string, so the message shows it.
+ * Returns the value, or NULL with *rc = -1 (error set) or -2 (out of memory). */
+static cJSON *q_materials(pctx *c, const char *s, int *rc) {
+    *rc = -2;
+    if (!s[0]) return cJSON_CreateString(s);
+    char *buf = strdup(s);
+    cJSON *a = buf ? cJSON_CreateArray() : NULL;
+    if (!a) {
+        free(buf);
+        return NULL;
+    }
+    int idx = 0;
+    for (char *p = buf;; idx++) {
+        char *q = strchr(p, ';');
+        if (q) *q = '\0';
+        int e = q_material(c, p, idx, a);
+        if (e) {
+            *rc = e;
+            cJSON_Delete(a);
+            a = NULL;
+            break;
+        }
+        if (!q) break;
+        p = q + 1;
+    }
+    free(buf);
+    return a;
+}
+
+/* The JSON value of parameter i's text (see q_materials for *rc). */
+static cJSON *q_value(pctx *c, int i, const char *s, int *rc) {
+    *rc = -2;
+    switch (qparams[i].kind) {
+    case QK_STRING:
+        return cJSON_CreateString(s);
+    case QK_NUMBER:
+        return q_number(s);
+    case QK_BOOL:
+        if (strcmp(s, "true") == 0 || strcmp(s, "1") == 0) return cJSON_CreateTrue();
+        if (strcmp(s, "false") == 0 || strcmp(s, "0") == 0) return cJSON_CreateFalse();
+        return cJSON_CreateString(s); /* "reuse must be true or false (got \"yes\")" */
+    case QK_VECTOR:
+        return q_vector(s);
+    case QK_MATERIALS:
+        return q_materials(c, s, rc);
+    }
+    return NULL;
+}
+
+/* Which parameter key k is, or an error naming it (with a hint when it looks like a typo of
+ * one, or like a JSON path: "camera.zoom" -> "zoom"). */
+static int q_lookup(pctx *c, const char *k, int *idx) {
+    for (int i = 0; i < NQPARAMS; i++)
+        if (strcmp(k, qparams[i].key) == 0) {
+            *idx = i;
+            return 0;
+        }
+    const char *names[NQPARAMS];
+    for (int i = 0; i < NQPARAMS; i++) names[i] = qparams[i].key;
+    const char *hint = NULL, *dot = strrchr(k, '.');
+    if (dot)
+        for (int i = 0; i < NQPARAMS && !hint; i++)
+            if (strcmp(dot + 1, names[i]) == 0) hint = names[i];
+    if (!hint) hint = typo_hint(k, names, NQPARAMS);
+    char name[48];
+    sanitize(name, k);
+    if (hint) return fail(c, name, "%s: unknown parameter (did you mean \"%s\"?)", name, hint);
+    return fail(c, name, "%s: unknown parameter", name);
+}
+
+int proto_request_parse_query(const char *const *keys, const char *const *values, int n,
+                              proto_request *r, char err[256], char field[64]) {
+    pctx c = {err, field};
+    err[0] = '\0';
+    field[0] = '\0';
+    proto_request_default(r);
+    if (n < 0 || (n > 0 && !keys)) return fail(&c, "", "query: invalid parameter list");
+
+    /* Keys first, in the order given: unknown and repeated ones are errors (a repeat is a
+     * conflict we should not settle by picking one). */
+    int given[NQPARAMS];
+    for (int i = 0; i < NQPARAMS; i++) given[i] = -1;
+    for (int j = 0; j < n; j++) {
+        const char *k = keys[j] ? keys[j] : "";
+        int idx = -1;
+        if (!k[0]) return fail(&c, "", "query: parameter %d has an empty name", j + 1);
+        if (q_lookup(&c, k, &idx)) return -1;
+        if (given[idx] >= 0) {
+            char path[64];
+            qparam_path(path, idx);
+            return fail(&c, path, "%s: parameter \"%s\" given twice", path, qparams[idx].key);
+        }
+        given[idx] = j;
+    }
+
+    /* The request object, as the JSON body would have it. */
+    int rc = 0;
+    cJSON *root = cJSON_CreateObject(), *camera = NULL;
+    if (!root) rc = -2;
+    for (int i = 0; rc == 0 && i < NQPARAMS; i++) {
+        if (given[i] < 0) continue;
+        const char *s = values && values[given[i]] ? values[given[i]] : "";
+        cJSON *parent = root;
+        if (qparams[i].in_camera) {
+            if (!camera && !q_add(root, "camera", camera = cJSON_CreateObject())) {
+                rc = -2;
+                break;
+            }
+            parent = camera;
+        }
+        int vrc = -2;
+        cJSON *v = q_value(&c, i, s, &vrc);
+        if (!v)
+            rc = vrc;
+        else if (!q_add(parent, qparams[i].key, v))
+            rc = -2;
+    }
+    if (rc == 0) rc = validate_request(&c, root, r);
+    if (rc == -2) fail(&c, "", "query: out of memory");
+    cJSON_Delete(root);
+    return rc < 0 ? -1 : 0;
 }
 
 /* ---- formats ------------------------------------------------------------------------------- */

@@ -1,9 +1,10 @@
-/* request.h - the render request: JSON text <-> a validated plain struct.
+/* request.h - the render request: JSON text (or query parameters) <-> a validated plain struct.
  *
- * proto_request_parse() is the only way a request enters the system (the CLI and the server both
- * call it), so every check a user's input needs lives here, and every error names the field at
- * fault ("camera.zoom must be > 0"). The struct holds no pointers: copy it freely. Parsing is
- * thread-safe (no globals; cJSON's global error pointer is not used). */
+ * proto_request_parse() and proto_request_parse_query() are the only ways a request enters the
+ * system (the CLI and the server call them, and both run one validation), so every check a
+ * user's input needs lives here, and every error names the field at fault ("camera.zoom must be
+ * > 0"). The struct holds no pointers: copy it freely. Parsing is thread-safe (no globals;
+ * cJSON's global error pointer is not used). */
 #ifndef COHRAY_REQUEST_H
 #define COHRAY_REQUEST_H
 
@@ -14,7 +15,7 @@
 #include "../core/render.h"
 
 #define REQ_MAX_VOLUME 512
-#define REQ_MAX_SIDE 8192 /* width and height limit */
+#define REQ_MAX_SIDE   8192 /* width and height limit */
 #define REQ_MAX_PIXELS ((long)8192 * 8192)
 
 typedef enum { REQ_FMT_PNG = 0, REQ_FMT_JPEG, REQ_FMT_EXR, REQ_FMT_RAW } req_format;
@@ -25,13 +26,13 @@ typedef struct proto_request {
     int width, height;           /* 1..REQ_MAX_SIDE each */
     cam_params camera;
     int nmat;
-    mat materials[MAT_MAX];      /* as given (validated by mat_set_init) */
-    mat_set mats;                /* derived */
-    rc_options opt;              /* algorithm, split, step, background, ... */
-    int tile_rows;               /* 1..height; 0 = not given (caller's default) */
+    mat materials[MAT_MAX]; /* as given (validated by mat_set_init) */
+    mat_set mats;           /* derived */
+    rc_options opt;         /* algorithm, split, step, background, ... */
+    int tile_rows;          /* 1..height; 0 = not given (caller's default) */
     req_format format;
-    int format_given;            /* 1 if "format" was in the request */
-    int quality;                 /* JPEG 1..100, default 90 */
+    int format_given; /* 1 if "format" was in the request */
+    int quality;      /* JPEG 1..100, default 90 */
     req_response response;
 } proto_request;
 
@@ -43,10 +44,30 @@ typedef struct proto_request {
 int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
                         char field[64]);
 
+/* The same request from URL query parameters (GET /api/render?...), for <img src> and curl.
+ * keys/values: n parameters, already URL-decoded, in the order given (a NULL value, or values
+ * NULL, counts as "").
+ * The parameters are turned into the JSON object the POST body would be, then checked by the
+ * very same validation as proto_request_parse(), so both forms accept exactly the same requests
+ * and name the same fields in errors ("camera.zoom", "materials[1].color", "width").
+ *
+ * Parameters: the top-level JSON fields by name (volume, width, height, algorithm, split, step,
+ * bisect_tol, min_transmittance, tile_rows, format, quality, response, mode, reuse = true, false,
+ * 1 or 0; transfer, refused as in JSON); the camera's fields flat (projection, azimuth, elevation,
+ * roll, zoom, fov; eye, center and up as "x,y,z"); background as "r,g,b,a"; materials as
+ *   lo,hi,r,g,b,OPACITY  or  lo,hi,r,g,b,wEXTINCTION   (';' between materials)
+ * e.g. materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18. A number must be all number
+ * (digits, sign, '.', exponent; finite): "12px", " 5", "0x10", "inf" are errors. Unknown
+ * parameters (`field` = the name as given; with a hint when one is close) and parameters given
+ * twice (`field` = the JSON path) are errors. Returns 0 or -1 exactly like proto_request_parse().
+ */
+int proto_request_parse_query(const char *const *keys, const char *const *values, int n,
+                              proto_request *r, char err[256], char field[64]);
+
 /* Defaults for everything optional. */
 void proto_request_default(proto_request *r);
 
-const char *proto_format_name(req_format f);        /* "png", "jpeg", "exr", "raw" */
+const char *proto_format_name(req_format f);          /* "png", "jpeg", "exr", "raw" */
 int proto_format_parse(const char *s, req_format *f); /* also "jpg", "f32"; 0 or -1 */
 const char *proto_format_mime(req_format f);
 

@@ -1,0 +1,364 @@
+/* config.c - the server's configuration file and --listen (see config.h).
+ *
+ * The file is JSON, read with cJSON (kept inside proto/ like all JSON). It comes from the
+ * operator, not the network, but a typo in it should still stop the server with a message that
+ * says where, so the checks mirror the request parser's: control characters and "\u0000" are
+ * rejected (cJSON would read them as whitespace or cut the string), trailing bytes too, unknown
+ * and repeated keys are errors, and numbers are checked through valuedouble (finite, whole, in
+ * range). Syntax errors report the line, which matters in a file and not in a request body.
+ * Everything is parsed into a copy that replaces *c only when all of it is good. */
+#include "config.h"
+
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define CONFIG_MAX_BYTES (1 << 20) /* a config file is a few hundred bytes */
+
+void proto_config_default(proto_config *c) {
+    memset(c, 0, sizeof *c);
+    snprintf(c->listen_host, sizeof c->listen_host, "127.0.0.1");
+    c->listen_port = 8080;
+    c->threads = 0;
+    c->cache_mib = 1024;
+    snprintf(c->data_dir, sizeof c->data_dir, "data");
+    snprintf(c->web_dir, sizeof c->web_dir, "web");
+    c->tile_rows = 8;
+    c->max_body_bytes = (size_t)1 << 20;
+    c->max_queue = 64;
+    c->shutdown_timeout_s = 10;
+    c->max_phantom_n = 512;
+}
+
+static int fail(char err[256], const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static int fail(char err[256], const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(err, 256, fmt, ap);
+    va_end(ap);
+    return -1;
+}
+
+/* User text for a message: printable ASCII only, at most 40 characters. */
+static void sanitize(char out[48], const char *s) {
+    size_t i = 0;
+    for (; i < 40 && s[i]; i++) {
+        unsigned char ch = (unsigned char)s[i];
+        out[i] = (ch >= 0x20 && ch < 0x7f && ch != '"' && ch != '\\') ? (char)ch : '?';
+    }
+    if (s[i]) {
+        memcpy(out + i, "...", 3);
+        i += 3;
+    }
+    out[i] = '\0';
+}
+
+/* ---- --listen ------------------------------------------------------------------------------ */
+
+int proto_config_listen_parse(const char *s, char host[64], int *port, char err[256]) {
+    char show[48];
+    if (!s || !s[0])
+        return fail(err, "listen address is empty (want host:port, e.g. 127.0.0.1:8080)");
+    sanitize(show, s);
+
+    const char *h = s, *he, *colon; /* host is [h, he); colon before the port */
+    if (s[0] == '[') {
+        h = s + 1;
+        he = strchr(h, ']');
+        if (!he) return fail(err, "listen address \"%s\": missing ']'", show);
+        if (he == h) return fail(err, "listen address \"%s\": empty IPv6 address", show);
+        for (const char *p = h; p < he; p++)
+            if (!strchr("0123456789abcdefABCDEF:.", *p))
+                return fail(err, "listen address \"%s\": not an IPv6 address in brackets", show);
+        if (!memchr(h, ':', (size_t)(he - h)))
+            return fail(err, "listen address \"%s\": brackets are for IPv6 addresses", show);
+        colon = he + 1;
+        if (*colon != ':')
+            return fail(err, "listen address \"%s\": want [ipv6]:port, e.g. [::1]:8080", show);
+    } else {
+        colon = strrchr(s, ':');
+        if (!colon)
+            return fail(err, "listen address \"%s\": missing :port (e.g. 127.0.0.1:8080)", show);
+        he = colon;
+        if (memchr(s, ':', (size_t)(he - s)))
+            return fail(err, "listen address \"%s\": an IPv6 address goes in brackets ([::1]:8080)",
+                        show);
+        if (he == s)
+            return fail(err,
+                        "listen address \"%s\": missing host (127.0.0.1:%s for this machine only, "
+                        "0.0.0.0:%s for every interface)",
+                        show, colon + 1, colon + 1);
+        for (const char *p = s; p < he; p++)
+            if (!strchr("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789.-", *p))
+                return fail(err, "listen address \"%s\": host must be a name or an address", show);
+    }
+    if ((size_t)(he - h) >= 64)
+        return fail(err, "listen address \"%s\": host longer than 63 characters", show);
+
+    const char *ps = colon + 1;
+    size_t pl = strlen(ps);
+    if (pl == 0) return fail(err, "listen address \"%s\": missing port after ':'", show);
+    if (pl > 5 || strspn(ps, "0123456789") != pl)
+        return fail(err, "listen address \"%s\": port must be a number in 0..65535", show);
+    long p = strtol(ps, NULL, 10);
+    if (p > 65535)
+        return fail(err, "listen address \"%s\": port must be a number in 0..65535", show);
+
+    memcpy(host, h, (size_t)(he - h));
+    host[he - h] = '\0';
+    *port = (int)p;
+    return 0;
+}
+
+/* ---- the file ------------------------------------------------------------------------------ */
+
+/* Reads the whole file, NUL-terminated, into a malloc'd buffer. */
+static char *read_file(const char *path, size_t *len, char err[256]) {
+    FILE *f = fopen(path, "rb");
+    if (!f) {
+        fail(err, "%s: cannot open: %s", path, strerror(errno));
+        return NULL;
+    }
+    char *buf = malloc(CONFIG_MAX_BYTES + 1);
+    if (!buf) {
+        fclose(f);
+        fail(err, "%s: out of memory", path);
+        return NULL;
+    }
+    size_t n = fread(buf, 1, CONFIG_MAX_BYTES + 1, f);
+    int rerr = ferror(f);
+    fclose(f);
+    if (rerr) {
+        free(buf);
+        fail(err, "%s: read error", path);
+        return NULL;
+    }
+    if (n > CONFIG_MAX_BYTES) {
+        free(buf);
+        fail(err, "%s: larger than %d bytes: not a config file", path, CONFIG_MAX_BYTES);
+        return NULL;
+    }
+    buf[n] = '\0';
+    *len = n;
+    return buf;
+}
+
+/* The line (from 1) that byte `off` is on. */
+static int line_of(const char *s, size_t off) {
+    int line = 1;
+    for (size_t i = 0; i < off; i++) line += s[i] == '\n';
+    return line;
+}
+
+/* Raw control characters (cJSON takes them for whitespace) and, in strings, the escape \u0000
+ * (cJSON would cut the string there). The \u0000 scan runs on text cJSON accepted. */
+static int scan_text(const char *path, const char *s, size_t len, int after_parse, char err[256]) {
+    if (!after_parse) {
+        for (size_t i = 0; i < len; i++) {
+            unsigned char ch = (unsigned char)s[i];
+            if (ch < 0x20 && ch != '\t' && ch != '\n' && ch != '\r')
+                return fail(err, "%s:%d: invalid JSON: control character 0x%02x", path,
+                            line_of(s, i), ch);
+        }
+        return 0;
+    }
+    int in_str = 0;
+    for (size_t i = 0; i < len; i++) {
+        if (!in_str) {
+            in_str = s[i] == '"';
+        } else if (s[i] == '"') {
+            in_str = 0;
+        } else if (s[i] == '\\' && i + 1 < len) {
+            if (s[i + 1] == 'u' && i + 5 < len && strncmp(s + i + 2, "0000", 4) == 0)
+                return fail(err, "%s:%d: strings must not contain \\u0000", path, line_of(s, i));
+            i++;
+        }
+    }
+    return 0;
+}
+
+/* "got 1.5", "got \"x\"", "got an array": the tail of the value errors. */
+static void got(char out[64], const cJSON *v) {
+    if (cJSON_IsNumber(v)) {
+        snprintf(out, 64, "got %.15g", v->valuedouble);
+    } else if (cJSON_IsString(v) && v->valuestring) {
+        char s[48];
+        sanitize(s, v->valuestring);
+        snprintf(out, 64, "got \"%s\"", s);
+    } else {
+        snprintf(out, 64, "got %s",
+                 cJSON_IsBool(v)     ? "a boolean"
+                 : cJSON_IsNull(v)   ? "null"
+                 : cJSON_IsArray(v)  ? "an array"
+                 : cJSON_IsObject(v) ? "an object"
+                                     : "an invalid value");
+    }
+}
+
+/* A whole number in [lo, hi], as a double (the callers store it as int or size_t). */
+static int get_whole(const char *path, const cJSON *v, double lo, double hi, double *out,
+                     char err[256]) {
+    double d = cJSON_IsNumber(v) ? v->valuedouble : NAN;
+    if (!isfinite(d) || d != floor(d) || d < lo || d > hi) {
+        char g[64];
+        got(g, v);
+        return fail(err, "%s: %s must be a whole number in %.0f..%.0f (%s)", path, v->string, lo,
+                    hi, g);
+    }
+    *out = d;
+    return 0;
+}
+
+/* A non-empty string of fewer than cap bytes, without control characters, copied into out. */
+static int get_dir(const char *path, const cJSON *v, char *out, size_t cap, char err[256]) {
+    char g[64];
+    if (!cJSON_IsString(v) || !v->valuestring) {
+        got(g, v);
+        return fail(err, "%s: %s must be a string (%s)", path, v->string, g);
+    }
+    size_t n = strlen(v->valuestring);
+    if (n == 0) return fail(err, "%s: %s must not be empty", path, v->string);
+    if (n >= cap)
+        return fail(err, "%s: %s must be shorter than %zu bytes (got %zu)", path, v->string, cap,
+                    n);
+    for (size_t i = 0; i < n; i++)
+        if ((unsigned char)v->valuestring[i] < 0x20 || v->valuestring[i] == 0x7f)
+            return fail(err, "%s: %s must not contain control characters", path, v->string);
+    memcpy(out, v->valuestring, n + 1);
+    return 0;
+}
+
+static const char *const config_keys[] = {
+    "listen",    "threads",        "cache_mib", "data_dir",           "web_dir",
+    "tile_rows", "max_body_bytes", "max_queue", "shutdown_timeout_s", "max_phantom_n"};
+#define NKEYS ((int)(sizeof config_keys / sizeof *config_keys))
+
+/* One member of the object into *c (k: its index in config_keys). */
+static int apply(const char *path, int k, const cJSON *v, proto_config *c, char err[256]) {
+    double d = 0;
+    char g[64];
+    switch (k) {
+    case 0: {
+        char e[256];
+        if (!cJSON_IsString(v) || !v->valuestring) {
+            got(g, v);
+            return fail(err, "%s: listen must be a string \"host:port\" (%s)", path, g);
+        }
+        if (proto_config_listen_parse(v->valuestring, c->listen_host, &c->listen_port, e))
+            return fail(err, "%s: listen: %s", path, e);
+        return 0;
+    }
+    case 1:
+        if (get_whole(path, v, 0, 1024, &d, err)) return -1;
+        c->threads = (int)d;
+        return 0;
+    case 2:
+        if (get_whole(path, v, 1, 1048576, &d, err)) return -1;
+        c->cache_mib = (size_t)d;
+        return 0;
+    case 3:
+        return get_dir(path, v, c->data_dir, sizeof c->data_dir, err);
+    case 4:
+        return get_dir(path, v, c->web_dir, sizeof c->web_dir, err);
+    case 5:
+        if (get_whole(path, v, 1, 8192, &d, err)) return -1;
+        c->tile_rows = (int)d;
+        return 0;
+    case 6:
+        if (get_whole(path, v, 1024, 1073741824.0, &d, err)) return -1;
+        c->max_body_bytes = (size_t)d;
+        return 0;
+    case 7:
+        if (get_whole(path, v, 1, 1000000, &d, err)) return -1;
+        c->max_queue = (int)d;
+        return 0;
+    case 8:
+        d = cJSON_IsNumber(v) ? v->valuedouble : NAN;
+        if (!isfinite(d) || d < 0 || d > 86400) {
+            got(g, v);
+            return fail(err, "%s: shutdown_timeout_s must be a number of seconds in 0..86400 (%s)",
+                        path, g);
+        }
+        c->shutdown_timeout_s = d;
+        return 0;
+    case 9:
+        if (get_whole(path, v, 2, 1024, &d, err)) return -1;
+        c->max_phantom_n = (int)d;
+        return 0;
+    }
+    return fail(err, "%s: internal error: key %d", path, k);
+}
+
+int proto_config_load(const char *path, proto_config *c, char err[256]) {
+    err[0] = '\0';
+    if (!path || !path[0]) return fail(err, "config file: no path given");
+    size_t len = 0;
+    char *buf = read_file(path, &len, err);
+    if (!buf) return -1;
+    if (scan_text(path, buf, len, 0, err)) {
+        free(buf);
+        return -1;
+    }
+    const char *end = NULL;
+    cJSON *root = cJSON_ParseWithLengthOpts(buf, len + 1, &end, 1);
+    if (!root) {
+        /* cJSON's position is where it gave up; for some errors (a trailing comma) that is the
+         * end of the text, so there we name the last line with text and hedge. */
+        size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : len;
+        if (off < len) {
+            fail(err, "%s:%d: invalid JSON", path, line_of(buf, off));
+        } else {
+            size_t last = len;
+            while (last > 0 && strchr(" \t\r\n", buf[last - 1])) last--;
+            fail(err, "%s:%d: invalid JSON (%s)", path, line_of(buf, last ? last - 1 : 0),
+                 last ? "at or before the end: a missing or extra ',', '}' or ']'?"
+                      : "the file is empty");
+        }
+        free(buf);
+        return -1;
+    }
+    int rc = scan_text(path, buf, len, 1, err);
+    free(buf);
+    if (rc) {
+        cJSON_Delete(root);
+        return -1;
+    }
+    if (!cJSON_IsObject(root)) {
+        char g[64];
+        got(g, root);
+        cJSON_Delete(root);
+        return fail(err, "%s: must hold a JSON object (%s)", path, g);
+    }
+
+    /* Keys first (unknown, repeated), then the values in the file's order into a copy. */
+    proto_config tmp = *c;
+    unsigned char seen[NKEYS] = {0};
+    for (const cJSON *it = root->child; it && rc == 0; it = it->next) {
+        const char *k = it->string ? it->string : "";
+        int idx = -1;
+        for (int i = 0; i < NKEYS; i++)
+            if (strcmp(k, config_keys[i]) == 0) idx = i;
+        char name[48];
+        sanitize(name, k);
+        if (idx < 0)
+            rc = fail(err,
+                      "%s: %s: unknown key (known: listen, threads, cache_mib, data_dir, "
+                      "web_dir, tile_rows, max_body_bytes, max_queue, shutdown_timeout_s, "
+                      "max_phantom_n)",
+                      path, name);
+        else if (seen[idx]++)
+            rc = fail(err, "%s: %s: given twice", path, name);
+    }
+    for (const cJSON *it = root->child; it && rc == 0; it = it->next) {
+        int idx = 0;
+        while (strcmp(it->string, config_keys[idx]) != 0) idx++; /* known: checked above */
+        rc = apply(path, idx, it, &tmp, err);
+    }
+    cJSON_Delete(root);
+    if (rc == 0) *c = tmp;
+    return rc;
+}

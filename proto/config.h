@@ -1,0 +1,49 @@
+/* config.h - the server's configuration: built-in defaults, a JSON file (config/cohray.json),
+ * and the "host:port" form of --listen.
+ *
+ * The daemon starts from proto_config_default(), applies the file if one is given, then its
+ * command-line flags. Like requests, the file is checked strictly: every field is optional, but
+ * an unknown key (usually a typo), a repeated key or a bad value is an error naming the file and
+ * the key, so a mistake cannot silently leave a default in force. Plain struct, no globals. */
+#ifndef COHRAY_CONFIG_H
+#define COHRAY_CONFIG_H
+
+#include <stddef.h>
+
+typedef struct proto_config {
+    char listen_host[64];      /* a host name, an IPv4 address or an IPv6 address (no brackets) */
+    int listen_port;           /* 0..65535; 0 = any free port (tests) */
+    int threads;               /* worker threads, 0..1024; 0 = one per core */
+    size_t cache_mib;          /* volume cache budget in MiB, >= 1 */
+    char data_dir[512];        /* volumes are looked up here */
+    char web_dir[512];         /* the viewer's static files */
+    int tile_rows;             /* scanlines per tile when a request gives none */
+    size_t max_body_bytes;     /* request body limit (413 beyond) */
+    int max_queue;             /* render jobs queued or running before 503 */
+    double shutdown_timeout_s; /* how long a graceful stop waits for renders in flight */
+    int max_phantom_n;         /* largest "phantom:NAME:N" a request may ask for */
+} proto_config;
+
+/* 127.0.0.1:8080, threads 0, cache 1024 MiB, "data", "web", tile_rows 8, max body 1 MiB,
+ * max queue 64, shutdown timeout 10 s, max phantom 512. */
+void proto_config_default(proto_config *c);
+
+/* Reads the JSON object in file `path` over *c: the keys it has replace those fields, the others
+ * keep their values. Keys and ranges:
+ *   "listen": "host:port" (see below)      "threads": 0..1024
+ *   "cache_mib": 1..1048576                "data_dir", "web_dir": non-empty, < 512 bytes
+ *   "tile_rows": 1..8192                   "max_body_bytes": 1024..1073741824
+ *   "max_queue": 1..1000000                "shutdown_timeout_s": 0..86400 (any real number)
+ *   "max_phantom_n": 2..1024
+ * Returns 0, or -1 with err = "PATH: KEY ..." (or "PATH: ..." / "PATH:LINE: ..." for the file as
+ * a whole); *c is then unchanged. */
+int proto_config_load(const char *path, proto_config *c, char err[256]);
+
+/* Parses "host:port" for --listen and the file's "listen": "127.0.0.1:8080", "localhost:0",
+ * "[::1]:8080" (an IPv6 address in brackets; host gets it without them). Rejected: a missing host
+ * (":8080": say 0.0.0.0:8080 to listen on every interface, not by accident), a missing port, an
+ * unbracketed IPv6 address, a port outside 0..65535 or with anything but digits. Returns 0, or
+ * -1 with err (host and port are then unchanged). */
+int proto_config_listen_parse(const char *s, char host[64], int *port, char err[256]);
+
+#endif
