@@ -1,4 +1,5 @@
-/* stats.c - builds the stats JSON from a frame's counters and timings (see stats.h).
+/* stats.c - builds the stats JSON from a frame's counters and timings, and the server-wide stats
+ * JSON of GET /api/stats from the server's counters (see stats.h).
  *
  * Built with cJSON (the one JSON library, kept inside proto/): it escapes strings, writes a
  * non-finite number as null, and prints whole doubles without a fraction, so counters read back
@@ -7,6 +8,7 @@
 
 #include <cjson/cJSON.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -111,6 +113,104 @@ char *proto_stats_json(const rc_stats *s, const proto_timing *t) {
     /* A copy from our own malloc, so "caller frees with free()" holds whatever allocator cJSON
      * was given (cJSON_InitHooks). */
     char *out = txt ? strdup(txt) : NULL;
+    cJSON_free(txt);
+    return out;
+}
+
+/* ---- the server's stats -------------------------------------------------------------------- */
+
+/* The caller's in-flight list, parsed (so what we emit is valid JSON whatever it holds), or []
+ * for NULL, or null for text that is not one JSON array. NULL only when out of memory. */
+static cJSON *in_flight_item(const char *json) {
+    if (!json) return cJSON_CreateArray();
+    const char *end = NULL;
+    cJSON *a = cJSON_ParseWithOpts(json, &end, 1); /* 1: nothing may follow the array */
+    if (a && cJSON_IsArray(a)) return a;
+    cJSON_Delete(a);
+    return cJSON_CreateNull();
+}
+
+char *proto_server_stats_json(const proto_server_metrics *m, const proto_cache_stats *c,
+                              int queue_jobs, int max_queue, int threads,
+                              const char *in_flight_json) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateObject();
+    if (!root) return NULL;
+
+    add_ms(root, "uptime_s", m->uptime_s, &bad); /* 3 decimals: the same rounding suits s */
+    add_num(root, "threads", threads, &bad);
+
+    cJSON *rq = add_obj(root, "requests", &bad);
+    if (rq) {
+        add_u64(rq, "total", m->requests, &bad);
+        cJSON *bs = add_obj(rq, "by_status", &bad);
+        int n = m->nstatus < 0 ? 0 : m->nstatus > PROTO_STATUS_MAX ? PROTO_STATUS_MAX : m->nstatus;
+        for (int i = 0; bs && i < n; i++) {
+            char k[16];
+            snprintf(k, sizeof k, "%d", m->status[i]);
+            add_u64(bs, k, m->status_count[i], &bad);
+        }
+        if (bs && m->status_other) add_u64(bs, "other", m->status_other, &bad);
+    }
+    cJSON *lt = add_obj(root, "latency_ms", &bad);
+    if (lt) {
+        add_ms(lt, "p50", m->latency_p50_ms, &bad);
+        add_ms(lt, "p90", m->latency_p90_ms, &bad);
+        add_ms(lt, "p99", m->latency_p99_ms, &bad);
+        add_ms(lt, "max", m->latency_max_ms, &bad);
+    }
+    cJSON *rn = add_obj(root, "renders", &bad);
+    if (rn) {
+        add_u64(rn, "completed", m->renders, &bad);
+        add_u64(rn, "cancelled", m->renders_cancelled, &bad);
+        add_ms(rn, "render_ms", m->render_ms_total, &bad);
+    }
+    cJSON *tl = add_obj(root, "tiles", &bad);
+    if (tl) {
+        add_u64(tl, "rendered", m->tiles_rendered, &bad);
+        add_u64(tl, "skipped", m->tiles_skipped, &bad);
+        add_ms(tl, "per_second", m->tiles_per_second, &bad);
+    }
+    cJSON *ca = add_obj(root, "cache", &bad);
+    if (ca) {
+        add_u64(ca, "hits", c->hits, &bad);
+        add_u64(ca, "misses", c->misses, &bad);
+        add_u64(ca, "loads", c->loads, &bad);
+        add_u64(ca, "load_failures", c->load_failures, &bad);
+        add_u64(ca, "evictions", c->evictions, &bad);
+        add_u64(ca, "bytes", c->bytes, &bad);
+        add_u64(ca, "budget", c->budget, &bad);
+        add_num(ca, "loaded", c->entries_loaded, &bad);
+    }
+    cJSON *qu = add_obj(root, "queue", &bad);
+    if (qu) {
+        add_num(qu, "jobs", queue_jobs, &bad);
+        add_num(qu, "max", max_queue, &bad);
+    }
+    cJSON *to = add_obj(root, "totals", &bad);
+    if (to) {
+        add_u64(to, "rays", m->totals.rays, &bad);
+        cJSON *cl = add_obj(to, "cells", &bad);
+        if (cl) {
+            add_u64(cl, "blank", m->totals.cells_blank, &bad);
+            add_u64(cl, "voxel", m->totals.cells_voxel, &bad);
+            add_u64(cl, "complex", m->totals.cells_complex, &bad);
+        }
+        cJSON *sp = add_obj(to, "splits", &bad);
+        if (sp) {
+            add_u64(sp, "computed", m->totals.splits_computed, &bad);
+            add_u64(sp, "reused", m->totals.splits_reused, &bad);
+        }
+    }
+    cJSON *fl = in_flight_item(in_flight_json);
+    if (!fl || !cJSON_AddItemToObject(root, "in_flight", fl)) {
+        cJSON_Delete(fl);
+        bad = 1;
+    }
+
+    char *txt = bad ? NULL : cJSON_PrintUnformatted(root);
+    cJSON_Delete(root);
+    char *out = txt ? strdup(txt) : NULL; /* ours to free(), as in proto_stats_json() */
     cJSON_free(txt);
     return out;
 }
