@@ -61,8 +61,9 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
             u[k] = cos(Q) * u0[k] + sin(Q) * r0[k];
             r[k] = cos(Q) * r0[k] - sin(Q) * u0[k];
         }
-        double dist = p->projection == CAM_ORTHO ? 2 * R : R / sin(p->fov * DEG / 2);
-        for (int k = 0; k < 3; k++) c->eye[k] = ctr[k] + dist * e[k];
+        for (int k = 0; k < 3; k++)
+            c->eye[k] = p->projection == CAM_ORTHO ? ctr[k] + 2 * R * e[k]
+                                                   : ctr[k] + e[k] * R / sin(p->fov * DEG / 2);
     } else {
         double d[3];
         for (int k = 0; k < 3; k++) {
@@ -98,28 +99,35 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
     memcpy(c->fwd, f, sizeof c->fwd);
     memcpy(c->right, r, sizeof c->right);
     memcpy(c->up, u, sizeof c->up);
-    double aspect = (double)width / height;
+    c->aspect = (double)width / height;
     if (p->projection == CAM_ORTHO) {
-        c->half_h = R / p->zoom; /* h = 2R / zoom */
-        c->half_w = c->half_h * aspect;
+        c->h = 2 * R / p->zoom;
+        c->w = c->h * width / height;
+        c->half_h = c->h / 2;
+        c->half_w = c->w / 2;
     } else {
-        c->half_h = tan(p->fov * DEG / (2 * p->zoom));
-        c->half_w = c->half_h * aspect;
+        if (!(p->fov / p->zoom < 180)) {
+            snprintf(err, 256, "camera.fov / camera.zoom must be below 180 degrees (the view "
+                               "angle; got %g / %g)", p->fov, p->zoom);
+            return -1;
+        }
+        c->t = tan(p->fov * DEG / (2 * p->zoom));
+        c->half_h = c->t;
+        c->half_w = c->t * c->aspect;
     }
-    c->du = 2 * c->half_w / width;
-    c->dv = 2 * c->half_h / height;
     return 0;
 }
 
 void cam_ray(const cam *c, double i, double j, double org[3], double dir[3]) {
-    double a = ((i + 0.5) / c->width - 0.5) * 2 * c->half_w;  /* along right */
-    double b = (0.5 - (j + 0.5) / c->height) * 2 * c->half_h; /* along up */
     if (c->projection == CAM_ORTHO) {
+        double a = ((i + 0.5) / c->width - 0.5) * c->w, b = (0.5 - (j + 0.5) / c->height) * c->h;
         for (int k = 0; k < 3; k++) {
             org[k] = c->eye[k] + a * c->right[k] + b * c->up[k];
             dir[k] = c->fwd[k];
         }
     } else {
+        double a = (2 * (i + 0.5) / c->width - 1) * c->t * c->aspect;
+        double b = (1 - 2 * (j + 0.5) / c->height) * c->t;
         double d[3];
         for (int k = 0; k < 3; k++) d[k] = c->fwd[k] + a * c->right[k] + b * c->up[k];
         double L = norm(d);

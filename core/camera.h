@@ -24,10 +24,12 @@ typedef struct cam {
     double fwd[3];   /* unit view direction */
     double right[3]; /* unit */
     double up[3];    /* unit */
-    /* orthographic: the world size of one pixel step along right and up; perspective: the
-     * tangent-space size of one pixel step (t*W/H*2/W and t*2/H). */
-    double du, dv;
-    double half_w, half_h; /* orthographic: half view width and height; perspective: t*W/H, t */
+    /* orthographic: view width and height (h = 2R/zoom, w = h*W/H); perspective: t =
+     * tan(F/(2 zoom)) and W/H. Rays are computed from these in the order DESIGN.md writes the
+     * formulas, so that an independent implementation of them gets the same doubles: a ray
+     * that lies exactly in a sample plane there lies exactly in it here. */
+    double w, h, t, aspect;
+    double half_w, half_h; /* orthographic: w/2, h/2; perspective: t*W/H, t */
 } cam;
 
 /* Sets defaults: orthographic, angles 0, zoom 1, fov 30. */

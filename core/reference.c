@@ -49,9 +49,13 @@ static double ref_value(const ref_ray *r, const int c[3], const double s[8], dou
     double l[3];
     for (int k = 0; k < 3; k++) l[k] = (r->o[k] + t * r->d[k]) / r->sp[k] - c[k];
     double x = l[0], y = l[1], z = l[2];
-    return s[0] * (1 - x) * (1 - y) * (1 - z) + s[1] * x * (1 - y) * (1 - z) +
-           s[2] * (1 - x) * y * (1 - z) + s[3] * x * y * (1 - z) + s[4] * (1 - x) * (1 - y) * z +
-           s[5] * x * (1 - y) * z + s[6] * (1 - x) * y * z + s[7] * x * y * z;
+    /* Nested lerps, not the sum of eight weighted corners: a lerp between equal values returns
+     * that value exactly, so a ray inside a face or along an edge whose samples sit exactly on
+     * a material boundary stays on it (the weighted sum rounds to a hair above or below). */
+    double a = s[0] + x * (s[1] - s[0]), b = s[2] + x * (s[3] - s[2]);
+    double c0 = s[4] + x * (s[5] - s[4]), d = s[6] + x * (s[7] - s[6]);
+    double e = a + y * (b - a), g = c0 + y * (d - c0);
+    return e + z * (g - e);
 }
 
 typedef struct ref_acc {

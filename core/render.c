@@ -372,29 +372,18 @@ void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st
     double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3];
     vol_extent(v, hi);
     coh_reset(&s->coh);
-    int ortho = c->projection == CAM_ORTHO;
-    /* Orthographic: the step from one pixel's origin to the next, in world and grid units. */
-    double dorg[3], dp0[3], dphase[3];
-    for (int k = 0; k < 3; k++) {
-        dorg[k] = c->du * c->right[k];
-        dp0[k] = dorg[k] / sp[k];
-    }
+    /* Every ray comes from the camera formula itself, not from the previous ray plus a
+     * constant: summed increments drift in the last bits, and a ray that the formula puts
+     * exactly in a sample plane (axis-aligned views, data whose values sit on a material
+     * boundary) must stay exactly in it, or its material can flip for the whole ray. Along the
+     * ray, the plane crossings are still additions (walk.h). */
     for (int j = y0; j < y1; j++) {
         double org[3], dir[3];
         walk_ray r;
         float *row = rgba + (size_t)j * f->width * 4;
         for (int i = 0; i < f->width; i++) {
-            if (!ortho || i == 0) {
-                cam_ray(c, i, j, org, dir);
-                walk_ray_set(&r, org, dir, sp);
-                for (int k = 0; k < 3; k++) dphase[k] = -dp0[k] * r.inv[k];
-            } else {
-                for (int k = 0; k < 3; k++) {
-                    org[k] += dorg[k];
-                    r.p0[k] += dp0[k];
-                    r.phase[k] += dphase[k];
-                }
-            }
+            cam_ray(c, i, j, org, dir);
+            walk_ray_set(&r, org, dir, sp);
             integ I;
             integ_begin(&I, &f->mats, f->opt.min_transmittance);
             st->rays++;

@@ -2,9 +2,10 @@
  *
  * The ray is taken in grid units: P(t) = P0 + t V per axis, with sample i at coordinate i. The
  * crossings of one plane family are t_m = m * invV + phase (phase = -P0 * invV), so the next
- * crossing is the last one plus the constant |invV| (an addition per step), and for parallel rays
- * the phase of the next ray in a scanline is this ray's plus a constant (the paper's "additions
- * only" across rays). The same walker runs on cells (scale 1) and on bricks (scale VOL_BRICK):
+ * crossing is the last one plus the constant |invV| (an addition per step: the paper's
+ * "additions only" along a ray). (Across parallel rays the phase also differs by a constant, but
+ * render.c computes each ray from the camera formula instead: summed increments drift in the
+ * last bits, which matters for rays lying exactly in a sample plane.) The same walker runs on cells (scale 1) and on bricks (scale VOL_BRICK):
  * it visits the grid units between [t, t_end] in order, each once, with the parameter interval
  * the ray spends in it. Zero-length visits (a ray through an edge) are possible and harmless.
  *

@@ -5,9 +5,8 @@
  * ending at min(tn[axis], t1), stopping when that reaches t1 or the walk leaves the range. Three
  * uses are checked: the cell walk over the whole grid (scale 1, lo = 0, hi = n - 2), the brick walk
  * (scale VOL_BRICK), and the two-level walk (bricks, then the cells of each brick between the
- * brick's entry and exit, walk_begin restricted to the brick: how coherent_ray + walk_cells used
- * the walker when these tests were written). The brick jumps inside render.c's coherent_ray are
- * static there and not covered here.
+ * brick's entry and exit, walk_begin restricted to the brick: how coherent_ray + walk_cells use
+ * the walker).
  *
  * The brute force shares nothing with the walker: every plane crossing t = (m s - o) / d of every
  * axis inside (t0, t1) is listed directly in world units, sorted, and the unit of each interval is
@@ -424,170 +423,9 @@ static void test_known(void) {
         CHECK(WV[i].c[0] == i && WV[i].c[1] == i && WV[i].c[2] == i, "known 4 visit %d", i);
 }
 
-/* Orthographic scanlines, as rc_render_tile: the first ray of a row is fresh (cam_ray +
- * walk_ray_set), every next one is the previous plus constants (org += du*right, p0 += dp0,
- * phase += -dp0*inv). The incremental ray must walk the same cells as a fresh ray for that pixel,
- * with crossings within 1e-9.
- *
- * Why 1e-9 holds: the phase after i additions is off by at most i/2 ulps of max|phase| (plus the
- * same for p0 and the origin). For views at least a degree off every axis, |inv| <= ~60 per grid
- * unit and |p0| <= ~3R, so with R <= ~50 grid units and W <= 512 that is below 512 * 1e4 * 1.1e-16
- * = 6e-10. An axis the view is parallel to has inv = 0 exactly: phase 0, no error at all. */
-static int g_ties; /* fresh/incremental cells mapped across a face the ray lies in */
-
-static void incremental_rows(const cam_params *cp, const scene *s, int W, int H, int strict,
-                             stats *st, double *worst_phase, double *bound_ratio, int *over) {
-    cam c;
-    char err[256];
-    if (cam_setup(&c, cp, s->ext, W, H, err) != 0) {
-        CHECK(0, "cam_setup: %s", err);
-        return;
-    }
-    double lo[3] = {0, 0, 0}, dorg[3], dp0[3], dphase[3];
-    for (int k = 0; k < 3; k++) {
-        dorg[k] = c.du * c.right[k];
-        dp0[k] = dorg[k] / s->sp[k];
-    }
-    int clo[3] = {0, 0, 0}, chi[3] = {s->ncell[0] - 1, s->ncell[1] - 1, s->ncell[2] - 1};
-    for (int j = 0; j < H; j += H / 4 + 1) {
-        double org[3], dir[3];
-        walk_ray r;
-        double maxphase = 0;
-        for (int i = 0; i < W; i++) {
-            if (i == 0) {
-                cam_ray(&c, i, j, org, dir);
-                walk_ray_set(&r, org, dir, s->sp);
-                for (int k = 0; k < 3; k++) dphase[k] = -dp0[k] * r.inv[k];
-            } else {
-                for (int k = 0; k < 3; k++) {
-                    org[k] += dorg[k];
-                    r.p0[k] += dp0[k];
-                    r.phase[k] += dphase[k];
-                }
-            }
-            double forg[3], fdir[3];
-            walk_ray fr;
-            cam_ray(&c, i, j, forg, fdir);
-            walk_ray_set(&fr, forg, fdir, s->sp);
-            double dph = 0;
-            for (int k = 0; k < 3; k++) {
-                dph = fmax(dph, fabs(r.phase[k] - fr.phase[k]));
-                maxphase = fmax(maxphase, fabs(fr.phase[k]));
-                CHECK(r.v[k] == fr.v[k] && r.inv[k] == fr.inv[k], "same direction");
-            }
-            if (dph > *worst_phase) *worst_phase = dph;
-            /* Analytic bound: the origin's coordinate is a sum of terms of magnitude up to
-             * |eye| + half_w |right| + half_h |up| (they may cancel to a small p0), each pixel
-             * step rounds p0 and the phase by an ulp of that magnitude times |inv|, and the
-             * fresh ray's own origin carries the same rounding: (i + 4) eps of it. */
-            double mag = 1;
-            for (int k = 0; k < 3; k++)
-                mag = fmax(mag, fabs(fr.inv[k]) *
-                                    (fabs(c.eye[k]) + c.half_w * fabs(c.right[k]) +
-                                     c.half_h * fabs(c.up[k])) /
-                                    s->sp[k]);
-            mag = fmax(mag, maxphase);
-            double bound = (i + 4) * DBL_EPSILON * mag;
-            if (dph / bound > *bound_ratio) *bound_ratio = dph / bound;
-            st->rays++;
-            double t0, t1, ft0, ft1;
-            int h = clip_ray(org, dir, lo, s->ext, &t0, &t1);
-            int fh = clip_ray(forg, fdir, lo, s->ext, &ft0, &ft1);
-            if (!h || !fh) {
-                /* Only at the very silhouette can the two disagree (origins differ by
-                 * rounding): then the piece is a sliver. */
-                if (h != fh) CHECK(h ? t1 - t0 < 1e-9 : ft1 - ft0 < 1e-9, "hit/miss differ");
-                continue;
-            }
-            st->hits++;
-            int nw = keep_long(WV, walk_list(&r, t0, t1, 1, clo, chi, WV, MAXV));
-            int nb = keep_long(BV, walk_list(&fr, ft0, ft1, 1, clo, chi, BV, MAXV));
-            double off = 0;
-            for (int q = 0; q < nw && q < nb; q++)
-                off = fmax(off, fmax(fabs(WV[q].ta - BV[q].ta), fabs(WV[q].tb - BV[q].tb)));
-            if (off > 1e-9) (*over)++;
-            /* An axis the ray does not move along (v = 0) with the origin exactly on a plane:
-             * the incremental origin may sit an ulp below it and the fresh one on it, so the two
-             * pick the cells either side of a face the ray lies in. Both are right (the
-             * trilinear value is the same on the shared face); map the fresh cell to the
-             * incremental one there, and compare the rest exactly. */
-            for (int k = 0; k < 3; k++) {
-                double pk = fr.p0[k];
-                if (r.v[k] == 0 && fabs(pk - nearbyint(pk)) < 1e-9)
-                    for (int q = 0; q < nb && q < nw; q++)
-                        if (abs(BV[q].c[k] - WV[q].c[k]) == 1) BV[q].c[k] = WV[q].c[k], g_ties++;
-            }
-            compare("incremental", st->rays, WV, nw, BV, nb, strict ? 1e-9 : 1e-9 + 2 * dph, st);
-        }
-    }
-}
-
-static void test_incremental(void) {
-    stats st = {0};
-    double worst = 0, ratio = 0;
-    int over = 0;
-    for (int g = 0; g < 40; g++) {
-        scene s;
-        make_scene(&s, g % 2 ? 20 : 60, g % 3 == 0);
-        cam_params cp;
-        cam_params_default(&cp);
-        /* Generic angles, at least a degree off every axis, plus exactly axis-aligned views. */
-        if (g % 5 == 4) {
-            cp.azimuth = 90 * irange(0, 3);
-            cp.elevation = g % 10 == 4 ? 0 : 90 * (irange(0, 1) ? 1 : -1);
-        } else {
-            do {
-                cp.azimuth = urange(-180, 180);
-            } while (fabs(remainder(cp.azimuth, 90)) < 1);
-            do {
-                cp.elevation = urange(-89, 89);
-            } while (fabs(cp.elevation) < 1);
-            cp.roll = urange(-180, 180);
-        }
-        cp.zoom = urange(1.5, 4);
-        int W = irange(64, 512);
-        incremental_rows(&cp, &s, W, (int)(W * urange(0.5, 1.5)), 1, &st, &worst, &ratio, &over);
-    }
-    CHECK(st.mismatched == 0 && over == 0,
-          "incremental rays: %d differ from fresh ones (%d by > 1e-9)", st.mismatched, over);
-    CHECK(worst <= 1e-9, "incremental phase drift %g > 1e-9", worst);
-    CHECK(st.hits > st.rays / 5, "enough incremental hits: %d of %d", st.hits, st.rays);
-    printf("  incremental: %d rays, %d hits, worst phase drift %.3g (%.2f of the analytic bound), "
-           "%d face ties\n",
-           st.rays, st.hits, worst, ratio, g_ties);
-}
-
-/* Views a hair off an axis: |inv| is huge on that axis, so the phase is huge and its incremental
- * drift is no longer below 1e-9 in absolute terms. It is still within the analytic bound (a few
- * ulps of |phase| per pixel), and since the ray moves < 1e-4 grid units along that axis over the
- * whole box, the drift moves that axis's plane crossings, not the cells of the others: the cells
- * must still match (tolerance on crossings: 1e-9 + twice the drift). Reported for the record. */
-static void test_incremental_near_axis(void) {
-    stats st = {0};
-    double worst = 0, ratio = 0;
-    int over = 0;
-    for (int g = 0; g < 12; g++) {
-        scene s;
-        make_scene(&s, 60, 1);
-        cam_params cp;
-        cam_params_default(&cp);
-        cp.azimuth = (g % 3) * 0.001 + 90 * (g % 4) + 1e-4;
-        cp.elevation = (g % 2) * 1e-3;
-        cp.zoom = 2;
-        incremental_rows(&cp, &s, 512, 256, 0, &st, &worst, &ratio, &over);
-    }
-    CHECK(ratio <= 1.0, "near-axis phase drift beyond the analytic bound (ratio %g)", ratio);
-    CHECK(st.mismatched == 0, "near-axis incremental rays: %d walk other cells", st.mismatched);
-    printf("  near-axis incremental: %d rays, %d hits, worst phase drift %.3g (%.2f of bound), "
-           "%d rays with crossings off by > 1e-9 (worst %.3g)\n",
-           st.rays, st.hits, worst, ratio, over, st.worst_dt);
-}
-
 int main(void) {
     test_known();
     test_random();
     test_on_planes();
-    test_incremental();
-    test_incremental_near_axis();
     return CHECK_DONE();
 }
