@@ -4,7 +4,7 @@ CXX     ?= c++
 OPT     ?= -O2
 CFLAGS  += -std=c11 $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP
 CXXFLAGS+= -std=c++17 $(OPT) -g -Wall -Wextra -pthread -MMD -MP
-LDLIBS  += -lteem -lcjson -lOpenImageIO -lOpenImageIO_Util -lz -lm -lpthread -lstdc++
+LDLIBS  += -lmicrohttpd -lteem -lcjson -lOpenImageIO -lOpenImageIO_Util -lz -lm -lpthread -lstdc++
 BUILD   ?= build
 BIN     ?= bin
 
@@ -21,7 +21,7 @@ TEST_SRC  := $(wildcard tests/test_*.c)
 TEST_BIN  := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
-PROGS     := $(BIN)/cohray-render
+PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server
 
 .PHONY: all deps data test asan bench run format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
@@ -46,6 +46,10 @@ $(BIN)/cohray-render: $(BUILD)/server/render_main.o $(LIB)
 	@mkdir -p $(BIN)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
 
+$(BIN)/cohray-server: $(BUILD)/server/main.o $(LIB)
+	@mkdir -p $(BIN)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
+
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIB)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIB)
@@ -66,9 +70,10 @@ data:
 bench: all data
 	@sh bench/run.sh $(BUILD) $(BIN)
 
-run: all
-	$(BIN)/cohray-render config/demo.json -o demo.png
-	@echo "wrote demo.png"
+# The server on the default config (config/cohray.json), in the foreground: it prints its URL
+# and a curl command that renders a phantom. Ctrl-C stops it.
+run: $(PROGS)
+	$(BIN)/cohray-server
 
 format:
 	clang-format -i core/*.[ch] proto/*.[ch] proto/*.cpp server/*.[ch] tests/*.[ch] bench/*.[ch]

@@ -1,0 +1,185 @@
+/* reply.c - the JSON bodies of cohray-server's replies, and base64 (see reply.h).
+ *
+ * Built with cJSON like stats.c: it escapes the strings (error messages quote user input, ids
+ * come from file names) and writes non-finite numbers as null. */
+#include "reply.h"
+
+#include <cjson/cJSON.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* cJSON's text copied into our own malloc, so "free() it" holds whatever allocator cJSON was
+ * given (cJSON_InitHooks). Deletes root. */
+static char *finish(cJSON *root, int bad) {
+    char *txt = (!bad && root) ? cJSON_PrintUnformatted(root) : NULL;
+    cJSON_Delete(root);
+    char *out = txt ? strdup(txt) : NULL;
+    cJSON_free(txt);
+    return out;
+}
+
+/* The cJSON_Add* calls return NULL on failure; one flag collects them all. */
+static void add_num(cJSON *o, const char *k, double v, int *bad) {
+    if (!cJSON_AddNumberToObject(o, k, v)) *bad = 1;
+}
+static void add_str(cJSON *o, const char *k, const char *v, int *bad) {
+    if (!(v ? cJSON_AddStringToObject(o, k, v) : cJSON_AddNullToObject(o, k))) *bad = 1;
+}
+static void add_bool(cJSON *o, const char *k, int v, int *bad) {
+    if (!cJSON_AddBoolToObject(o, k, v ? 1 : 0)) *bad = 1;
+}
+static void add_null(cJSON *o, const char *k, int *bad) {
+    if (!cJSON_AddNullToObject(o, k)) *bad = 1;
+}
+static void add_triple(cJSON *o, const char *k, double a, double b, double c, int n, int *bad) {
+    double v[3] = {a, b, c};
+    cJSON *arr = cJSON_CreateDoubleArray(v, n);
+    if (!arr || !cJSON_AddItemToObject(o, k, arr)) {
+        cJSON_Delete(arr);
+        *bad = 1;
+    }
+}
+
+char *proto_error_json(const char *msg, const char *field) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateObject();
+    if (!root) return NULL;
+    add_str(root, "error", msg ? msg : "error", &bad);
+    add_str(root, "field", field ? field : "", &bad);
+    return finish(root, bad);
+}
+
+static cJSON *volume_obj(const proto_volume_info *v, int *bad) {
+    cJSON *o = cJSON_CreateObject();
+    if (!o) {
+        *bad = 1;
+        return NULL;
+    }
+    add_str(o, "id", v->id ? v->id : "", bad);
+    add_str(o, "source", v->source, bad);
+    add_bool(o, "loaded", v->loaded, bad);
+    add_bool(o, "loading", v->loading, bad);
+    add_num(o, "refs", v->refs, bad);
+    if (v->loaded) {
+        add_triple(o, "dims", v->nx, v->ny, v->nz, 3, bad);
+        add_triple(o, "spacing", v->sx, v->sy, v->sz, 3, bad);
+        add_str(o, "type", v->type, bad);
+        add_triple(o, "range", v->vmin, v->vmax, 0, 2, bad);
+        add_num(o, "bytes", v->bytes, bad);
+        add_num(o, "load_ms", v->load_ms, bad);
+    } else {
+        /* README: "dims and the rest are null until loaded". */
+        static const char *const keys[] = {"dims", "spacing", "type", "range", "bytes", "load_ms"};
+        for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++) add_null(o, keys[i], bad);
+    }
+    return o;
+}
+
+char *proto_volume_json(const proto_volume_info *v) {
+    int bad = 0;
+    cJSON *root = volume_obj(v, &bad);
+    return finish(root, bad);
+}
+
+char *proto_volumes_json(const proto_volume_info *v, int n) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateObject();
+    if (!root) return NULL;
+    cJSON *arr = cJSON_AddArrayToObject(root, "volumes");
+    if (!arr) bad = 1;
+    for (int i = 0; arr && i < n; i++) {
+        cJSON *o = volume_obj(&v[i], &bad);
+        if (o && !cJSON_AddItemToArray(arr, o)) {
+            cJSON_Delete(o);
+            bad = 1;
+        }
+    }
+    return finish(root, bad);
+}
+
+char *proto_health_json(double uptime_s, int threads, int jobs) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateObject();
+    if (!root) return NULL;
+    add_str(root, "status", "ok", &bad);
+    add_num(root, "uptime_s", uptime_s, &bad);
+    add_num(root, "threads", threads, &bad);
+    add_num(root, "jobs", jobs, &bad);
+    return finish(root, bad);
+}
+
+char *proto_render_json(const char *b64, const char *format, int width, int height,
+                        const char *stats_json) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateObject();
+    if (!root) return NULL;
+    add_str(root, "image", b64 ? b64 : "", &bad);
+    add_str(root, "format", format, &bad);
+    add_num(root, "width", width, &bad);
+    add_num(root, "height", height, &bad);
+    cJSON *st = stats_json ? cJSON_Parse(stats_json) : NULL;
+    if (!st) st = cJSON_CreateNull();
+    if (!st || !cJSON_AddItemToObject(root, "stats", st)) {
+        cJSON_Delete(st);
+        bad = 1;
+    }
+    return finish(root, bad);
+}
+
+char *proto_in_flight_json(const proto_render_progress *p, int n) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateArray();
+    if (!root) return NULL;
+    for (int i = 0; i < n && !bad; i++) {
+        cJSON *o = cJSON_CreateObject();
+        if (!o || !cJSON_AddItemToArray(root, o)) {
+            cJSON_Delete(o);
+            bad = 1;
+            break;
+        }
+        add_num(o, "id", (double)p[i].id, &bad);
+        add_str(o, "volume", p[i].volume, &bad);
+        add_num(o, "width", p[i].width, &bad);
+        add_num(o, "height", p[i].height, &bad);
+        add_str(o, "state", p[i].loading ? "loading" : "rendering", &bad);
+        add_num(o, "tiles_done", p[i].tiles_done, &bad);
+        add_num(o, "tiles_total", p[i].tiles_total, &bad);
+        add_num(o, "progress",
+                p[i].tiles_total > 0 ? (double)p[i].tiles_done / p[i].tiles_total : 0, &bad);
+        add_num(o, "elapsed_ms", (double)(long long)(p[i].elapsed_ms * 1000 + 0.5) / 1000, &bad);
+    }
+    return finish(root, bad);
+}
+
+char *proto_base64(const unsigned char *data, size_t len, size_t *out_len) {
+    static const char tab[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    if (len > (SIZE_MAX - 1) / 4 * 3 - 3) return NULL; /* the output size would overflow */
+    size_t n = (len + 2) / 3 * 4;
+    char *out = malloc(n + 1);
+    if (!out) return NULL;
+    size_t i = 0, o = 0;
+    for (; i + 3 <= len; i += 3) {
+        uint32_t v = (uint32_t)data[i] << 16 | (uint32_t)data[i + 1] << 8 | data[i + 2];
+        out[o++] = tab[v >> 18];
+        out[o++] = tab[(v >> 12) & 63];
+        out[o++] = tab[(v >> 6) & 63];
+        out[o++] = tab[v & 63];
+    }
+    if (len - i == 1) {
+        uint32_t v = (uint32_t)data[i] << 16;
+        out[o++] = tab[v >> 18];
+        out[o++] = tab[(v >> 12) & 63];
+        out[o++] = '=';
+        out[o++] = '=';
+    } else if (len - i == 2) {
+        uint32_t v = (uint32_t)data[i] << 16 | (uint32_t)data[i + 1] << 8;
+        out[o++] = tab[v >> 18];
+        out[o++] = tab[(v >> 12) & 63];
+        out[o++] = tab[(v >> 6) & 63];
+        out[o++] = '=';
+    }
+    out[o] = '\0';
+    if (out_len) *out_len = o;
+    return out;
+}

@@ -1,0 +1,65 @@
+/* reply.h - the JSON bodies of cohray-server's replies (other than the stats), and base64.
+ *
+ * server/http builds every JSON body through these functions: cJSON lives only in proto/, and
+ * proto knows nothing of the server's structs (dependencies point server -> proto -> core), so
+ * the server copies what it reports into the plain structs below first. Shapes are the ones in
+ * README.md "HTTP API". Every function returns a malloc'd NUL-terminated string the caller
+ * frees with free(), or NULL when out of memory. Thread-safe; no globals. */
+#ifndef COHRAY_REPLY_H
+#define COHRAY_REPLY_H
+
+#include <stddef.h>
+
+/* `{"error": msg, "field": field}`; field NULL or "" is written as "" (the request as a whole
+ * is at fault, or the route). */
+char *proto_error_json(const char *msg, const char *field);
+
+/* One catalog entry, as GET /api/volumes reports it. The fields from nx on are only meaningful
+ * when loaded is nonzero; they are written as null otherwise. */
+typedef struct proto_volume_info {
+    const char *id;     /* not NULL */
+    const char *source; /* NULL: null */
+    int loaded, loading, refs;
+    int nx, ny, nz;
+    double sx, sy, sz;
+    const char *type; /* "u8", ...; NULL: null */
+    double vmin, vmax;
+    double bytes; /* samples + bricks */
+    double load_ms;
+} proto_volume_info;
+
+/* `{"id": .., "source": .., "loaded": bool, "loading": bool, "refs": n, "dims": [nx,ny,nz],
+ * "spacing": [sx,sy,sz], "type": .., "range": [min,max], "bytes": n, "load_ms": ms}`. */
+char *proto_volume_json(const proto_volume_info *v);
+/* `{"volumes": [entry, ...]}`. */
+char *proto_volumes_json(const proto_volume_info *v, int n);
+
+/* `{"status": "ok", "uptime_s": .., "threads": .., "jobs": ..}` for GET /api/health. */
+char *proto_health_json(double uptime_s, int threads, int jobs);
+
+/* `{"image": b64, "format": format, "width": w, "height": h, "stats": {...}}` for a render
+ * answered with response "json". stats_json is the text proto_stats_json() made; it is embedded
+ * as an object (null if it does not parse). */
+char *proto_render_json(const char *b64, const char *format, int width, int height,
+                        const char *stats_json);
+
+/* One render in flight, for GET /api/stats "in_flight". */
+typedef struct proto_render_progress {
+    unsigned long long id; /* the server's sequence number of the render */
+    char volume[128];
+    int width, height;
+    int loading; /* 1: waiting for the volume; the tile counts are then 0 */
+    int tiles_done, tiles_total;
+    double elapsed_ms; /* since the request arrived */
+} proto_render_progress;
+
+/* `[{"id": n, "volume": .., "width": .., "height": .., "state": "loading" | "rendering",
+ * "tiles_done": .., "tiles_total": .., "progress": 0..1, "elapsed_ms": ..}, ...]`, the
+ * in_flight_json that proto_server_stats_json() takes. */
+char *proto_in_flight_json(const proto_render_progress *p, int n);
+
+/* Standard base64 (RFC 4648, with '=' padding, no line breaks) of len bytes. *out_len (may be
+ * NULL) gets the length without the NUL. */
+char *proto_base64(const unsigned char *data, size_t len, size_t *out_len);
+
+#endif
