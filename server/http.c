@@ -1,7 +1,7 @@
 /* http.c - cohray-server's routes on libmicrohttpd (see http.h; the API is README.md "HTTP API").
  *
  * The only file that includes libmicrohttpd. The daemon runs one internal polling thread with
- * epoll and suspend/resume (the mode /work/shared/NOTES-deps.md verified with our own pool;
+ * epoll and suspend/resume (the mode shared/NOTES-deps.md verified with our own pool;
  * thread-per-connection with suspend hangs). Everything slow happens elsewhere:
  *
  *   access handler, first call   route and method; a Content-Length over the cap is answered

@@ -11,19 +11,8 @@
 #include <float.h>
 #include <stdint.h>
 
-static uint64_t rng_s = 0x243F6A8885A308D3ull;
-static uint64_t rng_u64(void) {
-    rng_s ^= rng_s << 13;
-    rng_s ^= rng_s >> 7;
-    rng_s ^= rng_s << 17;
-    return rng_s;
-}
-static double urand(void) {
-    return (double)(rng_u64() >> 11) * 0x1p-53;
-}
-static double urange(double a, double b) {
-    return a + (b - a) * urand();
-}
+#define RNG_SEED 0x243F6A8885A308D3ull
+#include "rng.h"
 
 static const double LO[3] = {0, 0, 0}, HI[3] = {2, 3, 4};
 

@@ -12,22 +12,8 @@
 #include <stdint.h>
 #include <string.h>
 
-static uint64_t rng_s = 0x452821E638D01377ull;
-static uint64_t rng_u64(void) {
-    rng_s ^= rng_s << 13;
-    rng_s ^= rng_s >> 7;
-    rng_s ^= rng_s << 17;
-    return rng_s;
-}
-static double urand(void) {
-    return (double)(rng_u64() >> 11) * 0x1p-53;
-}
-static double urange(double a, double b) {
-    return a + (b - a) * urand();
-}
-static int irange(int a, int b) {
-    return a + (int)(rng_u64() % (uint64_t)(b - a + 1));
-}
+#define RNG_SEED 0x452821E638D01377ull
+#include "rng.h"
 
 static mat_set MS;
 #define NM 6

@@ -22,22 +22,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-static uint64_t rng_s = 0xA4093822299F31D0ull;
-static uint64_t rng_u64(void) {
-    rng_s ^= rng_s << 13;
-    rng_s ^= rng_s >> 7;
-    rng_s ^= rng_s << 17;
-    return rng_s;
-}
-static double urand(void) {
-    return (double)(rng_u64() >> 11) * 0x1p-53;
-}
-static double urange(double a, double b) {
-    return a + (b - a) * urand();
-}
-static int irange(int a, int b) {
-    return a + (int)(rng_u64() % (uint64_t)(b - a + 1));
-}
+#define RNG_SEED 0xA4093822299F31D0ull
+#include "rng.h"
 
 static mat M(double lo, double hi, float r, float g, float b, double w) {
     mat m = {lo, hi, {r, g, b}, w};

@@ -17,22 +17,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-static uint64_t rng_s = 0x082EFA98EC4E6C89ull;
-static uint64_t rng_u64(void) {
-    rng_s ^= rng_s << 13;
-    rng_s ^= rng_s >> 7;
-    rng_s ^= rng_s << 17;
-    return rng_s;
-}
-static double urand(void) {
-    return (double)(rng_u64() >> 11) * 0x1p-53;
-}
-static double urange(double a, double b) {
-    return a + (b - a) * urand();
-}
-static int irange(int a, int b) {
-    return a + (int)(rng_u64() % (uint64_t)(b - a + 1));
-}
+#define RNG_SEED 0x082EFA98EC4E6C89ull
+#include "rng.h"
 
 /* Trilinear value at local (x, y, z), by lerps (the textbook form, not the A..H expansion). */
 static double trilinear(const float c[8], double x, double y, double z) {

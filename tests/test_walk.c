@@ -28,22 +28,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-static uint64_t rng_s = 0x13198A2E03707344ull;
-static uint64_t rng_u64(void) {
-    rng_s ^= rng_s << 13;
-    rng_s ^= rng_s >> 7;
-    rng_s ^= rng_s << 17;
-    return rng_s;
-}
-static double urand(void) {
-    return (double)(rng_u64() >> 11) * 0x1p-53;
-}
-static double urange(double a, double b) {
-    return a + (b - a) * urand();
-}
-static int irange(int a, int b) {
-    return a + (int)(rng_u64() % (uint64_t)(b - a + 1));
-}
+#define RNG_SEED 0x13198A2E03707344ull
+#include "rng.h"
 
 #define MAXV   8192
 #define SLIVER 1e-9
