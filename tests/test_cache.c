@@ -20,59 +20,7 @@
 #include <time.h>
 #include <unistd.h>
 
-static void sleep_ms(long ms) {
-    struct timespec ts = {ms / 1000, (ms % 1000) * 1000000L};
-    while (nanosleep(&ts, &ts) != 0) {
-    }
-}
-
-static double now_s(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
-}
-
-/* ---- a counter others can wait on ---- */
-
-typedef struct latch {
-    pthread_mutex_t mu;
-    pthread_cond_t cv;
-    int n;
-} latch;
-
-static void latch_init(latch *l) {
-    pthread_mutex_init(&l->mu, NULL);
-    pthread_cond_init(&l->cv, NULL);
-    l->n = 0;
-}
-static void latch_destroy(latch *l) {
-    pthread_cond_destroy(&l->cv);
-    pthread_mutex_destroy(&l->mu);
-}
-static void latch_add(latch *l) {
-    pthread_mutex_lock(&l->mu);
-    l->n++;
-    pthread_cond_broadcast(&l->cv);
-    pthread_mutex_unlock(&l->mu);
-}
-static int latch_get(latch *l) {
-    pthread_mutex_lock(&l->mu);
-    int n = l->n;
-    pthread_mutex_unlock(&l->mu);
-    return n;
-}
-/* Waits until the count reaches n or 10 s pass; returns 1 when reached. */
-static int latch_wait(latch *l, int n) {
-    struct timespec dl;
-    clock_gettime(CLOCK_REALTIME, &dl);
-    dl.tv_sec += 10;
-    pthread_mutex_lock(&l->mu);
-    int rc = 0;
-    while (l->n < n && rc == 0) rc = pthread_cond_timedwait(&l->cv, &l->mu, &dl);
-    int ok = l->n >= n;
-    pthread_mutex_unlock(&l->mu);
-    return ok;
-}
+#include "latch.h"
 
 /* ---- the gate: a job holding every worker until opened ---- */
 
