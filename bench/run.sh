@@ -1,8 +1,13 @@
 #!/bin/sh
 # run.sh BUILD BIN - make bench: the accuracy/speed table (bench/accuracy.c) on the phantoms
-# and on every real volume prepared under data/ (make data), JSON into bench/out/.
+# and on every real volume prepared under data/ (make data), then cohray-server's latency and
+# throughput under load (bench/latency.c, which starts the server from BIN); JSON into bench/out/.
 BUILD=${1:-build}
+BIN=${2:-bin}   # kept before `set --` below clears the arguments
 mkdir -p bench/out
 set --
 for f in data/*.nhdr data/*.nrrd; do [ -f "$f" ] && set -- "$@" "$f"; done
-"$BUILD"/bench/accuracy "$@"
+"$BUILD"/bench/accuracy "$@"; rc=$?
+# Both run even if the first fails; either failing fails make bench.
+COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1
+exit $rc

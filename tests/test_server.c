@@ -681,6 +681,7 @@ static int server_start(server *s, const char *name, const char *threads, const 
         /* Only async-signal-safe calls here. The server must not outlive a crashed test, and
          * gets SIGPIPE's default back (we ignore it) so it is tested as a user starts it. */
         prctl(PR_SET_PDEATHSIG, SIGKILL);
+        setpgid(0, 0); /* its own group: a hung server is killed with whatever it started */
         struct sigaction sa;
         memset(&sa, 0, sizeof sa);
         sa.sa_handler = SIG_DFL;
@@ -731,7 +732,7 @@ static int server_start(server *s, const char *name, const char *threads, const 
     if (port <= 0) {
         /* Killing it closes the pipe, so the drain thread ends and can be joined before the
          * caller's struct goes away. */
-        kill(s->pid, SIGKILL);
+        kill(-s->pid, SIGKILL);
         waitpid(s->pid, NULL, 0);
         s->pid = -1;
         if (s->draining) pthread_join(s->drain, NULL);
@@ -759,7 +760,7 @@ static int server_stop(server *s, double timeout_ms) {
                 break;
             }
             if (now_ms() > deadline) {
-                kill(s->pid, SIGKILL);
+                kill(-s->pid, SIGKILL);
                 waitpid(s->pid, &st, 0);
                 rc = -1;
                 break;
