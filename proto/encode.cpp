@@ -222,9 +222,14 @@ int encode_impl(enc_format fmt, const float *rgba, int width, int height, int qu
         return 0;
     }
     case ENC_PNG: {
-        std::vector<uint8_t> u8(n * 4);
-        img_to_u8_buf(rgba, n, 4, u8.data());
-        ImageSpec spec(width, height, 4, TypeDesc::UINT8);
+        /* An opaque frame (the usual case: an opaque background) is written as RGB: the same
+         * pixels to any reader (a PNG without alpha is opaque), a quarter less to compress. */
+        bool opaque = true;
+        for (size_t i = 0; i < n && opaque; i++) opaque = img_to_u8(rgba[i * 4 + 3]) == 255;
+        const int nch = opaque ? 3 : 4;
+        std::vector<uint8_t> u8(n * nch);
+        img_to_u8_buf(rgba, n, nch, u8.data());
+        ImageSpec spec(width, height, nch, TypeDesc::UINT8);
         spec.attribute("png:compressionLevel", 1);
         spec.attribute("png:filter", 16); /* PNG_FILTER_SUB */
         if (oiio_write("memory.png", spec, u8.data(), bytes, err)) return -1;
