@@ -5,6 +5,7 @@
 #include <string.h>
 #include <strings.h>
 
+#include "mhd_load.h"
 #include "nrrd_load.h"
 #include "phantom.h"
 
@@ -14,7 +15,8 @@ static int ends_with(const char *s, const char *suffix) {
 }
 
 int vol_load_supported(const char *path) {
-    return ends_with(path, ".nrrd") || ends_with(path, ".nhdr");
+    return ends_with(path, ".nrrd") || ends_with(path, ".nhdr") || ends_with(path, ".mhd") ||
+           ends_with(path, ".mha");
 }
 
 vol *vol_load(const char *spec, char err[256]) {
@@ -23,8 +25,9 @@ vol *vol_load(const char *spec, char err[256]) {
     int r = ph_parse(spec, &kind, &n, err);
     if (r < 0) return NULL;
     if (r > 0) return ph_new(kind, n, err);
-    if (vol_load_supported(spec)) return nrrd_load(spec, err);
+    if (ends_with(spec, ".nrrd") || ends_with(spec, ".nhdr")) return nrrd_load(spec, err);
+    if (ends_with(spec, ".mhd") || ends_with(spec, ".mha")) return mhd_load(spec, err);
     snprintf(err, 256, "%s: unknown volume format (supported: phantom:tangent|nested|ml[:N], "
-                       ".nrrd, .nhdr)", spec);
+                       ".nrrd, .nhdr, .mhd, .mha)", spec);
     return NULL;
 }
