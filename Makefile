@@ -2,9 +2,9 @@
 CC      ?= cc
 CXX     ?= c++
 OPT     ?= -O2
-CFLAGS  += -std=c11 $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP
+CFLAGS  += -std=c11 $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP -I/usr/include/nifti
 CXXFLAGS+= -std=c++17 $(OPT) -g -Wall -Wextra -pthread -MMD -MP
-LDLIBS  += -lmicrohttpd -lteem -lcjson -lOpenImageIO -lOpenImageIO_Util -lz -lm -lpthread -lstdc++
+LDLIBS  += -lmicrohttpd -lteem -lnifti2 -lznz -lcjson -lOpenImageIO -lOpenImageIO_Util -lz -lm -lpthread -lstdc++
 BUILD   ?= build
 BIN     ?= bin
 

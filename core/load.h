@@ -1,7 +1,7 @@
 /* load.h - one entry point for every volume source: a phantom spec or a file path.
  *
  * vol_load() dispatches "phantom:NAME[:N]" to phantom.c and files by extension (.nrrd, .nhdr,
- * .mhd, .mha) to their loader; new formats join here. Returns a finished volume owned by the caller, or
+ * .mhd, .mha, .nii, .nii.gz, .hdr/.img) to their loader; new formats join here. Returns a finished volume owned by the caller, or
  * NULL with err (which names the source). Thread-safe when the loaders are. */
 #ifndef COHRAY_LOAD_H
 #define COHRAY_LOAD_H

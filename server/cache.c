@@ -211,8 +211,13 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
     for (size_t i = 0; i < nn && rc == 0; i++) {
         const char *name = names[i];
         char id[CACHE_ID_MAX];
+        /* The id drops the extension, and a compression suffix before it (x.nii.gz -> x). */
         const char *dot = strrchr(name, '.');
         size_t idlen = dot ? (size_t)(dot - name) : strlen(name);
+        if (dot && strcmp(dot, ".gz") == 0) {
+            const char *d2 = memrchr(name, '.', idlen);
+            if (d2) idlen = (size_t)(d2 - name);
+        }
         if (idlen == 0 || idlen >= sizeof id) continue;
         memcpy(id, name, idlen);
         id[idlen] = '\0';
