@@ -6,7 +6,7 @@
  * pool, with max error and PSNR against the reference and the renderer's counters. Then the
  * headline ratios: coherent time / time of the fastest fixed step whose max error is no worse
  * (steps keep halving past 0.125 until one matches or the step reaches MIN_STEP), and
- * t(1 thread) / t(2 threads). Prints a table and writes the same figures as JSON.
+ * t(1 thread) / t(2 threads), from alternating one- and two-thread renders. Prints a table and writes the same figures as JSON.
  *
  * usage: accuracy [--size N] [--runs R] [--json FILE] [--quick] [VOLUME...]
  * VOLUME: extra volumes (files) to add as scenes, with materials spread over their range. */
@@ -266,12 +266,26 @@ int main(int argc, char **argv) {
                 if (fixed[nf].d.max_abs <= coh.d.max_abs) matched = nf;
                 nf++;
             }
-            /* Threads: the same coherent frame on one thread. */
+            /* Threads: the same coherent frame on one thread and on two, alternately, so a
+             * burst of load elsewhere on the machine hits both sides of a ratio; the median
+             * of the per-pair ratios. */
             o.algorithm = RC_COHERENT;
-            run_one(p1, s, &cp, &o, size, runs, ref, img, &coh1);
+            double ratios[64], t1s[64];
+            int npairs = runs < 64 ? runs : 64;
+            for (int r = 0; r < npairs; r++) {
+                result a, b;
+                run_one(p2, s, &cp, &o, size, 1, NULL, img, &a);
+                run_one(p1, s, &cp, &o, size, 1, NULL, img, &b);
+                ratios[r] = b.ms / a.ms;
+                t1s[r] = b.ms;
+            }
+            qsort(ratios, (size_t)npairs, sizeof *ratios, cmp_double);
+            qsort(t1s, (size_t)npairs, sizeof *t1s, cmp_double);
+            coh1 = coh;
+            coh1.ms = t1s[npairs / 2];
             json_row(j, "coherent", 0, &coh, 1);
             double half = fixed[1].ms / coh.ms;
-            double scaling = coh1.ms / coh.ms;
+            double scaling = ratios[npairs / 2];
             if (half < 1) all_faster_than_half = 0;
             if (coh.d.max_abs > worst_err) worst_err = coh.d.max_abs;
             if (scaling < min_scaling) min_scaling = scaling;
@@ -293,8 +307,9 @@ int main(int argc, char **argv) {
             }
             if (worst_ratio_match == 0 || match_ratio < worst_ratio_match)
                 worst_ratio_match = match_ratio;
-            printf("  -> t(1 thread) / t(2 threads) = %.1f / %.1f ms = %.2f\n", coh1.ms, coh.ms,
-                   scaling);
+            printf("  -> t(1 thread) / t(2 threads) = %.2f (median of %d alternating pairs; "
+                   "medians %.1f / %.1f ms)\n",
+                   scaling, npairs, coh1.ms, coh.ms);
             fprintf(j, "    ], \"fixed_half_over_coherent\": %.3f, \"matching_fixed_step\": %g, "
                        "\"matching_fixed_over_coherent\": %.3f, \"matched\": %s, "
                        "\"t1_over_t2\": %.3f}%s\n",
