@@ -270,7 +270,7 @@ int main(int argc, char **argv) {
              * burst of load elsewhere on the machine hits both sides of a ratio; the median
              * of the per-pair ratios. */
             o.algorithm = RC_COHERENT;
-            double ratios[64], t1s[64];
+            double ratios[64], t1s[64], t2s[64];
             int npairs = runs < 64 ? runs : 64;
             for (int r = 0; r < npairs; r++) {
                 result a, b;
@@ -278,9 +278,11 @@ int main(int argc, char **argv) {
                 run_one(p1, s, &cp, &o, size, 1, NULL, img, &b);
                 ratios[r] = b.ms / a.ms;
                 t1s[r] = b.ms;
+                t2s[r] = a.ms;
             }
             qsort(ratios, (size_t)npairs, sizeof *ratios, cmp_double);
             qsort(t1s, (size_t)npairs, sizeof *t1s, cmp_double);
+            qsort(t2s, (size_t)npairs, sizeof *t2s, cmp_double);
             coh1 = coh;
             coh1.ms = t1s[npairs / 2];
             json_row(j, "coherent", 0, &coh, 1);
@@ -309,7 +311,7 @@ int main(int argc, char **argv) {
                 worst_ratio_match = match_ratio;
             printf("  -> t(1 thread) / t(2 threads) = %.2f (median of %d alternating pairs; "
                    "medians %.1f / %.1f ms)\n",
-                   scaling, npairs, coh1.ms, coh.ms);
+                   scaling, npairs, coh1.ms, t2s[npairs / 2]);
             fprintf(j, "    ], \"fixed_half_over_coherent\": %.3f, \"matching_fixed_step\": %g, "
                        "\"matching_fixed_over_coherent\": %.3f, \"matched\": %s, "
                        "\"t1_over_t2\": %.3f}%s\n",
