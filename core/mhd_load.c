@@ -11,6 +11,7 @@
  * MetaIO is C++ and reports through std::cerr, and its reader trusts the header's sizes, so
  * this is a reader of our own, in the style of nrrd_load.c. */
 #include "mhd_load.h"
+#include "sample_io.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -31,18 +32,6 @@
 /* Longest header we read. Real headers are a few hundred bytes; the cap bounds the read of a
  * file that is not a MetaImage header at all. */
 #define HEADER_MAX ((size_t)64 << 10)
-
-/* "path: message". A long path keeps its end, which names the file. */
-static void fail(char err[256], const char *path, const char *fmt, ...) {
-    size_t len = strlen(path);
-    int w = len > 120 ? snprintf(err, 256, "...%s: ", path + len - 117)
-                      : snprintf(err, 256, "%s: ", path);
-    if (w < 0 || w >= 256) return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err + w, 256 - (size_t)w, fmt, ap);
-    va_end(ap);
-}
 
 /* ---- header text ---- */
 
@@ -96,14 +85,12 @@ typedef struct {
 
 typedef struct {
     const char *name;
-    vol_type type;
-    size_t size; /* bytes per sample in the file */
+    sio_type sio; /* the file's sample type (sample_io.h says what it loads as) */
 } elem_type;
 enum { M_UCHAR, M_CHAR, M_USHORT, M_SHORT, M_UINT, M_INT, M_FLOAT, M_DOUBLE };
-static const elem_type elem_types[] = {{"MET_UCHAR", VOL_U8, 1},   {"MET_CHAR", VOL_I16, 1},
-                                       {"MET_USHORT", VOL_U16, 2}, {"MET_SHORT", VOL_I16, 2},
-                                       {"MET_UINT", VOL_F32, 4},   {"MET_INT", VOL_F32, 4},
-                                       {"MET_FLOAT", VOL_F32, 4},  {"MET_DOUBLE", VOL_F32, 8}};
+static const elem_type elem_types[] = {
+    {"MET_UCHAR", SIO_U8}, {"MET_CHAR", SIO_I8}, {"MET_USHORT", SIO_U16}, {"MET_SHORT", SIO_I16},
+    {"MET_UINT", SIO_U32}, {"MET_INT", SIO_I32}, {"MET_FLOAT", SIO_F32},  {"MET_DOUBLE", SIO_F64}};
 
 static int is_space(char c) {
     return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
@@ -168,8 +155,8 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
         char *nl = memchr(line, '\n', len - pos);
         if (!nl) {
             if (!complete) {
-                fail(err, path, "header is longer than %zu bytes (or has no ElementDataFile)",
-                     HEADER_MAX);
+                sio_fail(err, path, "header is longer than %zu bytes (or has no ElementDataFile)",
+                         HEADER_MAX);
                 return -1;
             }
             nl = buf + len; /* last line without a newline */
@@ -178,7 +165,7 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
         line_no++;
         for (const char *q = line; q < nl; q++) /* text only (UTF-8 allowed in values) */
             if (((unsigned char)*q < 0x20 && !is_space(*q)) || *q == 0x7f) {
-                fail(err, path, "line %d holds binary bytes: not a MetaImage header", line_no);
+                sio_fail(err, path, "line %d holds binary bytes: not a MetaImage header", line_no);
                 return -1;
             }
         *nl = '\0';
@@ -191,8 +178,8 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
                 size_t i = 0;
                 for (; i < 40 && p[i]; i++) shown[i] = (unsigned char)p[i] < 0x80 ? p[i] : '?';
                 shown[i] = '\0';
-                fail(err, path, "line %d (\"%s\") is not \"Key = Value\"%s", line_no, shown,
-                     line_no == 1 ? ": not a MetaImage header" : "");
+                sio_fail(err, path, "line %d (\"%s\") is not \"Key = Value\"%s", line_no, shown,
+                         line_no == 1 ? ": not a MetaImage header" : "");
                 return -1;
             }
             char *kend = eq;
@@ -204,7 +191,7 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
             while (vend > v && is_space(vend[-1])) vend--;
             *vend = '\0';
             if (!*p) {
-                fail(err, path, "line %d has no key before '='", line_no);
+                sio_fail(err, path, "line %d has no key before '='", line_no);
                 return -1;
             }
             int k = -1;
@@ -212,7 +199,7 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
                 if (strcasecmp(p, key_names[i]) == 0) k = i;
             if (k >= 0) {
                 if (h->val[k]) {
-                    fail(err, path, "%s is given twice", key_names[k]);
+                    sio_fail(err, path, "%s is given twice", key_names[k]);
                     return -1;
                 }
                 h->val[k] = v;
@@ -226,14 +213,15 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
         pos = next;
     }
     if (!complete) {
-        fail(err, path, "header is longer than %zu bytes (or has no ElementDataFile)", HEADER_MAX);
+        sio_fail(err, path, "header is longer than %zu bytes (or has no ElementDataFile)",
+                 HEADER_MAX);
         return -1;
     }
     if (line_no == 0) {
-        fail(err, path, "empty file: not a MetaImage header");
+        sio_fail(err, path, "empty file: not a MetaImage header");
         return -1;
     }
-    fail(err, path, "no ElementDataFile (it must end the header)");
+    sio_fail(err, path, "no ElementDataFile (it must end the header)");
     return -1;
 }
 
@@ -241,45 +229,46 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
 static int check_header(const char *path, mhd_header *h, char err[256]) {
     const char *const *val = h->val;
     if (val[K_OBJECTTYPE] && strcasecmp(val[K_OBJECTTYPE], "Image") != 0) {
-        fail(err, path, "ObjectType = %.40s: only Image is supported", val[K_OBJECTTYPE]);
+        sio_fail(err, path, "ObjectType = %.40s: only Image is supported", val[K_OBJECTTYPE]);
         return -1;
     }
     static const int required[] = {K_NDIMS, K_DIMSIZE, K_ELEMTYPE};
     for (size_t i = 0; i < sizeof required / sizeof required[0]; i++)
         if (!val[required[i]]) {
-            fail(err, path, "no %s in the header", key_names[required[i]]);
+            sio_fail(err, path, "no %s in the header", key_names[required[i]]);
             return -1;
         }
     long long nd;
     if (parse_ll(val[K_NDIMS], 0, INT_MAX, &nd) != 0) {
-        fail(err, path, "NDims = %.40s is not a number", val[K_NDIMS]);
+        sio_fail(err, path, "NDims = %.40s is not a number", val[K_NDIMS]);
         return -1;
     }
     if (nd != 3 && nd != 4) {
-        fail(err, path, "NDims = %lld: need 3-D data (or 4-D with one time step)", nd);
+        sio_fail(err, path, "NDims = %lld: need 3-D data (or 4-D with one time step)", nd);
         return -1;
     }
     int ndims = (int)nd;
     double d[4];
     if (parse_list(val[K_DIMSIZE], ndims, 1, 0, LLONG_MAX, d) != 0) {
-        fail(err, path, "DimSize = %.60s: need %d non-negative integers", val[K_DIMSIZE], ndims);
+        sio_fail(err, path, "DimSize = %.60s: need %d non-negative integers", val[K_DIMSIZE],
+                 ndims);
         return -1;
     }
     for (int c = 0; c < 3; c++) {
         if (d[c] < 2 || d[c] > VOL_MAX_DIM) {
-            fail(err, path, "DimSize %d is %.0f, need 2..%d", c, d[c], VOL_MAX_DIM);
+            sio_fail(err, path, "DimSize %d is %.0f, need 2..%d", c, d[c], VOL_MAX_DIM);
             return -1;
         }
         h->n[c] = (int)d[c];
     }
     if (ndims == 4 && d[3] != 1) {
-        fail(err, path, "4-D data with %.0f time steps: only one is supported", d[3]);
+        sio_fail(err, path, "4-D data with %.0f time steps: only one is supported", d[3]);
         return -1;
     }
     size_t xy = (size_t)h->n[0] * (size_t)h->n[1]; /* each <= 2^14: no overflow */
     if ((size_t)h->n[2] > VOL_MAX_SAMPLES / xy) {
-        fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", h->n[0], h->n[1],
-             h->n[2], (size_t)VOL_MAX_SAMPLES);
+        sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", h->n[0],
+                 h->n[1], h->n[2], (size_t)VOL_MAX_SAMPLES);
         return -1;
     }
 
@@ -289,12 +278,12 @@ static int check_header(const char *path, mhd_header *h, char err[256]) {
     if (sval) {
         double s[4];
         if (parse_list(sval, ndims, 0, 0, 0, s) != 0) {
-            fail(err, path, "%s = %.60s: need %d numbers", skey, sval, ndims);
+            sio_fail(err, path, "%s = %.60s: need %d numbers", skey, sval, ndims);
             return -1;
         }
         for (int c = 0; c < 3; c++) {
             if (!(isfinite(s[c]) && s[c] > 0)) {
-                fail(err, path, "%s %d is %g, must be finite and > 0", skey, c, s[c]);
+                sio_fail(err, path, "%s %d is %g, must be finite and > 0", skey, c, s[c]);
                 return -1;
             }
             h->s[c] = s[c];
@@ -305,53 +294,54 @@ static int check_header(const char *path, mhd_header *h, char err[256]) {
     for (int i = 0; i < (int)(sizeof elem_types / sizeof elem_types[0]); i++)
         if (strcasecmp(val[K_ELEMTYPE], elem_types[i].name) == 0) h->mtype = i;
     if (h->mtype < 0) {
-        fail(err, path,
-             "ElementType = %.40s is not supported (MET_UCHAR, MET_CHAR, MET_USHORT, MET_SHORT, "
-             "MET_UINT, MET_INT, MET_FLOAT, MET_DOUBLE)",
-             val[K_ELEMTYPE]);
+        sio_fail(
+            err, path,
+            "ElementType = %.40s is not supported (MET_UCHAR, MET_CHAR, MET_USHORT, MET_SHORT, "
+            "MET_UINT, MET_INT, MET_FLOAT, MET_DOUBLE)",
+            val[K_ELEMTYPE]);
         return -1;
     }
 
     if (val[K_CHANNELS]) {
         long long ch;
         if (parse_ll(val[K_CHANNELS], 0, INT_MAX, &ch) != 0 || ch != 1) {
-            fail(err, path, "ElementNumberOfChannels = %.40s: only 1 is supported",
-                 val[K_CHANNELS]);
+            sio_fail(err, path, "ElementNumberOfChannels = %.40s: only 1 is supported",
+                     val[K_CHANNELS]);
             return -1;
         }
     }
     int binary = 1;
     if (val[K_BINARY] && parse_bool(val[K_BINARY], &binary) != 0) {
-        fail(err, path, "BinaryData = %.40s: need True or False", val[K_BINARY]);
+        sio_fail(err, path, "BinaryData = %.40s: need True or False", val[K_BINARY]);
         return -1;
     }
     if (!binary) {
-        fail(err, path, "BinaryData = False (text samples) is not supported");
+        sio_fail(err, path, "BinaryData = False (text samples) is not supported");
         return -1;
     }
     int msb = 0, emsb = 0;
     if (val[K_MSB] && parse_bool(val[K_MSB], &msb) != 0) {
-        fail(err, path, "BinaryDataByteOrderMSB = %.40s: need True or False", val[K_MSB]);
+        sio_fail(err, path, "BinaryDataByteOrderMSB = %.40s: need True or False", val[K_MSB]);
         return -1;
     }
     if (val[K_ELEM_MSB] && parse_bool(val[K_ELEM_MSB], &emsb) != 0) {
-        fail(err, path, "ElementByteOrderMSB = %.40s: need True or False", val[K_ELEM_MSB]);
+        sio_fail(err, path, "ElementByteOrderMSB = %.40s: need True or False", val[K_ELEM_MSB]);
         return -1;
     }
     if (val[K_MSB] && val[K_ELEM_MSB] && msb != emsb) {
-        fail(err, path, "BinaryDataByteOrderMSB and ElementByteOrderMSB disagree");
+        sio_fail(err, path, "BinaryDataByteOrderMSB and ElementByteOrderMSB disagree");
         return -1;
     }
     h->big = msb || emsb;
     h->compressed = 0;
     if (val[K_COMPRESSED] && parse_bool(val[K_COMPRESSED], &h->compressed) != 0) {
-        fail(err, path, "CompressedData = %.40s: need True or False", val[K_COMPRESSED]);
+        sio_fail(err, path, "CompressedData = %.40s: need True or False", val[K_COMPRESSED]);
         return -1;
     }
     h->csize = -1;
     if (val[K_CSIZE]) {
         if (parse_ll(val[K_CSIZE], 0, LLONG_MAX, &h->csize) != 0) {
-            fail(err, path, "CompressedDataSize = %.40s is not a byte count", val[K_CSIZE]);
+            sio_fail(err, path, "CompressedDataSize = %.40s is not a byte count", val[K_CSIZE]);
             return -1;
         }
         /* 0 is MetaIO's "not given"; the size means nothing without compression */
@@ -359,11 +349,11 @@ static int check_header(const char *path, mhd_header *h, char err[256]) {
     }
     h->header_size = 0;
     if (val[K_HEADERSIZE] && parse_ll(val[K_HEADERSIZE], -1, LLONG_MAX, &h->header_size) != 0) {
-        fail(err, path, "HeaderSize = %.40s: need a byte count or -1", val[K_HEADERSIZE]);
+        sio_fail(err, path, "HeaderSize = %.40s: need a byte count or -1", val[K_HEADERSIZE]);
         return -1;
     }
     if (h->header_size == -1 && h->compressed && h->csize < 0) {
-        fail(err, path, "HeaderSize = -1 with compressed data needs CompressedDataSize");
+        sio_fail(err, path, "HeaderSize = -1 with compressed data needs CompressedDataSize");
         return -1;
     }
 
@@ -371,25 +361,27 @@ static int check_header(const char *path, mhd_header *h, char err[256]) {
     h->local = strcasecmp(df, "LOCAL") == 0;
     if (h->local) return 0;
     if (!*df) {
-        fail(err, path, "ElementDataFile is empty");
+        sio_fail(err, path, "ElementDataFile is empty");
         return -1;
     }
     if (strcasecmp(df, "LIST") == 0 || strncasecmp(df, "LIST ", 5) == 0) {
-        fail(err, path, "ElementDataFile = LIST (one file per slice) is not supported");
+        sio_fail(err, path, "ElementDataFile = LIST (one file per slice) is not supported");
         return -1;
     }
     if (strchr(df, '%')) {
-        fail(err, path, "ElementDataFile = %.60s: numbered file patterns are not supported", df);
+        sio_fail(err, path, "ElementDataFile = %.60s: numbered file patterns are not supported",
+                 df);
         return -1;
     }
     if (df[0] == '/' || df[0] == '\\') {
-        fail(err, path, "ElementDataFile %.60s is absolute; it must be relative to the header", df);
+        sio_fail(err, path, "ElementDataFile %.60s is absolute; it must be relative to the header",
+                 df);
         return -1;
     }
     for (const char *p = df; *p;) { /* no ".." component, with either separator */
         size_t l = strcspn(p, "/\\");
         if (l == 2 && p[0] == '.' && p[1] == '.') {
-            fail(err, path, "ElementDataFile %.60s leaves the header's directory (\"..\")", df);
+            sio_fail(err, path, "ElementDataFile %.60s leaves the header's directory (\"..\")", df);
             return -1;
         }
         p += l;
@@ -427,32 +419,6 @@ static FILE *open_regular(const char *path, long long *size, char why[160]) {
     }
     *size = (long long)st.st_size;
     return f;
-}
-
-static int host_is_big_endian(void) {
-    const uint16_t one = 1;
-    uint8_t first;
-    memcpy(&first, &one, 1);
-    return first == 0;
-}
-
-static void swap_bytes(uint8_t *p, size_t count, size_t size) {
-    for (size_t i = 0; i < count; i++, p += size)
-        for (size_t a = 0, b = size - 1; a < b; a++, b--) {
-            uint8_t t = p[a];
-            p[a] = p[b], p[b] = t;
-        }
-}
-
-/* Exactly `want` raw bytes from the current position. */
-static int read_raw(FILE *f, uint8_t *dst, size_t want, char why[160]) {
-    size_t got = fread(dst, 1, want, f);
-    if (got == want) return 0;
-    if (ferror(f))
-        snprintf(why, 160, "read error: %s", strerror(errno));
-    else
-        snprintf(why, 160, "data is truncated: it ends after %zu of %zu bytes", got, want);
-    return -1;
 }
 
 /* A zlib (or gzip: MetaIO's reader takes both) stream of at most `csize` bytes (-1: to the end
@@ -524,56 +490,6 @@ static int read_zlib(FILE *f, long long csize, uint8_t *dst, size_t want, char w
     return rc;
 }
 
-#define WIDEN(src_t, dst_t)                                                                        \
-    do {                                                                                           \
-        const src_t *s_ = src;                                                                     \
-        dst_t *d_ = v->data;                                                                       \
-        for (size_t i_ = 0; i_ < count; i_++) d_[i_] = (dst_t)s_[i_];                              \
-    } while (0)
-
-/* Samples of the file's type at src (host order) into the volume's type. */
-static int convert_samples(const void *src, int mtype, vol *v, const char *path, char err[256]) {
-    size_t count = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
-    switch (mtype) {
-    case M_UCHAR:
-    case M_USHORT:
-    case M_SHORT:
-    case M_FLOAT:
-        if (src != v->data) memcpy(v->data, src, v->bytes);
-        break;
-    case M_CHAR:
-        WIDEN(int8_t, int16_t);
-        break;
-    case M_INT:
-        WIDEN(int32_t, float);
-        break;
-    case M_UINT:
-        WIDEN(uint32_t, float);
-        break;
-    case M_DOUBLE: {
-        /* A finite double beyond the f32 range would become infinite and be reported as a
-         * non-finite sample, which it is not; say what it is. NaN and inf pass through to
-         * vol_finish(), which rejects them. */
-        const double *s = src;
-        float *d = v->data;
-        for (size_t i = 0; i < count; i++) {
-            if (isfinite(s[i]) && fabs(s[i]) > FLT_MAX) {
-                size_t nx = (size_t)v->nx, ny = (size_t)v->ny;
-                fail(err, path, "sample (%zu, %zu, %zu) = %g is outside the f32 range", i % nx,
-                     i / nx % ny, i / (nx * ny), s[i]);
-                return -1;
-            }
-            d[i] = (float)s[i];
-        }
-        break;
-    }
-    default:
-        fail(err, path, "internal: unknown element type %d", mtype);
-        return -1;
-    }
-    return 0;
-}
-
 /* The data file's name: ElementDataFile in the header's directory. */
 static int data_path(const char *path, const char *df, char *out, size_t cap) {
     const char *slash = strrchr(path, '/');
@@ -587,7 +503,7 @@ static int read_header(const char *path, FILE *f, long long size, char *buf, mhd
                        char err[256]) {
     size_t len = fread(buf, 1, HEADER_MAX, f);
     if (len < HEADER_MAX && ferror(f)) {
-        fail(err, path, "cannot read: %s", strerror(errno));
+        sio_fail(err, path, "cannot read: %s", strerror(errno));
         return -1;
     }
     buf[len] = '\0';
@@ -605,13 +521,13 @@ vol *mhd_load(const char *path, char err[256]) {
     long long hsize = 0;
     FILE *hf = open_regular(path, &hsize, why);
     if (!hf) {
-        fail(err, path, "%s", why);
+        sio_fail(err, path, "%s", why);
         return NULL;
     }
     char *buf = malloc(HEADER_MAX + 1);
     if (!buf) {
         fclose(hf);
-        fail(err, path, "out of memory");
+        sio_fail(err, path, "out of memory");
         return NULL;
     }
     mhd_header h;
@@ -630,71 +546,74 @@ vol *mhd_load(const char *path, char err[256]) {
         start = h.data_at;
     } else {
         if (data_path(path, h.val[K_DATAFILE], dname, sizeof dname) != 0) {
-            fail(err, path, "ElementDataFile name is too long");
+            sio_fail(err, path, "ElementDataFile name is too long");
             goto out;
         }
         df = open_regular(dname, &dsize, why);
         if (!df) {
-            fail(err, path, "data file %.100s: %s", h.val[K_DATAFILE], why);
+            sio_fail(err, path, "data file %.100s: %s", h.val[K_DATAFILE], why);
             goto out;
         }
         start = 0;
     }
     const elem_type *et = &elem_types[h.mtype];
     size_t count = (size_t)h.n[0] * (size_t)h.n[1] * (size_t)h.n[2];
-    size_t want = count * et->size; /* <= 2^32 * 8: fits */
+    size_t want = count * sio_size(et->sio); /* <= 2^32 * 8: fits */
     const char *dlabel = h.local ? "data" : "data file";
     if (h.header_size > 0) {
         if (h.local && h.header_size < h.data_at) {
-            fail(err, path, "HeaderSize %lld points inside the header (%lld bytes)", h.header_size,
-                 h.data_at);
+            sio_fail(err, path, "HeaderSize %lld points inside the header (%lld bytes)",
+                     h.header_size, h.data_at);
             goto out;
         }
         start = h.header_size;
     } else if (h.header_size == -1) {
         long long tail = h.compressed ? h.csize : (long long)want;
         if (dsize - tail < start) {
-            fail(err, path, "%s is truncated: HeaderSize = -1 needs %lld bytes, the file has %lld",
-                 dlabel, tail, dsize - start);
+            sio_fail(err, path,
+                     "%s is truncated: HeaderSize = -1 needs %lld bytes, the file has %lld", dlabel,
+                     tail, dsize - start);
             goto out;
         }
         start = dsize - tail;
     }
     if (start > dsize) {
-        fail(err, path, "%s is truncated: it has %lld bytes, the data starts at byte %lld", dlabel,
-             dsize, start);
+        sio_fail(err, path, "%s is truncated: it has %lld bytes, the data starts at byte %lld",
+                 dlabel, dsize, start);
         goto out;
     }
     if (fseeko(df, (off_t)start, SEEK_SET) != 0) {
-        fail(err, path, "cannot seek in the %s: %s", dlabel, strerror(errno));
+        sio_fail(err, path, "cannot seek in the %s: %s", dlabel, strerror(errno));
         goto out;
     }
 
     char verr[256];
-    v = vol_new(h.n[0], h.n[1], h.n[2], et->type, h.s[0], h.s[1], h.s[2], verr);
+    v = vol_new(h.n[0], h.n[1], h.n[2], sio_volume_type(et->sio), h.s[0], h.s[1], h.s[2], verr);
     if (!v) {
-        fail(err, path, "%s", verr);
+        sio_fail(err, path, "%s", verr);
         goto out;
     }
     int same =
         h.mtype == M_UCHAR || h.mtype == M_USHORT || h.mtype == M_SHORT || h.mtype == M_FLOAT;
     uint8_t *dst = same ? v->data : (raw = malloc(want));
     if (!dst) {
-        fail(err, path, "out of memory for %zu samples of %s", count, et->name);
+        sio_fail(err, path, "out of memory for %zu samples of %s", count, et->name);
         goto fail_vol;
     }
-    int rc = h.compressed ? read_zlib(df, h.csize, dst, want, why) : read_raw(df, dst, want, why);
+    int rc =
+        h.compressed ? read_zlib(df, h.csize, dst, want, why) : sio_read_exact(df, dst, want, why);
     if (rc != 0) {
         if (h.local)
-            fail(err, path, "%s", why);
+            sio_fail(err, path, "%s", why);
         else
-            fail(err, path, "data file %.100s: %s", h.val[K_DATAFILE], why);
+            sio_fail(err, path, "data file %.100s: %s", h.val[K_DATAFILE], why);
         goto fail_vol;
     }
-    if (et->size > 1 && h.big != host_is_big_endian()) swap_bytes(dst, count, et->size);
-    if (convert_samples(dst, h.mtype, v, path, err) != 0) goto fail_vol;
+    if (sio_size(et->sio) > 1 && h.big != sio_host_big_endian())
+        sio_swap(dst, count, sio_size(et->sio));
+    if (sio_convert(dst, et->sio, v, path, err) != 0) goto fail_vol;
     if (vol_finish(v, verr) != 0) {
-        fail(err, path, "%s", verr);
+        sio_fail(err, path, "%s", verr);
         goto fail_vol;
     }
     goto out;

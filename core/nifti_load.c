@@ -15,6 +15,7 @@
  * well as nifti_image: nifticlib replaces a zero or non-finite pixdim by 1 without a word, and
  * a volume with a made-up spacing is wrong in world units. */
 #include "nifti_load.h"
+#include "sample_io.h"
 
 #include <errno.h>
 #include <float.h>
@@ -36,49 +37,55 @@ static pthread_mutex_t nifti_lock = PTHREAD_MUTEX_INITIALIZER;
 typedef struct {
     int n[3];
     double s[3];
-    int dt;           /* NIfTI datatype code */
-    size_t size;      /* bytes per sample in the file */
-    vol_type type;    /* the unscaled volume type */
-    int scaled;       /* apply slope * raw + inter */
+    int dt;        /* NIfTI datatype code */
+    size_t size;   /* bytes per sample in the file */
+    vol_type type; /* the unscaled volume type */
+    int scaled;    /* apply slope * raw + inter */
     double slope, inter;
-    char *iname;      /* image file, malloc'd */
-    int64_t offset;   /* of the first sample in iname (decompressed bytes for .gz) */
-    int swap;         /* file byte order differs from ours */
+    char *iname;    /* image file, malloc'd */
+    int64_t offset; /* of the first sample in iname (decompressed bytes for .gz) */
+    int swap;       /* file byte order differs from ours */
 } nii_header;
-
-/* "path: message". A long path keeps its end, which names the file. */
-static void fail(char err[256], const char *path, const char *fmt, ...) {
-    size_t len = strlen(path);
-    int w = len > 120 ? snprintf(err, 256, "...%s: ", path + len - 117)
-                      : snprintf(err, 256, "%s: ", path);
-    if (w < 0 || w >= 256) return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err + w, 256 - (size_t)w, fmt, ap);
-    va_end(ap);
-}
 
 /* Our own names, so that messages need no nifticlib call (and no lock). */
 static const char *dt_name(int dt) {
     switch (dt) {
-    case DT_BINARY: return "binary";
-    case DT_UINT8: return "uint8";
-    case DT_INT16: return "int16";
-    case DT_INT32: return "int32";
-    case DT_FLOAT32: return "float32";
-    case DT_COMPLEX64: return "complex64";
-    case DT_FLOAT64: return "float64";
-    case DT_RGB24: return "RGB24";
-    case DT_INT8: return "int8";
-    case DT_UINT16: return "uint16";
-    case DT_UINT32: return "uint32";
-    case DT_INT64: return "int64";
-    case DT_UINT64: return "uint64";
-    case DT_FLOAT128: return "float128";
-    case DT_COMPLEX128: return "complex128";
-    case DT_COMPLEX256: return "complex256";
-    case DT_RGBA32: return "RGBA32";
-    default: return "unknown";
+    case DT_BINARY:
+        return "binary";
+    case DT_UINT8:
+        return "uint8";
+    case DT_INT16:
+        return "int16";
+    case DT_INT32:
+        return "int32";
+    case DT_FLOAT32:
+        return "float32";
+    case DT_COMPLEX64:
+        return "complex64";
+    case DT_FLOAT64:
+        return "float64";
+    case DT_RGB24:
+        return "RGB24";
+    case DT_INT8:
+        return "int8";
+    case DT_UINT16:
+        return "uint16";
+    case DT_UINT32:
+        return "uint32";
+    case DT_INT64:
+        return "int64";
+    case DT_UINT64:
+        return "uint64";
+    case DT_FLOAT128:
+        return "float128";
+    case DT_COMPLEX128:
+        return "complex128";
+    case DT_COMPLEX256:
+        return "complex256";
+    case DT_RGBA32:
+        return "RGBA32";
+    default:
+        return "unknown";
     }
 }
 
@@ -86,17 +93,30 @@ static const char *dt_name(int dt) {
  * 32- and 64-bit types become f32, which keeps their range but not every value. */
 static int map_type(int dt, vol_type *out, size_t *size) {
     switch (dt) {
-    case DT_UINT8: *out = VOL_U8, *size = 1; return 0;
-    case DT_INT8: *out = VOL_I16, *size = 1; return 0;
-    case DT_INT16: *out = VOL_I16, *size = 2; return 0;
-    case DT_UINT16: *out = VOL_U16, *size = 2; return 0;
+    case DT_UINT8:
+        *out = VOL_U8, *size = 1;
+        return 0;
+    case DT_INT8:
+        *out = VOL_I16, *size = 1;
+        return 0;
+    case DT_INT16:
+        *out = VOL_I16, *size = 2;
+        return 0;
+    case DT_UINT16:
+        *out = VOL_U16, *size = 2;
+        return 0;
     case DT_FLOAT32:
     case DT_INT32:
-    case DT_UINT32: *out = VOL_F32, *size = 4; return 0;
+    case DT_UINT32:
+        *out = VOL_F32, *size = 4;
+        return 0;
     case DT_INT64:
     case DT_UINT64:
-    case DT_FLOAT64: *out = VOL_F32, *size = 8; return 0;
-    default: return -1;
+    case DT_FLOAT64:
+        *out = VOL_F32, *size = 8;
+        return 0;
+    default:
+        return -1;
     }
 }
 
@@ -105,40 +125,42 @@ static int check_fields(const char *path, const int64_t dim[8], const double pix
                         nii_header *hd, char err[256]) {
     int64_t nd = dim[0];
     if (nd < 3 || nd > 7) {
-        fail(err, path, "%lld-D image (dim[0] = %lld), need 3-D", (long long)nd, (long long)nd);
+        sio_fail(err, path, "%lld-D image (dim[0] = %lld), need 3-D", (long long)nd, (long long)nd);
         return -1;
     }
     for (int a = 4; a <= nd; a++)
         if (dim[a] != 1) {
-            fail(err, path, "%lld-D image with dim[%d] = %lld; only 3-D data (or a single time "
-                            "point) is supported", (long long)nd, a, (long long)dim[a]);
+            sio_fail(err, path,
+                     "%lld-D image with dim[%d] = %lld; only 3-D data (or a single time "
+                     "point) is supported",
+                     (long long)nd, a, (long long)dim[a]);
             return -1;
         }
     for (int a = 0; a < 3; a++) {
         int64_t n = dim[a + 1];
         if (n < 2 || n > VOL_MAX_DIM) {
-            fail(err, path, "dim[%d] = %lld, need 2..%d samples per axis", a + 1, (long long)n,
-                 VOL_MAX_DIM);
+            sio_fail(err, path, "dim[%d] = %lld, need 2..%d samples per axis", a + 1, (long long)n,
+                     VOL_MAX_DIM);
             return -1;
         }
         hd->n[a] = (int)n;
     }
     size_t xy = (size_t)hd->n[0] * (size_t)hd->n[1]; /* each <= 2^14: no overflow */
     if ((size_t)hd->n[2] > VOL_MAX_SAMPLES / xy) {
-        fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", hd->n[0],
-             hd->n[1], hd->n[2], (size_t)VOL_MAX_SAMPLES);
+        sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", hd->n[0],
+                 hd->n[1], hd->n[2], (size_t)VOL_MAX_SAMPLES);
         return -1;
     }
     hd->dt = dt;
     if (map_type(dt, &hd->type, &hd->size) != 0) {
-        fail(err, path, "datatype %s (%d) is not supported", dt_name(dt), dt);
+        sio_fail(err, path, "datatype %s (%d) is not supported", dt_name(dt), dt);
         return -1;
     }
     for (int a = 0; a < 3; a++) {
         double s = fabs(pixdim[a + 1]);
         if (!(isfinite(s) && s > 0)) {
-            fail(err, path, "pixdim[%d] = %g, a spacing must be finite and nonzero", a + 1,
-                 pixdim[a + 1]);
+            sio_fail(err, path, "pixdim[%d] = %g, a spacing must be finite and nonzero", a + 1,
+                     pixdim[a + 1]);
             return -1;
         }
         hd->s[a] = s;
@@ -153,7 +175,7 @@ static int set_scaling(const char *path, double slope, double inter, nii_header 
     hd->scaled = 0;
     if (slope == 0 || isnan(slope) || (slope == 1 && inter == 0)) return 0;
     if (!isfinite(slope) || !isfinite(inter)) {
-        fail(err, path, "scl_slope %g, scl_inter %g: the scaling must be finite", slope, inter);
+        sio_fail(err, path, "scl_slope %g, scl_inter %g: the scaling must be finite", slope, inter);
         return -1;
     }
     hd->scaled = 1, hd->slope = slope, hd->inter = inter;
@@ -181,7 +203,7 @@ static int check_raw_header(const char *path, void *h, int nver, nii_header *hd,
         *slope = h2->scl_slope, *inter = h2->scl_inter;
         return check_fields(path, dim, pixdim, h2->datatype, hd, err);
     }
-    fail(err, path, "not a NIfTI-1 or NIfTI-2 file (no valid header size)");
+    sio_fail(err, path, "not a NIfTI-1 or NIfTI-2 file (no valid header size)");
     return -1;
 }
 
@@ -194,28 +216,28 @@ static int read_header(const char *path, nii_header *hd, char err[256]) {
     void *raw = nifti_read_header(path, &nver, 0);
     nifti_image *nim = NULL;
     if (!raw) {
-        fail(err, path, "not a NIfTI-1 or NIfTI-2 file, or its header is damaged or cut short");
+        sio_fail(err, path, "not a NIfTI-1 or NIfTI-2 file, or its header is damaged or cut short");
         goto out;
     }
     double slope = 0, inter = 0;
     if (check_raw_header(path, raw, nver, hd, &slope, &inter, err) != 0) goto out;
     nim = nifti_image_read(path, 0);
     if (!nim) {
-        fail(err, path, "nifticlib cannot read the header");
+        sio_fail(err, path, "nifticlib cannot read the header");
         goto out;
     }
     /* nifti_read_header() and nifti_image_read() each open the file; it may have changed. */
     if (nim->datatype != hd->dt || nim->dim[1] != hd->n[0] || nim->dim[2] != hd->n[1] ||
         nim->dim[3] != hd->n[2]) {
-        fail(err, path, "the header changed while it was read");
+        sio_fail(err, path, "the header changed while it was read");
         goto out;
     }
     if (nim->nifti_type == NIFTI_FTYPE_ASCII) {
-        fail(err, path, "NIfTI-ASCII files are not supported");
+        sio_fail(err, path, "NIfTI-ASCII files are not supported");
         goto out;
     }
     if (!nim->iname || nim->iname_offset < 0) {
-        fail(err, path, "no image file or a negative data offset");
+        sio_fail(err, path, "no image file or a negative data offset");
         goto out;
     }
     /* The stored scaling: nifticlib turns a non-finite one into 0 (no scaling), which would
@@ -225,7 +247,7 @@ static int read_header(const char *path, nii_header *hd, char err[256]) {
     if (set_scaling(path, slope, inter, hd, err) != 0) goto out;
     hd->iname = strdup(nim->iname);
     if (!hd->iname) {
-        fail(err, path, "out of memory");
+        sio_fail(err, path, "out of memory");
         goto out;
     }
     hd->offset = nim->iname_offset;
@@ -245,7 +267,7 @@ static int ends_with_gz(const char *name) {
 
 /* A plain image file: its size is checked against the header before anything is allocated
  * (so a short file costs no allocation); then exactly `want` bytes from the offset. Opens the
- * file into *fp for read_plain(). */
+ * file into *fp for sio_read_exact(). */
 static int open_plain(const nii_header *hd, size_t want, FILE **fp, char why[200]) {
     FILE *f = fopen(hd->iname, "rb");
     if (!f) {
@@ -272,16 +294,6 @@ static int open_plain(const nii_header *hd, size_t want, FILE **fp, char why[200
     }
     *fp = f;
     return 0;
-}
-
-static int read_plain(FILE *f, uint8_t *dst, size_t want, char why[200]) {
-    size_t got = fread(dst, 1, want, f);
-    if (got == want) return 0;
-    if (ferror(f))
-        snprintf(why, 200, "read error: %s", strerror(errno));
-    else
-        snprintf(why, 200, "it ends after %zu of %zu bytes of data", got, want);
-    return -1;
 }
 
 /* A gzip image file: skip `offset` decompressed bytes, keep the next `want`. gzread() takes an
@@ -321,28 +333,30 @@ static int read_gz(const char *name, int64_t offset, uint8_t *dst, size_t want, 
     return rc;
 }
 
-static void swap_bytes(uint8_t *p, size_t count, size_t size) {
-    for (size_t i = 0; i < count; i++, p += size)
-        for (size_t a = 0, b = size - 1; a < b; a++, b--) {
-            uint8_t t = p[a];
-            p[a] = p[b], p[b] = t;
-        }
-}
-
 /* Sample i of the file's type (host order) as a double: exact for every type but the 64-bit
  * integers beyond 2^53, which f32 could not hold anyway. */
 static inline double raw_at(const void *src, int dt, size_t i) {
     switch (dt) {
-    case DT_UINT8: return ((const uint8_t *)src)[i];
-    case DT_INT8: return ((const int8_t *)src)[i];
-    case DT_INT16: return ((const int16_t *)src)[i];
-    case DT_UINT16: return ((const uint16_t *)src)[i];
-    case DT_INT32: return ((const int32_t *)src)[i];
-    case DT_UINT32: return ((const uint32_t *)src)[i];
-    case DT_INT64: return (double)((const int64_t *)src)[i];
-    case DT_UINT64: return (double)((const uint64_t *)src)[i];
-    case DT_FLOAT32: return ((const float *)src)[i];
-    default: return ((const double *)src)[i];
+    case DT_UINT8:
+        return ((const uint8_t *)src)[i];
+    case DT_INT8:
+        return ((const int8_t *)src)[i];
+    case DT_INT16:
+        return ((const int16_t *)src)[i];
+    case DT_UINT16:
+        return ((const uint16_t *)src)[i];
+    case DT_INT32:
+        return ((const int32_t *)src)[i];
+    case DT_UINT32:
+        return ((const uint32_t *)src)[i];
+    case DT_INT64:
+        return (double)((const int64_t *)src)[i];
+    case DT_UINT64:
+        return (double)((const uint64_t *)src)[i];
+    case DT_FLOAT32:
+        return ((const float *)src)[i];
+    default:
+        return ((const double *)src)[i];
     }
 }
 
@@ -366,8 +380,7 @@ static void sample_at(const vol *v, size_t i, size_t ijk[3]) {
  * NaN and infinities pass through to vol_finish(), which names them; a finite value beyond the
  * f32 range would become infinite and be reported as such, which it is not, so it is caught
  * here. */
-static int convert(const void *src, const nii_header *hd, vol *v, const char *path,
-                   char err[256]) {
+static int convert(const void *src, const nii_header *hd, vol *v, const char *path, char err[256]) {
     size_t count = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
     double slope = hd->scaled ? hd->slope : 1, inter = hd->scaled ? hd->inter : 0;
     switch (v->type) {
@@ -383,7 +396,8 @@ static int convert(const void *src, const nii_header *hd, vol *v, const char *pa
         for (size_t i = 0; i < count; i++)
             ((int16_t *)v->data)[i] = (int16_t)(raw_at(src, hd->dt, i) * slope + inter);
         return 0;
-    case VOL_F32: break;
+    case VOL_F32:
+        break;
     }
     float *d = v->data;
     for (size_t i = 0; i < count; i++) {
@@ -391,8 +405,8 @@ static int convert(const void *src, const nii_header *hd, vol *v, const char *pa
         if (isfinite(x) && fabs(x) > FLT_MAX) {
             size_t ijk[3];
             sample_at(v, i, ijk);
-            fail(err, path, "sample (%zu, %zu, %zu) = %g%s is outside the f32 range", ijk[0],
-                 ijk[1], ijk[2], x, hd->scaled ? " (scaled)" : "");
+            sio_fail(err, path, "sample (%zu, %zu, %zu) = %g%s is outside the f32 range", ijk[0],
+                     ijk[1], ijk[2], x, hd->scaled ? " (scaled)" : "");
             return -1;
         }
         d[i] = (float)x;
@@ -410,40 +424,41 @@ static vol *load_samples(const char *path, const nii_header *hd, char err[256]) 
     int gz = ends_with_gz(hd->iname);
     FILE *f = NULL;
     if (!gz && open_plain(hd, want, &f, why) != 0) {
-        fail(err, path, "image file %s: %s", hd->iname, why);
+        sio_fail(err, path, "image file %s: %s", hd->iname, why);
         return NULL;
     }
-    int same = !hd->scaled && (hd->dt == DT_UINT8 || hd->dt == DT_INT16 ||
-                               hd->dt == DT_UINT16 || hd->dt == DT_FLOAT32);
+    int same = !hd->scaled && (hd->dt == DT_UINT8 || hd->dt == DT_INT16 || hd->dt == DT_UINT16 ||
+                               hd->dt == DT_FLOAT32);
     uint8_t *buf = same ? NULL : malloc(want);
     vol *v = NULL;
     if (!same && !buf) {
-        fail(err, path, "out of memory for %zu samples of %s", count, dt_name(hd->dt));
+        sio_fail(err, path, "out of memory for %zu samples of %s", count, dt_name(hd->dt));
         goto fail;
     }
     /* The volume is made after the data is read when its type depends on the values. */
     if (same) {
         v = vol_new(hd->n[0], hd->n[1], hd->n[2], hd->type, hd->s[0], hd->s[1], hd->s[2], verr);
         if (!v) {
-            fail(err, path, "%s", verr);
+            sio_fail(err, path, "%s", verr);
             goto fail;
         }
     }
     uint8_t *dst = same ? v->data : buf;
-    int rc = gz ? read_gz(hd->iname, hd->offset, dst, want, why) : read_plain(f, dst, want, why);
+    int rc =
+        gz ? read_gz(hd->iname, hd->offset, dst, want, why) : sio_read_exact(f, dst, want, why);
     if (f) fclose(f);
     f = NULL;
     if (rc != 0) {
-        fail(err, path, "image file %s: %s", hd->iname, why);
+        sio_fail(err, path, "image file %s: %s", hd->iname, why);
         goto fail;
     }
-    if (hd->swap) swap_bytes(dst, count, hd->size);
+    if (hd->swap) sio_swap(dst, count, hd->size);
     if (same) return v;
     vol_type t = hd->type;
     if (hd->scaled && t != VOL_F32 && !scaled_fits(buf, hd, count, t)) t = VOL_F32;
     v = vol_new(hd->n[0], hd->n[1], hd->n[2], t, hd->s[0], hd->s[1], hd->s[2], verr);
     if (!v) {
-        fail(err, path, "%s", verr);
+        sio_fail(err, path, "%s", verr);
         goto fail;
     }
     if (convert(buf, hd, v, path, err) != 0) goto fail;
@@ -464,11 +479,11 @@ vol *nifti_load(const char *path, char err[256]) {
     /* The named file itself, not one nifticlib would find in its place. */
     struct stat st;
     if (stat(path, &st) != 0) {
-        fail(err, path, "cannot open: %s", strerror(errno));
+        sio_fail(err, path, "cannot open: %s", strerror(errno));
         return NULL;
     }
     if (!S_ISREG(st.st_mode)) {
-        fail(err, path, "not a regular file");
+        sio_fail(err, path, "not a regular file");
         return NULL;
     }
     nii_header hd;
@@ -481,7 +496,7 @@ vol *nifti_load(const char *path, char err[256]) {
     if (!v) return NULL;
     char verr[256];
     if (vol_finish(v, verr) != 0) {
-        fail(err, path, "%s", verr);
+        sio_fail(err, path, "%s", verr);
         vol_free(v);
         return NULL;
     }

@@ -20,6 +20,7 @@
  *
  * Every teem call is made under teem_lock, and every biff message is taken and freed there. */
 #include "nrrd_load.h"
+#include "sample_io.h"
 
 #include <errno.h>
 #include <float.h>
@@ -55,18 +56,6 @@ typedef struct {
     long gzip_skip;  /* `byte skip` inside the decompressed stream */
     char dname[128]; /* detached data file name, for messages; "" when attached */
 } nrrd_header;
-
-/* "path: message". A long path keeps its end, which names the file. */
-static void fail(char err[256], const char *path, const char *fmt, ...) {
-    size_t len = strlen(path);
-    int w = len > 120 ? snprintf(err, 256, "...%s: ", path + len - 117)
-                      : snprintf(err, 256, "%s: ", path);
-    if (w < 0 || w >= 256) return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err + w, 256 - (size_t)w, fmt, ap);
-    va_end(ap);
-}
 
 /* biff's text is one line per call level, outermost first, each "[nrrd] function: message".
  * The innermost levels say what was actually wrong, so they come first here; the function
@@ -178,7 +167,7 @@ static int axis_spacing(const Nrrd *nrrd, unsigned a, double *s, const char **fr
 static int shape_of(const Nrrd *nrrd, const char *path, nrrd_shape *sh, char err[256]) {
     unsigned dim = nrrd->dim, na = 0;
     if (dim < 3 || dim > NRRD_DIM_MAX) {
-        fail(err, path, "%u-D data, need 3-D", dim);
+        sio_fail(err, path, "%u-D data, need 3-D", dim);
         return -1;
     }
     for (unsigned a = 0; a < dim; a++)
@@ -199,44 +188,37 @@ static int shape_of(const Nrrd *nrrd, const char *path, nrrd_shape *sh, char err
             if (w < 0) break;
             used += (size_t)w;
         }
-        fail(err, path, "%u-D data (sizes %s), need 3-D (axes of size 1 aside)", dim, sizes);
+        sio_fail(err, path, "%u-D data (sizes %s), need 3-D (axes of size 1 aside)", dim, sizes);
         return -1;
     }
     for (int c = 0; c < 3; c++) {
         size_t n = nrrd->axis[sh->ax[c]].size;
         if (n < 2 || n > VOL_MAX_DIM) {
-            fail(err, path, "axis %u has size %zu, need 2..%d", sh->ax[c], n, VOL_MAX_DIM);
+            sio_fail(err, path, "axis %u has size %zu, need 2..%d", sh->ax[c], n, VOL_MAX_DIM);
             return -1;
         }
         sh->n[c] = (int)n;
     }
     size_t xy = (size_t)sh->n[0] * (size_t)sh->n[1]; /* each <= 2^14: no overflow */
     if ((size_t)sh->n[2] > VOL_MAX_SAMPLES / xy) {
-        fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", sh->n[0], sh->n[1],
-             sh->n[2], (size_t)VOL_MAX_SAMPLES);
+        sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", sh->n[0],
+                 sh->n[1], sh->n[2], (size_t)VOL_MAX_SAMPLES);
         return -1;
     }
     sh->nrrd_type = nrrd->type;
     if (map_type(nrrd->type, &sh->type, &sh->nrrd_size) != 0) {
-        fail(err, path, "sample type %s is not supported", teem_type_name(nrrd->type));
+        sio_fail(err, path, "sample type %s is not supported", teem_type_name(nrrd->type));
         return -1;
     }
     for (int c = 0; c < 3; c++) {
         const char *from;
         if (axis_spacing(nrrd, sh->ax[c], &sh->s[c], &from) != 0) {
-            fail(err, path, "axis %u: spacing %g (from %s) must be finite and > 0", sh->ax[c],
-                 sh->s[c], from);
+            sio_fail(err, path, "axis %u: spacing %g (from %s) must be finite and > 0", sh->ax[c],
+                     sh->s[c], from);
             return -1;
         }
     }
     return 0;
-}
-
-static int host_is_big_endian(void) {
-    const uint16_t one = 1;
-    uint8_t first;
-    memcpy(&first, &one, 1);
-    return first == 0;
 }
 
 /* The header pass: teem parses the header and leaves the data file open at the data. Fills
@@ -250,14 +232,14 @@ static int read_header(const char *path, nrrd_header *hd, char err[256]) {
     Nrrd *nrrd = nrrdNew();
     NrrdIoState *nio = nrrdIoStateNew();
     if (!nrrd || !nio) {
-        fail(err, path, "out of memory");
+        sio_fail(err, path, "out of memory");
         goto out;
     }
     nio->skipData = AIR_TRUE;
     nio->keepNrrdDataFileOpen = AIR_TRUE;
     if (nrrdLoad(nrrd, path, nio) != 0) {
         teem_take_error(reason);
-        fail(err, path, "cannot read: %s", reason);
+        sio_fail(err, path, "cannot read: %s", reason);
         /* An attached header's file is the data file, and nrrdLoad closed it on failure. */
         if (nio->dataFile && nio->dataFile != nio->headerFile && nio->dataFile != stdin)
             fclose(nio->dataFile);
@@ -266,7 +248,7 @@ static int read_header(const char *path, nrrd_header *hd, char err[256]) {
     if (biffCheck(NRRD)) free(biffGetDone(NRRD)); /* notes left by calls that succeeded */
     data = nio->dataFile;
     if (data == stdin) { /* `data file: -`: a loader must not read the process's stdin */
-        fail(err, path, "data file \"-\" (standard input) is not allowed");
+        sio_fail(err, path, "data file \"-\" (standard input) is not allowed");
         goto out;
     }
     if (nio->dataFNArr && nio->dataFNArr->len == 1 && nio->dataFN[0])
@@ -282,7 +264,7 @@ static int read_header(const char *path, nrrd_header *hd, char err[256]) {
         hd->gzip = gz;
         hd->gzip_skip = gz ? nio->byteSkip : 0;
         hd->swap = hd->sh.nrrd_size > 1 && nio->endian != airEndianUnknown &&
-                   (nio->endian == airEndianBig) != host_is_big_endian();
+                   (nio->endian == airEndianBig) != sio_host_big_endian();
     } else if (data) {
         fclose(data);
     }
@@ -292,25 +274,6 @@ out:
     nrrdNuke(nrrd);
     pthread_mutex_unlock(&teem_lock);
     return rc;
-}
-
-static void swap_bytes(uint8_t *p, size_t count, size_t size) {
-    for (size_t i = 0; i < count; i++, p += size)
-        for (size_t a = 0, b = size - 1; a < b; a++, b--) {
-            uint8_t t = p[a];
-            p[a] = p[b], p[b] = t;
-        }
-}
-
-/* Raw data: exactly `want` bytes from where teem left the file (after any skips). */
-static int read_raw(FILE *f, uint8_t *dst, size_t want, char why[160]) {
-    size_t got = fread(dst, 1, want, f);
-    if (got == want) return 0;
-    if (ferror(f))
-        snprintf(why, 160, "read error: %s", strerror(errno));
-    else
-        snprintf(why, 160, "it ends after %zu of %zu bytes", got, want);
-    return -1;
 }
 
 /* A gzip stream (or several, concatenated, as gzip allows), of which the first `skip`
@@ -367,62 +330,47 @@ static int read_gzip(FILE *f, uint8_t *dst, size_t want, long skip, char why[160
     return ok ? 0 : -1;
 }
 
-#define WIDEN(src_t, dst_t)                                                                        \
-    do {                                                                                           \
-        const src_t *s_ = src;                                                                     \
-        dst_t *d_ = v->data;                                                                       \
-        for (size_t i_ = 0; i_ < count; i_++) d_[i_] = (dst_t)s_[i_];                              \
-    } while (0)
-
-/* Samples of the file's type at src (host order) into the volume's type. A size-1 axis
- * dropped by shape_of() leaves the linear order as it is. */
+/* The file's samples at src (host order) into the volume's type (sample_io.c's rules). A
+ * size-1 axis dropped by shape_of() leaves the linear order as it is. */
 static int convert_samples(const void *src, int nrrd_type, vol *v, const char *path,
                            char err[256]) {
-    size_t count = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
+    sio_type t;
     switch (nrrd_type) {
     case nrrdTypeUChar:
-    case nrrdTypeUShort:
-    case nrrdTypeShort:
-    case nrrdTypeFloat:
-        if (src != v->data) memcpy(v->data, src, v->bytes);
+        t = SIO_U8;
         break;
     case nrrdTypeChar:
-        WIDEN(int8_t, int16_t);
+        t = SIO_I8;
         break;
-    case nrrdTypeInt:
-        WIDEN(int32_t, float);
+    case nrrdTypeUShort:
+        t = SIO_U16;
+        break;
+    case nrrdTypeShort:
+        t = SIO_I16;
         break;
     case nrrdTypeUInt:
-        WIDEN(uint32_t, float);
+        t = SIO_U32;
         break;
-    case nrrdTypeLLong:
-        WIDEN(int64_t, float);
+    case nrrdTypeInt:
+        t = SIO_I32;
         break;
     case nrrdTypeULLong:
-        WIDEN(uint64_t, float);
+        t = SIO_U64;
         break;
-    case nrrdTypeDouble: {
-        /* A finite double beyond the f32 range would become infinite and be reported as a
-         * non-finite sample, which it is not; say what it is. NaN and inf pass through to
-         * vol_finish(), which rejects them. */
-        const double *s = src;
-        float *d = v->data;
-        for (size_t i = 0; i < count; i++) {
-            if (isfinite(s[i]) && fabs(s[i]) > FLT_MAX) {
-                size_t nx = (size_t)v->nx, ny = (size_t)v->ny;
-                fail(err, path, "sample (%zu, %zu, %zu) = %g is outside the f32 range", i % nx,
-                     i / nx % ny, i / (nx * ny), s[i]);
-                return -1;
-            }
-            d[i] = (float)s[i];
-        }
+    case nrrdTypeLLong:
+        t = SIO_I64;
         break;
-    }
+    case nrrdTypeFloat:
+        t = SIO_F32;
+        break;
+    case nrrdTypeDouble:
+        t = SIO_F64;
+        break;
     default:
-        fail(err, path, "sample type %s is not supported", teem_type_name(nrrd_type));
+        sio_fail(err, path, "sample type %s is not supported", teem_type_name(nrrd_type));
         return -1;
     }
-    return 0;
+    return sio_convert(src, t, v, path, err);
 }
 
 /* Raw or gzip samples from hd->data into a new volume. Same-type samples go straight into
@@ -432,7 +380,7 @@ static vol *load_direct(const char *path, const nrrd_header *hd, char err[256]) 
     char verr[256], why[160];
     vol *v = vol_new(sh->n[0], sh->n[1], sh->n[2], sh->type, sh->s[0], sh->s[1], sh->s[2], verr);
     if (!v) {
-        fail(err, path, "%s", verr);
+        sio_fail(err, path, "%s", verr);
         return NULL;
     }
     size_t count = (size_t)sh->n[0] * (size_t)sh->n[1] * (size_t)sh->n[2];
@@ -440,21 +388,21 @@ static vol *load_direct(const char *path, const nrrd_header *hd, char err[256]) 
                sh->nrrd_type == nrrdTypeShort || sh->nrrd_type == nrrdTypeFloat;
     uint8_t *buf = same ? v->data : malloc(count * sh->nrrd_size);
     if (!buf) {
-        fail(err, path, "out of memory for %zu samples of %s", count,
-             teem_type_name(sh->nrrd_type));
+        sio_fail(err, path, "out of memory for %zu samples of %s", count,
+                 teem_type_name(sh->nrrd_type));
         vol_free(v);
         return NULL;
     }
     size_t want = count * sh->nrrd_size; /* <= 2^32 * 8: fits */
     int rc = hd->gzip ? read_gzip(hd->data, buf, want, hd->gzip_skip, why)
-                      : read_raw(hd->data, buf, want, why);
+                      : sio_read_exact(hd->data, buf, want, why);
     if (rc != 0) {
         if (hd->dname[0])
-            fail(err, path, "cannot read data file %s: %s", hd->dname, why);
+            sio_fail(err, path, "cannot read data file %s: %s", hd->dname, why);
         else
-            fail(err, path, "cannot read data: %s", why);
+            sio_fail(err, path, "cannot read data: %s", why);
     } else {
-        if (hd->swap) swap_bytes(buf, count, sh->nrrd_size);
+        if (hd->swap) sio_swap(buf, count, sh->nrrd_size);
         rc = convert_samples(buf, sh->nrrd_type, v, path, err);
     }
     if (!same) free(buf);
@@ -474,21 +422,21 @@ static vol *load_teem(const char *path, char err[256]) {
     pthread_mutex_lock(&teem_lock);
     Nrrd *nrrd = nrrdNew();
     if (!nrrd) {
-        fail(err, path, "out of memory");
+        sio_fail(err, path, "out of memory");
     } else if (nrrdLoad(nrrd, path, NULL) != 0) {
         teem_take_error(reason);
-        fail(err, path, "cannot read: %s", reason);
+        sio_fail(err, path, "cannot read: %s", reason);
     } else {
         if (biffCheck(NRRD)) free(biffGetDone(NRRD));
         if (shape_of(nrrd, path, &sh, err) == 0) {
             if (!nrrd->data ||
                 nrrdElementNumber(nrrd) != (size_t)sh.n[0] * (size_t)sh.n[1] * (size_t)sh.n[2]) {
-                fail(err, path, "teem returned no data or a different sample count");
+                sio_fail(err, path, "teem returned no data or a different sample count");
             } else {
                 char verr[256];
                 v = vol_new(sh.n[0], sh.n[1], sh.n[2], sh.type, sh.s[0], sh.s[1], sh.s[2], verr);
                 if (!v) {
-                    fail(err, path, "%s", verr);
+                    sio_fail(err, path, "%s", verr);
                 } else if (convert_samples(nrrd->data, sh.nrrd_type, v, path, err) != 0) {
                     vol_free(v);
                     v = NULL;
@@ -544,7 +492,7 @@ static int data_file_format_ok(const char *v) {
 static int check_header_text(const char *path, char err[256]) {
     FILE *f = fopen(path, "rb");
     if (!f) {
-        fail(err, path, "cannot open: %s", strerror(errno));
+        sio_fail(err, path, "cannot open: %s", strerror(errno));
         return -1;
     }
     char line[4096];
@@ -554,7 +502,7 @@ static int check_header_text(const char *path, char err[256]) {
         size_t len = strlen(line);
         total += len;
         if (first && strncmp(line, "NRRD", 4) != 0) {
-            fail(err, path, "not a NRRD file (it does not start with \"NRRD\")");
+            sio_fail(err, path, "not a NRRD file (it does not start with \"NRRD\")");
             rc = -1;
             break;
         }
@@ -562,7 +510,7 @@ static int check_header_text(const char *path, char err[256]) {
         int whole = len > 0 && line[len - 1] == '\n';
         if (!whole && !feof(f)) { /* a line longer than the buffer */
             if (is_data_file_field(line)) {
-                fail(err, path, "the data file field is too long");
+                sio_fail(err, path, "the data file field is too long");
                 rc = -1;
                 break;
             }
@@ -579,29 +527,29 @@ static int check_header_text(const char *path, char err[256]) {
                 value += strspn(value, " \t");
                 in_list = strncmp(value, "LIST", 4) == 0;
                 if (!data_file_format_ok(value)) {
-                    fail(err, path,
-                         "data file \"%.60s\": only one %%d, %%Nd or %%0Nd (N < 10) "
-                         "is allowed in a file name format",
-                         value);
+                    sio_fail(err, path,
+                             "data file \"%.60s\": only one %%d, %%Nd or %%0Nd (N < 10) "
+                             "is allowed in a file name format",
+                             value);
                     rc = -1;
                 }
             }
             /* "-" is teem's name for standard input, which a loader must never read */
             if (rc == 0 && value && (strcmp(value, "-") == 0 || strncmp(value, "- ", 2) == 0)) {
-                fail(err, path, "data file \"-\" (standard input) is not allowed");
+                sio_fail(err, path, "data file \"-\" (standard input) is not allowed");
                 rc = -1;
             }
         }
         if (rc == 0 && total > HEADER_MAX) {
-            fail(err, path, "header is longer than %zu bytes", HEADER_MAX);
+            sio_fail(err, path, "header is longer than %zu bytes", HEADER_MAX);
             rc = -1;
         }
     }
     if (rc == 0 && ferror(f)) {
-        fail(err, path, "cannot read: %s", strerror(errno));
+        sio_fail(err, path, "cannot read: %s", strerror(errno));
         rc = -1;
     } else if (rc == 0 && first) {
-        fail(err, path, "not a NRRD file (it is empty)");
+        sio_fail(err, path, "not a NRRD file (it is empty)");
         rc = -1;
     }
     fclose(f);
@@ -627,7 +575,7 @@ vol *nrrd_load(const char *path, char err[256]) {
     if (!v) return NULL;
     char verr[256];
     if (vol_finish(v, verr) != 0) {
-        fail(err, path, "%s", verr);
+        sio_fail(err, path, "%s", verr);
         vol_free(v);
         return NULL;
     }

@@ -1,0 +1,106 @@
+/* sample_io.c - sample data helpers shared by the file loaders (see sample_io.h). */
+#include "sample_io.h"
+
+#include <errno.h>
+#include <float.h>
+#include <math.h>
+#include <stdarg.h>
+#include <string.h>
+
+static const size_t sizes[] = {1, 1, 2, 2, 4, 4, 8, 8, 4, 8};
+static const vol_type types[] = {VOL_U8,  VOL_I16, VOL_U16, VOL_I16, VOL_F32,
+                                 VOL_F32, VOL_F32, VOL_F32, VOL_F32, VOL_F32};
+
+size_t sio_size(sio_type t) {
+    return (unsigned)t <= SIO_F64 ? sizes[t] : 0;
+}
+vol_type sio_volume_type(sio_type t) {
+    return (unsigned)t <= SIO_F64 ? types[t] : VOL_F32;
+}
+
+void sio_fail(char err[256], const char *path, const char *fmt, ...) {
+    size_t len = strlen(path);
+    int w = len > 120 ? snprintf(err, 256, "...%s: ", path + len - 117)
+                      : snprintf(err, 256, "%s: ", path);
+    if (w < 0 || w >= 256) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(err + w, 256 - (size_t)w, fmt, ap);
+    va_end(ap);
+}
+
+int sio_host_big_endian(void) {
+    const uint16_t one = 1;
+    uint8_t first;
+    memcpy(&first, &one, 1);
+    return first == 0;
+}
+
+void sio_swap(uint8_t *p, size_t count, size_t size) {
+    for (size_t i = 0; i < count; i++, p += size)
+        for (size_t a = 0, b = size - 1; a < b; a++, b--) {
+            uint8_t t = p[a];
+            p[a] = p[b], p[b] = t;
+        }
+}
+
+int sio_read_exact(FILE *f, uint8_t *dst, size_t want, char why[160]) {
+    size_t got = fread(dst, 1, want, f);
+    if (got == want) return 0;
+    if (ferror(f))
+        snprintf(why, 160, "read error: %s", strerror(errno));
+    else
+        snprintf(why, 160, "truncated: it ends after %zu of %zu bytes", got, want);
+    return -1;
+}
+
+#define WIDEN(src_t, dst_t)                                                                        \
+    do {                                                                                           \
+        const src_t *s_ = src;                                                                     \
+        dst_t *d_ = v->data;                                                                       \
+        for (size_t i_ = 0; i_ < count; i_++) d_[i_] = (dst_t)s_[i_];                              \
+    } while (0)
+
+int sio_convert(const void *src, sio_type t, vol *v, const char *path, char err[256]) {
+    size_t count = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
+    switch (t) {
+    case SIO_U8:
+    case SIO_U16:
+    case SIO_I16:
+    case SIO_F32:
+        if (src != v->data) memcpy(v->data, src, v->bytes);
+        return 0;
+    case SIO_I8:
+        WIDEN(int8_t, int16_t);
+        return 0;
+    case SIO_U32:
+        WIDEN(uint32_t, float);
+        return 0;
+    case SIO_I32:
+        WIDEN(int32_t, float);
+        return 0;
+    case SIO_U64:
+        WIDEN(uint64_t, float);
+        return 0;
+    case SIO_I64:
+        WIDEN(int64_t, float);
+        return 0;
+    case SIO_F64: {
+        /* NaN and inf pass through to vol_finish(), which rejects them. */
+        const double *s = src;
+        float *d = v->data;
+        for (size_t i = 0; i < count; i++) {
+            if (isfinite(s[i]) && fabs(s[i]) > FLT_MAX) {
+                size_t nx = (size_t)v->nx, ny = (size_t)v->ny;
+                sio_fail(err, path, "sample (%zu, %zu, %zu) = %g is outside the f32 range", i % nx,
+                         i / nx % ny, i / (nx * ny), s[i]);
+                return -1;
+            }
+            d[i] = (float)s[i];
+        }
+        return 0;
+    }
+    }
+    sio_fail(err, path, "internal: unknown sample type %d", (int)t);
+    return -1;
+}

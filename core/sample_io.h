@@ -1,0 +1,53 @@
+/* sample_io.h - what every file loader does with sample data once its header is understood:
+ * errors that name the file, reading exactly the bytes the header promises, byte swapping, and
+ * converting the file's sample type into one of the volume's (u8, u16, i16, f32).
+ *
+ * The conversion rules are the same for every format: u8, u16, i16 and f32 are kept; i8 widens
+ * to i16 exactly; the 32- and 64-bit integers and f64 become f32, which keeps their range but
+ * not every value above 2^24; a finite f64 beyond the f32 range is an error (it would turn into
+ * an infinity and be reported as a non-finite sample, which it is not). All functions are pure
+ * apart from the FILE they are given, and thread-safe. */
+#ifndef COHRAY_SAMPLE_IO_H
+#define COHRAY_SAMPLE_IO_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#include "volume.h"
+
+typedef enum {
+    SIO_U8 = 0,
+    SIO_I8,
+    SIO_U16,
+    SIO_I16,
+    SIO_U32,
+    SIO_I32,
+    SIO_U64,
+    SIO_I64,
+    SIO_F32,
+    SIO_F64
+} sio_type;
+
+/* Bytes per sample in the file, and the volume type it loads as. */
+size_t sio_size(sio_type t);
+vol_type sio_volume_type(sio_type t);
+
+/* err = "path: message". A long path keeps its end, which names the file. */
+void sio_fail(char err[256], const char *path, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+
+int sio_host_big_endian(void);
+
+/* Reverses the bytes of each of `count` samples of `size` bytes, in place. */
+void sio_swap(uint8_t *p, size_t count, size_t size);
+
+/* Exactly `want` bytes from f's position into dst. Returns 0, or -1 with why ("truncated: it
+ * ends after N of M bytes", or the read error). */
+int sio_read_exact(FILE *f, uint8_t *dst, size_t want, char why[160]);
+
+/* The nx*ny*nz samples of type t at src (host byte order) into v's samples (v of type
+ * sio_volume_type(t)). src may be v->data when the types match. Returns 0, or -1 with err. */
+int sio_convert(const void *src, sio_type t, vol *v, const char *path, char err[256]);
+
+#endif
