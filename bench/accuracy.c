@@ -270,7 +270,7 @@ int main(int argc, char **argv) {
              * burst of load elsewhere on the machine hits both sides of a ratio; the median
              * of the per-pair ratios. */
             o.algorithm = RC_COHERENT;
-            double ratios[64], t1s[64], t2s[64];
+            double ratios[64] = {0}, t1s[64] = {0}, t2s[64] = {0};
             int npairs = runs < 64 ? runs : 64;
             for (int r = 0; r < npairs; r++) {
                 result a, b;

@@ -45,6 +45,10 @@ void sio_swap(uint8_t *p, size_t count, size_t size) {
 }
 
 int sio_read_exact(FILE *f, uint8_t *dst, size_t want, char why[160]) {
+    if (!f) {
+        snprintf(why, 160, "no data file open");
+        return -1;
+    }
     size_t got = fread(dst, 1, want, f);
     if (got == want) return 0;
     if (ferror(f))

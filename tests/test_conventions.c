@@ -107,7 +107,7 @@ static int cmp_d(const void *a, const void *b) {
 }
 
 static void or_mats_build(or_mats *M) {
-    double t[2 * MAT_MAX];
+    double t[2 * MAT_MAX] = {0};
     int n = 0;
     for (int i = 0; i < M->nm; i++) t[n++] = M->lo[i], t[n++] = M->hi[i];
     qsort(t, (size_t)n, sizeof t[0], cmp_d);
