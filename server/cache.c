@@ -75,6 +75,7 @@ struct cache {
     int in_flight; /* loads submitted whose done has not finished */
     uint64_t clock;
     uint64_t hits, misses, loads, load_failures, evictions;
+    int max_phantom_n; /* largest "phantom:NAME:N" accepted */
 };
 
 static void set_err(char *err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
@@ -273,25 +274,25 @@ static entry *lookup(cache *c, const char *id, int add, char err[256], int *not_
             const char *d = colon + 1;
             size_t nd = strspn(d, "0123456789");
             long val = 0;
-            for (size_t i = 0; i < nd && val <= CACHE_PHANTOM_MAX_N; i++)
+            for (size_t i = 0; i < nd && val <= c->max_phantom_n; i++)
                 val = val * 10 + (d[i] - '0');
             char base[CACHE_ID_MAX];
             snprintf(base, sizeof base, "%.*s", (int)(colon - id), id);
-            if (nd > 0 && d[nd] == '\0' && val > CACHE_PHANTOM_MAX_N &&
+            if (nd > 0 && d[nd] == '\0' && val > c->max_phantom_n &&
                 ph_parse(base, &kind, &n, perr) == 1) {
                 set_err(err,
                         "volume '%.100s': phantom size %.20s%s is over this server's limit "
                         "(2..%d)",
-                        id, d, nd > 20 ? "..." : "", CACHE_PHANTOM_MAX_N);
+                        id, d, nd > 20 ? "..." : "", c->max_phantom_n);
                 return NULL;
             }
         }
         set_err(err, "volume '%.100s': %.140s", id, perr);
         return NULL;
     }
-    if (n > CACHE_PHANTOM_MAX_N) {
+    if (n > c->max_phantom_n) {
         set_err(err, "volume '%.100s': phantom size %d is over this server's limit (2..%d)", id, n,
-                CACHE_PHANTOM_MAX_N);
+                c->max_phantom_n);
         return NULL;
     }
     /* One entry per distinct volume, whatever the spelling ("phantom:ml:064", "phantom:ml:128"):
@@ -480,6 +481,7 @@ cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[25
     }
     c->pool = p;
     c->budget = budget_bytes;
+    c->max_phantom_n = CACHE_PHANTOM_MAX_N;
     for (size_t i = 0; i < sizeof builtin_ids / sizeof builtin_ids[0]; i++) {
         entry *e = entry_new(c, builtin_ids[i], builtin_ids[i]);
         if (!e || catalog_add(c, e) != 0) {
@@ -694,5 +696,11 @@ void cache_get_stats(cache *c, cache_stats *s) {
     s->bytes = c->bytes;
     s->budget = c->budget;
     for (int i = 0; i < c->n; i++) s->entries_loaded += c->ents[i]->state == ST_LOADED;
+    pthread_mutex_unlock(&c->mu);
+}
+
+void cache_set_max_phantom_n(cache *c, int n) {
+    pthread_mutex_lock(&c->mu);
+    c->max_phantom_n = n < 2 ? 2 : n > 1024 ? 1024 : n;
     pthread_mutex_unlock(&c->mu);
 }

@@ -31,7 +31,7 @@
 
 #define CACHE_ID_MAX 128
 /* Largest phantom a request may ask for (n^3 samples: 512 MB of f32 for "phantom:ml:512"). */
-#define CACHE_PHANTOM_MAX_N 512
+#define CACHE_PHANTOM_MAX_N 512 /* default; see cache_set_max_phantom_n */
 
 typedef struct cache cache;
 
@@ -48,6 +48,9 @@ typedef void (*cache_ready_fn)(void *user, const vol *v, const char *err);
  * after pool_free (the pool is gone); freeing the pool first is fine (queued loads are then
  * cancelled and their waiters get an error). */
 cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[256]);
+/* The largest N a dynamic "phantom:NAME:N" id may ask for (default CACHE_PHANTOM_MAX_N; clamped
+ * to the generator's 2..1024). Call before serving. */
+void cache_set_max_phantom_n(cache *c, int n);
 void cache_free(cache *c); /* no acquire may be pending; NULL safe */
 
 /* Returns: 1 = loaded, *out set, reference taken (fn is not called); 0 = loading, fn will be

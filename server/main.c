@@ -277,6 +277,7 @@ int main(int argc, char **argv) {
         fprintf(stderr, "cohray-server: %s\n", err);
         goto done;
     }
+    cache_set_max_phantom_n(c, cfg.max_phantom_n);
     http_options ho = {.host = cfg.listen_host,
                        .port = cfg.listen_port,
                        .web_dir = cfg.web_dir,

@@ -354,6 +354,11 @@ static void test_catalog(pool *p) {
     CHECK(cache_get(c, "phantom:tangent:128", &g) == 0 && strcmp(g.id, "phantom:tangent") == 0,
           "phantom:tangent:128 is the built-in");
     CHECK(cache_get(c, "phantom:nested:30", &g) == -1, "cache_get does not add entries");
+    /* The server's limit (config max_phantom_n) applies to new dynamic ids. */
+    cache_set_max_phantom_n(c, 24);
+    r = cache_acquire(c, "phantom:nested:30", &ph2, on_ready, NULL, &nf, err);
+    CHECK(r == -1 && nf == 1 && strstr(err, "2..24") != NULL, "limit 24 refuses N = 30: %s", err);
+    cache_set_max_phantom_n(c, CACHE_PHANTOM_MAX_N);
     cache_release(c, ph);
     cache_release(c, ph2);
     cache_release(c, NULL); /* ignored */
