@@ -72,7 +72,7 @@ bench: all data
 
 # The server on the default config (config/cohray.json), in the foreground: it prints its URL
 # and a curl command that renders a phantom. Ctrl-C stops it.
-run: $(PROGS)
+run: $(PROGS) data
 	$(BIN)/cohray-server
 
 format:

@@ -1,5 +1,7 @@
 #!/bin/sh
 # prepare-data.sh [DIR] - real volumes from Debian packages into DIR (default data/, not in git).
+# The MRI head of mricron-data (ch2.nii.gz, 181x217x181 u8, 1 mm) is copied as mri-head.nii.gz
+# (a copy, not a link: the server's catalog refuses links that lead out of its data directory).
 # The CT head of invesalius-examples: Cranium.inv3 is a gzip tar holding main.plist (shape,
 # spacing, dtype) and matrix.dat (raw int16 little-endian samples in Hounsfield units, x
 # fastest). It is unpacked once and described by a detached NRRD header (ct-head.nhdr) that
@@ -7,9 +9,14 @@
 set -eu
 DIR=${1:-data}
 INV=/usr/share/doc/invesalius-examples/examples/Cranium.inv3
+MRI=/usr/share/mricron/templates/ch2.nii.gz
 mkdir -p "$DIR"
+sh "$(dirname "$0")/deps.sh" invesalius-examples mricron-data
+if [ ! -f "$DIR/mri-head.nii.gz" ]; then
+    cp "$MRI" "$DIR/mri-head.nii.gz"
+    echo "prepare-data: wrote $DIR/mri-head.nii.gz (from mricron-data)"
+fi
 [ -f "$DIR/ct-head.nhdr" ] && [ -f "$DIR/ct-head.raw" ] && exit 0
-sh "$(dirname "$0")/deps.sh" invesalius-examples
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 tar -xzf "$INV" -C "$T"
