@@ -63,6 +63,28 @@ asan: | deps
 	$(MAKE) BUILD=build-asan BIN=build-asan/bin OPT="-O1 -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
 	    LDFLAGS="-fsanitize=address,undefined" COHRAY_SANITIZED=1 test
 
+# libFuzzer targets for the header parsers (tests/fuzz/fuzz_*.c), built with clang into
+# $(BUILD)/fuzz with their own objects (the gcc build is untouched); tests/test_fuzz.sh runs them.
+FUZZ_CC    ?= clang
+FUZZ_SAN   := -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
+FUZZ_CFLAGS := -std=c11 -O1 -g -pthread -D_GNU_SOURCE -I/usr/include/nifti $(FUZZ_SAN) \
+               -fsanitize=fuzzer-no-link -MMD -MP
+FUZZ_LIBS  := -lteem -lnifti2 -lznz -lcjson -lz -lm -lpthread
+FUZZ_DIR   := $(BUILD)/fuzz
+FUZZ_NAMES := nrrd mhd nifti request config
+FUZZ_BIN   := $(FUZZ_NAMES:%=$(FUZZ_DIR)/fuzz_%)
+FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c)
+.PHONY: fuzz
+fuzz: $(FUZZ_BIN)
+$(FUZZ_DIR)/obj/%.o: %.c | deps
+	@mkdir -p $(dir $@)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@
+$(FUZZ_DIR)/libfuzzcohray.a: $(FUZZ_OBJ)
+	@rm -f $@
+	ar rcs $@ $^
+$(FUZZ_DIR)/fuzz_%: $(FUZZ_DIR)/obj/tests/fuzz/fuzz_%.o $(FUZZ_DIR)/libfuzzcohray.a
+	$(FUZZ_CC) $(FUZZ_SAN) -fsanitize=fuzzer $^ -o $@ $(FUZZ_LIBS)
+
 # Real volumes from Debian packages, prepared once into data/ (not in git).
 data:
 	@sh scripts/prepare-data.sh data

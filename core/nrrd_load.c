@@ -501,8 +501,10 @@ static int check_header_text(const char *path, char err[256]) {
     while (rc == 0 && fgets(line, sizeof line, f)) {
         size_t len = strlen(line);
         total += len;
-        if (first && strncmp(line, "NRRD", 4) != 0) {
-            sio_fail(err, path, "not a NRRD file (it does not start with \"NRRD\")");
+        /* The whole magic, "NRRD000" and a version digit: on anything else teem falls back
+         * to its plain-text reader (which also leaks on bad input, found by fuzzing). */
+        if (first && !(strncmp(line, "NRRD000", 7) == 0 && line[7] >= '1' && line[7] <= '9')) {
+            sio_fail(err, path, "not a NRRD file (it does not start with \"NRRD000N\")");
             rc = -1;
             break;
         }

@@ -3,7 +3,7 @@
 # there). Called by `make deps`, which every target that needs the packages depends on.
 set -eu
 PKGS="build-essential pkg-config libmicrohttpd-dev libcjson-dev libopenimageio-dev libteem-dev
-libnifti2-dev zlib1g-dev curl"
+libnifti2-dev zlib1g-dev curl clang libclang-rt-14-dev"
 [ $# -gt 0 ] && PKGS="$*"
 missing=""
 for p in $PKGS; do

@@ -667,7 +667,7 @@ static void test_bad(void) {
     expect_fail("badfield.nrrd", "cannot read");
     write_text("badmagic.nrrd", "NRRD9999\ntype: uint8\ndimension: 3\nsizes: 2 2 2\n"
                                 "encoding: raw\n\n");
-    expect_fail("badmagic.nrrd", "cannot read");
+    expect_fail("badmagic.nrrd", "not a NRRD file");
     write_text("nosizes.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nencoding: raw\n\n");
     expect_fail("nosizes.nrrd", "cannot read");
     write_text("badsizes.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 -2 2\n"

@@ -1,0 +1,180 @@
+/* seedgen.c - writes the fuzzers' seed corpus: small valid files of each format (no binary
+ * fixtures in git). Usage: seedgen CORPUS_DIR DATA_DIR - CORPUS_DIR/<target>/ gets the seeds;
+ * DATA_DIR gets the data file the detached NRRD header names (by absolute path, since the
+ * fuzzer loads headers from a temp directory). */
+#include <limits.h>
+#include <nifti1.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <zlib.h>
+
+static const char *corpus;
+
+static void put(const char *target, const char *name, const void *a, size_t na, const void *b,
+                size_t nb) {
+    char p[PATH_MAX];
+    snprintf(p, sizeof p, "%s/%s/%s", corpus, target, name);
+    FILE *f = fopen(p, "wb");
+    if (!f || fwrite(a, 1, na, f) != na || (nb && fwrite(b, 1, nb, f) != nb) || fclose(f)) {
+        perror(p);
+        exit(1);
+    }
+}
+
+static void puts2(const char *target, const char *name, const char *text) {
+    put(target, name, text, strlen(text), NULL, 0);
+}
+
+/* zlib (gzip = 0) or gzip (gzip = 1) stream of src into out; returns its length. */
+static size_t deflate_to(const uint8_t *src, size_t n, uint8_t *out, size_t cap, int gzip) {
+    z_stream z;
+    memset(&z, 0, sizeof z);
+    if (deflateInit2(&z, 9, Z_DEFLATED, gzip ? 31 : 15, 8, Z_DEFAULT_STRATEGY) != Z_OK) exit(1);
+    z.next_in = (Bytef *)src;
+    z.avail_in = (uInt)n;
+    z.next_out = out;
+    z.avail_out = (uInt)cap;
+    if (deflate(&z, Z_FINISH) != Z_STREAM_END) exit(1);
+    size_t len = z.total_out;
+    deflateEnd(&z);
+    return len;
+}
+
+int main(int argc, char **argv) {
+    if (argc != 3) {
+        fprintf(stderr, "usage: seedgen CORPUS_DIR DATA_DIR\n");
+        return 2;
+    }
+    corpus = argv[1];
+    char rp[PATH_MAX];
+    if (!realpath(argv[2], rp)) {
+        perror(argv[2]);
+        return 1;
+    }
+
+    /* 3x3x2 samples: u8 and u16 (little endian) ramps. */
+    uint8_t u8[18], u16le[36], u16be[36], z[256];
+    for (int i = 0; i < 18; i++) {
+        u8[i] = (uint8_t)(i * 13);
+        u16le[2 * i] = (uint8_t)(i * 97), u16le[2 * i + 1] = (uint8_t)i;
+        u16be[2 * i] = (uint8_t)i, u16be[2 * i + 1] = (uint8_t)(i * 97);
+    }
+    float f32[18];
+    for (int i = 0; i < 18; i++) f32[i] = (float)i * 0.5f - 3.0f;
+
+    /* ---- NRRD ---- */
+    const char *nh = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 3 3 2\n"
+                     "spacings: 1 1 2\nencoding: raw\n\n";
+    put("nrrd", "raw_u8.nrrd", nh, strlen(nh), u8, sizeof u8);
+    nh = "NRRD0005\ntype: unsigned short\ndimension: 3\nsizes: 3 3 2\nendian: big\n"
+         "space: left-posterior-superior\n"
+         "space directions: (1,0,0) (0,1.5,0) (0,0,2)\nspace origin: (0,0,0)\n"
+         "encoding: gzip\n\n";
+    size_t zn = deflate_to(u16be, sizeof u16be, z, sizeof z, 1);
+    put("nrrd", "gzip_u16be.nrrd", nh, strlen(nh), z, zn);
+    nh = "NRRD0004\ntype: float\ndimension: 4\nsizes: 1 3 3 2\nencoding: ascii\n\n";
+    {
+        char txt[512];
+        size_t n = 0;
+        for (int i = 0; i < 18; i++) n += (size_t)snprintf(txt + n, sizeof txt - n, "%g ", f32[i]);
+        put("nrrd", "ascii_f32.nrrd", nh, strlen(nh), txt, n);
+    }
+    nh = "NRRD0004\ntype: short\ndimension: 3\nsizes: 3 3 2\nencoding: hex\nendian: little\n"
+         "byte skip: 0\n\n";
+    {
+        char hex[80];
+        for (int i = 0; i < 36; i++) snprintf(hex + 2 * i, 3, "%02x", u16le[i]);
+        put("nrrd", "hex_i16.nrrd", nh, strlen(nh), hex, 72);
+    }
+    {
+        char dp[PATH_MAX + 16], hdr[PATH_MAX + 256];
+        snprintf(dp, sizeof dp, "%s/vol_u16le.raw", rp);
+        FILE *f = fopen(dp, "wb");
+        if (!f || fwrite(u16le, 1, sizeof u16le, f) != sizeof u16le || fclose(f)) {
+            perror(dp);
+            return 1;
+        }
+        snprintf(hdr, sizeof hdr,
+                 "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 3 3 2\nendian: little\n"
+                 "encoding: raw\nline skip: 0\ndata file: %s\n",
+                 dp);
+        puts2("nrrd", "detached_u16.nrrd", hdr);
+    }
+
+    /* ---- MetaImage (.mha, LOCAL) ---- */
+    const char *mh = "ObjectType = Image\nNDims = 3\nDimSize = 3 3 2\nElementSpacing = 1 1 2\n"
+                     "ElementType = MET_UCHAR\nElementDataFile = LOCAL\n";
+    put("mhd", "raw_u8.mha", mh, strlen(mh), u8, sizeof u8);
+    zn = deflate_to(u16le, sizeof u16le, z, sizeof z, 0);
+    {
+        char hdr[512];
+        snprintf(hdr, sizeof hdr,
+                 "ObjectType = Image\nNDims = 3\nBinaryData = True\n"
+                 "BinaryDataByteOrderMSB = False\nCompressedData = True\n"
+                 "CompressedDataSize = %zu\nTransformMatrix = 1 0 0 0 1 0 0 0 1\n"
+                 "Offset = 0 0 0\nElementSpacing = 0.5 0.5 1\nDimSize = 3 3 2\n"
+                 "ElementType = MET_USHORT\nElementDataFile = LOCAL\n",
+                 zn);
+        put("mhd", "zlib_u16.mha", hdr, strlen(hdr), z, zn);
+    }
+    mh = "NDims = 4\nDimSize = 3 3 2 1\nElementByteOrderMSB = False\nElementType = MET_FLOAT\n"
+         "HeaderSize = -1\nElementDataFile = LOCAL\n";
+    put("mhd", "tail_f32.mha", mh, strlen(mh), f32, sizeof f32);
+
+    /* ---- NIfTI-1 single file (.nii): 348-byte header, 4-byte extender, data at 352 ---- */
+    {
+        nifti_1_header h;
+        memset(&h, 0, sizeof h);
+        h.sizeof_hdr = 348;
+        h.dim[0] = 3, h.dim[1] = 3, h.dim[2] = 3, h.dim[3] = 2;
+        for (int i = 4; i < 8; i++) h.dim[i] = 1;
+        h.datatype = DT_UINT8, h.bitpix = 8;
+        h.pixdim[0] = 1, h.pixdim[1] = 1, h.pixdim[2] = 1, h.pixdim[3] = 2;
+        h.vox_offset = 352;
+        h.qform_code = 1, h.quatern_d = 0;
+        memcpy(h.magic, "n+1", 4);
+        uint8_t buf[352 + 72];
+        memset(buf, 0, sizeof buf);
+        memcpy(buf, &h, 348);
+        memcpy(buf + 352, u8, sizeof u8);
+        put("nifti", "u8.nii", buf, 352 + sizeof u8, NULL, 0);
+        h.datatype = DT_INT16, h.bitpix = 16, h.scl_slope = 1, h.scl_inter = -1024;
+        memcpy(buf, &h, 348);
+        memcpy(buf + 352, u16le, sizeof u16le);
+        put("nifti", "i16_scaled.nii", buf, 352 + sizeof u16le, NULL, 0);
+        h.datatype = DT_FLOAT32, h.bitpix = 32, h.scl_slope = 0, h.scl_inter = 0;
+        memcpy(buf, &h, 348);
+        memcpy(buf + 352, f32, sizeof f32);
+        put("nifti", "f32.nii", buf, 352 + sizeof f32, NULL, 0);
+    }
+
+    /* ---- requests ---- */
+    puts2("request", "min.json", "{\"volume\": \"phantom:tangent\", \"width\": 64, \"height\": 64, \"materials\":"
+          " [{\"range\": [0, 1], \"color\": [1, 1, 1], \"extinction\": 1}]}");
+    puts2("request", "full.json",
+          "{\"volume\": \"phantom:tangent:128\", \"width\": 512, \"height\": 512,\n"
+          " \"camera\": {\"projection\": \"perspective\", \"azimuth\": 30, \"elevation\": 20,"
+          " \"roll\": 0, \"zoom\": 1, \"fov\": 30},\n"
+          " \"materials\": [{\"range\": [30, 100], \"color\": [0.2, 0.4, 1.0], \"extinction\":"
+          " 0.02},\n {\"range\": [100, 255], \"color\": [1.0, 0.9, 0.6], \"opacity\": 0.18}],\n"
+          " \"background\": [0, 0, 0, 1], \"algorithm\": \"coherent\", \"split\": \"exact\",\n"
+          " \"step\": 0.5, \"tile_rows\": 8, \"format\": \"png\", \"quality\": 90}");
+    puts2("request", "eye.json",
+          "{\"volume\": \"ct.nrrd\", \"width\": 32, \"height\": 16, \"camera\": {\"eye\": [1,2,3],"
+          " \"center\": [0,0,0], \"up\": [0,0,1]}, \"split\": \"bisect\", \"bisect_tol\": 0.01,"
+          " \"reuse\": false, \"min_transmittance\": 0.002, \"format\": \"jpeg\", \"quality\": 50,"
+          " \"response\": \"json\", \"mode\": \"composite\", \"algorithm\": \"fixed\","
+          " \"materials\": [{\"range\": [-1e3, 2.5], \"color\": [0, 0.5, 1], \"opacity\": 0.5}]}");
+
+    /* ---- config ---- */
+    puts2("config", "full.json",
+          "{\n  \"listen\": \"127.0.0.1:8080\",\n  \"threads\": 0,\n  \"cache_mib\": 1024,\n"
+          "  \"data_dir\": \"data\",\n  \"web_dir\": \"web\",\n  \"tile_rows\": 8,\n"
+          "  \"max_body_bytes\": 1048576,\n  \"max_queue\": 64,\n  \"shutdown_timeout_s\": 10,\n"
+          "  \"max_phantom_n\": 512\n}\n");
+    puts2("config", "v6.json", "{\"listen\": \"[::1]:0\", \"threads\": 4, \"shutdown_timeout_s\": 0.5}");
+    puts2("config", "empty.json", "{}");
+    return 0;
+}
