@@ -15,8 +15,8 @@ for t in "$BUILD"/tests/test_*; do
 $(basename "$t"): timed out after 600 s"
     printf '%s\n' "$out" | tail -n 40
     line=$(printf '%s\n' "$out" | grep -E '[0-9]+ passed, [0-9]+ failed' | tail -n 1)
-    p=$(printf '%s' "$line" | sed -E 's/.* ([0-9]+) passed.*/\1/')
-    f=$(printf '%s' "$line" | sed -E 's/.* ([0-9]+) failed.*/\1/')
+    p=$(printf '%s' "$line" | sed -E 's/^(.*[^0-9])?([0-9]+) passed.*/\2/')
+    f=$(printf '%s' "$line" | sed -E 's/^(.*[^0-9])?([0-9]+) failed.*/\2/')
     [ -n "$p" ] || p=0
     [ -n "$f" ] || f=0
     if [ $rc -ne 0 ] && [ "$f" -eq 0 ]; then f=1; fi   # crashed or exited non-zero
@@ -28,8 +28,8 @@ for s in tests/test_*.sh; do
     out=$(timeout 900 sh "$s" "$BUILD" "$BIN" 2>&1); rc=$?
     printf '%s\n' "$out" | tail -n 40
     line=$(printf '%s\n' "$out" | grep -E '[0-9]+ passed, [0-9]+ failed' | tail -n 1)
-    p=$(printf '%s' "$line" | sed -E 's/.* ([0-9]+) passed.*/\1/'); [ -n "$p" ] || p=0
-    f=$(printf '%s' "$line" | sed -E 's/.* ([0-9]+) failed.*/\1/'); [ -n "$f" ] || f=0
+    p=$(printf '%s' "$line" | sed -E 's/^(.*[^0-9])?([0-9]+) passed.*/\2/'); [ -n "$p" ] || p=0
+    f=$(printf '%s' "$line" | sed -E 's/^(.*[^0-9])?([0-9]+) failed.*/\2/'); [ -n "$f" ] || f=0
     if [ $rc -ne 0 ] && [ "$f" -eq 0 ]; then f=1; fi
     [ $rc -ne 0 ] && broken="$broken $(basename "$s")"
     pass=$((pass + p)); fail=$((fail + f))

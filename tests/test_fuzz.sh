@@ -13,7 +13,7 @@ pass=0; fail=0
 
 die() {
     echo "FAIL test_fuzz: $*"
-    echo "0 passed, 1 failed"
+    echo "test_fuzz.sh: 0 passed, 1 failed"
     exit 1
 }
 
@@ -79,5 +79,5 @@ for t in $TARGETS; do
         fail=$((fail + 1))
     fi
 done
-echo "$pass passed, $fail failed"
+echo "test_fuzz.sh: $pass passed, $fail failed"
 [ "$fail" -eq 0 ]
