@@ -24,19 +24,7 @@ _Static_assert(sizeof(nifti_2_header) == 540, "nifti_2_header is 540 bytes");
 
 /* ---- the temp directory and the files in it ---- */
 
-static char tmpdir[64];
-static char made[256][96]; /* names created in tmpdir, removed at the end */
-static int nmade;
-
-static void path_in(char out[256], const char *name) {
-    snprintf(out, 256, "%.63s/%.180s", tmpdir, name);
-}
-
-static void track(const char *name) {
-    for (int i = 0; i < nmade; i++)
-        if (strcmp(made[i], name) == 0) return;
-    if (nmade < 256) snprintf(made[nmade++], sizeof made[0], "%s", name);
-}
+#include "tmpdir.h"
 
 /* Whole file, plain or (gz) gzip. */
 static int write_file(const char *name, int gz, const void *data, size_t len) {
@@ -49,10 +37,7 @@ static int write_file(const char *name, int gz, const void *data, size_t len) {
         int w = len ? gzwrite(g, data, (unsigned)len) : 0;
         return (gzclose(g) == Z_OK && (size_t)w == len) ? 0 : -1;
     }
-    FILE *f = fopen(p, "wb");
-    if (!f) return -1;
-    size_t w = len ? fwrite(data, 1, len, f) : 0;
-    return (fclose(f) == 0 && w == len) ? 0 : -1;
+    return write_bytes(name, "wb", data, len);
 }
 
 /* ---- sample types ---- */

@@ -15,29 +15,7 @@
 
 /* ---- the temp directory and the files in it ---- */
 
-static char tmpdir[64];
-static char made[128][96]; /* names created in tmpdir, removed at the end */
-static int nmade;
-
-static void path_in(char out[256], const char *name) {
-    snprintf(out, 256, "%.63s/%.180s", tmpdir, name);
-}
-
-static void track(const char *name) {
-    for (int i = 0; i < nmade; i++)
-        if (strcmp(made[i], name) == 0) return;
-    if (nmade < 128) snprintf(made[nmade++], sizeof made[0], "%s", name);
-}
-
-static int write_bytes(const char *name, const char *mode, const void *data, size_t len) {
-    char p[256];
-    path_in(p, name);
-    track(name);
-    FILE *f = fopen(p, mode);
-    if (!f) return -1;
-    size_t w = len ? fwrite(data, 1, len, f) : 0;
-    return (fclose(f) == 0 && w == len) ? 0 : -1;
-}
+#include "tmpdir.h"
 
 /* A gzip stream; "ab" appends one after a header already in the file. */
 static int write_gz(const char *name, const char *mode, const void *data, size_t len) {
