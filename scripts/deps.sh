@@ -2,8 +2,10 @@
 # deps.sh - installs the Debian packages cohray needs, only those missing (a no-op when all are
 # there). Called by `make deps`, which every target that needs the packages depends on.
 set -eu
+# The last two are data: the CT head (invesalius-examples) and the MRI head (mricron-data) that
+# `make data` prepares for the catalog and the loader tests check when present.
 PKGS="build-essential pkg-config libmicrohttpd-dev libcjson-dev libopenimageio-dev libteem-dev
-libnifti2-dev zlib1g-dev curl clang libclang-rt-14-dev"
+libnifti2-dev zlib1g-dev curl clang libclang-rt-14-dev invesalius-examples mricron-data"
 [ $# -gt 0 ] && PKGS="$*"
 missing=""
 for p in $PKGS; do
