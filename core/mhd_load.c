@@ -265,12 +265,7 @@ static int check_header(const char *path, mhd_header *h, char err[256]) {
         sio_fail(err, path, "4-D data with %.0f time steps: only one is supported", d[3]);
         return -1;
     }
-    size_t xy = (size_t)h->n[0] * (size_t)h->n[1]; /* each <= 2^14: no overflow */
-    if ((size_t)h->n[2] > VOL_MAX_SAMPLES / xy) {
-        sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", h->n[0],
-                 h->n[1], h->n[2], (size_t)VOL_MAX_SAMPLES);
-        return -1;
-    }
+    if (sio_check_count(h->n, path, err) != 0) return -1;
 
     const char *skey = val[K_SPACING] ? key_names[K_SPACING] : key_names[K_ELEMSIZE];
     const char *sval = val[K_SPACING] ? val[K_SPACING] : val[K_ELEMSIZE];

@@ -92,32 +92,45 @@ static const char *dt_name(int dt) {
 /* NIfTI types a volume holds as they are, and the ones converted: i8 widens to i16 exactly; the
  * 32- and 64-bit types become f32, which keeps their range but not every value. */
 static int map_type(int dt, vol_type *out, size_t *size) {
+    sio_type t;
     switch (dt) {
     case DT_UINT8:
-        *out = VOL_U8, *size = 1;
-        return 0;
+        t = SIO_U8;
+        break;
     case DT_INT8:
-        *out = VOL_I16, *size = 1;
-        return 0;
+        t = SIO_I8;
+        break;
     case DT_INT16:
-        *out = VOL_I16, *size = 2;
-        return 0;
+        t = SIO_I16;
+        break;
     case DT_UINT16:
-        *out = VOL_U16, *size = 2;
-        return 0;
-    case DT_FLOAT32:
+        t = SIO_U16;
+        break;
     case DT_INT32:
+        t = SIO_I32;
+        break;
     case DT_UINT32:
-        *out = VOL_F32, *size = 4;
-        return 0;
+        t = SIO_U32;
+        break;
     case DT_INT64:
+        t = SIO_I64;
+        break;
     case DT_UINT64:
+        t = SIO_U64;
+        break;
+    case DT_FLOAT32:
+        t = SIO_F32;
+        break;
     case DT_FLOAT64:
-        *out = VOL_F32, *size = 8;
-        return 0;
+        t = SIO_F64;
+        break;
     default:
         return -1;
     }
+    /* The same rules as every loader (sample_io.h); scaling may widen further. */
+    *out = sio_volume_type(t);
+    *size = sio_size(t);
+    return 0;
 }
 
 /* Checks the stored header fields and fills the shape, type, spacing and scaling of hd. */
@@ -145,12 +158,7 @@ static int check_fields(const char *path, const int64_t dim[8], const double pix
         }
         hd->n[a] = (int)n;
     }
-    size_t xy = (size_t)hd->n[0] * (size_t)hd->n[1]; /* each <= 2^14: no overflow */
-    if ((size_t)hd->n[2] > VOL_MAX_SAMPLES / xy) {
-        sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", hd->n[0],
-                 hd->n[1], hd->n[2], (size_t)VOL_MAX_SAMPLES);
-        return -1;
-    }
+    if (sio_check_count(hd->n, path, err) != 0) return -1;
     hd->dt = dt;
     if (map_type(dt, &hd->type, &hd->size) != 0) {
         sio_fail(err, path, "datatype %s (%d) is not supported", dt_name(dt), dt);

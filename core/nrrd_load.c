@@ -111,37 +111,50 @@ static const char *teem_type_name(int t) {
     return t >= 0 && t < (int)(sizeof names / sizeof names[0]) ? names[t] : "unknown";
 }
 
-/* NRRD types that a volume holds as they are, and the ones converted: i8 widens to i16
- * exactly; the 32- and 64-bit types become f32, which keeps their range but not every value. */
-static int map_type(int t, vol_type *out, size_t *size) {
+/* The NRRD sample type as sample_io's (which says what each loads as); -1 if unsupported. */
+static int sio_of_nrrd(int t, sio_type *out) {
     switch (t) {
     case nrrdTypeUChar:
-        *out = VOL_U8, *size = 1;
+        *out = SIO_U8;
         return 0;
     case nrrdTypeChar:
-        *out = VOL_I16, *size = 1;
+        *out = SIO_I8;
         return 0;
     case nrrdTypeUShort:
-        *out = VOL_U16, *size = 2;
+        *out = SIO_U16;
         return 0;
     case nrrdTypeShort:
-        *out = VOL_I16, *size = 2;
+        *out = SIO_I16;
         return 0;
-    case nrrdTypeFloat:
-        *out = VOL_F32, *size = 4;
+    case nrrdTypeUInt:
+        *out = SIO_U32;
         return 0;
     case nrrdTypeInt:
-    case nrrdTypeUInt:
-        *out = VOL_F32, *size = 4;
+        *out = SIO_I32;
+        return 0;
+    case nrrdTypeULLong:
+        *out = SIO_U64;
         return 0;
     case nrrdTypeLLong:
-    case nrrdTypeULLong:
+        *out = SIO_I64;
+        return 0;
+    case nrrdTypeFloat:
+        *out = SIO_F32;
+        return 0;
     case nrrdTypeDouble:
-        *out = VOL_F32, *size = 8;
+        *out = SIO_F64;
         return 0;
     default:
         return -1;
     }
+}
+
+static int map_type(int t, vol_type *out, size_t *size) {
+    sio_type st;
+    if (sio_of_nrrd(t, &st) != 0) return -1;
+    *out = sio_volume_type(st);
+    *size = sio_size(st);
+    return 0;
 }
 
 /* Spacing of one axis: the norm of its `space directions` vector when it has one (the
@@ -199,12 +212,7 @@ static int shape_of(const Nrrd *nrrd, const char *path, nrrd_shape *sh, char err
         }
         sh->n[c] = (int)n;
     }
-    size_t xy = (size_t)sh->n[0] * (size_t)sh->n[1]; /* each <= 2^14: no overflow */
-    if ((size_t)sh->n[2] > VOL_MAX_SAMPLES / xy) {
-        sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", sh->n[0],
-                 sh->n[1], sh->n[2], (size_t)VOL_MAX_SAMPLES);
-        return -1;
-    }
+    if (sio_check_count(sh->n, path, err) != 0) return -1;
     sh->nrrd_type = nrrd->type;
     if (map_type(nrrd->type, &sh->type, &sh->nrrd_size) != 0) {
         sio_fail(err, path, "sample type %s is not supported", teem_type_name(nrrd->type));
@@ -335,38 +343,7 @@ static int read_gzip(FILE *f, uint8_t *dst, size_t want, long skip, char why[160
 static int convert_samples(const void *src, int nrrd_type, vol *v, const char *path,
                            char err[256]) {
     sio_type t;
-    switch (nrrd_type) {
-    case nrrdTypeUChar:
-        t = SIO_U8;
-        break;
-    case nrrdTypeChar:
-        t = SIO_I8;
-        break;
-    case nrrdTypeUShort:
-        t = SIO_U16;
-        break;
-    case nrrdTypeShort:
-        t = SIO_I16;
-        break;
-    case nrrdTypeUInt:
-        t = SIO_U32;
-        break;
-    case nrrdTypeInt:
-        t = SIO_I32;
-        break;
-    case nrrdTypeULLong:
-        t = SIO_U64;
-        break;
-    case nrrdTypeLLong:
-        t = SIO_I64;
-        break;
-    case nrrdTypeFloat:
-        t = SIO_F32;
-        break;
-    case nrrdTypeDouble:
-        t = SIO_F64;
-        break;
-    default:
+    if (sio_of_nrrd(nrrd_type, &t) != 0) {
         sio_fail(err, path, "sample type %s is not supported", teem_type_name(nrrd_type));
         return -1;
     }

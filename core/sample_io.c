@@ -29,6 +29,14 @@ void sio_fail(char err[256], const char *path, const char *fmt, ...) {
     va_end(ap);
 }
 
+int sio_check_count(const int n[3], const char *path, char err[256]) {
+    size_t xy = (size_t)n[0] * (size_t)n[1]; /* each <= 2^14: no overflow */
+    if ((size_t)n[2] <= VOL_MAX_SAMPLES / xy) return 0;
+    sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", n[0], n[1], n[2],
+             (size_t)VOL_MAX_SAMPLES);
+    return -1;
+}
+
 int sio_host_big_endian(void) {
     const uint16_t one = 1;
     uint8_t first;

@@ -37,6 +37,10 @@ vol_type sio_volume_type(sio_type t);
 void sio_fail(char err[256], const char *path, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)));
 
+/* n[0..2] each already in 2..VOL_MAX_DIM: 0 when their product fits a volume
+ * (VOL_MAX_SAMPLES), else -1 with err. */
+int sio_check_count(const int n[3], const char *path, char err[256]);
+
 int sio_host_big_endian(void);
 
 /* Reverses the bytes of each of `count` samples of `size` bytes, in place. */
