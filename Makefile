@@ -73,7 +73,7 @@ FUZZ_LIBS  := -lteem -lnifti2 -lznz -lcjson -lz -lm -lpthread
 FUZZ_DIR   := $(BUILD)/fuzz
 FUZZ_NAMES := nrrd mhd nifti request config
 FUZZ_BIN   := $(FUZZ_NAMES:%=$(FUZZ_DIR)/fuzz_%)
-FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c)
+FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c proto/text.c)
 .PHONY: fuzz
 fuzz: $(FUZZ_BIN)
 $(FUZZ_DIR)/obj/%.o: %.c | deps

@@ -8,6 +8,7 @@
  * range). Syntax errors report the line, which matters in a file and not in a request body.
  * Everything is parsed into a copy that replaces *c only when all of it is good. */
 #include "config.h"
+#include "text.h"
 
 #include <cjson/cJSON.h>
 #include <errno.h>
@@ -43,27 +44,13 @@ static int fail(char err[256], const char *fmt, ...) {
     return -1;
 }
 
-/* User text for a message: printable ASCII only, at most 40 characters. */
-static void sanitize(char out[48], const char *s) {
-    size_t i = 0;
-    for (; i < 40 && s[i]; i++) {
-        unsigned char ch = (unsigned char)s[i];
-        out[i] = (ch >= 0x20 && ch < 0x7f && ch != '"' && ch != '\\') ? (char)ch : '?';
-    }
-    if (s[i]) {
-        memcpy(out + i, "...", 3);
-        i += 3;
-    }
-    out[i] = '\0';
-}
-
 /* ---- --listen ------------------------------------------------------------------------------ */
 
 int proto_config_listen_parse(const char *s, char host[64], int *port, char err[256]) {
     char show[48];
     if (!s || !s[0])
         return fail(err, "listen address is empty (want host:port, e.g. 127.0.0.1:8080)");
-    sanitize(show, s);
+    proto_sanitize(show, s);
 
     const char *h = s, *he, *colon; /* host is [h, he); colon before the port */
     if (s[0] == '[') {
@@ -187,7 +174,7 @@ static void got(char out[64], const cJSON *v) {
         snprintf(out, 64, "got %.15g", v->valuedouble);
     } else if (cJSON_IsString(v) && v->valuestring) {
         char s[48];
-        sanitize(s, v->valuestring);
+        proto_sanitize(s, v->valuestring);
         snprintf(out, 64, "got \"%s\"", s);
     } else {
         snprintf(out, 64, "got %s",
@@ -343,7 +330,7 @@ int proto_config_load(const char *path, proto_config *c, char err[256]) {
         for (int i = 0; i < NKEYS; i++)
             if (strcmp(k, config_keys[i]) == 0) idx = i;
         char name[48];
-        sanitize(name, k);
+        proto_sanitize(name, k);
         if (idx < 0)
             rc = fail(err,
                       "%s: %s: unknown key (known: listen, threads, cache_mib, data_dir, "

@@ -27,6 +27,7 @@
  * cJSON's valueint truncates and saturates. No globals: parsing is thread-safe, except that
  * cJSON itself stores a failed parse's position in a global it never reads back for us. */
 #include "request.h"
+#include "text.h"
 
 #include <cjson/cJSON.h>
 #include <ctype.h>
@@ -53,22 +54,6 @@ static int fail(pctx *c, const char *path, const char *fmt, ...) {
     vsnprintf(c->err, 256, fmt, ap);
     va_end(ap);
     return -1;
-}
-
-/* Copies user text (a key, a string value) into out for an error message: printable ASCII only
- * (others become '?'), at most 40 characters, so messages stay readable and safe to log. */
-static void sanitize(char out[48], const char *s) {
-    size_t i = 0;
-    for (; i < 40 && s[i]; i++) {
-        unsigned char ch = (unsigned char)s[i];
-        out[i] = (ch >= 0x20 && ch < 0x7f && ch != '"' && ch != '\\') ? (char)ch : '?';
-    }
-    if (s[i]) {
-        out[i++] = '.';
-        out[i++] = '.';
-        out[i++] = '.';
-    }
-    out[i] = '\0';
 }
 
 /* prefix + "." + key ("camera.zoom"), or just key at the top level. */
@@ -99,7 +84,7 @@ static void got(char out[GOT_LEN], const cJSON *v) {
         snprintf(out, GOT_LEN, "got %.15g", v->valuedouble);
     } else if (cJSON_IsString(v) && v->valuestring) {
         char s[48];
-        sanitize(s, v->valuestring);
+        proto_sanitize(s, v->valuestring);
         snprintf(out, GOT_LEN, "got \"%s\"", s);
     } else {
         snprintf(out, GOT_LEN, "got %s", type_name(v));
@@ -166,7 +151,7 @@ static int check_keys(pctx *c, const cJSON *obj, const char *prefix, const char 
                 break;
             }
         char name[48], path[64];
-        sanitize(name, k);
+        proto_sanitize(name, k);
         path_key(path, prefix, name);
         if (idx < 0) {
             const char *hint = typo_hint(k, keys, nkeys);
@@ -627,7 +612,7 @@ int proto_request_parse(const char *json, size_t len, proto_request *r, char err
     if (!root) {
         size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : 0;
         char near[48];
-        sanitize(near, buf + off);
+        proto_sanitize(near, buf + off);
         near[16] = '\0'; /* a short excerpt is enough to spot the place */
         if (!near[0])
             fail(&c, "", "request body: invalid JSON at byte %zu (unexpected end)", off);
@@ -875,7 +860,7 @@ static int q_lookup(pctx *c, const char *k, int *idx) {
             if (strcmp(dot + 1, names[i]) == 0) hint = names[i];
     if (!hint) hint = typo_hint(k, names, NQPARAMS);
     char name[48];
-    sanitize(name, k);
+    proto_sanitize(name, k);
     if (hint) return fail(c, name, "%s: unknown parameter (did you mean \"%s\"?)", name, hint);
     return fail(c, name, "%s: unknown parameter", name);
 }
