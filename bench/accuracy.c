@@ -142,7 +142,7 @@ static int add_phantom(scene *s, ph_kind k, const char *name) {
 
 static int add_file(scene *s, const char *path) {
     char err[256];
-    s->v = vol_load(path, err);
+    s->v = vol_load(path, NULL, err);
     if (!s->v) {
         fprintf(stderr, "accuracy: %s\n", err);
         return -1;

@@ -1,14 +1,19 @@
 /* load.c - dispatch from a volume spec to the loader that reads it (see load.h). */
 #include "load.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/stat.h>
 
+#include "dicom_load.h"
 #include "mhd_load.h"
 #include "nifti_load.h"
 #include "nrrd_load.h"
 #include "phantom.h"
+#include "raw_load.h"
+#include "stack_load.h"
 
 static int ends_with(const char *s, const char *suffix) {
     size_t n = strlen(s), m = strlen(suffix);
@@ -21,22 +26,63 @@ static int is_nifti(const char *path) {
            ends_with(path, ".hdr.gz");
 }
 
-int vol_load_supported(const char *path) {
-    return ends_with(path, ".nrrd") || ends_with(path, ".nhdr") || ends_with(path, ".mhd") ||
-           ends_with(path, ".mha") || is_nifti(path);
+static int is_tiff(const char *path) {
+    return ends_with(path, ".tif") || ends_with(path, ".tiff");
 }
 
-vol *vol_load(const char *spec, char err[256]) {
+static int is_dir(const char *path) {
+    struct stat st;
+    return stat(path, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+int vol_load_supported(const char *path) {
+    if (is_dir(path)) return dicom_dir_probe(path) || stack_probe(path);
+    return ends_with(path, ".nrrd") || ends_with(path, ".nhdr") || ends_with(path, ".mhd") ||
+           ends_with(path, ".mha") || is_nifti(path) || is_tiff(path);
+}
+
+static vol *load_file(const char *spec, const vol_load_opts *o, char err[256]) {
+    vol_progress *p = o ? o->progress : NULL;
+    if (o && o->raw) return raw_load(spec, o->raw, p, err);
     ph_kind kind;
     int n;
     int r = ph_parse(spec, &kind, &n, err);
     if (r < 0) return NULL;
     if (r > 0) return ph_new(kind, n, err);
-    if (ends_with(spec, ".nrrd") || ends_with(spec, ".nhdr")) return nrrd_load(spec, err);
-    if (ends_with(spec, ".mhd") || ends_with(spec, ".mha")) return mhd_load(spec, err);
+    if (ends_with(spec, ".nrrd") || ends_with(spec, ".nhdr")) return nrrd_load(spec, p, err);
+    if (ends_with(spec, ".mhd") || ends_with(spec, ".mha")) return mhd_load(spec, p, err);
     if (is_nifti(spec) || ends_with(spec, ".img") || ends_with(spec, ".img.gz"))
-        return nifti_load(spec, err);
-    snprintf(err, 256, "%s: unknown volume format (supported: phantom:tangent|nested|ml[:N], "
-                       ".nrrd, .nhdr, .mhd, .mha, .nii, .nii.gz, .hdr/.img)", spec);
+        return nifti_load(spec, p, err);
+    if (is_tiff(spec)) return stack_load(spec, p, err);
+    if (is_dir(spec)) {
+        /* A directory holding DICOM files is a series, whatever else lies beside them. */
+        if (dicom_dir_probe(spec)) return dicom_load(spec, p, err);
+        if (stack_probe(spec)) return stack_load(spec, p, err);
+        snprintf(err, 256, "%.200s: directory holds no DICOM files and no PNG/TIFF slices", spec);
+        return NULL;
+    }
+    snprintf(err, 256, "%.60s: unknown volume format (supported: phantom:tangent|nested|ml[:N], "
+                       ".nrrd, .nhdr, .mhd, .mha, .nii[.gz], .hdr/.img, .tif[f], a directory of "
+                       "DICOM or PNG/TIFF slices, raw described in the config)", spec);
     return NULL;
+}
+
+vol *vol_load(const char *spec, const vol_load_opts *o, char err[256]) {
+    if (!spec) {
+        snprintf(err, 256, "no volume named");
+        return NULL;
+    }
+    const double *s = o ? o->spacing : NULL;
+    int given = s && (s[0] != 0 || s[1] != 0 || s[2] != 0);
+    int replace = given && s[0] > 0 && s[1] > 0 && s[2] > 0 && isfinite(s[0]) &&
+                  isfinite(s[1]) && isfinite(s[2]);
+    if (given && !replace) {
+        snprintf(err, 256, "%.120s: spacing %.6g %.6g %.6g: must be three finite numbers > 0",
+                 spec, s[0], s[1], s[2]);
+        return NULL;
+    }
+    vol *v = load_file(spec, o, err);
+    /* Spacing places the samples and nothing derived from them (bricks, range) depends on it. */
+    if (v && replace) v->sx = s[0], v->sy = s[1], v->sz = s[2];
+    return v;
 }

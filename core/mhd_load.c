@@ -420,7 +420,8 @@ static FILE *open_regular(const char *path, long long *size, char why[160]) {
  * of the file) that must inflate to exactly `want` bytes, written to dst. Output beyond `want`
  * goes to a small sink only to be detected, never stored. Bytes after the stream's end are
  * ignored. */
-static int read_zlib(FILE *f, long long csize, uint8_t *dst, size_t want, char why[160]) {
+static int read_zlib(FILE *f, long long csize, uint8_t *dst, size_t want, vol_progress *prog,
+                     char why[160]) {
     enum { IN_SIZE = 1 << 16 };
     uint8_t *in = malloc(IN_SIZE);
     uint8_t sink[256];
@@ -459,7 +460,10 @@ static int read_zlib(FILE *f, long long csize, uint8_t *dst, size_t want, char w
             snprintf(why, 160, "compressed data expands past the header's size of %zu bytes", want);
             break;
         }
-        if (!full) got += made;
+        if (!full) {
+            got += made;
+            vol_progress_add(prog, made);
+        }
         if (z == Z_STREAM_END) {
             ended = 1;
             break;
@@ -507,7 +511,7 @@ static int read_header(const char *path, FILE *f, long long size, char *buf, mhd
     return check_header(path, h, err);
 }
 
-vol *mhd_load(const char *path, char err[256]) {
+vol *mhd_load(const char *path, vol_progress *prog, char err[256]) {
     if (!path || !*path) {
         snprintf(err, 256, "mhd_load: no file name");
         return NULL;
@@ -595,8 +599,9 @@ vol *mhd_load(const char *path, char err[256]) {
         sio_fail(err, path, "out of memory for %zu samples of %s", count, et->name);
         goto fail_vol;
     }
-    int rc =
-        h.compressed ? read_zlib(df, h.csize, dst, want, why) : sio_read_exact(df, dst, want, why);
+    vol_progress_expect(prog, want);
+    int rc = h.compressed ? read_zlib(df, h.csize, dst, want, prog, why)
+                          : sio_read_exact(df, dst, want, prog, why);
     if (rc != 0) {
         if (h.local)
             sio_fail(err, path, "%s", why);

@@ -31,8 +31,9 @@
 #ifndef COHRAY_MHD_LOAD_H
 #define COHRAY_MHD_LOAD_H
 
+#include "progress.h"
 #include "volume.h"
 
-vol *mhd_load(const char *path, char err[256]);
+vol *mhd_load(const char *path, vol_progress *prog, char err[256]);
 
 #endif

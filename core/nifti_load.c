@@ -306,7 +306,8 @@ static int open_plain(const nii_header *hd, size_t want, FILE **fp, char why[200
 
 /* A gzip image file: skip `offset` decompressed bytes, keep the next `want`. gzread() takes an
  * unsigned count, so big volumes go in pieces. */
-static int read_gz(const char *name, int64_t offset, uint8_t *dst, size_t want, char why[200]) {
+static int read_gz(const char *name, int64_t offset, uint8_t *dst, size_t want,
+                   vol_progress *prog, char why[200]) {
     gzFile g = gzopen(name, "rb");
     if (!g) {
         snprintf(why, 200, "cannot open: %s", errno ? strerror(errno) : "zlib error");
@@ -323,7 +324,7 @@ static int read_gz(const char *name, int64_t offset, uint8_t *dst, size_t want, 
     }
     size_t got = 0;
     while (rc == 0 && got < want) {
-        size_t chunk = want - got > (1u << 30) ? (1u << 30) : want - got;
+        size_t chunk = want - got > (1u << 22) ? (1u << 22) : want - got; /* progress steps */
         int r = gzread(g, dst + got, (unsigned)chunk);
         if (r < 0) {
             int e;
@@ -335,6 +336,7 @@ static int read_gz(const char *name, int64_t offset, uint8_t *dst, size_t want, 
             rc = -1;
         } else {
             got += (size_t)r;
+            vol_progress_add(prog, (uint64_t)r);
         }
     }
     gzclose(g);
@@ -425,7 +427,8 @@ static int convert(const void *src, const nii_header *hd, vol *v, const char *pa
 /* Reads the samples of a checked header into a new volume. When the file's type is the
  * volume's and no scaling applies, the samples go straight into the volume's buffer; otherwise
  * through one temporary buffer. */
-static vol *load_samples(const char *path, const nii_header *hd, char err[256]) {
+static vol *load_samples(const char *path, const nii_header *hd, vol_progress *prog,
+                         char err[256]) {
     size_t count = (size_t)hd->n[0] * (size_t)hd->n[1] * (size_t)hd->n[2];
     size_t want = count * hd->size; /* <= 2^32 * 8: fits */
     char why[200], verr[256];
@@ -452,8 +455,9 @@ static vol *load_samples(const char *path, const nii_header *hd, char err[256]) 
         }
     }
     uint8_t *dst = same ? v->data : buf;
-    int rc =
-        gz ? read_gz(hd->iname, hd->offset, dst, want, why) : sio_read_exact(f, dst, want, why);
+    vol_progress_expect(prog, want);
+    int rc = gz ? read_gz(hd->iname, hd->offset, dst, want, prog, why)
+                : sio_read_exact(f, dst, want, prog, why);
     if (f) fclose(f);
     f = NULL;
     if (rc != 0) {
@@ -479,7 +483,7 @@ fail:
     return NULL;
 }
 
-vol *nifti_load(const char *path, char err[256]) {
+vol *nifti_load(const char *path, vol_progress *prog, char err[256]) {
     if (!path || !*path) {
         snprintf(err, 256, "nifti_load: no file name");
         return NULL;
@@ -499,7 +503,7 @@ vol *nifti_load(const char *path, char err[256]) {
         free(hd.iname);
         return NULL;
     }
-    vol *v = load_samples(path, &hd, err);
+    vol *v = load_samples(path, &hd, prog, err);
     free(hd.iname);
     if (!v) return NULL;
     char verr[256];

@@ -27,8 +27,9 @@
 #ifndef COHRAY_NIFTI_LOAD_H
 #define COHRAY_NIFTI_LOAD_H
 
+#include "progress.h"
 #include "volume.h"
 
-vol *nifti_load(const char *path, char err[256]);
+vol *nifti_load(const char *path, vol_progress *prog, char err[256]);
 
 #endif

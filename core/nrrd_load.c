@@ -229,6 +229,50 @@ static int shape_of(const Nrrd *nrrd, const char *path, nrrd_shape *sh, char err
     return 0;
 }
 
+/* 0 when data file `name` of the header at `path` (relative names are relative to the header's
+ * directory, as teem reads them) resolves, symlinks followed, to a file inside the header's
+ * directory tree; else -1 with err. A header in the data directory must not be able to show a
+ * file from elsewhere (/etc/..., ../private) as a volume. A pattern ("slice%03d.raw") is
+ * checked by its directory part, which is what the pattern cannot change. */
+static int data_file_inside(const char *path, const char *name, int pattern, char err[256]) {
+    char dir[PATH_MAX], full[PATH_MAX];
+    const char *slash = strrchr(path, '/');
+    if (slash)
+        snprintf(dir, sizeof dir, "%.*s", (int)(slash - path) ? (int)(slash - path) : 1, path);
+    else
+        snprintf(dir, sizeof dir, ".");
+    int n = name[0] == '/' ? snprintf(full, sizeof full, "%s", name)
+                           : snprintf(full, sizeof full, "%s/%s", dir, name);
+    if (n < 0 || (size_t)n >= sizeof full) {
+        sio_fail(err, path, "data file name too long");
+        return -1;
+    }
+    if (pattern) { /* keep only the directory the numbered files are in */
+        char *s2 = strrchr(full, '/');
+        *s2 = '\0';
+    }
+    char *root = realpath(dir, NULL), *real = realpath(full, NULL);
+    int rc = 0;
+    if (!root || !real) {
+        sio_fail(err, path, "data file %.100s: %s", name, strerror(errno));
+        rc = -1;
+    } else {
+        size_t rl = strlen(root);
+        int inside = (pattern && strcmp(real, root) == 0) ||
+                     (strncmp(real, root, rl) == 0 && (real[rl] == '/' || (rl == 1 && root[0] == '/')));
+        if (!inside) {
+            sio_fail(err, path,
+                     "data file %.100s lies outside the header's directory (refused: a header "
+                     "may only use files beside or below it)",
+                     name);
+            rc = -1;
+        }
+    }
+    free(root);
+    free(real);
+    return rc;
+}
+
 /* The header pass: teem parses the header and leaves the data file open at the data. Fills
  * hd (hd->data NULL when teem must read the samples itself) or err. */
 static int read_header(const char *path, nrrd_header *hd, char err[256]) {
@@ -259,6 +303,15 @@ static int read_header(const char *path, nrrd_header *hd, char err[256]) {
         sio_fail(err, path, "data file \"-\" (standard input) is not allowed");
         goto out;
     }
+    for (unsigned i = 0; nio->dataFNArr && i < nio->dataFNArr->len; i++)
+        if (nio->dataFN[i] && data_file_inside(path, nio->dataFN[i], 0, err) != 0) {
+            if (data) fclose(data);
+            goto out;
+        }
+    if (nio->dataFNFormat && data_file_inside(path, nio->dataFNFormat, 1, err) != 0) {
+        if (data) fclose(data);
+        goto out;
+    }
     if (nio->dataFNArr && nio->dataFNArr->len == 1 && nio->dataFN[0])
         snprintf(hd->dname, sizeof hd->dname, "%s", nio->dataFN[0]);
     if (shape_of(nrrd, path, &hd->sh, err) != 0) {
@@ -287,7 +340,8 @@ out:
 /* A gzip stream (or several, concatenated, as gzip allows), of which the first `skip`
  * decompressed bytes are dropped and the next `want` kept; whatever follows is ignored, as
  * teem does. Data that is not gzip is an error (teem would read it as it is). */
-static int read_gzip(FILE *f, uint8_t *dst, size_t want, long skip, char why[160]) {
+static int read_gzip(FILE *f, uint8_t *dst, size_t want, long skip, vol_progress *prog,
+                     char why[160]) {
     enum { IN_SIZE = 1 << 16, SINK_SIZE = 1 << 12 };
     uint8_t *in = malloc(IN_SIZE + SINK_SIZE);
     z_stream zs;
@@ -320,6 +374,7 @@ static int read_gzip(FILE *f, uint8_t *dst, size_t want, long skip, char why[160
         int z = inflate(&zs, Z_NO_FLUSH);
         size_t made = room - zs.avail_out;
         *(skipping ? &skipped : &got) += made;
+        if (!skipping) vol_progress_add(prog, made);
         if (z == Z_STREAM_END) {
             if (zs.avail_in == 0 && eof) break;
             inflateReset(&zs); /* another member may follow; garbage fails below */
@@ -352,7 +407,8 @@ static int convert_samples(const void *src, int nrrd_type, vol *v, const char *p
 
 /* Raw or gzip samples from hd->data into a new volume. Same-type samples go straight into
  * the volume's buffer; converted types pass through one temporary buffer. */
-static vol *load_direct(const char *path, const nrrd_header *hd, char err[256]) {
+static vol *load_direct(const char *path, const nrrd_header *hd, vol_progress *prog,
+                        char err[256]) {
     const nrrd_shape *sh = &hd->sh;
     char verr[256], why[160];
     vol *v = vol_new(sh->n[0], sh->n[1], sh->n[2], sh->type, sh->s[0], sh->s[1], sh->s[2], verr);
@@ -371,8 +427,9 @@ static vol *load_direct(const char *path, const nrrd_header *hd, char err[256]) 
         return NULL;
     }
     size_t want = count * sh->nrrd_size; /* <= 2^32 * 8: fits */
-    int rc = hd->gzip ? read_gzip(hd->data, buf, want, hd->gzip_skip, why)
-                      : sio_read_exact(hd->data, buf, want, why);
+    vol_progress_expect(prog, want);
+    int rc = hd->gzip ? read_gzip(hd->data, buf, want, hd->gzip_skip, prog, why)
+                      : sio_read_exact(hd->data, buf, want, prog, why);
     if (rc != 0) {
         if (hd->dname[0])
             sio_fail(err, path, "cannot read data file %s: %s", hd->dname, why);
@@ -535,7 +592,7 @@ static int check_header_text(const char *path, char err[256]) {
     return rc;
 }
 
-vol *nrrd_load(const char *path, char err[256]) {
+vol *nrrd_load(const char *path, vol_progress *prog, char err[256]) {
     if (!path || !*path) {
         snprintf(err, 256, "nrrd_load: no file name");
         return NULL;
@@ -546,7 +603,7 @@ vol *nrrd_load(const char *path, char err[256]) {
     if (read_header(path, &hd, err) != 0) return NULL;
     vol *v;
     if (hd.data) {
-        v = load_direct(path, &hd, err);
+        v = load_direct(path, &hd, prog, err);
         fclose(hd.data);
     } else {
         v = load_teem(path, err);

@@ -10,16 +10,19 @@
  * Types: u8, u16, i16 and f32 load as they are; i8 becomes i16; i32, u32, i64, u64 and f64
  * become f32 (range kept, precision may not be; a finite f64 beyond the f32 range is an error).
  * A NaN or infinite sample is an error.
- * Trust: a header may name any file as its data file, absolute paths included (the format
- * allows it), so load headers you trust; `data file: -` (standard input) is refused.
+ * Data files: each must resolve (symlinks followed) to a file in the header's directory or
+ * below it; a name with ".." or an absolute path leading elsewhere, or a symlink out, is refused,
+ * so a header in the server's data directory cannot show a file from outside it as a volume.
+ * `data file: -` (standard input) is refused too.
  * Thread-safe: teem's global error state is only touched under a mutex inside; raw and gzip
  * samples are read outside it, so loads run in parallel.
  * Returns a finished volume owned by the caller, or NULL with err naming the file. */
 #ifndef COHRAY_NRRD_LOAD_H
 #define COHRAY_NRRD_LOAD_H
 
+#include "progress.h"
 #include "volume.h"
 
-vol *nrrd_load(const char *path, char err[256]);
+vol *nrrd_load(const char *path, vol_progress *prog, char err[256]);
 
 #endif

@@ -18,6 +18,20 @@ vol_type sio_volume_type(sio_type t) {
     return (unsigned)t <= SIO_F64 ? types[t] : VOL_F32;
 }
 
+static const char *const names[] = {"u8", "i8", "u16", "i16", "u32",
+                                    "i32", "u64", "i64", "f32", "f64"};
+const char *sio_type_name(sio_type t) {
+    return (unsigned)t <= SIO_F64 ? names[t] : "?";
+}
+int sio_type_parse(const char *s, sio_type *out) {
+    for (int t = 0; t <= SIO_F64; t++)
+        if (s && !strcmp(s, names[t])) {
+            *out = (sio_type)t;
+            return 0;
+        }
+    return -1;
+}
+
 void sio_fail(char err[256], const char *path, const char *fmt, ...) {
     size_t len = strlen(path);
     int w = len > 120 ? snprintf(err, 256, "...%s: ", path + len - 117)
@@ -52,12 +66,20 @@ void sio_swap(uint8_t *p, size_t count, size_t size) {
         }
 }
 
-int sio_read_exact(FILE *f, uint8_t *dst, size_t want, char why[160]) {
+int sio_read_exact(FILE *f, uint8_t *dst, size_t want, vol_progress *prog, char why[160]) {
+    enum { PIECE = 1 << 22 }; /* progress granularity: 4 MiB */
     if (!f) {
         snprintf(why, 160, "no data file open");
         return -1;
     }
-    size_t got = fread(dst, 1, want, f);
+    size_t got = 0;
+    while (got < want) {
+        size_t ask = want - got < PIECE ? want - got : PIECE;
+        size_t r = fread(dst + got, 1, ask, f);
+        got += r;
+        vol_progress_add(prog, r);
+        if (r < ask) break;
+    }
     if (got == want) return 0;
     if (ferror(f))
         snprintf(why, 160, "read error: %s", strerror(errno));

@@ -14,7 +14,12 @@
 #include <stdint.h>
 #include <stdio.h>
 
+#include "progress.h"
 #include "volume.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 typedef enum {
     SIO_U8 = 0,
@@ -32,6 +37,10 @@ typedef enum {
 /* Bytes per sample in the file, and the volume type it loads as. */
 size_t sio_size(sio_type t);
 vol_type sio_volume_type(sio_type t);
+/* "u8", "i8", "u16", "i16", "u32", "i32", "u64", "i64", "f32", "f64"; parse returns 0, or -1
+ * for any other string. */
+const char *sio_type_name(sio_type t);
+int sio_type_parse(const char *s, sio_type *out);
 
 /* err = "path: message". A long path keeps its end, which names the file. */
 void sio_fail(char err[256], const char *path, const char *fmt, ...)
@@ -46,12 +55,15 @@ int sio_host_big_endian(void);
 /* Reverses the bytes of each of `count` samples of `size` bytes, in place. */
 void sio_swap(uint8_t *p, size_t count, size_t size);
 
-/* Exactly `want` bytes from f's position into dst. Returns 0, or -1 with why ("truncated: it
+/* Exactly `want` bytes from f's position into dst, in pieces that each add to prog (NULL ok). Returns 0, or -1 with why ("truncated: it
  * ends after N of M bytes", or the read error). */
-int sio_read_exact(FILE *f, uint8_t *dst, size_t want, char why[160]);
+int sio_read_exact(FILE *f, uint8_t *dst, size_t want, vol_progress *prog, char why[160]);
 
 /* The nx*ny*nz samples of type t at src (host byte order) into v's samples (v of type
  * sio_volume_type(t)). src may be v->data when the types match. Returns 0, or -1 with err. */
 int sio_convert(const void *src, sio_type t, vol *v, const char *path, char err[256]);
 
+#ifdef __cplusplus
+}
+#endif
 #endif

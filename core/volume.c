@@ -6,6 +6,8 @@
  * the brick. */
 #include "volume.h"
 
+#include "histogram.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -80,6 +82,7 @@ void vol_free(vol *v) {
     free(v->data);
     free(v->bricks.min);
     free(v->bricks.max);
+    free(v->hist);
     free(v);
 }
 
@@ -165,5 +168,11 @@ int vol_finish(vol *v, char err[256]) {
     }
     v->vmin = vmin;
     v->vmax = vmax;
+    free(v->hist);
+    if (!(v->hist = malloc(VOL_HIST_BINS * sizeof *v->hist))) {
+        snprintf(err, 256, "out of memory for the histogram");
+        return -1;
+    }
+    vol_histogram(v, v->hist, VOL_HIST_BINS);
     return 0;
 }

@@ -14,6 +14,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 typedef enum { VOL_U8 = 0, VOL_U16, VOL_I16, VOL_F32 } vol_type;
 
 /* Largest accepted extent per axis and total sample count (guards allocations made from
@@ -25,6 +29,10 @@ typedef enum { VOL_U8 = 0, VOL_U16, VOL_I16, VOL_F32 } vol_type;
  * max over the samples its cells touch (so a brick's interval bounds every trilinear value in
  * it). Built by vol_finish(). */
 #define VOL_BRICK 4
+
+/* vol_finish also counts the samples into this many equal-width bins over [vmin, vmax]
+ * (histogram.h); coarser histograms sum runs of them (vol_hist_rebin). */
+#define VOL_HIST_BINS 4096
 
 typedef struct vol_bricks {
     int bx, by, bz;   /* brick counts per axis */
@@ -39,6 +47,7 @@ typedef struct vol {
     size_t bytes;         /* size of data */
     float vmin, vmax;     /* value range, set by vol_finish() */
     vol_bricks bricks;    /* set by vol_finish() */
+    uint64_t *hist;       /* VOL_HIST_BINS counts (histogram.h), set by vol_finish() */
 } vol;
 
 /* Allocates a volume with zeroed samples. Fails (returns NULL, fills err) on dims < 2 or
@@ -47,7 +56,8 @@ vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double
              char err[256]);
 void vol_free(vol *v);
 
-/* Computes the value range and the brick grid. Call once after the samples are written.
+/* Computes the value range, the brick grid and the histogram. Call once after the samples are
+ * written.
  * Returns 0, or -1 (err filled) when out of memory or a sample is NaN/infinite. */
 int vol_finish(vol *v, char err[256]);
 
@@ -75,4 +85,7 @@ void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]);
 /* Box extent in world units: (n-1)*s per axis. */
 void vol_extent(const vol *v, double ext[3]);
 
+#ifdef __cplusplus
+}
+#endif
 #endif

@@ -43,7 +43,7 @@ static float *render(const vol *v, const char *proj, const char *alg, int rows, 
 
 int main(void) {
     char err[256];
-    vol *v = vol_load("phantom:nested:48", err);
+    vol *v = vol_load("phantom:nested:48", NULL, err);
     CHECK(v != NULL, "%s", err);
     const char *projs[2] = {"orthographic", "perspective"};
     const char *algs[3] = {"coherent", "fixed", "reference"};

@@ -6,7 +6,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     char err[256];
-    vol *v = mhd_load(fuzz_write(data, size, ".mha"), err);
+    vol *v = mhd_load(fuzz_write(data, size, ".mha"), NULL, err);
     vol_free(v);
     return 0;
 }

@@ -6,7 +6,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     char err[256];
-    vol *v = nifti_load(fuzz_write(data, size, ".nii"), err);
+    vol *v = nifti_load(fuzz_write(data, size, ".nii"), NULL, err);
     vol_free(v);
     return 0;
 }

@@ -6,7 +6,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     char err[256];
-    vol *v = nrrd_load(fuzz_write(data, size, ".nrrd"), err);
+    vol *v = nrrd_load(fuzz_write(data, size, ".nrrd"), NULL, err);
     vol_free(v);
     return 0;
 }

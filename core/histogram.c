@@ -1,0 +1,42 @@
+/* histogram.c - value histograms of a volume (histogram.h). The bin of a value is computed in
+ * double as floor((value - vmin) * (bins / (vmax - vmin))), clamped to the last bin: the same
+ * formula for every bin count, so rebinned and direct histograms agree. */
+#include "histogram.h"
+
+#include <string.h>
+
+#define COUNT(T)                                                                               \
+    do {                                                                                       \
+        const T *p = (const T *)v->data;                                                       \
+        for (size_t i = 0; i < n; i++) {                                                       \
+            double x = ((double)p[i] - lo) * scale;                                            \
+            int b = x <= 0 ? 0 : x >= last ? bins - 1 : (int)x;                                \
+            counts[b]++;                                                                       \
+        }                                                                                      \
+    } while (0)
+
+int vol_histogram(const vol *v, uint64_t *counts, int bins) {
+    if (bins < 1 || bins > VOL_HIST_BINS) return -1;
+    memset(counts, 0, (size_t)bins * sizeof *counts);
+    size_t n = (size_t)v->nx * (size_t)v->ny * (size_t)v->nz;
+    double lo = v->vmin, span = (double)v->vmax - (double)v->vmin;
+    double scale = span > 0 ? bins / span : 0, last = bins - 1;
+    switch (v->type) {
+    case VOL_U8: COUNT(uint8_t); break;
+    case VOL_U16: COUNT(uint16_t); break;
+    case VOL_I16: COUNT(int16_t); break;
+    default: COUNT(float); break;
+    }
+    return 0;
+}
+
+int vol_hist_rebin(const uint64_t *fine, int fine_bins, uint64_t *out, int bins) {
+    if (bins < 1 || fine_bins < bins || fine_bins % bins) return -1;
+    int run = fine_bins / bins;
+    for (int i = 0; i < bins; i++) {
+        uint64_t s = 0;
+        for (int j = 0; j < run; j++) s += fine[i * run + j];
+        out[i] = s;
+    }
+    return 0;
+}
