@@ -1,5 +1,7 @@
-/* encode.cpp - image encoding and decoding in memory: the project's one C++ file, an OpenImageIO
- * shim behind the C header proto/encode.h.
+/* encode.cpp - image encoding and decoding in memory, and the PNG/TIFF files of image stacks
+ * (the stack_reader core/stack_load.c uses, and a slice writer): the project's one C++ file, an
+ * OpenImageIO shim behind the C header proto/encode.h. The stack part explains itself where it
+ * starts ("image stacks" below).
  *
  * Why it looks the way it does (NOTES-deps.md "OpenImageIO 2.4.7" has the measurements):
  * - Output goes to an in-memory Filesystem::IOVecOutput named by "oiio:ioproxy"; input comes
@@ -22,6 +24,7 @@
  *   OIIO's error text is read from the object (or OIIO::geterror(), which is per-thread). */
 #include "encode.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdarg>
 #include <climits>
@@ -37,12 +40,18 @@
 #include <system_error>
 #include <vector>
 
+#include <fcntl.h>
+#include <strings.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 
 extern "C" {
 #include "../core/image.h"
 }
+#include "../core/stack_load.h"
 
 using OIIO::ImageInput;
 using OIIO::ImageOutput;
@@ -505,6 +514,454 @@ void report_exception(char *err, const char *what) {
     }
 }
 
+/* ---- image stacks: the stack_reader of core/stack_load.h, and the slice writer ----
+ *
+ * Why the reader looks the way it does (OpenImageIO 2.4.7 with libtiff 4.5.0, measured):
+ * - seek_subimage(k) on a TIFF walks the directory chain from the start every time, even when
+ *   stepping to k+1: counting 3000 pages that way took 5.8 s, reading them another 6 s. So the
+ *   chain is walked once here (tiff_walk: also the place to refuse loops and directories past
+ *   the end of the file), and page k is opened through a proxy that serves the file with the
+ *   header's first-directory offset replaced by page k's: OpenImageIO sees a file whose first
+ *   page is k. 3000 pages: 0.33 s.
+ * - PNG files are checked to end with complete chunks up to IEND before OpenImageIO sees them,
+ *   for the reason png_chunks_complete() gives, reading only the chunk headers.
+ * - The proxy reads with pread on a descriptor of our own, opened O_NONBLOCK (a FIFO named
+ *   x.png cannot hang the open) and checked to be a regular file.
+ * - "oiio:UnassociatedAlpha" = 1: otherwise the grey of a grey+alpha slice comes back multiplied
+ *   by alpha. threads(1): a load runs on one of the server's threads; OpenImageIO's own pool
+ *   (global "threads", default: all cores) would only oversubscribe. */
+
+/* More pages than a volume can have slices is an error; counting stops one past it. */
+constexpr int STACK_MAX_PAGES = VOL_MAX_DIM + 1;
+
+/* Exactly n bytes at off, or fewer at the end of the file / on an error. */
+size_t pread_full(int fd, void *buf, size_t n, int64_t off) {
+    size_t got = 0;
+    while (got < n) {
+        ssize_t r = ::pread(fd, static_cast<unsigned char *>(buf) + got, n - got,
+                            off_t(off + int64_t(got)));
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0) break;
+        got += size_t(r);
+    }
+    return got;
+}
+
+/* A read-only IOProxy over a descriptor, where the bytes [patch_at, patch_at + patch_len) read
+ * as patch[] instead of the file's (a TIFF page's offset in the header). */
+class PageProxy final : public OIIO::Filesystem::IOProxy {
+  public:
+    PageProxy(int fd, int64_t size) : IOProxy("", Read), fd_(fd), size_(size) {}
+    void patch(int64_t at, const unsigned char *bytes, size_t len) {
+        patch_at_ = at;
+        patch_len_ = len;
+        std::memcpy(patch_, bytes, len);
+    }
+    const char *proxytype() const override { return "cohray-page"; }
+    size_t read(void *buf, size_t n) override {
+        size_t r = pread(buf, n, m_pos);
+        m_pos += int64_t(r);
+        return r;
+    }
+    size_t pread(void *buf, size_t n, int64_t off) override {
+        if (off < 0 || off >= size_) return 0;
+        size_t got = pread_full(fd_, buf, n, off);
+        for (size_t i = 0; i < patch_len_; i++) {
+            int64_t at = patch_at_ + int64_t(i);
+            if (at >= off && at < off + int64_t(got))
+                static_cast<unsigned char *>(buf)[at - off] = patch_[i];
+        }
+        return got;
+    }
+    size_t write(const void *, size_t) override { return 0; }
+    size_t pwrite(const void *, size_t, int64_t) override { return 0; }
+    size_t size() const override { return size_t(size_); }
+
+  private:
+    int fd_;
+    int64_t size_;
+    int64_t patch_at_ = 0;
+    size_t patch_len_ = 0;
+    unsigned char patch_[8] = {};
+};
+
+/* One open slice file: a stack_reader handle. */
+struct StackFile {
+    std::string path;
+    int fd = -1;
+    int64_t size = 0;
+    bool tiff = false;
+    bool tiff_be = false;             /* TIFF byte order "MM" */
+    int64_t first_ifd_at = 0;         /* where the header holds the first directory's offset */
+    size_t first_ifd_len = 0;         /* 4 (classic TIFF) or 8 (BigTIFF) */
+    std::vector<uint64_t> ifds;       /* TIFF: each page's directory offset */
+    std::unique_ptr<PageProxy> proxy; /* the selected page's; outlives `in` */
+    std::unique_ptr<ImageInput> in;   /* the selected page, or null */
+    int nchannels = 0;
+    TypeDesc format;
+    bool tiled = false;
+    int ybegin = 0, yend = 0, z = 0; /* the selected page's scanlines */
+    ~StackFile() {
+        in.reset();
+        proxy.reset();
+        if (fd >= 0) ::close(fd);
+    }
+};
+
+void set_why(char *why, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+void set_why(char *why, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(why, 160, fmt, ap);
+    va_end(ap);
+}
+
+uint64_t get_uint(const unsigned char *p, size_t n, bool be) {
+    uint64_t v = 0;
+    for (size_t i = 0; i < n; i++) v |= uint64_t(p[be ? n - 1 - i : i]) << (8 * i);
+    return v;
+}
+
+void put_uint(unsigned char *p, size_t n, bool be, uint64_t v) {
+    for (size_t i = 0; i < n; i++) p[be ? n - 1 - i : i] = (unsigned char)(v >> (8 * i));
+}
+
+/* The TIFF header and the chain of directories (pages), classic or BigTIFF, into f. Reads the
+ * header, and per page its entry count and next-offset, nothing more. */
+int tiff_walk(StackFile &f, const unsigned char *head, size_t head_len, char *why) {
+    const bool be = head[0] == 'M';
+    const unsigned version = unsigned(get_uint(head + 2, 2, be));
+    size_t off_len, count_len, entry_len;
+    uint64_t off;
+    if (version == 42) {
+        off_len = 4, count_len = 2, entry_len = 12;
+        f.first_ifd_at = 4;
+        off = get_uint(head + 4, 4, be);
+    } else if (version == 43) {
+        if (head_len < 16 || get_uint(head + 4, 2, be) != 8 || get_uint(head + 6, 2, be) != 0) {
+            set_why(why, "broken BigTIFF header");
+            return -1;
+        }
+        off_len = 8, count_len = 8, entry_len = 20;
+        f.first_ifd_at = 8;
+        off = get_uint(head + 8, 8, be);
+    } else {
+        set_why(why, "not a TIFF file (version %u, expected 42 or 43)", version);
+        return -1;
+    }
+    f.tiff_be = be;
+    f.first_ifd_len = off_len;
+    const uint64_t size = uint64_t(f.size);
+    std::vector<uint64_t> sorted; /* visited offsets, to find a loop */
+    while (off != 0 && int(f.ifds.size()) < STACK_MAX_PAGES) {
+        const size_t page = f.ifds.size();
+        if (std::binary_search(sorted.begin(), sorted.end(), off)) {
+            const size_t again =
+                size_t(std::find(f.ifds.begin(), f.ifds.end(), off) - f.ifds.begin());
+            set_why(why, "the directory after page %zu is page %zu's again: the chain loops",
+                    page - 1, again);
+            return -1;
+        }
+        unsigned char b[8];
+        if (off > size || size - off < count_len ||
+            pread_full(f.fd, b, count_len, int64_t(off)) != count_len) {
+            set_why(why,
+                    "truncated: page %zu's directory at byte %llu is past the end (%llu bytes)",
+                    page, (unsigned long long)off, (unsigned long long)size);
+            return -1;
+        }
+        const uint64_t n = get_uint(b, count_len, be);
+        const uint64_t room = size - off - count_len;
+        if (n > room / entry_len || room - n * entry_len < off_len ||
+            pread_full(f.fd, b, off_len, int64_t(off + count_len + n * entry_len)) != off_len) {
+            set_why(why,
+                    "truncated: page %zu's directory at byte %llu (%llu entries) runs past "
+                    "the end (%llu bytes)",
+                    page, (unsigned long long)off, (unsigned long long)n, (unsigned long long)size);
+            return -1;
+        }
+        f.ifds.push_back(off);
+        sorted.insert(std::upper_bound(sorted.begin(), sorted.end(), off), off);
+        off = get_uint(b, off_len, be);
+    }
+    if (f.ifds.empty()) {
+        set_why(why, "a TIFF file without pages (the first directory offset is 0)");
+        return -1;
+    }
+    return 0;
+}
+
+/* The PNG chunk check of png_chunks_complete(), on the file: chunk headers only. */
+bool png_file_complete(int fd, int64_t size, int64_t *stop) {
+    int64_t pos = 8;
+    unsigned char h[8];
+    while (size - pos >= 12 && pread_full(fd, h, 8, pos) == 8) {
+        const uint64_t n = get_uint(h, 4, true);
+        if (n > 0x7fffffffu || uint64_t(size - pos - 12) < n) break;
+        if (!std::memcmp(h + 4, "IEND", 4)) return true;
+        pos += 12 + int64_t(n);
+    }
+    *stop = pos;
+    return false;
+}
+
+StackFile *stack_open_impl(const char *path, char *why) {
+    auto f = std::make_unique<StackFile>();
+    f->path = path;
+    f->fd = ::open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+    if (f->fd < 0) {
+        set_why(why, "cannot open: %s", std::strerror(errno));
+        return nullptr;
+    }
+    struct stat st;
+    if (fstat(f->fd, &st) != 0) {
+        set_why(why, "cannot stat: %s", std::strerror(errno));
+        return nullptr;
+    }
+    if (!S_ISREG(st.st_mode)) {
+        set_why(why, "not a regular file");
+        return nullptr;
+    }
+    f->size = int64_t(st.st_size);
+    unsigned char head[16] = {};
+    const size_t got = pread_full(f->fd, head, sizeof head, 0);
+    static const unsigned char png[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+    if (got >= 8 && !std::memcmp(head, png, 8)) {
+        int64_t stop = 0;
+        if (!png_file_complete(f->fd, f->size, &stop)) {
+            set_why(why, "truncated or malformed PNG (chunks stop at byte %lld of %lld, no IEND)",
+                    (long long)stop, (long long)f->size);
+            return nullptr;
+        }
+        return f.release();
+    }
+    if (got >= 8 && (!std::memcmp(head, "II", 2) || !std::memcmp(head, "MM", 2))) {
+        f->tiff = true;
+        if (tiff_walk(*f, head, got, why) != 0) return nullptr;
+        return f.release();
+    }
+    if (got == 0)
+        set_why(why, "empty file");
+    else if (got < 8)
+        set_why(why, "%zu bytes: too short for a PNG or TIFF file", got);
+    else
+        set_why(why, "not a PNG or TIFF file (first bytes %02x %02x %02x %02x)", head[0], head[1],
+                head[2], head[3]);
+    return nullptr;
+}
+
+int stack_page_impl(StackFile &f, int page, stack_image_info *info, char *why) {
+    const int pages = f.tiff ? int(f.ifds.size()) : 1;
+    if (page < 0 || page >= pages) {
+        set_why(why, "no page %d (the file has %d)", page, pages);
+        return -1;
+    }
+    f.in.reset();
+    f.proxy = std::make_unique<PageProxy>(f.fd, f.size);
+    if (f.tiff) {
+        unsigned char b[8];
+        put_uint(b, f.first_ifd_len, f.tiff_be, f.ifds[size_t(page)]);
+        f.proxy->patch(f.first_ifd_at, b, f.first_ifd_len);
+    }
+    OIIO::Filesystem::IOProxy *proxy = f.proxy.get();
+    ImageSpec config;
+    config.attribute("oiio:ioproxy", TypeDesc::PTR, &proxy);
+    config.attribute("oiio:UnassociatedAlpha", 1);
+    const char *format = f.tiff ? "tiff" : "png";
+    f.in = ImageInput::create(format, false, &config, proxy);
+    if (!f.in) {
+        set_why(why, "no OpenImageIO %s reader: %s", format, first_line(OIIO::geterror()).c_str());
+        return -1;
+    }
+    f.in->threads(1);
+    ImageSpec spec;
+    if (!f.in->open(f.path, spec, config)) {
+        set_why(why, "%s", first_line(f.in->geterror()).c_str());
+        f.in.reset();
+        return -1;
+    }
+    const char *bad = spec.deep ? "deep samples" : spec.depth != 1 ? "a 3-D image" : nullptr;
+    TypeDesc fmt = spec.format;
+    for (const TypeDesc &c : spec.channelformats)
+        if (c != spec.channelformats[0]) bad = "channels of different sample types";
+    if (!spec.channelformats.empty()) fmt = spec.channelformats[0];
+    if (bad) {
+        set_why(why, "%s: not supported", bad);
+        f.in.reset();
+        return -1;
+    }
+    info->width = spec.width;
+    info->height = spec.height;
+    info->pages = pages;
+    info->channels = spec.nchannels;
+    info->bytes = int(fmt.size());
+    info->bits = spec.get_int_attribute("oiio:BitsPerSample", info->bytes * 8);
+    info->is_float = fmt.is_floating_point();
+    info->is_signed = !info->is_float && fmt.is_signed();
+    f.nchannels = spec.nchannels;
+    f.format = fmt;
+    f.tiled = spec.tile_width > 0;
+    f.ybegin = spec.y;
+    f.yend = spec.y + spec.height;
+    f.z = spec.z;
+    return 0;
+}
+
+int stack_read_impl(StackFile &f, void *dst, char *why) {
+    if (!f.in) {
+        set_why(why, "no page selected");
+        return -1;
+    }
+    if (!dst) {
+        set_why(why, "NULL destination");
+        return -1;
+    }
+    /* OpenImageIO 2.4.7 reports a TIFF strip cut short ("Read error at scanline ...; got 1200
+     * bytes, expected 2400") through geterror() but read_image() returns true, with the rest
+     * of the page zero: an error message after the read is a failed read. Messages left from
+     * open() are dropped first. subimage 0: the proxy made the selected page the file's first.
+     * Scanline images are read native (the type the page has, all channels, contiguous: what
+     * stack_read promises): read_image() would first allocate a 64 MiB chunk buffer per call,
+     * free without sanitizers but ~20 ms per page under AddressSanitizer. */
+    (void)f.in->geterror();
+    const bool ok = f.tiled ? f.in->read_image(0, 0, 0, f.nchannels, f.format, dst)
+                            : f.in->read_native_scanlines(0, 0, f.ybegin, f.yend, f.z, dst);
+    const std::string e = f.in->geterror();
+    if (!ok || !e.empty()) {
+        set_why(why, "cannot read the pixels: %s", first_line(e).c_str());
+        return -1;
+    }
+    return 0;
+}
+
+/* The message for an exception that reached a stack_reader function (why is 160 bytes). */
+void report_exception_why(char *why) {
+    try {
+        throw;
+    } catch (const std::bad_alloc &) {
+        set_why(why, "out of memory");
+    } catch (const std::exception &e) {
+        set_why(why, "%s", e.what());
+    } catch (...) {
+        set_why(why, "unknown C++ exception");
+    }
+}
+
+bool name_ends(const std::string &s, const char *suffix) {
+    const size_t m = std::strlen(suffix);
+    return s.size() > m && strcasecmp(s.c_str() + s.size() - m, suffix) == 0;
+}
+
+int write_slices_impl(const char *path, int width, int height, int pages, vol_type type,
+                      int channels, const void *data, char *err) {
+    if (!path || !*path) {
+        set_err(err, "write slices: no file name");
+        return -1;
+    }
+    const std::string name(path);
+    const bool png = name_ends(name, ".png");
+    if (!png && !name_ends(name, ".tif") && !name_ends(name, ".tiff")) {
+        set_err(err, "write %s: the name must end in .png, .tif or .tiff", path);
+        return -1;
+    }
+    if (width < 1 || height < 1 || width > ENC_MAX_DIM || height > ENC_MAX_DIM) {
+        set_err(err, "write %s: image size %dx%d out of range (1..%d per side)", path, width,
+                height, ENC_MAX_DIM);
+        return -1;
+    }
+    if (pages < 1 || (png && pages != 1)) {
+        set_err(err, "write %s: %d pages (%s)", path, pages,
+                png ? "a PNG holds exactly one; use .tif for several" : "need at least 1");
+        return -1;
+    }
+    if (channels < 1 || channels > 4) {
+        set_err(err, "write %s: %d channels (1 grey, 2 grey+alpha, 3 RGB, 4 RGBA)", path, channels);
+        return -1;
+    }
+    TypeDesc td;
+    switch (type) {
+    case VOL_U8:
+        td = TypeDesc::UINT8;
+        break;
+    case VOL_U16:
+        td = TypeDesc::UINT16;
+        break;
+    case VOL_I16:
+        td = TypeDesc::INT16;
+        break;
+    case VOL_F32:
+        td = TypeDesc::FLOAT;
+        break;
+    default:
+        set_err(err, "write %s: unknown sample type %d", path, int(type));
+        return -1;
+    }
+    if (png && type != VOL_U8 && type != VOL_U16) {
+        set_err(err, "write %s: PNG holds 8- or 16-bit unsigned samples, not %s (use .tif)", path,
+                vol_type_name(type));
+        return -1;
+    }
+    if (!data) {
+        set_err(err, "write %s: NULL data", path);
+        return -1;
+    }
+    const size_t page_bytes = size_t(width) * size_t(height) * size_t(channels) * td.size();
+    if (size_t(pages) > SIZE_MAX / page_bytes) {
+        set_err(err, "write %s: %d pages of %zu bytes overflow size_t", path, pages, page_bytes);
+        return -1;
+    }
+
+    ImageSpec spec(width, height, channels, td);
+    if (channels == 2 || channels == 4) {
+        spec.alpha_channel = channels - 1;
+        if (channels == 2) spec.channelnames = {"Y", "A"};
+    } else {
+        spec.alpha_channel = -1;
+        if (channels == 1) spec.channelnames = {"Y"};
+    }
+    spec.attribute("oiio:UnassociatedAlpha", 1);
+    if (png) {
+        spec.attribute("png:compressionLevel", 1);
+        spec.attribute("png:filter", 16); /* PNG_FILTER_SUB, as enc_encode */
+    } else {
+        spec.attribute("compression", "zip");
+    }
+    auto out = ImageOutput::create(png ? "png" : "tiff");
+    if (!out) {
+        set_err(err, "write %s: no OpenImageIO writer: %s", path,
+                first_line(OIIO::geterror()).c_str());
+        return -1;
+    }
+    out->threads(1);
+    if (pages > 1 && !out->supports("multiimage")) {
+        set_err(err, "write %s: the TIFF writer cannot write several pages", path);
+        return -1;
+    }
+    std::vector<ImageSpec> specs(size_t(pages), spec);
+    if (!out->open(path, pages, specs.data())) {
+        set_err(err, "write %s: %s", path, first_line(out->geterror()).c_str());
+        return -1;
+    }
+    const unsigned char *p = static_cast<const unsigned char *>(data);
+    for (int k = 0; k < pages; k++) {
+        if (k > 0 && !out->open(path, spec, ImageOutput::AppendSubimage)) {
+            set_err(err, "write %s: page %d: %s", path, k, first_line(out->geterror()).c_str());
+            out->close();
+            return -1;
+        }
+        if (!out->write_image(td, p + size_t(k) * page_bytes)) {
+            set_err(err, "write %s: page %d: %s", path, k, first_line(out->geterror()).c_str());
+            out->close();
+            return -1;
+        }
+    }
+    if (!out->close()) {
+        set_err(err, "write %s: %s", path, first_line(out->geterror()).c_str());
+        return -1;
+    }
+    return 0;
+}
+
 } // namespace
 
 extern "C" int enc_encode(enc_format fmt, const float *rgba, int width, int height, int quality,
@@ -536,6 +993,73 @@ extern "C" int enc_write_file(const char *path, const unsigned char *data, size_
         return write_file_impl(path, data, len, err);
     } catch (...) {
         report_exception(err, "write");
+        return -1;
+    }
+}
+
+/* The stack_reader's functions: C linkage for the table, and no exception crosses into C. */
+extern "C" {
+static void *stack_reader_open(const char *path, char why[160]) {
+    why[0] = '\0';
+    try {
+        if (!path || !*path) {
+            set_why(why, "no file name");
+            return nullptr;
+        }
+        return stack_open_impl(path, why);
+    } catch (...) {
+        report_exception_why(why);
+        return nullptr;
+    }
+}
+
+static int stack_reader_page(void *file, int page, stack_image_info *info, char why[160]) {
+    why[0] = '\0';
+    try {
+        if (!file || !info) {
+            set_why(why, "NULL file or info");
+            return -1;
+        }
+        return stack_page_impl(*static_cast<StackFile *>(file), page, info, why);
+    } catch (...) {
+        report_exception_why(why);
+        return -1;
+    }
+}
+
+static int stack_reader_read(void *file, void *dst, char why[160]) {
+    why[0] = '\0';
+    try {
+        if (!file) {
+            set_why(why, "NULL file");
+            return -1;
+        }
+        return stack_read_impl(*static_cast<StackFile *>(file), dst, why);
+    } catch (...) {
+        report_exception_why(why);
+        return -1;
+    }
+}
+
+static void stack_reader_close(void *file) {
+    delete static_cast<StackFile *>(file);
+}
+}
+
+static const stack_reader enc_reader = {stack_reader_open, stack_reader_page, stack_reader_read,
+                                        stack_reader_close};
+
+extern "C" const struct stack_reader *enc_stack_reader(void) {
+    return &enc_reader;
+}
+
+extern "C" int enc_write_slices(const char *path, int width, int height, int pages, vol_type type,
+                                int channels, const void *data, char err[256]) {
+    if (err) err[0] = '\0';
+    try {
+        return write_slices_impl(path, width, height, pages, type, channels, data, err);
+    } catch (...) {
+        report_exception(err, "write slices");
         return -1;
     }
 }

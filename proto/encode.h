@@ -1,11 +1,16 @@
-/* encode.h - image encoding and decoding in memory (OpenImageIO behind a C interface).
+/* encode.h - image encoding and decoding (OpenImageIO behind a C interface): rendered frames in
+ * memory, and the image files of slice stacks.
  *
  * enc_encode() turns a linear float RGBA framebuffer into the bytes of a file: PNG (8-bit RGBA,
  * straight alpha), JPEG (8-bit RGB, quality 1..100), EXR (32-bit float RGBA, unrounded) or raw
  * (width*height*4 little-endian f32, no header, without OpenImageIO). 8-bit values are
  * round(255*clamp(v,0,1)), no gamma (core/image.h). enc_decode() reads any of these back to
  * float RGBA (for tests and tools). Both are thread-safe; returned buffers are malloc'd and owned
- * by the caller (free()). */
+ * by the caller (free()).
+ *
+ * enc_stack_reader() is the PNG/TIFF reader core/stack_load.c needs (register it once at
+ * start-up: stack_set_reader(enc_stack_reader())); enc_write_slices() writes the files it reads
+ * (for tests and tools). */
 #ifndef COHRAY_ENCODE_H
 #define COHRAY_ENCODE_H
 
@@ -14,6 +19,10 @@
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+#include "../core/volume.h"
+
+struct stack_reader;
 
 typedef enum { ENC_PNG = 0, ENC_JPEG, ENC_EXR, ENC_RAW } enc_format;
 
@@ -31,6 +40,28 @@ int enc_decode(const unsigned char *data, size_t len, int fmt_hint, float **rgba
 
 /* Writes bytes to a file. Returns 0 or -1. */
 int enc_write_file(const char *path, const unsigned char *data, size_t len, char err[256]);
+
+/* The stack_reader (core/stack_load.h) for PNG and TIFF files, by content (the signature), not
+ * by name. A static table: valid for the whole run, and thread-safe in the way stack_reader
+ * promises (one handle per load; OpenImageIO uses no helper threads for it). PNG: one page,
+ * 1/2/4/8/16-bit as the file says (OpenImageIO widens depths under 8 to 8-bit samples and reports
+ * the file's depth in bits), palettes expanded to RGB, truncated files refused before decoding.
+ * TIFF: every directory of the main chain is a page (a chain that loops or runs past the end of
+ * the file is an error); 8/16/32-bit integers, signed or not, half, float, double. */
+const struct stack_reader *enc_stack_reader(void);
+
+/* Writes `pages` images of width x height pixels with `channels` (1 grey, 2 grey+alpha, 3 RGB,
+ * 4 RGBA; alpha straight) samples of `type` each to path, lossless: .png (one page; VOL_U8 or
+ * VOL_U16) or .tif/.tiff (any number of pages, zip-compressed; VOL_U8, VOL_U16, VOL_I16 as
+ * signed 16-bit, VOL_F32 as 32-bit float), by the name's extension in any case. data holds the
+ * pages one after another, each row by row from the top, pixels interleaved, host byte order:
+ * so a volume's samples (x fastest, then y, then z) are written as a multi-page TIFF with
+ * enc_write_slices(path, v->nx, v->ny, v->nz, v->type, 1, v->data, err), and its slice k as a
+ * PNG from (uint8_t *)v->data + k * nx * ny * vol_type_size(type). Overwrites path. Returns 0 or
+ * -1 with err naming the file. Thread-safe. Pages cost time quadratic in their number (libtiff
+ * walks the directory chain from the start to append each one): ~3 s for 2000 pages. */
+int enc_write_slices(const char *path, int width, int height, int pages, vol_type type,
+                     int channels, const void *data, char err[256]);
 
 #ifdef __cplusplus
 }
