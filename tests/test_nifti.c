@@ -1,241 +1,106 @@
 /* test_nifti.c - nifti_load against NIfTI files this test writes itself (in a mkdtemp directory,
- * removed at the end; no binary fixtures in git): nifti_1_header / nifti_2_header structs filled
- * by hand (byte-swapped for the big-endian cases), samples serialized byte by byte, gzip through
- * zlib. Checks dims, spacing, type and every sample (after scaling) of each good file, that the
- * same volume written as NRRD gives identical samples through nrrd_load, and that each bad file
- * fails cleanly with an error naming it. */
+ * removed at the end; no binary fixtures in git) with volfile.h: nifti_1_header / nifti_2_header
+ * structs filled by hand (byte-swapped for the big-endian cases), samples serialized byte by
+ * byte, gzip through zlib; the broken files from the same pieces. Checks dims, spacing, type and
+ * every sample (after scaling) of each good file, that the same volume written as NRRD gives
+ * identical samples through nrrd_load, and that each bad file fails cleanly with an error naming
+ * it. */
 #include "../core/nifti_load.h"
 #include "../core/nrrd_load.h"
 #include "check.h"
 
 #include <float.h>
-#include <nifti/nifti1.h>
-#include <nifti/nifti2.h>
-#include <pthread.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
-#include <zlib.h>
-
-_Static_assert(sizeof(nifti_1_header) == 348, "nifti_1_header is 348 bytes");
-_Static_assert(sizeof(nifti_2_header) == 540, "nifti_2_header is 540 bytes");
-
-/* ---- the temp directory and the files in it ---- */
 
 #include "tmpdir.h"
+#include "volfile.h"
 
-/* Whole file, plain or (gz) gzip. */
-static int write_file(const char *name, int gz, const void *data, size_t len) {
-    char p[256];
-    path_in(p, name);
-    track(name);
-    if (gz) {
-        gzFile g = gzopen(p, "wb");
-        if (!g) return -1;
-        int w = len ? gzwrite(g, data, (unsigned)len) : 0;
-        return (gzclose(g) == Z_OK && (size_t)w == len) ? 0 : -1;
-    }
-    return write_bytes(name, "wb", data, len);
-}
+/* ---- NIfTI files through volfile.h ---- */
 
-/* ---- sample types ---- */
-
-typedef enum { T_U8, T_I8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_F32, T_F64 } ttype;
-static const int tdt[] = {DT_UINT8,  DT_INT8,  DT_INT16,  DT_UINT16,  DT_INT32,
-                          DT_UINT32, DT_INT64, DT_UINT64, DT_FLOAT32, DT_FLOAT64};
-static const char *const tnrrd[] = {"uint8",  "int8",  "int16",  "uint16", "int32",
-                                    "uint32", "int64", "uint64", "float",  "double"};
-static const size_t tsize[] = {1, 1, 2, 2, 4, 4, 8, 8, 4, 8};
-
-/* A spread of values per type, exactly representable in it: extremes, negatives, fractions,
- * integers beyond f32's precision for the wide types. */
-static double sample_value(ttype t, size_t i) {
-    uint64_t h = (uint64_t)i * 2654435761u + 12345;
-    switch (t) {
-    case T_U8: return (double)(h % 256);
-    case T_I8: return (double)(int)(h % 256) - 128;
-    case T_I16: return (double)(int)(h % 65536) - 32768;
-    case T_U16: return (double)(h % 65536);
-    case T_I32: return (double)(int64_t)(h % 4294967296u) - 2147483648.0;
-    case T_U32: return (double)(h % 4294967296u);
-    case T_I64: return ((double)(h % 2000001) - 1000000) * 1e9;
-    case T_U64: return (double)(h % 1000003) * 1e10;
-    case T_F32: return (double)(float)(((double)(h % 20001) - 10000) * 0.0371);
-    default: return ((double)(h % 20001) - 10000) * 1e-3 + 1e-9 * (double)(h % 7);
-    }
-}
-
-/* Little-endian (or big) bytes of v as type t. */
-static void put_sample(uint8_t *dst, ttype t, double v, int big) {
-    uint64_t u = 0;
-    if (t == T_F32) {
-        float f = (float)v;
-        uint32_t w;
-        memcpy(&w, &f, 4);
-        u = w;
-    } else if (t == T_F64) {
-        memcpy(&u, &v, 8);
-    } else if (t == T_U64 || t == T_U32 || t == T_U16 || t == T_U8) {
-        u = (uint64_t)v;
-    } else {
-        u = (uint64_t)(int64_t)v;
-    }
-    size_t n = tsize[t];
-    for (size_t k = 0; k < n; k++) dst[big ? n - 1 - k : k] = (uint8_t)(u >> (8 * k));
-}
-
-/* The raw value as the file holds it, as a double the loader computes with. */
-static double held_value(ttype t, double v) {
-    switch (t) {
-    case T_I64: return (double)(int64_t)v;
-    case T_U64: return (double)(uint64_t)v;
-    default: return v;
-    }
-}
-
-/* ---- NIfTI headers by hand ---- */
-
+/* The layouts the cases name: volfile.h's four, and three of them as NIfTI-2. */
 enum { NII, NII_GZ, PAIR, PAIR_GZ, NII2, NII2_GZ, PAIR2 };
 
-static void swap_n(void *p, size_t size, size_t count) {
-    uint8_t *b = p;
-    for (size_t i = 0; i < count; i++, b += size)
-        for (size_t a = 0, z = size - 1; a < z; a++, z--) {
-            uint8_t t = b[a];
-            b[a] = b[z], b[z] = t;
-        }
+static int is_v2(int layout) {
+    return layout == NII2 || layout == NII2_GZ || layout == PAIR2;
 }
 
-typedef struct {
-    int64_t dim[8];
-    double pixdim[8];
-    int dt, bitpix;
-    double slope, inter;
-} hdr_spec;
+static int vf_layout(int layout) {
+    static const int m[] = {VF_NII, VF_NII_GZ, VF_PAIR, VF_PAIR_GZ, VF_NII, VF_NII_GZ, VF_PAIR};
+    return m[layout];
+}
 
-/* The header bytes (348 or 540, plus the 4-byte extender for single files) into out;
- * returns their count. */
+typedef vf_nifti_hdr hdr_spec;
+
+/* The header bytes of s in the layout's NIfTI version; returns their count. */
 static size_t make_header(const hdr_spec *s, int layout, int big, uint8_t out[548]) {
-    int v2 = layout == NII2 || layout == NII2_GZ || layout == PAIR2;
-    int single = layout == NII || layout == NII_GZ || layout == NII2 || layout == NII2_GZ;
-    memset(out, 0, 548);
-    if (!v2) {
-        nifti_1_header h;
-        memset(&h, 0, sizeof h);
-        h.sizeof_hdr = 348;
-        for (int i = 0; i < 8; i++) h.dim[i] = (short)s->dim[i], h.pixdim[i] = (float)s->pixdim[i];
-        h.datatype = (short)s->dt, h.bitpix = (short)s->bitpix;
-        h.vox_offset = single ? 352 : 0;
-        h.scl_slope = (float)s->slope, h.scl_inter = (float)s->inter;
-        h.xyzt_units = NIFTI_UNITS_MM;
-        h.qform_code = 1, h.quatern_b = 0.5f;/* present, and ignored */
-        memcpy(h.magic, single ? "n+1" : "ni1", 4);
-        if (big) {
-            swap_n(&h.sizeof_hdr, 4, 1), swap_n(h.dim, 2, 8), swap_n(h.pixdim, 4, 8);
-            swap_n(&h.datatype, 2, 1), swap_n(&h.bitpix, 2, 1), swap_n(&h.vox_offset, 4, 1);
-            swap_n(&h.scl_slope, 4, 1), swap_n(&h.scl_inter, 4, 1);
-            swap_n(&h.qform_code, 2, 1), swap_n(&h.quatern_b, 4, 1);
-        }
-        memcpy(out, &h, 348);
-        return single ? 352 : 348;
-    }
-    nifti_2_header h;
-    memset(&h, 0, sizeof h);
-    h.sizeof_hdr = 540;
-    for (int i = 0; i < 8; i++) h.dim[i] = s->dim[i], h.pixdim[i] = s->pixdim[i];
-    h.datatype = (int16_t)s->dt, h.bitpix = (int16_t)s->bitpix;
-    h.vox_offset = single ? 544 : 0;
-    h.scl_slope = s->slope, h.scl_inter = s->inter;
-    h.xyzt_units = NIFTI_UNITS_MM;
-    h.sform_code = 1, h.srow_x[0] = 3; /* present, and ignored */
-    memcpy(h.magic, single ? "n+2\0\r\n\032\n" : "ni2\0\r\n\032\n", 8);
-    if (big) {
-        swap_n(&h.sizeof_hdr, 4, 1), swap_n(h.dim, 8, 8), swap_n(h.pixdim, 8, 8);
-        swap_n(&h.datatype, 2, 1), swap_n(&h.bitpix, 2, 1), swap_n(&h.vox_offset, 8, 1);
-        swap_n(&h.scl_slope, 8, 1), swap_n(&h.scl_inter, 8, 1);
-        swap_n(&h.sform_code, 4, 1), swap_n(h.srow_x, 8, 1);
-    }
-    memcpy(out, &h, 540);
-    return single ? 544 : 540;
+    hdr_spec h = *s;
+    h.version = is_v2(layout) ? 2 : 1;
+    return vf_nifti_header(&h, vf_layout(layout), big, out);
 }
 
-/* Writes header + data as the layout says: base "x" gives x.nii, x.nii.gz or x.hdr + x.img
- * (+ .gz). Returns 0 and the name to load in load_name. */
+/* Header + data (already in the header's byte order): base "x" gives x.nii, x.nii.gz or
+ * x.hdr + x.img (+ .gz). Returns 0 and the name to load in load_name. */
 static int write_nifti(const char *base, int layout, const hdr_spec *s, int big,
                        const uint8_t *data, size_t len, char load_name[96]) {
-    uint8_t h[548];
-    size_t hl = make_header(s, layout, big, h);
-    int single = layout == NII || layout == NII_GZ || layout == NII2 || layout == NII2_GZ;
-    int gz = layout == NII_GZ || layout == NII2_GZ || layout == PAIR_GZ;
-    if (single) {
-        snprintf(load_name, 96, "%.60s.nii%s", base, gz ? ".gz" : "");
-        uint8_t *all = malloc(hl + len);
-        if (!all) return -1;
-        memcpy(all, h, hl);
-        if (len) memcpy(all + hl, data, len);
-        int rc = write_file(load_name, gz, all, hl + len);
-        free(all);
-        return rc;
-    }
-    char img[96];
-    snprintf(load_name, 96, "%.60s.hdr%s", base, gz ? ".gz" : "");
-    snprintf(img, sizeof img, "%.60s.img%s", base, gz ? ".gz" : "");
-    if (write_file(load_name, gz, h, hl) != 0) return -1;
-    return write_file(img, gz, data, len);
+    hdr_spec h = *s;
+    h.version = is_v2(layout) ? 2 : 1;
+    return vf_nifti_write(base, vf_layout(layout), &h, big, data, len, load_name);
 }
 
 /* ---- good files ---- */
 
 typedef struct {
     const char *base;
-    ttype t;
+    sio_type t;
     int layout, big;
-    int n[4];          /* nx ny nz, and nt (0: a 3-D header) */
-    double pixdim[3];  /* as stored; the spacing is the magnitude */
+    int n[4];         /* nx ny nz, and nt (0: a 3-D header) */
+    double pixdim[3]; /* as stored; the spacing is the magnitude */
     double slope, inter;
-    vol_type want;     /* the type the volume should have */
+    vol_type want; /* the type the volume should have */
 } good_case;
 
 /* clang-format off */
 static const good_case goods[] = {
-    {"u8", T_U8, NII, 0, {5, 4, 3, 0}, {0.5, 1, 2}, 0, 0, VOL_U8},
-    {"u8_gz", T_U8, NII_GZ, 0, {5, 4, 3, 0}, {1, 2, 3}, 0, 0, VOL_U8},
-    {"u8_pair", T_U8, PAIR, 0, {5, 4, 3, 0}, {0.7, 0.7, 1.25}, 0, 0, VOL_U8},
-    {"u8_id", T_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, 0, VOL_U8},        /* identity */
-    {"u8_nan", T_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, NAN, 5, VOL_U8},     /* NaN: none */
-    {"u8_scaled", T_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 0.5, 10, VOL_F32},
-    {"u8_shift", T_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, -1000, VOL_F32}, /* not u8 */
-    {"i8", T_I8, NII, 0, {5, 4, 3, 0}, {1, -1.5, 2}, 0, 0, VOL_I16},
-    {"i8_pair_gz", T_I8, PAIR_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_I16},
-    {"i8_scaled", T_I8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 2, 1, VOL_I16},   /* fits i16 */
-    {"i16", T_I16, NII, 0, {5, 4, 3, 0}, {0.25, 0.5, 4}, 0, 0, VOL_I16},
-    {"i16_be", T_I16, NII, 1, {5, 4, 3, 0}, {-0.25, 0.5, 4}, 0, 0, VOL_I16},
-    {"i16_be_gz", T_I16, NII_GZ, 1, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_I16},
-    {"u16_shift", T_U16, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, -32768, VOL_F32}, /* not u16 */
-    {"i8_ct", T_I8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, -1024, VOL_I16},   /* CT-like */
-    {"i16_scaled", T_I16, NII_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0.125, -3.5, VOL_F32},
-    {"u16", T_U16, PAIR, 1, {5, 4, 3, 0}, {2, 3, 4}, 0, 0, VOL_U16},
-    {"u16_scaled", T_U16, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1.5, 0, VOL_F32},
-    {"i32", T_I32, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
-    {"i32_be_scaled", T_I32, NII, 1, {5, 4, 3, 0}, {1, 1, 1}, 1e-3, 7, VOL_F32},
-    {"u32", T_U32, NII_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
-    {"i64", T_I64, NII2, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
-    {"u64", T_U64, NII2, 1, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
-    {"f32", T_F32, NII, 0, {5, 4, 3, 0}, {0.9, 0.9, 3.3}, 0, 0, VOL_F32},
-    {"f32_scaled_pair", T_F32, PAIR, 0, {5, 4, 3, 0}, {1, 1, 1}, -2, 0.25, VOL_F32},
-    {"f64", T_F64, NII, 0, {5, 4, 3, 0}, {0.1, 0.2, 0.3}, 0, 0, VOL_F32},
-    {"f64_be_gz", T_F64, NII_GZ, 1, {5, 4, 3, 0}, {1, 1, 1}, 3, -1, VOL_F32},
+    {"u8", SIO_U8, NII, 0, {5, 4, 3, 0}, {0.5, 1, 2}, 0, 0, VOL_U8},
+    {"u8_gz", SIO_U8, NII_GZ, 0, {5, 4, 3, 0}, {1, 2, 3}, 0, 0, VOL_U8},
+    {"u8_pair", SIO_U8, PAIR, 0, {5, 4, 3, 0}, {0.7, 0.7, 1.25}, 0, 0, VOL_U8},
+    {"u8_id", SIO_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, 0, VOL_U8},        /* identity */
+    {"u8_nan", SIO_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, NAN, 5, VOL_U8},     /* NaN: none */
+    {"u8_scaled", SIO_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 0.5, 10, VOL_F32},
+    {"u8_shift", SIO_U8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, -1000, VOL_F32}, /* not u8 */
+    {"i8", SIO_I8, NII, 0, {5, 4, 3, 0}, {1, -1.5, 2}, 0, 0, VOL_I16},
+    {"i8_pair_gz", SIO_I8, PAIR_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_I16},
+    {"i8_scaled", SIO_I8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 2, 1, VOL_I16},   /* fits i16 */
+    {"i16", SIO_I16, NII, 0, {5, 4, 3, 0}, {0.25, 0.5, 4}, 0, 0, VOL_I16},
+    {"i16_be", SIO_I16, NII, 1, {5, 4, 3, 0}, {-0.25, 0.5, 4}, 0, 0, VOL_I16},
+    {"i16_be_gz", SIO_I16, NII_GZ, 1, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_I16},
+    {"u16_shift", SIO_U16, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, -32768, VOL_F32}, /* not u16 */
+    {"i8_ct", SIO_I8, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1, -1024, VOL_I16},   /* CT-like */
+    {"i16_scaled", SIO_I16, NII_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0.125, -3.5, VOL_F32},
+    {"u16", SIO_U16, PAIR, 1, {5, 4, 3, 0}, {2, 3, 4}, 0, 0, VOL_U16},
+    {"u16_scaled", SIO_U16, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 1.5, 0, VOL_F32},
+    {"i32", SIO_I32, NII, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
+    {"i32_be_scaled", SIO_I32, NII, 1, {5, 4, 3, 0}, {1, 1, 1}, 1e-3, 7, VOL_F32},
+    {"u32", SIO_U32, NII_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
+    {"i64", SIO_I64, NII2, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
+    {"u64", SIO_U64, NII2, 1, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
+    {"f32", SIO_F32, NII, 0, {5, 4, 3, 0}, {0.9, 0.9, 3.3}, 0, 0, VOL_F32},
+    {"f32_scaled_pair", SIO_F32, PAIR, 0, {5, 4, 3, 0}, {1, 1, 1}, -2, 0.25, VOL_F32},
+    {"f64", SIO_F64, NII, 0, {5, 4, 3, 0}, {0.1, 0.2, 0.3}, 0, 0, VOL_F32},
+    {"f64_be_gz", SIO_F64, NII_GZ, 1, {5, 4, 3, 0}, {1, 1, 1}, 3, -1, VOL_F32},
     /* NIfTI-2 */
-    {"n2_u8", T_U8, NII2, 0, {5, 4, 3, 0}, {0.5, 1, 2}, 0, 0, VOL_U8},
-    {"n2_i16_be", T_I16, NII2, 1, {5, 4, 3, 0}, {0.5, 0.75, 1}, 2, -100, VOL_F32},
-    {"n2_f32_gz", T_F32, NII2_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
-    {"n2_f64_pair", T_F64, PAIR2, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
+    {"n2_u8", SIO_U8, NII2, 0, {5, 4, 3, 0}, {0.5, 1, 2}, 0, 0, VOL_U8},
+    {"n2_i16_be", SIO_I16, NII2, 1, {5, 4, 3, 0}, {0.5, 0.75, 1}, 2, -100, VOL_F32},
+    {"n2_f32_gz", SIO_F32, NII2_GZ, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
+    {"n2_f64_pair", SIO_F64, PAIR2, 0, {5, 4, 3, 0}, {1, 1, 1}, 0, 0, VOL_F32},
     /* 4-D with one time point; larger and odd-sized. */
-    {"t1", T_U16, NII, 0, {5, 4, 3, 1}, {1, 2, 3}, 0, 0, VOL_U16},
-    {"big_i16_gz", T_I16, NII_GZ, 1, {67, 45, 23, 0}, {0.7, 0.7, 1.25}, 1, -1024, VOL_F32},
-    {"big_u8_pair", T_U8, PAIR_GZ, 0, {33, 65, 17, 0}, {1, 1, 1}, 0, 0, VOL_U8},
+    {"t1", SIO_U16, NII, 0, {5, 4, 3, 1}, {1, 2, 3}, 0, 0, VOL_U16},
+    {"big_i16_gz", SIO_I16, NII_GZ, 1, {67, 45, 23, 0}, {0.7, 0.7, 1.25}, 1, -1024, VOL_F32},
+    {"big_u8_pair", SIO_U8, PAIR_GZ, 0, {33, 65, 17, 0}, {1, 1, 1}, 0, 0, VOL_U8},
 };
 /* clang-format on */
 
@@ -246,7 +111,7 @@ static hdr_spec spec_of(const good_case *c) {
     for (int i = 0; i < 3; i++) s.dim[i + 1] = c->n[i], s.pixdim[i + 1] = c->pixdim[i];
     for (int i = 4; i < 8; i++) s.dim[i] = 1, s.pixdim[i] = 1;
     s.pixdim[0] = -1; /* qfac, ignored */
-    s.dt = tdt[c->t], s.bitpix = (int)tsize[c->t] * 8;
+    s.datatype = vf_nifti_datatype(c->t), s.bitpix = (int)sio_size(c->t) * 8;
     s.slope = c->slope, s.inter = c->inter;
     return s;
 }
@@ -254,17 +119,17 @@ static hdr_spec spec_of(const good_case *c) {
 /* What nifti_load should make of a stored value: slope*raw+inter in double, then the volume
  * type. The header stores NIfTI-1 scaling as float. */
 static double want_value(const good_case *c, double raw) {
-    int v2 = c->layout == NII2 || c->layout == NII2_GZ || c->layout == PAIR2;
+    int v2 = is_v2(c->layout);
     double slope = v2 ? c->slope : (double)(float)c->slope;
     double inter = v2 ? c->inter : (double)(float)c->inter;
-    double x = held_value(c->t, raw);
+    double x = vf_held(c->t, raw);
     if (slope != 0 && !isnan(slope)) x = x * slope + inter;
     return c->want == VOL_F32 ? (double)(float)x : x;
 }
 
 /* |pixdim| as the header holds it: NIfTI-1 stores floats. */
 static double stored_spacing(const good_case *c, int a) {
-    int v2 = c->layout == NII2 || c->layout == NII2_GZ || c->layout == PAIR2;
+    int v2 = is_v2(c->layout);
     return fabs(v2 ? c->pixdim[a] : (double)(float)c->pixdim[a]);
 }
 
@@ -272,46 +137,38 @@ static double stored_spacing(const good_case *c, int a) {
  * the same conversion), the volume type and scaled values otherwise. */
 static int write_nrrd(const char *name, const good_case *c, const double *raw, size_t n) {
     int scaled = c->slope != 0 && !isnan(c->slope) && !(c->slope == 1 && c->inter == 0);
-    ttype t = c->t;
-    if (scaled) t = c->want == VOL_U8 ? T_U8 : c->want == VOL_U16 ? T_U16
-                    : c->want == VOL_I16 ? T_I16 : T_F32;
-    char h[512];
-    int hl = snprintf(h, sizeof h,
-                      "NRRD0004\ntype: %s\ndimension: 3\nsizes: %d %d %d\n"
-                      "spacings: %.17g %.17g %.17g\nencoding: raw\nendian: little\n\n",
-                      tnrrd[t], c->n[0], c->n[1], c->n[2], stored_spacing(c, 0),
-                      stored_spacing(c, 1), stored_spacing(c, 2));
-    uint8_t *all = malloc((size_t)hl + n * tsize[t]);
+    sio_type t = c->t;
+    if (scaled) t = vf_sio_of(c->want);
+    uint8_t *all = malloc(n * sio_size(t));
     if (!all) return -1;
-    memcpy(all, h, (size_t)hl);
     for (size_t i = 0; i < n; i++)
-        put_sample(all + hl + i * tsize[t], t, scaled ? want_value(c, raw[i]) : raw[i], 0);
-    int rc = write_file(name, 0, all, (size_t)hl + n * tsize[t]);
+        vf_put(all + i * sio_size(t), t, scaled ? want_value(c, raw[i]) : raw[i], 0);
+    vf_samples s = {t,
+                    {c->n[0], c->n[1], c->n[2]},
+                    {stored_spacing(c, 0), stored_spacing(c, 1), stored_spacing(c, 2)},
+                    0,
+                    all};
+    int rc = vf_nrrd(name, &s, NULL);
     free(all);
     return rc;
 }
 
 static void check_good(const good_case *c) {
-    size_t n = (size_t)c->n[0] * c->n[1] * c->n[2], sz = tsize[c->t];
-    double *raw = malloc(n * sizeof *raw);
-    uint8_t *bytes = malloc(n * sz);
+    size_t n = (size_t)c->n[0] * c->n[1] * c->n[2], sz = sio_size(c->t);
+    double *raw = NULL;
+    uint8_t *bytes = vf_make_samples(c->t, n, c->big, 0, 1, &raw);
     char name[96], p[256], err[256] = "";
     hdr_spec s = spec_of(c);
-    int ok = raw && bytes;
-    for (size_t i = 0; ok && i < n; i++) {
-        raw[i] = sample_value(c->t, i);
-        put_sample(bytes + i * sz, c->t, raw[i], c->big);
-    }
+    int ok = bytes != NULL;
     ok = ok && write_nifti(c->base, c->layout, &s, c->big, bytes, n * sz, name) == 0;
     CHECK(ok, "%s: could not write the test file", c->base);
     if (!ok) goto out;
     path_in(p, name);
-    vol *v = nifti_load(p, err);
+    vol *v = nifti_load(p, NULL, err);
     CHECK(v != NULL, "%s: %s", name, err);
     if (!v) goto out;
     CHECK(v->nx == c->n[0] && v->ny == c->n[1] && v->nz == c->n[2],
-          "%s: dims %dx%dx%d, want %dx%dx%d", name, v->nx, v->ny, v->nz, c->n[0], c->n[1],
-          c->n[2]);
+          "%s: dims %dx%dx%d, want %dx%dx%d", name, v->nx, v->ny, v->nz, c->n[0], c->n[1], c->n[2]);
     double sp[3];
     for (int a = 0; a < 3; a++) sp[a] = stored_spacing(c, a);
     CHECK(v->sx == sp[0] && v->sy == sp[1] && v->sz == sp[2],
@@ -331,18 +188,9 @@ static void check_good(const good_case *c) {
         snprintf(nname, sizeof nname, "%.60s.nrrd", c->base);
         CHECK(write_nrrd(nname, c, raw, n) == 0, "%s: write", nname);
         path_in(np, nname);
-        vol *w = nrrd_load(np, nerr);
+        vol *w = nrrd_load(np, NULL, nerr);
         CHECK(w != NULL, "%s: %s", nname, nerr);
-        if (w) {
-            int same = w->type == v->type && w->nx == v->nx && w->ny == v->ny &&
-                       w->nz == v->nz && w->bytes == v->bytes &&
-                       memcmp(w->data, v->data, v->bytes) == 0;
-            CHECK(same, "%s: NRRD and NIfTI volumes differ (types %s, %s)", c->base,
-                  vol_type_name(w->type), vol_type_name(v->type));
-            CHECK(w->sx == v->sx && w->sy == v->sy && w->sz == v->sz,
-                  "%s: NRRD spacing differs", c->base);
-            CHECK(w->vmin == v->vmin && w->vmax == v->vmax, "%s: ranges differ", c->base);
-        }
+        if (w) vf_check_same(nname, w, v);
         vol_free(w);
     }
     vol_free(v);
@@ -359,13 +207,13 @@ static void test_good(void) {
 static void test_pair_names(void) {
     char p[256], err[256] = "";
     path_in(p, "u8_pair.img");
-    vol *v = nifti_load(p, err);
+    vol *v = nifti_load(p, NULL, err);
     CHECK(v && v->nx == 5 && v->type == VOL_U8, "u8_pair.img: %s", err);
     vol_free(v);
     /* nifticlib would find x.nii.gz for a missing x.nii; we load only the named file. */
     path_in(p, "u8_gz.nii");
     err[0] = '\0';
-    v = nifti_load(p, err);
+    v = nifti_load(p, NULL, err);
     CHECK(v == NULL && strstr(err, "u8_gz.nii") && strstr(err, "cannot open"),
           "u8_gz.nii (missing): \"%s\"", err);
     vol_free(v);
@@ -377,7 +225,7 @@ static void expect_fail(const char *name, const char *want_in_err) {
     char p[256], err[256];
     memset(err, 0, sizeof err);
     path_in(p, name);
-    vol *v = nifti_load(p, err);
+    vol *v = nifti_load(p, NULL, err);
     CHECK(v == NULL, "%s: loaded, should have failed", name);
     vol_free(v);
     CHECK(err[0] != '\0', "%s: empty error", name);
@@ -403,7 +251,7 @@ static hdr_spec small(int dt, int bitpix) {
     s.dim[0] = 3, s.dim[1] = s.dim[2] = s.dim[3] = 4;
     for (int i = 4; i < 8; i++) s.dim[i] = 1;
     for (int i = 0; i < 8; i++) s.pixdim[i] = 1;
-    s.dt = dt, s.bitpix = bitpix;
+    s.datatype = dt, s.bitpix = bitpix;
     return s;
 }
 
@@ -420,7 +268,7 @@ static void test_bad(void) {
         size_t hl = make_header(&s, NII, 0, h);
         memcpy(data, h, hl);
         for (size_t i = hl; i < sizeof data; i++) data[i] = (uint8_t)(i * 7);
-        write_file("cut.nii.gz", 1, data, sizeof data);
+        vf_write_file("cut.nii.gz", 1, data, sizeof data);
         char p[256];
         path_in(p, "cut.nii.gz");
         struct stat st;
@@ -431,14 +279,14 @@ static void test_bad(void) {
     {
         uint8_t h[548];
         make_header(&s, NII, 0, h);
-        write_file("cuthdr.nii", 0, h, 200);
+        vf_write_file("cuthdr.nii", 0, h, 200);
         expect_fail("cuthdr.nii", "not a NIfTI");
     }
     /* The pair without its image. */
     {
         uint8_t h[548];
         size_t hl = make_header(&s, PAIR, 0, h);
-        write_file("noimg.hdr", 0, h, hl);
+        vf_write_file("noimg.hdr", 0, h, hl);
         expect_fail("noimg.hdr", "image file");
     }
     /* Dimensions. */
@@ -480,7 +328,7 @@ static void test_bad(void) {
         uint8_t b[64 * 8];
         char name[96];
         hdr_spec f = small(DT_FLOAT64, 64);
-        for (int i = 0; i < 64; i++) put_sample(b + 8 * i, T_F64, i == 9 ? 1e300 : i, 0);
+        for (int i = 0; i < 64; i++) vf_put(b + 8 * i, SIO_F64, i == 9 ? 1e300 : i, 0);
         CHECK(write_nifti("range64", NII, &f, 0, b, 512, name) == 0, "write");
         expect_fail(name, "sample (1, 2, 0) = 1e+300 is outside the f32 range");
         hdr_spec u = small(DT_UINT8, 8);
@@ -489,7 +337,7 @@ static void test_bad(void) {
         CHECK(write_nifti("range_scaled", NII, &u, 0, b, 64, name) == 0, "write");
         expect_fail(name, "(scaled) is outside the f32 range");
         hdr_spec g = small(DT_FLOAT32, 32);
-        for (int i = 0; i < 64; i++) put_sample(b + 4 * i, T_F32, i == 5 ? NAN : i, 0);
+        for (int i = 0; i < 64; i++) vf_put(b + 4 * i, SIO_F32, i == 5 ? NAN : i, 0);
         CHECK(write_nifti("nan", NII, &g, 0, b, 256, name) == 0, "write");
         expect_fail(name, "sample");
         hdr_spec q = small(DT_INT16, 16);
@@ -500,18 +348,18 @@ static void test_bad(void) {
     /* Not NIfTI. */
     expect_fail("missing.nii", "cannot open");
     const char *text = "hello, world, this is not a volume at all\n";
-    write_file("garbage.nii", 0, text, strlen(text));
+    vf_write_file("garbage.nii", 0, text, strlen(text));
     expect_fail("garbage.nii", "not a NIfTI");
     uint8_t junk[1024];
     for (size_t i = 0; i < sizeof junk; i++) junk[i] = (uint8_t)(i * 37 + 11);
-    write_file("junk.nii", 0, junk, sizeof junk);
+    vf_write_file("junk.nii", 0, junk, sizeof junk);
     expect_fail("junk.nii", "not a NIfTI");
-    write_file("junk.nii.gz", 1, junk, sizeof junk);
+    vf_write_file("junk.nii.gz", 1, junk, sizeof junk);
     expect_fail("junk.nii.gz", "not a NIfTI");
-    write_file("empty.nii", 0, "", 0);
+    vf_write_file("empty.nii", 0, "", 0);
     expect_fail("empty.nii", "not a NIfTI");
     junk[0] = 0x1f, junk[1] = 0x8b; /* a gzip magic, then nonsense */
-    write_file("badgz.nii.gz", 0, junk, sizeof junk);
+    vf_write_file("badgz.nii.gz", 0, junk, sizeof junk);
     expect_fail("badgz.nii.gz", NULL);
     char dpath[256];
     path_in(dpath, "adir.nii");
@@ -519,9 +367,9 @@ static void test_bad(void) {
     expect_fail("adir.nii", "not a regular file");
     rmdir(dpath);
     char err[256] = "";
-    CHECK(nifti_load("", err) == NULL && err[0], "empty path");
+    CHECK(nifti_load("", NULL, err) == NULL && err[0], "empty path");
     err[0] = '\0';
-    CHECK(nifti_load(NULL, err) == NULL && err[0], "NULL path");
+    CHECK(nifti_load(NULL, NULL, err) == NULL && err[0], "NULL path");
 }
 
 /* ---- a real file, when the Debian package is there ---- */
@@ -533,7 +381,7 @@ static void test_mricron(void) {
         return;
     }
     char err[256] = "";
-    vol *v = nifti_load(p, err);
+    vol *v = nifti_load(p, NULL, err);
     CHECK(v != NULL, "%s", err);
     if (v)
         CHECK(v->nx == 181 && v->ny == 217 && v->nz == 181 && v->type == VOL_U8 && v->sx == 1 &&
@@ -545,39 +393,9 @@ static void test_mricron(void) {
 
 /* ---- threads: nifticlib is called under a lock, loads overlap ---- */
 
-typedef struct {
-    int ok, bad;
-} thread_result;
-
-static void *load_many(void *arg) {
-    thread_result *r = arg;
-    char good[256], bad[256], err[256];
-    path_in(good, "big_i16_gz.nii.gz");
-    path_in(bad, "trunc_gz.nii.gz");
-    for (int i = 0; i < 20; i++) {
-        vol *v = nifti_load(good, err);
-        if (v && v->nx == 67 && v->ny == 45 && v->nz == 23) r->ok++;
-        vol_free(v);
-        err[0] = '\0';
-        v = nifti_load(bad, err);
-        if (!v && strstr(err, "trunc_gz.nii.gz") && strstr(err, "ends after")) r->bad++;
-        vol_free(v);
-    }
-    return NULL;
-}
-
 static void test_threads(void) {
-    pthread_t th[4];
-    thread_result res[4];
-    memset(res, 0, sizeof res);
-    int started = 0;
-    for (int i = 0; i < 4; i++)
-        if (pthread_create(&th[i], NULL, load_many, &res[i]) == 0) started++;
-    CHECK(started == 4, "started %d threads", started);
-    for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
-    for (int i = 0; i < started; i++)
-        CHECK(res[i].ok == 20 && res[i].bad == 20, "thread %d: %d good, %d failed right", i,
-              res[i].ok, res[i].bad);
+    const int n[3] = {67, 45, 23};
+    vf_check_threads(nifti_load, "big_i16_gz.nii.gz", n, "trunc_gz.nii.gz", "ends after", 20);
 }
 
 int main(void) {
@@ -591,11 +409,7 @@ int main(void) {
     test_bad();
     test_mricron();
     test_threads();
-    for (int i = 0; i < nmade; i++) {
-        char p[256];
-        path_in(p, made[i]);
-        unlink(p);
-    }
+    vf_remove_made();
     CHECK(rmdir(tmpdir) == 0, "temp dir %s left behind (unexpected files?)", tmpdir);
     return CHECK_DONE();
 }

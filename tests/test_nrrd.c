@@ -1,266 +1,97 @@
 /* test_nrrd.c - nrrd_load against NRRD files this test writes itself (in a mkdtemp directory,
- * removed at the end; no binary fixtures in git): headers by hand, samples serialized byte by
- * byte in the endianness the header states, gzip through zlib. Checks dims, spacing, type and
- * every sample of each good file, and that each bad one fails cleanly with an error naming it. */
+ * removed at the end; no binary fixtures in git) with volfile.h's writer or, for the layouts and
+ * broken files it does not make, headers by hand: samples serialized byte by byte in the
+ * endianness the header states, gzip through zlib. Checks dims, spacing, type and every sample
+ * of each good file, and that each bad one fails cleanly with an error naming it. */
 #include "../core/nrrd_load.h"
 #include "check.h"
 
-#include <pthread.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
-#include <zlib.h>
-
-/* ---- the temp directory and the files in it ---- */
 
 #include "tmpdir.h"
-
-/* A gzip stream; "ab" appends one after a header already in the file. */
-static int write_gz(const char *name, const char *mode, const void *data, size_t len) {
-    char p[256];
-    path_in(p, name);
-    track(name);
-    gzFile g = gzopen(p, mode);
-    if (!g) return -1;
-    int w = len ? gzwrite(g, data, (unsigned)len) : 0;
-    return (gzclose(g) == Z_OK && (size_t)w == len) ? 0 : -1;
-}
-
-/* The bytes of a gzip stream of data, for cutting short. */
-static uint8_t *gz_bytes(const void *data, size_t len, size_t *out_len) {
-    uLongf cap = compressBound((uLong)len) + 64;
-    uint8_t *buf = malloc(cap);
-    z_stream zs;
-    memset(&zs, 0, sizeof zs);
-    if (!buf || deflateInit2(&zs, 6, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) != Z_OK) {
-        free(buf);
-        return NULL;
-    }
-    zs.next_in = (Bytef *)data, zs.avail_in = (uInt)len;
-    zs.next_out = buf, zs.avail_out = (uInt)cap;
-    int r = deflate(&zs, Z_FINISH);
-    *out_len = cap - zs.avail_out;
-    deflateEnd(&zs);
-    if (r != Z_STREAM_END) {
-        free(buf);
-        return NULL;
-    }
-    return buf;
-}
-
-/* ---- NRRD sample types and their bytes ---- */
-
-typedef enum { T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_F32, T_F64 } ttype;
-static const char *const tname[] = {"int8",   "uint8", "int16",  "uint16", "int32",
-                                    "uint32", "int64", "uint64", "float",  "double"};
-static const size_t tsize[] = {1, 1, 2, 2, 4, 4, 8, 8, 4, 8};
-
-/* A spread of values per type, exactly representable in the type: extremes, negatives,
- * fractions, values beyond f32's integer precision for the wide types. */
-static double sample_value(ttype t, size_t i) {
-    uint64_t h = (uint64_t)i * 2654435761u + 12345;
-    switch (t) {
-    case T_I8:
-        return (double)(int)(h % 256) - 128;
-    case T_U8:
-        return (double)(h % 256);
-    case T_I16:
-        return (double)(int)(h % 65536) - 32768;
-    case T_U16:
-        return (double)(h % 65536);
-    case T_I32:
-        return (double)(int64_t)(h % 4294967296u) - 2147483648.0;
-    case T_U32:
-        return (double)(h % 4294967296u);
-    case T_I64:
-        return ((double)(h % 2000001) - 1000000) * 1e9; /* up to ~1e15, exact */
-    case T_U64:
-        return (double)(h % 1000003) * 1e10;
-    case T_F32:
-        return (double)(float)(((double)(h % 20001) - 10000) * 0.0371);
-    default:
-        return ((double)(h % 20001) - 10000) * 1e-3 + 1e-9 * (double)(h % 7);
-    }
-}
-
-static void put_sample(uint8_t *dst, ttype t, double v, int big) {
-    uint8_t b[8];
-    uint64_t u = 0;
-    switch (t) {
-    case T_I8:
-        u = (uint64_t)(int64_t)v;
-        break;
-    case T_U8:
-    case T_U16:
-    case T_U32:
-    case T_U64:
-        u = (uint64_t)v;
-        break;
-    case T_I16:
-    case T_I32:
-    case T_I64:
-        u = (uint64_t)(int64_t)v;
-        break;
-    case T_F32: {
-        float f = (float)v;
-        uint32_t w;
-        memcpy(&w, &f, 4);
-        u = w;
-        break;
-    }
-    case T_F64:
-        memcpy(&u, &v, 8);
-        break;
-    }
-    size_t n = tsize[t];
-    for (size_t k = 0; k < n; k++) b[k] = (uint8_t)(u >> (8 * k)); /* little-endian */
-    for (size_t k = 0; k < n; k++) dst[k] = big ? b[n - 1 - k] : b[k];
-}
-
-/* What nrrd_load should make of an original value. */
-static float loaded_value(ttype t, double v) {
-    switch (t) {
-    case T_I32:
-        return (float)(int32_t)v;
-    case T_U32:
-        return (float)(uint32_t)v;
-    case T_I64:
-        return (float)(int64_t)v;
-    case T_U64:
-        return (float)(uint64_t)v;
-    default:
-        return (float)v;
-    }
-}
-
-static vol_type loaded_type(ttype t) {
-    switch (t) {
-    case T_U8:
-        return VOL_U8;
-    case T_U16:
-        return VOL_U16;
-    case T_I8:
-    case T_I16:
-        return VOL_I16;
-    default:
-        return VOL_F32;
-    }
-}
+#include "volfile.h"
 
 /* ---- good files ---- */
 
 enum { ATTACHED, DETACHED, DETACHED_ABS };
 
 typedef struct {
-    const char *name; /* header file name; a detached file's data goes to name + ".data" */
-    ttype t;
+    const char *name; /* header file name; a detached file's data goes to name + ".raw[.gz]" */
+    sio_type t;
     int big, gzip, layout;
-    const char *dims;  /* "dimension: ..\nsizes: ..\n" */
+    const char *dims;  /* "dimension: ..\nsizes: ..\n" (NULL: 3-D, n) */
     int n[3];          /* the volume it should become */
     const char *extra; /* spacing lines etc. */
     double s[3];       /* expected spacing */
 } good_case;
 
-static const char *const D3 = "dimension: 3\nsizes: 5 4 3\n";
-
 /* clang-format off */
 static const good_case goods[] = {
-    {"u8.nrrd", T_U8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 0.5 1 2\n", {0.5, 1, 2}},
-    {"u8_nospacing.nrrd", T_U8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"u8_nan.nrrd", T_U8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: nan 3 nan\n", {1, 3, 1}},
-    {"u16_le.nrrd", T_U16, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 1.5 1.5 4\n", {1.5, 1.5, 4}},
-    {"u16_be.nrrd", T_U16, 1, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 1.5 1.5 4\n", {1.5, 1.5, 4}},
-    {"i16_le_gz.nrrd", T_I16, 0, 1, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"i16_be_gz.nrrd", T_I16, 1, 1, ATTACHED, NULL, {5, 4, 3}, "spacings: 0.25 0.25 0.25\n",
+    {"u8.nrrd", SIO_U8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 0.5 1 2\n", {0.5, 1, 2}},
+    {"u8_nospacing.nrrd", SIO_U8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"u8_nan.nrrd", SIO_U8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: nan 3 nan\n", {1, 3, 1}},
+    {"u16_le.nrrd", SIO_U16, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 1.5 1.5 4\n", {1.5, 1.5, 4}},
+    {"u16_be.nrrd", SIO_U16, 1, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 1.5 1.5 4\n", {1.5, 1.5, 4}},
+    {"i16_le_gz.nrrd", SIO_I16, 0, 1, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"i16_be_gz.nrrd", SIO_I16, 1, 1, ATTACHED, NULL, {5, 4, 3}, "spacings: 0.25 0.25 0.25\n",
      {0.25, 0.25, 0.25}},
-    {"f32_le.nhdr", T_F32, 0, 0, DETACHED, NULL, {5, 4, 3},
+    {"f32_le.nhdr", SIO_F32, 0, 0, DETACHED, NULL, {5, 4, 3},
      "space: right-anterior-superior\nspace directions: (0.5,0,0) (0,-2,0) (0,0,3)\n",
      {0.5, 2, 3}},
-    {"f32_be.nhdr", T_F32, 1, 0, DETACHED_ABS, NULL, {5, 4, 3},
+    {"f32_be.nhdr", SIO_F32, 1, 0, DETACHED_ABS, NULL, {5, 4, 3},
      "space dimension: 3\nspace directions: (0.6,0.8,0) (0,0,-1.5) (3,4,12)\n", {1, 1.5, 13}},
-    {"f32_le_gz.nhdr", T_F32, 0, 1, DETACHED, NULL, {5, 4, 3}, "spacings: 2 2 1\n", {2, 2, 1}},
-    {"f32_be_gz.nhdr", T_F32, 1, 1, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"u8_gz.nhdr", T_U8, 0, 1, DETACHED, NULL, {5, 4, 3}, "spacings: 1 2 3\n", {1, 2, 3}},
-    {"u16_gz.nhdr", T_U16, 1, 1, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"i16_raw.nhdr", T_I16, 0, 0, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"i8.nrrd", T_I8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 1 1 2\n", {1, 1, 2}},
-    {"i8_gz.nhdr", T_I8, 0, 1, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"f64_le.nrrd", T_F64, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 0.1 0.2 0.3\n",
+    {"f32_le_gz.nhdr", SIO_F32, 0, 1, DETACHED, NULL, {5, 4, 3}, "spacings: 2 2 1\n", {2, 2, 1}},
+    {"f32_be_gz.nhdr", SIO_F32, 1, 1, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"u8_gz.nhdr", SIO_U8, 0, 1, DETACHED, NULL, {5, 4, 3}, "spacings: 1 2 3\n", {1, 2, 3}},
+    {"u16_gz.nhdr", SIO_U16, 1, 1, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"i16_raw.nhdr", SIO_I16, 0, 0, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"i8.nrrd", SIO_I8, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 1 1 2\n", {1, 1, 2}},
+    {"i8_gz.nhdr", SIO_I8, 0, 1, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"f64_le.nrrd", SIO_F64, 0, 0, ATTACHED, NULL, {5, 4, 3}, "spacings: 0.1 0.2 0.3\n",
      {0.1, 0.2, 0.3}},
-    {"f64_be_gz.nrrd", T_F64, 1, 1, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"i32.nrrd", T_I32, 1, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"u32.nrrd", T_U32, 0, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"i64.nrrd", T_I64, 0, 1, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
-    {"u64.nrrd", T_U64, 1, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"f64_be_gz.nrrd", SIO_F64, 1, 1, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"i32.nrrd", SIO_I32, 1, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"u32.nrrd", SIO_U32, 0, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"i64.nrrd", SIO_I64, 0, 1, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
+    {"u64.nrrd", SIO_U64, 1, 0, ATTACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
     /* Larger and odd-sized, so gzip and endian swaps run over more than one buffer's worth. */
-    {"big_i16_be_gz.nrrd", T_I16, 1, 1, ATTACHED, "dimension: 3\nsizes: 67 45 23\n",
-     {67, 45, 23}, "spacings: 0.7 0.7 1.25\n", {0.7, 0.7, 1.25}},
-    {"big_f32_be.nhdr", T_F32, 1, 0, DETACHED, "dimension: 3\nsizes: 33 65 17\n", {33, 65, 17},
-     "", {1, 1, 1}},
+    {"big_i16_be_gz.nrrd", SIO_I16, 1, 1, ATTACHED, NULL, {67, 45, 23},
+     "spacings: 0.7 0.7 1.25\n", {0.7, 0.7, 1.25}},
+    {"big_f32_be.nhdr", SIO_F32, 1, 0, DETACHED, NULL, {33, 65, 17}, "", {1, 1, 1}},
     /* 4-D with an axis of size 1: dropped, the rest maps in order. */
-    {"lead1.nrrd", T_U16, 0, 0, ATTACHED, "dimension: 4\nsizes: 1 5 4 3\n", {5, 4, 3},
+    {"lead1.nrrd", SIO_U16, 0, 0, ATTACHED, "dimension: 4\nsizes: 1 5 4 3\n", {5, 4, 3},
      "spacings: nan 0.5 1 2\n", {0.5, 1, 2}},
-    {"lead1_dirs.nrrd", T_F32, 0, 0, ATTACHED, "dimension: 4\nsizes: 1 5 4 3\n", {5, 4, 3},
+    {"lead1_dirs.nrrd", SIO_F32, 0, 0, ATTACHED, "dimension: 4\nsizes: 1 5 4 3\n", {5, 4, 3},
      "kinds: scalar space space space\nspace: RAS\n"
      "space directions: none (2,0,0) (0,3,0) (0,0,4)\n", {2, 3, 4}},
-    {"trail1.nrrd", T_U8, 0, 0, ATTACHED, "dimension: 4\nsizes: 5 4 3 1\n", {5, 4, 3},
+    {"trail1.nrrd", SIO_U8, 0, 0, ATTACHED, "dimension: 4\nsizes: 5 4 3 1\n", {5, 4, 3},
      "spacings: 3 2 1 nan\n", {3, 2, 1}},
 };
 /* clang-format on */
 
-static char *header_text(const good_case *c, const char *datafile) {
-    static char h[1024];
-    const char *enc = c->gzip ? "gzip" : "raw";
-    int n = snprintf(h, sizeof h, "NRRD0004\n# written by test_nrrd\ntype: %s\n%s%sencoding: %s\n",
-                     tname[c->t], c->dims ? c->dims : D3, c->extra, enc);
-    if (tsize[c->t] > 1)
-        n += snprintf(h + n, sizeof h - n, "endian: %s\n", c->big ? "big" : "little");
-    if (datafile)
-        snprintf(h + n, sizeof h - n, "data file: %s\n", datafile);
-    else
-        snprintf(h + n, sizeof h - n, "\n"); /* the blank line before attached data */
-    return h;
-}
-
-/* Writes the case's file(s). Returns the original values (n samples), caller frees. */
-static double *write_good(const good_case *c, size_t *count) {
-    size_t n = (size_t)c->n[0] * c->n[1] * c->n[2], sz = tsize[c->t];
-    double *vals = malloc(n * sizeof *vals);
-    uint8_t *bytes = malloc(n * sz);
-    if (!vals || !bytes) {
-        free(vals);
-        free(bytes);
-        return NULL;
-    }
-    for (size_t i = 0; i < n; i++) {
-        vals[i] = sample_value(c->t, i);
-        put_sample(bytes + i * sz, c->t, vals[i], c->big);
-    }
-    int rc;
-    if (c->layout == ATTACHED) {
-        const char *h = header_text(c, NULL);
-        rc = write_bytes(c->name, "wb", h, strlen(h));
-        if (rc == 0)
-            rc = c->gzip ? write_gz(c->name, "ab", bytes, n * sz)
-                         : write_bytes(c->name, "ab", bytes, n * sz);
-    } else {
-        char dname[128], dpath[256];
-        snprintf(dname, sizeof dname, "%s.data%s", c->name, c->gzip ? ".gz" : "");
-        path_in(dpath, dname);
-        const char *h = header_text(c, c->layout == DETACHED_ABS ? dpath : dname);
-        rc = write_bytes(c->name, "wb", h, strlen(h));
-        if (rc == 0)
-            rc = c->gzip ? write_gz(dname, "wb", bytes, n * sz)
-                         : write_bytes(dname, "wb", bytes, n * sz);
-    }
+/* Writes the case's file(s) with volfile.h. Returns the original values, caller frees. */
+static double *write_good(const good_case *c) {
+    double *vals;
+    uint8_t *bytes =
+        vf_make_samples(c->t, (size_t)c->n[0] * c->n[1] * c->n[2], c->big, 0, 1, &vals);
+    if (!bytes) return NULL;
+    vf_samples s = {c->t, {c->n[0], c->n[1], c->n[2]}, {1, 1, 1}, c->big, bytes};
+    vf_nrrd_opts o = {.big_endian = c->big,
+                      .gzip = c->gzip,
+                      .detached = c->layout != ATTACHED,
+                      .absolute = c->layout == DETACHED_ABS,
+                      .axes = c->dims,
+                      .fields = c->extra};
+    int rc = vf_nrrd(c->name, &s, &o);
     free(bytes);
     if (rc != 0) {
         free(vals);
         return NULL;
     }
-    *count = n;
     return vals;
 }
 
@@ -268,7 +99,7 @@ static void expect_fail(const char *name, const char *want_in_err) {
     char p[256], err[256];
     memset(err, 0, sizeof err);
     path_in(p, name);
-    vol *v = nrrd_load(p, err);
+    vol *v = nrrd_load(p, NULL, err);
     CHECK(v == NULL, "%s: loaded, should have failed", name);
     vol_free(v);
     CHECK(err[0] != '\0', "%s: empty error", name);
@@ -282,76 +113,37 @@ static void write_text(const char *name, const char *text) {
     CHECK(write_bytes(name, "wb", text, strlen(text)) == 0, "write %s", name);
 }
 
-/* dims, spacing, type, range and every sample of a loaded volume against the originals. */
-static void check_volume(const char *name, const vol *v, const int n[3], const double sp[3],
-                         ttype t, const double *vals) {
-    CHECK(v->nx == n[0] && v->ny == n[1] && v->nz == n[2], "%s: dims %dx%dx%d, want %dx%dx%d", name,
-          v->nx, v->ny, v->nz, n[0], n[1], n[2]);
-    CHECK(fabs(v->sx - sp[0]) < 1e-12 && fabs(v->sy - sp[1]) < 1e-12 && fabs(v->sz - sp[2]) < 1e-12,
-          "%s: spacing %g %g %g, want %g %g %g", name, v->sx, v->sy, v->sz, sp[0], sp[1], sp[2]);
-    CHECK(v->type == loaded_type(t), "%s: type %s, want %s", name, vol_type_name(v->type),
-          vol_type_name(loaded_type(t)));
-    CHECK(v->bricks.min != NULL, "%s: not finished", name);
-    if (v->nx != n[0] || v->ny != n[1] || v->nz != n[2]) return;
-    size_t bad = 0, first = 0;
-    float vmin = INFINITY, vmax = -INFINITY;
-    for (int k = 0; k < v->nz; k++)
-        for (int j = 0; j < v->ny; j++)
-            for (int i = 0; i < v->nx; i++) {
-                size_t lin = ((size_t)k * n[1] + j) * n[0] + i;
-                float want = loaded_value(t, vals[lin]);
-                float got = vol_at(v, vol_index(v, i, j, k));
-                if (got != want && bad++ == 0) first = lin;
-                if (want < vmin) vmin = want;
-                if (want > vmax) vmax = want;
-            }
-    CHECK(bad == 0, "%s: %zu samples differ, first #%zu: %.9g vs %.9g", name, bad, first,
-          (double)vol_at(v, first), (double)loaded_value(t, vals[first]));
-    CHECK(v->vmin == vmin && v->vmax == vmax, "%s: range [%g, %g], want [%g, %g]", name, v->vmin,
-          v->vmax, vmin, vmax);
-}
+/* Spacing from `space directions` is a vector norm, which may round. */
+static const double SP_TOL = 1e-12;
 
 static void test_good(void) {
     for (size_t ci = 0; ci < sizeof goods / sizeof goods[0]; ci++) {
         const good_case *c = &goods[ci];
-        size_t n = 0;
-        double *vals = write_good(c, &n);
+        double *vals = write_good(c);
         CHECK(vals != NULL, "%s: could not write the test file", c->name);
         if (!vals) continue;
         char p[256], err[256] = "";
         path_in(p, c->name);
-        vol *v = nrrd_load(p, err);
+        vol *v = nrrd_load(p, NULL, err);
         CHECK(v != NULL, "%s: %s", c->name, err);
-        if (v) check_volume(c->name, v, c->n, c->s, c->t, vals);
+        if (v) vf_check_volume(c->name, v, c->n, c->s, SP_TOL, c->t, vals);
         vol_free(v);
         free(vals);
     }
 }
 
 /* n samples of type t in the given byte order; vals gets the originals. Caller frees both. */
-static uint8_t *make_samples(ttype t, size_t n, int big, double **vals) {
-    uint8_t *b = malloc(n * tsize[t]);
-    *vals = malloc(n * sizeof **vals);
-    if (!b || !*vals) {
-        free(b);
-        free(*vals);
-        *vals = NULL;
-        return NULL;
-    }
-    for (size_t i = 0; i < n; i++) {
-        (*vals)[i] = sample_value(t, i * 3 + 1);
-        put_sample(b + i * tsize[t], t, (*vals)[i], big);
-    }
-    return b;
+static uint8_t *make_samples(sio_type t, size_t n, int big, double **vals) {
+    return vf_make_samples(t, n, big, 1, 3, vals);
 }
 
-static void load_and_check(const char *name, const int n[3], const double sp[3], ttype t,
+static void load_and_check(const char *name, const int n[3], const double sp[3], sio_type t,
                            const double *vals) {
     char p[256], err[256] = "";
     path_in(p, name);
-    vol *v = nrrd_load(p, err);
+    vol *v = nrrd_load(p, NULL, err);
     CHECK(v != NULL, "%s: %s", name, err);
-    if (v) check_volume(name, v, n, sp, t, vals);
+    if (v) vf_check_volume(name, v, n, sp, SP_TOL, t, vals);
     vol_free(v);
 }
 
@@ -366,7 +158,7 @@ static void test_skips_and_fallbacks(void) {
     char junk[64];
     memset(junk, 'j', sizeof junk);
 
-    uint8_t *b = make_samples(T_U16, cnt, 1, &vals);
+    uint8_t *b = make_samples(SIO_U16, cnt, 1, &vals);
     CHECK(b != NULL, "samples");
     if (!b) return;
     /* Detached raw: two text lines, then 13 bytes, then the data. */
@@ -376,20 +168,20 @@ static void test_skips_and_fallbacks(void) {
     write_bytes("skip.raw", "wb", "a text line\nanother one\n", 24);
     write_bytes("skip.raw", "ab", junk, 13);
     write_bytes("skip.raw", "ab", b, cnt * 2);
-    load_and_check("skip.nhdr", n, one, T_U16, vals);
+    load_and_check("skip.nhdr", n, one, SIO_U16, vals);
     /* byte skip: -1, the data is the last bytes of the file. */
     write_text("skipend.nhdr", "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 4 3\n"
                                "encoding: raw\nendian: big\nbyte skip: -1\n"
                                "data file: skipend.raw\n");
     write_bytes("skipend.raw", "wb", junk, 50);
     write_bytes("skipend.raw", "ab", b, cnt * 2);
-    load_and_check("skipend.nhdr", n, one, T_U16, vals);
+    load_and_check("skipend.nhdr", n, one, SIO_U16, vals);
     /* Attached raw with a byte skip. */
     write_text("skip_att.nrrd", "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 4 3\n"
                                 "encoding: raw\nendian: big\nbyte skip: 7\n\n");
     write_bytes("skip_att.nrrd", "ab", junk, 7);
     write_bytes("skip_att.nrrd", "ab", b, cnt * 2);
-    load_and_check("skip_att.nrrd", n, one, T_U16, vals);
+    load_and_check("skip_att.nrrd", n, one, SIO_U16, vals);
 
     /* gzip: byte skip counts decompressed bytes. */
     uint8_t *pre = malloc(10 + cnt * 2 + 100);
@@ -399,24 +191,24 @@ static void test_skips_and_fallbacks(void) {
         memset(pre + 10 + cnt * 2, 0x5a, 100); /* extra decompressed bytes are ignored */
         write_text("skip_gz.nrrd", "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 4 3\n"
                                    "encoding: gzip\nendian: big\nbyte skip: 10\n\n");
-        write_gz("skip_gz.nrrd", "ab", pre, 10 + cnt * 2 + 100);
-        load_and_check("skip_gz.nrrd", n, one, T_U16, vals);
+        vf_write_gz("skip_gz.nrrd", "ab", pre, 10 + cnt * 2 + 100);
+        load_and_check("skip_gz.nrrd", n, one, SIO_U16, vals);
         free(pre);
     }
     /* Two gzip members, split mid-sample, then junk after the end of the stream. */
     write_text("concat_gz.nrrd", "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 4 3\n"
                                  "encoding: gzip\nendian: big\n\n");
-    write_gz("concat_gz.nrrd", "ab", b, 51);
-    write_gz("concat_gz.nrrd", "ab", b + 51, cnt * 2 - 51);
+    vf_write_gz("concat_gz.nrrd", "ab", b, 51);
+    vf_write_gz("concat_gz.nrrd", "ab", b + 51, cnt * 2 - 51);
     write_bytes("concat_gz.nrrd", "ab", junk, 20);
-    load_and_check("concat_gz.nrrd", n, one, T_U16, vals);
+    load_and_check("concat_gz.nrrd", n, one, SIO_U16, vals);
     /* Detached gzip too, with a line skip before the stream. */
     write_text("skip_gz.nhdr", "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 4 3\n"
                                "encoding: gzip\nendian: big\nline skip: 1\n"
                                "data file: skip_gz.raw.gz\n");
     write_bytes("skip_gz.raw.gz", "wb", "# a comment line\n", 17);
-    write_gz("skip_gz.raw.gz", "ab", b, cnt * 2);
-    load_and_check("skip_gz.nhdr", n, one, T_U16, vals);
+    vf_write_gz("skip_gz.raw.gz", "ab", b, cnt * 2);
+    load_and_check("skip_gz.nhdr", n, one, SIO_U16, vals);
 
     /* A LIST of slice files: read by teem. */
     write_text("list.nhdr", "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 5 4 3\n"
@@ -426,7 +218,7 @@ static void test_skips_and_fallbacks(void) {
     write_bytes("list1.raw", "wb", b + 40, 40);
     write_bytes("list2.raw", "wb", b + 80, 40);
     const double sp[3] = {1, 1, 2.5};
-    load_and_check("list.nhdr", n, sp, T_U16, vals);
+    load_and_check("list.nhdr", n, sp, SIO_U16, vals);
     /* ... and a LIST whose last slice is short fails like any other. */
     write_bytes("list2.raw", "wb", b + 80, 30);
     expect_fail("list.nhdr", "cannot read");
@@ -439,25 +231,25 @@ static void test_skips_and_fallbacks(void) {
         for (size_t i = 0; i < cnt * 2; i++) o += (size_t)sprintf(hex + o, "%02x", b[i]);
         hex[o++] = '\n';
         write_bytes("hex.nrrd", "wb", hex, o);
-        load_and_check("hex.nrrd", n, one, T_U16, vals);
+        load_and_check("hex.nrrd", n, one, SIO_U16, vals);
         free(hex);
     }
     free(b);
     free(vals);
 
     /* i8 and f64 through teem's reader too (the conversions on that path). */
-    b = make_samples(T_I8, cnt, 0, &vals);
+    b = make_samples(SIO_I8, cnt, 0, &vals);
     if (b) {
         write_text("list_i8.nhdr", "NRRD0004\ntype: int8\ndimension: 3\nsizes: 5 4 3\n"
                                    "encoding: raw\ndata file: list_i8_%d.raw 0 2 1\n");
         write_bytes("list_i8_0.raw", "wb", b, 20);
         write_bytes("list_i8_1.raw", "wb", b + 20, 20);
         write_bytes("list_i8_2.raw", "wb", b + 40, 20);
-        load_and_check("list_i8.nhdr", n, one, T_I8, vals);
+        load_and_check("list_i8.nhdr", n, one, SIO_I8, vals);
         free(b);
         free(vals);
     }
-    b = make_samples(T_F64, cnt, 0, &vals);
+    b = make_samples(SIO_F64, cnt, 0, &vals);
     if (b) {
         write_text("list_f64.nhdr", "NRRD0004\ntype: double\ndimension: 3\nsizes: 5 4 3\n"
                                     "encoding: raw\nendian: little\n"
@@ -465,7 +257,7 @@ static void test_skips_and_fallbacks(void) {
         write_bytes("list_f64_001.raw", "wb", b, 160);
         write_bytes("list_f64_002.raw", "wb", b + 160, 160);
         write_bytes("list_f64_003.raw", "wb", b + 320, 160);
-        load_and_check("list_f64.nhdr", n, one, T_F64, vals);
+        load_and_check("list_f64.nhdr", n, one, SIO_F64, vals);
         free(b);
         free(vals);
     }
@@ -478,7 +270,7 @@ static void test_ascii(void) {
     CHECK(write_bytes("ascii.nrrd", "wb", h, strlen(h)) == 0, "write ascii.nrrd");
     char p[256], err[256] = "";
     path_in(p, "ascii.nrrd");
-    vol *v = nrrd_load(p, err);
+    vol *v = nrrd_load(p, NULL, err);
     CHECK(v != NULL, "ascii.nrrd: %s", err);
     if (v) {
         const float want[8] = {-3, -2, -1, 0, 1, 2, 3, 30000};
@@ -510,14 +302,14 @@ static void test_bad(void) {
     /* Attached gzip: a whole stream, but of fewer bytes than the header claims. */
     write_text("lies_gz.nrrd", "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 8 8 8\n"
                                "encoding: gzip\nendian: little\n\n");
-    write_gz("lies_gz.nrrd", "ab", filler, 1000);
+    vf_write_gz("lies_gz.nrrd", "ab", filler, 1000);
     expect_fail("lies_gz.nrrd", "cannot read");
 
     /* Attached gzip stream cut in the middle. */
     size_t glen = 0;
     uint8_t src[2048];
     for (size_t i = 0; i < sizeof src; i++) src[i] = (uint8_t)(i * 7919 >> 3);
-    uint8_t *gz = gz_bytes(src, sizeof src, &glen);
+    uint8_t *gz = vf_deflate(src, sizeof src, 1, &glen);
     CHECK(gz != NULL, "gzip in memory");
     if (gz) {
         write_text("cut_gz.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 16 16 8\n"
@@ -609,17 +401,17 @@ static void test_bad(void) {
 
     /* Sample values. */
     uint8_t buf[8 * 8];
-    for (int i = 0; i < 8; i++) put_sample(buf + 4 * i, T_F32, i == 5 ? NAN : i, 0);
+    for (int i = 0; i < 8; i++) vf_put(buf + 4 * i, SIO_F32, i == 5 ? NAN : i, 0);
     write_text("nan.nrrd", "NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n"
                            "endian: little\n\n");
     write_bytes("nan.nrrd", "ab", buf, 32);
     expect_fail("nan.nrrd", "sample (1, 0, 1)");
-    for (int i = 0; i < 8; i++) put_sample(buf + 8 * i, T_F64, i == 6 ? INFINITY : i, 1);
+    for (int i = 0; i < 8; i++) vf_put(buf + 8 * i, SIO_F64, i == 6 ? INFINITY : i, 1);
     write_text("inf64.nrrd", "NRRD0004\ntype: double\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n"
                              "endian: big\n\n");
     write_bytes("inf64.nrrd", "ab", buf, 64);
     expect_fail("inf64.nrrd", "sample (0, 1, 1)");
-    for (int i = 0; i < 8; i++) put_sample(buf + 8 * i, T_F64, i == 3 ? -1e300 : i, 0);
+    for (int i = 0; i < 8; i++) vf_put(buf + 8 * i, SIO_F64, i == 3 ? -1e300 : i, 0);
     write_text("range64.nrrd", "NRRD0004\ntype: double\ndimension: 3\nsizes: 2 2 2\n"
                                "encoding: raw\nendian: little\n\n");
     write_bytes("range64.nrrd", "ab", buf, 64);
@@ -670,46 +462,16 @@ static void test_bad(void) {
     rmdir(d);
 
     char err[256] = "";
-    CHECK(nrrd_load("", err) == NULL && err[0], "empty path");
+    CHECK(nrrd_load("", NULL, err) == NULL && err[0], "empty path");
     err[0] = '\0';
-    CHECK(nrrd_load(NULL, err) == NULL && err[0], "NULL path");
+    CHECK(nrrd_load(NULL, NULL, err) == NULL && err[0], "NULL path");
 }
 
 /* ---- threads: biff is global, nrrd_load must not care ---- */
 
-typedef struct {
-    int ok, bad;
-} thread_result;
-
-static void *load_many(void *arg) {
-    thread_result *r = arg;
-    char good[256], bad[256], err[256];
-    path_in(good, "big_i16_be_gz.nrrd");
-    path_in(bad, "lies.nrrd");
-    for (int i = 0; i < 25; i++) {
-        vol *v = nrrd_load(good, err);
-        if (v && v->nx == 67 && v->ny == 45 && v->nz == 23) r->ok++;
-        vol_free(v);
-        err[0] = '\0';
-        v = nrrd_load(bad, err);
-        if (!v && strstr(err, "lies.nrrd") && strstr(err, "cannot read")) r->bad++;
-        vol_free(v);
-    }
-    return NULL;
-}
-
 static void test_threads(void) {
-    pthread_t th[4];
-    thread_result res[4];
-    memset(res, 0, sizeof res);
-    int started = 0;
-    for (int i = 0; i < 4; i++)
-        if (pthread_create(&th[i], NULL, load_many, &res[i]) == 0) started++;
-    CHECK(started == 4, "started %d threads", started);
-    for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
-    for (int i = 0; i < started; i++)
-        CHECK(res[i].ok == 25 && res[i].bad == 25, "thread %d: %d good, %d failed right", i,
-              res[i].ok, res[i].bad);
+    const int n[3] = {67, 45, 23};
+    vf_check_threads(nrrd_load, "big_i16_be_gz.nrrd", n, "lies.nrrd", "cannot read", 25);
 }
 
 int main(void) {
@@ -723,11 +485,7 @@ int main(void) {
     test_skips_and_fallbacks();
     test_bad();
     test_threads();
-    for (int i = 0; i < nmade; i++) {
-        char p[256];
-        path_in(p, made[i]);
-        unlink(p);
-    }
+    vf_remove_made();
     CHECK(rmdir(tmpdir) == 0, "temp dir %s left behind (unexpected files?)", tmpdir);
     return CHECK_DONE();
 }
