@@ -33,6 +33,7 @@ void proto_config_default(proto_config *c) {
     c->max_queue = 64;
     c->shutdown_timeout_s = 10;
     c->max_phantom_n = 512;
+    snprintf(c->presets_dir, sizeof c->presets_dir, "config/presets");
 }
 
 static int fail(char err[256], const char *fmt, ...) __attribute__((format(printf, 2, 3)));
@@ -219,9 +220,123 @@ static int get_dir(const char *path, const cJSON *v, char *out, size_t cap, char
     return 0;
 }
 
+/* [x, y, z] of finite numbers each > 0 (spacing) or of whole numbers in 2..16384 (dims). */
+static int get_triple(const char *path, const char *where, const cJSON *v, int whole,
+                      double out[3], char err[256]) {
+    int ok = cJSON_IsArray(v) && cJSON_GetArraySize(v) == 3;
+    for (int a = 0; ok && a < 3; a++) {
+        const cJSON *x = cJSON_GetArrayItem(v, a);
+        double d = cJSON_IsNumber(x) ? x->valuedouble : NAN;
+        ok = isfinite(d) && (whole ? d == floor(d) && d >= 2 && d <= VOL_MAX_DIM : d > 0);
+        out[a] = d;
+    }
+    if (ok) return 0;
+    return fail(err, "%s: %s.%s must be %s", path, where, v->string,
+                whole ? "3 whole numbers in 2..16384 ([nx, ny, nz])"
+                      : "3 finite numbers > 0 ([sx, sy, sz])");
+}
+
+/* One "volumes" entry (index i) into *e. */
+static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entry *e,
+                      char err[256]) {
+    static const char *const keys[] = {"id",   "path", "spacing", "format",
+                                       "dims", "type", "endian",  "offset"};
+    char where[32];
+    snprintf(where, sizeof where, "volumes[%d]", i);
+    memset(e, 0, sizeof *e);
+    if (!cJSON_IsObject(o)) return fail(err, "%s: %s must be an object", path, where);
+    const cJSON *val[8] = {0};
+    for (const cJSON *it = o->child; it; it = it->next) {
+        int k = -1;
+        for (int j = 0; j < 8; j++)
+            if (it->string && !strcmp(it->string, keys[j])) k = j;
+        char name[48];
+        proto_sanitize(name, it->string ? it->string : "");
+        if (k < 0)
+            return fail(err,
+                        "%s: %s.%s: unknown key (known: id, path, spacing, format, dims, type, "
+                        "endian, offset)",
+                        path, where, name);
+        if (val[k]) return fail(err, "%s: %s.%s: given twice", path, where, name);
+        val[k] = it;
+    }
+    for (int j = 0; j < 2; j++) {
+        if (!val[j]) return fail(err, "%s: %s.%s is required", path, where, keys[j]);
+        char *dst = j == 0 ? e->id : e->path;
+        size_t cap = j == 0 ? sizeof e->id : sizeof e->path;
+        char sub[64];
+        snprintf(sub, sizeof sub, "%s.%s", where, keys[j]);
+        cJSON tmp = *val[j];
+        tmp.string = sub;
+        if (get_dir(path, &tmp, dst, cap, err)) return -1;
+    }
+    if (val[2] && get_triple(path, where, val[2], 0, e->spacing, err)) return -1;
+    if (val[3]) {
+        if (!cJSON_IsString(val[3]) || strcmp(val[3]->valuestring, "raw") != 0) {
+            char g[64];
+            got(g, val[3]);
+            return fail(err, "%s: %s.format must be \"raw\" (other formats are known by their "
+                             "file; %s)", path, where, g);
+        }
+        e->raw = 1;
+    }
+    if (!e->raw) {
+        for (int j = 4; j < 8; j++)
+            if (val[j])
+                return fail(err, "%s: %s.%s is only for \"format\": \"raw\"", path, where,
+                            keys[j]);
+        return 0;
+    }
+    double dims[3];
+    if (!val[4]) return fail(err, "%s: %s.dims is required for a raw file", path, where);
+    if (get_triple(path, where, val[4], 1, dims, err)) return -1;
+    for (int a = 0; a < 3; a++) e->desc.dims[a] = (int)dims[a];
+    if (!val[5] || !cJSON_IsString(val[5]) || sio_type_parse(val[5]->valuestring, &e->desc.type))
+        return fail(err, "%s: %s.type is required for a raw file: one of u8, i8, u16, i16, u32, "
+                         "i32, u64, i64, f32, f64", path, where);
+    if (val[6]) {
+        const char *s = cJSON_IsString(val[6]) ? val[6]->valuestring : "";
+        if (strcmp(s, "little") && strcmp(s, "big"))
+            return fail(err, "%s: %s.endian must be \"little\" or \"big\"", path, where);
+        e->desc.big_endian = !strcmp(s, "big");
+    } else if (sio_size(e->desc.type) > 1) {
+        return fail(err, "%s: %s.endian is required for %s samples (\"little\" or \"big\")",
+                    path, where, sio_type_name(e->desc.type));
+    }
+    if (val[7]) {
+        double d;
+        char sub[64];
+        snprintf(sub, sizeof sub, "%s.offset", where);
+        cJSON tmp = *val[7];
+        tmp.string = sub;
+        if (get_whole(path, &tmp, 0, 9007199254740992.0, &d, err)) return -1;
+        e->desc.offset = (uint64_t)d;
+    }
+    return 0;
+}
+
+static int get_volumes(const char *path, const cJSON *v, proto_config *c, char err[256]) {
+    if (!cJSON_IsArray(v)) return fail(err, "%s: volumes must be an array of objects", path);
+    int n = cJSON_GetArraySize(v);
+    if (n > PROTO_MAX_VOLUMES)
+        return fail(err, "%s: volumes has %d entries, at most %d are allowed", path, n,
+                    PROTO_MAX_VOLUMES);
+    int i = 0;
+    for (const cJSON *it = v->child; it; it = it->next, i++) {
+        if (get_volume(path, i, it, &c->volumes[i], err)) return -1;
+        for (int j = 0; j < i; j++)
+            if (!strcmp(c->volumes[j].id, c->volumes[i].id))
+                return fail(err, "%s: volumes[%d].id \"%s\" is also volumes[%d]'s", path, i,
+                            c->volumes[i].id, j);
+    }
+    c->nvolumes = n;
+    return 0;
+}
+
 static const char *const config_keys[] = {
     "listen",    "threads",        "cache_mib", "data_dir",           "web_dir",
-    "tile_rows", "max_body_bytes", "max_queue", "shutdown_timeout_s", "max_phantom_n"};
+    "tile_rows", "max_body_bytes", "max_queue", "shutdown_timeout_s", "max_phantom_n",
+    "presets_dir", "volumes"};
 #define NKEYS ((int)(sizeof config_keys / sizeof *config_keys))
 
 /* One member of the object into *c (k: its index in config_keys). */
@@ -276,6 +391,10 @@ static int apply(const char *path, int k, const cJSON *v, proto_config *c, char 
         if (get_whole(path, v, 2, 1024, &d, err)) return -1;
         c->max_phantom_n = (int)d;
         return 0;
+    case 10:
+        return get_dir(path, v, c->presets_dir, sizeof c->presets_dir, err);
+    case 11:
+        return get_volumes(path, v, c, err);
     }
     return fail(err, "%s: internal error: key %d", path, k);
 }
@@ -335,7 +454,7 @@ int proto_config_load(const char *path, proto_config *c, char err[256]) {
             rc = fail(err,
                       "%s: %s: unknown key (known: listen, threads, cache_mib, data_dir, "
                       "web_dir, tile_rows, max_body_bytes, max_queue, shutdown_timeout_s, "
-                      "max_phantom_n)",
+                      "max_phantom_n, presets_dir, volumes)",
                       path, name);
         else if (seen[idx]++)
             rc = fail(err, "%s: %s: given twice", path, name);

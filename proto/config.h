@@ -10,6 +10,19 @@
 
 #include <stddef.h>
 
+#include "../core/load.h"
+
+/* Catalog entries the file may add (README "Real data"). */
+#define PROTO_MAX_VOLUMES 64
+
+typedef struct proto_volume_entry {
+    char id[128];      /* the catalog id (the cache checks its spelling) */
+    char path[512];    /* relative to data_dir */
+    int raw;           /* "format": "raw": desc holds what the file does not say */
+    vol_raw_desc desc;
+    double spacing[3]; /* all 0: the file's own */
+} proto_volume_entry;
+
 typedef struct proto_config {
     char listen_host[64];      /* a host name, an IPv4 address or an IPv6 address (no brackets) */
     int listen_port;           /* 0..65535; 0 = any free port (tests) */
@@ -22,10 +35,14 @@ typedef struct proto_config {
     int max_queue;             /* render jobs queued or running before 503 */
     double shutdown_timeout_s; /* how long a graceful stop waits for renders in flight */
     int max_phantom_n;         /* largest "phantom:NAME:N" a request may ask for */
+    char presets_dir[512];     /* the viewer's presets (GET /api/presets) */
+    int nvolumes;              /* entries in volumes[] */
+    proto_volume_entry volumes[PROTO_MAX_VOLUMES];
 } proto_config;
 
 /* 127.0.0.1:8080, threads 0, cache 1024 MiB, "data", "web", tile_rows 8, max body 1 MiB,
- * max queue 64, shutdown timeout 10 s, max phantom 512. */
+ * max queue 64, shutdown timeout 10 s, max phantom 512, presets "config/presets", no volume
+ * entries. */
 void proto_config_default(proto_config *c);
 
 /* Reads the JSON object in file `path` over *c: the keys it has replace those fields, the others
@@ -34,7 +51,13 @@ void proto_config_default(proto_config *c);
  *   "cache_mib": 1..1048576                "data_dir", "web_dir": non-empty, < 512 bytes
  *   "tile_rows": 1..8192                   "max_body_bytes": 1024..1073741824
  *   "max_queue": 1..1000000                "shutdown_timeout_s": 0..86400 (any real number)
- *   "max_phantom_n": 2..1024
+ *   "max_phantom_n": 2..1024               "presets_dir": like data_dir
+ *   "volumes": an array of at most PROTO_MAX_VOLUMES catalog entries, each an object with
+ *     "id" (required), "path" (required; relative to data_dir), "spacing" ([sx, sy, sz], each
+ *     finite and > 0; replaces the file's), and for a headerless file "format": "raw" with
+ *     "dims" ([nx, ny, nz], each 2..16384), "type" (u8 i8 u16 i16 u32 i32 u64 i64 f32 f64),
+ *     "endian" ("little" or "big"; required for types wider than a byte) and "offset" (bytes
+ *     before the first sample, default 0). Ids must differ.
  * Returns 0, or -1 with err = "PATH: KEY ..." (or "PATH: ..." / "PATH:LINE: ..." for the file as
  * a whole); *c is then unchanged. */
 int proto_config_load(const char *path, proto_config *c, char err[256]);

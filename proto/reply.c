@@ -50,6 +50,21 @@ char *proto_error_json(const char *msg, const char *field) {
     return finish(root, bad);
 }
 
+static void add_load_progress(cJSON *o, double done, double total, int *bad) {
+    cJSON *p = cJSON_AddObjectToObject(o, "load_progress");
+    if (!p) {
+        *bad = 1;
+        return;
+    }
+    add_num(p, "bytes_read", done, bad);
+    add_num(p, "bytes_total", total, bad);
+    if (total > 0)
+        add_num(p, "fraction", done >= total ? 1.0 : (double)(long)(done / total * 1e4) / 1e4,
+                bad);
+    else
+        add_null(p, "fraction", bad);
+}
+
 static cJSON *volume_obj(const proto_volume_info *v, int *bad) {
     cJSON *o = cJSON_CreateObject();
     if (!o) {
@@ -73,6 +88,7 @@ static cJSON *volume_obj(const proto_volume_info *v, int *bad) {
         static const char *const keys[] = {"dims", "spacing", "type", "range", "bytes", "load_ms"};
         for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++) add_null(o, keys[i], bad);
     }
+    add_load_progress(o, v->load_done, v->load_total, bad);
     return o;
 }
 
@@ -148,6 +164,36 @@ char *proto_in_flight_json(const proto_render_progress *p, int n) {
         add_num(o, "progress",
                 p[i].tiles_total > 0 ? (double)p[i].tiles_done / p[i].tiles_total : 0, &bad);
         add_num(o, "elapsed_ms", (double)(long long)(p[i].elapsed_ms * 1000 + 0.5) / 1000, &bad);
+        if (p[i].loading) add_load_progress(o, p[i].load_done, p[i].load_total, &bad);
+    }
+    return finish(root, bad);
+}
+
+char *proto_histogram_json(const char *id, const char *type, double lo, double hi,
+                           const uint64_t *counts, int bins) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateObject();
+    if (!root) return NULL;
+    add_str(root, "id", id ? id : "", &bad);
+    add_str(root, "type", type, &bad);
+    add_num(root, "lo", lo, &bad);
+    add_num(root, "hi", hi, &bad);
+    add_num(root, "bins", bins, &bad);
+    cJSON *arr = cJSON_CreateArray();
+    uint64_t total = 0;
+    for (int i = 0; arr && i < bins; i++) {
+        cJSON *n = cJSON_CreateNumber((double)counts[i]); /* exact below 2^53 */
+        if (!n || !cJSON_AddItemToArray(arr, n)) {
+            cJSON_Delete(n);
+            bad = 1;
+            break;
+        }
+        total += counts[i];
+    }
+    add_num(root, "samples", (double)total, &bad);
+    if (!arr || !cJSON_AddItemToObject(root, "counts", arr)) {
+        cJSON_Delete(arr);
+        bad = 1;
     }
     return finish(root, bad);
 }

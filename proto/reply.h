@@ -9,6 +9,7 @@
 #define COHRAY_REPLY_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 /* `{"error": msg, "field": field}`; field NULL or "" is written as "" (the request as a whole
  * is at fault, or the route). */
@@ -26,10 +27,13 @@ typedef struct proto_volume_info {
     double vmin, vmax;
     double bytes; /* samples + bricks */
     double load_ms;
+    /* Sample bytes the load in flight (or the last one) has read, of how many (0: unknown). */
+    double load_done, load_total;
 } proto_volume_info;
 
 /* `{"id": .., "source": .., "loaded": bool, "loading": bool, "refs": n, "dims": [nx,ny,nz],
- * "spacing": [sx,sy,sz], "type": .., "range": [min,max], "bytes": n, "load_ms": ms}`. */
+ * "spacing": [sx,sy,sz], "type": .., "range": [min,max], "bytes": n, "load_ms": ms,
+ * "load_progress": {"bytes_read": n, "bytes_total": n, "fraction": 0..1 or null}}`. */
 char *proto_volume_json(const proto_volume_info *v);
 /* `{"volumes": [entry, ...]}`. */
 char *proto_volumes_json(const proto_volume_info *v, int n);
@@ -49,14 +53,22 @@ typedef struct proto_render_progress {
     char volume[128];
     int width, height;
     int loading; /* 1: waiting for the volume; the tile counts are then 0 */
+    double load_done, load_total; /* while loading: the volume's sample bytes read, of */
     int tiles_done, tiles_total;
     double elapsed_ms; /* since the request arrived */
 } proto_render_progress;
 
 /* `[{"id": n, "volume": .., "width": .., "height": .., "state": "loading" | "rendering",
  * "tiles_done": .., "tiles_total": .., "progress": 0..1, "elapsed_ms": ..}, ...]`, the
- * in_flight_json that proto_server_stats_json() takes. */
+ * in_flight_json that proto_server_stats_json() takes; a loading entry also has
+ * "load_progress" as in proto_volume_json. */
 char *proto_in_flight_json(const proto_render_progress *p, int n);
+
+/* `{"id": .., "type": .., "lo": vmin, "hi": vmax, "bins": n, "samples": total,
+ * "counts": [n integers]}` for GET /api/volumes/{id}/histogram (core/histogram.h: bin i holds
+ * lo + i*w <= value < lo + (i+1)*w, w = (hi - lo)/n, the last bin also hi). */
+char *proto_histogram_json(const char *id, const char *type, double lo, double hi,
+                           const uint64_t *counts, int bins);
 
 /* Standard base64 (RFC 4648, with '=' padding, no line breaks) of len bytes. *out_len (may be
  * NULL) gets the length without the NUL. */

@@ -48,6 +48,12 @@ typedef struct waiter {
 typedef struct entry {
     char id[CACHE_ID_MAX];
     char source[SOURCE_MAX];
+    /* How the source is read: a catalog entry may describe a raw file or replace spacing.
+     * Fixed once the entry is in the catalog (read unlocked by the load task). */
+    vol_raw_desc raw;
+    int has_raw;
+    double spacing[3];
+    vol_progress progress; /* of the load in flight, or of the last one */
     struct cache *cache;
     entry_state state;
     vol *v; /* while ST_LOADED */
@@ -103,7 +109,7 @@ static size_t vol_footprint(const vol *v) {
         nb = bx * by * bz;
     }
     if (nb > SIZE_MAX / (2 * sizeof(float))) return SIZE_MAX;
-    size_t bb = nb * 2 * sizeof(float);
+    size_t bb = nb * 2 * sizeof(float) + (v->hist ? VOL_HIST_BINS * sizeof *v->hist : 0);
     return total > SIZE_MAX - bb ? SIZE_MAX : total + bb;
 }
 
@@ -183,7 +189,7 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
     struct dirent *de;
     while ((de = readdir(d))) {
         const char *name = de->d_name;
-        if (!safe_name(name) || !vol_load_supported(name)) continue;
+        if (!safe_name(name)) continue;
         if (nn == cap) {
             size_t ncap = cap ? cap * 2 : 32;
             char **nb = ncap < SIZE_MAX / sizeof *nb ? realloc(names, ncap * sizeof *nb) : NULL;
@@ -211,9 +217,16 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
     int root_is_slash = rlen == 1 && root[0] == '/';
     for (size_t i = 0; i < nn && rc == 0; i++) {
         const char *name = names[i];
+        char path[PATH_MAX];
+        int pn = snprintf(path, sizeof path, "%s/%s", root_is_slash ? "" : root, name);
+        if (pn < 0 || (size_t)pn >= sizeof path) continue;
+        struct stat st;
+        if (stat(path, &st) != 0 || !(S_ISREG(st.st_mode) || S_ISDIR(st.st_mode))) continue;
+        int dir = S_ISDIR(st.st_mode);
         char id[CACHE_ID_MAX];
-        /* The id drops the extension, and a compression suffix before it (x.nii.gz -> x). */
-        const char *dot = strrchr(name, '.');
+        /* A file's id drops the extension, and a compression suffix before it (x.nii.gz -> x);
+         * a directory (a DICOM series, a stack of slices) is named as it is. */
+        const char *dot = dir ? NULL : strrchr(name, '.');
         size_t idlen = dot ? (size_t)(dot - name) : strlen(name);
         if (dot && strcmp(dot, ".gz") == 0) {
             const char *d2 = memrchr(name, '.', idlen);
@@ -224,15 +237,13 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
         id[idlen] = '\0';
         if (find_id(c, id)) continue; /* an earlier name in sorted order has this id */
 
-        char path[PATH_MAX];
-        int pn = snprintf(path, sizeof path, "%s/%s", root_is_slash ? "" : root, name);
-        if (pn < 0 || (size_t)pn >= sizeof path) continue;
         char *real = realpath(path, NULL);
         if (!real) continue; /* dangling symlink or vanished meanwhile */
-        struct stat st;
         int inside = root_is_slash ? real[0] == '/' && real[1] != '\0'
                                    : strncmp(real, root, rlen) == 0 && real[rlen] == '/';
-        if (inside && strlen(real) < SOURCE_MAX && stat(real, &st) == 0 && S_ISREG(st.st_mode)) {
+        /* The format check comes last: for a directory it reads the names inside. */
+        if (inside && strlen(real) < SOURCE_MAX && stat(real, &st) == 0 &&
+            (S_ISREG(st.st_mode) || S_ISDIR(st.st_mode)) && vol_load_supported(real)) {
             entry *e = entry_new(c, id, real);
             if (!e || catalog_add(c, e) != 0) {
                 set_err(err, "cache: out of memory scanning %.200s", data_dir);
@@ -392,7 +403,10 @@ static void load_task(void *arg, int task, int worker) {
     /* e->source never changes once the entry is in the catalog, so it is read unlocked. */
     double t0 = now_ms();
     e->result_err[0] = '\0';
-    e->result = vol_load(e->source, e->result_err);
+    vol_progress_reset(&e->progress);
+    vol_load_opts o = {.progress = &e->progress, .raw = e->has_raw ? &e->raw : NULL};
+    memcpy(o.spacing, e->spacing, sizeof o.spacing);
+    e->result = vol_load(e->source, &o, e->result_err);
     e->result_ms = now_ms() - t0;
     if (!e->result && !e->result_err[0])
         snprintf(e->result_err, sizeof e->result_err, "%.200s: load failed", e->source);
@@ -661,6 +675,79 @@ static void fill_info(const entry *e, cache_info *out) {
         out->vmax = v->vmax;
         out->bytes = e->bytes;
     }
+    out->load_done = atomic_load(&e->progress.done);
+    out->load_total = atomic_load(&e->progress.total);
+}
+
+/* Under nothing: only before serving. A path inside the data directory, as scan_dir checks. */
+int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *path,
+                    const vol_raw_desc *raw, const double spacing[3], char err[256]) {
+    if (!c || !id || !path) {
+        set_err(err, "cache_add_entry: bad arguments");
+        return -1;
+    }
+    if (!safe_name(id) || strlen(id) >= CACHE_ID_MAX || !strncmp(id, PH_PREFIX, strlen(PH_PREFIX))) {
+        set_err(err, "volume entry '%.100s': id must be 1..%d of [A-Za-z0-9._-], not starting "
+                     "with '.'", id, CACHE_ID_MAX - 1);
+        return -1;
+    }
+    if (!data_dir) {
+        set_err(err, "volume entry '%.100s': no data directory to find %.100s in", id, path);
+        return -1;
+    }
+    char *root = realpath(data_dir, NULL);
+    if (!root) {
+        set_err(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
+        return -1;
+    }
+    char full[PATH_MAX];
+    int pn = snprintf(full, sizeof full, "%s/%s", root, path);
+    char *real = pn > 0 && (size_t)pn < sizeof full ? realpath(full, NULL) : NULL;
+    size_t rlen = strlen(root);
+    int rc = -1;
+    struct stat st;
+    if (path[0] == '/')
+        set_err(err, "volume entry '%.100s': path %.100s must be relative to the data directory",
+                id, path);
+    else if (!real)
+        set_err(err, "volume entry '%.100s': %.100s in %.100s: %s", id, path, data_dir,
+                strerror(errno));
+    else if (!(strncmp(real, root, rlen) == 0 && real[rlen] == '/') && !(rlen == 1))
+        set_err(err, "volume entry '%.100s': %.100s lies outside the data directory %.100s", id,
+                path, data_dir);
+    else if (strlen(real) >= SOURCE_MAX || stat(real, &st) != 0 ||
+             !(S_ISREG(st.st_mode) || S_ISDIR(st.st_mode)))
+        set_err(err, "volume entry '%.100s': %.100s is not a file or directory", id, path);
+    else if (!raw && !vol_load_supported(real))
+        set_err(err, "volume entry '%.100s': %.100s: unknown format (give \"format\": \"raw\" "
+                     "with dims and type for a headerless file)", id, path);
+    else
+        rc = 0;
+    if (rc == 0) {
+        pthread_mutex_lock(&c->mu);
+        entry *e = find_id(c, id);
+        if (e && e->state != ST_NONE) {
+            set_err(err, "volume entry '%.100s': already loaded", id);
+            rc = -1;
+        } else if (!e) {
+            e = entry_new(c, id, real);
+            if (!e || catalog_add(c, e) != 0) {
+                set_err(err, "volume entry '%.100s': out of memory", id);
+                e = NULL;
+                rc = -1;
+            }
+        }
+        if (e) { /* a scanned file of the same id takes the entry's description */
+            snprintf(e->source, sizeof e->source, "%s", real);
+            e->has_raw = raw != NULL;
+            if (raw) e->raw = *raw;
+            for (int a = 0; a < 3; a++) e->spacing[a] = spacing ? spacing[a] : 0;
+        }
+        pthread_mutex_unlock(&c->mu);
+    }
+    free(real);
+    free(root);
+    return rc;
 }
 
 int cache_list(cache *c, cache_info *out, int max) {

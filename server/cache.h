@@ -26,6 +26,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "../core/load.h"
 #include "../core/volume.h"
 #include "pool.h"
 
@@ -83,12 +84,24 @@ typedef struct cache_info {
     size_t bytes;        /* samples + bricks */
     double load_ms;      /* how long the last load took (also a failed one; NaN: none yet) */
     char error[256];     /* why the last load failed, "" if it did not */
+    /* Bytes of sample data the load in flight (or the last one) has read, of how many (0:
+     * not known yet; phantoms, generated rather than read, report none). */
+    uint64_t load_done, load_total;
 } cache_info;
 
 /* The catalog with each entry's state: fills up to max entries, returns how many there are. */
 int cache_list(cache *c, cache_info *out, int max);
 /* One entry. Returns 0, or -1 if the id is unknown. */
 int cache_get(cache *c, const char *id, cache_info *out);
+
+/* Adds a catalog entry from the configuration (before serving, on the thread that made the
+ * cache): `path` is relative to data_dir and must resolve (symlinks and ".." followed) to a
+ * file or directory inside it. raw (may be NULL) describes a headerless file; spacing (may be
+ * NULL; all three 0 = the source's own) replaces the source's spacing. An entry of the same id
+ * found by the scan takes this description (it must not be loaded yet). Returns 0, or -1 with
+ * err naming the entry. */
+int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *path,
+                    const vol_raw_desc *raw, const double spacing[3], char err[256]);
 
 typedef struct cache_stats {
     /* hits, misses, loads: see cache_acquire. bytes: of the volumes loaded now. */

@@ -50,6 +50,7 @@
 #include <unistd.h>
 
 #include "../proto/encode.h"
+#include "../core/histogram.h"
 #include "../proto/reply.h"
 #include "../proto/request.h"
 #include "../proto/stats.h"
@@ -70,6 +71,8 @@ typedef enum {
     R_VOLUMES,
     R_VOLUME,
     R_VOLUME_LOAD,
+    R_VOLUME_HIST,
+    R_PRESETS,
     R_HEALTH,
     R_STATS,
     R_METRICS,
@@ -78,7 +81,7 @@ typedef enum {
 
 enum { M_GET = 1, M_HEAD = 2, M_POST = 4, M_DELETE = 8, M_OPTIONS = 16, M_OTHER = 32 };
 
-typedef enum { A_NONE = 0, A_RENDER, A_LOAD } async_kind;
+typedef enum { A_NONE = 0, A_RENDER, A_LOAD, A_HIST } async_kind;
 
 /* Where the connection is, as far as suspend/resume goes (guarded by the server mutex). */
 typedef enum {
@@ -101,6 +104,7 @@ struct http_server {
     size_t max_body;
     int max_queue;
     char *web_real; /* realpath of the web directory, NULL when there is none */
+    char *presets;  /* the GET /api/presets body */
     double t_start;
 
     pthread_mutex_t mu;
@@ -120,6 +124,7 @@ struct req_ctx {
     int method;
     char *url;             /* R_STATIC only: the decoded path */
     char id[CACHE_ID_MAX]; /* R_VOLUME*: the id from the path ("" if too long) */
+    int bins;              /* R_VOLUME_HIST: histogram bins asked for */
     double t_accept;       /* monotonic seconds when the headers were in */
 
     /* Body (HTTP thread only). */
@@ -319,6 +324,8 @@ static void to_volume_info(const cache_info *ci, proto_volume_info *pi) {
     pi->vmax = ci->vmax;
     pi->bytes = (double)ci->bytes;
     pi->load_ms = ci->load_ms;
+    pi->load_done = (double)ci->load_done;
+    pi->load_total = (double)ci->load_total;
 }
 
 /* 200 with one catalog entry, or 404. held: the caller holds a reference it is about to
@@ -375,6 +382,29 @@ static int pool_full(http_server *s) {
 
 static void render_start(req_ctx *c);
 
+/* The histogram of a volume c holds, as the answer; releases the volume. Any thread. */
+static void histogram_finish(req_ctx *c, const vol *v) {
+    http_server *s = c->s;
+    struct MHD_Response *r = NULL;
+    unsigned int st = MHD_HTTP_OK;
+    if (!is_detached(c)) {
+        uint64_t *counts = malloc((size_t)c->bins * sizeof *counts);
+        char *body = NULL;
+        if (counts && vol_hist_rebin(v->hist, VOL_HIST_BINS, counts, c->bins) == 0)
+            body = proto_histogram_json(c->id, vol_type_name(v->type), v->vmin, v->vmax, counts,
+                                        c->bins);
+        free(counts);
+        if (body) {
+            r = json_response(body);
+        } else {
+            st = MHD_HTTP_INTERNAL_SERVER_ERROR;
+            r = error_response("out of memory", "");
+        }
+    }
+    cache_release(s->cache, v);
+    async_finish(c, st, r);
+}
+
 /* The cache's answer for an acquire that had to wait (on the loading worker). */
 static void volume_ready(void *user, const vol *v, const char *err) {
     req_ctx *c = user;
@@ -394,6 +424,10 @@ static void volume_ready(void *user, const vol *v, const char *err) {
     if (!v) {
         async_finish(c, MHD_HTTP_INTERNAL_SERVER_ERROR,
                      error_response(err ? err : "volume: load failed", "volume"));
+        return;
+    }
+    if (c->kind == A_HIST) {
+        histogram_finish(c, v);
         return;
     }
     c->v = v;
@@ -422,6 +456,8 @@ static void acquire(req_ctx *c, const char *id) {
             struct MHD_Response *r = volume_entry(s, c->id, 1, &st);
             cache_release(s->cache, v);
             async_finish(c, st, r);
+        } else if (c->kind == A_HIST) {
+            histogram_finish(c, v);
         } else {
             c->v = v;
             c->load_ms = 0;
@@ -448,6 +484,35 @@ static enum MHD_Result handle_load(req_ctx *c) {
         return reply(c, MHD_HTTP_SERVICE_UNAVAILABLE, busy_response("server is shutting down"));
     acquire(c, c->id);
     return MHD_YES;
+}
+
+/* GET /api/volumes/{id}/histogram[?bins=N]: loads the volume like a render would. */
+static enum MHD_Result handle_histogram(req_ctx *c) {
+    const char *b = MHD_lookup_connection_value(c->conn, MHD_GET_ARGUMENT_KIND, "bins");
+    c->bins = 256;
+    if (b) {
+        char *end;
+        errno = 0;
+        long n = strtol(b, &end, 10);
+        if (!b[0] || *end || errno || n < 1 || n > VOL_HIST_BINS || (n & (n - 1)))
+            return reply_error(c, MHD_HTTP_BAD_REQUEST,
+                               "bins must be a power of two in 1..4096 (default 256)", "bins");
+        c->bins = (int)n;
+    }
+    if (!c->id[0]) {
+        unsigned int st;
+        struct MHD_Response *r = volume_entry(c->s, "", 0, &st);
+        return reply(c, st, r);
+    }
+    if (go_async(c, A_HIST))
+        return reply(c, MHD_HTTP_SERVICE_UNAVAILABLE, busy_response("server is shutting down"));
+    acquire(c, c->id);
+    return MHD_YES;
+}
+
+static enum MHD_Result handle_presets(req_ctx *c) {
+    char *body = strdup(c->s->presets ? c->s->presets : "{\"presets\":[]}");
+    return reply_ok(c, body, "application/json");
 }
 
 static enum MHD_Result handle_evict(req_ctx *c) {
@@ -678,6 +743,14 @@ static int in_flight(http_server *s, proto_render_progress **out) {
         e->elapsed_ms = (job_now() - c->t_accept) * 1e3;
     }
     pthread_mutex_unlock(&s->mu);
+    /* The cache's lock is taken after ours is released: never the two at once. */
+    for (int i = 0; p && i < k; i++) {
+        cache_info ci;
+        if (p[i].loading && cache_get(s->cache, p[i].volume, &ci) == 0) {
+            p[i].load_done = (double)ci.load_done;
+            p[i].load_total = (double)ci.load_total;
+        }
+    }
     *out = p;
     return p ? k : 0;
 }
@@ -838,6 +911,7 @@ static route route_of(req_ctx *c, const char *url) {
     if (!strcmp(url, "/api/volumes")) return R_VOLUMES;
     if (!strcmp(url, "/api/health")) return R_HEALTH;
     if (!strcmp(url, "/api/stats")) return R_STATS;
+    if (!strcmp(url, "/api/presets")) return R_PRESETS;
     if (!strcmp(url, "/metrics")) return R_METRICS;
     if (!strncmp(url, vol_prefix, sizeof vol_prefix - 1)) {
         const char *id = url + sizeof vol_prefix - 1;
@@ -846,6 +920,9 @@ static route route_of(req_ctx *c, const char *url) {
         if (n >= 5 && !strcmp(id + n - 5, "/load")) {
             n -= 5;
             r = R_VOLUME_LOAD;
+        } else if (n >= 10 && !strcmp(id + n - 10, "/histogram")) {
+            n -= 10;
+            r = R_VOLUME_HIST;
         }
         /* An id too long for the catalog is unknown: leave it empty (answered 404). */
         if (n < CACHE_ID_MAX) {
@@ -911,6 +988,10 @@ static enum MHD_Result dispatch(req_ctx *c, const char *url) {
         }
     case R_VOLUME_LOAD:
         return handle_load(c);
+    case R_VOLUME_HIST:
+        return handle_histogram(c);
+    case R_PRESETS:
+        return handle_presets(c);
     case R_HEALTH:
         return handle_health(c);
     case R_STATS:
@@ -1127,6 +1208,11 @@ http_server *http_start(const http_options *o, pool *p, cache *c, metrics *m, ch
     atomic_init(&s->quiesced, 0);
     pthread_mutex_init(&s->mu, NULL);
     if (o->web_dir && o->web_dir[0]) s->web_real = realpath(o->web_dir, NULL);
+    if (o->presets_json && !(s->presets = strdup(o->presets_json))) {
+        snprintf(err, 256, "http: out of memory");
+        http_free(s);
+        return NULL;
+    }
 
     int family = AF_INET;
     s->listen_fd = open_listener(o->host, o->port, &family, err);
@@ -1215,5 +1301,6 @@ void http_free(http_server *s) {
     }
     pthread_mutex_destroy(&s->mu);
     free(s->web_real);
+    free(s->presets);
     free(s);
 }

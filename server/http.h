@@ -31,6 +31,7 @@ typedef struct http_options {
     int tile_rows;       /* scanlines per tile when a request gives none */
     size_t max_body;     /* request bodies larger than this answer 413 */
     int max_queue;       /* the pool's job limit (0 = none), to tell "busy" from "broken" */
+    const char *presets_json; /* the body of GET /api/presets (copied; NULL: an empty list) */
 } http_options;
 
 typedef struct http_server http_server;

@@ -21,7 +21,10 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "../core/stack_load.h"
 #include "../proto/config.h"
+#include "../proto/encode.h"
+#include "../proto/presets.h"
 #include "cache.h"
 #include "http.h"
 #include "job.h"
@@ -40,6 +43,7 @@ static void usage(FILE *f) {
             "  --cache-mib N    volume cache budget in MiB\n"
             "  --data-dir DIR   where volume files are found\n"
             "  --web-dir DIR    the viewer's static files\n"
+            "  --presets-dir DIR  the viewer's presets (GET /api/presets)\n"
             "  --tile-rows N    scanlines per tile when a request gives none\n"
             "  --max-body BYTES largest request body (413 beyond)\n"
             "  --max-queue N    render jobs queued or running before 503\n"
@@ -126,6 +130,12 @@ static int apply_flags(int argc, char **argv, proto_config *cfg, flags *fl) {
                 return -1;
             }
             snprintf(cfg->web_dir, sizeof cfg->web_dir, "%s", v);
+        } else if ((v = opt_value(argc, argv, &i, "--presets-dir", &missing))) {
+            if (!v[0] || strlen(v) >= sizeof cfg->presets_dir) {
+                fprintf(stderr, "cohray-server: --presets-dir must be a path of 1..511 bytes\n");
+                return -1;
+            }
+            snprintf(cfg->presets_dir, sizeof cfg->presets_dir, "%s", v);
         } else if ((v = opt_value(argc, argv, &i, "--tile-rows", &missing))) {
             if (parse_ll(v, 1, 8192, &n)) {
                 fprintf(stderr, "cohray-server: --tile-rows must be a whole number in 1..8192\n");
@@ -241,6 +251,8 @@ int main(int argc, char **argv) {
     sigaddset(&set, SIGINT);
     sigaddset(&set, SIGTERM);
     pthread_sigmask(SIG_BLOCK, &set, NULL);
+    /* Image stacks are read through OpenImageIO, which core/ reaches only through this. */
+    stack_set_reader(enc_stack_reader());
     signal(SIGPIPE, SIG_IGN);
 
     /* The data directory is not in git (make data fills it): without one the phantoms are
@@ -263,6 +275,7 @@ int main(int argc, char **argv) {
     pool *p = NULL;
     cache *c = NULL;
     http_server *h = NULL;
+    char *presets = NULL;
     if (!m) {
         fprintf(stderr, "cohray-server: out of memory\n");
         goto done;
@@ -278,12 +291,31 @@ int main(int argc, char **argv) {
         goto done;
     }
     cache_set_max_phantom_n(c, cfg.max_phantom_n);
+    for (int i = 0; i < cfg.nvolumes; i++) {
+        const proto_volume_entry *ve = &cfg.volumes[i];
+        if (cache_add_entry(c, data_dir, ve->id, ve->path, ve->raw ? &ve->desc : NULL,
+                            ve->spacing, err) != 0) {
+            fprintf(stderr, "cohray-server: config volumes[%d]: %s\n", i, err);
+            goto done;
+        }
+    }
+    /* Presets are checked now: a broken one is the operator's to fix before serving. */
+    if (is_dir(cfg.presets_dir)) {
+        if (!(presets = proto_presets_json(cfg.presets_dir, err))) {
+            fprintf(stderr, "cohray-server: %s\n", err);
+            goto done;
+        }
+    } else {
+        fprintf(stderr, "cohray-server: no presets directory %s: GET /api/presets lists none\n",
+                cfg.presets_dir);
+    }
     http_options ho = {.host = cfg.listen_host,
                        .port = cfg.listen_port,
                        .web_dir = cfg.web_dir,
                        .tile_rows = cfg.tile_rows,
                        .max_body = cfg.max_body_bytes,
-                       .max_queue = cfg.max_queue};
+                       .max_queue = cfg.max_queue,
+                       .presets_json = presets};
     h = http_start(&ho, p, c, m, err);
     if (!h) {
         fprintf(stderr, "cohray-server: %s\n", err);
@@ -319,6 +351,7 @@ done:
     cache_free(c);
     http_free(h);
     metrics_free(m);
+    free(presets);
     if (status == 0) fprintf(stderr, "cohray-server: stopped\n");
     return status;
 }

@@ -3,16 +3,20 @@
  * Reads the same request JSON the server takes (a file or stdin), loads the volume, renders it
  * on the same tile pool the server uses, writes the image and prints the stats JSON. Progress
  * goes to stderr while a render takes longer than half a second. */
+#include <pthread.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "../core/load.h"
 #include "../proto/encode.h"
 #include "../proto/request.h"
 #include "../proto/stats.h"
+#include "../core/stack_load.h"
 #include "job.h"
 #include "pool.h"
 
@@ -75,9 +79,58 @@ static int parse_int(const char *s, int lo, int hi, int *out) {
     return 0;
 }
 
+/* The load runs on its own thread so this one can show how far it has got. */
+typedef struct load_arg {
+    const char *spec;
+    vol_progress prog;
+    vol *v;
+    char err[256];
+    atomic_int done;
+} load_arg;
+
+static void *load_thread(void *p) {
+    load_arg *a = p;
+    vol_load_opts o = {.progress = &a->prog};
+    a->v = vol_load(a->spec, &o, a->err);
+    atomic_store(&a->done, 1);
+    return NULL;
+}
+
+static vol *load_with_progress(const char *spec, int quiet, char err[256]) {
+    load_arg *a = calloc(1, sizeof *a);
+    pthread_t t;
+    if (a) a->spec = spec;
+    if (!a || pthread_create(&t, NULL, load_thread, a) != 0) {
+        free(a);
+        snprintf(err, 256, "%.200s: cannot start the load", spec);
+        return NULL;
+    }
+    double start = job_now();
+    int shown = 0;
+    double next = start + 0.5; /* a load that takes longer than this shows its progress */
+    while (!atomic_load(&a->done)) {
+        struct timespec ts = {0, 2 * 1000 * 1000};
+        nanosleep(&ts, NULL);
+        uint64_t d = atomic_load(&a->prog.done), n = atomic_load(&a->prog.total);
+        if (!quiet && n > 0 && job_now() > next && !atomic_load(&a->done)) {
+            next = job_now() + 0.2;
+            fprintf(stderr, "\rloading: %.1f of %.1f MiB (%.0f%%)", d / 1048576.0, n / 1048576.0,
+                    100.0 * (double)d / (double)n);
+            shown = 1;
+        }
+    }
+    pthread_join(t, NULL);
+    if (shown) fprintf(stderr, "\rloading: done%30s\n", "");
+    vol *v = a->v;
+    if (!v) snprintf(err, 256, "%s", a->err);
+    free(a);
+    return v;
+}
+
 int main(int argc, char **argv) {
     const char *in = NULL, *out = NULL, *stats_path = NULL;
     int threads = 0, tile_rows = 8, quiet = 0;
+    stack_set_reader(enc_stack_reader()); /* image stacks: OpenImageIO, through proto/ */
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         if (!strcmp(a, "-h") || !strcmp(a, "--help")) {
@@ -135,7 +188,7 @@ int main(int argc, char **argv) {
     if (out && !req.format_given && format_from_name(out, &fmt) != 0) fmt = REQ_FMT_PNG;
 
     double t0 = job_now();
-    vol *v = vol_load(req.volume, err);
+    vol *v = load_with_progress(req.volume, quiet, err);
     if (!v) {
         fprintf(stderr, "cohray-render: volume: %s\n", err);
         return 1;

@@ -282,6 +282,92 @@ static void test_listen(void) {
     BADL(NULL, "empty");
 }
 
+/* Catalog entries ("volumes") and the presets directory. */
+static void test_volumes(void) {
+    const char *text =
+        "{\"presets_dir\": \"/srv/presets\", \"volumes\": [\n"
+        " {\"id\": \"ct-raw\", \"path\": \"sub/ct.raw\", \"format\": \"raw\", \"dims\": [256, 256, "
+        "108], \"type\": \"i16\", \"endian\": \"big\", \"offset\": 352, \"spacing\": [0.9, 0.9, "
+        "1.5]},\n"
+        " {\"id\": \"stack\", \"path\": \"slices\", \"spacing\": [1, 1, 2.5]},\n"
+        " {\"id\": \"bytes\", \"path\": \"b.raw\", \"format\": \"raw\", \"dims\": [2, 3, 4], "
+        "\"type\": \"u8\"}\n]}\n";
+    write_file(text, strlen(text));
+    proto_config c;
+    char err[256];
+    proto_config_default(&c);
+    CHECK(!strcmp(c.presets_dir, "config/presets") && c.nvolumes == 0, "defaults: %s %d",
+          c.presets_dir, c.nvolumes);
+    int rc = proto_config_load(path, &c, err);
+    CHECK(rc == 0, "volumes config: %s", err);
+    if (rc) return;
+    CHECK(!strcmp(c.presets_dir, "/srv/presets"), "presets_dir %s", c.presets_dir);
+    CHECK(c.nvolumes == 3, "nvolumes %d", c.nvolumes);
+    const proto_volume_entry *a = &c.volumes[0], *b = &c.volumes[1], *d = &c.volumes[2];
+    CHECK(!strcmp(a->id, "ct-raw") && !strcmp(a->path, "sub/ct.raw") && a->raw &&
+              a->desc.dims[0] == 256 && a->desc.dims[1] == 256 && a->desc.dims[2] == 108 &&
+              a->desc.type == SIO_I16 && a->desc.big_endian == 1 && a->desc.offset == 352 &&
+              a->spacing[0] == 0.9 && a->spacing[1] == 0.9 && a->spacing[2] == 1.5,
+          "raw entry parsed");
+    CHECK(!strcmp(b->id, "stack") && !b->raw && b->spacing[2] == 2.5, "spacing-only entry");
+    CHECK(d->raw && d->desc.type == SIO_U8 && d->desc.big_endian == 0 && d->desc.offset == 0 &&
+              d->spacing[0] == 0 && d->spacing[1] == 0 && d->spacing[2] == 0,
+          "u8 raw entry needs no endian, spacing left to the file (0)");
+
+    BADF("{\"volumes\": {}}", "volumes", "array");
+    BADF("{\"volumes\": [3]}", "volumes[0]", "object");
+    BADF("{\"volumes\": [{\"path\": \"x\"}]}", "volumes[0].id", "required");
+    BADF("{\"volumes\": [{\"id\": \"x\"}]}", "volumes[0].path", "required");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"\"}]}", "volumes[0].path", "empty");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"colour\": 1}]}", "volumes[0].colour",
+         "unknown key");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"id\": \"y\"}]}", "volumes[0].id",
+         "twice");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"nrrd\"}]}",
+         "volumes[0].format", "raw");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"dims\": [2, 2, 2]}]}",
+         "volumes[0].dims", "only for");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"type\": "
+         "\"u8\"}]}",
+         "volumes[0].dims", "required");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
+         "1], \"type\": \"u8\"}]}",
+         "volumes[0].dims", "2..16384");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
+         "2.5], \"type\": \"u8\"}]}",
+         "volumes[0].dims", "whole");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
+         "2]}]}",
+         "volumes[0].type", "required");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
+         "2], \"type\": \"int16\", \"endian\": \"big\"}]}",
+         "volumes[0].type", "i16");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
+         "2], \"type\": \"f32\"}]}",
+         "volumes[0].endian", "required");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
+         "2], \"type\": \"f32\", \"endian\": \"middle\"}]}",
+         "volumes[0].endian", "little");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
+         "2], \"type\": \"u8\", \"offset\": -1}]}",
+         "volumes[0].offset", "whole");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"spacing\": [1, 0, 1]}]}",
+         "volumes[0].spacing", "> 0");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"spacing\": [1, 1]}]}",
+         "volumes[0].spacing", "3 finite");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\"}, {\"id\": \"x\", \"path\": \"q\"}]}",
+         "volumes[1].id", "volumes[0]");
+    BADV("presets_dir", "\"\"", "empty");
+    /* More entries than the struct holds. */
+    char big[64 * 40 + 64];
+    size_t n = (size_t)snprintf(big, sizeof big, "{\"volumes\": [");
+    for (int i = 0; i <= PROTO_MAX_VOLUMES; i++)
+        n += (size_t)snprintf(big + n, sizeof big - n, "%s{\"id\":\"v%d\",\"path\":\"p\"}",
+                              i ? "," : "", i);
+    snprintf(big + n, sizeof big - n, "]}");
+    BADF(big, "volumes", "at most");
+}
+
 int main(void) {
     snprintf(dir, sizeof dir, "/tmp/cohray-test-config-XXXXXX");
     if (!mkdtemp(dir)) {
@@ -294,6 +380,7 @@ int main(void) {
     test_bad_values();
     test_bad_files();
     test_listen();
+    test_volumes();
     unlink(path);
     rmdir(dir);
     return CHECK_DONE();

@@ -1642,6 +1642,211 @@ static void test_sigterm(void) {
     printf("sigterm: exited %.0f ms after the signal\n", now_ms() - t_term);
 }
 
+/* ---- the catalog from the config, presets, histograms, load progress ---- */
+
+/* The raw volume test_catalog's config describes: 8x6x5 i16 big endian after 12 header bytes. */
+#define RAW_NX 8
+#define RAW_NY 6
+#define RAW_NZ 5
+static int16_t raw_value(int i) { return (int16_t)((i * 37) % 1001 - 300); }
+
+static int write_text(const char *dir, const char *name, const char *text) {
+    char p[600];
+    snprintf(p, sizeof p, "%s/%s", dir, name);
+    return write_file(p, text, strlen(text));
+}
+
+/* Runs cohray-server with a config expected to be refused: it must exit non-zero within the
+ * timeout, and what it printed must contain `want`. */
+static void server_refuses(const char *config, const char *want, const char *what) {
+    char exe[512], log[600];
+    snprintf(exe, sizeof exe, "%s/cohray-server", g_bin);
+    snprintf(log, sizeof log, "%s/refused.log", g_tmp);
+    pid_t pid = fork();
+    if (pid == 0) {
+        int fd = open(log, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+        if (fd >= 0) dup2(fd, 1), dup2(fd, 2);
+        execl(exe, exe, "--config", config, "--listen", "127.0.0.1:0", "--data-dir", g_tmp,
+              (char *)NULL);
+        _exit(127);
+    }
+    int st = 0, done = 0;
+    double deadline = now_ms() + 20000 * g_scale;
+    while (pid > 0 && now_ms() < deadline) {
+        if (waitpid(pid, &st, WNOHANG) == pid) {
+            done = 1;
+            break;
+        }
+        sleep_ms(20);
+    }
+    if (pid > 0 && !done) {
+        kill(pid, SIGKILL);
+        waitpid(pid, &st, 0);
+    }
+    size_t n = 0;
+    char *out = (char *)read_file(log, &n);
+    CHECK(done && WIFEXITED(st) && WEXITSTATUS(st) != 0 && out && strstr(out, want),
+          "%s: the server should refuse to start saying \"%s\"; exited %d, printed: %.300s", what,
+          want, done && WIFEXITED(st) ? WEXITSTATUS(st) : -1, out ? out : "");
+    free(out);
+    unlink(log);
+}
+
+static void test_catalog(void) {
+    /* The raw file, its header bytes, and the histogram the server must give for it. */
+    unsigned char raw[12 + 2 * RAW_NX * RAW_NY * RAW_NZ];
+    memset(raw, 0xAB, 12);
+    int n = RAW_NX * RAW_NY * RAW_NZ, lo = 1 << 30, hi = -(1 << 30);
+    for (int i = 0; i < n; i++) {
+        int16_t v = raw_value(i);
+        raw[12 + 2 * i] = (unsigned char)((uint16_t)v >> 8);
+        raw[12 + 2 * i + 1] = (unsigned char)((uint16_t)v & 0xff);
+        if (v < lo) lo = v;
+        if (v > hi) hi = v;
+    }
+    char p[700], pdir[600], cfg[600];
+    snprintf(p, sizeof p, "%s/scan.bin", g_tmp);
+    CHECK(write_file(p, raw, sizeof raw) == 0, "writing %s", p);
+    snprintf(pdir, sizeof pdir, "%s/presets", g_tmp);
+    CHECK(mkdir(pdir, 0755) == 0, "mkdir %s: %s", pdir, strerror(errno));
+    write_text(pdir, "b-view.json",
+               "{\"name\": \"Side view\", \"volume\": \"rawvol\", \"camera\": {\"azimuth\": 90},"
+               " \"materials\": [{\"range\": [0, 500], \"color\": [1, 0.5, 0.2], "
+               "\"opacity\": 0.3}]}");
+    write_text(pdir, "a-top.json",
+               "{\"volume\": \"phantom:tangent\", \"camera\": {\"elevation\": 90},"
+               " \"materials\": [{\"range\": [100, 255], \"color\": [1, 1, 1], "
+               "\"extinction\": 0.1}]}");
+    write_text(pdir, ".hidden.json", "not json");
+    write_text(pdir, "notes.txt", "not a preset");
+    snprintf(cfg, sizeof cfg, "%s/catalog.json", g_tmp);
+    char text[1024];
+    snprintf(text, sizeof text,
+             "{\"presets_dir\": \"%s\", \"volumes\": [{\"id\": \"rawvol\", \"path\": "
+             "\"scan.bin\", \"format\": \"raw\", \"dims\": [%d, %d, %d], \"type\": \"i16\", "
+             "\"endian\": \"big\", \"offset\": 12, \"spacing\": [0.5, 1, 2]}]}",
+             pdir, RAW_NX, RAW_NY, RAW_NZ);
+    write_text(g_tmp, "catalog.json", text);
+
+    server s;
+    const char *extra[] = {"--config", cfg, NULL};
+    if (server_start(&s, "catalog", "2", g_tmp, extra) == 0) {
+        resp r;
+        http_get(s.port, "/api/presets", &r);
+        CHECK(r.status == 200 && js_valid(r.body) && js_str_is(r.body, "presets[0].id", "a-top") &&
+                  js_str_is(r.body, "presets[0].name", "a-top") &&
+                  js_str_is(r.body, "presets[1].id", "b-view") &&
+                  js_str_is(r.body, "presets[1].name", "Side view") &&
+                  js_numd(r.body, "presets[1].camera.azimuth") == 90 &&
+                  js_numd(r.body, "presets[1].materials[0].opacity") == 0.3 &&
+                  !js_type(r.body, "presets[2]"),
+              "GET /api/presets: the two presets in name order, named, fields kept: %d %.500s",
+              r.status, r.body ? r.body : r.err);
+        resp_free(&r);
+
+        http_get(s.port, "/api/volumes/rawvol", &r);
+        CHECK(r.status == 200 && js_bool(r.body, "loaded") == 0 &&
+                  js_type(r.body, "load_progress.bytes_read") == 'n',
+              "rawvol listed, not loaded, with load_progress: %d %.300s", r.status,
+              r.body ? r.body : r.err);
+        resp_free(&r);
+
+        /* Histogram: loads the volume; counts match a count made here. */
+        int bins = 16;
+        uint64_t want[16] = {0};
+        for (int i = 0; i < n; i++) {
+            double x = ((double)raw_value(i) - lo) * (bins / (double)(hi - lo));
+            int b = x <= 0 ? 0 : x >= bins - 1 ? bins - 1 : (int)x;
+            want[b]++;
+        }
+        http_get(s.port, "/api/volumes/rawvol/histogram?bins=16", &r);
+        int ok = r.status == 200 && js_valid(r.body) && js_numd(r.body, "bins") == 16 &&
+                 js_numd(r.body, "lo") == lo && js_numd(r.body, "hi") == hi &&
+                 js_numd(r.body, "samples") == n && js_str_is(r.body, "type", "i16");
+        for (int b = 0; ok && b < bins; b++) {
+            char key[32];
+            snprintf(key, sizeof key, "counts[%d]", b);
+            ok = js_numd(r.body, key) == (double)want[b];
+        }
+        CHECK(ok && !js_type(r.body, "counts[16]"),
+              "histogram of rawvol (16 bins over [%d, %d], counted here): %d %.600s", lo, hi,
+              r.status, r.body ? r.body : r.err);
+        resp_free(&r);
+        http_get(s.port, "/api/volumes/rawvol/histogram", &r);
+        CHECK(r.status == 200 && js_numd(r.body, "bins") == 256 && js_type(r.body, "counts[255]") &&
+                  js_numd(r.body, "samples") == n,
+              "histogram default 256 bins: %d %.200s", r.status, r.body ? r.body : r.err);
+        resp_free(&r);
+        const char *bad[] = {"bins=3", "bins=0", "bins=8192", "bins=16x", "bins=", "bins=-4"};
+        for (int i = 0; i < 6; i++) {
+            char path[128];
+            snprintf(path, sizeof path, "/api/volumes/rawvol/histogram?%s", bad[i]);
+            http_get(s.port, path, &r);
+            CHECK(r.status == 400 && is_error_json(&r, "bins"), "histogram %s: %d %.200s", bad[i],
+                  r.status, r.body ? r.body : r.err);
+            resp_free(&r);
+        }
+        http_get(s.port, "/api/volumes/nosuch/histogram", &r);
+        CHECK(r.status == 404 && is_error_json(&r, "volume"), "histogram of unknown: %d %.200s",
+              r.status, r.body ? r.body : r.err);
+        resp_free(&r);
+
+        /* Loaded now: the description's dims and spacing, every sample byte read. */
+        http_get(s.port, "/api/volumes/rawvol", &r);
+        CHECK(r.status == 200 && js_bool(r.body, "loaded") == 1 &&
+                  js_numd(r.body, "dims[0]") == RAW_NX && js_numd(r.body, "dims[1]") == RAW_NY &&
+                  js_numd(r.body, "dims[2]") == RAW_NZ && js_numd(r.body, "spacing[0]") == 0.5 &&
+                  js_numd(r.body, "spacing[1]") == 1 && js_numd(r.body, "spacing[2]") == 2 &&
+                  js_numd(r.body, "range[0]") == lo && js_numd(r.body, "range[1]") == hi &&
+                  js_numd(r.body, "load_progress.bytes_read") == 2 * n &&
+                  js_numd(r.body, "load_progress.bytes_total") == 2 * n &&
+                  js_numd(r.body, "load_progress.fraction") == 1,
+              "rawvol loaded as described, progress complete: %d %.400s", r.status,
+              r.body ? r.body : r.err);
+        resp_free(&r);
+        int rc = server_stop(&s, 30000 * g_scale);
+        CHECK(rc == 0, "catalog server exit status %d", rc);
+    }
+
+    /* Configs and presets the server must refuse at start-up, naming what is wrong. */
+    struct {
+        const char *config, *want;
+    } refuse[] = {
+        {"{\"volumes\": [{\"id\": \"x\", \"path\": \"..\"}]}", "outside"},
+        {"{\"volumes\": [{\"id\": \"x\", \"path\": \"link-out\", \"format\": \"raw\", "
+         "\"dims\": [2, 2, 2], \"type\": \"u8\"}]}",
+         "outside"},
+        {"{\"volumes\": [{\"id\": \"x\", \"path\": \"nothere.raw\", \"format\": \"raw\", "
+         "\"dims\": [2, 2, 2], \"type\": \"u8\"}]}",
+         "nothere.raw"},
+        {"{\"volumes\": [{\"id\": \"x\", \"path\": \"scan.bin\", \"format\": \"raw\", "
+         "\"dims\": [2, 2, 2], \"type\": \"i16\"}]}",
+         "endian"},
+        {"{\"volumes\": [{\"id\": \"x\", \"path\": \"scan.bin\"}]}", "unknown format"},
+        {"{\"volumes\": [{\"id\": \"../x\", \"path\": \"scan.bin\", \"format\": \"raw\", "
+         "\"dims\": [2, 2, 2], \"type\": \"u8\"}]}",
+         "id must be"},
+    };
+    snprintf(p, sizeof p, "%s/link-out", g_tmp);
+    CHECK(symlink("/etc/passwd", p) == 0, "symlink %s: %s", p, strerror(errno));
+    for (size_t i = 0; i < sizeof refuse / sizeof refuse[0]; i++) {
+        write_text(g_tmp, "refuse.json", refuse[i].config);
+        snprintf(p, sizeof p, "%s/refuse.json", g_tmp);
+        server_refuses(p, refuse[i].want, refuse[i].config);
+    }
+    write_text(pdir, "c-broken.json", "{\"volume\": \"x\", \"camera\": {\"zoom\": -1}}");
+    snprintf(text, sizeof text, "{\"presets_dir\": \"%s\"}", pdir);
+    write_text(g_tmp, "refuse.json", text);
+    server_refuses(p, "c-broken.json", "a preset with a bad camera");
+    const char *names[] = {"a-top.json", "b-view.json", ".hidden.json", "notes.txt",
+                           "c-broken.json"};
+    for (int i = 0; i < 5; i++) {
+        snprintf(p, sizeof p, "%s/%s", pdir, names[i]);
+        unlink(p);
+    }
+    rmdir(pdir);
+}
+
 static void dump_logs(void) {
     for (int i = 0; i < g_nlogs; i++) {
         size_t n;
@@ -1727,7 +1932,10 @@ int main(void) {
         const char *name;
         void (*fn)(void);
     } own[] = {
-        {"eviction", test_eviction}, {"queue full", test_queue_full}, {"sigterm", test_sigterm}};
+        {"eviction", test_eviction},
+        {"queue full", test_queue_full},
+        {"sigterm", test_sigterm},
+        {"catalog", test_catalog}};
     for (size_t i = 0; i < sizeof own / sizeof own[0]; i++) {
         double t0 = now_ms();
         int f0 = check_fail;
