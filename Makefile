@@ -4,16 +4,21 @@ CXX     ?= c++
 OPT     ?= -O2
 CFLAGS  += -std=c11 $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP -I/usr/include/nifti
 CXXFLAGS+= -std=c++17 $(OPT) -g -Wall -Wextra -pthread -MMD -MP
-LDLIBS  += -lmicrohttpd -lteem -lnifti2 -lznz -lcjson -lOpenImageIO -lOpenImageIO_Util -lz -lm -lpthread -lstdc++
+# dcmtk: core/dicom_load.cpp (dcmdata, plus the JPEG, JPEG-LS and RLE decoders it registers).
+DCMTK_LIBS := -ldcmjpeg -lijg8 -lijg12 -lijg16 -ldcmjpls -ldcmtkcharls -ldcmimage -ldcmimgle \
+              -ldcmdata -loflog -lofstd
+LDLIBS  += -lmicrohttpd -lteem -lnifti2 -lznz -lcjson -lOpenImageIO -lOpenImageIO_Util \
+           $(DCMTK_LIBS) -lz -lm -lpthread -lstdc++
 BUILD   ?= build
 BIN     ?= bin
 
 CORE_SRC  := $(wildcard core/*.c)
+CORE_CXX  := $(wildcard core/*.cpp)
 PROTO_SRC := $(wildcard proto/*.c)
 PROTO_CXX := $(wildcard proto/*.cpp)
 SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c,$(wildcard server/*.c))
 
-LIB_OBJ := $(CORE_SRC:%.c=$(BUILD)/%.o) $(PROTO_SRC:%.c=$(BUILD)/%.o) \
+LIB_OBJ := $(CORE_SRC:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o) $(PROTO_SRC:%.c=$(BUILD)/%.o) \
            $(PROTO_CXX:%.cpp=$(BUILD)/%.o) $(SERVER_LIB_SRC:%.c=$(BUILD)/%.o)
 LIB     := $(BUILD)/libcohray.a
 
@@ -55,7 +60,7 @@ $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIB)
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIB)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
 
-test: all
+test: all data
 	@sh tests/run.sh $(BUILD) $(BIN)
 
 # The same tests under AddressSanitizer + UndefinedBehaviorSanitizer, in their own build tree.
@@ -69,21 +74,28 @@ FUZZ_CC    ?= clang
 FUZZ_SAN   := -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
 FUZZ_CFLAGS := -std=c11 -O1 -g -pthread -D_GNU_SOURCE -I/usr/include/nifti $(FUZZ_SAN) \
                -fsanitize=fuzzer-no-link -MMD -MP
-FUZZ_LIBS  := -lteem -lnifti2 -lznz -lcjson -lz -lm -lpthread
+FUZZ_CXX   ?= clang++
+FUZZ_CXXFLAGS := -std=c++17 -O1 -g -pthread $(FUZZ_SAN) -fsanitize=fuzzer-no-link -MMD -MP
+FUZZ_LIBS  := -lteem -lnifti2 -lznz -lcjson -lOpenImageIO -lOpenImageIO_Util $(DCMTK_LIBS) \
+              -lz -lm -lpthread -lstdc++
 FUZZ_DIR   := $(BUILD)/fuzz
-FUZZ_NAMES := nrrd mhd nifti request config
+FUZZ_NAMES := nrrd mhd nifti dicom stack request config
 FUZZ_BIN   := $(FUZZ_NAMES:%=$(FUZZ_DIR)/fuzz_%)
-FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c proto/text.c)
+FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c proto/text.c) \
+              $(patsubst %.cpp,$(FUZZ_DIR)/obj/%.o,$(CORE_CXX) proto/encode.cpp)
 .PHONY: fuzz
 fuzz: $(FUZZ_BIN)
 $(FUZZ_DIR)/obj/%.o: %.c | deps
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@
+$(FUZZ_DIR)/obj/%.o: %.cpp | deps
+	@mkdir -p $(dir $@)
+	$(FUZZ_CXX) $(FUZZ_CXXFLAGS) -c $< -o $@
 $(FUZZ_DIR)/libfuzzcohray.a: $(FUZZ_OBJ)
 	@rm -f $@
 	ar rcs $@ $^
 $(FUZZ_DIR)/fuzz_%: $(FUZZ_DIR)/obj/tests/fuzz/fuzz_%.o $(FUZZ_DIR)/libfuzzcohray.a
-	$(FUZZ_CC) $(FUZZ_SAN) -fsanitize=fuzzer $^ -o $@ $(FUZZ_LIBS)
+	$(FUZZ_CXX) $(FUZZ_SAN) -fsanitize=fuzzer $^ -o $@ $(FUZZ_LIBS)
 
 # Real volumes from Debian packages, prepared once into data/ (not in git).
 data:

@@ -1,7 +1,7 @@
 /* latency.c - make bench: latency and throughput of cohray-server under load.
  *
  * Starts $COHRAY_BIN/cohray-server (default bin/) itself on 127.0.0.1 port 0 with 2 worker
- * threads, then for each scene (phantom:tangent, and ct-head when data/ct-head.nhdr exists),
+ * threads, then for each scene (phantom:tangent; ct-head and mri-head when data/ has them),
  * size (256², 512²), format (PNG, JPEG) and concurrency (1, 4, 16) sends 2 warm-up requests
  * and then max(20, 4·concurrency) requests, or what fits in ~5 s, from `concurrency` client
  * threads, each request on its own connection (Connection: close; on loopback a connect costs
@@ -438,6 +438,7 @@ int main(void) {
     const char *bin = getenv("COHRAY_BIN") && *getenv("COHRAY_BIN") ? getenv("COHRAY_BIN") : "bin";
     struct stat st;
     int have_ct = stat("data/ct-head.nhdr", &st) == 0;
+    int have_mri = stat("data/mri-head.nii.gz", &st) == 0;
     char tmp[] = "/tmp/cohray-latency-XXXXXX";
     if (!mkdtemp(tmp)) {
         perror("latency: mkdtemp");
@@ -447,7 +448,7 @@ int main(void) {
     int port;
     /* ct-head is served from data/; without it an empty dir keeps the server's catalog to the
      * phantoms. */
-    if (start_server(bin, have_ct ? "data" : tmp, &port) != 0) {
+    if (start_server(bin, have_ct || have_mri ? "data" : tmp, &port) != 0) {
         stop_server();
         return 1;
     }
@@ -463,25 +464,39 @@ int main(void) {
         {"ct-head", "ct-head", "{\"projection\":\"orthographic\",\"azimuth\":180,\"elevation\":90}",
          "[{\"range\":[-400,200],\"color\":[0.9,0.7,0.6],\"extinction\":0.01},"
          "{\"range\":[300,3100],\"color\":[1,1,0.95],\"extinction\":0.5}]"},
+        /* config/presets/mri-head.json's view and materials. */
+        {"mri-head", "mri-head",
+         "{\"projection\":\"perspective\",\"eye\":[-250,400,72],\"center\":[90,108,72],"
+         "\"up\":[0,0,1],\"fov\":30}",
+         "[{\"range\":[25,60],\"color\":[0.95,0.75,0.65],\"extinction\":0.015},"
+         "{\"range\":[95,140],\"color\":[0.9,0.85,0.8],\"extinction\":0.04},"
+         "{\"range\":[140,255],\"color\":[1,1,1],\"extinction\":0.3}]"},
     };
-    const int nscenes = have_ct ? 2 : 1;
+    /* The scenes whose data is there, in table order. */
+    int use[3], nscenes = 0;
+    use[nscenes++] = 0;
+    if (have_ct) use[nscenes++] = 1;
+    if (have_mri) use[nscenes++] = 2;
     const int sizes[] = {256, 512}, concs[] = {1, 4, 16};
     const char *fmts[] = {"png", "jpeg"};
-    result res[2 * 2 * 2 * 3];
+    result res[3 * 2 * 2 * 3];
     int nr = 0;
 
     printf("cohray-server latency: %d worker threads, %s; each config: %d warm-up, then "
            "max(20, 4*c) requests or %.0f s\n",
            THREADS,
-           have_ct ? "phantom:tangent and ct-head" : "phantom:tangent (no data/ct-head.nhdr)",
+           have_ct && have_mri ? "phantom:tangent, ct-head and mri-head"
+           : have_ct           ? "phantom:tangent and ct-head (no data/mri-head.nii.gz)"
+           : have_mri          ? "phantom:tangent and mri-head (no data/ct-head.nhdr)"
+                               : "phantom:tangent (no data/: run make data)",
            WARMUP, RUN_MS / 1000);
     printf("latency as the client sees it; render, overhd (total - render), queue: medians of the "
            "X-Cohray-Stats ms; cores: server CPU / wall\n");
     printf("%-8s %5s %-4s %3s %4s %4s %8s %8s %8s %8s %8s %8s %6s %8s %5s\n", "scene", "size",
            "fmt", "c", "n", "err", "p50_ms", "p90_ms", "p99_ms", "req/s", "render", "overhd",
            "ovh%", "queue", "cores");
-    for (int sc = 0; sc < nscenes; sc++)
-        for (int si = 0; si < 2; si++)
+    for (int u = 0; u < nscenes; u++)
+        for (int si = 0, sc = use[u]; si < 2; si++)
             for (int fi = 0; fi < 2; fi++)
                 for (int ci = 0; ci < 3; ci++) {
                     char body[2048];

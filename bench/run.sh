@@ -6,7 +6,7 @@ BUILD=${1:-build}
 BIN=${2:-bin}   # kept before `set --` below clears the arguments
 mkdir -p bench/out
 set --
-for f in data/*.nhdr data/*.nrrd; do [ -f "$f" ] && set -- "$@" "$f"; done
+for f in data/*.nhdr data/*.nrrd data/*.nii.gz; do [ -f "$f" ] && set -- "$@" "$f"; done
 "$BUILD"/bench/accuracy "$@"; rc=$?
 # Both run even if the first fails; either failing fails make bench.
 COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1

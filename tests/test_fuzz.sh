@@ -7,7 +7,7 @@
 # printed: rerun with `BUILD/fuzz/fuzz_<target> FILE`). Ends with "N passed, N failed".
 BUILD=${1:-build}
 FDIR="$BUILD/fuzz"
-TARGETS="nrrd mhd nifti request config"
+TARGETS="nrrd mhd nifti dicom stack request config"
 SECS=${FUZZ_SECS:-8}
 pass=0; fail=0
 
@@ -56,7 +56,7 @@ while [ $# -gt 0 ]; do
     wait
 done
 # libFuzzer ends on its time limit without running atexit handlers: drop the temp files.
-rm -f "$TMPDIR"/cohray-fuzz-*
+rm -rf "$TMPDIR"/cohray-fuzz-*
 
 for t in $TARGETS; do
     log="$FDIR/log/$t.log"

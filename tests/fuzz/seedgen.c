@@ -10,6 +10,8 @@
 #include <string.h>
 #include <zlib.h>
 
+#include "../dicom_write.h"
+
 static const char *corpus;
 
 static void put(const char *target, const char *name, const void *a, size_t na, const void *b,
@@ -40,6 +42,78 @@ static size_t deflate_to(const uint8_t *src, size_t n, uint8_t *out, size_t cap,
     size_t len = z.total_out;
     deflateEnd(&z);
     return len;
+}
+
+/* ---- image stacks: tiny PNG and TIFF files written by hand ---- */
+
+static void be32(uint8_t *p, uint32_t v) {
+    p[0] = (uint8_t)(v >> 24), p[1] = (uint8_t)(v >> 16), p[2] = (uint8_t)(v >> 8), p[3] = (uint8_t)v;
+}
+
+/* A PNG chunk: length, type, data, CRC over type and data. */
+static size_t png_chunk(uint8_t *out, const char *type, const uint8_t *d, size_t n) {
+    be32(out, (uint32_t)n);
+    memcpy(out + 4, type, 4);
+    if (n) memcpy(out + 8, d, n);
+    be32(out + 8 + n, (uint32_t)crc32(0, out + 4, (uInt)(n + 4)));
+    return n + 12;
+}
+
+/* A w x h grey PNG of `bits` (8 or 16) from a ramp, filter 0 on every row. */
+static void seed_png(const char *name, int w, int h, int bits) {
+    uint8_t raw[1024], z[1200], out[2048];
+    size_t rn = 0, bpp = (size_t)bits / 8;
+    for (int y = 0; y < h; y++) {
+        raw[rn++] = 0;
+        for (int x = 0; x < w; x++)
+            for (size_t b = 0; b < bpp; b++) raw[rn++] = (uint8_t)((x * 40 + y * 17) >> (8 * b));
+    }
+    size_t zn = deflate_to(raw, rn, z, sizeof z, 0);
+    uint8_t ihdr[13];
+    be32(ihdr, (uint32_t)w), be32(ihdr + 4, (uint32_t)h);
+    ihdr[8] = (uint8_t)bits, ihdr[9] = 0, ihdr[10] = ihdr[11] = ihdr[12] = 0;
+    size_t n = 0;
+    memcpy(out, "\x89PNG\r\n\x1a\n", 8);
+    n = 8;
+    n += png_chunk(out + n, "IHDR", ihdr, 13);
+    n += png_chunk(out + n, "IDAT", z, zn);
+    n += png_chunk(out + n, "IEND", NULL, 0);
+    put("stack", name, out, n, NULL, 0);
+}
+
+static void le16(uint8_t *p, unsigned v) { p[0] = (uint8_t)v, p[1] = (uint8_t)(v >> 8); }
+static void le32(uint8_t *p, uint32_t v) { le16(p, v & 0xffff), le16(p + 2, v >> 16); }
+
+/* A little-endian classic TIFF of `pages` uncompressed grey w x h pages of `bits` (8 or 16),
+ * sample format `fmt` (1 unsigned, 2 signed); each page: its IFD, then its pixels. */
+static void seed_tiff(const char *name, int w, int h, int bits, int fmt, int pages) {
+    uint8_t out[4096];
+    memcpy(out, "II*\0", 4);
+    size_t n = 8, bpp = (size_t)bits / 8, img = (size_t)w * h * bpp;
+    le32(out + 4, 8);
+    for (int pg = 0; pg < pages; pg++) {
+        const int ntag = 10;
+        size_t ifd = n, pix = ifd + 2 + 12 * ntag + 4;
+        const unsigned tags[10][3] = {{256, 3, (unsigned)w}, {257, 3, (unsigned)h},
+                                      {258, 3, (unsigned)bits}, {259, 3, 1}, {262, 3, 1},
+                                      {273, 4, (unsigned)pix}, {277, 3, 1}, {278, 3, (unsigned)h},
+                                      {279, 4, (unsigned)img}, {339, 3, (unsigned)fmt}};
+        le16(out + ifd, ntag);
+        for (int t = 0; t < ntag; t++) {
+            uint8_t *e = out + ifd + 2 + 12 * t;
+            le16(e, tags[t][0]), le16(e + 2, tags[t][1]), le32(e + 4, 1);
+            if (tags[t][1] == 3)
+                le16(e + 8, tags[t][2]), le16(e + 10, 0);
+            else
+                le32(e + 8, tags[t][2]);
+        }
+        size_t next = pix + img + (img & 1);
+        le32(out + ifd + 2 + 12 * ntag, pg + 1 < pages ? (uint32_t)next : 0);
+        for (size_t i = 0; i < img; i++) out[pix + i] = (uint8_t)(i * 29 + pg * 7);
+        if (img & 1) out[pix + img] = 0;
+        n = next;
+    }
+    put("stack", name, out, n, NULL, 0);
 }
 
 int main(int argc, char **argv) {
@@ -167,6 +241,33 @@ int main(int argc, char **argv) {
           " \"reuse\": false, \"min_transmittance\": 0.002, \"format\": \"jpeg\", \"quality\": 50,"
           " \"response\": \"json\", \"mode\": \"composite\", \"algorithm\": \"fixed\","
           " \"materials\": [{\"range\": [-1e3, 2.5], \"color\": [0, 0.5, 1], \"opacity\": 0.5}]}");
+
+    /* ---- DICOM: one 8x8 slice per transfer syntax (fuzz_dicom adds a second slice) ---- */
+    {
+        const dw_syntax sx[] = {DW_EXPLICIT_LE, DW_IMPLICIT_LE, DW_EXPLICIT_BE, DW_RLE,
+                                DW_JPEG_LOSSLESS};
+        for (int i = 0; i < 5; i++) {
+            int32_t px[64];
+            dw_slice s = dw_fuzz_slice(sx[i], 1, px);
+            uint8_t *b = NULL;
+            size_t n = 0;
+            char err[256], name[32];
+            if (dw_slice_bytes(&s, &b, &n, err) != 0) {
+                fprintf(stderr, "seedgen: dicom seed %d: %s\n", i, err);
+                return 1;
+            }
+            snprintf(name, sizeof name, "slice%d.dcm", i);
+            put("dicom", name, b, n, NULL, 0);
+            free(b);
+        }
+    }
+
+    /* ---- image stacks ---- */
+    seed_png("g8.png", 4, 3, 8);
+    seed_png("g16.png", 4, 3, 16);
+    seed_tiff("u8x2.tif", 4, 3, 8, 1, 2);
+    seed_tiff("u16.tif", 4, 3, 16, 1, 1);
+    seed_tiff("i16x2.tif", 3, 2, 16, 2, 2);
 
     /* ---- config ---- */
     puts2("config", "full.json",
