@@ -548,6 +548,7 @@ vol *mhd_load(const char *path, vol_progress *prog, char err[256]) {
             sio_fail(err, path, "ElementDataFile name is too long");
             goto out;
         }
+        if (sio_inside(path, h.val[K_DATAFILE], 0, err) != 0) goto out;
         df = open_regular(dname, &dsize, why);
         if (!df) {
             sio_fail(err, path, "data file %.100s: %s", h.val[K_DATAFILE], why);

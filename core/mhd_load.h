@@ -24,8 +24,8 @@
  * MET_CHAR widens to i16; MET_INT and MET_UINT become f32 (range kept, precision above 2^24
  * lost); MET_DOUBLE becomes f32 (a finite value beyond the f32 range is an error). Others are
  * refused. A NaN or infinite sample is an error (vol_finish).
- * Trust: a symbolic link inside the header's directory is followed, so the ".." rule keeps
- * honest files in their directory but is no sandbox against whoever wrote the directory.
+ * Containment: the data file must also resolve, symlinks followed, inside the header's
+ * directory (sample_io.h sio_inside): a symlink leading out is refused like "..".
  * Thread-safe (no global state). Returns a finished volume owned by the caller, or NULL with
  * err naming the file ("path: ..."). */
 #ifndef COHRAY_MHD_LOAD_H

@@ -503,6 +503,12 @@ vol *nifti_load(const char *path, vol_progress *prog, char err[256]) {
         free(hd.iname);
         return NULL;
     }
+    /* The image file of a pair sits beside its header by name, but may be a symlink out. */
+    const char *ibase = strrchr(hd.iname, '/') ? strrchr(hd.iname, '/') + 1 : hd.iname;
+    if (strcmp(hd.iname, path) != 0 && sio_inside(path, ibase, 0, err) != 0) {
+        free(hd.iname);
+        return NULL;
+    }
     vol *v = load_samples(path, &hd, prog, err);
     free(hd.iname);
     if (!v) return NULL;

@@ -3,7 +3,8 @@
  * Files: NIfTI-1 and NIfTI-2, single file (.nii, .nii.gz) or header/image pair (.hdr/.img, each
  * optionally gzipped; either name may be given); both endians. ANALYZE 7.5 pairs load as
  * nifticlib reads them. The named file must exist: nifticlib's habit of completing
- * a name ("x.nii" finding "x.nii.gz") is not used.
+ * a name ("x.nii" finding "x.nii.gz") is not used. The image file of a pair must resolve,
+ * symlinks followed, inside the header's directory (sample_io.h sio_inside).
  * Shape: 3-D images; 4- to 7-D ones load when every axis past the third has size 1 (a single
  * time point). Each of x, y, z needs 2..VOL_MAX_DIM samples.
  * Spacing: |pixdim[1..3]|, as the header stores it; a zero or non-finite value is an error

@@ -229,50 +229,6 @@ static int shape_of(const Nrrd *nrrd, const char *path, nrrd_shape *sh, char err
     return 0;
 }
 
-/* 0 when data file `name` of the header at `path` (relative names are relative to the header's
- * directory, as teem reads them) resolves, symlinks followed, to a file inside the header's
- * directory tree; else -1 with err. A header in the data directory must not be able to show a
- * file from elsewhere (/etc/..., ../private) as a volume. A pattern ("slice%03d.raw") is
- * checked by its directory part, which is what the pattern cannot change. */
-static int data_file_inside(const char *path, const char *name, int pattern, char err[256]) {
-    char dir[PATH_MAX], full[PATH_MAX];
-    const char *slash = strrchr(path, '/');
-    if (slash)
-        snprintf(dir, sizeof dir, "%.*s", (int)(slash - path) ? (int)(slash - path) : 1, path);
-    else
-        snprintf(dir, sizeof dir, ".");
-    int n = name[0] == '/' ? snprintf(full, sizeof full, "%s", name)
-                           : snprintf(full, sizeof full, "%s/%s", dir, name);
-    if (n < 0 || (size_t)n >= sizeof full) {
-        sio_fail(err, path, "data file name too long");
-        return -1;
-    }
-    if (pattern) { /* keep only the directory the numbered files are in */
-        char *s2 = strrchr(full, '/');
-        *s2 = '\0';
-    }
-    char *root = realpath(dir, NULL), *real = realpath(full, NULL);
-    int rc = 0;
-    if (!root || !real) {
-        sio_fail(err, path, "data file %.100s: %s", name, strerror(errno));
-        rc = -1;
-    } else {
-        size_t rl = strlen(root);
-        int inside = (pattern && strcmp(real, root) == 0) ||
-                     (strncmp(real, root, rl) == 0 && (real[rl] == '/' || (rl == 1 && root[0] == '/')));
-        if (!inside) {
-            sio_fail(err, path,
-                     "data file %.100s lies outside the header's directory (refused: a header "
-                     "may only use files beside or below it)",
-                     name);
-            rc = -1;
-        }
-    }
-    free(root);
-    free(real);
-    return rc;
-}
-
 /* The header pass: teem parses the header and leaves the data file open at the data. Fills
  * hd (hd->data NULL when teem must read the samples itself) or err. */
 static int read_header(const char *path, nrrd_header *hd, char err[256]) {
@@ -304,11 +260,11 @@ static int read_header(const char *path, nrrd_header *hd, char err[256]) {
         goto out;
     }
     for (unsigned i = 0; nio->dataFNArr && i < nio->dataFNArr->len; i++)
-        if (nio->dataFN[i] && data_file_inside(path, nio->dataFN[i], 0, err) != 0) {
+        if (nio->dataFN[i] && sio_inside(path, nio->dataFN[i], 0, err) != 0) {
             if (data) fclose(data);
             goto out;
         }
-    if (nio->dataFNFormat && data_file_inside(path, nio->dataFNFormat, 1, err) != 0) {
+    if (nio->dataFNFormat && sio_inside(path, nio->dataFNFormat, 1, err) != 0) {
         if (data) fclose(data);
         goto out;
     }

@@ -2,6 +2,8 @@
 #include "sample_io.h"
 
 #include <errno.h>
+#include <limits.h>
+#include <stdlib.h>
 #include <float.h>
 #include <math.h>
 #include <stdarg.h>
@@ -49,6 +51,43 @@ int sio_check_count(const int n[3], const char *path, char err[256]) {
     sio_fail(err, path, "%dx%dx%d samples, more than the %zu a volume may hold", n[0], n[1], n[2],
              (size_t)VOL_MAX_SAMPLES);
     return -1;
+}
+
+int sio_inside(const char *header, const char *name, int dir_only, char err[256]) {
+    char dir[PATH_MAX], full[PATH_MAX];
+    const char *slash = strrchr(header, '/');
+    if (slash)
+        snprintf(dir, sizeof dir, "%.*s", slash > header ? (int)(slash - header) : 1, header);
+    else
+        snprintf(dir, sizeof dir, ".");
+    int n = name[0] == '/' ? snprintf(full, sizeof full, "%s", name)
+                           : snprintf(full, sizeof full, "%s/%s", dir, name);
+    if (n < 0 || (size_t)n >= sizeof full) {
+        sio_fail(err, header, "data file name too long");
+        return -1;
+    }
+    if (dir_only) *strrchr(full, '/') = '\0'; /* full has a '/': dir/name or an absolute name */
+    char *root = realpath(dir, NULL), *real = realpath(full[0] ? full : "/", NULL);
+    int rc = 0;
+    if (root && !real && errno == ENOENT) {
+        /* Missing: nothing can be read through it; the loader's open says so in its words. */
+    } else if (!root || !real) {
+        sio_fail(err, header, "data file %.100s: %s", name, strerror(errno));
+        rc = -1;
+    } else {
+        size_t rl = strlen(root);
+        int under = strncmp(real, root, rl) == 0 && (real[rl] == '/' || (rl == 1 && real[1]));
+        if (!(under || (dir_only && strcmp(real, root) == 0))) {
+            sio_fail(err, header,
+                     "data file %.100s lies outside the header's directory (a header may only "
+                     "use files beside or below it)",
+                     name);
+            rc = -1;
+        }
+    }
+    free(root);
+    free(real);
+    return rc;
 }
 
 int sio_host_big_endian(void) {

@@ -50,6 +50,15 @@ void sio_fail(char err[256], const char *path, const char *fmt, ...)
  * (VOL_MAX_SAMPLES), else -1 with err. */
 int sio_check_count(const int n[3], const char *path, char err[256]);
 
+/* 0 when `name`, a file a header at `header` refers to (relative names are relative to the
+ * header's directory), resolves - symlinks and ".." followed - to a file in the header's
+ * directory or below it; else -1 with err ("header: data file NAME lies outside ..."). A name
+ * that does not exist passes (the loader's open then reports it in its own words). With
+ * dir_only, name is a pattern of numbered files and only its directory part is checked. A header
+ * in the server's data directory must not be able to show a file from elsewhere (/etc/...,
+ * ../private) as a volume: every loader with a data file asks this before opening it. */
+int sio_inside(const char *header, const char *name, int dir_only, char err[256]);
+
 int sio_host_big_endian(void);
 
 /* Reverses the bytes of each of `count` samples of `size` bytes, in place. */

@@ -350,6 +350,107 @@ static void check_format(const vol *src, const fmt *f, int ci) {
     }
 }
 
+/* ---- containment: a header may only use data files beside or below it ---- */
+
+static char outdir[64]; /* a second temp dir: "outside" */
+
+static void expect_refused(const char *name, const char *what) {
+    char p[256], err[256] = "";
+    path_in(p, name);
+    vol *v = vol_load(p, NULL, err);
+    CHECK(!v && strstr(err, "outside") && strstr(err, name), "%s (%s): refused as outside: %s",
+          name, what, err);
+    vol_free(v);
+}
+
+static void test_containment(void) {
+    snprintf(outdir, sizeof outdir, "/tmp/cohray_formats_out_XXXXXX");
+    if (!mkdtemp(outdir)) {
+        CHECK(0, "mkdtemp %s", outdir);
+        return;
+    }
+    uint8_t eight[8] = {1, 2, 3, 4, 5, 6, 7, 8};
+    char secret[128], p[256], hdr[512];
+    snprintf(secret, sizeof secret, "%s/secret.raw", outdir);
+    FILE *f = fopen(secret, "wb");
+    CHECK(f && fwrite(eight, 1, 8, f) == 8 && fclose(f) == 0, "write %s", secret);
+    const char *base = strrchr(outdir, '/') + 1;
+    const char *nh = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n";
+
+    snprintf(hdr, sizeof hdr, "%sdata file: ../%s/secret.raw\n", nh, base);
+    write_bytes("dotdot.nhdr", "wb", hdr, strlen(hdr));
+    expect_refused("dotdot.nhdr", "NRRD, .. out");
+    snprintf(hdr, sizeof hdr, "%sdata file: %s\n", nh, secret);
+    write_bytes("abs.nhdr", "wb", hdr, strlen(hdr));
+    expect_refused("abs.nhdr", "NRRD, absolute path out");
+    path_in(p, "link.raw");
+    track("link.raw");
+    CHECK(symlink(secret, p) == 0, "symlink %s", p);
+    snprintf(hdr, sizeof hdr, "%sdata file: link.raw\n", nh);
+    write_bytes("link.nhdr", "wb", hdr, strlen(hdr));
+    expect_refused("link.nhdr", "NRRD, symlink out");
+    snprintf(hdr, sizeof hdr, "%sdata file: ../%s/s%%d.raw 1 2 1\n",
+             "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n", base);
+    write_bytes("pattern.nhdr", "wb", hdr, strlen(hdr));
+    char sn[2][128];
+    for (int k = 0; k < 2; k++) { /* the numbered files exist out there */
+        snprintf(sn[k], sizeof sn[k], "%s/s%d.raw", outdir, k + 1);
+        FILE *g = fopen(sn[k], "wb");
+        CHECK(g && fwrite(eight, 1, 4, g) == 4 && fclose(g) == 0, "write %s", sn[k]);
+    }
+    expect_refused("pattern.nhdr", "NRRD, numbered files out");
+    unlink(sn[0]);
+    unlink(sn[1]);
+    /* Below the header is fine, and so is an absolute path that leads inside. */
+    path_in(p, "sub");
+    CHECK(mkdir(p, 0755) == 0, "mkdir %s", p);
+    write_bytes("sub/d.raw", "wb", eight, 8);
+    snprintf(hdr, sizeof hdr, "%sdata file: sub/d.raw\n", nh);
+    write_bytes("below.nhdr", "wb", hdr, strlen(hdr));
+    char err[256] = "";
+    path_in(p, "below.nhdr");
+    vol *v = vol_load(p, NULL, err);
+    CHECK(v && v->vmax == 8, "a data file below the header loads: %s", err);
+    vol_free(v);
+    path_in(p, "sub/d.raw");
+    snprintf(hdr, sizeof hdr, "%sdata file: %s\n", nh, p);
+    write_bytes("absin.nhdr", "wb", hdr, strlen(hdr));
+    path_in(p, "absin.nhdr");
+    v = vol_load(p, NULL, err);
+    CHECK(v != NULL, "an absolute path inside loads: %s", err);
+    vol_free(v);
+
+    const char *mh = "ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\n"
+                     "ElementDataFile = link.raw\n";
+    write_bytes("link.mhd", "wb", mh, strlen(mh));
+    expect_refused("link.mhd", "MetaImage, symlink out");
+
+    /* A NIfTI pair whose .img is a symlink out (it loads while the .img is a file). */
+    vol *src = vol_new(2, 2, 2, VOL_U8, 1, 1, 1, err);
+    memcpy(src->data, eight, 8);
+    vol_finish(src, err);
+    vf_samples smp = vf_of_vol(src);
+    vf_nifti_hdr h = vf_nifti_hdr_of(&smp, 1);
+    char name[96];
+    CHECK(vf_nifti("pair", VF_PAIR, &h, &smp, 0, name) == 0, "write pair.hdr/.img");
+    path_in(p, name);
+    v = vol_load(p, NULL, err);
+    CHECK(v != NULL, "pair loads: %s", err);
+    vol_free(v);
+    char img[256], moved[160];
+    path_in(img, "pair.img");
+    snprintf(moved, sizeof moved, "%s/pair.img", outdir);
+    CHECK(rename(img, moved) == 0 && symlink(moved, img) == 0, "pair.img -> %s", moved);
+    expect_refused(name, "NIfTI pair, .img symlink out");
+    vol_free(src);
+    unlink(moved);
+    unlink(secret);
+    rmdir(outdir);
+    vf_remove_made();
+    path_in(p, "sub");
+    rmdir(p);
+}
+
 int main(void) {
     stack_set_reader(enc_stack_reader());
     snprintf(tmpdir, sizeof tmpdir, "/tmp/cohray_formats_XXXXXX");
@@ -367,6 +468,7 @@ int main(void) {
             }
         vol_free(src);
     }
+    test_containment();
     CHECK(rmdir(tmpdir) == 0, "temp dir %s left behind (unexpected files?)", tmpdir);
     return CHECK_DONE();
 }
