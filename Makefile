@@ -110,7 +110,8 @@ run: $(PROGS) data
 	$(BIN)/cohray-server
 
 format:
-	clang-format -i core/*.[ch] proto/*.[ch] proto/*.cpp server/*.[ch] tests/*.[ch] bench/*.[ch]
+	clang-format -i core/*.[ch] core/*.cpp proto/*.[ch] proto/*.cpp server/*.[ch] tests/*.[ch] \
+	    tests/fuzz/*.c bench/*.[ch]
 
 lint: | deps
 	cppcheck --quiet --error-exitcode=1 --enable=warning,performance,portability \

@@ -6,7 +6,8 @@
  * pool, with max error and PSNR against the reference and the renderer's counters. Then the
  * headline ratios: coherent time / time of the fastest fixed step whose max error is no worse
  * (steps keep halving past 0.125 until one matches or the step reaches MIN_STEP), and
- * t(1 thread) / t(2 threads), from alternating one- and two-thread renders. Prints a table and writes the same figures as JSON.
+ * t(1 thread) / t(2 threads), from alternating one- and two-thread renders. Prints a table and
+ * writes the same figures as JSON.
  *
  * usage: accuracy [--size N] [--runs R] [--json FILE] [--quick] [VOLUME...]
  * VOLUME: extra volumes (files) to add as scenes, with materials spread over their range. */
@@ -50,8 +51,8 @@ static int cmp_double(const void *a, const void *b) {
 }
 
 typedef struct result {
-    double ms;        /* median wall time */
-    img_diff d;       /* against the reference */
+    double ms;  /* median wall time */
+    img_diff d; /* against the reference */
     rc_stats st;
 } result;
 
@@ -94,8 +95,9 @@ static int run_one(pool *p, const scene *s, const cam_params *cp, const rc_optio
 }
 
 static void print_row(FILE *out, const char *label, const result *r) {
-    fprintf(out, "  %-18s %9.1f ms  max %7.4f (%5.2f/255)  PSNR %6.1f dB  cells b/v/c %9llu %9llu "
-                 "%8llu  bricks skip/unif %8llu %8llu  splits new/reused %7llu %7llu  samples %llu\n",
+    fprintf(out,
+            "  %-18s %9.1f ms  max %7.4f (%5.2f/255)  PSNR %6.1f dB  cells b/v/c %9llu %9llu "
+            "%8llu  bricks skip/unif %8llu %8llu  splits new/reused %7llu %7llu  samples %llu\n",
             label, r->ms, r->d.max_abs, r->d.max_abs * 255, r->d.psnr,
             (unsigned long long)r->st.cells_blank, (unsigned long long)r->st.cells_voxel,
             (unsigned long long)r->st.cells_complex, (unsigned long long)r->st.bricks_skipped,
@@ -130,7 +132,8 @@ static int add_phantom(scene *s, ph_kind k, const char *name) {
     if (k == PH_ML) {
         /* ML in [0,1]: a green shell and a white core; extinctions per world unit of a 127-wide
          * box. */
-        mat m[2] = {{0.35, 0.55, {0.2f, 0.8f, 0.3f}, 0.02}, {0.55, 1.0, {0.95f, 0.95f, 0.9f}, 0.08}};
+        mat m[2] = {{0.35, 0.55, {0.2f, 0.8f, 0.3f}, 0.02},
+                    {0.55, 1.0, {0.95f, 0.95f, 0.9f}, 0.08}};
         return mat_set_init(&s->ms, m, 2, err);
     }
     /* The paper's scenes: a faint cube, two denser spheres. */
@@ -164,15 +167,20 @@ int main(int argc, char **argv) {
     scene scenes[16];
     int ns = 0;
     for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--size") && i + 1 < argc) size = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--runs") && i + 1 < argc) runs = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--json") && i + 1 < argc) json_path = argv[++i];
-        else if (!strcmp(argv[i], "--quick")) quick = 1;
+        if (!strcmp(argv[i], "--size") && i + 1 < argc)
+            size = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--runs") && i + 1 < argc)
+            runs = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--json") && i + 1 < argc)
+            json_path = argv[++i];
+        else if (!strcmp(argv[i], "--quick"))
+            quick = 1;
         else if (argv[i][0] == '-') {
             fprintf(stderr, "usage: accuracy [--size N] [--runs R] [--json FILE] [--quick] "
                             "[VOLUME...]\n");
             return 2;
-        } else if (ns < 12 && add_file(&scenes[ns], argv[i]) == 0) ns++;
+        } else if (ns < 12 && add_file(&scenes[ns], argv[i]) == 0)
+            ns++;
     }
     if (size < 16 || size > 4096 || runs < 1) {
         fprintf(stderr, "accuracy: --size in 16..4096, --runs >= 1\n");
@@ -252,7 +260,8 @@ int main(int argc, char **argv) {
             double step = 0.125;
             int matched = -1;
             for (int k = 0; k < nf; k++)
-                if (fixed[k].d.max_abs <= coh.d.max_abs && (matched < 0 || fixed[k].ms < fixed[matched].ms))
+                if (fixed[k].d.max_abs <= coh.d.max_abs &&
+                    (matched < 0 || fixed[k].ms < fixed[matched].ms))
                     matched = k;
             o.algorithm = RC_FIXED;
             while (matched < 0 && step / 2 >= MIN_STEP && nf < 16 && !quick) {
@@ -312,16 +321,19 @@ int main(int argc, char **argv) {
             printf("  -> t(1 thread) / t(2 threads) = %.2f (median of %d alternating pairs; "
                    "medians %.1f / %.1f ms)\n",
                    scaling, npairs, coh1.ms, t2s[npairs / 2]);
-            fprintf(j, "    ], \"fixed_half_over_coherent\": %.3f, \"matching_fixed_step\": %g, "
-                       "\"matching_fixed_over_coherent\": %.3f, \"matched\": %s, "
-                       "\"t1_over_t2\": %.3f}%s\n",
+            fprintf(j,
+                    "    ], \"fixed_half_over_coherent\": %.3f, \"matching_fixed_step\": %g, "
+                    "\"matching_fixed_over_coherent\": %.3f, \"matched\": %s, "
+                    "\"t1_over_t2\": %.3f}%s\n",
                     half, matched >= 0 ? steps[matched] : steps[nf - 1], match_ratio,
                     matched >= 0 ? "true" : "false", scaling,
                     (si == n - 1 && proj == 1) ? "" : ",");
         }
-    fprintf(j, "], \"summary\": {\"worst_coherent_max_error\": %.6g, \"min_fixed_half_over_coherent\": "
-               "%.3f, \"min_matching_fixed_over_coherent\": %.3f, \"min_t1_over_t2\": %.3f}}\n",
-            worst_err, worst_ratio_half, worst_ratio_match, min_scaling);
+    fprintf(
+        j,
+        "], \"summary\": {\"worst_coherent_max_error\": %.6g, \"min_fixed_half_over_coherent\": "
+        "%.3f, \"min_matching_fixed_over_coherent\": %.3f, \"min_t1_over_t2\": %.3f}}\n",
+        worst_err, worst_ratio_half, worst_ratio_match, min_scaling);
     fclose(j);
     printf("\nheadline over all scenes and projections:\n"
            "  coherent max error vs reference: %.5f = %.2f/255 (target <= 1/255)\n"

@@ -24,7 +24,9 @@ static void cross(const double a[3], const double b[3], double o[3]) {
 static double dot(const double a[3], const double b[3]) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
-static double norm(const double a[3]) { return sqrt(dot(a, a)); }
+static double norm(const double a[3]) {
+    return sqrt(dot(a, a));
+}
 
 int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int height,
               char err[256]) {
@@ -107,8 +109,10 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
         c->half_w = c->w / 2;
     } else {
         if (!(p->fov / p->zoom < 180)) {
-            snprintf(err, 256, "camera.fov / camera.zoom must be below 180 degrees (the view "
-                               "angle; got %g / %g)", p->fov, p->zoom);
+            snprintf(err, 256,
+                     "camera.fov / camera.zoom must be below 180 degrees (the view "
+                     "angle; got %g / %g)",
+                     p->fov, p->zoom);
             return -1;
         }
         c->t = tan(p->fov * DEG / (2 * p->zoom));

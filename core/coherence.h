@@ -15,13 +15,13 @@
 #include <stdint.h>
 #include <string.h>
 
-#define COH_BITS 12
-#define COH_SIZE (1u << COH_BITS)
+#define COH_BITS  12
+#define COH_SIZE  (1u << COH_BITS)
 #define COH_SEEDS 6 /* cells with more split points are not remembered */
 
 typedef struct coh_entry {
-    uint64_t cell;   /* linear index of the cell's first sample */
-    uint32_t epoch;  /* valid when equal to the table's epoch */
+    uint64_t cell;  /* linear index of the cell's first sample */
+    uint32_t epoch; /* valid when equal to the table's epoch */
     signed char slot_in, slot_out, n;
     short code[COH_SEEDS]; /* exact: boundary * 2 + up; bisect: the slot after the split */
     double t[COH_SEEDS];   /* ray parameters of the split points */

@@ -73,7 +73,6 @@ namespace {
 constexpr long long FILE_MAX = 1LL << 30;
 constexpr size_t MAGIC_LEN = 132; /* preamble + "DICM" */
 
-
 /* ---- dcmtk's globals, set once ---- */
 
 pthread_once_t init_once = PTHREAD_ONCE_INIT;

@@ -5,14 +5,14 @@
 
 #include <string.h>
 
-#define COUNT(T)                                                                               \
-    do {                                                                                       \
-        const T *p = (const T *)v->data;                                                       \
-        for (size_t i = 0; i < n; i++) {                                                       \
-            double x = ((double)p[i] - lo) * scale;                                            \
-            int b = x <= 0 ? 0 : x >= last ? bins - 1 : (int)x;                                \
-            counts[b]++;                                                                       \
-        }                                                                                      \
+#define COUNT(T)                                                                                   \
+    do {                                                                                           \
+        const T *p = (const T *)v->data;                                                           \
+        for (size_t i = 0; i < n; i++) {                                                           \
+            double x = ((double)p[i] - lo) * scale;                                                \
+            int b = x <= 0 ? 0 : x >= last ? bins - 1 : (int)x;                                    \
+            counts[b]++;                                                                           \
+        }                                                                                          \
     } while (0)
 
 int vol_histogram(const vol *v, uint64_t *counts, int bins) {
@@ -22,10 +22,18 @@ int vol_histogram(const vol *v, uint64_t *counts, int bins) {
     double lo = v->vmin, span = (double)v->vmax - (double)v->vmin;
     double scale = span > 0 ? bins / span : 0, last = bins - 1;
     switch (v->type) {
-    case VOL_U8: COUNT(uint8_t); break;
-    case VOL_U16: COUNT(uint16_t); break;
-    case VOL_I16: COUNT(int16_t); break;
-    default: COUNT(float); break;
+    case VOL_U8:
+        COUNT(uint8_t);
+        break;
+    case VOL_U16:
+        COUNT(uint16_t);
+        break;
+    case VOL_I16:
+        COUNT(int16_t);
+        break;
+    default:
+        COUNT(float);
+        break;
     }
     return 0;
 }

@@ -18,11 +18,11 @@ static inline uint8_t img_to_u8(float v) {
 void img_to_u8_buf(const float *rgba, size_t n, int channels, uint8_t *out);
 
 typedef struct img_diff {
-    double max_abs;   /* max |a - b| over all channels, float units ([0,1] scale) */
-    double max_u8;    /* max |u8(a) - u8(b)| in 8-bit steps */
-    double rmse;      /* over RGB */
-    double psnr;      /* dB over RGB of the float values, peak 1; INFINITY when identical */
-    size_t worst;     /* index of the pixel with max_abs */
+    double max_abs; /* max |a - b| over all channels, float units ([0,1] scale) */
+    double max_u8;  /* max |u8(a) - u8(b)| in 8-bit steps */
+    double rmse;    /* over RGB */
+    double psnr;    /* dB over RGB of the float values, peak 1; INFINITY when identical */
+    size_t worst;   /* index of the pixel with max_abs */
 } img_diff;
 
 /* Compares two RGBA float images of n pixels. */

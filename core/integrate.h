@@ -17,13 +17,13 @@
 #include "materials.h"
 
 typedef struct integ {
-    double T;         /* transmittance so far (of flushed segments) */
-    double rgb[3];    /* accumulated colour */
-    double depth;     /* optical depth so far, -ln T */
-    double stop;      /* optical depth at which the ray stops (INFINITY: never) */
-    int m;            /* material of the pending segment, -1 for none */
+    double T;          /* transmittance so far (of flushed segments) */
+    double rgb[3];     /* accumulated colour */
+    double depth;      /* optical depth so far, -ln T */
+    double stop;       /* optical depth at which the ray stops (INFINITY: never) */
+    int m;             /* material of the pending segment, -1 for none */
     unsigned segments; /* exponentials taken */
-    double len;       /* its length */
+    double len;        /* its length */
     const mat_set *ms;
 } integ;
 

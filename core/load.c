@@ -61,9 +61,11 @@ static vol *load_file(const char *spec, const vol_load_opts *o, char err[256]) {
         snprintf(err, 256, "%.200s: directory holds no DICOM files and no PNG/TIFF slices", spec);
         return NULL;
     }
-    snprintf(err, 256, "%.60s: unknown volume format (supported: phantom:tangent|nested|ml[:N], "
-                       ".nrrd, .nhdr, .mhd, .mha, .nii[.gz], .hdr/.img, .tif[f], a directory of "
-                       "DICOM or PNG/TIFF slices, raw described in the config)", spec);
+    snprintf(err, 256,
+             "%.60s: unknown volume format (supported: phantom:tangent|nested|ml[:N], "
+             ".nrrd, .nhdr, .mhd, .mha, .nii[.gz], .hdr/.img, .tif[f], a directory of "
+             "DICOM or PNG/TIFF slices, raw described in the config)",
+             spec);
     return NULL;
 }
 
@@ -74,11 +76,11 @@ vol *vol_load(const char *spec, const vol_load_opts *o, char err[256]) {
     }
     const double *s = o ? o->spacing : NULL;
     int given = s && (s[0] != 0 || s[1] != 0 || s[2] != 0);
-    int replace = given && s[0] > 0 && s[1] > 0 && s[2] > 0 && isfinite(s[0]) &&
-                  isfinite(s[1]) && isfinite(s[2]);
+    int replace = given && s[0] > 0 && s[1] > 0 && s[2] > 0 && isfinite(s[0]) && isfinite(s[1]) &&
+                  isfinite(s[2]);
     if (given && !replace) {
-        snprintf(err, 256, "%.120s: spacing %.6g %.6g %.6g: must be three finite numbers > 0",
-                 spec, s[0], s[1], s[2]);
+        snprintf(err, 256, "%.120s: spacing %.6g %.6g %.6g: must be three finite numbers > 0", spec,
+                 s[0], s[1], s[2]);
         return NULL;
     }
     vol *v = load_file(spec, o, err);

@@ -17,17 +17,17 @@
 
 /* A headerless file of samples, described by whoever lists it (the catalog's config entry). */
 typedef struct vol_raw_desc {
-    int dims[3];      /* samples per axis, x fastest in the file */
-    sio_type type;    /* sample type in the file */
-    int big_endian;   /* byte order in the file */
-    uint64_t offset;  /* bytes to skip before the first sample */
+    int dims[3];     /* samples per axis, x fastest in the file */
+    sio_type type;   /* sample type in the file */
+    int big_endian;  /* byte order in the file */
+    uint64_t offset; /* bytes to skip before the first sample */
 } vol_raw_desc;
 
 typedef struct vol_load_opts {
-    vol_progress *progress;    /* NULL: nobody watches */
-    const vol_raw_desc *raw;   /* non-NULL: the file is raw samples as described */
-    double spacing[3];         /* all three > 0: replaces the source's spacing (stacks and raw
-                                  files carry none and default to 1); all 0: the source's own */
+    vol_progress *progress;  /* NULL: nobody watches */
+    const vol_raw_desc *raw; /* non-NULL: the file is raw samples as described */
+    double spacing[3];       /* all three > 0: replaces the source's spacing (stacks and raw
+                                files carry none and default to 1); all 0: the source's own */
 } vol_load_opts;
 
 /* opts may be NULL (no progress, the source's own spacing). */

@@ -7,7 +7,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-double mat_extinction_from_opacity(double a) { return -log1p(-a); }
+double mat_extinction_from_opacity(double a) {
+    return -log1p(-a);
+}
 
 /* Largest float <= d, so float comparisons against it agree with double ones (materials.h). */
 static float float_down(double d) {
@@ -50,8 +52,7 @@ int mat_set_init(mat_set *s, const mat *m, int n, char err[256]) {
     for (int i = 1; i < n; i++) {
         const mat *p = &m[order[i - 1]], *q = &m[order[i]];
         if (q->lo < p->hi) {
-            snprintf(err, 256,
-                     "materials[%d].range (%g, %g] overlaps materials[%d].range (%g, %g]",
+            snprintf(err, 256, "materials[%d].range (%g, %g] overlaps materials[%d].range (%g, %g]",
                      order[i], q->lo, q->hi, order[i - 1], p->lo, p->hi);
             return -1;
         }
@@ -72,7 +73,8 @@ int mat_set_init(mat_set *s, const mat *m, int n, char err[256]) {
         s->slot_mat[k] = -1;
         if (k == 0 || k == nb) continue;
         for (int i = 0; i < n; i++)
-            if (s->m[i].lo == s->bd[k - 1] && s->m[i].hi == s->bd[k]) s->slot_mat[k] = (signed char)i;
+            if (s->m[i].lo == s->bd[k - 1] && s->m[i].hi == s->bd[k])
+                s->slot_mat[k] = (signed char)i;
     }
     return 0;
 }

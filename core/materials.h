@@ -19,10 +19,10 @@ typedef struct mat {
 } mat;
 
 typedef struct mat_set {
-    int n;               /* materials, sorted by lo */
+    int n; /* materials, sorted by lo */
     mat m[MAT_MAX];
-    int nb;              /* distinct boundary values */
-    double bd[2 * MAT_MAX];   /* sorted ascending */
+    int nb;                 /* distinct boundary values */
+    double bd[2 * MAT_MAX]; /* sorted ascending */
     /* bd rounded down to float: for every float v, v > b[k] exactly when v > bd[k], so corner
      * values (floats) classify the same in float as in double. */
     float b[2 * MAT_MAX];
@@ -47,7 +47,9 @@ static inline int mat_slot_d(const mat_set *s, double v) {
 }
 
 /* Material index of value v, or -1. */
-static inline int mat_of(const mat_set *s, double v) { return s->slot_mat[mat_slot_d(s, v)]; }
+static inline int mat_of(const mat_set *s, double v) {
+    return s->slot_mat[mat_slot_d(s, v)];
+}
 
 /* Extinction from an opacity per unit length (VTK "unit distance"): w = -ln(1 - a), a in [0,1). */
 double mat_extinction_from_opacity(double a);

@@ -306,8 +306,8 @@ static int open_plain(const nii_header *hd, size_t want, FILE **fp, char why[200
 
 /* A gzip image file: skip `offset` decompressed bytes, keep the next `want`. gzread() takes an
  * unsigned count, so big volumes go in pieces. */
-static int read_gz(const char *name, int64_t offset, uint8_t *dst, size_t want,
-                   vol_progress *prog, char why[200]) {
+static int read_gz(const char *name, int64_t offset, uint8_t *dst, size_t want, vol_progress *prog,
+                   char why[200]) {
     gzFile g = gzopen(name, "rb");
     if (!g) {
         snprintf(why, 200, "cannot open: %s", errno ? strerror(errno) : "zlib error");

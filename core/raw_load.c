@@ -67,7 +67,7 @@ vol *raw_load(const char *path, const vol_raw_desc *d, vol_progress *prog, char 
     }
     /* Types the volume keeps are read in place; the others through one temporary buffer. */
     int same = vol_type_size(v->type) == size && (d->type == SIO_U8 || d->type == SIO_U16 ||
-                                                   d->type == SIO_I16 || d->type == SIO_F32);
+                                                  d->type == SIO_I16 || d->type == SIO_F32);
     uint8_t *buf = same ? v->data : malloc(want);
     if (!buf) {
         sio_fail(err, path, "out of memory for %zu bytes of samples", want);

@@ -15,7 +15,7 @@
 #define SPLIT_REF_MAX (3 * 2 * MAT_MAX)
 
 typedef struct ref_ray {
-    double o[3], d[3];    /* world origin and unit direction */
+    double o[3], d[3]; /* world origin and unit direction */
     double sp[3];
     const vol *v;
 } ref_ray;

@@ -25,7 +25,7 @@
 #include "walk.h"
 
 /* brick_class values: a material index below BRICK_BLANK. */
-#define BRICK_BLANK 254
+#define BRICK_BLANK   254
 #define BRICK_COMPLEX 255
 
 struct rc_scratch {
@@ -46,8 +46,12 @@ void rc_options_default(rc_options *o) {
 static const char *const alg_names[] = {"coherent", "fixed", "reference"};
 static const char *const split_names[] = {"exact", "bisect"};
 
-const char *rc_algorithm_name(rc_algorithm a) { return (unsigned)a < 3 ? alg_names[a] : "?"; }
-const char *rc_split_name(rc_split s) { return (unsigned)s < 2 ? split_names[s] : "?"; }
+const char *rc_algorithm_name(rc_algorithm a) {
+    return (unsigned)a < 3 ? alg_names[a] : "?";
+}
+const char *rc_split_name(rc_split s) {
+    return (unsigned)s < 2 ? split_names[s] : "?";
+}
 
 int rc_algorithm_parse(const char *s, rc_algorithm *out) {
     for (int i = 0; i < 3; i++)
@@ -99,8 +103,10 @@ int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set
     vol_extent(v, ext);
     double diag = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
     if (opt->algorithm == RC_FIXED && diag / opt->step > RC_MAX_STEPS) {
-        snprintf(err, 256, "step %g is too small for this volume: at most %d steps per ray "
-                 "(step >= %g)", opt->step, RC_MAX_STEPS, diag / RC_MAX_STEPS);
+        snprintf(err, 256,
+                 "step %g is too small for this volume: at most %d steps per ray "
+                 "(step >= %g)",
+                 opt->step, RC_MAX_STEPS, diag / RC_MAX_STEPS);
         return -1;
     }
     if (cam_setup(&f->camera, cp, ext, width, height, err) != 0) return -1;
@@ -129,8 +135,12 @@ void rc_frame_destroy(rc_frame *f) {
     f->brick_class = NULL;
 }
 
-rc_scratch *rc_scratch_new(void) { return calloc(1, sizeof(rc_scratch)); }
-void rc_scratch_free(rc_scratch *s) { free(s); }
+rc_scratch *rc_scratch_new(void) {
+    return calloc(1, sizeof(rc_scratch));
+}
+void rc_scratch_free(rc_scratch *s) {
+    free(s);
+}
 
 /* Per-ray context of the coherent walk. */
 typedef struct ray_ctx {
@@ -142,8 +152,7 @@ typedef struct ray_ctx {
 } ray_ctx;
 
 /* Integrates the segments of a split cell: slot `cur` up to s[0], then each split's new slot. */
-static int integrate_splits(ray_ctx *x, int cur, const double *s, const int *to, int n,
-                            double L) {
+static int integrate_splits(ray_ctx *x, int cur, const double *s, const int *to, int n, double L) {
     const mat_set *ms = &x->f->mats;
     double prev = 0;
     for (int i = 0; i < n; i++) {
@@ -359,8 +368,7 @@ static int fixed_ray(ray_ctx *x, double t0, double t1) {
     return 0;
 }
 
-void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
-                    rc_scratch *s) {
+void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s) {
     if (y0 < 0) y0 = 0;
     if (y1 > f->height) y1 = f->height;
     if (f->opt.algorithm == RC_REFERENCE) {

@@ -50,7 +50,7 @@ typedef struct rc_options {
 void rc_options_default(rc_options *o);
 
 typedef struct rc_frame {
-    const vol *v;       /* borrowed; must outlive the frame */
+    const vol *v; /* borrowed; must outlive the frame */
     cam camera;
     mat_set mats;
     rc_options opt;
@@ -60,16 +60,16 @@ typedef struct rc_frame {
 
 /* Counters of one tile (or, summed, of one frame). */
 typedef struct rc_stats {
-    uint64_t rays;             /* pixels rendered */
-    uint64_t rays_hit;         /* rays that met the box */
-    uint64_t early_terminated; /* rays stopped at min_transmittance */
+    uint64_t rays;                                    /* pixels rendered */
+    uint64_t rays_hit;                                /* rays that met the box */
+    uint64_t early_terminated;                        /* rays stopped at min_transmittance */
     uint64_t cells_blank, cells_voxel, cells_complex; /* cells visited, by class */
-    uint64_t bricks_skipped;   /* blank bricks passed whole */
-    uint64_t bricks_uniform;   /* one-material bricks integrated whole */
-    uint64_t splits_computed;  /* split points found from scratch */
-    uint64_t splits_reused;    /* split points found from a neighbour's seed */
-    uint64_t samples;          /* fixed-step samples */
-    uint64_t segments;         /* homogeneous segments integrated (exp evaluations) */
+    uint64_t bricks_skipped;                          /* blank bricks passed whole */
+    uint64_t bricks_uniform;                          /* one-material bricks integrated whole */
+    uint64_t splits_computed;                         /* split points found from scratch */
+    uint64_t splits_reused; /* split points found from a neighbour's seed */
+    uint64_t samples;       /* fixed-step samples */
+    uint64_t segments;      /* homogeneous segments integrated (exp evaluations) */
 } rc_stats;
 
 void rc_stats_add(rc_stats *acc, const rc_stats *s);
@@ -87,10 +87,9 @@ void rc_scratch_free(rc_scratch *s);
 /* Renders rows [y0, y1) into rgba (the whole frame's width*height*4 floats, linear). A pixel is
  * DESIGN.md "Pixels": RGB = accumulated colour + transmittance x background RGB, alpha =
  * 1 - transmittance x (1 - background alpha); over a transparent background the RGB is thus the
- * colour premultiplied by alpha. Writes only those rows. Adds its counters to *st. The tile's coherence state starts
- * empty in `s`, so the result depends only on the frame and [y0, y1). */
-void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
-                    rc_scratch *s);
+ * colour premultiplied by alpha. Writes only those rows. Adds its counters to *st. The tile's
+ * coherence state starts empty in `s`, so the result depends only on the frame and [y0, y1). */
+void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s);
 
 const char *rc_algorithm_name(rc_algorithm a);
 int rc_algorithm_parse(const char *s, rc_algorithm *out);

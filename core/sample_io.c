@@ -20,7 +20,7 @@ vol_type sio_volume_type(sio_type t) {
     return (unsigned)t <= SIO_F64 ? types[t] : VOL_F32;
 }
 
-static const char *const names[] = {"u8", "i8", "u16", "i16", "u32",
+static const char *const names[] = {"u8",  "i8",  "u16", "i16", "u32",
                                     "i32", "u64", "i64", "f32", "f64"};
 const char *sio_type_name(sio_type t) {
     return (unsigned)t <= SIO_F64 ? names[t] : "?";

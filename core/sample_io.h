@@ -64,8 +64,8 @@ int sio_host_big_endian(void);
 /* Reverses the bytes of each of `count` samples of `size` bytes, in place. */
 void sio_swap(uint8_t *p, size_t count, size_t size);
 
-/* Exactly `want` bytes from f's position into dst, in pieces that each add to prog (NULL ok). Returns 0, or -1 with why ("truncated: it
- * ends after N of M bytes", or the read error). */
+/* Exactly `want` bytes from f's position into dst, in pieces that each add to prog (NULL ok).
+ * Returns 0, or -1 with why ("truncated: it ends after N of M bytes", or the read error). */
 int sio_read_exact(FILE *f, uint8_t *dst, size_t want, vol_progress *prog, char why[160]);
 
 /* The nx*ny*nz samples of type t at src (host byte order) into v's samples (v of type

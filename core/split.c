@@ -9,8 +9,7 @@
  * equal samples stays exactly constant: a ray in a face or along an edge whose samples sit on a
  * material boundary sees exactly the boundary value, not a rounding hair above or below it
  * (which would flip the material of the whole segment). */
-void split_cubic_from_cell(const float c[8], const double p[3], const double u[3],
-                           split_cubic *q) {
+void split_cubic_from_cell(const float c[8], const double p[3], const double u[3], split_cubic *q) {
     double X0 = p[0], X1 = u[0], Y0 = p[1], Y1 = u[1], Z0 = p[2], Z1 = u[2];
     double h[2][3]; /* per z face: the quadratic after the x and y lerps */
     for (int z = 0; z < 2; z++) {
@@ -179,8 +178,8 @@ static void bisect_rec(bisect_ctx *b, double a, int sa, double c, int sc, int de
     bisect_rec(b, m, sm, c, sc, depth + 1);
 }
 
-int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s,
-                 int *to, int max, int *slot_in) {
+int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s, int *to,
+                 int max, int *slot_in) {
     bisect_ctx b = {q, ms, e, s, to, 0, max};
     int s0 = mat_slot_d(ms, split_eval(q, 0)), s1 = mat_slot_d(ms, split_eval(q, L));
     *slot_in = s0;

@@ -33,13 +33,12 @@ static inline double split_deriv(const split_cubic *q, double s) {
 
 /* The cubic along x(s) = p[0] + u[0] s (likewise y, z) through the cell with corners
  * c[x + 2y + 4z]; p in cell-local coordinates, u per unit s. */
-void split_cubic_from_cell(const float c[8], const double p[3], const double u[3],
-                           split_cubic *q);
+void split_cubic_from_cell(const float c[8], const double p[3], const double u[3], split_cubic *q);
 
 typedef struct split_crossing {
-    double a, b;     /* monotone bracket holding the root */
-    short boundary;  /* index into mat_set.bd */
-    signed char up;  /* 1: value rises through it (slot boundary -> boundary+1), 0: falls */
+    double a, b;    /* monotone bracket holding the root */
+    short boundary; /* index into mat_set.bd */
+    signed char up; /* 1: value rises through it (slot boundary -> boundary+1), 0: falls */
 } split_crossing;
 
 typedef struct split_plan {
@@ -61,8 +60,8 @@ int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
  * and split at its midpoint. Fills s[] (ascending) and to[] (the slot after each split), sets
  * *slot_in; returns the number of splits (at most max). Misses crossings that re-cross inside
  * one sampled interval: that is the paper's method's error, and why it is only a comparison. */
-int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s,
-                 int *to, int max, int *slot_in);
+int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s, int *to,
+                 int max, int *slot_in);
 
 /* Roots of a + b s + c s^2 in the open interval (lo, hi), ascending. Returns how many (0..2). */
 int split_quadratic_roots(double a, double b, double c, double lo, double hi, double r[2]);

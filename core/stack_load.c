@@ -482,10 +482,10 @@ vol *stack_load(const char *path, vol_progress *prog, char err[256]) {
                          a, base_name(names.names[0]), b);
             goto fail;
         }
-        uint8_t *dst = (uint8_t *)v->data + (size_t)k * slab;
-        if (rd->read(fh, scratch ? scratch : dst, why) != 0 ||
-            (scratch && keep_grey(scratch, dst, &in, t, why) != 0) ||
-            (t == VOL_F32 && all_finite((const float *)dst, &in, why) != 0)) {
+        void *slice = (uint8_t *)v->data + (size_t)k * slab;
+        if (rd->read(fh, scratch ? scratch : slice, why) != 0 ||
+            (scratch && keep_grey(scratch, slice, &in, t, why) != 0) ||
+            (t == VOL_F32 && all_finite(slice, &in, why) != 0)) {
             sio_fail(err, fpath, "%s%s", page_label(multi, page, pl), why);
             goto fail;
         }

@@ -30,18 +30,20 @@ int vol_type_parse(const char *s, vol_type *out) {
 
 size_t vol_type_size(vol_type t) {
     switch (t) {
-    case VOL_U8: return 1;
+    case VOL_U8:
+        return 1;
     case VOL_U16:
-    case VOL_I16: return 2;
-    default: return 4;
+    case VOL_I16:
+        return 2;
+    default:
+        return 4;
     }
 }
 
 vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double sz,
              char err[256]) {
     if (nx < 2 || ny < 2 || nz < 2 || nx > VOL_MAX_DIM || ny > VOL_MAX_DIM || nz > VOL_MAX_DIM) {
-        snprintf(err, 256, "dimensions %dx%dx%d: each must be in 2..%d", nx, ny, nz,
-                 VOL_MAX_DIM);
+        snprintf(err, 256, "dimensions %dx%dx%d: each must be in 2..%d", nx, ny, nz, VOL_MAX_DIM);
         return NULL;
     }
     if (!(isfinite(sx) && isfinite(sy) && isfinite(sz) && sx > 0 && sy > 0 && sz > 0)) {
@@ -93,23 +95,31 @@ void vol_extent(const vol *v, double ext[3]) {
 }
 
 /* One switch per cell, not per sample: this sits in the renderers' inner loop. */
-#define CORNERS(T)                                                                             \
-    do {                                                                                       \
-        const T *p = (const T *)v->data + b;                                                   \
-        c[0] = (float)p[0], c[1] = (float)p[1];                                                \
-        c[2] = (float)p[sy], c[3] = (float)p[sy + 1];                                          \
-        c[4] = (float)p[sz], c[5] = (float)p[sz + 1];                                          \
-        c[6] = (float)p[sz + sy], c[7] = (float)p[sz + sy + 1];                                \
+#define CORNERS(T)                                                                                 \
+    do {                                                                                           \
+        const T *p = (const T *)v->data + b;                                                       \
+        c[0] = (float)p[0], c[1] = (float)p[1];                                                    \
+        c[2] = (float)p[sy], c[3] = (float)p[sy + 1];                                              \
+        c[4] = (float)p[sz], c[5] = (float)p[sz + 1];                                              \
+        c[6] = (float)p[sz + sy], c[7] = (float)p[sz + sy + 1];                                    \
     } while (0)
 
 void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]) {
     size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
     size_t b = vol_index(v, i, j, k);
     switch (v->type) {
-    case VOL_U8: CORNERS(uint8_t); break;
-    case VOL_U16: CORNERS(uint16_t); break;
-    case VOL_I16: CORNERS(int16_t); break;
-    default: CORNERS(float); break;
+    case VOL_U8:
+        CORNERS(uint8_t);
+        break;
+    case VOL_U16:
+        CORNERS(uint16_t);
+        break;
+    case VOL_I16:
+        CORNERS(int16_t);
+        break;
+    default:
+        CORNERS(float);
+        break;
     }
 }
 
@@ -147,8 +157,7 @@ int vol_finish(vol *v, char err[256]) {
                 for (int i = i0; i <= i1; i++) {
                     float s = vol_at(v, idx + (size_t)i);
                     if (!isfinite(s)) {
-                        snprintf(err, 256, "sample (%d, %d, %d) is not a finite number", i, j,
-                                 k);
+                        snprintf(err, 256, "sample (%d, %d, %d) is not a finite number", i, j, k);
                         return -1;
                     }
                     if (s < mn) mn = s;

@@ -22,7 +22,7 @@ typedef enum { VOL_U8 = 0, VOL_U16, VOL_I16, VOL_F32 } vol_type;
 
 /* Largest accepted extent per axis and total sample count (guards allocations made from
  * user-given dimensions). */
-#define VOL_MAX_DIM 16384
+#define VOL_MAX_DIM     16384
 #define VOL_MAX_SAMPLES ((size_t)1 << 32)
 
 /* Bricks: the cells are grouped into blocks of VOL_BRICK^3 cells; each brick stores the min and
@@ -40,20 +40,19 @@ typedef struct vol_bricks {
 } vol_bricks;
 
 typedef struct vol {
-    int nx, ny, nz;       /* samples per axis, each >= 2 */
-    double sx, sy, sz;    /* spacing, world units, each > 0 and finite */
+    int nx, ny, nz;    /* samples per axis, each >= 2 */
+    double sx, sy, sz; /* spacing, world units, each > 0 and finite */
     vol_type type;
-    void *data;           /* nx*ny*nz samples of `type`, x fastest */
-    size_t bytes;         /* size of data */
-    float vmin, vmax;     /* value range, set by vol_finish() */
-    vol_bricks bricks;    /* set by vol_finish() */
-    uint64_t *hist;       /* VOL_HIST_BINS counts (histogram.h), set by vol_finish() */
+    void *data;        /* nx*ny*nz samples of `type`, x fastest */
+    size_t bytes;      /* size of data */
+    float vmin, vmax;  /* value range, set by vol_finish() */
+    vol_bricks bricks; /* set by vol_finish() */
+    uint64_t *hist;    /* VOL_HIST_BINS counts (histogram.h), set by vol_finish() */
 } vol;
 
 /* Allocates a volume with zeroed samples. Fails (returns NULL, fills err) on dims < 2 or
  * > VOL_MAX_DIM, a sample count over VOL_MAX_SAMPLES, bad spacing or out of memory. */
-vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double sz,
-             char err[256]);
+vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double sz, char err[256]);
 void vol_free(vol *v);
 
 /* Computes the value range, the brick grid and the histogram. Call once after the samples are
@@ -61,17 +60,21 @@ void vol_free(vol *v);
  * Returns 0, or -1 (err filled) when out of memory or a sample is NaN/infinite. */
 int vol_finish(vol *v, char err[256]);
 
-const char *vol_type_name(vol_type t);           /* "u8", "u16", "i16", "f32" */
+const char *vol_type_name(vol_type t);            /* "u8", "u16", "i16", "f32" */
 int vol_type_parse(const char *s, vol_type *out); /* 0 on success, -1 if unknown */
 size_t vol_type_size(vol_type t);
 
 /* Value of one sample (no bounds check: callers pass valid indices). */
 static inline float vol_at(const vol *v, size_t idx) {
     switch (v->type) {
-    case VOL_U8: return (float)((const uint8_t *)v->data)[idx];
-    case VOL_U16: return (float)((const uint16_t *)v->data)[idx];
-    case VOL_I16: return (float)((const int16_t *)v->data)[idx];
-    default: return ((const float *)v->data)[idx];
+    case VOL_U8:
+        return (float)((const uint8_t *)v->data)[idx];
+    case VOL_U16:
+        return (float)((const uint16_t *)v->data)[idx];
+    case VOL_I16:
+        return (float)((const int16_t *)v->data)[idx];
+    default:
+        return ((const float *)v->data)[idx];
     }
 }
 

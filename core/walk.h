@@ -5,9 +5,10 @@
  * crossing is the last one plus the constant |invV| (an addition per step: the paper's
  * "additions only" along a ray). (Across parallel rays the phase also differs by a constant, but
  * render.c computes each ray from the camera formula instead: summed increments drift in the
- * last bits, which matters for rays lying exactly in a sample plane.) The same walker runs on cells (scale 1) and on bricks (scale VOL_BRICK):
- * it visits the grid units between [t, t_end] in order, each once, with the parameter interval
- * the ray spends in it. Zero-length visits (a ray through an edge) are possible and harmless.
+ * last bits, which matters for rays lying exactly in a sample plane.) The same walker runs on cells
+ * (scale 1) and on bricks (scale VOL_BRICK): it visits the grid units between [t, t_end] in order,
+ * each once, with the parameter interval the ray spends in it. Zero-length visits (a ray through an
+ * edge) are possible and harmless.
  *
  * Header-only (static inline): the renderers' innermost loop. State is per ray. */
 #ifndef COHRAY_WALK_H
@@ -46,19 +47,19 @@ static inline void walk_ray_set(walk_ray *r, const double org[3], const double d
 }
 
 typedef struct walk {
-    int c[3];      /* current unit (cell or brick) */
-    int step[3];   /* -1, 0, +1 */
-    int lim[3];    /* the walk ends when c[k] would pass this (exclusive) */
-    double tn[3];  /* parameter of the next crossing per axis (INFINITY when v = 0) */
-    double dt[3];  /* |scale * inv| */
-    double t;      /* parameter where the current unit starts */
+    int c[3];     /* current unit (cell or brick) */
+    int step[3];  /* -1, 0, +1 */
+    int lim[3];   /* the walk ends when c[k] would pass this (exclusive) */
+    double tn[3]; /* parameter of the next crossing per axis (INFINITY when v = 0) */
+    double dt[3]; /* |scale * inv| */
+    double t;     /* parameter where the current unit starts */
 } walk;
 
 /* Starts a walk at parameter t over units of `scale` grid units, restricted to units
  * [lo[k], hi[k]] per axis (inclusive). The unit holding P(t) is found by floor, clamped into the
  * range, so entry points on a face land in the unit the ray is going into. */
-__attribute__((always_inline)) static inline void walk_begin(walk *w, const walk_ray *r, double t, double scale,
-                              const int lo[3], const int hi[3]) {
+__attribute__((always_inline)) static inline void
+walk_begin(walk *w, const walk_ray *r, double t, double scale, const int lo[3], const int hi[3]) {
     w->t = t;
     for (int k = 0; k < 3; k++) {
         double p = (r->p0[k] + t * r->v[k]) * (1.0 / scale);

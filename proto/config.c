@@ -221,8 +221,8 @@ static int get_dir(const char *path, const cJSON *v, char *out, size_t cap, char
 }
 
 /* [x, y, z] of finite numbers each > 0 (spacing) or of whole numbers in 2..16384 (dims). */
-static int get_triple(const char *path, const char *where, const cJSON *v, int whole,
-                      double out[3], char err[256]) {
+static int get_triple(const char *path, const char *where, const cJSON *v, int whole, double out[3],
+                      char err[256]) {
     int ok = cJSON_IsArray(v) && cJSON_GetArraySize(v) == 3;
     for (int a = 0; ok && a < 3; a++) {
         const cJSON *x = cJSON_GetArrayItem(v, a);
@@ -275,16 +275,17 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
         if (!cJSON_IsString(val[3]) || strcmp(val[3]->valuestring, "raw") != 0) {
             char g[64];
             got(g, val[3]);
-            return fail(err, "%s: %s.format must be \"raw\" (other formats are known by their "
-                             "file; %s)", path, where, g);
+            return fail(err,
+                        "%s: %s.format must be \"raw\" (other formats are known by their "
+                        "file; %s)",
+                        path, where, g);
         }
         e->raw = 1;
     }
     if (!e->raw) {
         for (int j = 4; j < 8; j++)
             if (val[j])
-                return fail(err, "%s: %s.%s is only for \"format\": \"raw\"", path, where,
-                            keys[j]);
+                return fail(err, "%s: %s.%s is only for \"format\": \"raw\"", path, where, keys[j]);
         return 0;
     }
     double dims[3];
@@ -292,16 +293,18 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
     if (get_triple(path, where, val[4], 1, dims, err)) return -1;
     for (int a = 0; a < 3; a++) e->desc.dims[a] = (int)dims[a];
     if (!val[5] || !cJSON_IsString(val[5]) || sio_type_parse(val[5]->valuestring, &e->desc.type))
-        return fail(err, "%s: %s.type is required for a raw file: one of u8, i8, u16, i16, u32, "
-                         "i32, u64, i64, f32, f64", path, where);
+        return fail(err,
+                    "%s: %s.type is required for a raw file: one of u8, i8, u16, i16, u32, "
+                    "i32, u64, i64, f32, f64",
+                    path, where);
     if (val[6]) {
         const char *s = cJSON_IsString(val[6]) ? val[6]->valuestring : "";
         if (strcmp(s, "little") && strcmp(s, "big"))
             return fail(err, "%s: %s.endian must be \"little\" or \"big\"", path, where);
         e->desc.big_endian = !strcmp(s, "big");
     } else if (sio_size(e->desc.type) > 1) {
-        return fail(err, "%s: %s.endian is required for %s samples (\"little\" or \"big\")",
-                    path, where, sio_type_name(e->desc.type));
+        return fail(err, "%s: %s.endian is required for %s samples (\"little\" or \"big\")", path,
+                    where, sio_type_name(e->desc.type));
     }
     if (val[7]) {
         double d;
@@ -333,10 +336,10 @@ static int get_volumes(const char *path, const cJSON *v, proto_config *c, char e
     return 0;
 }
 
-static const char *const config_keys[] = {
-    "listen",    "threads",        "cache_mib", "data_dir",           "web_dir",
-    "tile_rows", "max_body_bytes", "max_queue", "shutdown_timeout_s", "max_phantom_n",
-    "presets_dir", "volumes"};
+static const char *const config_keys[] = {"listen",         "threads",     "cache_mib",
+                                          "data_dir",       "web_dir",     "tile_rows",
+                                          "max_body_bytes", "max_queue",   "shutdown_timeout_s",
+                                          "max_phantom_n",  "presets_dir", "volumes"};
 #define NKEYS ((int)(sizeof config_keys / sizeof *config_keys))
 
 /* One member of the object into *c (k: its index in config_keys). */

@@ -16,9 +16,9 @@
 #define PROTO_MAX_VOLUMES 64
 
 typedef struct proto_volume_entry {
-    char id[128];      /* the catalog id (the cache checks its spelling) */
-    char path[512];    /* relative to data_dir */
-    int raw;           /* "format": "raw": desc holds what the file does not say */
+    char id[128];   /* the catalog id (the cache checks its spelling) */
+    char path[512]; /* relative to data_dir */
+    int raw;        /* "format": "raw": desc holds what the file does not say */
     vol_raw_desc desc;
     double spacing[3]; /* all 0: the file's own */
 } proto_volume_entry;

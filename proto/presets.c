@@ -107,7 +107,7 @@ char *proto_presets_json(const char *dir, char err[256]) {
         snprintf(err, 256, "presets directory %.200s: %s", dir, strerror(errno));
         return NULL;
     }
-    char *names[PRESET_MAX_FILES];
+    char *names[PRESET_MAX_FILES] = {0};
     int n = 0, rc = 0;
     struct dirent *de;
     while ((de = readdir(d)) && rc == 0) {

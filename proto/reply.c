@@ -59,8 +59,7 @@ static void add_load_progress(cJSON *o, double done, double total, int *bad) {
     add_num(p, "bytes_read", done, bad);
     add_num(p, "bytes_total", total, bad);
     if (total > 0)
-        add_num(p, "fraction", done >= total ? 1.0 : (double)(long)(done / total * 1e4) / 1e4,
-                bad);
+        add_num(p, "fraction", done >= total ? 1.0 : (double)(long)(done / total * 1e4) / 1e4, bad);
     else
         add_null(p, "fraction", bad);
 }

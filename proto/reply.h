@@ -52,7 +52,7 @@ typedef struct proto_render_progress {
     unsigned long long id; /* the server's sequence number of the render */
     char volume[128];
     int width, height;
-    int loading; /* 1: waiting for the volume; the tile counts are then 0 */
+    int loading;                  /* 1: waiting for the volume; the tile counts are then 0 */
     double load_done, load_total; /* while loading: the volume's sample bytes read, of */
     int tiles_done, tiles_total;
     double elapsed_ms; /* since the request arrived */

@@ -686,9 +686,12 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
         set_err(err, "cache_add_entry: bad arguments");
         return -1;
     }
-    if (!safe_name(id) || strlen(id) >= CACHE_ID_MAX || !strncmp(id, PH_PREFIX, strlen(PH_PREFIX))) {
-        set_err(err, "volume entry '%.100s': id must be 1..%d of [A-Za-z0-9._-], not starting "
-                     "with '.'", id, CACHE_ID_MAX - 1);
+    if (!safe_name(id) || strlen(id) >= CACHE_ID_MAX ||
+        !strncmp(id, PH_PREFIX, strlen(PH_PREFIX))) {
+        set_err(err,
+                "volume entry '%.100s': id must be 1..%d of [A-Za-z0-9._-], not starting "
+                "with '.'",
+                id, CACHE_ID_MAX - 1);
         return -1;
     }
     if (!data_dir) {
@@ -719,8 +722,10 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
              !(S_ISREG(st.st_mode) || S_ISDIR(st.st_mode)))
         set_err(err, "volume entry '%.100s': %.100s is not a file or directory", id, path);
     else if (!raw && !vol_load_supported(real))
-        set_err(err, "volume entry '%.100s': %.100s: unknown format (give \"format\": \"raw\" "
-                     "with dims and type for a headerless file)", id, path);
+        set_err(err,
+                "volume entry '%.100s': %.100s: unknown format (give \"format\": \"raw\" "
+                "with dims and type for a headerless file)",
+                id, path);
     else
         rc = 0;
     if (rc == 0) {

@@ -79,11 +79,11 @@ typedef struct cache_info {
     /* Known once loaded (zero/NaN before): */
     int nx, ny, nz;
     double sx, sy, sz;
-    const char *type;    /* vol_type_name, or NULL */
+    const char *type; /* vol_type_name, or NULL */
     double vmin, vmax;
-    size_t bytes;        /* samples + bricks */
-    double load_ms;      /* how long the last load took (also a failed one; NaN: none yet) */
-    char error[256];     /* why the last load failed, "" if it did not */
+    size_t bytes;    /* samples + bricks */
+    double load_ms;  /* how long the last load took (also a failed one; NaN: none yet) */
+    char error[256]; /* why the last load failed, "" if it did not */
     /* Bytes of sample data the load in flight (or the last one) has read, of how many (0:
      * not known yet; phantoms, generated rather than read, report none). */
     uint64_t load_done, load_total;

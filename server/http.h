@@ -25,12 +25,12 @@
 #include "pool.h"
 
 typedef struct http_options {
-    const char *host;    /* numeric address or name to listen on ("127.0.0.1", "::1", ...) */
-    int port;            /* 0: any free port (see http_port) */
-    const char *web_dir; /* static files for GET /; NULL or missing: those answer 404 */
-    int tile_rows;       /* scanlines per tile when a request gives none */
-    size_t max_body;     /* request bodies larger than this answer 413 */
-    int max_queue;       /* the pool's job limit (0 = none), to tell "busy" from "broken" */
+    const char *host;         /* numeric address or name to listen on ("127.0.0.1", "::1", ...) */
+    int port;                 /* 0: any free port (see http_port) */
+    const char *web_dir;      /* static files for GET /; NULL or missing: those answer 404 */
+    int tile_rows;            /* scanlines per tile when a request gives none */
+    size_t max_body;          /* request bodies larger than this answer 413 */
+    int max_queue;            /* the pool's job limit (0 = none), to tell "busy" from "broken" */
     const char *presets_json; /* the body of GET /api/presets (copied; NULL: an empty list) */
 } http_options;
 

@@ -25,8 +25,8 @@ static double thread_cpu_ms(void) {
     return (double)ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
-int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows,
-             int pool_threads, char err[256]) {
+int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows, int pool_threads,
+             char err[256]) {
     memset(j, 0, sizeof *j);
     pthread_mutex_init(&j->mu, NULL);
     pthread_cond_init(&j->cv, NULL);
@@ -121,7 +121,9 @@ int job_start(job *j, pool *p, job_done_fn on_done, void *user) {
     return pool_submit(p, &j->pj, j->ntiles, run_tile, job_finished, j);
 }
 
-void job_cancel(job *j) { pool_cancel(&j->pj); }
+void job_cancel(job *j) {
+    pool_cancel(&j->pj);
+}
 
 int job_wait(job *j, double timeout_s) {
     pthread_mutex_lock(&j->mu);

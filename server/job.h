@@ -26,16 +26,16 @@ typedef void (*job_done_fn)(job *j, void *user);
 
 struct job {
     rc_frame frame;
-    float *rgba;           /* width*height*4 linear floats, owned */
+    float *rgba; /* width*height*4 linear floats, owned */
     int tile_rows, ntiles;
-    rc_stats *tile_stats;  /* per tile, owned */
-    double *tile_ms;       /* per tile wall time, owned */
-    double *tile_cpu_ms;   /* per tile thread CPU time, owned */
-    rc_scratch **scratch;  /* per worker, owned */
+    rc_stats *tile_stats; /* per tile, owned */
+    double *tile_ms;      /* per tile wall time, owned */
+    double *tile_cpu_ms;  /* per tile thread CPU time, owned */
+    rc_scratch **scratch; /* per worker, owned */
     int nscratch;
     atomic_int tiles_done;
     atomic_int tiles_skipped;
-    double t_accept;       /* monotonic seconds: job_init */
+    double t_accept;                    /* monotonic seconds: job_init */
     atomic_llong t_first_ns, t_last_ns; /* first tile start, last tile end */
     pool_job pj;
     job_done_fn on_done;
@@ -52,8 +52,8 @@ struct job {
 /* Builds the frame (camera, materials, options from the request) for volume v. tile_rows: the
  * request's, else default_tile_rows. Returns 0, or -1 with err. Call job_destroy() after
  * either. */
-int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows,
-             int pool_threads, char err[256]);
+int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows, int pool_threads,
+             char err[256]);
 void job_destroy(job *j);
 
 /* Queues the tiles. Returns 0, or -1 when the pool refuses (full queue). Set j->should_stop

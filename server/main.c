@@ -293,8 +293,8 @@ int main(int argc, char **argv) {
     cache_set_max_phantom_n(c, cfg.max_phantom_n);
     for (int i = 0; i < cfg.nvolumes; i++) {
         const proto_volume_entry *ve = &cfg.volumes[i];
-        if (cache_add_entry(c, data_dir, ve->id, ve->path, ve->raw ? &ve->desc : NULL,
-                            ve->spacing, err) != 0) {
+        if (cache_add_entry(c, data_dir, ve->id, ve->path, ve->raw ? &ve->desc : NULL, ve->spacing,
+                            err) != 0) {
             fprintf(stderr, "cohray-server: config volumes[%d]: %s\n", i, err);
             goto done;
         }

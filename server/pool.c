@@ -27,7 +27,7 @@ typedef struct worker_slot {
 
 struct pool {
     pthread_mutex_t mu;
-    pthread_cond_t work; /* signalled when the run list gains a job, or on stop */
+    pthread_cond_t work;   /* signalled when the run list gains a job, or on stop */
     pool_job *head, *tail; /* run list: jobs with tasks to hand out */
     int njobs;             /* submitted and not yet complete */
     int max_jobs;          /* 0 = no limit */
@@ -42,7 +42,9 @@ static void set_err(char *err, const char *fmt, const char *what, int code) {
 }
 
 /* With p->mu held. */
-static int has_tasks(const pool_job *j) { return !j->cancelled && j->next < j->ntasks; }
+static int has_tasks(const pool_job *j) {
+    return !j->cancelled && j->next < j->ntasks;
+}
 
 /* With p->mu held. Unlinks j from the run list if it is there. O(run list), which is bounded
  * by max_jobs and only walked on cancel. */
@@ -227,10 +229,11 @@ void pool_free(pool *p) {
     free(p);
 }
 
-int pool_threads(const pool *p) { return p ? p->threads : 0; }
+int pool_threads(const pool *p) {
+    return p ? p->threads : 0;
+}
 
-int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done,
-                void *arg) {
+int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done, void *arg) {
     if (!p || !job || !fn || ntasks < 1) return -1;
     pthread_mutex_lock(&p->mu);
     if (p->stop || p->njobs == INT_MAX || (p->max_jobs > 0 && p->njobs >= p->max_jobs)) {

@@ -28,12 +28,12 @@ typedef struct pool_job {
     pool_done_fn done;
     void *arg;
     int ntasks;
-    int next;      /* next task to hand out */
-    int running;   /* tasks being run now */
-    int finished;  /* tasks run to completion */
-    int skipped;   /* tasks dropped by pool_cancel */
+    int next;     /* next task to hand out */
+    int running;  /* tasks being run now */
+    int finished; /* tasks run to completion */
+    int skipped;  /* tasks dropped by pool_cancel */
     int cancelled;
-    int completed; /* done has been (or is being) called; guards against a second call */
+    int completed;         /* done has been (or is being) called; guards against a second call */
     struct pool_job *link; /* run list */
     struct pool *pool;
 } pool_job;
@@ -51,8 +51,7 @@ int pool_threads(const pool *p);
 
 /* Queues a job. Returns 0, or -1 when the pool already holds max_jobs jobs (the caller answers
  * "busy") or ntasks < 1. done may be NULL. */
-int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done,
-                void *arg);
+int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done, void *arg);
 
 /* Drops the job's tasks not yet started (counted in skipped, so finished + skipped == ntasks
  * at done); done still runs once the running ones end, on the worker that ends the last one.

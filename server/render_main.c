@@ -183,7 +183,8 @@ int main(int argc, char **argv) {
         fprintf(stderr, "cohray-render: bad request: %s\n", err);
         return 1;
     }
-    _Static_assert((int)REQ_FMT_RAW == (int)ENC_RAW && (int)REQ_FMT_JPEG == (int)ENC_JPEG, "formats");
+    _Static_assert((int)REQ_FMT_RAW == (int)ENC_RAW && (int)REQ_FMT_JPEG == (int)ENC_JPEG,
+                   "formats");
     req_format fmt = req.format;
     if (out && !req.format_given && format_from_name(out, &fmt) != 0) fmt = REQ_FMT_PNG;
 
@@ -232,8 +233,8 @@ int main(int argc, char **argv) {
     t.queue_ms = 0; /* the CLI queues nothing before the pool */
     double te = job_now();
     if (out) {
-        if (enc_encode((enc_format)fmt, j.rgba, req.width, req.height, req.quality, &img,
-                       &img_len, err) ||
+        if (enc_encode((enc_format)fmt, j.rgba, req.width, req.height, req.quality, &img, &img_len,
+                       err) ||
             enc_write_file(out, img, img_len, err)) {
             fprintf(stderr, "cohray-render: %s: %s\n", out, err);
             job_destroy(&j);

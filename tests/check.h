@@ -8,25 +8,24 @@
 
 static int check_pass, check_fail;
 
-#define CHECK(cond, ...)                                                                  \
-    do {                                                                                  \
-        if (cond) {                                                                       \
-            check_pass++;                                                                 \
-        } else {                                                                          \
-            check_fail++;                                                                 \
-            fprintf(stderr, "%s:%d: FAIL %s: ", __FILE__, __LINE__, #cond);               \
-            fprintf(stderr, __VA_ARGS__);                                                 \
-            fputc('\n', stderr);                                                          \
-        }                                                                                 \
+#define CHECK(cond, ...)                                                                           \
+    do {                                                                                           \
+        if (cond) {                                                                                \
+            check_pass++;                                                                          \
+        } else {                                                                                   \
+            check_fail++;                                                                          \
+            fprintf(stderr, "%s:%d: FAIL %s: ", __FILE__, __LINE__, #cond);                        \
+            fprintf(stderr, __VA_ARGS__);                                                          \
+            fputc('\n', stderr);                                                                   \
+        }                                                                                          \
     } while (0)
 
 /* |a - b| <= tol, with a message showing both. */
-#define CHECK_NEAR(a, b, tol, what)                                                       \
-    CHECK(fabs((double)(a) - (double)(b)) <= (tol), "%s: %.9g vs %.9g (tol %.3g)", what, \
+#define CHECK_NEAR(a, b, tol, what)                                                                \
+    CHECK(fabs((double)(a) - (double)(b)) <= (tol), "%s: %.9g vs %.9g (tol %.3g)", what,           \
           (double)(a), (double)(b), (double)(tol))
 
-#define CHECK_DONE()                                                                      \
-    (printf("%s: %d passed, %d failed\n", __FILE__, check_pass, check_fail),             \
-     check_fail ? 1 : 0)
+#define CHECK_DONE()                                                                               \
+    (printf("%s: %d passed, %d failed\n", __FILE__, check_pass, check_fail), check_fail ? 1 : 0)
 
 #endif

@@ -12,7 +12,9 @@ static inline void sleep_us(long us) {
     while (nanosleep(&ts, &ts) != 0) {
     }
 }
-static inline void sleep_ms(long ms) { sleep_us(ms * 1000); }
+static inline void sleep_ms(long ms) {
+    sleep_us(ms * 1000);
+}
 
 static inline double now_s(void) {
     struct timespec ts;

@@ -18,9 +18,15 @@ static inline uint64_t rng_u64(void) {
     return rng_s;
 }
 /* Uniform in [0, 1). */
-static inline double urand(void) { return (double)(rng_u64() >> 11) * 0x1p-53; }
-static inline double urange(double a, double b) { return a + (b - a) * urand(); }
+static inline double urand(void) {
+    return (double)(rng_u64() >> 11) * 0x1p-53;
+}
+static inline double urange(double a, double b) {
+    return a + (b - a) * urand();
+}
 /* Uniform whole number in [a, b]. */
-static inline int irange(int a, int b) { return a + (int)(rng_u64() % (uint64_t)(b - a + 1)); }
+static inline int irange(int a, int b) {
+    return a + (int)(rng_u64() % (uint64_t)(b - a + 1));
+}
 
 #endif

@@ -252,8 +252,9 @@ static void test_catalog(pool *p) {
     CHECK(g.loaded && !g.loading && g.refs == 2, "loaded=%d refs=%d", g.loaded, g.refs);
     CHECK(g.nx == 8 && g.type && strcmp(g.type, "u8") == 0, "info dims/type");
     CHECK(g.vmin == 0 && g.vmax == 255 && g.sx == 1, "info range %g..%g", g.vmin, g.vmax);
-    CHECK(v && g.bytes == footprint(v) && g.bytes == 512 + 2 * 8 * sizeof(float) + VOL_HIST_BINS * 8, "bytes %zu",
-          g.bytes);
+    CHECK(v && g.bytes == footprint(v) &&
+              g.bytes == 512 + 2 * 8 * sizeof(float) + VOL_HIST_BINS * 8,
+          "bytes %zu", g.bytes);
     CHECK(g.load_ms >= 0, "load_ms %g", g.load_ms);
     cache_stats st;
     cache_get_stats(c, &st);

@@ -68,9 +68,15 @@ static uint64_t rng_next(void) {
     z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
     return z ^ (z >> 31);
 }
-static double rng_u(void) { return (double)(rng_next() >> 11) * (1.0 / 9007199254740992.0); }
-static int rng_int(int lo, int hi) { return lo + (int)(rng_next() % (uint64_t)(hi - lo + 1)); }
-static double rng_pick(const double *a, int n) { return a[rng_int(0, n - 1)]; }
+static double rng_u(void) {
+    return (double)(rng_next() >> 11) * (1.0 / 9007199254740992.0);
+}
+static int rng_int(int lo, int hi) {
+    return lo + (int)(rng_next() % (uint64_t)(hi - lo + 1));
+}
+static double rng_pick(const double *a, int n) {
+    return a[rng_int(0, n - 1)];
+}
 
 static double dot3(const double a[3], const double b[3]) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -135,12 +141,14 @@ static int or_slot(const or_mats *M, double v) {
 typedef struct {
     int persp, W, H;
     double f[3], r[3], u[3];
-    double base[3];   /* ortho: image plane centre; persp: eye */
-    double hw, hh;    /* ortho: view width/height; persp: t*W/H, t */
-    int line;         /* ortho: rays are whole lines (t unbounded below) */
+    double base[3]; /* ortho: image plane centre; persp: eye */
+    double hw, hh;  /* ortho: view width/height; persp: t*W/H, t */
+    int line;       /* ortho: rays are whole lines (t unbounded below) */
 } or_cam;
 
-static double deg(double a) { return a * M_PI / 180.0; }
+static double deg(double a) {
+    return a * M_PI / 180.0;
+}
 
 static void or_cam_angles(or_cam *c, int persp, double A, double E, double Q, double zoom,
                           double fov, const double ext[3], int W, int H) {
@@ -171,8 +179,8 @@ static void or_cam_angles(or_cam *c, int persp, double A, double E, double Q, do
 }
 
 static void or_cam_explicit(or_cam *c, int persp, const double eye[3], const double center[3],
-                            const double up[3], double zoom, double fov, const double ext[3],
-                            int W, int H, int line) {
+                            const double up[3], double zoom, double fov, const double ext[3], int W,
+                            int H, int line) {
     double R = 0.5 * sqrt(dot3(ext, ext));
     memset(c, 0, sizeof *c);
     c->persp = persp, c->W = W, c->H = H, c->line = line;
@@ -224,8 +232,7 @@ typedef struct {
 
 static double or_eval(const or_cell *C, double t) {
     double l[3];
-    for (int k = 0; k < 3; k++)
-        l[k] = (C->o[k] + t * C->d[k] - C->ci[k] * C->V->s[k]) / C->V->s[k];
+    for (int k = 0; k < 3; k++) l[k] = (C->o[k] + t * C->d[k] - C->ci[k] * C->V->s[k]) / C->V->s[k];
     const double *c = C->c;
     double x00 = c[0] + l[0] * (c[1] - c[0]), x10 = c[2] + l[0] * (c[3] - c[2]);
     double x01 = c[4] + l[0] * (c[5] - c[4]), x11 = c[6] + l[0] * (c[7] - c[6]);
@@ -238,8 +245,10 @@ static double or_bisect(const or_cell *C, double a, double b, double bnd, int pa
     for (int it = 0; it < 200; it++) {
         double m = 0.5 * (a + b);
         if (m <= a || m >= b) break;
-        if ((or_eval(C, m) > bnd) == pa) a = m;
-        else b = m;
+        if ((or_eval(C, m) > bnd) == pa)
+            a = m;
+        else
+            b = m;
     }
     return 0.5 * (a + b);
 }
@@ -291,8 +300,10 @@ static void or_interval(const or_mats *M, or_px *P, or_cell *C, double ta, doubl
             double disc = qb * qb - 4 * qa * qc;
             if (disc >= 0) {
                 double sq = sqrt(disc), q = -0.5 * (qb + (qb >= 0 ? sq : -sq));
-                if (q != 0) roots[nr++] = q / qa, roots[nr++] = qc / q;
-                else roots[nr++] = -qb / (2 * qa);
+                if (q != 0)
+                    roots[nr++] = q / qa, roots[nr++] = qc / q;
+                else
+                    roots[nr++] = -qb / (2 * qa);
             }
         }
     }
@@ -326,8 +337,8 @@ static void or_interval(const or_mats *M, or_px *P, or_cell *C, double ta, doubl
 }
 
 /* Clip the ray to the box; tmin is the lower bound of t (0, or -inf for whole lines). */
-static int or_clip(const or_vol *V, const double o[3], const double d[3], double tmin,
-                   double *t0, double *t1) {
+static int or_clip(const or_vol *V, const double o[3], const double d[3], double tmin, double *t0,
+                   double *t1) {
     double a = tmin, b = INFINITY;
     for (int k = 0; k < 3; k++) {
         double ext = (V->n[k] - 1) * V->s[k];
@@ -336,7 +347,11 @@ static int or_clip(const or_vol *V, const double o[3], const double d[3], double
             continue;
         }
         double ta = (0 - o[k]) / d[k], tb = (ext - o[k]) / d[k];
-        if (ta > tb) { double x = ta; ta = tb; tb = x; }
+        if (ta > tb) {
+            double x = ta;
+            ta = tb;
+            tb = x;
+        }
         if (ta > a) a = ta;
         if (tb < b) b = tb;
     }
@@ -377,7 +392,8 @@ static void or_trace(const or_vol *V, const or_mats *M, const double o[3], const
             for (int y = 0; y < 2; y++)
                 for (int x = 0; x < 2; x++) {
                     size_t idx = ((size_t)(C.ci[2] + z) * (size_t)V->n[1] + (size_t)(C.ci[1] + y)) *
-                                     (size_t)V->n[0] + (size_t)(C.ci[0] + x);
+                                     (size_t)V->n[0] +
+                                 (size_t)(C.ci[0] + x);
                     C.c[x + 2 * y + 4 * z] = V->val[idx];
                 }
         or_interval(M, P, &C, ta, tb);
@@ -436,27 +452,43 @@ static const double pal_f32[] = {0.1, 0.25, 0.5, 1.0, 1.5}; /* 0.1 is not a floa
 
 static const double *palette(vol_type t) {
     switch (t) {
-    case VOL_U8: return pal_u8;
-    case VOL_U16: return pal_u16;
-    case VOL_I16: return pal_i16;
-    default: return pal_f32;
+    case VOL_U8:
+        return pal_u8;
+    case VOL_U16:
+        return pal_u16;
+    case VOL_I16:
+        return pal_i16;
+    default:
+        return pal_f32;
     }
 }
 
 static void store_sample(vol *v, size_t idx, double x) {
     switch (v->type) {
-    case VOL_U8: ((uint8_t *)v->data)[idx] = (uint8_t)x; break;
-    case VOL_U16: ((uint16_t *)v->data)[idx] = (uint16_t)x; break;
-    case VOL_I16: ((int16_t *)v->data)[idx] = (int16_t)x; break;
-    default: ((float *)v->data)[idx] = (float)x; break;
+    case VOL_U8:
+        ((uint8_t *)v->data)[idx] = (uint8_t)x;
+        break;
+    case VOL_U16:
+        ((uint16_t *)v->data)[idx] = (uint16_t)x;
+        break;
+    case VOL_I16:
+        ((int16_t *)v->data)[idx] = (int16_t)x;
+        break;
+    default:
+        ((float *)v->data)[idx] = (float)x;
+        break;
     }
 }
 static double stored_value(vol_type t, double x) {
     switch (t) {
-    case VOL_U8: return (double)(uint8_t)x;
-    case VOL_U16: return (double)(uint16_t)x;
-    case VOL_I16: return (double)(int16_t)x;
-    default: return (double)(float)x;
+    case VOL_U8:
+        return (double)(uint8_t)x;
+    case VOL_U16:
+        return (double)(uint16_t)x;
+    case VOL_I16:
+        return (double)(int16_t)x;
+    default:
+        return (double)(float)x;
     }
 }
 
@@ -485,8 +517,8 @@ static int scene_volume(scene *S, vol_type t, int nx, int ny, int nz, const doub
                 int m = mode == 2 ? rng_int(0, 1) : mode;
                 if (m == 1) {
                     if (blob) {
-                        double r = sqrt((i - cx) * (i - cx) + (j - cy) * (j - cy) +
-                                        (k - cz) * (k - cz));
+                        double r =
+                            sqrt((i - cx) * (i - cx) + (j - cy) * (j - cy) + (k - cz) * (k - cz));
                         int lv = 4 - (int)(r / 1.6);
                         if (lv < 0) lv = 0;
                         x = pal[lv];
@@ -495,10 +527,18 @@ static int scene_volume(scene *S, vol_type t, int nx, int ny, int nz, const doub
                     }
                 } else {
                     switch (t) {
-                    case VOL_U8: x = rng_int(0, 255); break;
-                    case VOL_U16: x = rng_int(0, 65535); break;
-                    case VOL_I16: x = rng_int(-32768, 32767); break;
-                    default: x = -1 + 3 * rng_u(); break;
+                    case VOL_U8:
+                        x = rng_int(0, 255);
+                        break;
+                    case VOL_U16:
+                        x = rng_int(0, 65535);
+                        break;
+                    case VOL_I16:
+                        x = rng_int(-32768, 32767);
+                        break;
+                    default:
+                        x = -1 + 3 * rng_u();
+                        break;
                     }
                 }
                 store_sample(S->v, idx, x);
@@ -524,11 +564,13 @@ static int scene_materials(scene *S, vol_type t) {
     for (int q = 0; q < nsel; q++) {
         int kind = rng_int(0, 3);
         double x;
-        if (kind <= 1) x = pal[rng_int(0, 4)];
+        if (kind <= 1)
+            x = pal[rng_int(0, 4)];
         else if (kind == 2) {
             int a = rng_int(0, 3);
             x = 0.5 * (pal[a] + pal[a + 1]);
-        } else x = lo + (hi - lo) * rng_u();
+        } else
+            x = lo + (hi - lo) * rng_u();
         if (t != VOL_F32 && kind == 3) x = floor(x); /* integer boundaries on integer data */
         cand[nc++] = x;
     }
@@ -546,10 +588,14 @@ static int scene_materials(scene *S, vol_type t) {
         if (rng_int(0, 5) == 0) m->color[rng_int(0, 2)] = 1.0f;
         int wk = rng_int(0, 9);
         double w;
-        if (wk == 0) w = 0;
-        else if (wk <= 4) w = 0.02 + 0.5 * rng_u();
-        else if (wk <= 6) w = 0.5 + 3 * rng_u();
-        else if (wk == 7) w = 12;
+        if (wk == 0)
+            w = 0;
+        else if (wk <= 4)
+            w = 0.02 + 0.5 * rng_u();
+        else if (wk <= 6)
+            w = 0.5 + 3 * rng_u();
+        else if (wk == 7)
+            w = 12;
         else {
             static const double ops[] = {0.1, 0.3, 0.9, 0.999};
             double a = rng_pick(ops, 4);
@@ -630,13 +676,11 @@ static double img_diff(const double *a, const float *b, int W, int H, int *wi, i
 /* ------------------------------------------------------------------------------------------ */
 /* Case families                                                                              */
 
-enum { FAM_ORTHO, FAM_PERSP, FAM_EYE_PERSP, FAM_EYE_ORTHO, FAM_LEVELS, FAM_F32B, FAM_PLANE,
-       FAM_N };
-static const char *fam_name[FAM_N] = {"angles/ortho",      "angles/persp",
-                                      "explicit/persp",    "explicit/ortho",
-                                      "levels+boundaries", "f32 0.1 boundary",
+enum { FAM_ORTHO, FAM_PERSP, FAM_EYE_PERSP, FAM_EYE_ORTHO, FAM_LEVELS, FAM_F32B, FAM_PLANE, FAM_N };
+static const char *fam_name[FAM_N] = {"angles/ortho",       "angles/persp",      "explicit/persp",
+                                      "explicit/ortho",     "levels+boundaries", "f32 0.1 boundary",
                                       "exact in-plane rays"};
-static double fam_max[FAM_N][2];  /* [family][coherent, reference] */
+static double fam_max[FAM_N][2]; /* [family][coherent, reference] */
 static int fam_cases[FAM_N];
 static int fam_bad[FAM_N];
 static int reports_left = 25;
@@ -651,7 +695,8 @@ static const int size_set[][2] = {{17, 9}, {9, 17}, {8, 8}, {13, 11}, {1, 1}, {1
 
 static void random_bg(float bg[4]) {
     int k = rng_int(0, 3);
-    if (k == 0) bg[0] = bg[1] = bg[2] = 0, bg[3] = 1; /* default: opaque black */
+    if (k == 0)
+        bg[0] = bg[1] = bg[2] = 0, bg[3] = 1; /* default: opaque black */
     else {
         for (int c = 0; c < 3; c++) bg[c] = (float)rng_u();
         bg[3] = k == 1 ? 1.0f : k == 2 ? 0.0f : (float)rng_u();
@@ -687,8 +732,8 @@ static void diagnose(const scene *S, const cam_params *cp, const or_cam *oc, con
     fprintf(stderr, "    ray o (%.17g %.17g %.17g) d (%.17g %.17g %.17g) hit %d t [%.9g, %.9g]\n",
             o[0], o[1], o[2], d[0], d[1], d[2], hit, t0, t1);
     if (getenv("CONV_DUMP")) {
-        fprintf(stderr, "    DUMP n %d %d %d s %.17g %.17g %.17g type %s\n    DUMP vals", S->ov.n[0],
-                S->ov.n[1], S->ov.n[2], S->ov.s[0], S->ov.s[1], S->ov.s[2],
+        fprintf(stderr, "    DUMP n %d %d %d s %.17g %.17g %.17g type %s\n    DUMP vals",
+                S->ov.n[0], S->ov.n[1], S->ov.n[2], S->ov.s[0], S->ov.s[1], S->ov.s[2],
                 vol_type_name(S->v->type));
         for (int q = 0; q < S->ov.n[0] * S->ov.n[1] * S->ov.n[2]; q++)
             fprintf(stderr, " %.9g", S->ov.val[q]);
@@ -801,7 +846,7 @@ static void diagnose(const scene *S, const cam_params *cp, const or_cam *oc, con
  * envelope ("between sides", e.g. a ray crossing the plane inside the box). A pixel that is not
  * fragile, or lies outside the envelope, is a disagreement. The "exact in-plane" family, whose
  * inputs are exact, gets no such allowance. */
-static const double frag_shift[8][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1},
+static const double frag_shift[8][2] = {{1, 0}, {-1, 0}, {0, 1},  {0, -1},
                                         {1, 1}, {1, -1}, {-1, 1}, {-1, -1}};
 #define FRAG_EPS 1e-9
 
@@ -878,8 +923,7 @@ static void compare_case(int fam, const scene *S, const cam_params *cp, const or
         char err[256];
         int tiles = a == 0 ? rng_int(1, 3) : 1;
         if (proj_render(S, cp, algs[a], bg, W, H, tiles, out, err)) {
-            CHECK(0, "%s: rc_frame_init failed: %s (%s; %s)", fam_name[fam], err, S->desc,
-                  camdesc);
+            CHECK(0, "%s: rc_frame_init failed: %s (%s; %s)", fam_name[fam], err, S->desc, camdesc);
             continue;
         }
         double worst = 0; /* over the well-posed pixels */
@@ -939,9 +983,8 @@ static void compare_case(int fam, const scene *S, const cam_params *cp, const or
                             fprintf(stderr,
                                     "FRAGILE [%s] %s: %s; %s; %dx%d pixel (%d,%d): oracle (%.6g "
                                     "%.6g %.6g %.6g), project (%.6g %.6g %.6g %.6g): %s\n",
-                                    fam_name[fam], rc_algorithm_name(algs[a]), S->desc, camdesc,
-                                    W, H, i, j, r[0], r[1], r[2], r[3], g[0], g[1], g[2], g[3],
-                                    kind);
+                                    fam_name[fam], rc_algorithm_name(algs[a]), S->desc, camdesc, W,
+                                    H, i, j, r[0], r[1], r[2], r[3], g[0], g[1], g[2], g[3], kind);
                         }
                         continue;
                     }
@@ -957,15 +1000,17 @@ static void compare_case(int fam, const scene *S, const cam_params *cp, const or
                             "%.9g)\n",
                             fam_name[fam], rc_algorithm_name(algs[a]), S->desc, camdesc, W, H,
                             bg[0], bg[1], bg[2], bg[3], i, j,
-                            kind ? kind : face ? " [ray in a box face]" : "", r[0], r[1],
-                            r[2], r[3], g[0], g[1], g[2], g[3]);
+                            kind   ? kind
+                            : face ? " [ray in a box face]"
+                                   : "",
+                            r[0], r[1], r[2], r[3], g[0], g[1], g[2], g[3]);
                     if (getenv("CONV_DIAGNOSE")) diagnose(S, cp, oc, bg, W, H, i, j);
                 }
             }
         if (worst > fam_max[fam][a]) {
             fam_max[fam][a] = worst;
-            snprintf(fam_worst[fam][a], sizeof fam_worst[fam][a], "%s; %s; %dx%d", S->desc,
-                     camdesc, W, H);
+            snprintf(fam_worst[fam][a], sizeof fam_worst[fam][a], "%s; %s; %dx%d", S->desc, camdesc,
+                     W, H);
         }
         if (bad) fam_bad[fam]++;
         CHECK(bad == 0, "%s %s: %d pixels off, max diff %.3g", fam_name[fam],
@@ -977,8 +1022,8 @@ static void compare_case(int fam, const scene *S, const cam_params *cp, const or
 /* Compare cam_ray with the oracle's rays (direction; origin across the direction). */
 static double cam_ray_max;
 static int cam_ray_bad;
-static void compare_rays(const cam_params *cp, const or_cam *oc, const double ext[3], int W,
-                         int H, const char *camdesc) {
+static void compare_rays(const cam_params *cp, const or_cam *oc, const double ext[3], int W, int H,
+                         const char *camdesc) {
     cam c;
     char err[256];
     if (cam_setup(&c, cp, ext, W, H, err)) {
@@ -1150,8 +1195,9 @@ static void run_explicit(int fam, int persp, int ncases) {
                     if (d1 > TOL && d2 > TOL) {
                         eo_match_none++;
                         if (eo_match_none <= 3)
-                            fprintf(stderr, "NOTE explicit ortho matches neither reading "
-                                            "(plane %.3g, line %.3g): %s; %s; %dx%d\n",
+                            fprintf(stderr,
+                                    "NOTE explicit ortho matches neither reading "
+                                    "(plane %.3g, line %.3g): %s; %s; %dx%d\n",
                                     d1, d2, S.desc, cd, W, H);
                     }
                 }
@@ -1201,8 +1247,9 @@ static void run_f32_boundary(int ncases) {
             for (int c = 0; c < 3; c++) S.om.col[k][c] = S.m[k].color[c];
         }
         or_mats_build(&S.om);
-        snprintf(S.desc, sizeof S.desc, "f32 %dx%dx%d levels {0.1f..}, mats (-5,%.17g] (%.17g,0.25]",
-                 n[0], n[1], n[2], b, b);
+        snprintf(S.desc, sizeof S.desc,
+                 "f32 %dx%dx%d levels {0.1f..}, mats (-5,%.17g] (%.17g,0.25]", n[0], n[1], n[2], b,
+                 b);
         cam_params cp;
         cam_params_default(&cp);
         cp.projection = (q & 4) ? CAM_PERSPECTIVE : CAM_ORTHO;
@@ -1218,8 +1265,8 @@ static void run_f32_boundary(int ncases) {
         double *ref = malloc(sizeof(double) * 4 * (size_t)W * H);
         or_render(&S.ov, &S.om, &oc, bg, ref);
         char cd[120];
-        snprintf(cd, sizeof cd, "%s A %g E %g Q %g", cp.projection ? "persp" : "ortho",
-                 cp.azimuth, cp.elevation, cp.roll);
+        snprintf(cd, sizeof cd, "%s A %g E %g Q %g", cp.projection ? "persp" : "ortho", cp.azimuth,
+                 cp.elevation, cp.roll);
         compare_case(FAM_F32B, &S, &cp, &oc, bg, W, H, ref, cd);
         free(ref);
         scene_free(&S);
@@ -1252,8 +1299,10 @@ static void run_planes(int ncases) {
                                      : (rng_int(0, np - 2) + 0.5) * S.ov.s[k];
             cp.eye[k] = x, cp.center[k] = x, cp.up[k] = 0;
         }
-        if (inside) cp.eye[ax] = rng_int(1, S.ov.n[ax] - 2) * S.ov.s[ax] + 0.25 * S.ov.s[ax];
-        else cp.eye[ax] = sg > 0 ? -ext[ax] - 3 : 2 * ext[ax] + 3;
+        if (inside)
+            cp.eye[ax] = rng_int(1, S.ov.n[ax] - 2) * S.ov.s[ax] + 0.25 * S.ov.s[ax];
+        else
+            cp.eye[ax] = sg > 0 ? -ext[ax] - 3 : 2 * ext[ax] + 3;
         cp.center[ax] = cp.eye[ax] + (sg > 0 ? 4 : -4);
         cp.up[ux] = us;
         cp.zoom = rng_pick(zoom_set, 4);
@@ -1442,11 +1491,16 @@ static const char *hm_name[HM_N] = {
 static double hm_value(int c, int i, int j, int k) {
     switch (c) {
     case HM_SHEET_BOTH:
-    case HM_SHEET_EMPTY: return k == 1 ? 100 : 200;
-    case HM_RAMP: return k == 1 ? 100.0 * i : 0;
-    case HM_EDGE: return j == 1 && k == 1 ? 100 : 200;
-    case HM_MIDSHEET: return j == 1 ? 200 : 0;
-    default: return k == 0 ? 100 : 200;
+    case HM_SHEET_EMPTY:
+        return k == 1 ? 100 : 200;
+    case HM_RAMP:
+        return k == 1 ? 100.0 * i : 0;
+    case HM_EDGE:
+        return j == 1 && k == 1 ? 100 : 200;
+    case HM_MIDSHEET:
+        return j == 1 ? 200 : 0;
+    default:
+        return k == 0 ? 100 : 200;
     }
 }
 
@@ -1500,8 +1554,9 @@ static void test_handmade(void) {
                     }
                     or_mats_build(&S.om);
                     /* the ray: along +-x (dir 0/1) or +-y (dir 2/3) at the feature */
-                    double lat_y = c == HM_EDGE ? 1 : 0.5, lat_z = c == HM_FACE ? 0 :
-                                                                 c == HM_MIDSHEET ? 0.5 : 1;
+                    double lat_y = c == HM_EDGE ? 1 : 0.5, lat_z = c == HM_FACE       ? 0
+                                                                   : c == HM_MIDSHEET ? 0.5
+                                                                                      : 1;
                     cam_params cp;
                     cam_params_default(&cp);
                     cp.explicit_eye = 1;
@@ -1536,9 +1591,15 @@ static void test_handmade(void) {
                     case HM_SHEET_BOTH:
                     case HM_EDGE:
                     case HM_FACE:
-                    case HM_MIDSHEET: T = e2, col[0] = col[1] = col[2] = 1 - e2; break;
-                    case HM_SHEET_EMPTY: T = 1; break;
-                    case HM_RAMP: T = e1, col[0] = col[1] = col[2] = 1 - e1; break;
+                    case HM_MIDSHEET:
+                        T = e2, col[0] = col[1] = col[2] = 1 - e2;
+                        break;
+                    case HM_SHEET_EMPTY:
+                        T = 1;
+                        break;
+                    case HM_RAMP:
+                        T = e1, col[0] = col[1] = col[2] = 1 - e1;
+                        break;
                     }
                     for (int k = 0; k < 3; k++) want[k] = col[k] + T * bg[k];
                     want[3] = 1 - T * (1 - bg[3]);
@@ -1570,10 +1631,10 @@ static void test_handmade(void) {
                                         "(%g %g %g) up (0 0 1) bg (0.1 0.2 0.3 0.6): %s: "
                                         "expected (%.6g %.6g %.6g %.6g) got (%.6g %.6g %.6g "
                                         "%.6g)\n",
-                                        rc_algorithm_name(alg), proj ? "persp" : "ortho",
-                                        cp.eye[0], cp.eye[1], cp.eye[2], cp.center[0],
-                                        cp.center[1], cp.center[2], hm_name[c], want[0], want[1],
-                                        want[2], want[3], g[0], g[1], g[2], g[3]);
+                                        rc_algorithm_name(alg), proj ? "persp" : "ortho", cp.eye[0],
+                                        cp.eye[1], cp.eye[2], cp.center[0], cp.center[1],
+                                        cp.center[2], hm_name[c], want[0], want[1], want[2],
+                                        want[3], g[0], g[1], g[2], g[3]);
                         }
                         CHECK(d <= TOL, "hand-made %s %s %s: diff %.3g", hm_name[c],
                               vol_type_name(types[ty]), rc_algorithm_name(alg), d);
@@ -1599,7 +1660,8 @@ static void test_handmade(void) {
                                 hm_bad++;
                                 size_t q = 4 * ((size_t)wj * N9 + wi);
                                 if (ty == 0)
-                                fprintf(stderr,
+                                    fprintf(
+                                        stderr,
                                         "DISAGREE [hand-made 9x9] %s %s %s eye (%g %g %g) center "
                                         "(%g %g %g) up (0 0 1): %s: pixel (%d,%d) oracle (%.6g "
                                         "%.6g %.6g %.6g) got (%.6g %.6g %.6g %.6g)\n",
@@ -1621,7 +1683,9 @@ static void test_handmade(void) {
  * refuse it with a message naming the fields, and accept anything below. */
 static void test_wide_view(void) {
     double ext[3] = {4, 4, 4};
-    struct { double fov, zoom; } c[] = {{120, 0.5}, {90, 0.5}, {170, 0.9}, {179, 1}};
+    struct {
+        double fov, zoom;
+    } c[] = {{120, 0.5}, {90, 0.5}, {170, 0.9}, {179, 1}};
     for (size_t q = 0; q < sizeof c / sizeof c[0]; q++) {
         cam_params cp;
         cam_params_default(&cp);
@@ -1641,13 +1705,12 @@ static void test_wide_view(void) {
 /* Request JSON: the camera/material/background fields reach the core structs as DESIGN says.  */
 
 static void test_request(void) {
-    const char *js =
-        "{\"volume\":\"phantom:tangent:16\",\"width\":17,\"height\":9,"
-        "\"camera\":{\"projection\":\"perspective\",\"azimuth\":-90,\"elevation\":90,"
-        "\"roll\":180,\"zoom\":2,\"fov\":60},"
-        "\"materials\":[{\"range\":[10,20],\"color\":[1,0.5,0],\"opacity\":0.5},"
-        "{\"range\":[20,30],\"color\":[0,0,1],\"extinction\":0.25}],"
-        "\"background\":[0.25,0.5,0.75,0.5]}";
+    const char *js = "{\"volume\":\"phantom:tangent:16\",\"width\":17,\"height\":9,"
+                     "\"camera\":{\"projection\":\"perspective\",\"azimuth\":-90,\"elevation\":90,"
+                     "\"roll\":180,\"zoom\":2,\"fov\":60},"
+                     "\"materials\":[{\"range\":[10,20],\"color\":[1,0.5,0],\"opacity\":0.5},"
+                     "{\"range\":[20,30],\"color\":[0,0,1],\"extinction\":0.25}],"
+                     "\"background\":[0.25,0.5,0.75,0.5]}";
     proto_request r;
     char err[256] = "", field[64] = "";
     int rc = proto_request_parse(js, strlen(js), &r, err, field);
@@ -1655,8 +1718,7 @@ static void test_request(void) {
     if (rc) return;
     CHECK(r.width == 17 && r.height == 9, "size");
     CHECK(r.camera.projection == CAM_PERSPECTIVE, "projection");
-    CHECK(r.camera.azimuth == -90 && r.camera.elevation == 90 && r.camera.roll == 180,
-          "angles");
+    CHECK(r.camera.azimuth == -90 && r.camera.elevation == 90 && r.camera.roll == 180, "angles");
     CHECK(r.camera.zoom == 2 && r.camera.fov == 60, "zoom/fov");
     CHECK(r.nmat == 2, "nmat %d", r.nmat);
     for (int k = 0; k < r.nmat && k < 2; k++) {
@@ -1672,8 +1734,8 @@ static void test_request(void) {
     }
     CHECK(r.opt.background[0] == 0.25f && r.opt.background[1] == 0.5f &&
               r.opt.background[2] == 0.75f && r.opt.background[3] == 0.5f,
-          "background %g %g %g %g", r.opt.background[0], r.opt.background[1],
-          r.opt.background[2], r.opt.background[3]);
+          "background %g %g %g %g", r.opt.background[0], r.opt.background[1], r.opt.background[2],
+          r.opt.background[3]);
 
     /* default background: opaque black */
     const char *js2 = "{\"volume\":\"phantom:tangent:16\",\"width\":4,\"height\":4,"
@@ -1734,14 +1796,30 @@ static void test_png(void) {
             double h = (i + 0.5) / 255.0; /* near the rounding edge k + 0.5 */
             float v;
             switch (j) {
-            case 0: v = nextafterf((float)h, 0); break;
-            case 1: v = nextafterf((float)h, 2); break;
-            case 2: v = (float)(i / 255.0); break;
-            case 3: v = (float)h; break;
-            case 4: v = (float)(i / 255.0 - 1.0 / 512); break;
-            case 5: v = (float)(-0.5 + 2.0 * i / 255.0); break; /* clamps */
-            case 6: v = (float)(i / 255.0); break;
-            default: v = (float)((i % 256) / 256.0); break;
+            case 0:
+                v = nextafterf((float)h, 0);
+                break;
+            case 1:
+                v = nextafterf((float)h, 2);
+                break;
+            case 2:
+                v = (float)(i / 255.0);
+                break;
+            case 3:
+                v = (float)h;
+                break;
+            case 4:
+                v = (float)(i / 255.0 - 1.0 / 512);
+                break;
+            case 5:
+                v = (float)(-0.5 + 2.0 * i / 255.0);
+                break; /* clamps */
+            case 6:
+                v = (float)(i / 255.0);
+                break;
+            default:
+                v = (float)((i % 256) / 256.0);
+                break;
             }
             /* alpha 1 keeps straight == premultiplied; the alpha channel is tested in row 6 */
             p[0] = v, p[1] = 1 - v, p[2] = 0.5f * v, p[3] = j == 6 ? v : 1;
@@ -1771,8 +1849,8 @@ static void test_png(void) {
                     double g = back[4 * (j * W + i) + c] * 255.0;
                     if (fabs(g - e) > 1e-3) {
                         if (bad++ < 5)
-                            fprintf(stderr, "png: v %.9g -> %g, expected %g (row %d ch %d)\n", v,
-                                    g, e, j, c);
+                            fprintf(stderr, "png: v %.9g -> %g, expected %g (row %d ch %d)\n", v, g,
+                                    e, j, c);
                     }
                 }
     CHECK(bad == 0, "png 8-bit rounding: %d values off", bad);

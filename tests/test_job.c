@@ -28,7 +28,8 @@ static float *render(const vol *v, const char *proj, const char *alg, int rows, 
     pool *p = pool_new(threads, 0, err);
     job j;
     float *out = NULL;
-    if (p && job_init(&j, v, &r, 8, pool_threads(p), err) == 0 && job_start(&j, p, NULL, NULL) == 0) {
+    if (p && job_init(&j, v, &r, 8, pool_threads(p), err) == 0 &&
+        job_start(&j, p, NULL, NULL) == 0) {
         job_wait(&j, -1);
         out = malloc((size_t)r.width * r.height * 4 * sizeof(float));
         memcpy(out, j.rgba, (size_t)r.width * r.height * 4 * sizeof(float));
@@ -58,8 +59,10 @@ int main(void) {
             size_t bytes = 96 * 80 * 4 * sizeof(float);
             CHECK(memcmp(one, two, bytes) == 0 && memcmp(one, four, bytes) == 0,
                   "%s %s: images differ between 1, 2 and 4 threads", projs[p], algs[a]);
-            CHECK(memcmp(&s1, &s2, sizeof s1) == 0, "%s %s: counters differ between 1 and 2 "
-                  "threads", projs[p], algs[a]);
+            CHECK(memcmp(&s1, &s2, sizeof s1) == 0,
+                  "%s %s: counters differ between 1 and 2 "
+                  "threads",
+                  projs[p], algs[a]);
             int rows[3] = {1, 5, 80};
             for (int r = 0; r < 3; r++) {
                 rc_stats st;

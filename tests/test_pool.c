@@ -21,7 +21,7 @@
 typedef struct count_job {
     pool_job job;
     int ntasks, threads;
-    atomic_int *runs;         /* per task */
+    atomic_int *runs;             /* per task */
     atomic_int busy[MAX_WORKERS]; /* per worker: 1 while a task runs on it */
     atomic_int bad_worker, overlap, ended;
     long sleep_us;
@@ -88,14 +88,12 @@ static void test_exactly_once(void) {
             count_init(&c, sizes[s], t, sizes[s] < 100 ? 200 : 0);
             int rc = pool_run(p, c.ntasks, count_task, &c);
             CHECK(rc == 0, "pool_run threads %d ntasks %d: %d", t, c.ntasks, rc);
-            CHECK(runs_exactly_once(&c), "threads %d ntasks %d: a task ran != once", t,
-                  c.ntasks);
+            CHECK(runs_exactly_once(&c), "threads %d ntasks %d: a task ran != once", t, c.ntasks);
             CHECK(atomic_load(&c.ended) == c.ntasks, "pool_run returned after %d of %d tasks",
                   atomic_load(&c.ended), c.ntasks);
             CHECK(atomic_load(&c.bad_worker) == 0, "threads %d: %d bad worker indices", t,
                   atomic_load(&c.bad_worker));
-            CHECK(atomic_load(&c.overlap) == 0, "threads %d: worker index used twice at once",
-                  t);
+            CHECK(atomic_load(&c.overlap) == 0, "threads %d: worker index used twice at once", t);
             free(c.runs);
         }
 
@@ -111,16 +109,16 @@ static void test_exactly_once(void) {
         CHECK(atomic_load(&c.done_calls) == 1, "done ran %d times", atomic_load(&c.done_calls));
         CHECK(c.ended_at_done == c.ntasks, "done ran after %d of %d tasks", c.ended_at_done,
               c.ntasks);
-        CHECK(c.finished_at_done == c.ntasks && c.skipped_at_done == 0,
-              "finished %d skipped %d", c.finished_at_done, c.skipped_at_done);
+        CHECK(c.finished_at_done == c.ntasks && c.skipped_at_done == 0, "finished %d skipped %d",
+              c.finished_at_done, c.skipped_at_done);
         CHECK(runs_exactly_once(&c), "submit, threads %d: a task ran != once", t);
         CHECK(atomic_load(&c.bad_worker) == 0, "bad worker index");
         CHECK(pool_jobs(p) == 0, "pool_jobs %d after all done", pool_jobs(p));
         /* Cancel losing the race with completion (storage still alive): a no-op. */
         pool_cancel(&c.job);
         CHECK(atomic_load(&c.done_calls) == 1 && pool_jobs(p) == 0,
-              "cancel after completion: done %d times, pool_jobs %d",
-              atomic_load(&c.done_calls), pool_jobs(p));
+              "cancel after completion: done %d times, pool_jobs %d", atomic_load(&c.done_calls),
+              pool_jobs(p));
         free(c.runs);
         latch_destroy(&dl);
 
@@ -189,8 +187,8 @@ static void test_parallel(void) {
 typedef struct chain {
     pool *p;
     pool_job job;
-    int left;           /* jobs still to submit */
-    int jobs_in_done;   /* pool_jobs seen from done, should be 0 (this one is complete) */
+    int left;         /* jobs still to submit */
+    int jobs_in_done; /* pool_jobs seen from done, should be 0 (this one is complete) */
     atomic_int tasks;
     latch dl;
 } chain;
@@ -233,7 +231,7 @@ static void test_done_reenters(void) {
 /* ---- several submitting threads at once ---- */
 
 #define SUBMITTERS 4
-#define JOBS_EACH 40
+#define JOBS_EACH  40
 
 typedef struct submitter {
     pool *p;
@@ -349,8 +347,8 @@ static void test_fairness(void) {
         CHECK(f.small_before_large, "threads %d: small job completed after the large one", t);
         /* Round-robin gives the small job every other task: it is done after a handful of the
          * large job's 200; 50% would mean it waited in line. */
-        CHECK(f.large_at_small_done < 100, "threads %d: small job done after %d of 200 large",
-              t, f.large_at_small_done);
+        CHECK(f.large_at_small_done < 100, "threads %d: small job done after %d of 200 large", t,
+              f.large_at_small_done);
         CHECK(t != 1 || f.large_at_small_done <= 20,
               "one thread: small job done after %d large tasks (round-robin gives ~4)",
               f.large_at_small_done);
@@ -483,11 +481,10 @@ static void test_cancel(void) {
     CHECK(pool_jobs(p) == 2, "pool_jobs %d, want 2", pool_jobs(p));
     pool_cancel(&queued.job);
     CHECK(atomic_load(&queued.done_calls) == 1, "done did not run inside pool_cancel");
-    CHECK(atomic_load(&queued.done_calls) == 1 &&
-              pthread_equal(queued.done_thread, pthread_self()),
+    CHECK(atomic_load(&queued.done_calls) == 1 && pthread_equal(queued.done_thread, pthread_self()),
           "done of an idle cancelled job ran on another thread");
-    CHECK(queued.finished_at_done == 0 && queued.skipped_at_done == 10,
-          "finished %d skipped %d", queued.finished_at_done, queued.skipped_at_done);
+    CHECK(queued.finished_at_done == 0 && queued.skipped_at_done == 10, "finished %d skipped %d",
+          queued.finished_at_done, queued.skipped_at_done);
     CHECK(pool_jobs(p) == 1, "pool_jobs %d, want 1", pool_jobs(p));
     gate_open(&block);
     CHECK(latch_wait(&block.dl, 1), "blocking job never completed");
@@ -526,8 +523,8 @@ static void test_cancel_inside(void) {
         CHECK(atomic_load(&c.done_calls) == 1, "done ran %d times", atomic_load(&c.done_calls));
         CHECK(c.finished_at_done + c.skipped_at_done == c.ntasks, "finished %d + skipped %d",
               c.finished_at_done, c.skipped_at_done);
-        CHECK(c.finished_at_done >= 6 && c.skipped_at_done > 0, "threads %d: finished %d skipped %d",
-              t, c.finished_at_done, c.skipped_at_done);
+        CHECK(c.finished_at_done >= 6 && c.skipped_at_done > 0,
+              "threads %d: finished %d skipped %d", t, c.finished_at_done, c.skipped_at_done);
         CHECK(pool_jobs(p) == 0, "pool_jobs %d", pool_jobs(p));
         /* The pool still works afterwards. */
         count_job d;
@@ -606,8 +603,7 @@ static void test_max_jobs(void) {
           "pool_run after refusal");
     free(c.runs);
     gate_open(&extra);
-    CHECK(pool_submit(p, &extra.job, 1, gate_task, gate_done, &extra) == 0,
-          "submit after refusal");
+    CHECK(pool_submit(p, &extra.job, 1, gate_task, gate_done, &extra) == 0, "submit after refusal");
     CHECK(latch_wait(&extra.dl, 1), "job after refusal did not complete");
 
     /* Invalid input is refused, not crashed on. */
@@ -651,7 +647,8 @@ static void test_free_queued(void) {
     CHECK(dt >= 0.04, "pool_free returned after %.3f s, before the running task ended", dt);
     CHECK(atomic_load(&a.done_calls) == 1 && a.finished_at_done == 1,
           "running job: done %d finished %d", atomic_load(&a.done_calls), a.finished_at_done);
-    CHECK(!pthread_equal(a.done_thread, pthread_self()), "running job's done ran on pool_free's thread");
+    CHECK(!pthread_equal(a.done_thread, pthread_self()),
+          "running job's done ran on pool_free's thread");
     gate_job *q[2] = {&b, &c};
     for (int i = 0; i < 2; i++) {
         gate_job *g = q[i];
@@ -659,8 +656,7 @@ static void test_free_queued(void) {
         CHECK(atomic_load(&g->done_calls) == 1, "queued job %d: done ran %d times", i,
               atomic_load(&g->done_calls));
         CHECK(g->finished_at_done == 0 && g->skipped_at_done == n,
-              "queued job %d: finished %d skipped %d", i, g->finished_at_done,
-              g->skipped_at_done);
+              "queued job %d: finished %d skipped %d", i, g->finished_at_done, g->skipped_at_done);
         CHECK(pthread_equal(g->done_thread, pthread_self()),
               "queued job %d: done not on pool_free's thread", i);
     }

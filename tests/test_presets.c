@@ -52,9 +52,10 @@ static void test_dir(void) {
     write_bytes(".x.json", "wb", "broken", 6);
     write_bytes("readme.txt", "wb", "broken", 6);
     char *j = proto_presets_json(tmpdir, err);
-    CHECK(j && !strcmp(j, "{\"presets\":[{\"id\":\"a\",\"name\":\"a\",\"volume\":\"phantom:tangent\","
-                          "\"width\":32," M "},{\"id\":\"b\",\"name\":\"B\",\"volume\":\"phantom:ml\"," M
-                          "}]}"),
+    CHECK(j && !strcmp(j,
+                       "{\"presets\":[{\"id\":\"a\",\"name\":\"a\",\"volume\":\"phantom:tangent\","
+                       "\"width\":32," M
+                       "},{\"id\":\"b\",\"name\":\"B\",\"volume\":\"phantom:ml\"," M "}]}"),
           "two presets, hidden and non-JSON files skipped, size kept only when given: %s",
           j ? j : err);
     free(j);

@@ -57,10 +57,18 @@ static vol *random_vol(vol_type t, int nx, int ny, int nz, double lo, double hi,
             if (x > hi) x = hi;
         }
         switch (t) {
-        case VOL_U8: ((uint8_t *)v->data)[i] = (uint8_t)x; break;
-        case VOL_U16: ((uint16_t *)v->data)[i] = (uint16_t)x; break;
-        case VOL_I16: ((int16_t *)v->data)[i] = (int16_t)x; break;
-        default: ((float *)v->data)[i] = (float)x; break;
+        case VOL_U8:
+            ((uint8_t *)v->data)[i] = (uint8_t)x;
+            break;
+        case VOL_U16:
+            ((uint16_t *)v->data)[i] = (uint16_t)x;
+            break;
+        case VOL_I16:
+            ((int16_t *)v->data)[i] = (int16_t)x;
+            break;
+        default:
+            ((float *)v->data)[i] = (float)x;
+            break;
         }
     }
     vol_finish(v, err);
@@ -139,21 +147,22 @@ static void compare_coherent(const vol *v, const cam_params *cp, const mat_set *
         o.algorithm = RC_FIXED;
         o.step = 0.001;
         float *fx = render(v, cp, ms, &o, w, h, h, NULL);
-        fprintf(stderr, "worst pixel %zu (%zu,%zu): ref %.6f %.6f %.6f %.6f coh %.6f %.6f %.6f %.6f fixed %.6f %.6f %.6f %.6f\n",
-                px, px % w, px / w, ref[px*4], ref[px*4+1], ref[px*4+2], ref[px*4+3], coh[px*4], coh[px*4+1], coh[px*4+2], coh[px*4+3],
-                fx[px*4], fx[px*4+1], fx[px*4+2], fx[px*4+3]);
+        fprintf(stderr,
+                "worst pixel %zu (%zu,%zu): ref %.6f %.6f %.6f %.6f coh %.6f %.6f %.6f %.6f fixed "
+                "%.6f %.6f %.6f %.6f\n",
+                px, px % w, px / w, ref[px * 4], ref[px * 4 + 1], ref[px * 4 + 2], ref[px * 4 + 3],
+                coh[px * 4], coh[px * 4 + 1], coh[px * 4 + 2], coh[px * 4 + 3], fx[px * 4],
+                fx[px * 4 + 1], fx[px * 4 + 2], fx[px * 4 + 3]);
         free(fx);
         o.algorithm = RC_COHERENT;
     }
     CHECK(e <= EXACT_TOL, "%s: coherent vs reference max error %g (az %g el %g roll %g %s)", what,
-          e, cp->azimuth, cp->elevation, cp->roll,
-          cp->projection == CAM_ORTHO ? "ortho" : "persp");
+          e, cp->azimuth, cp->elevation, cp->roll, cp->projection == CAM_ORTHO ? "ortho" : "persp");
     /* With the default early termination the error stays within the transmittance left. */
     o.min_transmittance = RC_DEFAULT_MIN_TRANSMITTANCE;
     float *early = render(v, cp, ms, &o, w, h, 4, NULL);
     e = diff(ref, early, w, h);
-    CHECK(e <= RC_DEFAULT_MIN_TRANSMITTANCE + EXACT_TOL, "%s: early termination error %g", what,
-          e);
+    CHECK(e <= RC_DEFAULT_MIN_TRANSMITTANCE + EXACT_TOL, "%s: early termination error %g", what, e);
     free(ref), free(coh), free(early);
 }
 
@@ -297,8 +306,7 @@ static void test_reuse_and_tiles(void) {
         int rows[4] = {1, 3, 7, H};
         for (int r = 0; r < 4; r++) {
             float *c = render(v, &cp, &ms, &o, W, H, rows[r], NULL);
-            CHECK(diff(a, c, W, H) < 1e-5, "tile rows %d differ by %g", rows[r],
-                  diff(a, c, W, H));
+            CHECK(diff(a, c, W, H) < 1e-5, "tile rows %d differ by %g", rows[r], diff(a, c, W, H));
             free(c);
         }
         /* The bisection method too: its reuse test keeps the same tolerance e. */

@@ -1648,7 +1648,9 @@ static void test_sigterm(void) {
 #define RAW_NX 8
 #define RAW_NY 6
 #define RAW_NZ 5
-static int16_t raw_value(int i) { return (int16_t)((i * 37) % 1001 - 300); }
+static int16_t raw_value(int i) {
+    return (int16_t)((i * 37) % 1001 - 300);
+}
 
 static int write_text(const char *dir, const char *name, const char *text) {
     char p[600];
@@ -1931,11 +1933,10 @@ int main(void) {
     struct {
         const char *name;
         void (*fn)(void);
-    } own[] = {
-        {"eviction", test_eviction},
-        {"queue full", test_queue_full},
-        {"sigterm", test_sigterm},
-        {"catalog", test_catalog}};
+    } own[] = {{"eviction", test_eviction},
+               {"queue full", test_queue_full},
+               {"sigterm", test_sigterm},
+               {"catalog", test_catalog}};
     for (size_t i = 0; i < sizeof own / sizeof own[0]; i++) {
         double t0 = now_ms();
         int f0 = check_fail;

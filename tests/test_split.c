@@ -464,15 +464,15 @@ static void test_plan_solve_hard(void) {
            st.max_crossings, st.excused);
 }
 
-/* Regression (fixed in split.c): solve_one used to reject a converged iterate. When x is the root to the last ulp but
- * f(x) - v is a rounding residue of the "above" sign, x becomes the bracket end hi; the Newton
- * step g/f' is below half an ulp, so xn == x == hi, the safeguard "!(xn > lo && xn < hi)" fires
- * and replaces it by the midpoint of the whole bracket; from there every Newton step of this
- * concave piece overshoots onto hi again, so the solver bisects the bracket down to 1e-12 of its
- * width: 40 iterations instead of 1, seeded or not. Convergence is now tested first. The root is still right (within 1e-12 of the
- * bracket), only the cost is wrong; it hits ~0.1-5% of roots depending on the data (measured
- * above), and exactly the reuse case the seeds are for. A cubic from the random cells above
- * (values ~5e4, boundary 33.3, bracket [0, 1.539]): */
+/* Regression (fixed in split.c): solve_one used to reject a converged iterate. When x is the root
+ * to the last ulp but f(x) - v is a rounding residue of the "above" sign, x becomes the bracket end
+ * hi; the Newton step g/f' is below half an ulp, so xn == x == hi, the safeguard "!(xn > lo && xn <
+ * hi)" fires and replaces it by the midpoint of the whole bracket; from there every Newton step of
+ * this concave piece overshoots onto hi again, so the solver bisects the bracket down to 1e-12 of
+ * its width: 40 iterations instead of 1, seeded or not. Convergence is now tested first. The root
+ * is still right (within 1e-12 of the bracket), only the cost is wrong; it hits ~0.1-5% of roots
+ * depending on the data (measured above), and exactly the reuse case the seeds are for. A cubic
+ * from the random cells above (values ~5e4, boundary 33.3, bracket [0, 1.539]): */
 static void test_seed_converged(void) {
     split_cubic q = {-48966.665161589277, 43529.11011160916, 878.01280430510087,
                      -174.68702719178714};

@@ -47,7 +47,8 @@ static size_t deflate_to(const uint8_t *src, size_t n, uint8_t *out, size_t cap,
 /* ---- image stacks: tiny PNG and TIFF files written by hand ---- */
 
 static void be32(uint8_t *p, uint32_t v) {
-    p[0] = (uint8_t)(v >> 24), p[1] = (uint8_t)(v >> 16), p[2] = (uint8_t)(v >> 8), p[3] = (uint8_t)v;
+    p[0] = (uint8_t)(v >> 24), p[1] = (uint8_t)(v >> 16), p[2] = (uint8_t)(v >> 8),
+    p[3] = (uint8_t)v;
 }
 
 /* A PNG chunk: length, type, data, CRC over type and data. */
@@ -81,8 +82,12 @@ static void seed_png(const char *name, int w, int h, int bits) {
     put("stack", name, out, n, NULL, 0);
 }
 
-static void le16(uint8_t *p, unsigned v) { p[0] = (uint8_t)v, p[1] = (uint8_t)(v >> 8); }
-static void le32(uint8_t *p, uint32_t v) { le16(p, v & 0xffff), le16(p + 2, v >> 16); }
+static void le16(uint8_t *p, unsigned v) {
+    p[0] = (uint8_t)v, p[1] = (uint8_t)(v >> 8);
+}
+static void le32(uint8_t *p, uint32_t v) {
+    le16(p, v & 0xffff), le16(p + 2, v >> 16);
+}
 
 /* A little-endian classic TIFF of `pages` uncompressed grey w x h pages of `bits` (8 or 16),
  * sample format `fmt` (1 unsigned, 2 signed); each page: its IFD, then its pixels. */
@@ -94,10 +99,16 @@ static void seed_tiff(const char *name, int w, int h, int bits, int fmt, int pag
     for (int pg = 0; pg < pages; pg++) {
         const int ntag = 10;
         size_t ifd = n, pix = ifd + 2 + 12 * ntag + 4;
-        const unsigned tags[10][3] = {{256, 3, (unsigned)w}, {257, 3, (unsigned)h},
-                                      {258, 3, (unsigned)bits}, {259, 3, 1}, {262, 3, 1},
-                                      {273, 4, (unsigned)pix}, {277, 3, 1}, {278, 3, (unsigned)h},
-                                      {279, 4, (unsigned)img}, {339, 3, (unsigned)fmt}};
+        const unsigned tags[10][3] = {{256, 3, (unsigned)w},
+                                      {257, 3, (unsigned)h},
+                                      {258, 3, (unsigned)bits},
+                                      {259, 3, 1},
+                                      {262, 3, 1},
+                                      {273, 4, (unsigned)pix},
+                                      {277, 3, 1},
+                                      {278, 3, (unsigned)h},
+                                      {279, 4, (unsigned)img},
+                                      {339, 3, (unsigned)fmt}};
         le16(out + ifd, ntag);
         for (int t = 0; t < ntag; t++) {
             uint8_t *e = out + ifd + 2 + 12 * t;
@@ -225,7 +236,8 @@ int main(int argc, char **argv) {
     }
 
     /* ---- requests ---- */
-    puts2("request", "min.json", "{\"volume\": \"phantom:tangent\", \"width\": 64, \"height\": 64, \"materials\":"
+    puts2("request", "min.json",
+          "{\"volume\": \"phantom:tangent\", \"width\": 64, \"height\": 64, \"materials\":"
           " [{\"range\": [0, 1], \"color\": [1, 1, 1], \"extinction\": 1}]}");
     puts2("request", "full.json",
           "{\"volume\": \"phantom:tangent:128\", \"width\": 512, \"height\": 512,\n"
@@ -275,7 +287,8 @@ int main(int argc, char **argv) {
           "  \"data_dir\": \"data\",\n  \"web_dir\": \"web\",\n  \"tile_rows\": 8,\n"
           "  \"max_body_bytes\": 1048576,\n  \"max_queue\": 64,\n  \"shutdown_timeout_s\": 10,\n"
           "  \"max_phantom_n\": 512\n}\n");
-    puts2("config", "v6.json", "{\"listen\": \"[::1]:0\", \"threads\": 4, \"shutdown_timeout_s\": 0.5}");
+    puts2("config", "v6.json",
+          "{\"listen\": \"[::1]:0\", \"threads\": 4, \"shutdown_timeout_s\": 0.5}");
     puts2("config", "empty.json", "{}");
     return 0;
 }
