@@ -1,0 +1,190 @@
+// unit.mjs - the viewer's modules that need no page, under Node: web/state.js (the URL fragment
+// round trip, the request body, shell quoting of the curl command, run through a real sh),
+// web/camera.js (angles <-> frame, orbit, a preset's explicit eye/center/up as angles),
+// web/materials.js's colour helpers, and web/renderer.js's scheduling rules with fetch and image
+// decoding stubbed (which requests go, wait or are aborted; never two in flight).
+import { execFileSync } from 'node:child_process';
+import { checker } from './check.mjs';
+import * as S from '../../web/state.js';
+import * as C from '../../web/camera.js';
+
+const t = checker('unit.mjs');
+const close = (a, b, eps = 1e-9) => Math.abs(a - b) <= eps;
+const deg = Math.PI / 180;
+
+// ---- the fragment round trip ----
+{
+  const s = S.defaultState();
+  Object.assign(s, {
+    volume: 'phantom:ml:64', width: 320, height: 200, axis: '-z',
+    background: [0.1, 0.2, 0.3, 0], algorithm: 'fixed', step: 0.125, split: 'bisect', bisect_tol: 0.002, reuse: false,
+  });
+  s.camera = { projection: 'perspective', azimuth: -123.45, elevation: 89.99, roll: 179.5, zoom: 2.375, fov: 42 };
+  s.materials = [S.material(-0.5, 0.25, [0.1, 0.2, 1], 'opacity', 0.3), S.material(0.25, 1e-3 + 1, [1, 0.5, 0], 'extinction', 12.5)];
+  const h = S.toHash(s);
+  const back = S.fromHash(h);
+  t.ok(JSON.stringify(back.state) === JSON.stringify(s), 'fragment round trip gives the same state', `${h} -> ${JSON.stringify(back.state)}`);
+  t.ok(back.ignored.length === 0, 'fragment round trip ignores nothing', back.ignored.join());
+  t.ok(/materials=-0.5,0.25,0.1,0.2,1,0.3;0.25,1.001,1,0.5,0,w12.5/.test(h), 'materials use the GET /api/render syntax', h);
+  const bad = S.fromHash('#width=12px&materials=1,2,3&reuse=yes&bogus=1&volume=phantom:tangent');
+  t.ok(bad.state.width === 512 && bad.state.materials.length === 0 && bad.state.reuse === true && bad.state.volume === 'phantom:tangent',
+    'unreadable fragment values are not taken', JSON.stringify(bad.state));
+  t.ok(['width', 'materials', 'reuse', 'bogus'].every((k) => bad.ignored.includes(k)), 'and are listed as ignored', bad.ignored.join());
+}
+
+// ---- the request body ----
+{
+  const s = S.defaultState();
+  s.volume = 'phantom:tangent';
+  s.materials = [S.material(30, 100, [0.2, 0.4, 1], 'extinction', 0.02)];
+  let b = S.renderBody(s);
+  t.ok(b.format === 'png' && !('step' in b) && b.split === 'exact' && !('quality' in b) && !('fov' in b.camera),
+    'coherent body: png, split, no step/quality/fov', JSON.stringify(b));
+  t.ok(JSON.stringify(b.materials) === '[{"range":[30,100],"color":[0.2,0.4,1],"extinction":0.02}]', 'material as the request has it', JSON.stringify(b.materials));
+  s.algorithm = 'fixed';
+  s.step = 0;
+  s.camera.projection = 'perspective';
+  b = S.renderBody(s, { width: 64, height: 32, format: 'jpeg', quality: 70 });
+  t.ok(b.step === 0 && !('split' in b) && b.width === 64 && b.height === 32 && b.quality === 70 && b.camera.fov === 30,
+    'fixed preview body: step (even 0, the server judges it), size, jpeg quality, fov', JSON.stringify(b));
+}
+
+// ---- curl quoting, through a real shell ----
+{
+  const nasty = `it's "quoted" $HOME \`x\` \\ ;|&`;
+  const out = execFileSync('sh', ['-c', 'printf %s ' + S.shellQuote(nasty)]).toString();
+  t.ok(out === nasty, 'shellQuote survives sh', JSON.stringify(out));
+  const s = S.defaultState();
+  s.volume = "o'brien";
+  s.materials = [S.material(0, 1, [1, 1, 1], 'opacity', 0.5)];
+  const cmd = S.curlCommand('http://127.0.0.1:1', S.renderBody(s));
+  // Replace curl by a printer of its arguments: the body argument must be the JSON exactly.
+  const args = execFileSync('sh', ['-c', 'curl() { for a in "$@"; do printf "%s\\n" "$a"; done; }; ' + cmd]).toString().split('\n');
+  const i = args.indexOf('--data-binary');
+  t.ok(i >= 0 && args[i + 1] === JSON.stringify(S.renderBody(s)), 'curl command passes the exact JSON body', args.join(' | '));
+  t.ok(args.includes('http://127.0.0.1:1/api/render') && args[args.indexOf('-o') + 1] === 'out.png', 'curl command: URL and -o out.png', args.join(' | '));
+}
+
+// ---- camera ----
+{
+  let worst = 0, bad = '';
+  for (const A of [-170, -90, -30, 0, 45, 120, 180])
+    for (const E of [-89, -45, 0, 20, 60, 89])
+      for (const Q of [-150, -10, 0, 33, 179]) {
+        const f = C.frame(A, E, Q);
+        const a = C.anglesFromFrame(f.e, f.u, 0);
+        const err = Math.max(Math.abs(C.wrapAngle(a.azimuth - A)), Math.abs(a.elevation - E), Math.abs(C.wrapAngle(a.roll - Q)));
+        if (err > worst) { worst = err; bad = `${A},${E},${Q} -> ${JSON.stringify(a)}`; }
+      }
+  t.ok(worst <= 0.005, 'angles -> frame -> angles (to the 0.01 degree kept)', bad);
+
+  // At the pole the azimuth is free: the previous one is kept and the frame still matches.
+  const f = C.frame(70, 90, 15);
+  const a = C.anglesFromFrame(f.e, f.u, 70);
+  const g = C.frame(a.azimuth, a.elevation, a.roll);
+  t.ok(a.azimuth === 70 && C.vec.dot(f.u, g.u) > 0.99999, 'pole: azimuth kept, same up', JSON.stringify(a));
+
+  // README: A = E = 0 looks down -z with +x right and +y up.
+  const h = C.frame(0, 0, 0);
+  t.ok(close(h.e[2], 1) && close(h.r[0], 1) && close(h.u[1], 1), 'A = E = 0: eye on +z, +x right, +y up', JSON.stringify(h));
+
+  const cam = { projection: 'orthographic', azimuth: 30, elevation: 20, roll: 0, zoom: 1, fov: 30 };
+  const o = C.orbit(cam, 'y', 10, 0);
+  t.ok(o.azimuth === 40 && o.elevation === 20 && o.roll === 0, 'orbit about +y: only the azimuth turns', JSON.stringify(o));
+  const p = C.orbit(cam, 'y', 0, 15);
+  t.ok(p.azimuth === 30 && p.elevation === 35 && p.roll === 0, 'tilt: only the elevation changes', JSON.stringify(p));
+  // About +z: the eye turns about z, so its z component stays.
+  const z0 = C.frame(cam.azimuth, cam.elevation, cam.roll).e[2];
+  const oz = C.orbit(cam, 'z', 25, 0);
+  const z1 = C.frame(oz.azimuth, oz.elevation, oz.roll).e[2];
+  t.ok(Math.abs(z0 - z1) < 1e-3 && oz.azimuth !== cam.azimuth, 'orbit about +z keeps the eye height along z', `${z0} ${z1}`);
+  const r = C.rollBy(cam, 30);
+  t.ok(r.roll === -30 && r.azimuth === 30, 'roll changes only the roll', JSON.stringify(r));
+  t.ok(C.zoomBy(cam, 1e9).zoom === C.ZOOM_MAX && C.zoomBy(cam, 1.5).zoom === 1.5, 'zoom: multiplied, clamped', '');
+
+  // The CT preset's camera (config/presets): the same view direction and up, and the framing of
+  // the centre plane kept for perspective.
+  const pc = { projection: 'perspective', eye: [122, 650, 80], center: [122, 122, 80], up: [0, 0, 1], fov: 30 };
+  const ext = [255 * 0.957, 255 * 0.957, 107 * 1.5];
+  const pa = C.fromPresetCamera(pc, ext);
+  const pf = C.frame(pa.azimuth, pa.elevation, pa.roll);
+  t.ok(C.vec.dot(pf.e, [0, 1, 0]) > 0.99999 && C.vec.dot(pf.u, [0, 0, 1]) > 0.99999, 'preset eye/center/up -> the same direction and up', JSON.stringify(pa));
+  const R = C.vec.len(ext) / 2;
+  const want = 528 * Math.tan(15 * deg); // half the view height at the centre, preset camera
+  const got = (R / Math.sin(15 * deg)) * Math.tan((15 * deg) / pa.zoom);
+  t.ok(Math.abs(got - want) / want < 1e-3, 'preset perspective framing kept by the zoom', `${got} vs ${want}, zoom ${pa.zoom}`);
+  t.ok(C.nearestAxis([0.1, -0.2, 3]) === 'z' && C.nearestAxis([0, -1, 0.2]) === '-y', 'nearest axis of an up vector');
+  const home = C.homeCamera('z', cam);
+  const hf = C.frame(home.azimuth, home.elevation, home.roll);
+  t.ok(C.vec.dot(hf.u, [0, 0, 1]) > 0.99999 && close(C.vec.dot(hf.e, [0, 0, 1]), 0, 1e-6), 'home view for +z: level, z up', JSON.stringify(home));
+}
+
+// ---- colours: every 8-bit level survives picker -> request -> picker ----
+{
+  // materials.js touches the DOM only in its class; its helpers are plain.
+  const { colorHex, hexColor } = await import('../../web/materials.js');
+  let bad = -1;
+  for (let k = 0; k < 256; k++) {
+    const h = '#' + k.toString(16).padStart(2, '0').repeat(3);
+    const c = hexColor(h);
+    if (colorHex(c) !== h || Math.round(c[0] * 255) !== k) { bad = k; break; }
+  }
+  t.ok(bad < 0, 'colour picker levels round trip exactly', String(bad));
+}
+
+// ---- the renderer's scheduling, with fetch and image decoding stubbed ----
+{
+  const open = []; // requests in flight: {body, signal, resolve, reject}
+  let maxOpen = 0, sent = 0;
+  globalThis.createImageBitmap = async () => ({ close() {} });
+  globalThis.fetch = (url, opts) => new Promise((resolve, reject) => {
+    const r = { body: JSON.parse(opts.body), signal: opts.signal, resolve, reject };
+    sent++;
+    open.push(r);
+    maxOpen = Math.max(maxOpen, open.length);
+    opts.signal.addEventListener('abort', () => {
+      open.splice(open.indexOf(r), 1);
+      reject(new DOMException('aborted', 'AbortError'));
+    });
+  });
+  const answer = (r) => {
+    open.splice(open.indexOf(r), 1);
+    r.resolve({ ok: true, status: 200, headers: { get: (k) => (k === 'X-Cohray-Stats' ? '{"time_ms":{"total":5}}' : 'image/png') }, arrayBuffer: async () => new ArrayBuffer(4) });
+  };
+  const tick = () => new Promise((r) => setTimeout(r, 0));
+  const { Renderer } = await import('../../web/renderer.js');
+  const frames = [];
+  const R = new Renderer({ onFrame: (f) => frames.push(f), onError: (e) => frames.push({ error: e }) });
+  const st = (az) => {
+    const s = S.defaultState();
+    s.volume = 'phantom:tangent';
+    s.materials = [S.material(30, 100, [1, 1, 1], 'extinction', 0.1)];
+    s.camera.azimuth = az;
+    return s;
+  };
+  R.want(st(1), 'preview');
+  R.want(st(2), 'preview');
+  R.want(st(3), 'preview');
+  t.ok(sent === 1 && open[0].body.format === 'jpeg' && open[0].body.camera.azimuth === 1, 'previews: the first goes, later ones wait', `sent ${sent}`);
+  answer(open[0]);
+  await tick(); await tick(); await tick();
+  t.ok(frames.length === 1 && sent === 2 && open.length === 1 && open[0].body.camera.azimuth === 3, 'when it lands only the newest waiting one goes', `sent ${sent}, frames ${frames.length}, open ${open.map((r) => r.body.camera.azimuth)}`);
+  const stale = open[0];
+  R.want(st(4), 'full');
+  t.ok(stale.signal.aborted && sent === 3 && open.length === 1 && open[0].body.format === 'png' && open[0].body.camera.azimuth === 4, 'a full frame aborts the preview in flight and goes at once', `sent ${sent}`);
+  answer(open[0]);
+  await tick(); await tick(); await tick();
+  t.ok(frames.length === 2 && frames[1].kind === 'full' && frames[1].body.camera.azimuth === 4, 'the full frame is shown', JSON.stringify(frames.map((f) => f.kind)));
+  R.want(st(4), 'full');
+  t.ok(sent === 3, 'wanting what is shown sends nothing', `sent ${sent}`);
+  R.want(st(5), 'full');
+  R.want(st(4), 'full');
+  t.ok(sent === 4 && open.length === 0, 'going back to what is shown aborts the stale request', `sent ${sent}, open ${open.length}`);
+  R.want(st(6), 'full');
+  const slow = open[0];
+  R.want(st(7), 'preview');
+  t.ok(slow.signal.aborted && open.length === 1 && open[0].body.format === 'jpeg', 'a drag does not wait behind a slow full frame', '');
+  t.ok(maxOpen === 1, 'never more than one request in flight', `max ${maxOpen}`);
+}
+
+process.exitCode = t.summary() ? 1 : 0;

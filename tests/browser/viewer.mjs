@@ -1,0 +1,617 @@
+// viewer.mjs BASE_URL CHROMIUM OUT_DIR - the viewer (web/) driven in headless Chromium through
+// playwright-core, against a running cohray-server (tests/test_browser.sh starts it).
+//
+// What is checked, each a counted pass/fail, on what a user sees or what goes over the wire:
+//   - the default page applies the first preset (GET /api/presets) and shows a non-blank image
+//   - an image arrives and is not blank (the canvas's pixels: spread and non-background share)
+//   - drag orbits: azimuth changes in the state and the URL, previews (JPEG, smaller) go out
+//     during the drag, the exact PNG after, and the picture changes; keys, shift-drag (roll),
+//     wheel (zoom), double-click (reset), the projection toggle
+//   - at most one render request is in flight at any time; a stale slow one is aborted and the
+//     server counts it as cancelled
+//   - editing a material (colour in its row, range by dragging on the histogram) changes the
+//     request and the image
+//   - the stats panel shows the numbers of the X-Cohray-Stats header of the frame shown
+//   - bad requests (fixed step 0, a range with lo > hi) show the server's error text
+//   - "copy as curl", run by sh, writes the very bytes the page got, whose pixels (decoded here,
+//     not by the browser) equal the canvas's exactly
+//   - reload and a shared link restore the same state and the same pixels
+//   - a phone (390 x 844, touch): no horizontal overflow, the image on screen, pinch zooms and a
+//     finger drag orbits
+// Screenshots go to OUT_DIR.
+import { execFileSync } from 'node:child_process';
+import { createHash } from 'node:crypto';
+import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { chromium } from 'playwright-core';
+import { checker } from './check.mjs';
+import { decodePNG } from './png.mjs';
+
+const [BASE, CHROMIUM = '/usr/bin/chromium', OUT = 'tests/out/browser'] = process.argv.slice(2);
+if (!BASE) {
+  console.error('usage: node viewer.mjs BASE_URL [CHROMIUM] [OUT_DIR]');
+  process.exit(2);
+}
+const t = checker('viewer.mjs');
+const T0 = Date.now();
+const WAIT = 20000; // ms for any one frame (the slowest here takes well under a second)
+
+// The small scene most checks use: fast on two cores, asymmetric (two spheres in a cube).
+const SCENE =
+  '#volume=phantom:tangent:64&width=160&height=120&projection=orthographic&azimuth=30&elevation=20' +
+  '&roll=0&zoom=1&fov=30&axis=y&materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18' +
+  '&background=0,0,0,1&algorithm=coherent&step=0.5&split=exact&bisect_tol=0.01&reuse=true';
+
+// ---- helpers -----------------------------------------------------------------------------------
+
+const isRender = (r) => r.url().endsWith('/api/render') && r.method() === 'POST';
+
+// Every render request of a page, in event order: start/end sequence numbers, how it ended,
+// its JSON body, status, stats header and (for answers) the body bytes.
+function watch(page) {
+  const L = { seq: 0, renders: [], pageErrors: [] };
+  const find = (r) => L.renders.find((e) => e.req === r);
+  page.on('request', (r) => {
+    if (!isRender(r)) return;
+    let body = null;
+    try { body = JSON.parse(r.postData() || 'null'); } catch { body = null; }
+    L.renders.push({ req: r, body, start: ++L.seq, end: 0, ok: null, t: Date.now() });
+  });
+  page.on('requestfinished', (r) => { const e = find(r); if (e) { e.end = ++L.seq; e.ok = true; } });
+  page.on('requestfailed', (r) => {
+    const e = find(r);
+    if (e) { e.end = ++L.seq; e.ok = false; e.failure = r.failure() ? r.failure().errorText : '?'; }
+  });
+  page.on('response', (res) => {
+    const e = find(res.request());
+    if (!e) return;
+    e.status = res.status();
+    e.statsHeader = res.headers()['x-cohray-stats'] || null;
+    e.bytes = res.body().catch(() => null);
+  });
+  page.on('pageerror', (err) => L.pageErrors.push(err.message));
+  return L;
+}
+
+// Pairs of render requests that were in flight together: the older one completed (was not
+// aborted) after the newer one was sent. (A request whose end the browser never reported is
+// judged by the other checks: the view would not settle.)
+function overlaps(L) {
+  const bad = [];
+  for (const a of L.renders)
+    for (const b of L.renders)
+      if (a !== b && a.start < b.start && a.ok === true && a.end > b.start)
+        bad.push(`#${a.start}(${a.body && a.body.width}x${a.body && a.body.height}) still open at #${b.start}`);
+  const unended = L.renders.filter((e) => e.ok === null).length;
+  if (unended > 0) bad.push(`${unended} requests never ended`);
+  return bad;
+}
+
+const counters = (page) => page.evaluate(() => window.cohray.counters);
+const state = (page) => page.evaluate(() => window.cohray.state);
+
+async function settled(page, what) {
+  await page.waitForFunction(() => window.cohray && window.cohray.settled, null, { timeout: WAIT }).catch(() => {
+    throw new Error(`${what}: the frame of the current state did not arrive in ${WAIT} ms`);
+  });
+}
+
+// Waits until a full frame newer than `n` frames is shown and the view is settled.
+async function nextFull(page, n, what) {
+  await page.waitForFunction((n) => window.cohray && window.cohray.counters.full > n, n, { timeout: WAIT }).catch(() => {
+    throw new Error(`${what}: no new exact frame in ${WAIT} ms`);
+  });
+  await settled(page, what);
+}
+
+// The canvas's pixels (RGBA bytes) as the page shows them.
+async function pixels(page) {
+  const r = await page.evaluate(() => {
+    const c = document.getElementById('view');
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let s = '';
+    for (let i = 0; i < d.length; i += 8192) s += String.fromCharCode.apply(null, d.subarray(i, i + 8192));
+    return { w: c.width, h: c.height, b64: btoa(s) };
+  });
+  return { w: r.w, h: r.h, data: new Uint8Array(Buffer.from(r.b64, 'base64')) };
+}
+
+// Spread of the luminance and the share of pixels away from the background colour.
+function content(px, bg = [0, 0, 0]) {
+  const n = px.w * px.h;
+  let s = 0, s2 = 0, away = 0;
+  for (let i = 0; i < n; i++) {
+    const [r, g, b] = px.data.subarray(i * 4, i * 4 + 3);
+    const y = 0.299 * r + 0.587 * g + 0.114 * b;
+    s += y;
+    s2 += y * y;
+    if (Math.abs(r - bg[0]) + Math.abs(g - bg[1]) + Math.abs(b - bg[2]) > 24) away++;
+  }
+  const mean = s / n;
+  return { std: Math.sqrt(Math.max(0, s2 / n - mean * mean)), away: away / n };
+}
+
+// Mean absolute difference per channel (RGB), and the largest one.
+function diff(a, b) {
+  if (a.w !== b.w || a.h !== b.h) return { mean: Infinity, max: Infinity };
+  let s = 0, max = 0;
+  for (let i = 0; i < a.data.length; i++) {
+    if (i % 4 === 3) continue;
+    const d = Math.abs(a.data[i] - b.data[i]);
+    s += d;
+    if (d > max) max = d;
+  }
+  return { mean: s / ((a.data.length / 4) * 3), max };
+}
+
+const lastOk = (L) => [...L.renders].reverse().find((e) => e.ok && e.status === 200);
+const hashParam = (url, k) => new URLSearchParams(new URL(url).hash.slice(1)).get(k);
+
+// Runs one group of checks; an exception in it is one failure, and the run goes on.
+async function step(name, fn) {
+  try {
+    await fn();
+  } catch (e) {
+    t.broken(name, e);
+  }
+}
+
+// ---- the run -----------------------------------------------------------------------------------
+
+const browser = await chromium.launch({
+  executablePath: CHROMIUM,
+  headless: true,
+  args: ['--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update', '--no-first-run'],
+});
+const origin = new URL(BASE).origin;
+const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 } });
+await ctx.grantPermissions(['clipboard-read', 'clipboard-write'], { origin });
+const page = await ctx.newPage();
+const L = watch(page);
+let sharedUrl = '', sharedPixels = null;
+
+try {
+  await step('default page applies the first preset', async () => {
+    const presets = await fetch(BASE + '/api/presets').then((r) => (r.ok ? r.json() : null)).catch(() => null);
+    t.ok(presets && Array.isArray(presets.presets) && presets.presets.length > 0, 'GET /api/presets lists presets', JSON.stringify(presets));
+    await page.goto(BASE + '/');
+    await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(page, 'default page');
+    const s = await state(page);
+    const p = presets && presets.presets.find((x) => x.volume === 'ct-head');
+    t.ok(p && s.volume === 'ct-head', 'default page shows the ct-head preset', `volume ${s.volume}`);
+    if (p) {
+      const want = JSON.stringify(p.materials.map((m) => [m.range, m.color, m.extinction ?? m.opacity]));
+      const got = JSON.stringify(s.materials.map((m) => [[m.lo, m.hi], m.color, m.value]));
+      t.ok(want === got, 'the preset\'s materials are in the state', `${got} vs ${want}`);
+    }
+    const c = content(await pixels(page));
+    t.ok(c.std > 8 && c.away > 0.03, 'the preset\'s image is not blank', JSON.stringify(c));
+    const info = await page.locator('#vol-info').innerText();
+    t.ok(/48 × 48 × 24/.test(info) && /i16/.test(info) && /5 × 5 × 6\.5/.test(info), 'volume panel: dims, type, spacing', info.replace(/\n/g, ' '));
+    // The histogram is there when the readout counts voxels under the pointer.
+    await page.waitForFunction(() => !document.querySelector('#vol-info').innerText.includes('no histogram') && window.cohray.volume, null, { timeout: 3000 }).catch(() => {});
+    const hb = await page.locator('#histogram').boundingBox();
+    await page.mouse.move(hb.x + hb.width * 0.02, hb.y + hb.height / 2);
+    const ro = await page.locator('#hist-readout').innerText();
+    t.ok(/voxels/.test(ro), 'histogram shown (the readout counts voxels)', ro);
+    await page.screenshot({ path: join(OUT, 'desktop-preset.png') });
+  });
+
+  await step('image arrives and is not blank', async () => {
+    const n = (await counters(page)).full;
+    await page.goto(BASE + '/' + SCENE);
+    await page.waitForFunction((n) => window.cohray && window.cohray.counters.full >= 1, n, { timeout: WAIT });
+    await settled(page, 'scene');
+    const px = await pixels(page);
+    const c = content(px);
+    t.ok(px.w === 160 && px.h === 120, 'canvas holds the frame at its size', `${px.w}x${px.h}`);
+    t.ok(c.std > 12 && c.away > 0.1, 'image is not blank (luminance std > 12, > 10% off the background)', JSON.stringify(c));
+    const e = lastOk(L);
+    t.ok(e && e.body.format === 'png' && e.body.width === 160 && e.body.volume === 'phantom:tangent:64', 'exact frame is a PNG of the state', JSON.stringify(e && e.body));
+  });
+
+  await step('drag orbits', async () => {
+    const before = await state(page);
+    const px0 = await pixels(page);
+    const n = (await counters(page)).full;
+    const first = L.renders.length;
+    const bb = await page.locator('#view').boundingBox();
+    const cx = bb.x + bb.width / 2, cy = bb.y + bb.height / 2;
+    await page.mouse.move(cx, cy);
+    await page.mouse.down();
+    for (let i = 1; i <= 12; i++) {
+      await page.mouse.move(cx + i * 10, cy + i * 2);
+      await page.waitForTimeout(25);
+    }
+    await page.mouse.up();
+    await nextFull(page, n, 'drag');
+    const after = await state(page);
+    const dragReqs = L.renders.slice(first);
+    t.ok(Math.abs(after.camera.azimuth - before.camera.azimuth) > 10, 'drag changes the azimuth', `${before.camera.azimuth} -> ${after.camera.azimuth}`);
+    t.ok(Number(hashParam(page.url(), 'azimuth')) === after.camera.azimuth, 'URL holds the new azimuth', page.url());
+    t.ok(dragReqs.some((e) => e.body.format === 'jpeg' && e.body.width < 160), 'previews during the drag: smaller JPEGs',
+      dragReqs.map((e) => `${e.body.width}x${e.body.height} ${e.body.format}`).join(', '));
+    const last = dragReqs[dragReqs.length - 1];
+    t.ok(last && last.body.format === 'png' && last.body.width === 160 && last.body.camera.azimuth === after.camera.azimuth,
+      'after release: the exact PNG of the new view', JSON.stringify(last && last.body.camera));
+    const d = diff(px0, await pixels(page));
+    t.ok(d.mean > 2, 'the new image differs', JSON.stringify(d));
+  });
+
+  await step('keys, shift-drag, wheel, double-click, projection', async () => {
+    let s0 = await state(page);
+    let n = (await counters(page)).full;
+    await page.locator('#view').focus();
+    await page.keyboard.press('ArrowLeft');
+    await nextFull(page, n, 'key');
+    let s1 = await state(page);
+    t.ok(Math.abs(s1.camera.azimuth - s0.camera.azimuth - 5) < 0.02 && s1.camera.elevation === s0.camera.elevation,
+      'ArrowLeft turns 5 degrees about the up axis', `${s0.camera.azimuth} -> ${s1.camera.azimuth}`);
+
+    // Shift-drag: a quarter circle around the centre rolls the picture, the view direction stays.
+    const bb = await page.locator('#view').boundingBox();
+    const cx = bb.x + bb.width / 2, cy = bb.y + bb.height / 2, r = Math.min(bb.width, bb.height) * 0.35;
+    n = (await counters(page)).full;
+    await page.keyboard.down('Shift');
+    await page.mouse.move(cx + r, cy);
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) {
+      const a = (i / 6) * (Math.PI / 2);
+      await page.mouse.move(cx + r * Math.cos(a), cy + r * Math.sin(a));
+      await page.waitForTimeout(20);
+    }
+    await page.mouse.up();
+    await page.keyboard.up('Shift');
+    await nextFull(page, n, 'roll');
+    const s2 = await state(page);
+    t.ok(Math.abs(Math.abs(s2.camera.roll - s1.camera.roll) - 90) < 3 && s2.camera.azimuth === s1.camera.azimuth,
+      'shift-drag a quarter turn rolls 90 degrees, azimuth kept', `${s1.camera.roll} -> ${s2.camera.roll}`);
+
+    // Wheel: zoom in, several events in a burst.
+    n = (await counters(page)).full;
+    await page.mouse.move(cx, cy);
+    for (let i = 0; i < 6; i++) {
+      await page.mouse.wheel(0, -100);
+      await page.waitForTimeout(15);
+    }
+    await nextFull(page, n, 'wheel');
+    const s3 = await state(page);
+    t.ok(s3.camera.zoom > 1.5 * s2.camera.zoom, 'wheel up zooms in', `${s2.camera.zoom} -> ${s3.camera.zoom}`);
+
+    n = (await counters(page)).full;
+    await page.locator('#view').dblclick();
+    await nextFull(page, n, 'reset');
+    const s4 = await state(page);
+    t.ok(s4.camera.azimuth === 0 && s4.camera.elevation === 0 && s4.camera.roll === 0 && s4.camera.zoom === 1, 'double-click resets the camera', JSON.stringify(s4.camera));
+
+    const px0 = await pixels(page);
+    n = (await counters(page)).full;
+    await page.click('#proj-persp');
+    await nextFull(page, n, 'perspective');
+    const s5 = await state(page);
+    const e = lastOk(L);
+    t.ok(s5.camera.projection === 'perspective' && e.body.camera.projection === 'perspective' && e.body.camera.fov === 30,
+      'projection toggle asks for perspective (with its fov)', JSON.stringify(e.body.camera));
+    t.ok(diff(px0, await pixels(page)).mean > 0.5, 'and the image changes', '');
+    // Back to the scene's view for the rest.
+    n = (await counters(page)).full;
+    await page.evaluate((h) => { location.hash = h; }, SCENE.slice(1));
+    await nextFull(page, n, 'hash edit');
+    s0 = await state(page);
+    t.ok(s0.camera.projection === 'orthographic' && s0.camera.azimuth === 30, 'editing the URL by hand applies it', JSON.stringify(s0.camera));
+  });
+
+  await step('stale slow request is aborted, the server cancels it', async () => {
+    const st0 = await fetch(BASE + '/api/stats').then((r) => r.json());
+    const first = L.renders.length;
+    await page.selectOption('#algorithm', 'reference');
+    await settled(page, 'reference');
+    await page.selectOption('#size', '1024x1024');
+    await page.waitForFunction(() => window.cohray.counters.sent > 0 && document.getElementById('busy').hidden === false, null, { timeout: WAIT });
+    await page.waitForTimeout(300);
+    await page.selectOption('#algorithm', 'coherent');
+    await settled(page, 'back to coherent');
+    const big = L.renders.slice(first).find((e) => e.body.width === 1024 && e.body.algorithm === 'reference');
+    t.ok(big && big.ok === false && /ABORT/i.test(big.failure || ''), 'the slow reference frame was aborted by the new one', big ? `${big.ok} ${big.failure}` : 'not sent');
+    const fin = L.renders.slice(first).pop();
+    t.ok(fin.ok && fin.body.width === 1024 && fin.body.algorithm === 'coherent', 'the new frame arrived', JSON.stringify(fin.body).slice(0, 120));
+    let cancelled = 0;
+    for (let i = 0; i < 40 && cancelled <= st0.renders.cancelled; i++) {
+      cancelled = (await fetch(BASE + '/api/stats').then((r) => r.json())).renders.cancelled;
+      if (cancelled <= st0.renders.cancelled) await new Promise((r) => setTimeout(r, 100));
+    }
+    t.ok(cancelled > st0.renders.cancelled, 'the server counts the aborted render as cancelled', `${st0.renders.cancelled} -> ${cancelled}`);
+    await page.selectOption('#size', '160x120');
+    await settled(page, 'small again');
+  });
+
+  await step('editing a material', async () => {
+    const px0 = await pixels(page);
+    let n = (await counters(page)).full;
+    await page.locator('#materials .mat[data-index="0"] .mat-color').fill('#ff0000');
+    await nextFull(page, n, 'colour');
+    let e = lastOk(L);
+    t.ok(JSON.stringify(e.body.materials[0].color) === '[1,0,0]', 'colour picker -> request colour [1,0,0]', JSON.stringify(e.body.materials[0]));
+    const px1 = await pixels(page);
+    t.ok(diff(px0, px1).mean > 1, 'new colour changes the image', JSON.stringify(diff(px0, px1)));
+
+    // Drag material 1's lower edge (value 30) on the histogram up to about 66, past the cube's
+    // value (60): the cube leaves material 1.
+    const s0 = await state(page);
+    const hb = await page.locator('#histogram').boundingBox();
+    const dom = await page.evaluate(() => window.cohray.histogramDomain);
+    const x = (v) => hb.x + ((v - dom[0]) / (dom[1] - dom[0])) * hb.width;
+    n = (await counters(page)).full;
+    await page.mouse.move(x(30), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) {
+      await page.mouse.move(x(30 + 6 * i), hb.y + hb.height * 0.5);
+      await page.waitForTimeout(20);
+    }
+    await page.mouse.up();
+    await nextFull(page, n, 'histogram drag');
+    const s1 = await state(page);
+    const m0 = s1.materials[0];
+    t.ok(m0.lo > 62 && m0.lo < 70 && m0.hi === s0.materials[0].hi, 'histogram drag moves the range edge', JSON.stringify(s1.materials.map((m) => [m.lo, m.hi])));
+    const rowLo = await page.locator('#materials .mat[data-index="0"] .mat-lo').inputValue();
+    t.ok(Number(rowLo) === m0.lo, 'the row shows the dragged value', rowLo);
+    e = lastOk(L);
+    t.ok(e.body.materials[0].range[0] === m0.lo, 'the request has the dragged range', JSON.stringify(e.body.materials[0].range));
+    const d = diff(px1, await pixels(page));
+    t.ok(d.mean > 3, 'the image changes (the cube is no longer drawn)', JSON.stringify(d));
+
+    // Add (in the widest free stretch), then remove: back to the very same picture.
+    const px2 = await pixels(page);
+    n = (await counters(page)).full;
+    await page.click('#mat-add');
+    await nextFull(page, n, 'add');
+    const s2 = await state(page);
+    const added = s2.materials[2];
+    t.ok(s2.materials.length === 3 && lastOk(L).body.materials.length === 3 && added && added.lo >= dom[0] && added.hi <= s1.materials[0].lo,
+      '"Add material" adds a range in the free stretch below the others', JSON.stringify(s2.materials.map((m) => [m.lo, m.hi])));
+    n = (await counters(page)).full;
+    await page.click('#materials .mat[data-index="2"] .mat-del');
+    await nextFull(page, n, 'remove');
+    t.ok((await state(page)).materials.length === 2 && diff(px2, await pixels(page)).max === 0, 'removing it gives back the same picture', '');
+    // Drag on empty histogram space: a new range there.
+    n = (await counters(page)).full;
+    await page.mouse.move(x(10), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 4; i++) {
+      await page.mouse.move(x(10 + 10 * i), hb.y + hb.height * 0.5);
+      await page.waitForTimeout(20);
+    }
+    await page.mouse.up();
+    await nextFull(page, n, 'drag-create');
+    const s3 = await state(page);
+    const m2 = s3.materials[2];
+    t.ok(s3.materials.length === 3 && m2 && Math.abs(m2.lo - 10) < 3 && Math.abs(m2.hi - 50) < 3, 'dragging on empty histogram space adds that range', JSON.stringify(s3.materials.map((m) => [m.lo, m.hi])));
+    n = (await counters(page)).full;
+    await page.click('#materials .mat[data-index="2"] .mat-del');
+    await nextFull(page, n, 'remove 2');
+  });
+
+  await step('stats panel shows the frame\'s stats', async () => {
+    await settled(page, 'stats');
+    const e = lastOk(L);
+    const stats = JSON.parse(e.statsHeader);
+    const cells = await page.$$eval('[data-stat]', (els) => els.map((x) => [x.dataset.stat, x.dataset.kind, x.textContent]));
+    const get = (o, p) => p.split('.').reduce((v, k) => (v == null ? undefined : v[k]), o);
+    const bad = [];
+    for (const [path, kind, text] of cells) {
+      const want = get(stats, path);
+      const shown = Number(text.replace(/,/g, ''));
+      const okv = typeof want === 'number' && (kind === 'ms' ? Math.abs(shown - want) <= 0.005 + 1e-9 : shown === want);
+      if (!okv) bad.push(`${path}: shown ${text}, header ${want}`);
+    }
+    t.ok(cells.length >= 20 && bad.length === 0, `all ${cells.length} figures equal the X-Cohray-Stats header`, bad.join('; '));
+    t.ok(stats.rays === 160 * 120, 'and they are this frame\'s (rays = 160 x 120)', String(stats.rays));
+    const missing = ['time_ms.queue', 'time_ms.render', 'time_ms.encode', 'time_ms.total', 'cells.blank', 'cells.voxel',
+      'cells.complex', 'splits.reused', 'tiles.count'].filter((p) => !cells.some((c) => c[0] === p));
+    t.ok(missing.length === 0, 'queue, render, encode, total, cells by class, splits reused, tiles are shown', missing.join(', '));
+    const head = await page.locator('#stats-head').innerText();
+    t.ok(/160×120 PNG/.test(head), 'stats head names the frame', head);
+    const chartInk = await page.evaluate(() => {
+      const c = document.getElementById('chart');
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let blue = 0;
+      for (let i = 0; i < d.length; i += 4) if (d[i + 2] > 200 && d[i] < 120) blue++;
+      return blue;
+    });
+    t.ok(chartInk > 20, 'frame-time chart has render bars', String(chartInk));
+  });
+
+  await step('server errors are shown', async () => {
+    let n = (await counters(page)).full;
+    await page.selectOption('#algorithm', 'fixed');
+    await nextFull(page, n, 'fixed');
+    let resP = page.waitForResponse((r) => isRender(r.request()) && r.status() === 400, { timeout: WAIT });
+    await page.locator('#step').fill('0');
+    let res = await resP;
+    let j = await res.json();
+    await page.waitForSelector('#error:not([hidden])', { timeout: 5000 });
+    let msg = await page.locator('#error').innerText();
+    t.ok(j.field === 'step' && msg.includes(j.error) && msg.includes('400'), 'fixed step 0: the server\'s message is shown', `${msg} / ${JSON.stringify(j)}`);
+    t.ok(await page.locator('#step').evaluate((x) => x.classList.contains('invalid')), 'and the step field is marked');
+    await page.screenshot({ path: join(OUT, 'desktop-error.png') });
+    n = (await counters(page)).full;
+    await page.locator('#step').fill('0.5');
+    await nextFull(page, n, 'step 0.5');
+    t.ok(await page.locator('#error').isHidden(), 'a good frame clears the message');
+
+    resP = page.waitForResponse((r) => isRender(r.request()) && r.status() === 400, { timeout: WAIT });
+    const lo0 = await page.locator('#materials .mat[data-index="0"] .mat-lo').inputValue();
+    await page.locator('#materials .mat[data-index="0"] .mat-lo').fill('200');
+    res = await resP;
+    j = await res.json();
+    await page.waitForSelector('#error:not([hidden])', { timeout: 5000 });
+    msg = await page.locator('#error').innerText();
+    t.ok(j.field === 'materials[0].range' && /lo < hi/.test(j.error) && msg.includes(j.error), 'range lo > hi: the server\'s message is shown', `${msg} / ${JSON.stringify(j)}`);
+    t.ok(await page.locator('#materials .mat[data-index="0"]').evaluate((x) => x.classList.contains('invalid')), 'and the material is marked');
+    n = (await counters(page)).full;
+    await page.locator('#materials .mat[data-index="0"] .mat-lo').fill(lo0);
+    await nextFull(page, n, 'range restored');
+    n = (await counters(page)).full;
+    await page.selectOption('#algorithm', 'coherent');
+    await nextFull(page, n, 'coherent');
+  });
+
+  await step('copy as curl renders the same image', async () => {
+    await settled(page, 'curl');
+    await page.click('#copy-curl');
+    await page.waitForFunction(() => /copied|clipboard/.test(document.getElementById('copy-note').textContent), null, { timeout: 5000 });
+    const clip = await page.evaluate(() => navigator.clipboard.readText());
+    const shown = await page.locator('#curl').inputValue();
+    t.ok(clip === shown && clip.startsWith('curl '), 'clipboard holds the command shown', clip.slice(0, 80));
+    // Its arguments, through sh with curl replaced by a printer: the exact JSON body and URL.
+    const args = execFileSync('sh', ['-c', 'curl() { for a in "$@"; do printf "%s\\n" "$a"; done; }; ' + clip]).toString().split('\n');
+    const e = lastOk(L);
+    const body = args[args.indexOf('--data-binary') + 1];
+    t.ok(body === e.req.postData(), 'its body is the request of the frame shown', `${body} vs ${e.req.postData()}`);
+    t.ok(args.includes(origin + '/api/render') && args[args.indexOf('-o') + 1] === 'out.png', 'absolute URL and -o out.png', args.join(' '));
+    const dir = mkdtempSync(join(tmpdir(), 'cohray-curl-'));
+    try {
+      execFileSync('sh', ['-c', clip], { cwd: dir, timeout: 30000 });
+      const png = readFileSync(join(dir, 'out.png'));
+      const got = await e.bytes;
+      const sha = (b) => createHash('sha256').update(b).digest('hex');
+      t.ok(got && sha(png) === sha(got), 'curl writes the very bytes the page received', `${png.length} vs ${got && got.length} bytes`);
+      const img = decodePNG(png);
+      const px = await pixels(page);
+      const d = diff({ w: img.width, h: img.height, data: img.data }, px);
+      let alphaOk = true;
+      for (let i = 3; i < img.data.length; i += 4) if (img.data[i] !== px.data[i]) { alphaOk = false; break; }
+      t.ok(d.max === 0 && alphaOk, 'its pixels (decoded in Node) equal the canvas exactly', JSON.stringify(d));
+    } finally {
+      rmSync(dir, { recursive: true, force: true });
+    }
+  });
+
+  await step('URL round trip', async () => {
+    await settled(page, 'url');
+    const url = page.url();
+    const s0 = await state(page);
+    const px0 = await pixels(page);
+    await page.reload();
+    await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(page, 'reload');
+    t.ok(page.url() === url, 'reload keeps the URL', page.url());
+    t.ok(JSON.stringify(await state(page)) === JSON.stringify(s0), 'reload restores the state', '');
+    const d = diff(px0, await pixels(page));
+    t.ok(d.max === 0, 'reload shows the same pixels', JSON.stringify(d));
+    sharedUrl = url;
+    sharedPixels = px0;
+    const p2 = await ctx.newPage();
+    await p2.goto(url);
+    await p2.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(p2, 'shared link');
+    t.ok(diff(px0, await pixels(p2)).max === 0, 'the link in another tab shows the same pixels', '');
+    await p2.close();
+    await page.screenshot({ path: join(OUT, 'desktop.png') });
+  });
+
+  await step('compare with reference', async () => {
+    await settled(page, 'compare');
+    const px = await pixels(page);
+    await page.click('#compare');
+    await page.waitForFunction(() => document.getElementById('compare-result').dataset.max !== undefined ||
+      /no comparison/.test(document.getElementById('compare-result').textContent), null, { timeout: WAIT });
+    const text = await page.locator('#compare-result').innerText();
+    // The same comparison here: the reference image through the API, decoded in Node.
+    const body = { ...JSON.parse(lastOk(L).req.postData()), algorithm: 'reference' };
+    delete body.split;
+    const res = await fetch(BASE + '/api/render', { method: 'POST', body: JSON.stringify(body) });
+    const ref = decodePNG(Buffer.from(await res.arrayBuffer()));
+    let max = 0;
+    for (let i = 0; i < ref.data.length; i++) max = Math.max(max, Math.abs(ref.data[i] - px.data[i]));
+    const m = /max difference (\d+) of 255/.exec(text);
+    t.ok(m && Number(m[1]) === max, 'compare reports the max difference to the reference', `${text} / measured ${max}`);
+    t.ok(await settled(page, 'after compare').then(() => true), 'the view is unchanged by the comparison', '');
+    t.ok(diff(px, await pixels(page)).max === 0, 'and shows the same pixels', '');
+  });
+
+  const bad = overlaps(L);
+  t.ok(bad.length === 0, `at most one render request in flight (${L.renders.length} sent, ${L.renders.filter((e) => e.ok === false).length} aborted)`, bad.slice(0, 5).join('; '));
+  t.ok(L.pageErrors.length === 0, 'no uncaught errors in the page', L.pageErrors.join(' | '));
+
+  await step('phone', async () => {
+    const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, deviceScaleFactor: 2, isMobile: true, hasTouch: true });
+    const p = await phone.newPage();
+    const PL = watch(p);
+    await p.goto(sharedUrl || BASE + '/' + SCENE);
+    await p.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(p, 'phone');
+    const lay = await p.evaluate(() => {
+      const W = document.documentElement.clientWidth;
+      const wide = [...document.querySelectorAll('body *')]
+        .filter((e) => e.getClientRects().length && e.getBoundingClientRect().right > W + 0.5)
+        .map((e) => `${e.tagName.toLowerCase()}${e.id ? '#' + e.id : ''}${e.className ? '.' + String(e.className).split(' ')[0] : ''} ${Math.round(e.getBoundingClientRect().right)}`);
+      const r = document.getElementById('view').getBoundingClientRect();
+      return { W, scrollW: document.documentElement.scrollWidth, wide: wide.slice(0, 6), view: { x: r.x, y: r.y, w: r.width, h: r.height }, H: innerHeight };
+    });
+    t.ok(lay.scrollW <= lay.W && lay.wide.length === 0, 'phone: no horizontal overflow', JSON.stringify(lay));
+    const v = lay.view;
+    t.ok(v.x >= 0 && v.x + v.w <= lay.W + 0.5 && v.y >= 0 && v.y + v.h <= lay.H && v.w >= 300 && v.h >= 150, 'phone: the image is on screen, nearly full width', JSON.stringify(v));
+    t.ok(Math.abs(v.w / v.h - 160 / 120) < 0.02, 'phone: the image keeps its aspect', `${v.w} x ${v.h}`);
+    if (sharedPixels) t.ok(diff(sharedPixels, await pixels(p)).max === 0, 'phone: the shared link shows the same pixels', '');
+    await p.screenshot({ path: join(OUT, 'phone.png') });
+    // Editing the materials on a phone: the image stays in view (it sticks to the top).
+    await p.locator('#panel-materials').scrollIntoViewIfNeeded();
+    await p.locator('#materials .mat[data-index="1"]').scrollIntoViewIfNeeded();
+    const st = await p.evaluate(() => {
+      const r = document.getElementById('view').getBoundingClientRect();
+      const m = document.querySelector('#materials .mat[data-index="1"]').getBoundingClientRect();
+      return { scrollY, view: [r.top, r.bottom], row: [m.top, m.bottom], H: innerHeight };
+    });
+    t.ok(st.scrollY > 200 && st.view[0] >= 0 && st.view[1] <= st.row[0] + 1 && st.row[1] <= st.H,
+      'phone: scrolled to the materials, the image is still on screen above them', JSON.stringify(st));
+    await p.screenshot({ path: join(OUT, 'phone-materials.png') });
+    await p.evaluate(() => scrollTo(0, 0));
+
+    // Touch, as the browser reports real fingers (CDP touch events become pointer events).
+    const cdp = await phone.newCDPSession(p);
+    const cx = v.x + v.w / 2, cy = v.y + v.h / 2;
+    const touch = (type, pts) => cdp.send('Input.dispatchTouchEvent', { type, touchPoints: pts.map(([x, y], id) => ({ x, y, id })) });
+    let s0 = await state(p);
+    let n = (await counters(p)).full;
+    await touch('touchStart', [[cx - 30, cy], [cx + 30, cy]]);
+    for (let i = 1; i <= 5; i++) {
+      await touch('touchMove', [[cx - 30 - 10 * i, cy], [cx + 30 + 10 * i, cy]]);
+      await p.waitForTimeout(20);
+    }
+    await touch('touchEnd', []);
+    await nextFull(p, n, 'pinch');
+    let s1 = await state(p);
+    t.ok(Math.abs(s1.camera.zoom / s0.camera.zoom - 160 / 60) < 0.05, 'phone: pinch zooms by the spread ratio', `${s0.camera.zoom} -> ${s1.camera.zoom}`);
+    s0 = s1;
+    n = (await counters(p)).full;
+    await touch('touchStart', [[cx, cy]]);
+    for (let i = 1; i <= 6; i++) {
+      await touch('touchMove', [[cx - 12 * i, cy]]);
+      await p.waitForTimeout(20);
+    }
+    await touch('touchEnd', []);
+    await nextFull(p, n, 'finger drag');
+    s1 = await state(p);
+    t.ok(Math.abs(s1.camera.azimuth - s0.camera.azimuth) > 5 && s1.camera.zoom === s0.camera.zoom, 'phone: a finger drag orbits', `${s0.camera.azimuth} -> ${s1.camera.azimuth}`);
+    n = (await counters(p)).full;
+    for (let i = 0; i < 2; i++) {
+      await touch('touchStart', [[cx + 5, cy + 5]]);
+      await touch('touchEnd', []);
+      await p.waitForTimeout(60);
+    }
+    await nextFull(p, n, 'double tap');
+    const s2 = await state(p);
+    t.ok(s2.camera.azimuth === 0 && s2.camera.elevation === 0 && s2.camera.zoom === 1, 'phone: a double tap resets the view', JSON.stringify(s2.camera));
+    t.ok(PL.pageErrors.length === 0, 'phone: no page errors', PL.pageErrors.join(' | '));
+    t.ok(overlaps(PL).length === 0, 'phone: one render request at a time', overlaps(PL).join('; '));
+    await p.screenshot({ path: join(OUT, 'phone-after-touch.png') });
+    await phone.close();
+  });
+} finally {
+  await browser.close();
+}
+console.log(`viewer.mjs: took ${((Date.now() - T0) / 1000).toFixed(1)} s`);
+process.exitCode = t.summary() ? 1 : 0;

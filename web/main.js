@@ -1,0 +1,601 @@
+// main.js - the viewer's wiring: the state (state.js) in the URL, the controls, the volume and
+// preset lists, and the frames (renderer.js) shown in the view (view.js) with their stats
+// (stats.js) and the materials editor (materials.js).
+//
+// One state object describes the whole view; every control changes it through update(), which
+// writes the URL fragment, refreshes the controls and asks the renderer for a frame (a preview
+// while a gesture goes on, the exact frame when it ends). The URL is read once at start and
+// again when someone edits it by hand (hashchange). A volume or preset change first makes sure
+// the volume is loaded: its box is needed to convert a preset's camera, and its value range for
+// default materials. Server errors are shown as the server words them, with the field marked.
+//
+// window.cohray is a read-only handle for tests and curious users: the state and the frame
+// counters.
+
+import { boxExtent, frame, fromPresetCamera, homeCamera, nearestAxis, vec } from './camera.js';
+import { ApiError, getVolume, histogram, listPresets, listVolumes, loadVolume, serverStats } from './api.js';
+import { MaterialsEditor, colorHex, fmtValue, hexColor } from './materials.js';
+import { Renderer } from './renderer.js';
+import {
+  SIZES, cloneState, curlCommand, defaultMaterials, defaultState, fromHash, materialFromJSON, renderBody, toHash,
+} from './state.js';
+import { StatsPanel } from './stats.js';
+import { View } from './view.js';
+
+const $ = (id) => document.getElementById(id);
+const URL_THROTTLE_MS = 200;
+const BUSY_SHOW_MS = 200;
+const PROGRESS_POLL_MS = 400;
+
+let state = defaultState();
+let volumes = []; // GET /api/volumes entries
+let presets = []; // GET /api/presets entries
+let volEntry = null; // the current volume's entry once loaded
+let volSeq = 0; // the latest volume change (older answers are dropped)
+let writtenHash = '';
+let urlTimer = 0;
+const counters = { frames: 0, full: 0, previews: 0, errors: 0 };
+let lastError = null;
+
+// ---- frames ------------------------------------------------------------------------------------
+
+const view = new View($('view'), {
+  getCamera: () => ({ camera: state.camera, axis: state.axis }),
+  onCamera: (camera, interactive) => update({ camera }, interactive),
+  onReset: () => resetCamera(),
+});
+const editor = new MaterialsEditor($('materials-editor'), {
+  onChange: (materials, interactive) => update({ materials }, interactive, { fromEditor: true }),
+});
+const stats = new StatsPanel($('stats-panel'));
+const renderer = new Renderer({ onFrame, onError: onRenderError, onBusy });
+
+let lastFrameMs = NaN; // the render time of the exact frame shown
+
+function onFrame(f) {
+  view.draw(f.bitmap, state.width, state.height);
+  f.bitmap.close();
+  counters.frames++;
+  if (f.kind === 'full') counters.full++;
+  else counters.previews++;
+  const c = $('view');
+  c.dataset.frames = String(counters.frames);
+  c.dataset.kind = f.kind;
+  stats.show(f);
+  if (f.kind === 'full') lastFrameMs = f.stats && f.stats.time_ms ? f.stats.time_ms.render : NaN;
+  // A comparison was of the frame before.
+  $('compare-result').textContent = '';
+  delete $('compare-result').dataset.max;
+  clearError();
+}
+
+function onRenderError(err, body, kind) {
+  counters.errors++;
+  if (err.status === 503) {
+    // The queue is full: the server asks to come back in a second.
+    showError(err, 'server busy, trying again');
+    setTimeout(() => { renderer.invalidate(); renderer.want(state, kind); }, 1000);
+    return;
+  }
+  showError(err);
+}
+
+let busyTimer = 0, pollTimer = 0, pollCtrl = null;
+function onBusy(job) {
+  clearTimeout(busyTimer);
+  clearTimeout(pollTimer);
+  if (pollCtrl) pollCtrl.abort();
+  pollCtrl = null;
+  const box = $('busy');
+  if (!job) {
+    box.hidden = true;
+    return;
+  }
+  const b = job.body;
+  const what = `rendering ${b.width}×${b.height}${job.kind === 'preview' ? ' preview' : ''}`;
+  busyTimer = setTimeout(() => {
+    $('busy-text').textContent = what;
+    box.hidden = false;
+  }, BUSY_SHOW_MS);
+  if (job.kind === 'preview') return;
+  // A slow frame: its progress from GET /api/stats (the newest render of this size and volume).
+  const poll = async () => {
+    pollCtrl = new AbortController();
+    try {
+      const s = await serverStats(pollCtrl.signal);
+      const mine = (s.in_flight || []).filter((r) => r.volume === b.volume && r.width === b.width && r.height === b.height).pop();
+      if (mine && renderer.inflight === job) {
+        const lp = mine.load_progress && Number.isFinite(mine.load_progress.fraction) ? ` ${Math.round(mine.load_progress.fraction * 100)}%` : '';
+        $('busy-text').textContent = mine.state === 'loading' ? `loading ${b.volume}${lp}` : `${what} · ${Math.round(mine.progress * 100)}%`;
+      }
+    } catch {
+      /* progress is a nicety: the frame itself reports any error */
+    }
+    if (renderer.inflight === job) pollTimer = setTimeout(poll, PROGRESS_POLL_MS);
+  };
+  pollTimer = setTimeout(poll, 600);
+}
+
+// ---- errors ------------------------------------------------------------------------------------
+
+const FIELD_INPUT = {
+  step: 'step', bisect_tol: 'bisect-tol', 'camera.fov': 'fov', width: 'size', height: 'size',
+  background: 'bg', volume: 'volume', algorithm: 'algorithm', split: 'split', 'camera.zoom': 'view',
+};
+
+function showError(err, note = '') {
+  lastError = err;
+  const e = err instanceof ApiError ? err : new ApiError(String(err && err.message ? err.message : err));
+  $('error-status').textContent = e.status ? `${e.status}${e.field ? ' · ' + e.field : ''}` : 'error';
+  $('error-message').textContent = e.message + (note ? ` (${note})` : '');
+  $('error').hidden = false;
+  for (const x of document.querySelectorAll('.view-pane .invalid, .panel .invalid')) x.classList.remove('invalid');
+  editor.markField(e.field);
+  const id = FIELD_INPUT[e.field];
+  if (id) $(id).classList.add('invalid');
+}
+
+function clearError() {
+  if (!lastError) return;
+  lastError = null;
+  $('error').hidden = true;
+  editor.markField('');
+  for (const x of document.querySelectorAll('.invalid')) x.classList.remove('invalid');
+}
+
+$('error-close').addEventListener('click', () => clearError());
+
+// ---- state -------------------------------------------------------------------------------------
+
+// Applies a change. interactive: a gesture goes on (a preview frame, the URL written a little
+// later); fromEditor: the materials editor sent it (its rows are already right, and rebuilding
+// them would steal the focus from the input being typed in).
+function update(patch, interactive = false, { fromEditor = false } = {}) {
+  state = { ...state, ...patch };
+  if (patch.materials && !fromEditor) editor.set(state.materials);
+  syncControls();
+  writeUrl(interactive);
+  if (state.volume) renderer.want(state, interactive ? 'preview' : 'full');
+}
+
+function writeUrl(later) {
+  clearTimeout(urlTimer);
+  const write = () => {
+    writtenHash = toHash(state);
+    if (location.hash !== writtenHash) history.replaceState(null, '', writtenHash);
+  };
+  if (later) urlTimer = setTimeout(write, URL_THROTTLE_MS);
+  else write();
+}
+
+window.addEventListener('hashchange', () => {
+  if (location.hash === writtenHash) return;
+  const { state: s, ignored } = fromHash(location.hash, state);
+  const volumeChanged = s.volume !== state.volume;
+  update(s);
+  if (volumeChanged) showVolume(state.volume);
+  if (ignored.length) showNote(`ignored URL parameters: ${ignored.join(', ')}`);
+});
+
+function resetCamera() {
+  update({ camera: homeCamera(state.axis, state.camera) });
+}
+
+// ---- controls ----------------------------------------------------------------------------------
+
+// Sets an input's value unless the user is typing in it.
+function setValue(input, v) {
+  if (document.activeElement === input) return;
+  input.value = v;
+}
+
+function syncControls() {
+  const c = state.camera;
+  if ($('volume').value !== state.volume) {
+    ensureOption($('volume'), state.volume, state.volume);
+    $('volume').value = state.volume;
+  }
+  $('proj-ortho').setAttribute('aria-pressed', String(c.projection === 'orthographic'));
+  $('proj-persp').setAttribute('aria-pressed', String(c.projection === 'perspective'));
+  $('fov-field').hidden = c.projection !== 'perspective';
+  setValue($('fov'), fmtValue(c.fov));
+  const size = `${state.width}x${state.height}`;
+  ensureOption($('size'), size, `${state.width} × ${state.height}`);
+  $('size').value = size;
+  $('axis').value = state.axis;
+  setValue($('bg'), colorHex(state.background));
+  $('bg-clear').checked = state.background[3] === 0;
+  $('bg-clear').indeterminate = state.background[3] > 0 && state.background[3] < 1;
+  $('algorithm').value = state.algorithm;
+  setValue($('step'), fmtValue(state.step));
+  $('split').value = state.split;
+  setValue($('bisect-tol'), fmtValue(state.bisect_tol));
+  $('reuse').checked = state.reuse;
+  $('step-field').hidden = state.algorithm !== 'fixed';
+  $('split-field').hidden = state.algorithm !== 'coherent';
+  $('tol-field').hidden = state.algorithm !== 'coherent' || state.split !== 'bisect';
+  $('reuse-field').hidden = state.algorithm !== 'coherent';
+  $('camera-line').textContent =
+    `azimuth ${c.azimuth.toFixed(2)}° · elevation ${c.elevation.toFixed(2)}° · roll ${c.roll.toFixed(2)}° · zoom ${c.zoom}` +
+    (c.projection === 'perspective' ? ` · fov ${c.fov}°` : '');
+  $('curl').value = state.volume ? curlCommand(location.origin, renderBody(state)) : '';
+  $('compare').disabled = state.algorithm === 'reference';
+  drawGizmo();
+  // A new size takes its shape at once (the old picture stretched) rather than when it arrives.
+  const canvas = $('view');
+  if (canvas.width !== state.width || canvas.height !== state.height) view.setSize(state.width, state.height);
+}
+
+function ensureOption(select, value, label) {
+  if (!value) return;
+  for (const o of select.options) if (o.value === value) return;
+  const o = document.createElement('option');
+  o.value = value;
+  o.textContent = label;
+  select.append(o);
+}
+
+for (const [w, h] of SIZES) ensureOption($('size'), `${w}x${h}`, `${w} × ${h}`);
+
+$('size').addEventListener('change', () => {
+  const [w, h] = $('size').value.split('x').map(Number);
+  update({ width: w, height: h });
+});
+for (const b of [$('proj-ortho'), $('proj-persp')])
+  b.addEventListener('click', () => update({ camera: { ...state.camera, projection: b.dataset.proj } }));
+$('axis').addEventListener('change', () => {
+  state.axis = $('axis').value;
+  resetCamera();
+});
+$('reset').addEventListener('click', () => resetCamera());
+
+// Typed numbers: sent after a pause, as typed (the server checks them and says what is wrong).
+function typedNumber(input, apply) {
+  let t = 0;
+  input.addEventListener('input', () => {
+    clearTimeout(t);
+    t = setTimeout(() => apply(input.value.trim() === '' ? NaN : Number(input.value)), 300);
+  });
+}
+typedNumber($('fov'), (v) => update({ camera: { ...state.camera, fov: v } }));
+typedNumber($('step'), (v) => update({ step: v }));
+typedNumber($('bisect-tol'), (v) => update({ bisect_tol: v }));
+
+function background() {
+  const rgb = hexColor($('bg').value);
+  const a = $('bg-clear').checked ? 0 : state.background[3] > 0 && !$('bg-clear').indeterminate ? state.background[3] : 1;
+  return [...rgb, a];
+}
+$('bg').addEventListener('input', () => update({ background: background() }, true));
+$('bg').addEventListener('change', () => update({ background: background() }));
+$('bg-clear').addEventListener('change', () => {
+  $('bg-clear').indeterminate = false;
+  update({ background: [...state.background.slice(0, 3), $('bg-clear').checked ? 0 : 1] });
+});
+$('algorithm').addEventListener('change', () => update({ algorithm: $('algorithm').value }));
+$('split').addEventListener('change', () => update({ split: $('split').value }));
+$('reuse').addEventListener('change', () => update({ reuse: $('reuse').checked }));
+
+// The world axes from the camera: each axis a as (a . right, a . up) on the screen, those
+// pointing away from the viewer drawn dim and first.
+function drawGizmo() {
+  const c = $('gizmo');
+  const dpr = window.devicePixelRatio || 1;
+  const S = 64;
+  if (c.width !== S * dpr) c.width = c.height = S * dpr;
+  const g = c.getContext('2d');
+  g.setTransform(dpr, 0, 0, dpr, 0, 0);
+  g.clearRect(0, 0, S, S);
+  const { e, u, r } = frame(state.camera.azimuth, state.camera.elevation, state.camera.roll);
+  const axes = [
+    ['X', [1, 0, 0], '#ff6b6b'], ['Y', [0, 1, 0], '#6bdc7b'], ['Z', [0, 0, 1], '#5aa8ff'],
+  ].map(([n, a, col]) => ({ n, col, x: vec.dot(a, r), y: vec.dot(a, u), z: vec.dot(a, e) }));
+  axes.sort((a, b) => a.z - b.z);
+  const o = S / 2, L = S * 0.36;
+  g.lineWidth = 2;
+  g.font = 'bold 10px system-ui, sans-serif';
+  g.textAlign = 'center';
+  g.textBaseline = 'middle';
+  for (const a of axes) {
+    g.globalAlpha = a.z < -0.05 ? 0.45 : 1;
+    g.strokeStyle = g.fillStyle = a.col;
+    g.beginPath();
+    g.moveTo(o, o);
+    g.lineTo(o + a.x * L, o - a.y * L);
+    g.stroke();
+    g.fillText(a.n, o + a.x * (L + 7), o - a.y * (L + 7));
+  }
+  g.globalAlpha = 1;
+}
+
+// ---- comparing with the reference --------------------------------------------------------------
+
+// Renders the view shown with the reference algorithm (not shown) and reports how far the
+// picture on screen is from it, in 8-bit steps: what choosing coherent or fixed costs in
+// accuracy, next to what it saves in time.
+$('compare').addEventListener('click', () => {
+  const out = $('compare-result');
+  const settledNow = !renderer.inflight && renderer.shownKey === JSON.stringify(renderBody(state));
+  if (!settledNow) {
+    out.textContent = 'wait for the frame to be shown, then compare';
+    return;
+  }
+  const ms = lastFrameMs;
+  const c = $('view');
+  const shown = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+  out.textContent = 'rendering the reference…';
+  renderer.extra(
+    renderBody({ ...state, algorithm: 'reference' }),
+    ({ bitmap, stats: rs }) => {
+      const off = document.createElement('canvas');
+      off.width = c.width;
+      off.height = c.height;
+      const g = off.getContext('2d');
+      g.drawImage(bitmap, 0, 0);
+      bitmap.close();
+      const ref = g.getImageData(0, 0, off.width, off.height).data;
+      let max = 0, differ = 0;
+      for (let i = 0; i < ref.length; i += 4) {
+        let d = 0;
+        for (let k = 0; k < 4; k++) d = Math.max(d, Math.abs(ref[i + k] - shown[i + k]));
+        if (d > max) max = d;
+        if (d) differ++;
+      }
+      const pct = ((100 * differ) / (ref.length / 4)).toFixed(2);
+      const rms = rs && rs.time_ms ? rs.time_ms.render.toFixed(1) : '?';
+      out.textContent =
+        `${state.algorithm} vs reference: max difference ${max} of 255 (8-bit steps), ${pct}% of pixels differ · ` +
+        `render ${Number.isFinite(ms) ? ms.toFixed(1) : '?'} ms vs ${rms} ms`;
+      out.dataset.max = String(max);
+    },
+    (err) => { out.textContent = `no comparison: ${err.message}`; },
+  );
+});
+
+// ---- sharing -----------------------------------------------------------------------------------
+
+async function copyText(text, what) {
+  const note = $('copy-note');
+  try {
+    await navigator.clipboard.writeText(text);
+    note.textContent = `${what} copied to the clipboard.`;
+  } catch {
+    // No clipboard (not a secure context, or refused): leave it selected to copy by hand.
+    const ta = $('curl');
+    if (what === 'curl command') {
+      ta.focus();
+      ta.select();
+    }
+    const where = what === 'curl command' ? 'the command is selected below, ' : '';
+    note.textContent = `The clipboard is not available here: ${where}copy it with Ctrl+C.`;
+  }
+}
+
+$('copy-curl').addEventListener('click', () => {
+  const cmd = curlCommand(location.origin, renderBody(state));
+  $('curl').value = cmd;
+  copyText(cmd, 'curl command');
+});
+$('copy-link').addEventListener('click', () => {
+  writeUrl(false);
+  copyText(location.href, 'link');
+});
+
+// Things worth knowing that are not errors (no presets, URL parameters not understood).
+function showNote(text) {
+  $('notice').textContent = text;
+}
+
+// ---- volumes and presets -----------------------------------------------------------------------
+
+const meanSpacing = (e) => (e && e.spacing ? (e.spacing[0] + e.spacing[1] + e.spacing[2]) / 3 : 1);
+
+function fmtBytes(n) {
+  if (!Number.isFinite(n)) return '–';
+  return n >= 1 << 20 ? `${(n / (1 << 20)).toFixed(1)} MiB` : `${(n / 1024).toFixed(1)} KiB`;
+}
+
+function showInfo(e, note = '') {
+  const dl = $('vol-info');
+  dl.textContent = '';
+  const add = (k, v) => {
+    const dt = document.createElement('dt');
+    dt.textContent = k;
+    const dd = document.createElement('dd');
+    dd.textContent = v;
+    dd.dataset.info = k;
+    dl.append(dt, dd);
+  };
+  if (!e) {
+    add('status', note || 'no volume');
+    return;
+  }
+  add('id', e.id);
+  if (!e.loaded) {
+    add('status', note || (e.loading ? 'loading…' : 'not loaded'));
+    return;
+  }
+  add('dims', e.dims.join(' × '));
+  add('type', e.type);
+  add('spacing', e.spacing.map((v) => fmtValue(v)).join(' × '));
+  add('range', `${fmtValue(e.range[0])} … ${fmtValue(e.range[1])}`);
+  add('memory', fmtBytes(e.bytes));
+  if (note) add('note', note);
+}
+
+// Loads the volume on the server if needed; returns its entry. A load can take seconds (a
+// large DICOM series): its progress (the entry's load_progress) shows meanwhile.
+async function ensureLoaded(id, seq) {
+  const e = await getVolume(id);
+  if (e.loaded) return e;
+  showInfo(e, 'loading…');
+  let timer = 0, done = false;
+  const poll = async () => {
+    try {
+      const p = (await getVolume(id)).load_progress;
+      if (!done && seq === volSeq && p && Number.isFinite(p.fraction)) {
+        showInfo({ id, loaded: false }, `loading… ${Math.round(p.fraction * 100)}%`);
+        $('busy-text').textContent = `loading ${id} ${Math.round(p.fraction * 100)}%`;
+        $('busy').hidden = false;
+      }
+    } catch {
+      /* the load itself reports any error */
+    }
+    if (!done) timer = setTimeout(poll, PROGRESS_POLL_MS);
+  };
+  timer = setTimeout(poll, PROGRESS_POLL_MS);
+  try {
+    return await loadVolume(id);
+  } finally {
+    done = true;
+    clearTimeout(timer);
+    if (!renderer.inflight) $('busy').hidden = true;
+  }
+}
+
+// Shows a volume's facts and histogram (loading it if needed). Returns its entry, or null when
+// another volume was chosen meanwhile or it failed (the error is shown).
+async function showVolume(id) {
+  const seq = ++volSeq;
+  showInfo({ id, loaded: false }, 'loading…');
+  let e;
+  try {
+    e = await ensureLoaded(id, seq);
+  } catch (err) {
+    if (seq === volSeq) {
+      showInfo(null, `${id}: ${err.message}`);
+      showError(err);
+    }
+    return null;
+  }
+  if (seq !== volSeq) return null;
+  volEntry = e;
+  showInfo(e);
+  editor.setVolume(null, e.range, meanSpacing(e));
+  histogram(id, 256)
+    .then((h) => { if (seq === volSeq) editor.setVolume(h, e.range, meanSpacing(e)); })
+    .catch((err) => { if (seq === volSeq) showInfo(e, `no histogram: ${err.message}`); });
+  return e;
+}
+
+function fillVolumes() {
+  const sel = $('volume');
+  sel.textContent = '';
+  for (const v of volumes) ensureOption(sel, v.id, v.id);
+  ensureOption(sel, state.volume, state.volume);
+  sel.value = state.volume;
+}
+
+function fillPresets() {
+  const sel = $('preset');
+  sel.textContent = '';
+  const none = document.createElement('option');
+  none.value = '';
+  none.textContent = presets.length ? 'apply a preset…' : 'none';
+  sel.append(none);
+  const have = new Set(volumes.map((v) => v.id));
+  for (const p of presets) {
+    const o = document.createElement('option');
+    o.value = p.id;
+    o.textContent = `${p.name || p.id}${have.has(p.volume) ? '' : ` (needs ${p.volume})`}`;
+    o.disabled = !have.has(p.volume);
+    sel.append(o);
+  }
+  sel.disabled = !presets.length;
+}
+
+// The preset's fields over the state (its camera converted to angles for the loaded box).
+function presetPatch(p, entry) {
+  const pc = p.camera || {};
+  const patch = {
+    volume: p.volume,
+    camera: { ...state.camera, ...fromPresetCamera(pc, entry && entry.loaded ? boxExtent(entry.dims, entry.spacing) : null) },
+    axis: Array.isArray(pc.up) ? nearestAxis(pc.up) : 'y',
+    materials: (p.materials || []).map(materialFromJSON),
+  };
+  for (const k of ['width', 'height', 'algorithm', 'step', 'split', 'bisect_tol', 'reuse'])
+    if (p[k] !== undefined) patch[k] = p[k];
+  if (Array.isArray(p.background)) patch.background = p.background;
+  return patch;
+}
+
+async function applyPreset(p) {
+  renderer.abort();
+  const e = await showVolume(p.volume);
+  if (!e) return;
+  update(presetPatch(p, e));
+}
+
+// A volume chosen by hand: its first preset if it has one, else default materials and the
+// home view.
+async function chooseVolume(id) {
+  const p = presets.find((x) => x.volume === id);
+  if (p) return applyPreset(p);
+  renderer.abort();
+  const e = await showVolume(id);
+  if (!e) return;
+  // Level with the y axis up, turned a little so that the volume's depth shows at first sight.
+  update({
+    volume: id,
+    axis: 'y',
+    camera: { ...state.camera, azimuth: 30, elevation: 20, roll: 0, zoom: 1 },
+    materials: defaultMaterials(id, e.range[0], e.range[1]),
+  });
+}
+
+$('volume').addEventListener('change', () => chooseVolume($('volume').value));
+$('preset').addEventListener('change', () => {
+  const p = presets.find((x) => x.id === $('preset').value);
+  $('preset').value = '';
+  if (p) applyPreset(p);
+});
+
+// ---- start -------------------------------------------------------------------------------------
+
+async function start() {
+  const { state: fromUrl, ignored, given } = fromHash(location.hash);
+  const [vs, ps] = await Promise.all([
+    listVolumes().catch((e) => { showError(e); return []; }),
+    listPresets().catch((e) => { showNote(`no presets: ${e.message}`); return []; }),
+  ]);
+  volumes = vs;
+  presets = ps;
+  fillPresets();
+
+  if (given.has('volume')) {
+    state = fromUrl;
+    fillVolumes();
+    editor.set(state.materials);
+    syncControls();
+    if (given.has('materials')) {
+      update({});
+      showVolume(state.volume);
+    } else {
+      // A link with a volume but no materials: the volume's defaults.
+      const e = await showVolume(state.volume);
+      update({ materials: defaultMaterials(state.volume, e ? e.range[0] : NaN, e ? e.range[1] : NaN) });
+    }
+  } else {
+    fillVolumes();
+    const have = new Set(volumes.map((v) => v.id));
+    const p = presets.find((x) => have.has(x.volume));
+    if (p) await applyPreset(p);
+    else if (volumes.length) await chooseVolume(have.has('phantom:tangent') ? 'phantom:tangent' : volumes[0].id);
+    else showInfo(null, 'the server lists no volumes');
+  }
+  fillVolumes();
+  if (ignored.length) showNote(`ignored URL parameters: ${ignored.join(', ')}`);
+}
+
+window.cohray = {
+  get state() { return cloneState(state); },
+  get counters() { return { ...counters, sent: renderer.sent, aborted: renderer.aborted }; },
+  get volume() { return volEntry; },
+  get histogramDomain() { return [...editor.domain]; },
+  // The exact frame of the current state is on screen and nothing is on its way.
+  get settled() {
+    return !renderer.inflight && !renderer.waiting && renderer.shownKey === JSON.stringify(renderBody(state));
+  },
+};
+
+start();
