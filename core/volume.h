@@ -78,6 +78,25 @@ static inline float vol_at(const vol *v, size_t idx) {
     }
 }
 
+/* Sets one sample of a volume not finished yet to x, converted as C converts to its type (the
+ * caller keeps x in the type's range). For generators and tests. */
+static inline void vol_set(vol *v, size_t idx, double x) {
+    switch (v->type) {
+    case VOL_U8:
+        ((uint8_t *)v->data)[idx] = (uint8_t)x;
+        break;
+    case VOL_U16:
+        ((uint16_t *)v->data)[idx] = (uint16_t)x;
+        break;
+    case VOL_I16:
+        ((int16_t *)v->data)[idx] = (int16_t)x;
+        break;
+    default:
+        ((float *)v->data)[idx] = (float)x;
+        break;
+    }
+}
+
 static inline size_t vol_index(const vol *v, int i, int j, int k) {
     return ((size_t)k * (size_t)v->ny + (size_t)j) * (size_t)v->nx + (size_t)i;
 }

@@ -77,20 +77,7 @@ static vol *make_vol(int nx, int ny, int nz, vol_type t, double lo, double hi, d
         uint64_t q = i == 0 ? 0 : i == 1 ? span - 1 : h % span;
         if (i % 11 == 5) q = (i / 11) % span; /* some runs of near values for RLE */
         double x = lo + (double)q * (step > 0 ? step : 1);
-        switch (t) {
-        case VOL_U8:
-            ((uint8_t *)v->data)[i] = (uint8_t)x;
-            break;
-        case VOL_U16:
-            ((uint16_t *)v->data)[i] = (uint16_t)x;
-            break;
-        case VOL_I16:
-            ((int16_t *)v->data)[i] = (int16_t)x;
-            break;
-        case VOL_F32:
-            ((float *)v->data)[i] = (float)x;
-            break;
-        }
+        vol_set(v, i, (double)x);
     }
     return v;
 }

@@ -70,23 +70,23 @@ static vol *make_vol(const vol_case *c) {
     size_t n = (size_t)c->n[0] * c->n[1] * c->n[2];
     for (size_t i = 0; i < n; i++) switch (c->type) {
         case VOL_U8:
-            vf_set(v, i, irange(0, 255));
+            vol_set(v, i, irange(0, 255));
             break;
         case VOL_U16:
-            vf_set(v, i, irange(0, 65535));
+            vol_set(v, i, irange(0, 65535));
             break;
         case VOL_I16:
-            vf_set(v, i, irange(-32768, 32767));
+            vol_set(v, i, irange(-32768, 32767));
             break;
         default:
-            vf_set(v, i, urange(-1, 1) * ldexp(1, irange(-40, 40)));
+            vol_set(v, i, urange(-1, 1) * ldexp(1, irange(-40, 40)));
             break;
         }
     static const double lo[] = {0, 0, -32768}, hi[] = {255, 65535, 32767};
     if (c->type != VOL_F32) {
-        vf_set(v, 0, lo[c->type]);
-        vf_set(v, n - 1, hi[c->type]);
-        vf_set(v, n / 2, c->type == VOL_I16 ? -1 : 1);
+        vol_set(v, 0, lo[c->type]);
+        vol_set(v, n - 1, hi[c->type]);
+        vol_set(v, n / 2, c->type == VOL_I16 ? -1 : 1);
     } else {
         const float ext[] = {-FLT_MAX, FLT_MAX, FLT_TRUE_MIN, -FLT_TRUE_MIN, -0.0f, FLT_MIN, 1.0f};
         const size_t at[] = {0, n - 1, n / 2, 1, 2, n / 3, n - 2};

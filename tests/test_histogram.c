@@ -25,36 +25,11 @@ static vol *random_vol(vol_type t, int nx, int ny, int nz, long long lo, long lo
     size_t n = (size_t)nx * ny * nz;
     for (size_t i = 0; i < n; i++) {
         long long x = lo + (long long)(rng_u64() % (uint64_t)(hi - lo + 1));
-        switch (t) {
-        case VOL_U8:
-            ((uint8_t *)v->data)[i] = (uint8_t)x;
-            break;
-        case VOL_U16:
-            ((uint16_t *)v->data)[i] = (uint16_t)x;
-            break;
-        case VOL_I16:
-            ((int16_t *)v->data)[i] = (int16_t)x;
-            break;
-        default:
-            ((float *)v->data)[i] = (float)x;
-            break;
-        }
+        vol_set(v, i, (double)x);
     }
     /* The extremes are present, so the range is exactly [lo, hi]. */
-    switch (t) {
-    case VOL_U8:
-        ((uint8_t *)v->data)[0] = (uint8_t)lo, ((uint8_t *)v->data)[n - 1] = (uint8_t)hi;
-        break;
-    case VOL_U16:
-        ((uint16_t *)v->data)[0] = (uint16_t)lo, ((uint16_t *)v->data)[n - 1] = (uint16_t)hi;
-        break;
-    case VOL_I16:
-        ((int16_t *)v->data)[0] = (int16_t)lo, ((int16_t *)v->data)[n - 1] = (int16_t)hi;
-        break;
-    default:
-        ((float *)v->data)[0] = (float)lo, ((float *)v->data)[n - 1] = (float)hi;
-        break;
-    }
+    vol_set(v, 0, (double)lo);
+    vol_set(v, n - 1, (double)hi);
     if (vol_finish(v, err) != 0) {
         vol_free(v);
         return NULL;

@@ -56,20 +56,7 @@ static vol *random_vol(vol_type t, int nx, int ny, int nz, double lo, double hi,
             if (x < lo) x = lo;
             if (x > hi) x = hi;
         }
-        switch (t) {
-        case VOL_U8:
-            ((uint8_t *)v->data)[i] = (uint8_t)x;
-            break;
-        case VOL_U16:
-            ((uint16_t *)v->data)[i] = (uint16_t)x;
-            break;
-        case VOL_I16:
-            ((int16_t *)v->data)[i] = (int16_t)x;
-            break;
-        default:
-            ((float *)v->data)[i] = (float)x;
-            break;
-        }
+        vol_set(v, i, (double)x);
     }
     vol_finish(v, err);
     return v;

@@ -96,24 +96,6 @@ static inline vf_samples vf_of_vol(const vol *v) {
     return s;
 }
 
-/* Sets sample i of v (not finished yet) to x, converted as C converts to v's type. */
-static inline void vf_set(vol *v, size_t i, double x) {
-    switch (v->type) {
-    case VOL_U8:
-        ((uint8_t *)v->data)[i] = (uint8_t)x;
-        break;
-    case VOL_U16:
-        ((uint16_t *)v->data)[i] = (uint16_t)x;
-        break;
-    case VOL_I16:
-        ((int16_t *)v->data)[i] = (int16_t)x;
-        break;
-    default:
-        ((float *)v->data)[i] = (float)x;
-        break;
-    }
-}
-
 /* A spread of values per type, each exactly representable in it: extremes, negatives,
  * fractions, integers beyond f32's precision for the 32- and 64-bit types. */
 static inline double vf_sample_value(sio_type t, size_t i) {
