@@ -463,22 +463,6 @@ static const double *palette(vol_type t) {
     }
 }
 
-static void store_sample(vol *v, size_t idx, double x) {
-    switch (v->type) {
-    case VOL_U8:
-        ((uint8_t *)v->data)[idx] = (uint8_t)x;
-        break;
-    case VOL_U16:
-        ((uint16_t *)v->data)[idx] = (uint16_t)x;
-        break;
-    case VOL_I16:
-        ((int16_t *)v->data)[idx] = (int16_t)x;
-        break;
-    default:
-        ((float *)v->data)[idx] = (float)x;
-        break;
-    }
-}
 static double stored_value(vol_type t, double x) {
     switch (t) {
     case VOL_U8:
@@ -541,7 +525,7 @@ static int scene_volume(scene *S, vol_type t, int nx, int ny, int nz, const doub
                         break;
                     }
                 }
-                store_sample(S->v, idx, x);
+                vol_set(S->v, idx, x);
                 S->ov.val[idx] = stored_value(t, x);
             }
     if (vol_finish(S->v, err)) {
@@ -1383,7 +1367,7 @@ static void test_analytic(void) {
         S.ov.n[0] = 5, S.ov.n[1] = 4, S.ov.n[2] = 3;
         memcpy(S.ov.s, sp, sizeof sp);
         S.ov.val = malloc(60 * sizeof(double));
-        for (int i = 0; i < 60; i++) store_sample(S.v, (size_t)i, vals[q]), S.ov.val[i] = vals[q];
+        for (int i = 0; i < 60; i++) vol_set(S.v, (size_t)i, vals[q]), S.ov.val[i] = vals[q];
         vol_finish(S.v, err);
         S.m[0].lo = los[q], S.m[0].hi = his[q];
         S.m[0].color[0] = 0.8f, S.m[0].color[1] = 0.4f, S.m[0].color[2] = 0.2f;
@@ -1442,7 +1426,7 @@ static void test_analytic(void) {
         S.ov.val = malloc(36 * sizeof(double));
         for (int i = 0; i < 36; i++) {
             int x = i % 4;
-            store_sample(S.v, (size_t)i, 10 * x);
+            vol_set(S.v, (size_t)i, 10 * x);
             S.ov.val[i] = 10 * x;
         }
         vol_finish(S.v, err);
@@ -1527,7 +1511,7 @@ static void test_handmade(void) {
                         for (int j = 0; j < 3; j++)
                             for (int i = 0; i < 3; i++) {
                                 size_t idx = (size_t)(9 * k + 3 * j + i);
-                                store_sample(S.v, idx, hm_value(c, i, j, k));
+                                vol_set(S.v, idx, hm_value(c, i, j, k));
                                 S.ov.val[idx] = hm_value(c, i, j, k);
                             }
                     vol_finish(S.v, err);

@@ -446,7 +446,7 @@ static void test_containment(void) {
     unlink(moved);
     unlink(secret);
     rmdir(outdir);
-    vf_remove_made();
+    tmpdir_remove_made();
     path_in(p, "sub");
     rmdir(p);
 }
@@ -464,7 +464,7 @@ int main(void) {
         for (size_t fi = 0; fi < sizeof fmts / sizeof fmts[0]; fi++)
             if (fmts[fi].types & (1u << src->type)) {
                 check_format(src, &fmts[fi], (int)ci);
-                vf_remove_made(); /* tmpdir.h tracks 256 names: one format's at a time */
+                tmpdir_remove_made(); /* tmpdir.h tracks 256 names: one format's at a time */
             }
         vol_free(src);
     }

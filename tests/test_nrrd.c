@@ -485,7 +485,7 @@ int main(void) {
     test_skips_and_fallbacks();
     test_bad();
     test_threads();
-    vf_remove_made();
+    tmpdir_remove_made();
     CHECK(rmdir(tmpdir) == 0, "temp dir %s left behind (unexpected files?)", tmpdir);
     return CHECK_DONE();
 }

@@ -74,11 +74,7 @@ int main(void) {
     snprintf(tmpdir, sizeof tmpdir, "/tmp/cohray-test-presets-XXXXXX");
     if (!mkdtemp(tmpdir)) return 1;
     test_dir();
-    for (int i = 0; i < nmade; i++) {
-        char p[256];
-        path_in(p, made[i]);
-        unlink(p);
-    }
+    tmpdir_remove_made();
     rmdir(tmpdir);
     return CHECK_DONE();
 }

@@ -125,11 +125,7 @@ int main(void) {
     if (!mkdtemp(tmpdir)) return 1;
     test_good();
     test_bad();
-    for (int i = 0; i < nmade; i++) {
-        char p[256];
-        path_in(p, made[i]);
-        unlink(p);
-    }
+    tmpdir_remove_made();
     rmdir(tmpdir);
     return CHECK_DONE();
 }

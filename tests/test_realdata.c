@@ -395,7 +395,7 @@ int main(void) {
     }
     test_ct();
     test_mri();
-    vf_remove_made();
+    tmpdir_remove_made();
     CHECK(rmdir(tmpdir) == 0, "temp dir %s left behind (unexpected files?)", tmpdir);
     return CHECK_DONE();
 }

@@ -6,6 +6,7 @@
 
 #include <stdio.h>
 #include <string.h>
+#include <unistd.h>
 
 static char tmpdir[64];
 static char made[256][96]; /* names created in tmpdir, removed at the end */
@@ -30,6 +31,17 @@ static inline int write_bytes(const char *name, const char *mode, const void *da
     if (!f) return -1;
     size_t w = len ? fwrite(data, 1, len, f) : 0;
     return (fclose(f) == 0 && w == len) ? 0 : -1;
+}
+
+/* Removes every file and directory the list names (in the order made, so a directory listed
+ * after its files goes after them) and empties the list. */
+static inline void tmpdir_remove_made(void) {
+    for (int i = 0; i < nmade; i++) {
+        char p[256];
+        path_in(p, made[i]);
+        if (unlink(p) != 0) rmdir(p);
+    }
+    nmade = 0;
 }
 
 #endif

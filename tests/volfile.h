@@ -10,7 +10,7 @@
  * sample_io.h only the sio_type names and sio_size() are used; the volume type each file type
  * becomes is written out again here (vf_loaded_type) so that a wrong table there fails.
  * Files: written into tmpdir.h's scratch directory under the name given and tracked there;
- * vf_remove_made() removes them. Deliberately broken files (headers that lie, streams cut
+ * tmpdir_remove_made() removes them. Deliberately broken files (headers that lie, streams cut
  * short) are the tests' own business: they build them from vf_put, vf_make_samples, vf_deflate
  * and the NIfTI header builder here, and write_bytes().
  * Header-only (static functions), for one test program at a time; not thread-safe (tmpdir.h's
@@ -269,17 +269,6 @@ static inline uint8_t *vf_deflate(const void *data, size_t len, int gz, size_t *
         return NULL;
     }
     return buf;
-}
-
-/* Removes every file and directory tmpdir.h lists (in the order made, so a directory listed
- * after its files goes after them) and empties the list. */
-static inline void vf_remove_made(void) {
-    for (int i = 0; i < nmade; i++) {
-        char p[256];
-        path_in(p, made[i]);
-        if (unlink(p) != 0) rmdir(p);
-    }
-    nmade = 0;
 }
 
 /* ---- NRRD (NRRD0004: teem's format spec) ---- */
