@@ -127,12 +127,25 @@ int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set
         int m = mats->slot_mat[s0];
         f->brick_class[i] = s0 != s1 ? BRICK_COMPLEX : m < 0 ? BRICK_BLANK : (unsigned char)m;
     }
+    if (v->type != VOL_F32) {
+        int n = v->type == VOL_U8 ? 256 : 65536, off = v->type == VOL_I16 ? -32768 : 0;
+        f->slot_of = malloc((size_t)n);
+        if (!f->slot_of) {
+            rc_frame_destroy(f);
+            snprintf(err, 256, "out of memory for the slot table");
+            return -1;
+        }
+        /* mat_slot of the value as the cell walk sees it (a float): the same answer. */
+        for (int i = 0; i < n; i++) f->slot_of[i] = (unsigned char)mat_slot(mats, (float)(i + off));
+    }
     return 0;
 }
 
 void rc_frame_destroy(rc_frame *f) {
     free(f->brick_class);
+    free(f->slot_of);
     f->brick_class = NULL;
+    f->slot_of = NULL;
 }
 
 rc_scratch *rc_scratch_new(void) {
@@ -248,6 +261,46 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
     return integrate_splits(x, slot_in, s, to, n, L);
 }
 
+/* The slots of the smallest and largest corner of the cell whose first sample is at index b,
+ * and, when they differ (a complex cell), the 8 corners in c[x + 2y + 4z]. Integer samples are
+ * compared as integers and their slots looked up in the frame's table; the corners are
+ * converted only for complex cells. */
+#define CELL_SLOTS_INT(T, OFF)                                                                 \
+    do {                                                                                       \
+        const T *p = (const T *)v->data + b;                                                   \
+        T a[8] = {p[0], p[1], p[sy], p[sy + 1], p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]}; \
+        T mn = a[0], mx = a[0];                                                                \
+        for (int i = 1; i < 8; i++) {                                                          \
+            mn = a[i] < mn ? a[i] : mn;                                                        \
+            mx = a[i] > mx ? a[i] : mx;                                                        \
+        }                                                                                      \
+        *s0 = f->slot_of[(int)mn + (OFF)];                                                     \
+        *s1 = f->slot_of[(int)mx + (OFF)];                                                     \
+        if (*s0 != *s1)                                                                        \
+            for (int i = 0; i < 8; i++) c[i] = (float)a[i];                                    \
+    } while (0)
+
+static inline void cell_slots(const rc_frame *f, size_t b, float c[8], int *s0, int *s1) {
+    const vol *v = f->v;
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    switch (v->type) {
+    case VOL_U8: CELL_SLOTS_INT(uint8_t, 0); return;
+    case VOL_U16: CELL_SLOTS_INT(uint16_t, 0); return;
+    case VOL_I16: CELL_SLOTS_INT(int16_t, 32768); return;
+    default: break;
+    }
+    const float *p = (const float *)v->data + b;
+    c[0] = p[0], c[1] = p[1], c[2] = p[sy], c[3] = p[sy + 1];
+    c[4] = p[sz], c[5] = p[sz + 1], c[6] = p[sz + sy], c[7] = p[sz + sy + 1];
+    float mn = c[0], mx = c[0];
+    for (int i = 1; i < 8; i++) {
+        mn = c[i] < mn ? c[i] : mn;
+        mx = c[i] > mx ? c[i] : mx;
+    }
+    *s0 = mat_slot(&f->mats, mn);
+    *s1 = mat_slot(&f->mats, mx);
+}
+
 /* One cell of a complex brick: classify by the corners, integrate or split. Returns 1 when the
  * ray terminated. */
 static int cell(ray_ctx *x, const walk *w, double te) {
@@ -257,13 +310,8 @@ static int cell(ray_ctx *x, const walk *w, double te) {
     double len = te - w->t;
     if (!(len > 0)) return 0;
     float c[8];
-    vol_cell_corners(v, w->c[0], w->c[1], w->c[2], c);
-    float mn = c[0], mx = c[0];
-    for (int i = 1; i < 8; i++) {
-        mn = c[i] < mn ? c[i] : mn;
-        mx = c[i] > mx ? c[i] : mx;
-    }
-    int s0 = mat_slot(ms, mn), s1 = mat_slot(ms, mx);
+    int s0, s1;
+    cell_slots(x->f, vol_index(v, w->c[0], w->c[1], w->c[2]), c, &s0, &s1);
     if (s0 == s1) {
         int m = ms->slot_mat[s0];
         if (m < 0) {
