@@ -9,8 +9,11 @@
  * t(1 thread) / t(2 threads), from alternating one- and two-thread renders. Prints a table and
  * writes the same figures as JSON.
  *
- * usage: accuracy [--size N] [--runs R] [--json FILE] [--quick] [VOLUME...]
- * VOLUME: extra volumes (files) to add as scenes, with materials spread over their range. */
+ * usage: accuracy [--size N] [--runs R] [--json FILE] [--quick] [--no-phantoms]
+ *                 [--preset PRESET.json VOLUME]... [VOLUME...]
+ * VOLUME: extra volumes (files) to add as scenes, with materials spread over their range, seen
+ * from azimuth 30, elevation 20 in both projections. --preset: the volume under a preset's
+ * camera and materials (config/presets/), the view a user of the viewer gets. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -20,6 +23,8 @@
 #include "../core/load.h"
 #include "../core/phantom.h"
 #include "../core/render.h"
+#include "../proto/presets.h"
+#include "../proto/request.h"
 #include "../server/job.h"
 #include "../server/pool.h"
 
@@ -29,6 +34,8 @@ typedef struct scene {
     char name[96];
     vol *v;
     mat_set ms;
+    int has_cam; /* a preset's camera, rendered instead of the two standard views */
+    cam_params cam;
 } scene;
 
 typedef struct frame_run {
@@ -161,8 +168,32 @@ static int add_file(scene *s, const char *path) {
     return mat_set_init(&s->ms, m, 2, err);
 }
 
+/* A preset file's camera and materials (proto/presets.h) over the volume at path. */
+static int add_preset(scene *s, const char *preset, const char *path) {
+    char err[256];
+    proto_request *r = malloc(sizeof *r);
+    if (!r || proto_preset_load(preset, r, err) != 0) {
+        fprintf(stderr, "accuracy: %s\n", r ? err : "out of memory");
+        free(r);
+        return -1;
+    }
+    s->v = vol_load(path, NULL, err);
+    if (!s->v) {
+        fprintf(stderr, "accuracy: %s\n", err);
+        free(r);
+        return -1;
+    }
+    const char *pb = strrchr(preset, '/'), *vb = strrchr(path, '/');
+    snprintf(s->name, sizeof s->name, "%s, preset %s", vb ? vb + 1 : path, pb ? pb + 1 : preset);
+    s->ms = r->mats;
+    s->cam = r->camera;
+    s->has_cam = 1;
+    free(r);
+    return 0;
+}
+
 int main(int argc, char **argv) {
-    int size = 512, runs = 5, quick = 0;
+    int size = 512, runs = 5, quick = 0, phantoms = 1;
     const char *json_path = "bench/out/accuracy.json";
     scene scenes[16];
     int ns = 0;
@@ -175,9 +206,14 @@ int main(int argc, char **argv) {
             json_path = argv[++i];
         else if (!strcmp(argv[i], "--quick"))
             quick = 1;
-        else if (argv[i][0] == '-') {
+        else if (!strcmp(argv[i], "--no-phantoms"))
+            phantoms = 0;
+        else if (!strcmp(argv[i], "--preset") && i + 2 < argc) {
+            if (ns < 12 && add_preset(&scenes[ns], argv[i + 1], argv[i + 2]) == 0) ns++;
+            i += 2;
+        } else if (argv[i][0] == '-') {
             fprintf(stderr, "usage: accuracy [--size N] [--runs R] [--json FILE] [--quick] "
-                            "[VOLUME...]\n");
+                            "[--no-phantoms] [--preset PRESET.json VOLUME]... [VOLUME...]\n");
             return 2;
         } else if (ns < 12 && add_file(&scenes[ns], argv[i]) == 0)
             ns++;
@@ -189,9 +225,9 @@ int main(int argc, char **argv) {
     /* The phantoms first, then the volumes given. */
     scene all[16];
     int n = 0;
-    if (add_phantom(&all[n], PH_TANGENT, "tangent spheres 128^3") == 0) n++;
-    if (add_phantom(&all[n], PH_NESTED, "nested spheres 128^3") == 0) n++;
-    if (add_phantom(&all[n], PH_ML, "Marschner-Lobb 128^3") == 0) n++;
+    if (phantoms && add_phantom(&all[n], PH_TANGENT, "tangent spheres 128^3") == 0) n++;
+    if (phantoms && add_phantom(&all[n], PH_NESTED, "nested spheres 128^3") == 0) n++;
+    if (phantoms && add_phantom(&all[n], PH_ML, "Marschner-Lobb 128^3") == 0) n++;
     for (int i = 0; i < ns; i++) all[n++] = scenes[i];
 
     char err[256];
@@ -215,19 +251,25 @@ int main(int argc, char **argv) {
     printf("cohray accuracy and speed, %dx%d, median of %d runs, %d threads\n", size, size, runs,
            pool_threads(p2));
     for (int si = 0; si < n; si++)
-        for (int proj = 0; proj < 2; proj++) {
+        for (int proj = 0; proj < (all[si].has_cam ? 1 : 2); proj++) {
             scene *s = &all[si];
             cam_params cp;
             cam_params_default(&cp);
             cp.projection = proj ? CAM_PERSPECTIVE : CAM_ORTHO;
             cp.azimuth = 30, cp.elevation = 20;
+            if (s->has_cam) cp = s->cam;
+            int last = si == n - 1 && (proj == 1 || s->has_cam);
             rc_options o;
             rc_options_default(&o);
             result r;
-            printf("\n%s, %s (azimuth 30, elevation 20)\n", s->name,
-                   proj ? "perspective fov 30" : "orthographic");
+            const char *pname = s->has_cam ? "the preset's camera"
+                                : proj     ? "perspective fov 30 (azimuth 30, elevation 20)"
+                                           : "orthographic (azimuth 30, elevation 20)";
+            printf("\n%s, %s\n", s->name, pname);
             fprintf(j, "  {\"scene\": \"%s\", \"projection\": \"%s\", \"rows\": [\n", s->name,
-                    proj ? "perspective" : "orthographic");
+                    s->has_cam ? "preset"
+                    : proj     ? "perspective"
+                               : "orthographic");
             o.algorithm = RC_REFERENCE;
             run_one(p2, s, &cp, &o, size, quick ? 1 : runs, NULL, ref, &r);
             memset(&r.d, 0, sizeof r.d);
@@ -326,8 +368,7 @@ int main(int argc, char **argv) {
                     "\"matching_fixed_over_coherent\": %.3f, \"matched\": %s, "
                     "\"t1_over_t2\": %.3f}%s\n",
                     half, matched >= 0 ? steps[matched] : steps[nf - 1], match_ratio,
-                    matched >= 0 ? "true" : "false", scaling,
-                    (si == n - 1 && proj == 1) ? "" : ",");
+                    matched >= 0 ? "true" : "false", scaling, last ? "" : ",");
         }
     fprintf(
         j,

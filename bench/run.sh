@@ -7,6 +7,10 @@ BIN=${2:-bin}   # kept before `set --` below clears the arguments
 mkdir -p bench/out
 set --
 for f in data/*.nhdr data/*.nrrd data/*.nii.gz; do [ -f "$f" ] && set -- "$@" "$f"; done
+# The presets' views of the real volumes too: what a user of the viewer gets.
+for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz; do
+    [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
+done
 "$BUILD"/bench/accuracy "$@"; rc=$?
 # Both run even if the first fails; either failing fails make bench.
 COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1

@@ -38,8 +38,27 @@ static char *slurp(const char *path, char err[256]) {
     return buf;
 }
 
-/* The preset in file `path` as the entry of the list (id set), or NULL with err. */
-static cJSON *load_one(const char *path, const char *id, char err[256]) {
+/* The preset object o (its "name" already taken off) as a request, into *r: the image size
+ * is the viewer's, so a missing one is lent for the check (and not added to the preset). */
+static int as_request(const cJSON *o, const char *path, proto_request *r, char err[256]) {
+    cJSON *chk = cJSON_Duplicate(o, 1);
+    if (chk && !cJSON_GetObjectItemCaseSensitive(chk, "width"))
+        cJSON_AddNumberToObject(chk, "width", 64);
+    if (chk && !cJSON_GetObjectItemCaseSensitive(chk, "height"))
+        cJSON_AddNumberToObject(chk, "height", 64);
+    char *req = chk ? cJSON_PrintUnformatted(chk) : NULL;
+    cJSON_Delete(chk);
+    char perr[256], field[64];
+    int bad = !req || proto_request_parse(req, strlen(req), r, perr, field) != 0;
+    if (bad) snprintf(err, 256, "%.120s: %.130s", path, req ? perr : "out of memory");
+    free(req);
+    return bad ? -1 : 0;
+}
+
+/* The file at path as a preset object with its name detached into *name (NULL if it has none),
+ * or NULL with err. */
+static cJSON *read_preset(const char *path, cJSON **name, char err[256]) {
+    *name = NULL;
     char *text = slurp(path, err);
     if (!text) return NULL;
     cJSON *o = cJSON_Parse(text);
@@ -49,39 +68,44 @@ static cJSON *load_one(const char *path, const char *id, char err[256]) {
         cJSON_Delete(o);
         return NULL;
     }
-    cJSON *name = cJSON_DetachItemFromObjectCaseSensitive(o, "name");
-    if (name && !cJSON_IsString(name)) {
+    *name = cJSON_DetachItemFromObjectCaseSensitive(o, "name");
+    if (*name && !cJSON_IsString(*name)) {
         snprintf(err, 256, "%.200s: name must be a string", path);
-        cJSON_Delete(name);
-        cJSON_Delete(o);
-        return NULL;
-    }
-    if (cJSON_GetObjectItemCaseSensitive(o, "id")) {
+    } else if (cJSON_GetObjectItemCaseSensitive(o, "id")) {
         snprintf(err, 256, "%.200s: id is the file's name and must not be given", path);
-        cJSON_Delete(name);
-        cJSON_Delete(o);
-        return NULL;
+    } else {
+        return o;
     }
-    /* A preset is a view: the image size is the viewer's, so a missing one is lent for the
-     * check (and not added to the preset). */
-    cJSON *chk = cJSON_Duplicate(o, 1);
-    if (chk && !cJSON_GetObjectItemCaseSensitive(chk, "width"))
-        cJSON_AddNumberToObject(chk, "width", 64);
-    if (chk && !cJSON_GetObjectItemCaseSensitive(chk, "height"))
-        cJSON_AddNumberToObject(chk, "height", 64);
-    char *req = chk ? cJSON_PrintUnformatted(chk) : NULL;
-    cJSON_Delete(chk);
+    cJSON_Delete(*name);
+    *name = NULL;
+    cJSON_Delete(o);
+    return NULL;
+}
+
+int proto_preset_load(const char *path, proto_request *r, char err[256]) {
+    cJSON *name;
+    cJSON *o = read_preset(path, &name, err);
+    if (!o) return -1;
+    int rc = as_request(o, path, r, err);
+    cJSON_Delete(name);
+    cJSON_Delete(o);
+    return rc;
+}
+
+/* The preset in file `path` as the entry of the list (id set), or NULL with err. */
+static cJSON *load_one(const char *path, const char *id, char err[256]) {
+    cJSON *name;
+    cJSON *o = read_preset(path, &name, err);
+    if (!o) return NULL;
     proto_request *r = malloc(sizeof *r);
-    char perr[256], field[64];
-    int bad = !req || !r || proto_request_parse(req, strlen(req), r, perr, field) != 0;
-    if (bad) snprintf(err, 256, "%.120s: %.130s", path, req && r ? perr : "out of memory");
-    free(req);
-    free(r);
-    if (bad) {
+    if (!r || as_request(o, path, r, err) != 0) {
+        if (!r) snprintf(err, 256, "%.200s: out of memory", path);
+        free(r);
         cJSON_Delete(name);
         cJSON_Delete(o);
         return NULL;
     }
+    free(r);
     /* id and name first: the order people read the list in. */
     cJSON *out = cJSON_CreateObject();
     if (out && cJSON_AddStringToObject(out, "id", id) &&

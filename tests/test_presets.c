@@ -69,8 +69,26 @@ static void test_dir(void) {
     CHECK(!j && strstr(err, "/nonexistent-presets"), "missing dir: %s", err);
 }
 
+/* proto_preset_load: a shipped preset as a request (size lent, fields kept). */
+static void test_load(void) {
+    proto_request r;
+    char err[256] = "";
+    int rc = proto_preset_load("config/presets/mri-head.json", &r, err);
+    CHECK(rc == 0, "mri-head.json: %s", err);
+    if (rc == 0) {
+        CHECK(!strcmp(r.volume, "mri-head") && r.nmat == 3 && r.width == 64 && r.height == 64,
+              "mri-head preset: volume %s, %d materials, %dx%d", r.volume, r.nmat, r.width,
+              r.height);
+        CHECK(r.camera.explicit_eye && r.camera.eye[0] == -250 && r.camera.fov == 30,
+              "mri-head preset camera: eye %g fov %g", r.camera.eye[0], r.camera.fov);
+    }
+    CHECK(proto_preset_load("/nonexistent.json", &r, err) == -1 && strstr(err, "nonexistent"),
+          "missing preset: %s", err);
+}
+
 int main(void) {
     test_shipped();
+    test_load();
     snprintf(tmpdir, sizeof tmpdir, "/tmp/cohray-test-presets-XXXXXX");
     if (!mkdtemp(tmpdir)) return 1;
     test_dir();
