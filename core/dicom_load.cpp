@@ -57,6 +57,9 @@
 #include <dcmtk/dcmdata/dcfilefo.h>
 #include <dcmtk/dcmdata/dcistrmb.h>
 #include <dcmtk/dcmdata/dcmetinf.h>
+#include <dcmtk/dcmdata/dcpixel.h>
+#include <dcmtk/dcmdata/dcpixseq.h>
+#include <dcmtk/dcmdata/dcpxitem.h>
 #include <dcmtk/dcmdata/dcrledrg.h>
 #include <dcmtk/dcmdata/dcxfer.h>
 #include <dcmtk/dcmjpeg/djdecode.h>
@@ -360,6 +363,54 @@ int read_format(DcmDataset *ds, const char *path, pixel_format &pf, char err[256
     return 0;
 }
 
+/* dcmtk 3.6.7's JPEG decoder (dcmjpeg, the syntaxes JPEG Process 1 to 14 SV1) first walks the
+ * frame's first fragment marker by marker to find the frame header's precision
+ * (DJCodecDecoder::scanJpegDataForBitDepth), and its walk does not move past a TEM marker
+ * (FF 01): such a stream hangs the loader forever (found by fuzz_dicom). The same walk is made
+ * here first, bounded, and a stream on which it would stall is refused. Returns 0 when the walk
+ * ends (a frame header, or dcmtk's own refusal), -1 with err when it would not. */
+int jpeg_walk_ends(DcmDataset *ds, E_TransferSyntax xfer, const char *path, char err[256]) {
+    DcmElement *el = nullptr;
+    if (ds->findAndGetElement(DCM_PixelData, el).bad() || !el) return 0; /* reported later */
+    DcmPixelSequence *seq = nullptr;
+    if (OFstatic_cast(DcmPixelData *, el)
+            ->getEncapsulatedRepresentation(xfer, nullptr, seq)
+            .bad() ||
+        !seq)
+        return 0;
+    DcmPixelItem *item = nullptr;
+    Uint8 *p = nullptr;
+    if (seq->card() < 2 || seq->getItem(item, 1).bad() || !item || item->getUint8Array(p).bad() ||
+        !p)
+        return 0; /* dcmtk refuses these itself */
+    const unsigned long n = item->getLength();
+    unsigned long off = 0;
+    while (off + 4 < n) {
+        unsigned m = (unsigned)p[off] << 8 | p[off + 1];
+        unsigned len = (unsigned)p[off + 2] << 8 | p[off + 3];
+        if (m == 0xff01) {
+            sio_fail(err, path,
+                     "corrupt JPEG data: a TEM marker at byte %lu of the first "
+                     "fragment, before the frame header",
+                     off);
+            return -1;
+        }
+        if ((m >= 0xffc0 && m <= 0xffcf && m != 0xffc4 && m != 0xffc8 && m != 0xffcc))
+            return 0; /* the frame header: dcmtk stops here */
+        if (m == 0xffff)
+            off += 1;
+        else if (m >= 0xffd0 && m <= 0xffd9)
+            off += 2;
+        else if (m == 0xffc4 || m == 0xffc8 || m == 0xffcc || (m >= 0xffda && m <= 0xfffe))
+            off += len + 2;
+        else if (p[off] == 0xff && p[off + 1] > 2 && p[off + 1] <= 0xbf)
+            off += 2;
+        else
+            return 0; /* not a marker: dcmtk gives up, and says so */
+    }
+    return 0;
+}
+
 const char *xfer_label(E_TransferSyntax x, DcmFileFormat &ff, std::string &store) {
     OFString uid;
     if (ff.getMetaInfo() && ff.getMetaInfo()->findAndGetOFString(DCM_TransferSyntaxUID, uid).good())
@@ -426,6 +477,9 @@ int read_slice(const entry &f, slice &s, vol_progress *prog, char err[256]) {
     if (read_format(ds, path, pf, err) != 0) return -1;
     DcmXfer dx(xfer);
     if (dx.isEncapsulated()) {
+        if (xfer >= EXS_JPEGProcess1 && xfer <= EXS_JPEGProcess14SV1 &&
+            jpeg_walk_ends(ds, xfer, path, err) != 0)
+            return -1;
         OFCondition c = ds->chooseRepresentation(EXS_LittleEndianExplicit, nullptr);
         if (c.bad() || !ds->canWriteXfer(EXS_LittleEndianExplicit)) {
             sio_fail(err, path,

@@ -648,6 +648,27 @@ static void test_errors(void) {
     }
     expect_fail("e-dup-inst", dir, NULL, "same InstanceNumber");
 
+    /* A TEM marker (FF 01) before the JPEG frame header: dcmtk 3.6.7's precision scan never
+     * moves past one (found by fuzz_dicom), so the loader refuses it before dcmtk decodes. */
+    dir = series_dir("e-tem");
+    for (int k = 0; k < 2; k++) {
+        dw_slice t = plain(k);
+        t.syntax = DW_JPEG_LOSSLESS;
+        uint8_t *b;
+        size_t len;
+        char err[256], f[32], p[512];
+        CHECK(dw_slice_bytes(&t, &b, &len, err) == 0, "%s", err);
+        size_t at = 0;
+        while (at + 3 < len && !(b[at] == 0xff && b[at + 1] == 0xd8 && b[at + 2] == 0xff)) at++;
+        CHECK(at + 3 < len, "e-tem: the JPEG stream's SOI was found");
+        if (k == 1 && at + 3 < len) b[at + 3] = 0x01; /* the marker after SOI becomes TEM */
+        snprintf(f, sizeof f, "s%02d.dcm", k);
+        file_in(p, dir, f);
+        CHECK(dw_write_bytes(p, b, len, err) == 0, "%s", err);
+        free(b);
+    }
+    expect_fail("e-tem", dir, NULL, "TEM marker");
+
     /* One slice. */
     dir = series_dir("e-one");
     dw_slice s = plain(0);
