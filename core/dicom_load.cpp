@@ -130,13 +130,6 @@ int probe_file(const char *path, long long *size) {
     return has_magic(b, got) ? 1 : 0;
 }
 
-/* Whether real path `p` is `root` or lies under it. */
-bool inside(const char *root, const char *p) {
-    size_t n = strlen(root);
-    if (n == 1 && root[0] == '/') return true;
-    return strncmp(p, root, n) == 0 && (p[n] == '/' || p[n] == '\0');
-}
-
 /* Classifies one directory entry: 1 DICOM file (size set), 0 skipped, -1 error (err set): a
  * link that leads out of rdir, when `strict`; otherwise such a link is skipped. Either way
  * nothing outside rdir is read. */
@@ -147,7 +140,7 @@ int classify(const char *rdir, const char *path, bool strict, long long *size, c
     if (S_ISLNK(st.st_mode)) {
         char real[PATH_MAX];
         if (!realpath(path, real)) return 0; /* dangling: holds nothing */
-        if (!inside(rdir, real)) {
+        if (!sio_under(rdir, real)) {
             if (!strict) return 0;
             sio_fail(err, path,
                      "symbolic link leads outside the directory (to %.100s): refused; copy the "

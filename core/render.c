@@ -128,7 +128,9 @@ int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set
         f->brick_class[i] = s0 != s1 ? BRICK_COMPLEX : m < 0 ? BRICK_BLANK : (unsigned char)m;
     }
     if (v->type != VOL_F32) {
-        int n = v->type == VOL_U8 ? 256 : 65536, off = v->type == VOL_I16 ? -32768 : 0;
+        /* Only the range the samples span (a CT's 4000 values, not 65536): built per frame. */
+        int off = (int)v->vmin, n = (int)v->vmax - off + 1;
+        f->slot_lo = off;
         f->slot_of = malloc((size_t)n);
         if (!f->slot_of) {
             rc_frame_destroy(f);
@@ -265,29 +267,36 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
  * and, when they differ (a complex cell), the 8 corners in c[x + 2y + 4z]. Integer samples are
  * compared as integers and their slots looked up in the frame's table; the corners are
  * converted only for complex cells. */
-#define CELL_SLOTS_INT(T, OFF)                                                                 \
-    do {                                                                                       \
-        const T *p = (const T *)v->data + b;                                                   \
-        T a[8] = {p[0], p[1], p[sy], p[sy + 1], p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]}; \
-        T mn = a[0], mx = a[0];                                                                \
-        for (int i = 1; i < 8; i++) {                                                          \
-            mn = a[i] < mn ? a[i] : mn;                                                        \
-            mx = a[i] > mx ? a[i] : mx;                                                        \
-        }                                                                                      \
-        *s0 = f->slot_of[(int)mn + (OFF)];                                                     \
-        *s1 = f->slot_of[(int)mx + (OFF)];                                                     \
-        if (*s0 != *s1)                                                                        \
-            for (int i = 0; i < 8; i++) c[i] = (float)a[i];                                    \
+#define CELL_SLOTS_INT(T)                                                                          \
+    do {                                                                                           \
+        const T *p = (const T *)v->data + b;                                                       \
+        T a[8] = {p[0], p[1], p[sy], p[sy + 1], p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]};     \
+        T mn = a[0], mx = a[0];                                                                    \
+        for (int i = 1; i < 8; i++) {                                                              \
+            mn = a[i] < mn ? a[i] : mn;                                                            \
+            mx = a[i] > mx ? a[i] : mx;                                                            \
+        }                                                                                          \
+        *s0 = f->slot_of[(int)mn - f->slot_lo];                                                    \
+        *s1 = f->slot_of[(int)mx - f->slot_lo];                                                    \
+        if (*s0 != *s1)                                                                            \
+            for (int i = 0; i < 8; i++) c[i] = (float)a[i];                                        \
     } while (0)
 
 static inline void cell_slots(const rc_frame *f, size_t b, float c[8], int *s0, int *s1) {
     const vol *v = f->v;
     size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
     switch (v->type) {
-    case VOL_U8: CELL_SLOTS_INT(uint8_t, 0); return;
-    case VOL_U16: CELL_SLOTS_INT(uint16_t, 0); return;
-    case VOL_I16: CELL_SLOTS_INT(int16_t, 32768); return;
-    default: break;
+    case VOL_U8:
+        CELL_SLOTS_INT(uint8_t);
+        return;
+    case VOL_U16:
+        CELL_SLOTS_INT(uint16_t);
+        return;
+    case VOL_I16:
+        CELL_SLOTS_INT(int16_t);
+        return;
+    default:
+        break;
     }
     const float *p = (const float *)v->data + b;
     c[0] = p[0], c[1] = p[1], c[2] = p[sy], c[3] = p[sy + 1];

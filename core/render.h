@@ -56,9 +56,10 @@ typedef struct rc_frame {
     rc_options opt;
     int width, height;
     unsigned char *brick_class; /* per brick: BRICK_* in render.c (owned) */
-    /* Integer volumes: the slot of every sample value (u8: 256 entries, u16/i16: 65536, i16
-     * offset by 32768), so classifying a cell costs two lookups. NULL for f32. (owned) */
+    /* Integer volumes: the slot of every value in the volume's range, slot_of[value - slot_lo],
+     * so classifying a cell costs two lookups. NULL for f32. (owned) */
     unsigned char *slot_of;
+    int slot_lo;
 } rc_frame;
 
 /* Counters of one tile (or, summed, of one frame). */

@@ -53,6 +53,12 @@ int sio_check_count(const int n[3], const char *path, char err[256]) {
     return -1;
 }
 
+int sio_under(const char *root, const char *path) {
+    size_t n = strlen(root);
+    if (n == 1 && root[0] == '/') return path[0] == '/' && path[1] != '\0';
+    return strncmp(path, root, n) == 0 && path[n] == '/';
+}
+
 int sio_inside(const char *header, const char *name, int dir_only, char err[256]) {
     char dir[PATH_MAX], full[PATH_MAX];
     const char *slash = strrchr(header, '/');
@@ -75,9 +81,7 @@ int sio_inside(const char *header, const char *name, int dir_only, char err[256]
         sio_fail(err, header, "data file %.100s: %s", name, strerror(errno));
         rc = -1;
     } else {
-        size_t rl = strlen(root);
-        int under = strncmp(real, root, rl) == 0 && (real[rl] == '/' || (rl == 1 && real[1]));
-        if (!(under || (dir_only && strcmp(real, root) == 0))) {
+        if (!(sio_under(root, real) || (dir_only && strcmp(real, root) == 0))) {
             sio_fail(err, header,
                      "data file %.100s lies outside the header's directory (a header may only "
                      "use files beside or below it)",

@@ -50,6 +50,11 @@ void sio_fail(char err[256], const char *path, const char *fmt, ...)
  * (VOL_MAX_SAMPLES), else -1 with err. */
 int sio_check_count(const int n[3], const char *path, char err[256]);
 
+/* 1 when `path` lies strictly below the directory `root`, both already resolved by realpath():
+ * path is root + "/" + something (root "/" holds every other absolute path). The one test of
+ * "inside" for the loaders, the catalog and the static files. Pure. */
+int sio_under(const char *root, const char *path);
+
 /* 0 when `name`, a file a header at `header` refers to (relative names are relative to the
  * header's directory), resolves - symlinks and ".." followed - to a file in the header's
  * directory or below it; else -1 with err ("header: data file NAME lies outside ..."). A name

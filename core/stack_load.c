@@ -131,13 +131,6 @@ static int name_order(const void *pa, const void *pb) {
     return c ? c : strcmp(a, b);
 }
 
-/* rfile (a realpath) lies inside the directory rdir (a realpath). */
-static int inside(const char *rdir, const char *rfile) {
-    size_t l = strlen(rdir);
-    if (l == 1) return rfile[0] == '/' && rfile[1] != '\0'; /* rdir is "/" */
-    return strncmp(rfile, rdir, l) == 0 && rfile[l] == '/';
-}
-
 /* The directory's slice files, sorted. Symlinks are followed only to files inside the
  * directory: one leading out would let a catalog entry read any image on the machine. */
 static int list_slices(const char *dir, name_list *l, char err[256]) {
@@ -183,7 +176,7 @@ static int list_slices(const char *dir, name_list *l, char err[256]) {
                 sio_fail(err, full, "cannot resolve the symlink: %s", strerror(errno));
                 goto out;
             }
-            int in = inside(rdir, rfile);
+            int in = sio_under(rdir, rfile);
             if (!in)
                 sio_fail(err, full,
                          "a symlink to %.80s, outside the directory (slices must lie in it)",

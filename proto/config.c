@@ -104,37 +104,6 @@ int proto_config_listen_parse(const char *s, char host[64], int *port, char err[
 
 /* ---- the file ------------------------------------------------------------------------------ */
 
-/* Reads the whole file, NUL-terminated, into a malloc'd buffer. */
-static char *read_file(const char *path, size_t *len, char err[256]) {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        fail(err, "%s: cannot open: %s", path, strerror(errno));
-        return NULL;
-    }
-    char *buf = malloc(CONFIG_MAX_BYTES + 1);
-    if (!buf) {
-        fclose(f);
-        fail(err, "%s: out of memory", path);
-        return NULL;
-    }
-    size_t n = fread(buf, 1, CONFIG_MAX_BYTES + 1, f);
-    int rerr = ferror(f);
-    fclose(f);
-    if (rerr) {
-        free(buf);
-        fail(err, "%s: read error", path);
-        return NULL;
-    }
-    if (n > CONFIG_MAX_BYTES) {
-        free(buf);
-        fail(err, "%s: larger than %d bytes: not a config file", path, CONFIG_MAX_BYTES);
-        return NULL;
-    }
-    buf[n] = '\0';
-    *len = n;
-    return buf;
-}
-
 /* The line (from 1) that byte `off` is on. */
 static int line_of(const char *s, size_t off) {
     int line = 1;
@@ -406,7 +375,7 @@ int proto_config_load(const char *path, proto_config *c, char err[256]) {
     err[0] = '\0';
     if (!path || !path[0]) return fail(err, "config file: no path given");
     size_t len = 0;
-    char *buf = read_file(path, &len, err);
+    char *buf = proto_read_file(path, CONFIG_MAX_BYTES, "a config file", &len, err);
     if (!buf) return -1;
     if (scan_text(path, buf, len, 0, err)) {
         free(buf);

@@ -11,31 +11,13 @@
 #include <string.h>
 
 #include "request.h"
+#include "text.h"
 
 #define PRESET_MAX_BYTES (256 * 1024)
 #define PRESET_MAX_FILES 256
 
 static int cmp_str(const void *a, const void *b) {
     return strcmp(*(char *const *)a, *(char *const *)b);
-}
-
-static char *slurp(const char *path, char err[256]) {
-    FILE *f = fopen(path, "rb");
-    if (!f) {
-        snprintf(err, 256, "%.200s: cannot open: %s", path, strerror(errno));
-        return NULL;
-    }
-    char *buf = malloc(PRESET_MAX_BYTES + 1);
-    size_t n = buf ? fread(buf, 1, PRESET_MAX_BYTES + 1, f) : 0;
-    fclose(f);
-    if (!buf || n > PRESET_MAX_BYTES) {
-        snprintf(err, 256, "%.200s: %s", path,
-                 buf ? "larger than 256 KiB: not a preset" : "out of memory");
-        free(buf);
-        return NULL;
-    }
-    buf[n] = '\0';
-    return buf;
 }
 
 /* The preset object o (its "name" already taken off) as a request, into *r: the image size
@@ -59,7 +41,7 @@ static int as_request(const cJSON *o, const char *path, proto_request *r, char e
  * or NULL with err. */
 static cJSON *read_preset(const char *path, cJSON **name, char err[256]) {
     *name = NULL;
-    char *text = slurp(path, err);
+    char *text = proto_read_file(path, PRESET_MAX_BYTES, "a preset", NULL, err);
     if (!text) return NULL;
     cJSON *o = cJSON_Parse(text);
     free(text);

@@ -28,6 +28,7 @@
 #include <time.h>
 
 #include "../core/load.h"
+#include "../core/sample_io.h"
 #include "../core/phantom.h"
 
 #define PH_PREFIX  "phantom:"
@@ -213,8 +214,7 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
     /* A file is inside when its real path is root + "/" + something: a symlink may point
      * anywhere, and following it out would let a name reach a file the operator did not put
      * in the data directory. */
-    size_t rlen = strlen(root);
-    int root_is_slash = rlen == 1 && root[0] == '/';
+    int root_is_slash = root[0] == '/' && root[1] == '\0';
     for (size_t i = 0; i < nn && rc == 0; i++) {
         const char *name = names[i];
         char path[PATH_MAX];
@@ -239,10 +239,8 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
 
         char *real = realpath(path, NULL);
         if (!real) continue; /* dangling symlink or vanished meanwhile */
-        int inside = root_is_slash ? real[0] == '/' && real[1] != '\0'
-                                   : strncmp(real, root, rlen) == 0 && real[rlen] == '/';
         /* The format check comes last: for a directory it reads the names inside. */
-        if (inside && strlen(real) < SOURCE_MAX && stat(real, &st) == 0 &&
+        if (sio_under(root, real) && strlen(real) < SOURCE_MAX && stat(real, &st) == 0 &&
             (S_ISREG(st.st_mode) || S_ISDIR(st.st_mode)) && vol_load_supported(real)) {
             entry *e = entry_new(c, id, real);
             if (!e || catalog_add(c, e) != 0) {
@@ -706,7 +704,6 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
     char full[PATH_MAX];
     int pn = snprintf(full, sizeof full, "%s/%s", root, path);
     char *real = pn > 0 && (size_t)pn < sizeof full ? realpath(full, NULL) : NULL;
-    size_t rlen = strlen(root);
     int rc = -1;
     struct stat st;
     if (path[0] == '/')
@@ -715,7 +712,7 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
     else if (!real)
         set_err(err, "volume entry '%.100s': %.100s in %.100s: %s", id, path, data_dir,
                 strerror(errno));
-    else if (!(strncmp(real, root, rlen) == 0 && real[rlen] == '/') && !(rlen == 1))
+    else if (!sio_under(root, real))
         set_err(err, "volume entry '%.100s': %.100s lies outside the data directory %.100s", id,
                 path, data_dir);
     else if (strlen(real) >= SOURCE_MAX || stat(real, &st) != 0 ||

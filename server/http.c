@@ -51,6 +51,7 @@
 
 #include "../proto/encode.h"
 #include "../core/histogram.h"
+#include "../core/sample_io.h"
 #include "../proto/reply.h"
 #include "../proto/request.h"
 #include "../proto/stats.h"
@@ -405,40 +406,37 @@ static void histogram_finish(req_ctx *c, const vol *v) {
     async_finish(c, st, r);
 }
 
-/* The cache's answer for an acquire that had to wait (on the loading worker). */
-static void volume_ready(void *user, const vol *v, const char *err) {
-    req_ctx *c = user;
+/* The asynchronous side holds the volume it asked for (a reference): answer by kind - the
+ * catalog entry, the histogram, or the render. load_ms: how long the wait for it took. Called
+ * from acquire (loaded already) and from volume_ready (on the loading worker). */
+static void with_volume(req_ctx *c, const vol *v, double load_ms) {
     http_server *s = c->s;
     if (c->kind == A_LOAD) {
-        if (!v) {
-            async_finish(c, MHD_HTTP_INTERNAL_SERVER_ERROR,
-                         error_response(err ? err : "volume: load failed", "volume"));
-            return;
-        }
         unsigned int st = 0;
         struct MHD_Response *r = is_detached(c) ? NULL : volume_entry(s, c->id, 1, &st);
         cache_release(s->cache, v);
         async_finish(c, st, r);
-        return;
+    } else if (c->kind == A_HIST) {
+        histogram_finish(c, v);
+    } else if (is_detached(c)) {
+        cache_release(s->cache, v);
+        async_finish(c, 0, NULL);
+    } else {
+        c->v = v;
+        c->load_ms = load_ms;
+        render_start(c);
     }
+}
+
+/* The cache's answer for an acquire that had to wait (on the loading worker). */
+static void volume_ready(void *user, const vol *v, const char *err) {
+    req_ctx *c = user;
     if (!v) {
         async_finish(c, MHD_HTTP_INTERNAL_SERVER_ERROR,
                      error_response(err ? err : "volume: load failed", "volume"));
         return;
     }
-    if (c->kind == A_HIST) {
-        histogram_finish(c, v);
-        return;
-    }
-    c->v = v;
-    c->load_ms = (job_now() - c->t_load0) * 1e3;
-    if (is_detached(c)) {
-        cache_release(s->cache, v);
-        c->v = NULL;
-        async_finish(c, 0, NULL);
-        return;
-    }
-    render_start(c);
+    with_volume(c, v, (job_now() - c->t_load0) * 1e3);
 }
 
 /* Acquires c->id (or the request's volume) for the asynchronous side already begun. */
@@ -451,18 +449,7 @@ static void acquire(req_ctx *c, const char *id) {
     int rc = cache_acquire(s->cache, id, &v, volume_ready, c, &not_found, err);
     /* rc == 0: volume_ready continues on a worker, and c may already be gone. */
     if (rc == 1) {
-        if (c->kind == A_LOAD) {
-            unsigned int st;
-            struct MHD_Response *r = volume_entry(s, c->id, 1, &st);
-            cache_release(s->cache, v);
-            async_finish(c, st, r);
-        } else if (c->kind == A_HIST) {
-            histogram_finish(c, v);
-        } else {
-            c->v = v;
-            c->load_ms = 0;
-            render_start(c);
-        }
+        with_volume(c, v, 0);
     } else if (rc < 0) {
         if (!err[0]) snprintf(err, sizeof err, "volume '%.*s': cannot load it", 120, id);
         if (not_found)
@@ -474,16 +461,22 @@ static void acquire(req_ctx *c, const char *id) {
     }
 }
 
-static enum MHD_Result handle_load(req_ctx *c) {
+/* The routes that need c->id's volume loaded (POST .../load, GET .../histogram): 404 for an
+ * id too long for the catalog, else the asynchronous side of `kind`. */
+static enum MHD_Result with_volume_async(req_ctx *c, async_kind kind) {
     if (!c->id[0]) {
         unsigned int st;
         struct MHD_Response *r = volume_entry(c->s, "", 0, &st);
         return reply(c, st, r);
     }
-    if (go_async(c, A_LOAD))
+    if (go_async(c, kind))
         return reply(c, MHD_HTTP_SERVICE_UNAVAILABLE, busy_response("server is shutting down"));
     acquire(c, c->id);
     return MHD_YES;
+}
+
+static enum MHD_Result handle_load(req_ctx *c) {
+    return with_volume_async(c, A_LOAD);
 }
 
 /* GET /api/volumes/{id}/histogram[?bins=N]: loads the volume like a render would. */
@@ -499,15 +492,7 @@ static enum MHD_Result handle_histogram(req_ctx *c) {
                                "bins must be a power of two in 1..4096 (default 256)", "bins");
         c->bins = (int)n;
     }
-    if (!c->id[0]) {
-        unsigned int st;
-        struct MHD_Response *r = volume_entry(c->s, "", 0, &st);
-        return reply(c, st, r);
-    }
-    if (go_async(c, A_HIST))
-        return reply(c, MHD_HTTP_SERVICE_UNAVAILABLE, busy_response("server is shutting down"));
-    acquire(c, c->id);
-    return MHD_YES;
+    return with_volume_async(c, A_HIST);
 }
 
 static enum MHD_Result handle_presets(req_ctx *c) {
@@ -843,8 +828,7 @@ static int open_static(http_server *s, const char *url, const char **type, size_
                      url[ul - 1] == '/' ? "index.html" : "");
     if (w < 0 || (size_t)w >= sizeof path) return -1;
     if (!realpath(path, real)) return -1;
-    size_t wl = strlen(s->web_real);
-    if (strncmp(real, s->web_real, wl) != 0 || real[wl] != '/') return -1;
+    if (!sio_under(s->web_real, real)) return -1;
     *type = content_type(real);
     if (!*type) return -1;
     int fd = open(real, O_RDONLY | O_CLOEXEC);
