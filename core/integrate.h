@@ -27,15 +27,25 @@ typedef struct integ {
     const mat_set *ms;
 } integ;
 
-static inline void integ_begin(integ *I, const mat_set *ms, double min_transmittance) {
+/* The optical depth at which a ray stops for a given min_transmittance (0: never). */
+static inline double integ_stop_depth(double min_transmittance) {
+    return min_transmittance > 0 ? -log(min_transmittance) : INFINITY;
+}
+
+/* Starts a ray that stops at optical depth `stop` (integ_stop_depth, computed once per frame). */
+static inline void integ_begin_depth(integ *I, const mat_set *ms, double stop) {
     I->T = 1;
     I->rgb[0] = I->rgb[1] = I->rgb[2] = 0;
     I->depth = 0;
-    I->stop = min_transmittance > 0 ? -log(min_transmittance) : INFINITY;
+    I->stop = stop;
     I->m = -1;
     I->len = 0;
     I->segments = 0;
     I->ms = ms;
+}
+
+static inline void integ_begin(integ *I, const mat_set *ms, double min_transmittance) {
+    integ_begin_depth(I, ms, integ_stop_depth(min_transmittance));
 }
 
 /* Integrates the pending segment. */

@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "classes.h"
 #include "clip.h"
 #include "coherence.h"
 #include "integrate.h"
@@ -24,12 +25,9 @@
 #include "split.h"
 #include "walk.h"
 
-/* brick_class values: a material index below BRICK_BLANK. */
-#define BRICK_BLANK   254
-#define BRICK_COMPLEX 255
-
 struct rc_scratch {
     coh_table coh;
+    unsigned char cells[CLS_CELLS]; /* a brick's cell classes when another thread fills them */
 };
 
 void rc_options_default(rc_options *o) {
@@ -73,6 +71,8 @@ void rc_stats_add(rc_stats *a, const rc_stats *s) {
     a->cells_complex += s->cells_complex;
     a->bricks_skipped += s->bricks_skipped;
     a->bricks_uniform += s->bricks_uniform;
+    a->bricks_complex += s->bricks_complex;
+    a->bricks_leaps += s->bricks_leaps;
     a->splits_computed += s->splits_computed;
     a->splits_reused += s->splits_reused;
     a->samples += s->samples;
@@ -81,6 +81,12 @@ void rc_stats_add(rc_stats *a, const rc_stats *s) {
 
 int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                   const rc_options *opt, int width, int height, char err[256]) {
+    return rc_frame_init_shared(f, v, cp, mats, opt, width, height, NULL, err);
+}
+
+int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
+                         const rc_options *opt, int width, int height, cls_table *cls,
+                         char err[256]) {
     memset(f, 0, sizeof *f);
     if (opt->algorithm == RC_FIXED && !(isfinite(opt->step) && opt->step > 0)) {
         snprintf(err, 256, "step must be > 0 for the fixed algorithm");
@@ -115,39 +121,25 @@ int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set
     f->opt = *opt;
     f->width = width;
     f->height = height;
-    const vol_bricks *b = &v->bricks;
-    size_t nb = (size_t)b->bx * b->by * b->bz;
-    f->brick_class = malloc(nb ? nb : 1);
-    if (!f->brick_class) {
-        snprintf(err, 256, "out of memory for %zu brick classes", nb);
+    f->stop_depth = integ_stop_depth(opt->min_transmittance);
+    if (opt->algorithm != RC_COHERENT) return 0;
+    if (cls && cls_matches(cls, v, mats)) {
+        f->cls = cls;
+        return 0;
+    }
+    if (cls) {
+        snprintf(err, 256, "internal: the cell classes given were built for other materials");
         return -1;
     }
-    for (size_t i = 0; i < nb; i++) {
-        int s0 = mat_slot(mats, b->min[i]), s1 = mat_slot(mats, b->max[i]);
-        int m = mats->slot_mat[s0];
-        f->brick_class[i] = s0 != s1 ? BRICK_COMPLEX : m < 0 ? BRICK_BLANK : (unsigned char)m;
-    }
-    if (v->type != VOL_F32) {
-        /* Only the range the samples span (a CT's 4000 values, not 65536): built per frame. */
-        int off = (int)v->vmin, n = (int)v->vmax - off + 1;
-        f->slot_lo = off;
-        f->slot_of = malloc((size_t)n);
-        if (!f->slot_of) {
-            rc_frame_destroy(f);
-            snprintf(err, 256, "out of memory for the slot table");
-            return -1;
-        }
-        /* mat_slot of the value as the cell walk sees it (a float): the same answer. */
-        for (int i = 0; i < n; i++) f->slot_of[i] = (unsigned char)mat_slot(mats, (float)(i + off));
-    }
+    if (!(f->cls = cls_new(v, mats, err))) return -1;
+    f->own_cls = 1;
     return 0;
 }
 
 void rc_frame_destroy(rc_frame *f) {
-    free(f->brick_class);
-    free(f->slot_of);
-    f->brick_class = NULL;
-    f->slot_of = NULL;
+    if (f->own_cls) cls_free(f->cls);
+    f->cls = NULL;
+    f->own_cls = 0;
 }
 
 rc_scratch *rc_scratch_new(void) {
@@ -164,6 +156,7 @@ typedef struct ray_ctx {
     integ *I;
     rc_stats *st;
     coh_table *coh;
+    rc_scratch *scratch;
 } ray_ctx;
 
 /* Integrates the segments of a split cell: slot `cur` up to s[0], then each split's new slot. */
@@ -263,86 +256,63 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
     return integrate_splits(x, slot_in, s, to, n, L);
 }
 
-/* The slots of the smallest and largest corner of the cell whose first sample is at index b,
- * and, when they differ (a complex cell), the 8 corners in c[x + 2y + 4z]. Integer samples are
- * compared as integers and their slots looked up in the frame's table; the corners are
- * converted only for complex cells. */
-#define CELL_SLOTS_INT(T)                                                                          \
+/* The 8 corners of the cell whose first sample is at index b, in c[x + 2y + 4z]. One switch per
+ * cell, not per sample. */
+#define CORNERS_AT(T)                                                                              \
     do {                                                                                           \
         const T *p = (const T *)v->data + b;                                                       \
-        T a[8] = {p[0], p[1], p[sy], p[sy + 1], p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]};     \
-        T mn = a[0], mx = a[0];                                                                    \
-        for (int i = 1; i < 8; i++) {                                                              \
-            mn = a[i] < mn ? a[i] : mn;                                                            \
-            mx = a[i] > mx ? a[i] : mx;                                                            \
-        }                                                                                          \
-        *s0 = f->slot_of[(int)mn - f->slot_lo];                                                    \
-        *s1 = f->slot_of[(int)mx - f->slot_lo];                                                    \
-        if (*s0 != *s1)                                                                            \
-            for (int i = 0; i < 8; i++) c[i] = (float)a[i];                                        \
+        c[0] = (float)p[0], c[1] = (float)p[1], c[2] = (float)p[sy], c[3] = (float)p[sy + 1];      \
+        c[4] = (float)p[sz], c[5] = (float)p[sz + 1], c[6] = (float)p[sz + sy];                    \
+        c[7] = (float)p[sz + sy + 1];                                                              \
     } while (0)
 
-static inline void cell_slots(const rc_frame *f, size_t b, float c[8], int *s0, int *s1) {
-    const vol *v = f->v;
+static inline void corners_at(const vol *v, size_t b, float c[8]) {
     size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
     switch (v->type) {
     case VOL_U8:
-        CELL_SLOTS_INT(uint8_t);
+        CORNERS_AT(uint8_t);
         return;
     case VOL_U16:
-        CELL_SLOTS_INT(uint16_t);
+        CORNERS_AT(uint16_t);
         return;
     case VOL_I16:
-        CELL_SLOTS_INT(int16_t);
+        CORNERS_AT(int16_t);
         return;
     default:
-        break;
+        CORNERS_AT(float);
+        return;
     }
-    const float *p = (const float *)v->data + b;
-    c[0] = p[0], c[1] = p[1], c[2] = p[sy], c[3] = p[sy + 1];
-    c[4] = p[sz], c[5] = p[sz + 1], c[6] = p[sz + sy], c[7] = p[sz + sy + 1];
-    float mn = c[0], mx = c[0];
-    for (int i = 1; i < 8; i++) {
-        mn = c[i] < mn ? c[i] : mn;
-        mx = c[i] > mx ? c[i] : mx;
-    }
-    *s0 = mat_slot(&f->mats, mn);
-    *s1 = mat_slot(&f->mats, mx);
 }
 
-/* One cell of a complex brick: classify by the corners, integrate or split. Returns 1 when the
- * ray terminated. */
-static int cell(ray_ctx *x, const walk *w, double te) {
+/* A complex cell (its corners span more than one slot) met along [w->t, w->t + len]: the cubic
+ * along the ray decides. Most are crossed without meeting a boundary, which the Bernstein hull
+ * shows without roots (exact splitting only: the paper's bisection keeps its own rules, reuse
+ * included). Returns 1 when the ray terminated. */
+static int complex_cell(ray_ctx *x, const walk *w, double len) {
     const vol *v = x->f->v;
-    const mat_set *ms = &x->f->mats;
     const walk_ray *r = x->r;
-    double len = te - w->t;
-    if (!(len > 0)) return 0;
-    float c[8];
-    int s0, s1;
-    cell_slots(x->f, vol_index(v, w->c[0], w->c[1], w->c[2]), c, &s0, &s1);
-    if (s0 == s1) {
-        int m = ms->slot_mat[s0];
-        if (m < 0) {
-            x->st->cells_blank++;
-            return 0;
-        }
-        x->st->cells_voxel++;
-        return integ_add(x->I, m, len);
-    }
     x->st->cells_complex++;
+    size_t id = vol_index(v, w->c[0], w->c[1], w->c[2]);
+    float c[8];
+    corners_at(v, id, c);
     double p[3];
     for (int k = 0; k < 3; k++) p[k] = r->p0[k] + w->t * r->v[k] - w->c[k];
     split_cubic q;
     split_cubic_from_cell(c, p, r->v, &q);
-    uint64_t id = vol_index(v, w->c[0], w->c[1], w->c[2]);
-    return x->f->opt.split == RC_SPLIT_EXACT ? complex_exact(x, id, &q, w->t, len)
-                                             : complex_bisect(x, id, &q, w->t, len);
+    if (x->f->opt.split != RC_SPLIT_EXACT) return complex_bisect(x, id, &q, w->t, len);
+    int slot;
+    if (split_one_slot(&q, len, &x->f->mats, &slot))
+        return integ_add(x->I, x->f->mats.slot_mat[slot], len);
+    return complex_exact(x, id, &q, w->t, len);
 }
 
-/* Walks the cells of brick bc between t0 and t1. Returns 1 when the ray terminated. */
-static int walk_cells(ray_ctx *x, const int bc[3], double t0, double t1) {
+/* Walks the cells of mixed brick bc (index bi) between t0 and t1, reading each cell's class
+ * from the shared table (filled on first use); the index into the brick's class bytes moves
+ * with the walk. Returns 1 when the ray terminated. */
+static int walk_cells(ray_ctx *x, const int bc[3], size_t bi, double t0, double t1) {
     const vol *v = x->f->v;
+    const signed char *slot_mat = x->f->mats.slot_mat;
+    const unsigned char *cells = cls_brick_cells(x->f->cls, bi, x->scratch->cells);
     int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
     for (int k = 0; k < 3; k++) {
         lo[k] = bc[k] * VOL_BRICK;
@@ -350,37 +320,80 @@ static int walk_cells(ray_ctx *x, const int bc[3], double t0, double t1) {
     }
     walk w;
     walk_begin(&w, x->r, t0, 1.0, lo, hi);
+    int li = cls_cell_index(w.c[0], w.c[1], w.c[2]);
+    const int dli[3] = {w.step[0], w.step[1] * VOL_BRICK, w.step[2] * VOL_BRICK * VOL_BRICK};
     for (;;) {
         int ax = walk_axis(&w);
         double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
-        if (cell(x, &w, te)) return 1;
+        double len = te - w.t;
+        if (len > 0) {
+            unsigned k = cells[li];
+            if (k != CLS_MIXED) {
+                int m = slot_mat[k];
+                if (m < 0) {
+                    x->st->cells_blank++;
+                } else {
+                    x->st->cells_voxel++;
+                    if (integ_add(x->I, m, len)) return 1;
+                }
+            } else if (complex_cell(x, &w, len)) {
+                return 1;
+            }
+        }
         if (te >= t1 || !walk_next(&w, ax)) return 0;
+        li += dli[ax];
     }
 }
 
+/* Where the ray leaves the cube of bricks within Chebyshev distance d - 1 of brick c, all blank
+ * (the brick's distance is d): per axis, the far face of that cube in the ray's direction. */
+static double leap_exit(const walk_ray *r, const int c[3], int d) {
+    double t = INFINITY;
+    for (int k = 0; k < 3; k++) {
+        if (r->v[k] == 0) continue;
+        int face = r->v[k] > 0 ? c[k] + d : c[k] - d + 1;
+        double tk = face * (double)VOL_BRICK * r->inv[k] + r->phase[k];
+        if (tk < t) t = tk;
+    }
+    return t;
+}
+
 /* The coherent algorithm along one clipped ray [t0, t1]: a walk over the brick grid; a blank
- * brick is passed, a one-material brick integrated whole, any other walked cell by cell.
- * (Measured: one continuous cell walker that jumps over blank bricks by counting crossings
- * costs fewer instructions but runs 10-30 % slower than this brick-level walk, which steps
- * over an empty brick with one addition.) Returns 1 when terminated early. */
+ * brick is passed - several at once when its distance says the bricks around it are blank too
+ * (the walk restarts where the ray leaves them) -, a one-material brick integrated whole, any
+ * other walked cell by cell. (Measured: one continuous cell walker that jumps over blank bricks
+ * by counting crossings costs fewer instructions but runs 10-30 % slower than this brick-level
+ * walk, which steps over an empty brick with one addition.) Returns 1 when terminated early. */
 static int coherent_ray(ray_ctx *x, double t0, double t1) {
-    const vol_bricks *b = &x->f->v->bricks;
-    int lo[3] = {0, 0, 0}, hi[3] = {b->bx - 1, b->by - 1, b->bz - 1};
+    const cls_table *C = x->f->cls;
+    const signed char *slot_mat = x->f->mats.slot_mat;
+    int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
     walk w;
     walk_begin(&w, x->r, t0, VOL_BRICK, lo, hi);
     for (;;) {
         int ax = walk_axis(&w);
         double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
         if (te > w.t) {
-            size_t bi = ((size_t)w.c[2] * b->by + w.c[1]) * b->bx + w.c[0];
-            unsigned cls = x->f->brick_class[bi];
-            if (cls == BRICK_BLANK) {
-                x->st->bricks_skipped++;
-            } else if (cls != BRICK_COMPLEX) {
+            size_t bi = ((size_t)w.c[2] * C->by + w.c[1]) * C->bx + w.c[0];
+            unsigned cls = C->brick[bi];
+            if (cls == CLS_MIXED) {
+                x->st->bricks_complex++;
+                if (walk_cells(x, w.c, bi, w.t, te)) return 1;
+            } else if (slot_mat[cls] >= 0) {
                 x->st->bricks_uniform++;
-                if (integ_add(x->I, (int)cls, te - w.t)) return 1;
-            } else if (walk_cells(x, w.c, w.t, te)) {
-                return 1;
+                if (integ_add(x->I, slot_mat[cls], te - w.t)) return 1;
+            } else {
+                x->st->bricks_skipped++;
+                int d = C->dist[bi];
+                if (d >= 2) {
+                    double tx = leap_exit(x->r, w.c, d);
+                    if (tx >= t1) return 0;
+                    if (tx > te) {
+                        x->st->bricks_leaps++;
+                        walk_begin(&w, x->r, tx, VOL_BRICK, lo, hi);
+                        continue;
+                    }
+                }
             }
         }
         if (te >= t1 || !walk_next(&w, ax)) return 0;
@@ -442,22 +455,28 @@ void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st
      * exactly in a sample plane (axis-aligned views, data whose values sit on a material
      * boundary) must stay exactly in it, or its material can flip for the whole ray. Along the
      * ray, the plane crossings are still additions (walk.h). */
+    const cls_table *C = f->cls;
     for (int j = y0; j < y1; j++) {
         double org[3], dir[3];
         walk_ray r;
         float *row = rgba + (size_t)j * f->width * 4;
         for (int i = 0; i < f->width; i++) {
             cam_ray(c, i, j, org, dir);
-            walk_ray_set(&r, org, dir, sp);
             integ I;
-            integ_begin(&I, &f->mats, f->opt.min_transmittance);
+            integ_begin_depth(&I, &f->mats, f->stop_depth);
             st->rays++;
             double t0, t1;
             if (clip_ray(org, dir, lo, hi, &t0, &t1)) {
                 st->rays_hit++;
-                ray_ctx x = {f, &r, &I, st, &s->coh};
-                int stop = f->opt.algorithm == RC_COHERENT ? coherent_ray(&x, t0, t1)
-                                                           : fixed_ray(&x, t0, t1);
+                walk_ray_set(&r, org, dir, sp);
+                ray_ctx x = {f, &r, &I, st, &s->coh, s};
+                int stop = 0;
+                if (f->opt.algorithm == RC_FIXED) {
+                    stop = fixed_ray(&x, t0, t1);
+                } else if (clip_ray(org, dir, C->occ_lo, C->occ_hi, &t0, &t1)) {
+                    /* Only the box of the bricks that are not blank can change the pixel. */
+                    stop = coherent_ray(&x, t0, t1);
+                }
                 if (stop) st->early_terminated++;
             }
             integ_end(&I, f->opt.background, row + (size_t)i * 4);

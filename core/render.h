@@ -15,7 +15,7 @@
  *   RC_REFERENCE the exact answer the slow safe way: double precision, every cell, no coherence,
  *                no skipping, no early termination.
  *
- * Memory: rc_frame_init() allocates (the brick classes); rc_frame_destroy() frees. rc_scratch_new()
+ * Memory: rc_frame_init() allocates (the cell classes, coherent only); rc_frame_destroy() frees. rc_scratch_new()
  * returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one per thread. */
 #ifndef COHRAY_RENDER_H
 #define COHRAY_RENDER_H
@@ -23,6 +23,7 @@
 #include <stdint.h>
 
 #include "camera.h"
+#include "classes.h"
 #include "materials.h"
 #include "volume.h"
 
@@ -55,11 +56,11 @@ typedef struct rc_frame {
     mat_set mats;
     rc_options opt;
     int width, height;
-    unsigned char *brick_class; /* per brick: BRICK_* in render.c (owned) */
-    /* Integer volumes: the slot of every value in the volume's range, slot_of[value - slot_lo],
-     * so classifying a cell costs two lookups. NULL for f32. (owned) */
-    unsigned char *slot_of;
-    int slot_lo;
+    double stop_depth; /* optical depth of early termination (integ_stop_depth) */
+    /* RC_COHERENT: the cell classes under these materials' boundaries; borrowed from the caller
+     * (rc_frame_init_shared) or owned (own_cls). NULL for the other algorithms. */
+    cls_table *cls;
+    int own_cls;
 } rc_frame;
 
 /* Counters of one tile (or, summed, of one frame). */
@@ -70,6 +71,8 @@ typedef struct rc_stats {
     uint64_t cells_blank, cells_voxel, cells_complex; /* cells visited, by class */
     uint64_t bricks_skipped;                          /* blank bricks passed whole */
     uint64_t bricks_uniform;                          /* one-material bricks integrated whole */
+    uint64_t bricks_complex;                          /* bricks walked cell by cell */
+    uint64_t bricks_leaps; /* leaps over several blank bricks at once */
     uint64_t splits_computed;                         /* split points found from scratch */
     uint64_t splits_reused; /* split points found from a neighbour's seed */
     uint64_t samples;       /* fixed-step samples */
@@ -82,6 +85,12 @@ void rc_stats_add(rc_stats *acc, const rc_stats *s);
  * with err filled (bad camera, bad options). The materials are copied. */
 int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                   const rc_options *opt, int width, int height, char err[256]);
+/* The same with the cell classes a caller keeps across frames (a cache per volume and set of
+ * boundaries): cls must be cls_matches() for v and mats and outlive the frame; NULL builds the
+ * frame's own (what rc_frame_init does). */
+int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
+                         const rc_options *opt, int width, int height, cls_table *cls,
+                         char err[256]);
 void rc_frame_destroy(rc_frame *f);
 
 typedef struct rc_scratch rc_scratch;

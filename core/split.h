@@ -15,6 +15,8 @@
 #ifndef COHRAY_SPLIT_H
 #define COHRAY_SPLIT_H
 
+#include <math.h>
+
 #include "materials.h"
 
 /* Most crossings one cell segment can hold: 3 monotone pieces x every boundary. */
@@ -46,6 +48,28 @@ typedef struct split_plan {
     int n;                 /* crossings, in ray order */
     split_crossing x[SPLIT_MAX];
 } split_plan;
+
+/* The common case of a complex cell decided without roots: 1 when the cubic stays in one slot
+ * on [0, L], with *slot that slot (the slot of f(0)); 0 when it may cross a boundary (then
+ * split_plan_make decides). The cubic's Bernstein coefficients on [0, L] bound it (their convex
+ * hull holds the curve); the hull is widened by a rounding margin so that "one slot" is never
+ * claimed where split_plan_make would find a crossing. */
+static inline int split_one_slot(const split_cubic *q, double L, const mat_set *ms, int *slot) {
+    double a1 = q->c1 * L, a2 = q->c2 * (L * L), a3 = q->c3 * (L * L * L);
+    double b0 = q->c0, b1 = b0 + a1 * (1.0 / 3), b2 = b1 + (a1 + a2) * (1.0 / 3);
+    double b3 = b0 + a1 + a2 + a3;
+    double lo = b0 < b1 ? b0 : b1, hi = b0 < b1 ? b1 : b0;
+    lo = b2 < lo ? b2 : lo, hi = b2 > hi ? b2 : hi;
+    lo = b3 < lo ? b3 : lo, hi = b3 > hi ? b3 : hi;
+    double margin = 1e-9 * (fabs(b0) + (hi - lo) + 1);
+    lo -= margin;
+    hi += margin;
+    int k = 0;
+    while (k < ms->nb && ms->bd[k] < lo) k++;
+    if (k < ms->nb && ms->bd[k] < hi) return 0;
+    *slot = k;
+    return 1;
+}
 
 /* Plans the segment s in [0, L]. Returns the number of crossings (plan->n). */
 int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan);

@@ -1,0 +1,201 @@
+/* classes.c - cell and brick classes under one set of boundaries (see classes.h). */
+#include "classes.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum { ST_EMPTY = 0, ST_FILLING = 1, ST_READY = 2 };
+
+static unsigned long long material_mask(const mat_set *ms) {
+    unsigned long long m = 0;
+    for (int k = 0; k <= ms->nb; k++)
+        if (ms->slot_mat[k] >= 0) m |= 1ull << k;
+    return m;
+}
+
+int cls_matches(const cls_table *c, const vol *v, const mat_set *ms) {
+    if (!c || c->v != v || c->nb != ms->nb || c->material_slots != material_mask(ms)) return 0;
+    for (int k = 0; k < ms->nb; k++)
+        if (c->bd[k] != ms->bd[k]) return 0;
+    return 1;
+}
+
+static int slot_f(const cls_table *c, float v) {
+    int k = 0;
+    while (k < c->nb && c->b[k] < v) k++;
+    return k;
+}
+
+/* Chebyshev distance transform over the brick grid: two raster passes over the 26-neighbourhood
+ * (exact for the chessboard metric), capped at 255. */
+static void distances(cls_table *c) {
+    int bx = c->bx, by = c->by, bz = c->bz;
+    unsigned char *d = c->dist;
+    for (int pass = 0; pass < 2; pass++) {
+        int s = pass ? -1 : 1;
+        for (int kk = 0; kk < bz; kk++) {
+            int k = pass ? bz - 1 - kk : kk;
+            for (int jj = 0; jj < by; jj++) {
+                int j = pass ? by - 1 - jj : jj;
+                for (int ii = 0; ii < bx; ii++) {
+                    int i = pass ? bx - 1 - ii : ii;
+                    size_t idx = ((size_t)k * by + j) * bx + i;
+                    int best = d[idx];
+                    if (best == 0) continue;
+                    /* The 13 neighbours already visited in this pass's order. */
+                    for (int dk = -1; dk <= 0; dk++)
+                        for (int dj = -1; dj <= 1; dj++)
+                            for (int di = -1; di <= 1; di++) {
+                                if (dk == 0 && (dj > 0 || (dj == 0 && di >= 0))) continue;
+                                int ni = i + s * di, nj = j + s * dj, nk = k + s * dk;
+                                if (ni < 0 || nj < 0 || nk < 0 || ni >= bx || nj >= by || nk >= bz)
+                                    continue;
+                                int q = d[((size_t)nk * by + nj) * bx + ni] + 1;
+                                if (q < best) best = q;
+                            }
+                    d[idx] = (unsigned char)best;
+                }
+            }
+        }
+    }
+}
+
+cls_table *cls_new(const vol *v, const mat_set *ms, char err[256]) {
+    cls_table *c = calloc(1, sizeof *c);
+    if (!c) goto oom;
+    c->v = v;
+    c->nb = ms->nb;
+    memcpy(c->bd, ms->bd, sizeof c->bd);
+    memcpy(c->b, ms->b, sizeof c->b);
+    c->material_slots = material_mask(ms);
+    c->bx = v->bricks.bx, c->by = v->bricks.by, c->bz = v->bricks.bz;
+    size_t nb = (size_t)c->bx * c->by * c->bz; /* <= samples: no overflow */
+    c->brick = malloc(nb);
+    c->dist = malloc(nb);
+    c->state = calloc(nb, sizeof *c->state);
+    c->cell = malloc(nb * CLS_CELLS);
+    if (!c->brick || !c->dist || !c->state || !c->cell) goto oom;
+    c->bytes = sizeof *c + nb * (2 + sizeof *c->state + CLS_CELLS);
+    if (v->type != VOL_F32) {
+        /* Only the range the samples span (a CT's 4000 values, not 65536). */
+        int off = (int)v->vmin, n = (int)v->vmax - off + 1;
+        c->slot_lo = off;
+        if (!(c->slot_of = malloc((size_t)n))) goto oom;
+        for (int i = 0; i < n; i++) c->slot_of[i] = (unsigned char)mat_slot(ms, (float)(i + off));
+        c->bytes += (size_t)n;
+    }
+    for (int k = 0; k < 3; k++) c->occ_lo[k] = 1e300, c->occ_hi[k] = -1e300;
+    double sp[3] = {v->sx, v->sy, v->sz};
+    int ncell[3] = {v->nx - 1, v->ny - 1, v->nz - 1};
+    size_t bi = 0;
+    for (int k = 0; k < c->bz; k++)
+        for (int j = 0; j < c->by; j++)
+            for (int i = 0; i < c->bx; i++, bi++) {
+                int s0 = mat_slot(ms, v->bricks.min[bi]), s1 = mat_slot(ms, v->bricks.max[bi]);
+                c->brick[bi] = s0 == s1 ? (unsigned char)s0 : CLS_MIXED;
+                int blank = s0 == s1 && ms->slot_mat[s0] < 0;
+                c->dist[bi] = blank ? 255 : 0;
+                if (blank) continue;
+                int b[3] = {i, j, k};
+                for (int a = 0; a < 3; a++) {
+                    int lo = b[a] * VOL_BRICK, hi = lo + VOL_BRICK;
+                    if (hi > ncell[a]) hi = ncell[a];
+                    if (lo * sp[a] < c->occ_lo[a]) c->occ_lo[a] = lo * sp[a];
+                    if (hi * sp[a] > c->occ_hi[a]) c->occ_hi[a] = hi * sp[a];
+                }
+            }
+    distances(c);
+    return c;
+oom:
+    cls_free(c);
+    snprintf(err, 256, "out of memory for the cell classes of a %dx%dx%d volume", v->nx, v->ny,
+             v->nz);
+    return NULL;
+}
+
+void cls_free(cls_table *c) {
+    if (!c) return;
+    free(c->brick);
+    free(c->dist);
+    free(c->state);
+    free(c->cell);
+    free(c->slot_of);
+    free(c);
+}
+
+/* The class of every cell of brick (bx0, by0, bz0) into out[cls_cell_index]. Integer samples
+ * are compared as integers and their slots looked up; floats through the float boundaries. */
+#define FILL_INT(T)                                                                                \
+    do {                                                                                           \
+        const T *base = (const T *)v->data;                                                        \
+        for (int k = k0; k < k1; k++)                                                              \
+            for (int j = j0; j < j1; j++)                                                          \
+                for (int i = i0; i < i1; i++) {                                                    \
+                    const T *p = base + vol_index(v, i, j, k);                                     \
+                    T a[8] = {p[0],  p[1],      p[sy],      p[sy + 1],                             \
+                              p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]};                       \
+                    T mn = a[0], mx = a[0];                                                        \
+                    for (int q = 1; q < 8; q++) {                                                  \
+                        mn = a[q] < mn ? a[q] : mn;                                                \
+                        mx = a[q] > mx ? a[q] : mx;                                                \
+                    }                                                                              \
+                    int s0 = c->slot_of[(int)mn - c->slot_lo];                                     \
+                    int s1 = c->slot_of[(int)mx - c->slot_lo];                                     \
+                    out[cls_cell_index(i, j, k)] = s0 == s1 ? (unsigned char)s0 : CLS_MIXED;       \
+                }                                                                                  \
+    } while (0)
+
+static void classify(const cls_table *c, size_t bi, unsigned char *out) {
+    const vol *v = c->v;
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    int bxi = (int)(bi % (size_t)c->bx), byi = (int)(bi / (size_t)c->bx % (size_t)c->by);
+    int bzi = (int)(bi / ((size_t)c->bx * c->by));
+    int i0 = bxi * VOL_BRICK, j0 = byi * VOL_BRICK, k0 = bzi * VOL_BRICK;
+    int i1 = i0 + VOL_BRICK, j1 = j0 + VOL_BRICK, k1 = k0 + VOL_BRICK;
+    if (i1 > v->nx - 1) i1 = v->nx - 1;
+    if (j1 > v->ny - 1) j1 = v->ny - 1;
+    if (k1 > v->nz - 1) k1 = v->nz - 1;
+    memset(out, CLS_MIXED, CLS_CELLS);
+    switch (v->type) {
+    case VOL_U8:
+        FILL_INT(uint8_t);
+        return;
+    case VOL_U16:
+        FILL_INT(uint16_t);
+        return;
+    case VOL_I16:
+        FILL_INT(int16_t);
+        return;
+    default:
+        break;
+    }
+    const float *base = (const float *)v->data;
+    for (int k = k0; k < k1; k++)
+        for (int j = j0; j < j1; j++)
+            for (int i = i0; i < i1; i++) {
+                const float *p = base + vol_index(v, i, j, k);
+                float a[8] = {p[0],  p[1],      p[sy],      p[sy + 1],
+                              p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]};
+                float mn = a[0], mx = a[0];
+                for (int q = 1; q < 8; q++) {
+                    mn = a[q] < mn ? a[q] : mn;
+                    mx = a[q] > mx ? a[q] : mx;
+                }
+                int s0 = slot_f(c, mn), s1 = slot_f(c, mx);
+                out[cls_cell_index(i, j, k)] = s0 == s1 ? (unsigned char)s0 : CLS_MIXED;
+            }
+}
+
+const unsigned char *cls_fill_brick(cls_table *c, size_t bi, unsigned char tmp[CLS_CELLS]) {
+    unsigned char expect = ST_EMPTY;
+    if (atomic_compare_exchange_strong_explicit(&c->state[bi], &expect, ST_FILLING,
+                                                memory_order_acquire, memory_order_acquire)) {
+        classify(c, bi, c->cell + bi * CLS_CELLS);
+        atomic_store_explicit(&c->state[bi], ST_READY, memory_order_release);
+        return c->cell + bi * CLS_CELLS;
+    }
+    if (expect == ST_READY) return c->cell + bi * CLS_CELLS;
+    classify(c, bi, tmp); /* another thread is filling it: do not wait */
+    return tmp;
+}

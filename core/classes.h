@@ -1,0 +1,83 @@
+/* classes.h - the cells' classes under one set of material boundaries, built once and shared by
+ * every frame that renders the volume with those boundaries.
+ *
+ * The paper classifies cells (blank / voxel / complex) as a preprocessing step; so does this.
+ * A cell's class depends only on its 8 corners and the sorted boundary values (materials.h):
+ * the slot of its smallest and largest corner. It does not depend on colours or extinctions, so
+ * a viewer that orbits, or edits a colour, keeps the same classes. What is held:
+ *   - per brick (VOL_BRICK^3 cells): the slot it lies in throughout, or CLS_MIXED; built at once;
+ *   - per blank brick: the Chebyshev distance, in bricks, to the nearest brick that is not blank
+ *     (capped at 255), so a ray crosses empty space in a few leaps; built at once;
+ *   - the box of the bricks that are not blank, that rays are clipped to;
+ *   - per cell, the same slot-or-CLS_MIXED byte, stored brick by brick (the 64 cells of a brick
+ *     in one cache line), filled lazily: the first ray to enter a mixed brick classifies its
+ *     cells (a per-brick atomic state; a thread that finds another one filling the brick
+ *     classifies it into its own buffer instead of waiting);
+ *   - for integer volumes, the slot of every value in the volume's range.
+ * "Blank" depends on which slots hold a material, so that is part of the key too.
+ *
+ * Memory: cls_new() returns a table the caller owns (cls_free, NULL safe); it borrows the volume,
+ * which must outlive it. cls_bytes() is what it holds (all of it allocated at cls_new; the
+ * per-cell part is touched brick by brick). Thread-safety: after cls_new, any number of threads
+ * may call cls_brick_cells() and read the table at once; nothing else mutates it. */
+#ifndef COHRAY_CLASSES_H
+#define COHRAY_CLASSES_H
+
+#include <stdatomic.h>
+#include <stddef.h>
+
+#include "materials.h"
+#include "volume.h"
+
+#define CLS_MIXED 0xFF /* a brick or cell whose corners lie in more than one slot */
+#define CLS_CELLS (VOL_BRICK * VOL_BRICK * VOL_BRICK)
+
+typedef struct cls_table {
+    const vol *v; /* borrowed */
+    /* The key: the boundaries and which slots hold a material. */
+    int nb;
+    double bd[2 * MAT_MAX];
+    float b[2 * MAT_MAX]; /* bd rounded down to float, as mat_set keeps them */
+    unsigned long long material_slots; /* bit k: slot k holds a material */
+    int bx, by, bz;                    /* the volume's brick grid */
+    unsigned char *brick;              /* per brick: its slot, or CLS_MIXED */
+    unsigned char *dist;               /* per brick: 0 when not blank, else distance (>= 1) */
+    double occ_lo[3], occ_hi[3];       /* world box of the bricks not blank (lo > hi: none) */
+    unsigned char *cell;               /* CLS_CELLS per brick, brick-major; see cls_cell_index */
+    atomic_uchar *state;               /* per brick: cells not filled / being filled / ready */
+    unsigned char *slot_of;            /* integer volumes: slot_of[value - slot_lo]; else NULL */
+    int slot_lo;
+    size_t bytes;
+} cls_table;
+
+/* Builds the brick classes, distances and occupied box for volume v under ms. Returns NULL with
+ * err when out of memory. */
+cls_table *cls_new(const vol *v, const mat_set *ms, char err[256]);
+void cls_free(cls_table *c);
+
+/* 1 when c was built for volume v and for boundaries and material slots equal to ms's. */
+int cls_matches(const cls_table *c, const vol *v, const mat_set *ms);
+
+static inline size_t cls_bytes(const cls_table *c) {
+    return c ? c->bytes : 0;
+}
+
+/* Index of cell (i, j, k) (cell coordinates, each below the brick grid's end) among its brick's
+ * CLS_CELLS bytes. */
+static inline int cls_cell_index(int i, int j, int k) {
+    return ((k & (VOL_BRICK - 1)) * VOL_BRICK + (j & (VOL_BRICK - 1))) * VOL_BRICK +
+           (i & (VOL_BRICK - 1));
+}
+
+/* Fills brick bi's cells (see the file comment); returns them (the shared bytes, or tmp). */
+const unsigned char *cls_fill_brick(cls_table *c, size_t bi, unsigned char tmp[CLS_CELLS]);
+
+/* The CLS_CELLS class bytes of brick bi (a mixed brick), filled on first use. */
+static inline const unsigned char *cls_brick_cells(cls_table *c, size_t bi,
+                                                   unsigned char tmp[CLS_CELLS]) {
+    if (atomic_load_explicit(&c->state[bi], memory_order_acquire) == 2)
+        return c->cell + bi * CLS_CELLS;
+    return cls_fill_brick(c, bi, tmp);
+}
+
+#endif
