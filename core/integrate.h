@@ -69,7 +69,7 @@ static inline void integ_flush(integ *I) {
 /* Adds a segment of length len in material m (-1: transparent). Returns 1 when the ray may stop
  * (early termination), 0 otherwise. A transparent segment changes nothing, not even the merging:
  * m, gap, m integrates exactly as one segment of m of the summed length. */
-static inline int integ_add(integ *I, int m, double len) {
+__attribute__((always_inline)) static inline int integ_add(integ *I, int m, double len) {
     if (m < 0) return 0;
     if (m != I->m) {
         integ_flush(I);

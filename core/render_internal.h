@@ -1,8 +1,32 @@
-/* render_internal.h - what render.c shares with reference.c: nothing outside core/ uses it. */
+/* render_internal.h - what the tile renderer (render.c) shares with the coherent traversal
+ * (coherent.c) and the reference (reference.c): nothing outside core/ uses it. */
 #ifndef COHRAY_RENDER_INTERNAL_H
 #define COHRAY_RENDER_INTERNAL_H
 
+#include "coherence.h"
+#include "integrate.h"
 #include "render.h"
+#include "walk.h"
+
+/* A worker's scratch (rc_scratch_new): the tile's coherence table, and a brick's cell classes
+ * when another thread is filling the shared ones. */
+struct rc_scratch {
+    coh_table coh;
+    unsigned char cells[CLS_CELLS];
+};
+
+/* One ray of a tile: what its algorithm reads and writes. */
+typedef struct ray_ctx {
+    const rc_frame *f;
+    const walk_ray *r;
+    integ *I;
+    rc_stats *st;
+    rc_scratch *scratch;
+} ray_ctx;
+
+/* The coherent algorithm along the ray's clipped interval [t0, t1] (coherent.c). Returns 1 when
+ * the ray terminated early. */
+int rc_coherent_ray(ray_ctx *x, double t0, double t1);
 
 /* The exact reference renderer for rows [y0, y1) (reference.c). */
 void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st);

@@ -34,8 +34,34 @@ static inline double split_deriv(const split_cubic *q, double s) {
 }
 
 /* The cubic along x(s) = p[0] + u[0] s (likewise y, z) through the cell with corners
- * c[x + 2y + 4z]; p in cell-local coordinates, u per unit s. */
-void split_cubic_from_cell(const float c[8], const double p[3], const double u[3], split_cubic *q);
+ * c[x + 2y + 4z]; p in cell-local coordinates, u per unit s. It is built the way the trilinear value is evaluated, by lerps - along x, then y, then
+ * z - with polynomials in s in place of numbers, not by expanding A + Bx + ... + Hxyz. Its
+ * constant term is then exactly the nested-lerp value at the entry point, and a lerp between
+ * equal samples stays exactly constant: a ray in a face or along an edge whose samples sit on a
+ * material boundary sees exactly the boundary value, not a rounding hair above or below it
+ * (which would flip the material of the whole segment). */
+__attribute__((always_inline)) static inline void
+split_cubic_from_cell(const float c[8], const double p[3], const double u[3], split_cubic *q) {
+    double X0 = p[0], X1 = u[0], Y0 = p[1], Y1 = u[1], Z0 = p[2], Z1 = u[2];
+    double h[2][3]; /* per z face: the quadratic after the x and y lerps */
+    for (int z = 0; z < 2; z++) {
+        double g[2][2]; /* per y edge: the linear poly after the x lerp */
+        for (int y = 0; y < 2; y++) {
+            double lo = c[2 * y + 4 * z], d = (double)c[1 + 2 * y + 4 * z] - lo;
+            g[y][0] = lo + d * X0;
+            g[y][1] = d * X1;
+        }
+        double D0 = g[1][0] - g[0][0], D1 = g[1][1] - g[0][1];
+        h[z][0] = g[0][0] + D0 * Y0;
+        h[z][1] = g[0][1] + D0 * Y1 + D1 * Y0;
+        h[z][2] = D1 * Y1;
+    }
+    double D0 = h[1][0] - h[0][0], D1 = h[1][1] - h[0][1], D2 = h[1][2] - h[0][2];
+    q->c0 = h[0][0] + D0 * Z0;
+    q->c1 = h[0][1] + D0 * Z1 + D1 * Z0;
+    q->c2 = h[0][2] + D1 * Z1 + D2 * Z0;
+    q->c3 = D2 * Z1;
+}
 
 typedef struct split_crossing {
     double a, b;    /* monotone bracket holding the root */

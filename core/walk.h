@@ -55,30 +55,23 @@ typedef struct walk {
     double t;     /* parameter where the current unit starts */
 } walk;
 
-/* Starts a walk at parameter t over units of `scale` grid units, restricted to units
- * [lo[k], hi[k]] per axis (inclusive). The unit holding P(t) is found by floor, clamped into the
- * range, so entry points on a face land in the unit the ray is going into. */
-__attribute__((always_inline)) static inline void
-walk_begin(walk *w, const walk_ray *r, double t, double scale, const int lo[3], const int hi[3]) {
+/* Starts a walk at parameter t in unit c (known to hold P(t), up to rounding) over units of
+ * `scale` grid units, restricted to units [lo[k], hi[k]] per axis (inclusive). */
+__attribute__((always_inline)) static inline void walk_start(walk *w, const walk_ray *r, double t,
+                                                             double scale, const int c[3],
+                                                             const int lo[3], const int hi[3]) {
     w->t = t;
     for (int k = 0; k < 3; k++) {
-        double p = (r->p0[k] + t * r->v[k]) * (1.0 / scale);
-        /* Clamp before converting: a point far outside must not overflow the int. */
-        p = p < lo[k] - 1.0 ? lo[k] - 1.0 : p > hi[k] + 1.0 ? hi[k] + 1.0 : p;
-        int f = walk_floor(p);
-        int c = f < lo[k] ? lo[k] : f > hi[k] ? hi[k] : f;
-        /* On a plane and moving down: the unit below is the one entered. */
-        if (r->v[k] < 0 && c > lo[k] && (double)c == p) c--;
-        w->c[k] = c;
+        w->c[k] = c[k];
         if (r->v[k] > 0) {
             w->step[k] = 1;
             w->lim[k] = hi[k] + 1;
-            w->tn[k] = (c + 1) * scale * r->inv[k] + r->phase[k];
+            w->tn[k] = (c[k] + 1) * scale * r->inv[k] + r->phase[k];
             w->dt[k] = scale * r->inv[k];
         } else if (r->v[k] < 0) {
             w->step[k] = -1;
             w->lim[k] = lo[k] - 1;
-            w->tn[k] = c * scale * r->inv[k] + r->phase[k];
+            w->tn[k] = c[k] * scale * r->inv[k] + r->phase[k];
             w->dt[k] = -scale * r->inv[k];
         } else {
             w->step[k] = 0;
@@ -87,6 +80,24 @@ walk_begin(walk *w, const walk_ray *r, double t, double scale, const int lo[3], 
             w->dt[k] = 0;
         }
     }
+}
+
+/* Starts a walk at parameter t over units of `scale` grid units, restricted to units
+ * [lo[k], hi[k]] per axis (inclusive). The unit holding P(t) is found by floor, clamped into the
+ * range, so entry points on a face land in the unit the ray is going into. */
+__attribute__((always_inline)) static inline void
+walk_begin(walk *w, const walk_ray *r, double t, double scale, const int lo[3], const int hi[3]) {
+    int c[3];
+    for (int k = 0; k < 3; k++) {
+        double p = (r->p0[k] + t * r->v[k]) * (1.0 / scale);
+        /* Clamp before converting: a point far outside must not overflow the int. */
+        p = p < lo[k] - 1.0 ? lo[k] - 1.0 : p > hi[k] + 1.0 ? hi[k] + 1.0 : p;
+        int f = walk_floor(p);
+        c[k] = f < lo[k] ? lo[k] : f > hi[k] ? hi[k] : f;
+        /* On a plane and moving down: the unit below is the one entered. */
+        if (r->v[k] < 0 && c[k] > lo[k] && (double)c[k] == p) c[k]--;
+    }
+    walk_start(w, r, t, scale, c, lo, hi);
 }
 
 /* The axis whose plane the ray crosses next. */
