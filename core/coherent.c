@@ -116,66 +116,168 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
     return integrate_splits(x, slot_in, s, to, n, L);
 }
 
-/* The 8 corners of the cell whose first sample is at index b, in c[x + 2y + 4z]. One switch per
- * cell, not per sample. */
-#define CORNERS_AT(T)                                                                              \
-    do {                                                                                           \
-        const T *p = (const T *)v->data + b;                                                       \
-        c[0] = (float)p[0], c[1] = (float)p[1], c[2] = (float)p[sy], c[3] = (float)p[sy + 1];      \
-        c[4] = (float)p[sz], c[5] = (float)p[sz + 1], c[6] = (float)p[sz + sy];                    \
-        c[7] = (float)p[sz + sy + 1];                                                              \
-    } while (0)
+/* ---- complex cells in batches ----
+ *
+ * A complex cell's cubic and Bernstein hull are pure arithmetic on its corners and entry point:
+ * the walk collects up to BATCH of them (with the segments between them, in ray order) and the
+ * cubics are computed together, a vector loop that runs on the CPU's widest double lanes
+ * (chosen at run time); then the segments are integrated in order. The arithmetic is the
+ * scalar path's, operation for operation (no fused multiply-add), so the images do not depend
+ * on the CPU. A ray that terminates inside a batch has computed a few cubics for nothing. */
+#define BATCH   16 /* complex cells whose cubics are computed together */
+#define PENDING 64 /* segments held back behind them */
 
-static inline void corners_at(const vol *v, size_t b, float c[8]) {
-    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
-    switch (v->type) {
-    case VOL_U8:
-        CORNERS_AT(uint8_t);
-        return;
-    case VOL_U16:
-        CORNERS_AT(uint16_t);
-        return;
-    case VOL_I16:
-        CORNERS_AT(int16_t);
-        return;
-    default:
-        CORNERS_AT(float);
-        return;
+typedef struct batch {
+    int nv, nc;
+    int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
+    double len[PENDING];
+    /* Complex cells, by lane: */
+    size_t id[BATCH]; /* first sample */
+    double t[BATCH];  /* ray parameter at entry */
+    double c[8][BATCH], p[3][BATCH];
+    double q[4][BATCH];        /* the cubic's coefficients */
+    double lo[BATCH], hi[BATCH]; /* its Bernstein hull, widened by the rounding margin */
+} batch;
+
+/* The cubics (split_cubic_from_cell) and hulls (split_one_slot) of lanes [0, BATCH); lanes past
+ * b->nc hold stale numbers, computed and ignored. */
+__attribute__((target_clones("avx512f", "avx2", "default"), optimize("O3"))) static void
+batch_cubics(batch *b, const double u[3], const double len[BATCH]) {
+    double X1 = u[0], Y1 = u[1], Z1 = u[2];
+    for (int i = 0; i < BATCH; i++) {
+        double X0 = b->p[0][i], Y0 = b->p[1][i], Z0 = b->p[2][i];
+        /* x lerps of the four edges (y, z), as polynomials in s */
+        double d00 = b->c[1][i] - b->c[0][i], d10 = b->c[3][i] - b->c[2][i];
+        double d01 = b->c[5][i] - b->c[4][i], d11 = b->c[7][i] - b->c[6][i];
+        double g000 = b->c[0][i] + d00 * X0, g001 = d00 * X1;
+        double g100 = b->c[2][i] + d10 * X0, g101 = d10 * X1;
+        double g010 = b->c[4][i] + d01 * X0, g011 = d01 * X1;
+        double g110 = b->c[6][i] + d11 * X0, g111 = d11 * X1;
+        /* y lerps of the two faces z */
+        double D00 = g100 - g000, D01 = g101 - g001;
+        double h00 = g000 + D00 * Y0, h01 = g001 + D00 * Y1 + D01 * Y0, h02 = D01 * Y1;
+        double D10 = g110 - g010, D11 = g111 - g011;
+        double h10 = g010 + D10 * Y0, h11 = g011 + D10 * Y1 + D11 * Y0, h12 = D11 * Y1;
+        /* z lerp */
+        double E0 = h10 - h00, E1 = h11 - h01, E2 = h12 - h02;
+        double q0 = h00 + E0 * Z0, q1 = h01 + E0 * Z1 + E1 * Z0;
+        double q2 = h02 + E1 * Z1 + E2 * Z0, q3 = E2 * Z1;
+        b->q[0][i] = q0, b->q[1][i] = q1, b->q[2][i] = q2, b->q[3][i] = q3;
+        /* Bernstein coefficients on [0, L] */
+        double L = len[i];
+        double a1 = q1 * L, a2 = q2 * (L * L), a3 = q3 * (L * L * L);
+        double b0 = q0, b1 = b0 + a1 * (1.0 / 3), b2 = b1 + (a1 + a2) * (1.0 / 3);
+        double b3 = b0 + a1 + a2 + a3;
+        double lo = b0 < b1 ? b0 : b1, hi = b0 < b1 ? b1 : b0;
+        lo = b2 < lo ? b2 : lo, hi = b2 > hi ? b2 : hi;
+        lo = b3 < lo ? b3 : lo, hi = b3 > hi ? b3 : hi;
+        double margin = SPLIT_HULL_MARGIN * (fabs(b0) + (hi - lo) + 1);
+        b->lo[i] = lo - margin;
+        b->hi[i] = hi + margin;
     }
 }
 
-/* A complex cell met along [w->t, w->t + len], its first sample at index id: the cubic along the
- * ray decides. The Bernstein hull settles most without roots (exact splitting only: the
- * paper's bisection keeps its own rules, reuse included). Returns 1 when the ray terminated. */
-static int complex_cell(ray_ctx *x, const walk *w, size_t id, double len) {
+/* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
+static int complex_done(ray_ctx *x, batch *b, int i, double len) {
+    const mat_set *ms = &x->f->mats;
+    int k = 0;
+    while (k < ms->nb && ms->bd[k] < b->lo[i]) k++;
+    if (k == ms->nb || ms->bd[k] >= b->hi[i]) return integ_add(x->I, ms->slot_mat[k], len);
+    split_cubic q = {b->q[0][i], b->q[1][i], b->q[2][i], b->q[3][i]};
+    return complex_exact(x, b->id[i], &q, b->t[i], len);
+}
+
+/* Computes the batch and integrates its segments in order; empties it. Returns 1 when the ray
+ * terminated. */
+static int batch_flush(ray_ctx *x, batch *b) {
+    int stop = 0;
+    if (b->nc) {
+        double len[BATCH];
+        for (int i = 0; i < BATCH; i++) len[i] = 0;
+        for (int v = 0; v < b->nv; v++)
+            if (b->what[v] < 0) len[-1 - b->what[v]] = b->len[v];
+        batch_cubics(b, x->r->v, len);
+    }
+    for (int v = 0; v < b->nv && !stop; v++) {
+        int w = b->what[v];
+        stop = w >= 0 ? integ_add(x->I, w, b->len[v]) : complex_done(x, b, -1 - w, b->len[v]);
+    }
+    b->nv = b->nc = 0;
+    return stop;
+}
+
+/* A segment of material m (>= 0): integrated now when nothing waits, else queued. */
+static inline int batch_segment(ray_ctx *x, batch *b, int m, double len) {
+    if (b->nc == 0) return integ_add(x->I, m, len);
+    b->what[b->nv] = m;
+    b->len[b->nv++] = len;
+    return b->nv == PENDING ? batch_flush(x, b) : 0;
+}
+
+/* The 8 corners of the cell whose first sample is at index id into lane i. */
+#define LANE_CORNERS(T)                                                                            \
+    do {                                                                                           \
+        const T *s = (const T *)v->data + id;                                                      \
+        b->c[0][i] = s[0], b->c[1][i] = s[1], b->c[2][i] = s[sy], b->c[3][i] = s[sy + 1];          \
+        b->c[4][i] = s[sz], b->c[5][i] = s[sz + 1], b->c[6][i] = s[sz + sy];                       \
+        b->c[7][i] = s[sz + sy + 1];                                                               \
+    } while (0)
+
+/* A complex cell met along [w->t, w->t + len], its first sample at index id. Exact splitting
+ * queues it in the batch; the paper's bisection (with its own rules, reuse included) takes it
+ * at once. Returns 1 when the ray terminated. */
+static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double len) {
     const walk_ray *r = x->r;
+    const vol *v = x->f->v;
     x->st->cells_complex++;
-    float c[8];
-    corners_at(x->f->v, id, c);
-    double p[3] = {r->p0[0] + w->t * r->v[0] - w->c[0], r->p0[1] + w->t * r->v[1] - w->c[1],
-                   r->p0[2] + w->t * r->v[2] - w->c[2]};
-    split_cubic q;
-    split_cubic_from_cell(c, p, r->v, &q);
-    if (x->f->opt.split != RC_SPLIT_EXACT) return complex_bisect(x, id, &q, w->t, len);
-    int slot;
-    if (split_one_slot(&q, len, &x->f->mats, &slot))
-        return integ_add(x->I, x->f->mats.slot_mat[slot], len);
-    return complex_exact(x, id, &q, w->t, len);
+    double p0 = r->p0[0] + w->t * r->v[0] - w->c[0], p1 = r->p0[1] + w->t * r->v[1] - w->c[1];
+    double p2 = r->p0[2] + w->t * r->v[2] - w->c[2];
+    if (x->f->opt.split != RC_SPLIT_EXACT) {
+        float c[8];
+        vol_cell_corners(v, w->c[0], w->c[1], w->c[2], c);
+        double p[3] = {p0, p1, p2};
+        split_cubic q;
+        split_cubic_from_cell(c, p, r->v, &q);
+        if (batch_flush(x, b)) return 1;
+        return complex_bisect(x, id, &q, w->t, len);
+    }
+    int i = b->nc++;
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    switch (v->type) {
+    case VOL_U8:
+        LANE_CORNERS(uint8_t);
+        break;
+    case VOL_U16:
+        LANE_CORNERS(uint16_t);
+        break;
+    case VOL_I16:
+        LANE_CORNERS(int16_t);
+        break;
+    default:
+        LANE_CORNERS(float);
+        break;
+    }
+    b->p[0][i] = p0, b->p[1][i] = p1, b->p[2][i] = p2;
+    b->id[i] = id;
+    b->t[i] = w->t;
+    b->what[b->nv] = -1 - i;
+    b->len[b->nv++] = len;
+    return b->nc == BATCH || b->nv == PENDING ? batch_flush(x, b) : 0;
 }
 
 /* Outcome of a cell walk. */
 enum { CELLS_END = 0, CELLS_STOP = 1, CELLS_BRICK = 2 };
 
 /* The cell walk from parameter t in mixed brick b (index bi) until t1, the volume's end, early
- * termination, or the entry into a brick that is not mixed: then *t and b[] say where and which
- * (CELLS_BRICK). */
-static int walk_cells(ray_ctx *x, double *t, int b[3], size_t bi, double t1) {
+ * termination, or the entry into a brick that is not mixed: then *t and bc[] say where and
+ * which (CELLS_BRICK). Segments may still wait in the batch when it returns. */
+static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, double t1) {
     cls_table *C = x->f->cls;
     const vol *v = x->f->v;
     const signed char *slot_mat = x->f->mats.slot_mat;
     int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
     for (int k = 0; k < 3; k++) {
-        lo[k] = b[k] * VOL_BRICK;
+        lo[k] = bc[k] * VOL_BRICK;
         hi[k] = lo[k] + VOL_BRICK < n[k] ? lo[k] + VOL_BRICK - 1 : n[k] - 1;
     }
     walk w;
@@ -203,9 +305,9 @@ static int walk_cells(ray_ctx *x, double *t, int b[3], size_t bi, double t1) {
                     x->st->cells_blank++;
                 } else {
                     x->st->cells_voxel++;
-                    if (integ_add(x->I, m, len)) return CELLS_STOP;
+                    if (batch_segment(x, bt, m, len)) return CELLS_STOP;
                 }
-            } else if (complex_cell(x, &w, id, len)) {
+            } else if (complex_cell(x, bt, &w, id, len)) {
                 return CELLS_STOP;
             }
         }
@@ -221,7 +323,7 @@ static int walk_cells(ray_ctx *x, double *t, int b[3], size_t bi, double t1) {
         bi += (size_t)db[ax];
         if (C->brick[bi] != CLS_MIXED) {
             *t = w.t;
-            for (int k = 0; k < 3; k++) b[k] = w.c[k] / VOL_BRICK;
+            for (int k = 0; k < 3; k++) bc[k] = w.c[k] / VOL_BRICK;
             return CELLS_BRICK;
         }
         cells = cls_brick_cells(C, bi, x->scratch->cells);
@@ -242,7 +344,8 @@ static double leap_exit(const walk_ray *r, const int c[3], int d) {
     return t;
 }
 
-int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
+/* The walk of rc_coherent_ray, leaving segments in the batch. */
+static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
     const cls_table *C = x->f->cls;
     const signed char *slot_mat = x->f->mats.slot_mat;
     int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
@@ -258,14 +361,14 @@ int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
                 x->st->bricks_complex++;
                 double t = w.t;
                 int b[3] = {w.c[0], w.c[1], w.c[2]};
-                int out = walk_cells(x, &t, b, bi, t1);
+                int out = walk_cells(x, bt, &t, b, bi, t1);
                 if (out != CELLS_BRICK) return out == CELLS_STOP;
                 walk_start(&w, x->r, t, VOL_BRICK, b, lo, hi);
                 continue;
             }
             if (slot_mat[cls] >= 0) {
                 x->st->bricks_uniform++;
-                if (integ_add(x->I, slot_mat[cls], te - w.t)) return 1;
+                if (batch_segment(x, bt, slot_mat[cls], te - w.t)) return 1;
             } else {
                 x->st->bricks_skipped++;
                 int d = C->dist[bi];
@@ -282,4 +385,11 @@ int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
         }
         if (te >= t1 || !walk_next(&w, ax)) return 0;
     }
+}
+
+int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
+    batch bt;
+    bt.nv = bt.nc = 0;
+    if (coherent_walk(x, &bt, t0, t1)) return 1;
+    return batch_flush(x, &bt);
 }

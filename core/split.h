@@ -80,6 +80,7 @@ typedef struct split_plan {
  * split_plan_make decides). The cubic's Bernstein coefficients on [0, L] bound it (their convex
  * hull holds the curve); the hull is widened by a rounding margin so that "one slot" is never
  * claimed where split_plan_make would find a crossing. */
+#define SPLIT_HULL_MARGIN 1e-9 /* relative to the values' magnitude and spread */
 static inline int split_one_slot(const split_cubic *q, double L, const mat_set *ms, int *slot) {
     double a1 = q->c1 * L, a2 = q->c2 * (L * L), a3 = q->c3 * (L * L * L);
     double b0 = q->c0, b1 = b0 + a1 * (1.0 / 3), b2 = b1 + (a1 + a2) * (1.0 / 3);
@@ -87,7 +88,7 @@ static inline int split_one_slot(const split_cubic *q, double L, const mat_set *
     double lo = b0 < b1 ? b0 : b1, hi = b0 < b1 ? b1 : b0;
     lo = b2 < lo ? b2 : lo, hi = b2 > hi ? b2 : hi;
     lo = b3 < lo ? b3 : lo, hi = b3 > hi ? b3 : hi;
-    double margin = 1e-9 * (fabs(b0) + (hi - lo) + 1);
+    double margin = SPLIT_HULL_MARGIN * (fabs(b0) + (hi - lo) + 1);
     lo -= margin;
     hi += margin;
     int k = 0;
