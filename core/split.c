@@ -64,10 +64,10 @@ int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_pla
         /* Slot k -> k+1 crosses boundary k upwards; k+1 -> k crosses it downwards. */
         if (sa < sb)
             for (int k = sa; k < sb && n < SPLIT_MAX; k++)
-                plan->x[n++] = (split_crossing){p[i], p[i + 1], (short)k, 1};
+                plan->x[n++] = (split_crossing){p[i], p[i + 1], f[i], f[i + 1], (short)k, 1};
         else
             for (int k = sa - 1; k >= sb && n < SPLIT_MAX; k--)
-                plan->x[n++] = (split_crossing){p[i], p[i + 1], (short)k, 0};
+                plan->x[n++] = (split_crossing){p[i], p[i + 1], f[i], f[i + 1], (short)k, 0};
         sa = sb;
     }
     plan->slot_out = sa;
@@ -78,22 +78,34 @@ int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_pla
 /* The root of f(s) = v in [a, b], where f is monotone and changes side of v: safeguarded
  * Newton. "Below" means f <= v (the lower slot, ranges are closed above). Converges to a few
  * ulps of the cell segment, so the result does not depend on the seed in any visible way. */
-static double solve_one(const split_cubic *q, double v, double a, double b, int up, double x,
+static double solve_one(const split_cubic *q, double v, const split_crossing *c, double x,
                         int *iters) {
+    double a = c->a, b = c->b;
     double lo = a, hi = b; /* invariant: below at lo and above at hi when up, reversed else */
-    double tol = 1e-12 * (b - a) + 1e-300;
+    double tol = SPLIT_TOL * (b - a) + 1e-300;
     if (!(x > lo && x < hi)) {
-        double ga = split_eval(q, a) - v, gb = split_eval(q, b) - v;
-        x = (ga != gb) ? a - ga * (b - a) / (gb - ga) : 0.5 * (a + b);
+        /* No usable seed: the cubic Hermite interpolant of the inverse function s(f) through
+         * the bracket ends, with slopes 1/f'; where f' vanishes at an end (a turning point) or
+         * has the wrong sign, the secant. Either way a guess inside the bracket. */
+        double h = c->fb - c->fa, t = (v - c->fa) / h;
+        double da = split_deriv(q, a), db = split_deriv(q, b);
+        if (da * h > 0 && db * h > 0) {
+            double t2 = t * t, t3 = t2 * t;
+            x = (2 * t3 - 3 * t2 + 1) * a + (t3 - 2 * t2 + t) * (h / da) +
+                (3 * t2 - 2 * t3) * b + (t3 - t2) * (h / db);
+        } else {
+            x = a + t * (b - a);
+        }
         if (!(x > lo && x < hi)) x = 0.5 * (a + b);
     }
+    int up = c->up != 0;
     for (int it = 0; it < 100; it++) {
         (*iters)++;
         double g = split_eval(q, x) - v;
-        if ((g <= 0) == (up != 0))
-            lo = x;
-        else
-            hi = x;
+        /* Selects, not a branch: which side the iterate falls on is a coin toss. */
+        int below = (g <= 0) == up;
+        lo = below ? x : lo;
+        hi = below ? hi : x;
         if (g == 0) return x;
         double d = split_deriv(q, x);
         double xn = (d != 0) ? x - g / d : 0.5 * (lo + hi);
@@ -114,7 +126,7 @@ int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
     for (int i = 0; i < plan->n; i++) {
         const split_crossing *c = &plan->x[i];
         double seed = seeds ? seeds[i] : NAN;
-        double r = solve_one(q, ms->bd[c->boundary], c->a, c->b, c->up, seed, &iters);
+        double r = solve_one(q, ms->bd[c->boundary], c, seed, &iters);
         /* Roots of neighbouring boundaries in one piece can tie within rounding: keep order. */
         if (r < prev) r = prev;
         s[i] = prev = r;

@@ -65,6 +65,7 @@ split_cubic_from_cell(const float c[8], const double p[3], const double u[3], sp
 
 typedef struct split_crossing {
     double a, b;    /* monotone bracket holding the root */
+    double fa, fb;  /* the cubic at a and b */
     short boundary; /* index into mat_set.bd */
     signed char up; /* 1: value rises through it (slot boundary -> boundary+1), 0: falls */
 } split_crossing;
@@ -100,6 +101,13 @@ static inline int split_one_slot(const split_cubic *q, double L, const mat_set *
 
 /* Plans the segment s in [0, L]. Returns the number of crossings (plan->n). */
 int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan);
+
+/* Newton stops when its step is below SPLIT_TOL of the root's bracket: the step just taken
+ * then leaves a simple root off by about the square of that (1e-12 of the bracket), a double
+ * root (tangency, where Newton is only linear) by about that. A segment length off by 1e-6 of
+ * a cell changes a pixel by less than 1e-6 of the extinction: far below 1/255, and a ray holds
+ * far fewer than a thousand such roots. */
+#define SPLIT_TOL 1e-6
 
 /* Solves every crossing of `plan`: s[i] is the root of crossing i, ascending. seeds (NULL: none)
  * holds one starting guess per crossing. Returns the Newton iterations spent. */

@@ -275,13 +275,15 @@ typedef struct solve_stats {
  * dropped from both. Each root must lie in the scan step holding its crossing, widened by one
  * step on each side (the scan's slot at a point within rounding of a boundary can go either way).
  * Each root's residual |f(s) - v| must be below 1e-9 of the value scale max|c| + 1: the root is
- * found to ~1e-12 of its bracket and f is evaluated to ~1e-15 of the scale, so 1e-9 is ample,
+ * found to ~SPLIT_TOL^2 = 1e-12 of its bracket (a simple root: the last Newton step was below
+ * SPLIT_TOL) and f is evaluated to ~1e-15 of the scale, so 1e-9 is ample,
  * while a root off by more than ~1e-9 scale / |f'| in s shows.
  *
  * Seeds: the roots found with seeds near the root, at either bracket end, outside the bracket,
- * NaN and infinite must equal the unseeded ones within 1e-9 (each run stops within 1e-12 of the
- * bracket of the same root: a simple root is then exact to far better than 1e-9; at a double root
- * Newton converges linearly to the same stopping width). */
+ * NaN and infinite must equal the unseeded ones within 1e-9 (each run stops within ~1e-12 of the
+ * bracket of the same root: a simple root is then exact to far better than 1e-9. At a double root
+ * Newton is linear and two runs may stop up to SPLIT_TOL of the bracket apart: the random cells
+ * here give none that close to tangency, which this check would show). */
 static void check_segment(const float c[8], const double p[3], const double u[3], double L,
                           solve_stats *st, int verbose) {
     split_cubic q;
