@@ -15,6 +15,7 @@
  * Segments go through integrate.h, which merges runs of one material and stops at the frame's
  * optical depth. */
 #include <math.h>
+#include <string.h>
 
 #include "render_internal.h"
 #include "split.h"
@@ -132,27 +133,36 @@ typedef struct batch {
     int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
     double len[PENDING];
     /* Complex cells, by lane: */
-    size_t id[BATCH]; /* first sample */
-    double t[BATCH];  /* ray parameter at entry */
-    double c[8][BATCH], p[3][BATCH];
-    double q[4][BATCH];        /* the cubic's coefficients */
+    size_t id[BATCH];         /* first sample */
+    double t[BATCH], L[BATCH]; /* ray parameter at entry, length in the cell */
+    /* The corners as loaded: integers (u8, u16, i16) as int32, f32 samples as their bits;
+     * converted in the vector loop (a scalar int-to-double conversion per corner costs three
+     * instructions, one of them only there to break a false dependency). */
+    int32_t c[8][BATCH];
+    double p[3][BATCH];
+    double q[4][BATCH];          /* the cubic's coefficients */
     double lo[BATCH], hi[BATCH]; /* its Bernstein hull, widened by the rounding margin */
 } batch;
 
 /* The cubics (split_cubic_from_cell) and hulls (split_one_slot) of lanes [0, BATCH); lanes past
  * b->nc hold stale numbers, computed and ignored. */
-__attribute__((target_clones("avx512f", "avx2", "default"), optimize("O3"))) static void
-batch_cubics(batch *b, const double u[3], const double len[BATCH]) {
+__attribute__((always_inline)) static inline void batch_lanes(batch *b, const double u[3],
+                                                              int corners_are_float) {
     double X1 = u[0], Y1 = u[1], Z1 = u[2];
     for (int i = 0; i < BATCH; i++) {
+        double c[8];
+        for (int k = 0; k < 8; k++) {
+            float f;
+            memcpy(&f, &b->c[k][i], sizeof f);
+            c[k] = corners_are_float ? (double)f : (double)b->c[k][i];
+        }
         double X0 = b->p[0][i], Y0 = b->p[1][i], Z0 = b->p[2][i];
         /* x lerps of the four edges (y, z), as polynomials in s */
-        double d00 = b->c[1][i] - b->c[0][i], d10 = b->c[3][i] - b->c[2][i];
-        double d01 = b->c[5][i] - b->c[4][i], d11 = b->c[7][i] - b->c[6][i];
-        double g000 = b->c[0][i] + d00 * X0, g001 = d00 * X1;
-        double g100 = b->c[2][i] + d10 * X0, g101 = d10 * X1;
-        double g010 = b->c[4][i] + d01 * X0, g011 = d01 * X1;
-        double g110 = b->c[6][i] + d11 * X0, g111 = d11 * X1;
+        double d00 = c[1] - c[0], d10 = c[3] - c[2], d01 = c[5] - c[4], d11 = c[7] - c[6];
+        double g000 = c[0] + d00 * X0, g001 = d00 * X1;
+        double g100 = c[2] + d10 * X0, g101 = d10 * X1;
+        double g010 = c[4] + d01 * X0, g011 = d01 * X1;
+        double g110 = c[6] + d11 * X0, g111 = d11 * X1;
         /* y lerps of the two faces z */
         double D00 = g100 - g000, D01 = g101 - g001;
         double h00 = g000 + D00 * Y0, h01 = g001 + D00 * Y1 + D01 * Y0, h02 = D01 * Y1;
@@ -164,7 +174,7 @@ batch_cubics(batch *b, const double u[3], const double len[BATCH]) {
         double q2 = h02 + E1 * Z1 + E2 * Z0, q3 = E2 * Z1;
         b->q[0][i] = q0, b->q[1][i] = q1, b->q[2][i] = q2, b->q[3][i] = q3;
         /* Bernstein coefficients on [0, L] */
-        double L = len[i];
+        double L = b->L[i];
         double a1 = q1 * L, a2 = q2 * (L * L), a3 = q3 * (L * L * L);
         double b0 = q0, b1 = b0 + a1 * (1.0 / 3), b2 = b1 + (a1 + a2) * (1.0 / 3);
         double b3 = b0 + a1 + a2 + a3;
@@ -175,6 +185,14 @@ batch_cubics(batch *b, const double u[3], const double len[BATCH]) {
         b->lo[i] = lo - margin;
         b->hi[i] = hi + margin;
     }
+}
+
+#define BATCH_TARGETS target_clones("avx512f", "avx2", "default"), optimize("O3")
+__attribute__((BATCH_TARGETS)) static void batch_cubics_int(batch *b, const double u[3]) {
+    batch_lanes(b, u, 0);
+}
+__attribute__((BATCH_TARGETS)) static void batch_cubics_f32(batch *b, const double u[3]) {
+    batch_lanes(b, u, 1);
 }
 
 /* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
@@ -192,11 +210,10 @@ static int complex_done(ray_ctx *x, batch *b, int i, double len) {
 static int batch_flush(ray_ctx *x, batch *b) {
     int stop = 0;
     if (b->nc) {
-        double len[BATCH];
-        for (int i = 0; i < BATCH; i++) len[i] = 0;
-        for (int v = 0; v < b->nv; v++)
-            if (b->what[v] < 0) len[-1 - b->what[v]] = b->len[v];
-        batch_cubics(b, x->r->v, len);
+        if (x->f->v->type == VOL_F32)
+            batch_cubics_f32(b, x->r->v);
+        else
+            batch_cubics_int(b, x->r->v);
     }
     for (int v = 0; v < b->nv && !stop; v++) {
         int w = b->what[v];
@@ -218,9 +235,10 @@ static inline int batch_segment(ray_ctx *x, batch *b, int m, double len) {
 #define LANE_CORNERS(T)                                                                            \
     do {                                                                                           \
         const T *s = (const T *)v->data + id;                                                      \
-        b->c[0][i] = s[0], b->c[1][i] = s[1], b->c[2][i] = s[sy], b->c[3][i] = s[sy + 1];          \
-        b->c[4][i] = s[sz], b->c[5][i] = s[sz + 1], b->c[6][i] = s[sz + sy];                       \
-        b->c[7][i] = s[sz + sy + 1];                                                               \
+        b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1], b->c[2][i] = (int32_t)s[sy];       \
+        b->c[3][i] = (int32_t)s[sy + 1], b->c[4][i] = (int32_t)s[sz];                              \
+        b->c[5][i] = (int32_t)s[sz + 1], b->c[6][i] = (int32_t)s[sz + sy];                         \
+        b->c[7][i] = (int32_t)s[sz + sy + 1];                                                      \
     } while (0)
 
 /* A complex cell met along [w->t, w->t + len], its first sample at index id. Exact splitting
@@ -253,13 +271,19 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
     case VOL_I16:
         LANE_CORNERS(int16_t);
         break;
-    default:
-        LANE_CORNERS(float);
+    default: {
+        const uint32_t *s = (const uint32_t *)v->data + id; /* the float bits */
+        b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1], b->c[2][i] = (int32_t)s[sy];
+        b->c[3][i] = (int32_t)s[sy + 1], b->c[4][i] = (int32_t)s[sz];
+        b->c[5][i] = (int32_t)s[sz + 1], b->c[6][i] = (int32_t)s[sz + sy];
+        b->c[7][i] = (int32_t)s[sz + sy + 1];
         break;
+    }
     }
     b->p[0][i] = p0, b->p[1][i] = p1, b->p[2][i] = p2;
     b->id[i] = id;
     b->t[i] = w->t;
+    b->L[i] = len;
     b->what[b->nv] = -1 - i;
     b->len[b->nv++] = len;
     return b->nc == BATCH || b->nv == PENDING ? batch_flush(x, b) : 0;
