@@ -28,7 +28,7 @@ BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server
 
-.PHONY: all deps data test asan bench run format lint clean
+.PHONY: all deps data test asan bench bench-peer run format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
 all: $(PROGS) $(TEST_BIN) $(BENCH_BIN)
@@ -103,6 +103,12 @@ data:
 
 bench: all data
 	@sh bench/run.sh $(BUILD) $(BIN)
+
+# cohray against VTK's CPU ray caster on the same scenes (bench/peer-scenes.json); installs VTK,
+# numpy and Xvfb on first use. Not part of make test. PEER_ARGS passes options to bench/peer.py
+# (e.g. PEER_ARGS="--only mri --runs 3").
+bench-peer: all data
+	@sh bench/peer.sh $(BIN) $(PEER_ARGS)
 
 # The server on the default config (config/cohray.json), in the foreground: it prints its URL
 # and a curl command that renders a phantom. Ctrl-C stops it.
