@@ -320,7 +320,9 @@ class VtkPeer:
         """One frame; returns the ray cast's wall time and the process's CPU time in it, ms."""
         self.set_camera(camera)
         self.marks = []
+        t0 = time.perf_counter()
         self.win.Render()
+        self.frame_ms = (time.perf_counter() - t0) * 1e3  # the whole frame, for the JSON
         if [m[0] for m in self.marks] != ["start", "end"]:
             sys.exit(f"peer: VTK's mapper fired {self.marks} (want one start and one end)")
         (_, w0, c0), (_, w1, c1) = self.marks
@@ -390,6 +392,16 @@ def scene_request(s, size):
     return req
 
 
+LEGEND = """
+ms: median wall time of the render (cohray: its stats' time_ms.render; VTK: the mapper's ray cast,
+VolumeMapperRenderStartEvent to ...EndEvent); cpu: median CPU ms in it, all threads; cores: cpu / ms
+(about the thread count on an idle machine, less when something else ran). ratio: cohray / VTK
+(below 1: cohray faster). PSNR and max error: the unturned frame against cohray's exact reference
+image, RGB clamped to [0,1]; max error in [0,1] units and (in 1/255). VTK's image is the 8-bit RGB
+read back from its window, cohray's the float image quantised as its PNG stores it, round(255*v).
+"""
+
+
 def fmt_err(c):
     return f"{c['max_err']:.4f} ({c['max_err_255']:3.0f})"
 
@@ -424,7 +436,11 @@ def main():
         co = Cohray(a.bin, a.threads, tmp)
         for s in scenes:
             req = scene_request(s, a.size)
-            samples, spacing = load_volume(req["volume"])
+            try:
+                samples, spacing = load_volume(req["volume"])
+            except (OSError, ValueError, KeyError) as e:
+                sys.exit(f"peer: scene {s['name']}: volume {req['volume']}: {e}"
+                         " (make data prepares data/)")
             t0 = time.perf_counter()
             ref_ms, _, ref = co.image(dict(req, algorithm="reference"), "reference")
             print(f"  {s['name']}: reference {ref_ms / 1e3:.1f} s "
@@ -439,7 +455,7 @@ def main():
             for p in peers:
                 p.render(base)
             co_ms, co_cpu = [], []
-            vtk_ms, vtk_cpu = [[] for _ in peers], [[] for _ in peers]
+            vtk_ms, vtk_cpu, vtk_frame = ([[] for _ in peers] for _ in range(3))
             co_img, vtk_img = None, [None] * len(peers)
             for k in range(a.runs):
                 cam = wiggle(base, k * a.wiggle)
@@ -455,6 +471,7 @@ def main():
                     ms, cpu = p.render(cam)
                     vtk_ms[i].append(ms)
                     vtk_cpu[i].append(cpu)
+                    vtk_frame[i].append(p.frame_ms)
                     if k == 0:
                         vtk_img[i] = p.image()
             co_res = {"times_ms": co_ms, "median_ms": statistics.median(co_ms),
@@ -466,6 +483,8 @@ def main():
                 c = compare(vtk_img[i], ref)
                 vres.append({"sample_distance": sd, "times_ms": vtk_ms[i], "median_ms": med,
                              "cpu_ms": vtk_cpu[i], "median_cpu_ms": cpu,
+                             "frame_ms": vtk_frame[i],
+                             "median_frame_ms": statistics.median(vtk_frame[i]),
                              "ratio_cohray_over_vtk": co_res["median_ms"] / med,
                              "cpu_ratio_cohray_over_vtk": co_res["median_cpu_ms"] / cpu, **c})
                 if c["psnr_db"] < a.min_psnr:
@@ -484,28 +503,19 @@ def main():
             del peers
 
     print()
-    print("ms: median wall time of the render (cohray: its stats' time_ms.render; VTK: the"
-          " mapper's ray cast,")
-    print("VolumeMapperRenderStartEvent to ...EndEvent); cpu: median CPU ms in it (all"
-          " threads). ratio = cohray / VTK")
-    print("(below 1: cohray faster). PSNR and max error against cohray's reference (exact)"
-          " image, RGB clamped to")
-    print("[0,1], max error in [0,1] units and (in 1/255): VTK's image as read back 8-bit"
-          " from its window, cohray's")
-    print("float image quantised as its PNG stores it, round(255*clamp(v)).")
-    print()
-    hdr = (f"{'scene':26} {'renderer':11} {'ms':>7} {'cpu':>7} {'ratio':>6} {'cpu ratio':>9} "
-           f"{'PSNR dB':>8} {'max err (1/255)':>16}")
+    print(LEGEND)
+    hdr = (f"{'scene':26} {'renderer':11} {'ms':>7} {'cpu':>7} {'cores':>5} {'ratio':>6} "
+           f"{'cpu ratio':>9} {'PSNR dB':>8} {'max err (1/255)':>16}")
     print(hdr)
     print("-" * len(hdr))
     for r in results:
         c = r["cohray"]
         print(f"{r['name']:26} {'cohray':11} {c['median_ms']:7.1f} {c['median_cpu_ms']:7.1f} "
-              f"{'':>6} {'':>9} {c['psnr_db']:8.2f} {fmt_err(c):>16}")
+              f"{c['median_cpu_ms'] / c['median_ms']:5.2f} {'':>6} {'':>9} {c['psnr_db']:8.2f} {fmt_err(c):>16}")
         for v in r["vtk"]:
             print(f"{'':26} {'VTK sd ' + format(v['sample_distance'], 'g'):11} "
                   f"{v['median_ms']:7.1f} {v['median_cpu_ms']:7.1f} "
-                  f"{v['ratio_cohray_over_vtk']:6.2f} {v['cpu_ratio_cohray_over_vtk']:9.2f} "
+                  f"{v['median_cpu_ms'] / v['median_ms']:5.2f} {v['ratio_cohray_over_vtk']:6.2f} {v['cpu_ratio_cohray_over_vtk']:9.2f} "
                   f"{v['psnr_db']:8.2f} {fmt_err(v):>16}")
     print()
     for i, sd in enumerate(sds):
@@ -519,7 +529,8 @@ def main():
            "threads": a.threads, "size": a.size, "runs": a.runs, "wiggle_deg": a.wiggle,
            "sample_distances": sds,
            "cohray_time": "stats time_ms.render of bin/cohray-render --threads N",
-           "vtk_time": "VolumeMapperRenderStartEvent to VolumeMapperRenderEndEvent",
+           "vtk_time": "VolumeMapperRenderStartEvent to VolumeMapperRenderEndEvent"
+                       " (frame_ms: the whole vtkRenderWindow.Render call)",
            "cohray_image": "float32 raw quantised to round(255*clamp(v)), as its PNG",
            "vtk_image": "8-bit RGB read back with vtkWindowToImageFilter",
            "errors": "RGB against algorithm reference, clamped to [0,1], unturned frame",
