@@ -5,6 +5,7 @@
 # Debian's VTK draws even its CPU mapper's image through OpenGL and has no headless (OSMesa/EGL)
 # build, so it renders off-screen into a virtual display that xvfb-run starts and stops.
 set -eu
+cd "$(dirname "$0")/.."   # the repository root: scenes, data/ and BIN are relative to it
 BIN=${1:-bin}
 [ $# -gt 0 ] && shift
 sh scripts/deps.sh python3-vtk9 python3-numpy xvfb xauth
