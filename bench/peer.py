@@ -12,7 +12,7 @@ max error of each renderer's unturned frame against the reference; JSON into ben
 Run by bench/peer.sh (which installs VTK, numpy and Xvfb and gives VTK a display); needs Debian's
 /usr/bin/python3 with python3-vtk9 and python3-numpy.
 usage: peer.py [--bin DIR] [--scenes FILE] [--out FILE] [--runs N] [--sd LIST] [--wiggle DEG]
-               [--threads N] [--size N] [--only SUBSTRING] [--images DIR]
+               [--threads N] [--size N] [--only SUBSTRING] [--images DIR] [--min-psnr DB]
 """
 import argparse
 import gzip
