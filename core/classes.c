@@ -1,6 +1,8 @@
 /* classes.c - cell and brick classes under one set of boundaries (see classes.h). */
 #include "classes.h"
 
+#include <pthread.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -198,4 +200,127 @@ const unsigned char *cls_fill_brick(cls_table *c, size_t bi, unsigned char tmp[C
     if (expect == ST_READY) return c->cell + bi * CLS_CELLS;
     classify(c, bi, tmp); /* another thread is filling it: do not wait */
     return tmp;
+}
+
+/* ---- cls_set ---- */
+
+
+
+typedef struct set_item {
+    cls_table *t;
+    int refs;
+    uint64_t used; /* LRU clock */
+} set_item;
+
+struct cls_set {
+    pthread_mutex_t mu;
+    const vol *v;
+    set_item it[CLS_SET_MAX];
+    int n;
+    uint64_t clock;
+    size_t bytes;
+};
+
+cls_set *cls_set_new(const vol *v) {
+    cls_set *s = calloc(1, sizeof *s);
+    if (!s) return NULL;
+    if (pthread_mutex_init(&s->mu, NULL) != 0) {
+        free(s);
+        return NULL;
+    }
+    s->v = v;
+    return s;
+}
+
+void cls_set_free(cls_set *s) {
+    if (!s) return;
+    for (int i = 0; i < s->n; i++) cls_free(s->it[i].t);
+    pthread_mutex_destroy(&s->mu);
+    free(s);
+}
+
+/* Under s->mu: the item holding a table matching ms, or -1. */
+static int set_find(cls_set *s, const mat_set *ms) {
+    for (int i = 0; i < s->n; i++)
+        if (cls_matches(s->it[i].t, s->v, ms)) return i;
+    return -1;
+}
+
+/* Under s->mu: frees unreferenced tables, oldest first, while more than keep are unreferenced
+ * (or, with keep < 0, while the set is full). Returns the bytes freed. */
+static size_t set_trim(cls_set *s, int keep) {
+    size_t freed = 0;
+    for (;;) {
+        int idle = 0, lru = -1;
+        for (int i = 0; i < s->n; i++)
+            if (s->it[i].refs == 0) {
+                idle++;
+                if (lru < 0 || s->it[i].used < s->it[lru].used) lru = i;
+            }
+        if (lru < 0 || (keep >= 0 ? idle <= keep : s->n < CLS_SET_MAX)) return freed;
+        freed += cls_bytes(s->it[lru].t);
+        s->bytes -= cls_bytes(s->it[lru].t);
+        cls_free(s->it[lru].t);
+        s->it[lru] = s->it[--s->n];
+    }
+}
+
+cls_table *cls_set_acquire(cls_set *s, const mat_set *ms, size_t *added, size_t *freed,
+                           char err[256]) {
+    *added = *freed = 0;
+    pthread_mutex_lock(&s->mu);
+    int i = set_find(s, ms);
+    if (i >= 0) {
+        s->it[i].refs++;
+        s->it[i].used = ++s->clock;
+        cls_table *t = s->it[i].t;
+        pthread_mutex_unlock(&s->mu);
+        return t;
+    }
+    pthread_mutex_unlock(&s->mu);
+    cls_table *t = cls_new(s->v, ms, err); /* milliseconds: not under the lock */
+    if (!t) return NULL;
+    pthread_mutex_lock(&s->mu);
+    if ((i = set_find(s, ms)) >= 0) { /* another thread built it meanwhile */
+        s->it[i].refs++;
+        s->it[i].used = ++s->clock;
+        cls_table *u = s->it[i].t;
+        pthread_mutex_unlock(&s->mu);
+        cls_free(t);
+        return u;
+    }
+    *freed = set_trim(s, -1);
+    if (s->n == CLS_SET_MAX) { /* every table in use */
+        pthread_mutex_unlock(&s->mu);
+        cls_free(t);
+        snprintf(err, 256, "more than %d material sets in use on one volume at once", CLS_SET_MAX);
+        return NULL;
+    }
+    s->it[s->n++] = (set_item){t, 1, ++s->clock};
+    s->bytes += cls_bytes(t);
+    pthread_mutex_unlock(&s->mu);
+    *added = cls_bytes(t);
+    return t;
+}
+
+size_t cls_set_release(cls_set *s, cls_table *t, int keep) {
+    if (!s || !t) return 0;
+    pthread_mutex_lock(&s->mu);
+    for (int i = 0; i < s->n; i++)
+        if (s->it[i].t == t) {
+            if (s->it[i].refs > 0) s->it[i].refs--;
+            s->it[i].used = ++s->clock;
+            break;
+        }
+    size_t freed = set_trim(s, keep < 0 ? 0 : keep);
+    pthread_mutex_unlock(&s->mu);
+    return freed;
+}
+
+size_t cls_set_bytes(cls_set *s) {
+    if (!s) return 0;
+    pthread_mutex_lock(&s->mu);
+    size_t b = s->bytes;
+    pthread_mutex_unlock(&s->mu);
+    return b;
 }

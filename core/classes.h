@@ -80,4 +80,31 @@ static inline const unsigned char *cls_brick_cells(cls_table *c, size_t bi,
     return cls_fill_brick(c, bi, tmp);
 }
 
+/* ---- the tables of one volume, shared by frames ----
+ *
+ * A cls_set keeps the tables built for one volume, by key, with a reference count each, so that
+ * every frame with the same boundaries uses one table (the viewer orbiting, a batch of renders)
+ * and unused tables are dropped least recently used first. Thread-safe (its own mutex); a new
+ * table is built outside the lock, and if two threads build the same one at once the second is
+ * dropped. The set borrows the volume; cls_set_free frees every table (none may be in use). */
+typedef struct cls_set cls_set;
+
+#define CLS_SET_MAX 16 /* tables one volume keeps at most (in use or not) */
+
+cls_set *cls_set_new(const vol *v); /* NULL when out of memory */
+void cls_set_free(cls_set *s);      /* NULL safe */
+
+/* A table for ms, with a reference the caller gives back with cls_set_release. *added: bytes of
+ * a table built for this call (0 when an existing one was reused); *freed: bytes of unused
+ * tables dropped to make room. NULL with err when out of memory or when CLS_SET_MAX tables are all
+ * in use (the caller then builds a table of its own). */
+cls_table *cls_set_acquire(cls_set *s, const mat_set *ms, size_t *added, size_t *freed,
+                           char err[256]);
+
+/* Drops the reference; then frees unreferenced tables, least recently used first, until at most
+ * `keep` of them remain. Returns the bytes freed. */
+size_t cls_set_release(cls_set *s, cls_table *t, int keep);
+
+size_t cls_set_bytes(cls_set *s); /* all tables held now */
+
 #endif

@@ -27,6 +27,7 @@
 #include <sys/stat.h>
 #include <time.h>
 
+#include "../core/classes.h"
 #include "../core/load.h"
 #include "../core/sample_io.h"
 #include "../core/phantom.h"
@@ -57,7 +58,8 @@ typedef struct entry {
     vol_progress progress; /* of the load in flight, or of the last one */
     struct cache *cache;
     entry_state state;
-    vol *v; /* while ST_LOADED */
+    vol *v;          /* while ST_LOADED */
+    cls_set *classes; /* while ST_LOADED: the cell classes frames share (NULL: out of memory) */
     int refs;
     size_t bytes;   /* while ST_LOADED */
     uint64_t used;  /* LRU clock value of the last acquire/release */
@@ -331,23 +333,35 @@ static entry *lookup(cache *c, const char *id, int add, char err[256], int *not_
 
 /* ---- eviction ---- */
 
-/* Under c->mu. Drops e's volume from the cache; the caller vol_frees the return value after
- * unlocking (freeing hundreds of MB is not free, and nobody can reach it any more). */
-static vol *unload(cache *c, entry *e) {
-    vol *v = e->v;
+/* A volume taken out of the cache with its cell classes, to free once the lock is released
+ * (freeing hundreds of MB is not free, and nobody can reach it any more). */
+typedef struct unloaded {
+    vol *v;
+    cls_set *classes;
+} unloaded;
+
+static void unloaded_free(unloaded u) {
+    cls_set_free(u.classes); /* before the volume it borrows */
+    vol_free(u.v);
+}
+
+/* Under c->mu. Drops e's volume (and its classes) from the cache. */
+static unloaded unload(cache *c, entry *e) {
+    unloaded u = {e->v, e->classes};
     c->bytes -= e->bytes;
     e->v = NULL;
+    e->classes = NULL;
     e->bytes = 0;
     e->state = ST_NONE;
     c->evictions++;
-    return v;
+    return u;
 }
 
 /* Volumes evicted under the lock, freed after it is released. */
 typedef struct victims {
-    vol **v;
+    unloaded *v;
     int n, cap;
-    vol *inline_v[8];
+    unloaded inline_v[8];
 } victims;
 
 static void victims_init(victims *vs) {
@@ -357,11 +371,11 @@ static void victims_init(victims *vs) {
 }
 
 /* Returns 0, or -1 when out of memory (the caller stops evicting: the volume stays cached). */
-static int victims_push(victims *vs, vol *v) {
+static int victims_push(victims *vs, unloaded v) {
     if (vs->n == vs->cap) {
         if (vs->cap > INT_MAX / 2) return -1;
         int cap = vs->cap * 2;
-        vol **nv = malloc((size_t)cap * sizeof *nv);
+        unloaded *nv = malloc((size_t)cap * sizeof *nv);
         if (!nv) return -1;
         memcpy(nv, vs->v, (size_t)vs->n * sizeof *nv);
         if (vs->v != vs->inline_v) free(vs->v);
@@ -373,7 +387,7 @@ static int victims_push(victims *vs, vol *v) {
 }
 
 static void victims_free(victims *vs) {
-    for (int i = 0; i < vs->n; i++) vol_free(vs->v[i]);
+    for (int i = 0; i < vs->n; i++) unloaded_free(vs->v[i]);
     if (vs->v != vs->inline_v) free(vs->v);
 }
 
@@ -387,7 +401,7 @@ static void evict_over_budget(cache *c, victims *vs) {
             if (e->state == ST_LOADED && e->refs == 0 && (!lru || e->used < lru->used)) lru = e;
         }
         if (!lru) return; /* everything left is in use */
-        if (victims_push(vs, lru->v) != 0) return;
+        if (victims_push(vs, (unloaded){lru->v, lru->classes}) != 0) return;
         unload(c, lru);
     }
 }
@@ -440,6 +454,7 @@ static void load_done(void *arg) {
     if (v) {
         e->state = ST_LOADED;
         e->v = v;
+        e->classes = cls_set_new(v); /* NULL: frames then build their own */
         e->bytes = vol_footprint(v);
         e->refs = nwait; /* one reference per waiter, handed over in its callback */
         e->used = ++c->clock;
@@ -516,7 +531,7 @@ void cache_free(cache *c) {
     pthread_mutex_unlock(&c->mu);
     for (int i = 0; i < c->n; i++) {
         entry *e = c->ents[i];
-        vol_free(e->v);
+        unloaded_free((unloaded){e->v, e->classes});
         for (waiter *w = e->wait_head; w;) { /* none once in_flight is 0; kept for safety */
             waiter *next = w->next;
             free(w);
@@ -619,6 +634,57 @@ void cache_release(cache *c, const vol *v) {
     victims_free(&vs);
 }
 
+/* Under c->mu: the loaded entry holding v, or NULL. */
+static entry *entry_of(cache *c, const vol *v) {
+    for (int i = 0; i < c->n; i++)
+        if (c->ents[i]->state == ST_LOADED && c->ents[i]->v == v) return c->ents[i];
+    return NULL;
+}
+
+/* Under c->mu: e's bytes, and the cache's, change by + added - freed. */
+static void account(cache *c, entry *e, size_t added, size_t freed) {
+    e->bytes += added;
+    c->bytes += added;
+    if (freed > e->bytes) freed = e->bytes; /* cannot happen: each table was counted */
+    e->bytes -= freed;
+    c->bytes -= freed;
+}
+
+cls_table *cache_classes(cache *c, const vol *v, const mat_set *ms, char err[256]) {
+    if (!c || !v) return NULL;
+    pthread_mutex_lock(&c->mu);
+    entry *e = entry_of(c, v);
+    cls_set *set = e ? e->classes : NULL;
+    pthread_mutex_unlock(&c->mu);
+    if (!set) return NULL;
+    /* The caller holds a reference to v: the entry, and its set, stay loaded meanwhile. */
+    size_t added, freed;
+    cls_table *t = cls_set_acquire(set, ms, &added, &freed, err);
+    victims vs;
+    victims_init(&vs);
+    pthread_mutex_lock(&c->mu);
+    if ((e = entry_of(c, v)) != NULL) {
+        account(c, e, added, freed);
+        evict_over_budget(c, &vs); /* other volumes; this one is in use */
+    }
+    pthread_mutex_unlock(&c->mu);
+    victims_free(&vs);
+    return t;
+}
+
+void cache_classes_release(cache *c, const vol *v, cls_table *t) {
+    if (!c || !v || !t) return;
+    pthread_mutex_lock(&c->mu);
+    entry *e = entry_of(c, v);
+    cls_set *set = e ? e->classes : NULL;
+    pthread_mutex_unlock(&c->mu);
+    if (!set) return;
+    size_t freed = cls_set_release(set, t, CACHE_CLASSES_KEEP);
+    pthread_mutex_lock(&c->mu);
+    if ((e = entry_of(c, v)) != NULL) account(c, e, 0, freed);
+    pthread_mutex_unlock(&c->mu);
+}
+
 int cache_evict(cache *c, const char *id, char err[256]) {
     if (!c || !id) {
         set_err(err, "cache_evict: bad arguments");
@@ -642,9 +708,9 @@ int cache_evict(cache *c, const char *id, char err[256]) {
         pthread_mutex_unlock(&c->mu);
         return -2;
     }
-    vol *v = unload(c, e);
+    unloaded u = unload(c, e);
     pthread_mutex_unlock(&c->mu);
-    vol_free(v);
+    unloaded_free(u);
     return 0;
 }
 

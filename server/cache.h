@@ -26,6 +26,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "../core/classes.h"
 #include "../core/load.h"
 #include "../core/volume.h"
 #include "pool.h"
@@ -68,6 +69,16 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
                   int *not_found, char err[256]);
 void cache_release(cache *c, const vol *v); /* v from acquire or a callback; NULL safe */
 
+/* The cell classes (core/classes.h) of loaded volume v under ms's boundaries, shared by every
+ * frame that asks for the same ones: a reference the caller gives back with
+ * cache_classes_release(), while it still holds its reference to v. Their memory counts in
+ * v's bytes and the budget; unused sets beyond CACHE_CLASSES_KEEP per volume are dropped at
+ * release, the rest go with the volume. NULL (err filled when out of memory) when v is not in
+ * the cache or no table can be had: the frame then builds its own. */
+#define CACHE_CLASSES_KEEP 4
+cls_table *cache_classes(cache *c, const vol *v, const mat_set *ms, char err[256]);
+void cache_classes_release(cache *c, const vol *v, cls_table *t); /* t may be NULL */
+
 /* Evicts a volume now. Returns 0, -1 if unknown or not loaded, -2 if in use (err filled). */
 int cache_evict(cache *c, const char *id, char err[256]);
 
@@ -81,7 +92,7 @@ typedef struct cache_info {
     double sx, sy, sz;
     const char *type; /* vol_type_name, or NULL */
     double vmin, vmax;
-    size_t bytes;    /* samples + bricks */
+    size_t bytes;    /* samples, bricks, histogram and the cell classes kept */
     double load_ms;  /* how long the last load took (also a failed one; NaN: none yet) */
     char error[256]; /* why the last load failed, "" if it did not */
     /* Bytes of sample data the load in flight (or the last one) has read, of how many (0:

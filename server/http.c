@@ -148,6 +148,7 @@ struct req_ctx {
     unsigned long long render_id;
     proto_request req;
     const vol *v;
+    cls_table *cls; /* the cache's cell classes for this render, or NULL */
     double t_load0, load_ms;
     job job;
     int fd; /* the client's socket, for should_stop */
@@ -561,6 +562,16 @@ static struct MHD_Response *image_response(req_ctx *c, unsigned char *img, size_
     return resp;
 }
 
+/* Gives back what a render held: the frame, the cell classes, the volume. */
+static void render_release(req_ctx *c) {
+    http_server *s = c->s;
+    job_destroy(&c->job);
+    cache_classes_release(s->cache, c->v, c->cls);
+    cache_release(s->cache, c->v);
+    c->cls = NULL;
+    c->v = NULL;
+}
+
 /* on_done of the job, on the worker that finished (or skipped) the last tile. */
 static void render_done(job *j, void *user) {
     req_ctx *c = user;
@@ -609,9 +620,7 @@ static void render_done(job *j, void *user) {
     pthread_mutex_lock(&s->mu);
     c->job_live = 0;
     pthread_mutex_unlock(&s->mu);
-    job_destroy(j);
-    cache_release(s->cache, c->v);
-    c->v = NULL;
+    render_release(c);
     metrics_render(s->metrics, &total, rendered, skipped, render_ms, cancelled);
     /* Cancelled: resp is NULL, so the resumed connection is closed (its client is gone; the
      * library logs that as an "internal error", hence our own line first). */
@@ -627,10 +636,15 @@ static void render_done(job *j, void *user) {
 static void render_start(req_ctx *c) {
     http_server *s = c->s;
     char err[256] = "";
-    if (job_init(&c->job, c->v, &c->req, s->tile_rows, pool_threads(s->pool), err)) {
-        job_destroy(&c->job);
-        cache_release(s->cache, c->v);
-        c->v = NULL;
+    /* The coherent algorithm reads the cell classes, shared through the cache by every frame
+     * with the same material boundaries. None to be had (out of memory): the frame builds its
+     * own, and says so if that fails too. */
+    if (c->req.opt.algorithm == RC_COHERENT) {
+        char cerr[256];
+        c->cls = cache_classes(s->cache, c->v, &c->req.mats, cerr);
+    }
+    if (job_init(&c->job, c->v, &c->req, s->tile_rows, pool_threads(s->pool), c->cls, err)) {
+        render_release(c);
         int oom = strstr(err, "out of memory") != NULL;
         async_finish(c, oom ? MHD_HTTP_INTERNAL_SERVER_ERROR : MHD_HTTP_BAD_REQUEST,
                      error_response(err, ""));
@@ -644,9 +658,7 @@ static void render_start(req_ctx *c) {
         pthread_mutex_lock(&s->mu);
         c->job_live = 0;
         pthread_mutex_unlock(&s->mu);
-        job_destroy(&c->job);
-        cache_release(s->cache, c->v);
-        c->v = NULL;
+        render_release(c);
         async_finish(c, MHD_HTTP_SERVICE_UNAVAILABLE,
                      busy_response("render queue full, try again"));
     }

@@ -25,13 +25,39 @@ static double thread_cpu_ms(void) {
     return (double)ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
+/* Each worker thread's scratch (the coherence table, ~330 KiB): made on the thread's first tile
+ * and freed when the thread exits, so a request pays nothing for it. */
+static pthread_key_t scratch_key;
+static pthread_once_t scratch_once = PTHREAD_ONCE_INIT;
+static int scratch_key_ok;
+
+static void scratch_free(void *p) {
+    rc_scratch_free(p);
+}
+static void scratch_key_make(void) {
+    scratch_key_ok = pthread_key_create(&scratch_key, scratch_free) == 0;
+}
+
+/* The calling thread's scratch, or NULL when out of memory. */
+static rc_scratch *thread_scratch(void) {
+    pthread_once(&scratch_once, scratch_key_make);
+    if (!scratch_key_ok) return NULL;
+    rc_scratch *s = pthread_getspecific(scratch_key);
+    if (!s && (s = rc_scratch_new()) && pthread_setspecific(scratch_key, s) != 0) {
+        rc_scratch_free(s);
+        s = NULL;
+    }
+    return s;
+}
+
 int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows, int pool_threads,
-             char err[256]) {
+             cls_table *cls, char err[256]) {
     memset(j, 0, sizeof *j);
     pthread_mutex_init(&j->mu, NULL);
     pthread_cond_init(&j->cv, NULL);
     j->t_accept = job_now();
-    if (rc_frame_init(&j->frame, v, &r->camera, &r->mats, &r->opt, r->width, r->height, err))
+    if (rc_frame_init_shared(&j->frame, v, &r->camera, &r->mats, &r->opt, r->width, r->height,
+                             cls, err))
         return -1;
     int rows = r->tile_rows > 0 ? r->tile_rows : default_tile_rows;
     if (rows < 1) rows = 8;
@@ -39,13 +65,12 @@ int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows
     j->tile_rows = rows;
     j->ntiles = (r->height + rows - 1) / rows;
     size_t npx = (size_t)r->width * (size_t)r->height; /* <= REQ_MAX_PIXELS: no overflow */
-    j->nscratch = pool_threads > 0 ? pool_threads : 1;
+    j->nthreads = pool_threads > 0 ? pool_threads : 1;
     j->rgba = malloc(npx * 4 * sizeof(float));
     j->tile_stats = calloc((size_t)j->ntiles, sizeof *j->tile_stats);
     j->tile_ms = calloc((size_t)j->ntiles, sizeof *j->tile_ms);
     j->tile_cpu_ms = calloc((size_t)j->ntiles, sizeof *j->tile_cpu_ms);
-    j->scratch = calloc((size_t)j->nscratch, sizeof *j->scratch);
-    if (!j->rgba || !j->tile_stats || !j->tile_ms || !j->tile_cpu_ms || !j->scratch) {
+    if (!j->rgba || !j->tile_stats || !j->tile_ms || !j->tile_cpu_ms) {
         snprintf(err, 256, "out of memory for a %dx%d frame", r->width, r->height);
         return -1;
     }
@@ -62,9 +87,6 @@ void job_destroy(job *j) {
     free(j->tile_stats);
     free(j->tile_ms);
     free(j->tile_cpu_ms);
-    if (j->scratch)
-        for (int i = 0; i < j->nscratch; i++) rc_scratch_free(j->scratch[i]);
-    free(j->scratch);
     pthread_mutex_destroy(&j->mu);
     pthread_cond_destroy(&j->cv);
     memset(j, 0, sizeof *j);
@@ -80,9 +102,8 @@ static void run_tile(void *arg, int task, int worker) {
     }
     long long start = now_ns(), zero = 0;
     atomic_compare_exchange_strong(&j->t_first_ns, &zero, start);
-    if (worker >= j->nscratch) worker = j->nscratch - 1; /* cannot happen: sized by the pool */
-    if (!j->scratch[worker]) j->scratch[worker] = rc_scratch_new();
-    rc_scratch *s = j->scratch[worker];
+    (void)worker;
+    rc_scratch *s = thread_scratch();
     int y0 = task * j->tile_rows, y1 = y0 + j->tile_rows;
     double cpu0 = thread_cpu_ms();
     if (s) {
@@ -159,7 +180,7 @@ void job_summary(job *j, rc_stats *total, proto_timing *t) {
     t->queue_ms = first ? ((double)first - accept_ns) * 1e-6 : 0;
     t->render_ms = first && last > first ? (double)(last - first) * 1e-6 : 0;
     t->cpu_ms = cpu;
-    t->threads = j->nscratch;
+    t->threads = j->nthreads;
     t->width = j->frame.width;
     t->height = j->frame.height;
     t->algorithm = rc_algorithm_name(j->frame.opt.algorithm);

@@ -2,8 +2,10 @@
  *
  * job_init() builds the frame from a validated request and a loaded volume and cuts it into
  * tiles of `tile_rows` scanlines; job_start() puts the tiles on the pool; each tile renders
- * into the job's framebuffer with the coherence state of the worker that runs it (reset per
- * tile) and records its own time, CPU time and counters, so nothing on the hot path is shared.
+ * into the job's framebuffer with the scratch of the worker thread that runs it (its coherence
+ * table, reset per tile; allocated once per thread and kept for the thread's life, not per
+ * request) and records its own time, CPU time and counters, so nothing on the hot path is
+ * shared.
  * When the last tile ends, the job's `on_done` callback runs on that worker (the server encodes
  * and resumes the connection there; the CLI just wakes up). A cancelled job skips the tiles not
  * yet started and still calls on_done once.
@@ -31,8 +33,7 @@ struct job {
     rc_stats *tile_stats; /* per tile, owned */
     double *tile_ms;      /* per tile wall time, owned */
     double *tile_cpu_ms;  /* per tile thread CPU time, owned */
-    rc_scratch **scratch; /* per worker, owned */
-    int nscratch;
+    int nthreads;         /* the pool's workers */
     atomic_int tiles_done;
     atomic_int tiles_skipped;
     double t_accept;                    /* monotonic seconds: job_init */
@@ -50,10 +51,11 @@ struct job {
 };
 
 /* Builds the frame (camera, materials, options from the request) for volume v. tile_rows: the
- * request's, else default_tile_rows. Returns 0, or -1 with err. Call job_destroy() after
- * either. */
+ * request's, else default_tile_rows. cls: the cell classes to share (classes.h; borrowed, must
+ * match v and the request's materials and outlive the job), or NULL to build the frame's own.
+ * Returns 0, or -1 with err. Call job_destroy() after either. */
 int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows, int pool_threads,
-             char err[256]);
+             cls_table *cls, char err[256]);
 void job_destroy(job *j);
 
 /* Queues the tiles. Returns 0, or -1 when the pool refuses (full queue). Set j->should_stop

@@ -206,7 +206,7 @@ int main(int argc, char **argv) {
     size_t img_len = 0;
     char *json = NULL;
     job j;
-    if (job_init(&j, v, &req, tile_rows, pool_threads(p), err)) {
+    if (job_init(&j, v, &req, tile_rows, pool_threads(p), NULL, err)) {
         fprintf(stderr, "cohray-render: %s\n", err);
         job_destroy(&j);
         goto done;

@@ -627,6 +627,56 @@ static void test_free_in_flight(pool *p) {
     cache_free(NULL);
 }
 
+/* The cell classes frames share: one table per boundary set, counted in the volume's bytes and
+ * the budget, kept (up to CACHE_CLASSES_KEEP unused) until the volume goes, and gone with it;
+ * a reloaded volume gets tables of its own. */
+static void test_classes(pool *p) {
+    char err[256];
+    const char *A = "phantom:tangent:32";
+    cache *c = cache_new(p, NULL, SIZE_MAX, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (!c) return;
+    const vol *a = acquire_wait(c, A);
+    CHECK(a != NULL, "acquire");
+    if (!a) {
+        cache_free(c);
+        return;
+    }
+    cache_stats st;
+    cache_get_stats(c, &st);
+    size_t base = st.bytes;
+    mat m1[1] = {{30, 120, {1, 1, 1}, 0.1}}, m2[1] = {{40, 120, {1, 1, 1}, 0.1}};
+    mat_set s1, s2, s1b;
+    mat_set_init(&s1, m1, 1, err);
+    mat_set_init(&s2, m2, 1, err);
+    m1[0].color[1] = 0.2f; /* another colour, the same boundaries */
+    mat_set_init(&s1b, m1, 1, err);
+    cls_table *t1 = cache_classes(c, a, &s1, err);
+    cls_table *t1b = cache_classes(c, a, &s1b, err);
+    cls_table *t2 = cache_classes(c, a, &s2, err);
+    cache_get_stats(c, &st);
+    CHECK(t1 && t1 == t1b && t2 && t2 != t1, "one table per boundary set");
+    CHECK(t1 && t2 && st.bytes == base + cls_bytes(t1) + cls_bytes(t2),
+          "tables counted in the budget: %zu = %zu + tables", st.bytes, base);
+    cache_info in;
+    CHECK(cache_get(c, A, &in) == 0 && in.bytes == st.bytes, "and in the volume's bytes");
+    cache_classes_release(c, a, t1);
+    cache_classes_release(c, a, t1b);
+    cache_classes_release(c, a, t2);
+    cache_get_stats(c, &st);
+    CHECK(st.bytes == base + cls_bytes(t1) + cls_bytes(t2), "unused tables kept for the next frame");
+    cache_release(c, a);
+    CHECK(cache_evict(c, A, err) == 0, "evict: %s", err);
+    cache_get_stats(c, &st);
+    CHECK(st.bytes == 0, "evicted with the volume: %zu bytes left", st.bytes);
+    const vol *a2 = acquire_wait(c, A); /* reloaded */
+    cls_table *t3 = a2 ? cache_classes(c, a2, &s1, err) : NULL;
+    CHECK(t3 && t3->v == a2, "a reloaded volume's table is built for it");
+    cache_classes_release(c, a2, t3);
+    cache_release(c, a2);
+    cache_free(c);
+}
+
 int main(void) {
     if (make_files() != 0) {
         fprintf(stderr, "cannot set up %s: %s\n", dir, strerror(errno));
@@ -640,6 +690,7 @@ int main(void) {
         test_catalog(p);
         test_concurrent(p);
         test_eviction(p);
+        test_classes(p);
         test_free_in_flight(p);
         pool_free(p);
     }

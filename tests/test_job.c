@@ -28,7 +28,7 @@ static float *render(const vol *v, const char *proj, const char *alg, int rows, 
     pool *p = pool_new(threads, 0, err);
     job j;
     float *out = NULL;
-    if (p && job_init(&j, v, &r, 8, pool_threads(p), err) == 0 &&
+    if (p && job_init(&j, v, &r, 8, pool_threads(p), NULL, err) == 0 &&
         job_start(&j, p, NULL, NULL) == 0) {
         job_wait(&j, -1);
         out = malloc((size_t)r.width * r.height * 4 * sizeof(float));
@@ -83,7 +83,7 @@ int main(void) {
         proto_request_parse(body, strlen(body), &r, err, field);
         pool *p = pool_new(1, 0, err);
         job j;
-        CHECK(job_init(&j, v, &r, 8, 1, err) == 0, "%s", err);
+        CHECK(job_init(&j, v, &r, 8, 1, NULL, err) == 0, "%s", err);
         CHECK(job_start(&j, p, NULL, NULL) == 0, "start");
         job_cancel(&j);
         CHECK(job_wait(&j, 10) == 1, "cancelled job did not finish");
