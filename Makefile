@@ -28,7 +28,7 @@ BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server
 
-.PHONY: all deps data test asan bench bench-peer run format lint clean
+.PHONY: all deps data test asan tsan bench bench-peer run format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
 all: $(PROGS) $(TEST_BIN) $(BENCH_BIN)
@@ -67,6 +67,11 @@ test: all data
 asan: | deps
 	$(MAKE) BUILD=build-asan BIN=build-asan/bin OPT="-O1 -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
 	    LDFLAGS="-fsanitize=address,undefined" COHRAY_SANITIZED=1 test
+
+# The tests of the code threads share under ThreadSanitizer, in build-tsan/ (make test runs
+# them too, through tests/test_tsan.sh).
+tsan: | deps
+	@sh tests/test_tsan.sh $(BUILD) $(BIN)
 
 # libFuzzer targets for the header parsers (tests/fuzz/fuzz_*.c), built with clang into
 # $(BUILD)/fuzz with their own objects (the gcc build is untouched); tests/test_fuzz.sh runs them.
@@ -124,6 +129,6 @@ lint: | deps
 	    --inline-suppr --std=c11 -D__GNUC__ --suppress=missingIncludeSystem core proto server tests bench
 
 clean:
-	rm -rf build build-asan bin
+	rm -rf build build-asan build-tsan bin
 
--include $(shell find build build-asan -name '*.d' 2>/dev/null)
+-include $(shell find $(BUILD) -name '*.d' 2>/dev/null)

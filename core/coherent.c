@@ -122,7 +122,7 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
  * A complex cell's cubic and Bernstein hull are pure arithmetic on its corners and entry point:
  * the walk collects up to BATCH of them (with the segments between them, in ray order) and the
  * cubics are computed together, a vector loop that runs on the CPU's widest double lanes
- * (chosen at run time); then the segments are integrated in order. The arithmetic is the
+ * (chosen at run time, rc_frame.simd); then the segments are integrated in order. The arithmetic is the
  * scalar path's, operation for operation (no fused multiply-add), so the images do not depend
  * on the CPU. A ray that terminates inside a batch has computed a few cubics for nothing. */
 #define BATCH   16 /* complex cells whose cubics are computed together */
@@ -187,12 +187,38 @@ __attribute__((always_inline)) static inline void batch_lanes(batch *b, const do
     }
 }
 
-#define BATCH_TARGETS target_clones("avx512f", "avx2", "default"), optimize("O3")
-__attribute__((BATCH_TARGETS)) static void batch_cubics_int(batch *b, const double u[3]) {
+/* One kernel per vector width and corner kind, chosen by the frame (rc_frame.simd, from the
+ * CPU at rc_frame_init). Plain dispatch, not target_clones: an ifunc resolver runs before the
+ * sanitizers' runtimes are up and crashes the ASan and TSan builds. */
+#define BATCH_KERNEL(name, isa, is_float)                                                          \
+    __attribute__((target(isa), optimize("O3"), noinline)) static void name(batch *b,             \
+                                                                             const double u[3]) {  \
+        batch_lanes(b, u, is_float);                                                               \
+    }
+BATCH_KERNEL(batch_int_avx512, "avx512f", 0)
+BATCH_KERNEL(batch_f32_avx512, "avx512f", 1)
+BATCH_KERNEL(batch_int_avx2, "avx2", 0)
+BATCH_KERNEL(batch_f32_avx2, "avx2", 1)
+__attribute__((optimize("O3"), noinline)) static void batch_int_base(batch *b, const double u[3]) {
     batch_lanes(b, u, 0);
 }
-__attribute__((BATCH_TARGETS)) static void batch_cubics_f32(batch *b, const double u[3]) {
+__attribute__((optimize("O3"), noinline)) static void batch_f32_base(batch *b, const double u[3]) {
     batch_lanes(b, u, 1);
+}
+
+static void batch_cubics(const rc_frame *f, batch *b, const double u[3]) {
+    int fl = f->v->type == VOL_F32;
+    switch (f->simd) {
+    case RC_SIMD_AVX512:
+        (fl ? batch_f32_avx512 : batch_int_avx512)(b, u);
+        return;
+    case RC_SIMD_AVX2:
+        (fl ? batch_f32_avx2 : batch_int_avx2)(b, u);
+        return;
+    default:
+        (fl ? batch_f32_base : batch_int_base)(b, u);
+        return;
+    }
 }
 
 /* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
@@ -209,12 +235,7 @@ static int complex_done(ray_ctx *x, batch *b, int i, double len) {
  * terminated. */
 static int batch_flush(ray_ctx *x, batch *b) {
     int stop = 0;
-    if (b->nc) {
-        if (x->f->v->type == VOL_F32)
-            batch_cubics_f32(b, x->r->v);
-        else
-            batch_cubics_int(b, x->r->v);
-    }
+    if (b->nc) batch_cubics(x->f, b, x->r->v);
     for (int v = 0; v < b->nv && !stop; v++) {
         int w = b->what[v];
         stop = w >= 0 ? integ_add(x->I, w, b->len[v]) : complex_done(x, b, -1 - w, b->len[v]);

@@ -113,6 +113,7 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
     f->width = width;
     f->height = height;
     f->stop_depth = integ_stop_depth(opt->min_transmittance);
+    f->simd = rc_simd_detect();
     if (opt->algorithm != RC_COHERENT) return 0;
     if (cls && cls_matches(cls, v, mats)) {
         f->cls = cls;
@@ -125,6 +126,13 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
     if (!(f->cls = cls_new(v, mats, err))) return -1;
     f->own_cls = 1;
     return 0;
+}
+
+rc_simd rc_simd_detect(void) {
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx512f")) return RC_SIMD_AVX512;
+    if (__builtin_cpu_supports("avx2")) return RC_SIMD_AVX2;
+    return RC_SIMD_BASE;
 }
 
 void rc_frame_destroy(rc_frame *f) {

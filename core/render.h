@@ -28,6 +28,9 @@
 #include "volume.h"
 
 typedef enum { RC_COHERENT = 0, RC_FIXED, RC_REFERENCE } rc_algorithm;
+/* The vector width the coherent renderer's arithmetic runs at; every level computes the same
+ * operations in the same order (no fused multiply-add), so the images are the same. */
+typedef enum { RC_SIMD_BASE = 0, RC_SIMD_AVX2, RC_SIMD_AVX512 } rc_simd;
 typedef enum { RC_SPLIT_EXACT = 0, RC_SPLIT_BISECT } rc_split;
 
 /* Early termination default: a pixel changes by at most the transmittance left (colours <= 1),
@@ -57,6 +60,7 @@ typedef struct rc_frame {
     rc_options opt;
     int width, height;
     double stop_depth; /* optical depth of early termination (integ_stop_depth) */
+    rc_simd simd;      /* the widest this CPU runs (rc_simd_detect); a test may lower it */
     /* RC_COHERENT: the cell classes under these materials' boundaries; borrowed from the caller
      * (rc_frame_init_shared) or owned (own_cls). NULL for the other algorithms. */
     cls_table *cls;
@@ -103,6 +107,9 @@ void rc_scratch_free(rc_scratch *s);
  * colour premultiplied by alpha. Writes only those rows. Adds its counters to *st. The tile's
  * coherence state starts empty in `s`, so the result depends only on the frame and [y0, y1). */
 void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s);
+
+/* The widest rc_simd level this CPU supports. */
+rc_simd rc_simd_detect(void);
 
 const char *rc_algorithm_name(rc_algorithm a);
 int rc_algorithm_parse(const char *s, rc_algorithm *out);

@@ -335,12 +335,58 @@ static void test_frame_errors(void) {
     vol_free(v);
 }
 
+/* Every vector width the CPU runs gives the same image, bit for bit: the batch kernels do the
+ * scalar path's operations in the same order (no fused multiply-add). Each sample type. */
+static void test_simd_levels(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    rc_simd top = rc_simd_detect();
+    int compared = 0, differ = 0;
+    for (int t = 0; t < 4; t++) {
+        vol *v = random_vol(types[t], 17, 15, 13, 0, 200, 1);
+        mat m[3] = {{20, 70, {0.3f, 0.9f, 0.2f}, 0.2}, {70, 120, {0.9f, 0.3f, 0.2f}, 0.5},
+                    {120, 200, {1, 1, 1}, 1.5}};
+        mat_set ms;
+        char err[256];
+        mat_set_init(&ms, m, 3, err);
+        for (int p = 0; p < 2; p++) {
+            cam_params cp;
+            cam_params_default(&cp);
+            cp.projection = p ? CAM_PERSPECTIVE : CAM_ORTHO;
+            cp.azimuth = 31 + 40 * t, cp.elevation = 22 - 11 * t;
+            rc_options o;
+            rc_options_default(&o);
+            enum { W = 64, H = 48 };
+            float *img[3] = {NULL, NULL, NULL};
+            for (int level = 0; level <= (int)top; level++) {
+                rc_frame f;
+                if (rc_frame_init(&f, v, &cp, &ms, &o, W, H, err)) continue;
+                f.simd = (rc_simd)level;
+                img[level] = calloc((size_t)W * H * 4, sizeof(float));
+                rc_scratch *s = rc_scratch_new();
+                rc_stats st = {0};
+                for (int y = 0; y < H; y += 8) rc_render_tile(&f, y, y + 8, img[level], &st, s);
+                rc_scratch_free(s);
+                rc_frame_destroy(&f);
+                if (level > 0) {
+                    compared++;
+                    if (memcmp(img[0], img[level], (size_t)W * H * 4 * sizeof(float))) differ++;
+                }
+            }
+            for (int level = 0; level < 3; level++) free(img[level]);
+        }
+        vol_free(v);
+    }
+    CHECK(differ == 0, "%d of %d images differ between vector widths", differ, compared);
+    if (top == RC_SIMD_BASE) fprintf(stderr, "NOTE this CPU has no AVX2: one width only\n");
+}
+
 int main(void) {
     test_reference_vs_quadrature();
     test_phantoms();
     test_random_volumes();
     test_brick_jumps();
     test_reuse_and_tiles();
+    test_simd_levels();
     test_frame_errors();
     return CHECK_DONE();
 }
