@@ -1,5 +1,6 @@
 /* test_encode.c - proto/encode: PNG, JPEG, EXR and raw round trips through memory, the 8-bit
- * clamping rule, error reporting, concurrent use, and (printed only) the encode cost at 512x512.
+ * clamping rule, the exact bytes of every format (golden hashes), error reporting, concurrent
+ * use, and (printed only) the encode cost at 512x512.
  *
  * The test image mixes gradients with varied alpha, including alpha 0 pixels that still carry
  * colour: a premultiplying encoder or decoder would turn those to black (or divide by zero). */
@@ -169,6 +170,137 @@ static void test_jpeg(const char *name, const float *img, int w, int h, int q, i
     }
     free(dec);
     free(bytes);
+}
+
+/* The exact bytes, not only the pixels: every format's output is a pure function of the pixels,
+ * and clients (caches, ETags, the tests of other tools) may rely on the bytes staying what they
+ * are. The hashes (FNV-1a, 64-bit) were taken from the OpenImageIO 2.4.7 encoder on Debian 12
+ * (libpng 1.6.39, libjpeg-turbo 2.1.5, OpenEXR 3.1.5, zlib 1.2.13), before PNG and JPEG moved
+ * to libpng and libjpeg directly: a mismatch means an encoder setting (or a library upgrade)
+ * changed the files. A failure prints the new hash. */
+static uint64_t fnv1a(const unsigned char *p, size_t n) {
+    uint64_t h = 0xcbf29ce484222325ull;
+    for (size_t i = 0; i < n; i++) h = (h ^ p[i]) * 0x100000001b3ull;
+    return h;
+}
+
+static const struct golden {
+    const char *image; /* "gradient", "wild" or "opaque" (the gradient with alpha 1) */
+    int w, h;
+    enc_format fmt;
+    int quality;
+    uint64_t hash;
+    size_t len;
+} goldens[] = {
+    {"gradient", 1, 1, ENC_PNG, 90, 0xb51d3a59cc18409cull, 91},
+    {"gradient", 1, 1, ENC_JPEG, 85, 0x7eef653581f0238aull, 653},
+    {"gradient", 1, 1, ENC_JPEG, 95, 0x2bbd4a45a0c44b08ull, 651},
+    {"gradient", 1, 1, ENC_JPEG, 1, 0x59539636bd030093ull, 653},
+    {"gradient", 1, 1, ENC_EXR, 90, 0xe722694fed0556fcull, 381},
+    {"gradient", 1, 1, ENC_RAW, 90, 0x6d16dff64a45c648ull, 16},
+    {"wild", 1, 1, ENC_PNG, 90, 0x67cc80b655005ca0ull, 91},
+    {"wild", 1, 1, ENC_JPEG, 85, 0x7e7072519d68373full, 658},
+    {"wild", 1, 1, ENC_JPEG, 95, 0x05d1cf5d6b4c4c4eull, 656},
+    {"wild", 1, 1, ENC_JPEG, 1, 0x798b128f6fec8fa3ull, 654},
+    {"wild", 1, 1, ENC_EXR, 90, 0x6a8b08d773e85d7bull, 382},
+    {"wild", 1, 1, ENC_RAW, 90, 0x96ab04e76d879307ull, 16},
+    {"opaque", 1, 1, ENC_PNG, 90, 0x931beae553e15325ull, 90},
+    {"opaque", 1, 1, ENC_JPEG, 85, 0x7eef653581f0238aull, 653},
+    {"opaque", 1, 1, ENC_JPEG, 95, 0x2bbd4a45a0c44b08ull, 651},
+    {"opaque", 1, 1, ENC_JPEG, 1, 0x59539636bd030093ull, 653},
+    {"opaque", 1, 1, ENC_EXR, 90, 0x4a2c8afc5731ed51ull, 382},
+    {"opaque", 1, 1, ENC_RAW, 90, 0x6ec9eef64bb77445ull, 16},
+    {"gradient", 37, 13, ENC_PNG, 90, 0x778c36208d7f10ddull, 625},
+    {"gradient", 37, 13, ENC_JPEG, 85, 0xa0a4a9af251bd2adull, 781},
+    {"gradient", 37, 13, ENC_JPEG, 95, 0x36e2aa0243ab83a2ull, 967},
+    {"gradient", 37, 13, ENC_JPEG, 1, 0x63290d611ea8d523ull, 672},
+    {"gradient", 37, 13, ENC_EXR, 90, 0xa893e5444dbf6f16ull, 2526},
+    {"gradient", 37, 13, ENC_RAW, 90, 0x4618647bfaefce62ull, 7696},
+    {"wild", 37, 13, ENC_PNG, 90, 0xa65202c5c8100438ull, 303},
+    {"wild", 37, 13, ENC_JPEG, 85, 0x3db41934fc1a1cb3ull, 1231},
+    {"wild", 37, 13, ENC_JPEG, 95, 0x1493227e91e93d06ull, 2277},
+    {"wild", 37, 13, ENC_JPEG, 1, 0xb44bf96eb96baef2ull, 725},
+    {"wild", 37, 13, ENC_EXR, 90, 0xf092cdd5a127503eull, 1449},
+    {"wild", 37, 13, ENC_RAW, 90, 0x19f8b9fd85f40626ull, 7696},
+    {"opaque", 37, 13, ENC_PNG, 90, 0x43ecbf09761d48bcull, 338},
+    {"opaque", 37, 13, ENC_JPEG, 85, 0xa0a4a9af251bd2adull, 781},
+    {"opaque", 37, 13, ENC_JPEG, 95, 0x36e2aa0243ab83a2ull, 967},
+    {"opaque", 37, 13, ENC_JPEG, 1, 0x63290d611ea8d523ull, 672},
+    {"opaque", 37, 13, ENC_EXR, 90, 0x0627a63d7b8ae2cdull, 1883},
+    {"opaque", 37, 13, ENC_RAW, 90, 0x6e165c4361696ba5ull, 7696},
+    {"gradient", 64, 48, ENC_PNG, 90, 0x8fff09111a529ddbull, 1342},
+    {"gradient", 64, 48, ENC_JPEG, 85, 0xbbabcf4bd373ee85ull, 1010},
+    {"gradient", 64, 48, ENC_JPEG, 95, 0x75a3c73c5bddd58cull, 1520},
+    {"gradient", 64, 48, ENC_JPEG, 1, 0xb4e82162e6d898c4ull, 706},
+    {"gradient", 64, 48, ENC_EXR, 90, 0x4f34384fb9ab1f49ull, 6013},
+    {"gradient", 64, 48, ENC_RAW, 90, 0x425e4b3d0af1e98aull, 49152},
+    {"wild", 64, 48, ENC_PNG, 90, 0xad06a009b1679a70ull, 562},
+    {"wild", 64, 48, ENC_JPEG, 85, 0x819190e9fc8d07ddull, 3192},
+    {"wild", 64, 48, ENC_JPEG, 95, 0xeb933e4e168a70a2ull, 8735},
+    {"wild", 64, 48, ENC_JPEG, 1, 0x3d3f8333c44acb19ull, 1045},
+    {"wild", 64, 48, ENC_EXR, 90, 0x52730926118265eaull, 4230},
+    {"wild", 64, 48, ENC_RAW, 90, 0x6a6ed0b028d0850eull, 49152},
+    {"opaque", 64, 48, ENC_PNG, 90, 0x957b8db9ce8459a2ull, 676},
+    {"opaque", 64, 48, ENC_JPEG, 85, 0xbbabcf4bd373ee85ull, 1010},
+    {"opaque", 64, 48, ENC_JPEG, 95, 0x75a3c73c5bddd58cull, 1520},
+    {"opaque", 64, 48, ENC_JPEG, 1, 0xb4e82162e6d898c4ull, 706},
+    {"opaque", 64, 48, ENC_EXR, 90, 0x205e12b1b8864b7aull, 3740},
+    {"opaque", 64, 48, ENC_RAW, 90, 0x297f783078e08596ull, 49152},
+    {"gradient", 256, 256, ENC_PNG, 90, 0xf34611ea0c2e22e1ull, 62827},
+    {"gradient", 256, 256, ENC_JPEG, 85, 0x55b80459abdf610bull, 4126},
+    {"gradient", 256, 256, ENC_JPEG, 95, 0x347ef053e5f6792cull, 10345},
+    {"gradient", 256, 256, ENC_JPEG, 1, 0x3a4726444c038a8eull, 1718},
+    {"gradient", 256, 256, ENC_EXR, 90, 0xb17beb38edccada4ull, 65671},
+    {"gradient", 256, 256, ENC_RAW, 90, 0x5b4e0f6e9b8e7228ull, 1048576},
+    {"wild", 256, 256, ENC_PNG, 90, 0x48e9a774b243ca71ull, 5132},
+    {"wild", 256, 256, ENC_JPEG, 85, 0xa382f9637c660b28ull, 54729},
+    {"wild", 256, 256, ENC_JPEG, 95, 0x72f2a988c932e1eaull, 170699},
+    {"wild", 256, 256, ENC_JPEG, 1, 0xbbe7a01b0a2db5eeull, 10153},
+    {"wild", 256, 256, ENC_EXR, 90, 0x1e2a6efba429e9c3ull, 28897},
+    {"wild", 256, 256, ENC_RAW, 90, 0x7aad6ebb20981a10ull, 1048576},
+    {"opaque", 256, 256, ENC_PNG, 90, 0x830f86807364a3d4ull, 4187},
+    {"opaque", 256, 256, ENC_JPEG, 85, 0x55b80459abdf610bull, 4126},
+    {"opaque", 256, 256, ENC_JPEG, 95, 0x347ef053e5f6792cull, 10345},
+    {"opaque", 256, 256, ENC_JPEG, 1, 0x3a4726444c038a8eull, 1718},
+    {"opaque", 256, 256, ENC_EXR, 90, 0x0a821e9e378ec20bull, 27738},
+    {"opaque", 256, 256, ENC_RAW, 90, 0x17ecaddcf61bf3bdull, 1048576},
+};
+
+static void test_golden(void) {
+    static const int sizes[][2] = {{1, 1}, {37, 13}, {64, 48}, {256, 256}};
+    static const char *const images[] = {"gradient", "wild", "opaque"};
+    static const struct {
+        enc_format fmt;
+        int quality;
+    } outs[] = {{ENC_PNG, 90}, {ENC_JPEG, 85}, {ENC_JPEG, 95},
+                {ENC_JPEG, 1}, {ENC_EXR, 90},  {ENC_RAW, 90}};
+    size_t k = 0, ngolden = sizeof goldens / sizeof goldens[0];
+    for (size_t s = 0; s < sizeof sizes / sizeof sizes[0]; s++)
+        for (int im = 0; im < 3; im++) {
+            int w = sizes[s][0], h = sizes[s][1];
+            float *img = im == 1 ? make_wild(w, h) : make_image(w, h);
+            if (!img) continue;
+            if (im == 2)
+                for (size_t i = 0; i < (size_t)w * h; i++) img[4 * i + 3] = 1.0f;
+            for (size_t o = 0; o < sizeof outs / sizeof outs[0]; o++, k++) {
+                unsigned char *b = NULL;
+                size_t len = 0;
+                char err[256];
+                int rc = enc_encode(outs[o].fmt, img, w, h, outs[o].quality, &b, &len, err);
+                CHECK(rc == 0, "golden %s %dx%d format %d: %s", images[im], w, h, outs[o].fmt, err);
+                uint64_t hash = rc == 0 ? fnv1a(b, len) : 0;
+                const struct golden *g = k < ngolden ? &goldens[k] : NULL;
+                CHECK(g && g->fmt == outs[o].fmt && g->w == w && g->h == h &&
+                          g->quality == outs[o].quality && !strcmp(g->image, images[im]) &&
+                          g->hash == hash && g->len == len,
+                      "golden bytes changed; now {\"%s\", %d, %d, %d, %d, 0x%016llxull, %zu},",
+                      images[im], w, h, outs[o].fmt, outs[o].quality, (unsigned long long)hash,
+                      len);
+                free(b);
+            }
+            free(img);
+        }
+    CHECK(k == ngolden, "golden table has %zu rows, the test makes %zu", ngolden, k);
 }
 
 /* The 8-bit rule on its own terms (not only "same as img_to_u8"): below 0 and NaN -> 0,
@@ -546,6 +678,7 @@ int main(void) {
         free(img);
         free(wildimg);
     }
+    test_golden();
     test_clamp_rule();
     test_grey();
     test_raw_layout();
