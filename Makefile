@@ -7,7 +7,9 @@ CXXFLAGS+= -std=c++17 $(OPT) -g -Wall -Wextra -pthread -MMD -MP
 # dcmtk: core/dicom_load.cpp (dcmdata, plus the JPEG, JPEG-LS and RLE decoders it registers).
 DCMTK_LIBS := -ldcmjpeg -lijg8 -lijg12 -lijg16 -ldcmjpls -ldcmtkcharls -ldcmimage -ldcmimgle \
               -ldcmdata -loflog -lofstd
-LDLIBS  += -lmicrohttpd -lteem -lnifti2 -lznz -lcjson -lOpenImageIO -lOpenImageIO_Util \
+# OpenImageIO is not linked into the programs: it lives in the image module (below), opened
+# with dlopen when first needed; PNG and JPEG go through libpng and libjpeg (proto/encode.h).
+LDLIBS  += -lmicrohttpd -lteem -lnifti2 -lznz -lcjson -lpng16 -ljpeg \
            $(DCMTK_LIBS) -lz -lm -lpthread -lstdc++
 BUILD   ?= build
 BIN     ?= bin
@@ -15,7 +17,7 @@ BIN     ?= bin
 CORE_SRC  := $(wildcard core/*.c)
 CORE_CXX  := $(wildcard core/*.cpp)
 PROTO_SRC := $(wildcard proto/*.c)
-PROTO_CXX := $(wildcard proto/*.cpp)
+PROTO_CXX := $(filter-out proto/encode_oiio.cpp,$(wildcard proto/*.cpp))
 SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c,$(wildcard server/*.c))
 
 LIB_OBJ := $(CORE_SRC:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o) $(PROTO_SRC:%.c=$(BUILD)/%.o) \
@@ -27,11 +29,18 @@ TEST_BIN  := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
 PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server
+# The image module: proto/encode_oiio.cpp and OpenImageIO as a shared object beside the programs,
+# opened by proto/encode.c on first use. Its objects are built position-independent with the
+# build's own flags (so build-asan/ gets a sanitized module), and every symbol but the module's
+# entry point is hidden. encode.c learns the module's absolute path at build time.
+MODULE      := $(BIN)/cohray-image.so
+MODULE_OBJ  := $(BUILD)/module/proto/encode_oiio.o
+MODULE_LIBS := -lOpenImageIO -lOpenImageIO_Util
 
 .PHONY: all deps data test asan bench run format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
-all: $(PROGS) $(TEST_BIN) $(BENCH_BIN)
+all: $(PROGS) $(MODULE) $(TEST_BIN) $(BENCH_BIN)
 
 deps:
 	@sh scripts/deps.sh
@@ -42,6 +51,14 @@ $(BUILD)/%.o: %.c | deps
 $(BUILD)/%.o: %.cpp | deps
 	@mkdir -p $(dir $@)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
+
+$(BUILD)/proto/encode.o: CFLAGS += -DCOHRAY_IMAGE_MODULE_PATH='"$(abspath $(MODULE))"'
+$(BUILD)/module/%.o: %.cpp | deps
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) -fPIC -fvisibility=hidden -c $< -o $@
+$(MODULE): $(MODULE_OBJ)
+	@mkdir -p $(BIN)
+	$(CXX) $(OPT) -g -pthread -shared -Wl,--no-undefined $^ -o $@ $(LDFLAGS) $(MODULE_LIBS)
 
 $(LIB): $(LIB_OBJ)
 	@rm -f $@
@@ -70,21 +87,24 @@ asan: | deps
 
 # libFuzzer targets for the header parsers (tests/fuzz/fuzz_*.c), built with clang into
 # $(BUILD)/fuzz with their own objects (the gcc build is untouched); tests/test_fuzz.sh runs them.
+# The image module's code is linked in, not opened (COHRAY_IMAGE_STATIC), so it is instrumented.
 FUZZ_CC    ?= clang
 FUZZ_SAN   := -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
 FUZZ_CFLAGS := -std=c11 -O1 -g -pthread -D_GNU_SOURCE -I/usr/include/nifti $(FUZZ_SAN) \
                -fsanitize=fuzzer-no-link -MMD -MP
 FUZZ_CXX   ?= clang++
 FUZZ_CXXFLAGS := -std=c++17 -O1 -g -pthread $(FUZZ_SAN) -fsanitize=fuzzer-no-link -MMD -MP
-FUZZ_LIBS  := -lteem -lnifti2 -lznz -lcjson -lOpenImageIO -lOpenImageIO_Util $(DCMTK_LIBS) \
+FUZZ_LIBS  := -lteem -lnifti2 -lznz -lcjson -lpng16 -ljpeg $(MODULE_LIBS) $(DCMTK_LIBS) \
               -lz -lm -lpthread -lstdc++
 FUZZ_DIR   := $(BUILD)/fuzz
 FUZZ_NAMES := nrrd mhd nifti dicom stack request config
 FUZZ_BIN   := $(FUZZ_NAMES:%=$(FUZZ_DIR)/fuzz_%)
-FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c proto/text.c) \
-              $(patsubst %.cpp,$(FUZZ_DIR)/obj/%.o,$(CORE_CXX) proto/encode.cpp)
+FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c proto/text.c \
+                proto/encode.c proto/encode_png.c proto/encode_jpeg.c) \
+              $(patsubst %.cpp,$(FUZZ_DIR)/obj/%.o,$(CORE_CXX) proto/encode_oiio.cpp)
 .PHONY: fuzz
 fuzz: $(FUZZ_BIN)
+$(FUZZ_DIR)/obj/proto/encode.o: FUZZ_CFLAGS += -DCOHRAY_IMAGE_STATIC
 $(FUZZ_DIR)/obj/%.o: %.c | deps
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@

@@ -1,16 +1,23 @@
-/* encode.h - image encoding and decoding (OpenImageIO behind a C interface): rendered frames in
- * memory, and the image files of slice stacks.
+/* encode.h - image encoding and decoding behind a C interface: rendered frames in memory, and
+ * the image files of slice stacks.
  *
  * enc_encode() turns a linear float RGBA framebuffer into the bytes of a file: PNG (8-bit RGBA,
- * straight alpha), JPEG (8-bit RGB, quality 1..100), EXR (32-bit float RGBA, unrounded) or raw
- * (width*height*4 little-endian f32, no header, without OpenImageIO). 8-bit values are
- * round(255*clamp(v,0,1)), no gamma (core/image.h). enc_decode() reads any of these back to
- * float RGBA (for tests and tools). Both are thread-safe; returned buffers are malloc'd and owned
- * by the caller (free()).
+ * straight alpha; libpng), JPEG (8-bit RGB, quality 1..100; libjpeg), EXR (32-bit float RGBA,
+ * unrounded; OpenImageIO) or raw (width*height*4 little-endian f32, no header, no library).
+ * 8-bit values are round(255*clamp(v,0,1)), no gamma (core/image.h). enc_decode() reads any of
+ * these back to float RGBA (for tests and tools). Both are thread-safe; returned buffers are
+ * malloc'd and owned by the caller (free()).
  *
  * enc_stack_reader() is the PNG/TIFF reader core/stack_load.c needs (register it once at
  * start-up: stack_set_reader(enc_stack_reader())); enc_write_slices() writes the files it reads
- * (for tests and tools). */
+ * (for tests and tools).
+ *
+ * OpenImageIO lives in a shared module (cohray-image.so, beside the programs in bin/) that is
+ * opened on first use: by EXR, enc_decode() of PNG/JPEG/EXR, enc_write_slices() of a TIFF and
+ * the first stack file the reader opens. PNG, JPEG and raw output (and PNG slices) never open
+ * it, so a program that writes only those starts without OpenImageIO's ~260 libraries. When the
+ * module cannot be opened, those calls fail with an error naming the file and saying what to do;
+ * the rest works. */
 #ifndef COHRAY_ENCODE_H
 #define COHRAY_ENCODE_H
 
@@ -37,6 +44,17 @@ int enc_encode(enc_format fmt, const float *rgba, int width, int height, int qua
  * (-1, ENC_PNG, ENC_JPEG, ENC_EXR) detects the format from the bytes. Returns 0 or -1. */
 int enc_decode(const unsigned char *data, size_t len, int fmt_hint, float **rgba, int *width,
                int *height, char err[256]);
+
+/* Opens the image module now (once per process; later calls return at once) instead of at
+ * first use: a long-lived program calls it at start so that a broken install fails there.
+ * Returns 0, or -1 with err ("cannot load the image module (run make, or set
+ * COHRAY_IMAGE_MODULE ...): PATH: why"). Thread-safe. */
+int enc_module_load(char err[256]);
+
+/* The file the module is (or would be) opened from: $COHRAY_IMAGE_MODULE when set and not
+ * empty, else the path fixed at build time (the build's $(BIN)/cohray-image.so). Static storage
+ * or the environment's: do not free. */
+const char *enc_module_path(void);
 
 /* Writes bytes to a file. Returns 0 or -1. */
 int enc_write_file(const char *path, const unsigned char *data, size_t len, char err[256]);

@@ -2,11 +2,14 @@
 # deps.sh - installs the Debian packages cohray needs, only those missing (a no-op when all are
 # there). Called by `make deps`, which every target that needs the packages depends on.
 set -eu
+# libpng-dev and libjpeg-dev write PNG and JPEG in every program; libopenimageio-dev builds the
+# image module (EXR, decoding, image stacks), which the programs open only when needed.
 # libdcmtk-dev reads DICOM series; chromium and nodejs run the viewer's browser tests
 # (tests/test_browser.sh installs playwright-core from npm with its lockfile). The last two are
 # data: the CT head (invesalius-examples) and the MRI head (mricron-data) that `make data`
 # prepares for the catalog and the real-data tests.
-PKGS="build-essential pkg-config libmicrohttpd-dev libcjson-dev libopenimageio-dev libteem-dev
+PKGS="build-essential pkg-config libmicrohttpd-dev libcjson-dev libpng-dev libjpeg-dev
+libopenimageio-dev libteem-dev
 libnifti2-dev libdcmtk-dev zlib1g-dev curl clang libclang-rt-14-dev chromium nodejs
 invesalius-examples mricron-data"
 [ $# -gt 0 ] && PKGS="$*"

@@ -253,6 +253,13 @@ int main(int argc, char **argv) {
     pthread_sigmask(SIG_BLOCK, &set, NULL);
     /* Image stacks are read through OpenImageIO, which core/ reaches only through this. */
     stack_set_reader(enc_stack_reader());
+    /* The image module (OpenImageIO: EXR, image stacks) is opened on first use; a long-lived
+     * server opens it now, so that a broken install fails at start, not at the first EXR. */
+    char module_err[256];
+    if (enc_module_load(module_err)) {
+        fprintf(stderr, "cohray-server: %s\n", module_err);
+        return 1;
+    }
     signal(SIGPIPE, SIG_IGN);
 
     /* The data directory is not in git (make data fills it): without one the phantoms are

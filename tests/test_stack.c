@@ -1,6 +1,6 @@
-/* test_stack.c - stack_load (core/stack_load.c) with the OpenImageIO reader and slice writer of
- * proto/encode.cpp, on stacks this test writes itself in a mkdtemp directory (removed at the
- * end; no binary fixtures in git).
+/* test_stack.c - stack_load (core/stack_load.c) with the OpenImageIO reader and the slice writer
+ * of proto/encode.h (the image module, proto/encode_oiio.cpp; PNG slices through libpng), on stacks
+ * this test writes itself in a mkdtemp directory (removed at the end; no binary fixtures in git).
  *
  * Good stacks come from known volumes: directories of 8- and 16-bit PNG and 16-bit TIFF slices
  * named so that only natural order puts them right (s1, s2, ..., s10, written in random order),

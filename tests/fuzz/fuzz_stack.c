@@ -1,8 +1,8 @@
 /* fuzz_stack.c - libFuzzer target for stack_load (core/stack_load.c) with the OpenImageIO reader
- * (proto/encode.cpp). The input is one image file, PNG or TIFF by its bytes, written once per
- * run as s1.tif in a temp directory that also holds s2.tif, a symlink to it; it is then loaded
- * twice: as a file (its pages are the slices: the TIFF directory walk, the page proxy, pages
- * that differ) and as the directory (two slices of one image each: a one-page PNG or TIFF is
+ * (proto/encode_oiio.cpp, linked in). The input is one image file, PNG or TIFF by its bytes,
+ * written once per run as s1.tif in a temp directory that also holds s2.tif, a symlink to it; it is
+ * then loaded twice: as a file (its pages are the slices: the TIFF directory walk, the page proxy,
+ * pages that differ) and as the directory (two slices of one image each: a one-page PNG or TIFF is
  * read down to its pixels and the grey/colour checks).
  *
  * Much of what runs is OpenImageIO, libpng and libtiff, which are not instrumented: a bug of

@@ -1,28 +1,28 @@
-/* encode.cpp - image encoding and decoding in memory, and the PNG/TIFF files of image stacks
- * (the stack_reader core/stack_load.c uses, and a slice writer): the project's one C++ file, an
- * OpenImageIO shim behind the C header proto/encode.h. The stack part explains itself where it
- * starts ("image stacks" below).
+/* encode_oiio.cpp - the image module: OpenImageIO behind the table of proto/encode_codecs.h,
+ * built as the shared object cohray-image.so that proto/encode.c opens with dlopen on first use
+ * (and linked in directly by the fuzz build). The project's one C++ file in proto/ and its one
+ * file that calls OpenImageIO: EXR encoding, decoding of PNG/JPEG/EXR in memory, and the PNG/TIFF
+ * files of image stacks (the stack_reader core/stack_load.c uses, and the multi-page TIFF
+ * writer). PNG and JPEG encoding and raw are not here (encode_png.c, encode_jpeg.c, encode.c):
+ * they must not pay for loading OpenImageIO. encode.c checks every argument before a call gets
+ * here. The stack part explains itself where it starts ("image stacks" below).
  *
  * Why it looks the way it does (NOTES-deps.md "OpenImageIO 2.4.7" has the measurements):
  * - Output goes to an in-memory Filesystem::IOVecOutput named by "oiio:ioproxy"; input comes
  *   from a Filesystem::IOMemReader, and the proxy is put into the open() config as well,
  *   because ImageInput::open ignores a separate proxy argument when a config is given.
  * - "oiio:UnassociatedAlpha" = 1 on write and on read: our pixels are straight alpha, and
- *   without it OIIO divides (write) or multiplies (read) PNG colours by alpha.
- * - PNG uses zlib level 1 with the SUB filter: the defaults cost ~9x the time for ~20% smaller
- *   files, more than a render takes.
- * - 8-bit values come from core/image.h (round(255*clamp(v,0,1)), no gamma), so every 8-bit
- *   output in the project rounds the same way; decoding divides by 255 ourselves rather than
- *   trusting OIIO's uint8 -> float conversion to be exactly v/255.
- * - JPEG keeps full chroma (4:4:4) from quality 90 up; EXR is zip at zlib level 1 with an empty
- *   capDate, so the same pixels always give the same bytes.
- * - Decoding refuses truncated PNG and JPEG before OIIO sees them (see the functions below for
- *   the OIIO and libjpeg behaviours that make this necessary).
- * - Raw f32 never touches OIIO.
+ *   without it OIIO divides (write) or multiplies (read) colours by alpha.
+ * - EXR is zip at zlib level 1 with an empty capDate, so the same pixels always give the same
+ *   bytes.
+ * - Decoding divides 8-bit values by 255 ourselves rather than trusting OIIO's uint8 -> float
+ *   conversion to be exactly v/255, and refuses truncated PNG and JPEG before OIIO sees them
+ *   (see the functions below for the OIIO and libjpeg behaviours that make this necessary).
  * - No exception crosses the C boundary: each entry point catches everything and reports it.
  * - No global mutable state: every call owns its ImageInput/ImageOutput, proxy and buffers, and
- *   OIIO's error text is read from the object (or OIIO::geterror(), which is per-thread). */
-#include "encode.h"
+ *   OIIO's error text is read from the object (or OIIO::geterror(), which is per-thread). The
+ *   table is a constant: the module is thread-safe as a whole. */
+#include "encode_codecs.h"
 
 #include <algorithm>
 #include <cerrno>
@@ -48,9 +48,6 @@
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 
-extern "C" {
-#include "../core/image.h"
-}
 #include "../core/stack_load.h"
 
 using OIIO::ImageInput;
@@ -60,9 +57,6 @@ using OIIO::TypeDesc;
 
 namespace {
 
-/* Largest side we encode or decode. JPEG's own limit (libjpeg JPEG_MAX_DIMENSION) is 65500. */
-constexpr int ENC_MAX_DIM = 65535;
-constexpr int ENC_MAX_DIM_JPEG = 65500;
 /* Largest image enc_decode() will allocate for (16384 x 8192, 2 GiB of float RGBA): a decoder
  * fed untrusted bytes must not let a 50-byte header claim 65535 x 65535 (68 GB). */
 constexpr size_t ENC_MAX_DECODE_PIXELS = size_t(1) << 27;
@@ -89,27 +83,6 @@ std::string first_line(std::string s) {
     return s;
 }
 
-const char *fmt_name(enc_format fmt) {
-    switch (fmt) {
-    case ENC_PNG:
-        return "png";
-    case ENC_JPEG:
-        return "jpeg";
-    case ENC_EXR:
-        return "exr";
-    case ENC_RAW:
-        return "raw";
-    }
-    return "?";
-}
-
-bool little_endian_host() {
-    const uint32_t one = 1;
-    unsigned char b;
-    std::memcpy(&b, &one, 1);
-    return b == 1;
-}
-
 /* n = w*h pixels and n*16 bytes (float RGBA), overflow-checked. Dimensions already validated. */
 bool pixel_count(int w, int h, size_t *n) {
     size_t sw = size_t(w), sh = size_t(h);
@@ -118,20 +91,6 @@ bool pixel_count(int w, int h, size_t *n) {
     if (p > SIZE_MAX / (4 * sizeof(float))) return false;
     *n = p;
     return true;
-}
-
-/* Copies float RGBA to little-endian bytes (or back: the swap is its own inverse). */
-void copy_f32_le(unsigned char *dst, const unsigned char *src, size_t nfloats) {
-    if (little_endian_host()) {
-        std::memcpy(dst, src, nfloats * 4);
-        return;
-    }
-    for (size_t i = 0; i < nfloats; i++) {
-        dst[4 * i + 0] = src[4 * i + 3];
-        dst[4 * i + 1] = src[4 * i + 2];
-        dst[4 * i + 2] = src[4 * i + 1];
-        dst[4 * i + 3] = src[4 * i + 0];
-    }
 }
 
 /* Hands a std::vector's bytes to the C caller as a malloc'd buffer. */
@@ -181,91 +140,15 @@ int oiio_write(const char *fname, ImageSpec &spec, const void *data,
     return 0;
 }
 
-int encode_impl(enc_format fmt, const float *rgba, int width, int height, int quality,
-                unsigned char **out, size_t *out_len, char *err) {
-    if (!out || !out_len) {
-        set_err(err, "encode: NULL output pointer");
-        return -1;
-    }
-    *out = nullptr;
-    *out_len = 0;
-    if (fmt != ENC_PNG && fmt != ENC_JPEG && fmt != ENC_EXR && fmt != ENC_RAW) {
-        set_err(err, "encode: unknown format %d", int(fmt));
-        return -1;
-    }
-    if (!rgba) {
-        set_err(err, "encode %s: NULL pixel buffer", fmt_name(fmt));
-        return -1;
-    }
-    const int maxdim = fmt == ENC_JPEG ? ENC_MAX_DIM_JPEG : ENC_MAX_DIM;
-    if (width < 1 || height < 1 || width > maxdim || height > maxdim) {
-        set_err(err, "encode %s: image size %dx%d out of range (1..%d per side)", fmt_name(fmt),
-                width, height, maxdim);
-        return -1;
-    }
-    /* Quality means something only to JPEG; other formats ignore it (the server may pass its
-     * default for every format). */
-    if (fmt == ENC_JPEG && (quality < 1 || quality > 100)) {
-        set_err(err, "encode jpeg: quality %d out of range 1..100", quality);
-        return -1;
-    }
-    size_t n;
-    if (!pixel_count(width, height, &n)) {
-        set_err(err, "encode %s: %dx%d pixels overflow size_t", fmt_name(fmt), width, height);
-        return -1;
-    }
-
+int encode_exr_impl(const float *rgba, int width, int height, unsigned char **out, size_t *out_len,
+                    char *err) {
     std::vector<unsigned char> bytes;
-    switch (fmt) {
-    case ENC_RAW: {
-        /* Straight into the caller's buffer: raw is the format picked for speed. */
-        const size_t len = n * 4 * sizeof(float);
-        unsigned char *p = static_cast<unsigned char *>(std::malloc(len));
-        if (!p) {
-            set_err(err, "encode raw: out of memory (%zu bytes)", len);
-            return -1;
-        }
-        copy_f32_le(p, reinterpret_cast<const unsigned char *>(rgba), n * 4);
-        *out = p;
-        *out_len = len;
-        return 0;
-    }
-    case ENC_PNG: {
-        /* An opaque frame (the usual case: an opaque background) is written as RGB: the same
-         * pixels to any reader (a PNG without alpha is opaque), a quarter less to compress. */
-        bool opaque = true;
-        for (size_t i = 0; i < n && opaque; i++) opaque = img_to_u8(rgba[i * 4 + 3]) == 255;
-        const int nch = opaque ? 3 : 4;
-        std::vector<uint8_t> u8(n * nch);
-        img_to_u8_buf(rgba, n, nch, u8.data());
-        ImageSpec spec(width, height, nch, TypeDesc::UINT8);
-        spec.attribute("png:compressionLevel", 1);
-        spec.attribute("png:filter", 16); /* PNG_FILTER_SUB */
-        if (oiio_write("memory.png", spec, u8.data(), bytes, err)) return -1;
-        break;
-    }
-    case ENC_JPEG: {
-        std::vector<uint8_t> u8(n * 3);
-        img_to_u8_buf(rgba, n, 3, u8.data());
-        ImageSpec spec(width, height, 3, TypeDesc::UINT8);
-        spec.attribute("Compression", "jpeg:" + std::to_string(quality));
-        /* libjpeg's default 4:2:0 halves colour resolution whatever the quality, which smears
-         * the colour edges between materials; from quality 90 up keep full chroma (the rule
-         * ImageMagick uses). Measured at 512x512: ~1.3-2x the bytes and time of 4:2:0. */
-        spec.attribute("jpeg:subsampling", quality >= 90 ? "4:4:4" : "4:2:0");
-        if (oiio_write("memory.jpg", spec, u8.data(), bytes, err)) return -1;
-        break;
-    }
-    case ENC_EXR: {
-        ImageSpec spec(width, height, 4, TypeDesc::FLOAT);
-        spec.attribute("compression", ENC_EXR_COMPRESSION);
-        /* OIIO stamps EXR with the wall clock (capDate) unless told otherwise; an empty one
-         * keeps the bytes a pure function of the pixels (caching, ETags, tests). */
-        spec.attribute("DateTime", "");
-        if (oiio_write("memory.exr", spec, rgba, bytes, err)) return -1;
-        break;
-    }
-    }
+    ImageSpec spec(width, height, 4, TypeDesc::FLOAT);
+    spec.attribute("compression", ENC_EXR_COMPRESSION);
+    /* OIIO stamps EXR with the wall clock (capDate) unless told otherwise; an empty one keeps
+     * the bytes a pure function of the pixels (caching, ETags, tests). */
+    spec.attribute("DateTime", "");
+    if (oiio_write("memory.exr", spec, rgba, bytes, err)) return -1;
     return give_bytes(bytes, out, out_len, err);
 }
 
@@ -295,32 +178,6 @@ bool png_chunks_complete(const unsigned char *d, size_t len, size_t *stop) {
     }
     *stop = pos;
     return false;
-}
-
-int decode_raw(const unsigned char *data, size_t len, float **rgba, int w, int h, char *err) {
-    if (w < 1 || h < 1 || w > ENC_MAX_DIM || h > ENC_MAX_DIM) {
-        set_err(err, "decode raw: image size %dx%d out of range (1..%d per side)", w, h,
-                ENC_MAX_DIM);
-        return -1;
-    }
-    size_t n;
-    if (!pixel_count(w, h, &n)) {
-        set_err(err, "decode raw: %dx%d pixels overflow size_t", w, h);
-        return -1;
-    }
-    size_t want = n * 4 * sizeof(float);
-    if (len != want) {
-        set_err(err, "decode raw: %zu bytes, expected %zu for %dx%d float RGBA", len, want, w, h);
-        return -1;
-    }
-    float *p = static_cast<float *>(std::malloc(want));
-    if (!p) {
-        set_err(err, "decode raw: out of memory (%zu bytes)", want);
-        return -1;
-    }
-    copy_f32_le(reinterpret_cast<unsigned char *>(p), data, n * 4);
-    *rgba = p;
-    return 0;
 }
 
 int decode_oiio(const unsigned char *data, size_t len, const char *format, float **rgba, int *width,
@@ -425,23 +282,9 @@ int decode_oiio(const unsigned char *data, size_t len, const char *format, float
     return 0;
 }
 
-int decode_impl(const unsigned char *data, size_t len, int fmt_hint, float **rgba, int *width,
-                int *height, char *err) {
-    if (!rgba || !width || !height) {
-        set_err(err, "decode: NULL output pointer");
-        return -1;
-    }
+int decode_impl(const unsigned char *data, size_t len, float **rgba, int *width, int *height,
+                char *err) {
     *rgba = nullptr;
-    if (!data || len == 0) {
-        set_err(err, "decode: no input bytes");
-        return -1;
-    }
-    if (fmt_hint == ENC_RAW) return decode_raw(data, len, rgba, *width, *height, err);
-    /* Any other hint (a format or -1) leaves the choice to the bytes, as the header says. */
-    if (fmt_hint < -1 || fmt_hint > ENC_RAW) {
-        set_err(err, "decode: unknown format hint %d", fmt_hint);
-        return -1;
-    }
     const char *format = sniff(data, len);
     if (!format) {
         set_err(err, "decode: not a PNG, JPEG or EXR image (first bytes %02x %02x %02x %02x)",
@@ -465,40 +308,6 @@ int decode_impl(const unsigned char *data, size_t len, int fmt_hint, float **rgb
         }
     }
     return decode_oiio(data, len, format, rgba, width, height, err);
-}
-
-int write_file_impl(const char *path, const unsigned char *data, size_t len, char *err) {
-    if (!path || !*path) {
-        set_err(err, "write: no file name");
-        return -1;
-    }
-    if (!data && len) {
-        set_err(err, "write %s: NULL data", path);
-        return -1;
-    }
-    FILE *f = std::fopen(path, "wb");
-    if (!f) {
-        int e = errno;
-        set_err(err, "write %s: %s", path, std::generic_category().message(e).c_str());
-        return -1;
-    }
-    errno = 0;
-    size_t put = len ? std::fwrite(data, 1, len, f) : 0;
-    int e = errno;
-    /* stdio buffers: a full disk often shows only at fclose. */
-    bool closed = std::fclose(f) == 0;
-    if (put == len && !closed) e = errno;
-    if (put != len || !closed) {
-        /* What was written stays: removing the path could delete something that is not ours
-         * (a device such as /dev/full, a FIFO, a symlink), and the caller has the error. */
-        const std::string why = std::generic_category().message(e ? e : EIO);
-        if (put != len)
-            set_err(err, "write %s: %s (%zu of %zu bytes written)", path, why.c_str(), put, len);
-        else
-            set_err(err, "write %s: %s (on close; %zu bytes)", path, why.c_str(), len);
-        return -1;
-    }
-    return 0;
 }
 
 /* The message for an exception that reached an entry point. */
@@ -847,37 +656,8 @@ void report_exception_why(char *why) {
     }
 }
 
-bool name_ends(const std::string &s, const char *suffix) {
-    const size_t m = std::strlen(suffix);
-    return s.size() > m && strcasecmp(s.c_str() + s.size() - m, suffix) == 0;
-}
-
-int write_slices_impl(const char *path, int width, int height, int pages, vol_type type,
-                      int channels, const void *data, char *err) {
-    if (!path || !*path) {
-        set_err(err, "write slices: no file name");
-        return -1;
-    }
-    const std::string name(path);
-    const bool png = name_ends(name, ".png");
-    if (!png && !name_ends(name, ".tif") && !name_ends(name, ".tiff")) {
-        set_err(err, "write %s: the name must end in .png, .tif or .tiff", path);
-        return -1;
-    }
-    if (width < 1 || height < 1 || width > ENC_MAX_DIM || height > ENC_MAX_DIM) {
-        set_err(err, "write %s: image size %dx%d out of range (1..%d per side)", path, width,
-                height, ENC_MAX_DIM);
-        return -1;
-    }
-    if (pages < 1 || (png && pages != 1)) {
-        set_err(err, "write %s: %d pages (%s)", path, pages,
-                png ? "a PNG holds exactly one; use .tif for several" : "need at least 1");
-        return -1;
-    }
-    if (channels < 1 || channels > 4) {
-        set_err(err, "write %s: %d channels (1 grey, 2 grey+alpha, 3 RGB, 4 RGBA)", path, channels);
-        return -1;
-    }
+int write_tiff_impl(const char *path, int width, int height, int pages, vol_type type, int channels,
+                    const void *data, char *err) {
     TypeDesc td;
     switch (type) {
     case VOL_U8:
@@ -896,20 +676,7 @@ int write_slices_impl(const char *path, int width, int height, int pages, vol_ty
         set_err(err, "write %s: unknown sample type %d", path, int(type));
         return -1;
     }
-    if (png && type != VOL_U8 && type != VOL_U16) {
-        set_err(err, "write %s: PNG holds 8- or 16-bit unsigned samples, not %s (use .tif)", path,
-                vol_type_name(type));
-        return -1;
-    }
-    if (!data) {
-        set_err(err, "write %s: NULL data", path);
-        return -1;
-    }
     const size_t page_bytes = size_t(width) * size_t(height) * size_t(channels) * td.size();
-    if (size_t(pages) > SIZE_MAX / page_bytes) {
-        set_err(err, "write %s: %d pages of %zu bytes overflow size_t", path, pages, page_bytes);
-        return -1;
-    }
 
     ImageSpec spec(width, height, channels, td);
     if (channels == 2 || channels == 4) {
@@ -920,13 +687,8 @@ int write_slices_impl(const char *path, int width, int height, int pages, vol_ty
         if (channels == 1) spec.channelnames = {"Y"};
     }
     spec.attribute("oiio:UnassociatedAlpha", 1);
-    if (png) {
-        spec.attribute("png:compressionLevel", 1);
-        spec.attribute("png:filter", 16); /* PNG_FILTER_SUB, as enc_encode */
-    } else {
-        spec.attribute("compression", "zip");
-    }
-    auto out = ImageOutput::create(png ? "png" : "tiff");
+    spec.attribute("compression", "zip");
+    auto out = ImageOutput::create("tiff");
     if (!out) {
         set_err(err, "write %s: no OpenImageIO writer: %s", path,
                 first_line(OIIO::geterror()).c_str());
@@ -964,37 +726,40 @@ int write_slices_impl(const char *path, int width, int height, int pages, vol_ty
 
 } // namespace
 
-extern "C" int enc_encode(enc_format fmt, const float *rgba, int width, int height, int quality,
-                          unsigned char **out, size_t *out_len, char err[256]) {
-    if (err) err[0] = '\0';
+/* The module's entry points: C linkage for the table, and no exception crosses into C. */
+extern "C" {
+static int module_encode_exr(const float *rgba, int width, int height, unsigned char **out,
+                             size_t *out_len, char err[256]) {
+    err[0] = '\0';
     try {
-        return encode_impl(fmt, rgba, width, height, quality, out, out_len, err);
+        return encode_exr_impl(rgba, width, height, out, out_len, err);
     } catch (...) {
-        report_exception(err, "encode");
+        report_exception(err, "encode exr");
         return -1;
     }
 }
 
-extern "C" int enc_decode(const unsigned char *data, size_t len, int fmt_hint, float **rgba,
-                          int *width, int *height, char err[256]) {
-    if (err) err[0] = '\0';
+static int module_decode(const unsigned char *data, size_t len, float **rgba, int *width,
+                         int *height, char err[256]) {
+    err[0] = '\0';
     try {
-        return decode_impl(data, len, fmt_hint, rgba, width, height, err);
+        return decode_impl(data, len, rgba, width, height, err);
     } catch (...) {
         report_exception(err, "decode");
         return -1;
     }
 }
 
-extern "C" int enc_write_file(const char *path, const unsigned char *data, size_t len,
-                              char err[256]) {
-    if (err) err[0] = '\0';
+static int module_write_tiff(const char *path, int width, int height, int pages, vol_type type,
+                             int channels, const void *data, char err[256]) {
+    err[0] = '\0';
     try {
-        return write_file_impl(path, data, len, err);
+        return write_tiff_impl(path, width, height, pages, type, channels, data, err);
     } catch (...) {
-        report_exception(err, "write");
+        report_exception(err, "write tiff");
         return -1;
     }
+}
 }
 
 /* The stack_reader's functions: C linkage for the table, and no exception crosses into C. */
@@ -1046,20 +811,13 @@ static void stack_reader_close(void *file) {
 }
 }
 
-static const stack_reader enc_reader = {stack_reader_open, stack_reader_page, stack_reader_read,
-                                        stack_reader_close};
+static const stack_reader oiio_reader = {stack_reader_open, stack_reader_page, stack_reader_read,
+                                         stack_reader_close};
 
-extern "C" const struct stack_reader *enc_stack_reader(void) {
-    return &enc_reader;
-}
+static const enc_module oiio_module = {ENC_MODULE_ABI, module_encode_exr, module_decode,
+                                       &oiio_reader, module_write_tiff};
 
-extern "C" int enc_write_slices(const char *path, int width, int height, int pages, vol_type type,
-                                int channels, const void *data, char err[256]) {
-    if (err) err[0] = '\0';
-    try {
-        return write_slices_impl(path, width, height, pages, type, channels, data, err);
-    } catch (...) {
-        report_exception(err, "write slices");
-        return -1;
-    }
+/* The one symbol the module exports (the build hides every other: -fvisibility=hidden). */
+extern "C" __attribute__((visibility("default"))) const enc_module *cohray_image_module(void) {
+    return &oiio_module;
 }
