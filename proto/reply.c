@@ -1,4 +1,5 @@
-/* reply.c - the JSON bodies of cohray-server's replies, and base64 (see reply.h).
+/* reply.c - the JSON bodies of cohray-server's replies, cohray-render's batch result lines, and
+ * base64 (see reply.h).
  *
  * Built with cJSON like stats.c: it escapes the strings (error messages quote user input, ids
  * come from file names) and writes non-finite numbers as null. */
@@ -47,6 +48,28 @@ char *proto_error_json(const char *msg, const char *field) {
     if (!root) return NULL;
     add_str(root, "error", msg ? msg : "error", &bad);
     add_str(root, "field", field ? field : "", &bad);
+    return finish(root, bad);
+}
+
+char *proto_batch_result_json(long line, const char *output, int volume_cached,
+                              const char *stats_json, const char *error, const char *field) {
+    int bad = 0;
+    cJSON *root = cJSON_CreateObject();
+    if (!root) return NULL;
+    add_num(root, "line", (double)line, &bad);
+    add_str(root, "output", output && *output ? output : NULL, &bad);
+    if (error) {
+        add_str(root, "error", error, &bad);
+        add_str(root, "field", field ? field : "", &bad);
+        return finish(root, bad);
+    }
+    add_bool(root, "volume_cached", volume_cached, &bad);
+    cJSON *st = stats_json ? cJSON_Parse(stats_json) : NULL;
+    if (!st) st = cJSON_CreateNull();
+    if (!st || !cJSON_AddItemToObject(root, "stats", st)) {
+        cJSON_Delete(st);
+        bad = 1;
+    }
     return finish(root, bad);
 }
 

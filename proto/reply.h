@@ -1,4 +1,5 @@
-/* reply.h - the JSON bodies of cohray-server's replies (other than the stats), and base64.
+/* reply.h - the JSON bodies of cohray-server's replies (other than the stats), cohray-render's
+ * batch result lines, and base64.
  *
  * server/http builds every JSON body through these functions: cJSON lives only in proto/, and
  * proto knows nothing of the server's structs (dependencies point server -> proto -> core), so
@@ -14,6 +15,17 @@
 /* `{"error": msg, "field": field}`; field NULL or "" is written as "" (the request as a whole
  * is at fault, or the route). */
 char *proto_error_json(const char *msg, const char *field);
+
+/* One result line of a cohray-render batch (README "Batch mode"), for the request on input line
+ * `line` (counted from 1) with its output file (NULL or "": written as null). A rendered one:
+ *   {"line": N, "output": FILE, "volume_cached": bool, "stats": {...}}
+ * with stats_json the text proto_stats_json() made (embedded as an object; null if it does not
+ * parse) and volume_cached true when the volume was already loaded by an earlier line. A failed
+ * one, when error is not NULL:
+ *   {"line": N, "output": FILE, "error": msg, "field": field}
+ * with field as the request parser named it ("request.width", "output"; NULL or "": ""). */
+char *proto_batch_result_json(long line, const char *output, int volume_cached,
+                              const char *stats_json, const char *error, const char *field);
 
 /* One catalog entry, as GET /api/volumes reports it. The fields from nx on are only meaningful
  * when loaded is nonzero; they are written as null otherwise. */

@@ -18,6 +18,10 @@
  *   5. Cross-field checks (tile_rows against height, eye/center/up together), then
  *      mat_set_init() derives the material set.
  *
+ * A batch line of cohray-render ({"output": FILE, "request": {...}}) goes through steps 1 to 3
+ * as a whole, then its two keys are checked as in step 4 and its "request" object goes through
+ * steps 4 and 5 like a body, with "request." in front of the field paths.
+ *
  * Query parameters (GET /api/render) take a detour through the same code: they are turned into
  * the cJSON object the equivalent body would parse to, numbers as numbers and anything that is
  * not a number as a string, and that object goes through steps 4 and 5 above. So the two forms
@@ -434,19 +438,19 @@ static const char *const top_keys[] = {
 
 /* Step 1: raw control characters, which JSON allows only escaped inside strings and cJSON would
  * take for whitespace anywhere. */
-static int scan_control(pctx *c, const char *s, size_t len) {
+static int scan_control(pctx *c, const char *what, const char *s, size_t len) {
     for (size_t i = 0; i < len; i++) {
         unsigned char ch = (unsigned char)s[i];
         if (ch < 0x20 && ch != ' ' && ch != '\t' && ch != '\n' && ch != '\r')
-            return fail(c, "", "request body: invalid JSON: control character 0x%02x at byte %zu",
-                        ch, i);
+            return fail(c, "", "%s: invalid JSON: control character 0x%02x at byte %zu", what, ch,
+                        i);
     }
     return 0;
 }
 
 /* Step 3: the escape \u0000 in any string. Runs on text cJSON accepted, so quotes and escapes
  * are well formed and a simple state machine suffices. */
-static int scan_nul_escape(pctx *c, const char *s, size_t len) {
+static int scan_nul_escape(pctx *c, const char *what, const char *s, size_t len) {
     int in_str = 0;
     for (size_t i = 0; i < len; i++) {
         if (!in_str) {
@@ -457,7 +461,7 @@ static int scan_nul_escape(pctx *c, const char *s, size_t len) {
             in_str = 0;
         } else if (s[i] == '\\' && i + 1 < len) {
             if (s[i + 1] == 'u' && i + 5 < len && strncmp(s + i + 2, "0000", 4) == 0)
-                return fail(c, "", "request body: strings must not contain \\u0000 (byte %zu)", i);
+                return fail(c, "", "%s: strings must not contain \\u0000 (byte %zu)", what, i);
             i++; /* skip the escaped character; \uXXXX's hex digits are plain characters */
         }
     }
@@ -585,25 +589,21 @@ void proto_request_default(proto_request *r) {
     r->response = REQ_RESP_IMAGE;
 }
 
-int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
-                        char field[64]) {
-    pctx c = {err, field};
-    err[0] = '\0';
-    field[0] = '\0';
-    proto_request_default(r);
+/* Steps 1 to 3: the JSON text (`len` bytes, need not be NUL-terminated) into a cJSON tree the
+ * caller deletes, or NULL with the error. `what` names the text in messages ("request body"). */
+static cJSON *parse_text(pctx *c, const char *what, const char *json, size_t len) {
     if (!json) len = 0;
-
     size_t i = 0;
     while (i < len && (json[i] == ' ' || json[i] == '\t' || json[i] == '\n' || json[i] == '\r'))
         i++;
-    if (i == len) return fail(&c, "", "request body is empty");
-    if (scan_control(&c, json, len)) return -1;
-    if (len == (size_t)-1) return fail(&c, "", "request body is too large");
+    if (i == len) return fail(c, "", "%s is empty", what), NULL;
+    if (scan_control(c, what, json, len)) return NULL;
+    if (len == (size_t)-1) return fail(c, "", "%s is too large", what), NULL;
 
     /* cJSON wants a NUL-terminated buffer for require_null_terminated to reject trailing
      * garbage; the caller's bytes need not be. */
     char *buf = malloc(len + 1);
-    if (!buf) return fail(&c, "", "request body: out of memory");
+    if (!buf) return fail(c, "", "%s: out of memory", what), NULL;
     memcpy(buf, json, len);
     buf[len] = '\0';
 
@@ -615,15 +615,87 @@ int proto_request_parse(const char *json, size_t len, proto_request *r, char err
         proto_sanitize(near, buf + off);
         near[16] = '\0'; /* a short excerpt is enough to spot the place */
         if (!near[0])
-            fail(&c, "", "request body: invalid JSON at byte %zu (unexpected end)", off);
+            fail(c, "", "%s: invalid JSON at byte %zu (unexpected end)", what, off);
         else
-            fail(&c, "", "request body: invalid JSON at byte %zu (near \"%s\")", off, near);
+            fail(c, "", "%s: invalid JSON at byte %zu (near \"%s\")", what, off, near);
         free(buf);
-        return -1;
+        return NULL;
     }
-    int rc = scan_nul_escape(&c, buf, len);
+    int rc = scan_nul_escape(c, what, buf, len);
     free(buf);
-    if (rc == 0) rc = validate_request(&c, root, r);
+    if (rc) {
+        cJSON_Delete(root);
+        return NULL;
+    }
+    return root;
+}
+
+int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
+                        char field[64]) {
+    pctx c = {err, field};
+    err[0] = '\0';
+    field[0] = '\0';
+    proto_request_default(r);
+    cJSON *root = parse_text(&c, "request body", json, len);
+    if (!root) return -1;
+    int rc = validate_request(&c, root, r);
+    cJSON_Delete(root);
+    return rc;
+}
+
+/* ---- batch lines ----------------------------------------------------------------------------- */
+
+static const char *const batch_keys[] = {"output", "request"};
+
+/* A batch line's object: "output" (optional) into output[], "request" validated into *r. */
+static int validate_batch_line(pctx *c, const cJSON *root, char output[PROTO_PATH_MAX],
+                               proto_request *r) {
+    const cJSON *v;
+    char g[GOT_LEN];
+    if (!cJSON_IsObject(root)) {
+        got(g, root);
+        return fail(c, "",
+                    "batch line must be a JSON object {\"output\": FILE, \"request\": {...}} (%s)",
+                    g);
+    }
+    if (check_keys(c, root, "", batch_keys, 2)) return -1;
+    if ((v = item(root, "output"))) {
+        if (!cJSON_IsString(v) || !v->valuestring) {
+            got(g, v);
+            return fail(c, "output", "output must be a string, the image file to write (%s)", g);
+        }
+        size_t n = strlen(v->valuestring);
+        if (n == 0) return fail(c, "output", "output must not be empty");
+        if (n >= PROTO_PATH_MAX)
+            return fail(c, "output", "output must be shorter than %d bytes", PROTO_PATH_MAX);
+        memcpy(output, v->valuestring, n + 1);
+    }
+    if (!(v = item(root, "request")))
+        return fail(c, "request", "request is required (the render request object)");
+    if (!cJSON_IsObject(v)) {
+        got(g, v);
+        return fail(c, "request", "request must be a JSON object (%s)", g);
+    }
+    if (validate_request(c, v, r) == 0) return 0;
+    /* The request's own paths, under "request": the field as it sits in the line. */
+    char f[64], e[256];
+    snprintf(f, sizeof f, "%s", c->field);
+    snprintf(e, sizeof e, "%s", c->err);
+    path_key(c->field, "request", f);
+    snprintf(c->err, 256, "request%s%.*s", f[0] ? "." : ": ", 240, e);
+    return -1;
+}
+
+int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_MAX],
+                           proto_request *r, char err[256], char field[64]) {
+    pctx c = {err, field};
+    err[0] = '\0';
+    field[0] = '\0';
+    output[0] = '\0';
+    proto_request_default(r);
+    cJSON *root = parse_text(&c, "batch line", json, len);
+    if (!root) return -1;
+    int rc = validate_batch_line(&c, root, output, r);
     cJSON_Delete(root);
     return rc;
 }

@@ -1,7 +1,8 @@
 /* request.h - the render request: JSON text (or query parameters) <-> a validated plain struct.
  *
- * proto_request_parse() and proto_request_parse_query() are the only ways a request enters the
- * system (the CLI and the server call them, and both run one validation), so every check a
+ * proto_request_parse(), proto_request_parse_query() and proto_batch_line_parse() (a request
+ * with its output file, one line of a cohray-render batch) are the only ways a request enters
+ * the system (the CLI and the server call them, and all run one validation), so every check a
  * user's input needs lives here, and every error names the field at fault ("camera.zoom must be
  * > 0"). The struct holds no pointers: copy it freely. Parsing is thread-safe (no globals;
  * cJSON's global error pointer is not used). */
@@ -43,6 +44,19 @@ typedef struct proto_request {
  * holds defaults and whatever was read before the fault: do not use it. */
 int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
                         char field[64]);
+
+/* One line of a cohray-render batch (README "Batch mode"): a JSON object
+ *   {"output": "FILE", "request": {...}}
+ * where "request" (required) is a request exactly as proto_request_parse() takes it and "output"
+ * (optional; not empty, shorter than PROTO_PATH_MAX) the image file to write. The line passes the
+ * same text checks as a request body and the request the same validation; unknown or duplicate
+ * keys are errors at both levels. Errors name the field as it sits in the line: "output",
+ * "request", "request.width", "request.materials[1].range" (err starts with that path, or with
+ * "batch line" for the line as a whole). Returns 0 with output ("" when not given) and *r set,
+ * or -1 like proto_request_parse(). Thread-safe. */
+#define PROTO_PATH_MAX 4096
+int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_MAX],
+                           proto_request *r, char err[256], char field[64]);
 
 /* The same request from URL query parameters (GET /api/render?...), for <img src> and curl.
  * keys/values: n parameters, already URL-decoded, in the order given (a NULL value, or values

@@ -102,7 +102,7 @@ static double now_ms(void) {
 
 /* Samples plus the two brick arrays. Saturates at SIZE_MAX instead of wrapping, which only
  * makes the budget evict harder. */
-static size_t vol_footprint(const vol *v) {
+size_t vol_footprint(const vol *v) {
     size_t nb = 0, total = v->bytes;
     if (v->bricks.bx > 0 && v->bricks.by > 0 && v->bricks.bz > 0) {
         size_t bx = (size_t)v->bricks.bx, by = (size_t)v->bricks.by, bz = (size_t)v->bricks.bz;

@@ -36,6 +36,11 @@
 
 typedef struct cache cache;
 
+/* The bytes a loaded volume holds (samples, the brick min/max grid, the histogram): what the
+ * budget counts (cohray-render's batch bounds its kept volumes the same way). Saturates at
+ * SIZE_MAX. Thread-safe (reads v only). */
+size_t vol_footprint(const vol *v);
+
 /* Called once per acquire that did not complete at once: v is the volume with a reference the
  * caller now holds (release it with cache_release), or NULL and err says why. */
 typedef void (*cache_ready_fn)(void *user, const vol *v, const char *err);

@@ -1,6 +1,8 @@
 #!/bin/sh
 # test_cli.sh BUILD BIN - cohray-render as a user runs it: renders, writes every format, prints
-# stats JSON, gives the same bytes for any thread count, refuses bad input with the field named.
+# stats JSON, gives the same bytes for any thread count, refuses bad input with the field named,
+# starts without OpenImageIO (the image module is opened only for EXR and image stacks) and says
+# what to do when the module is missing. The batch mode has tests/test_batch.sh.
 BIN=${2:-bin}
 R="$BIN/cohray-render"
 T=$(mktemp -d)
@@ -39,5 +41,26 @@ ok test $? -eq 1
 ok has "$T/err2.txt" phantom
 "$R" --bogus > /dev/null 2>&1
 ok test $? -eq 2
+# Start-up: the dynamic loader's own log (LD_DEBUG=libs) of --help and of a PNG and a JPEG render
+# names neither OpenImageIO nor the image module; an EXR render's does (so the check can see it).
+LD_DEBUG=libs "$R" --help > /dev/null 2> "$T/ld-help.txt"
+ok has "$T/ld-help.txt" 'calling init'
+LD_DEBUG=libs "$R" --quiet "$T/req.json" -o "$T/ld.png" > /dev/null 2> "$T/ld-png.txt"
+LD_DEBUG=libs "$R" --quiet "$T/req.json" -o "$T/ld.jpg" > /dev/null 2> "$T/ld-jpg.txt"
+LD_DEBUG=libs "$R" --quiet "$T/req.json" -o "$T/ld.exr" > /dev/null 2> "$T/ld-exr.txt"
+for f in help png jpg; do
+    ok test "$(grep -c -e libOpenImageIO -e cohray-image.so "$T/ld-$f.txt")" -eq 0
+done
+ok has "$T/ld-exr.txt" 'libOpenImageIO'
+ok has "$T/ld-exr.txt" 'cohray-image.so'
+ok cmp -s "$T/ld.png" "$T/a.png"
+# Without the module: PNG still renders; EXR fails with a message naming the file and the fix.
+COHRAY_IMAGE_MODULE="$T/none.so" "$R" --quiet "$T/req.json" -o "$T/m.png" > /dev/null
+ok test $? -eq 0
+COHRAY_IMAGE_MODULE="$T/none.so" "$R" --quiet "$T/req.json" -o "$T/m.exr" > /dev/null \
+    2> "$T/err3.txt"
+ok test $? -eq 1
+ok has "$T/err3.txt" "cannot load the image module (run make, or set COHRAY_IMAGE_MODULE"
+ok has "$T/err3.txt" "$T/none.so: cannot open shared object file"
 echo "test_cli.sh: $pass passed, $fail failed"
 [ "$fail" -eq 0 ]

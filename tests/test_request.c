@@ -1,4 +1,5 @@
-/* test_request.c - proto/request (JSON -> proto_request) and proto/stats (stats JSON).
+/* test_request.c - proto/request (JSON -> proto_request, and cohray-render's batch lines) and
+ * proto/stats (stats JSON).
  *
  * The parser is the system's front door, so beside the good paths every malformed field is
  * tried and must be rejected with its path in `field` and in the message; every prefix of a
@@ -731,6 +732,61 @@ static void test_stats(void) {
     free(js);
 }
 
+/* One line of a cohray-render batch: {"output": FILE, "request": {...}}. The request inside is
+ * held to the same validation as a body, its fields named under "request.". */
+static void batch_reject(int line, const char *json, const char *want_field, const char *want_err) {
+    char out[PROTO_PATH_MAX], err[256], field[64];
+    proto_request r;
+    int rc = proto_batch_line_parse(json, strlen(json), out, &r, err, field);
+    CHECK(rc == -1, "line %d: accepted: %s", line, json);
+    CHECK(!strcmp(field, want_field), "line %d: field '%s', want '%s' (%s)", line, field,
+          want_field, err);
+    CHECK(strstr(err, want_err) != NULL, "line %d: err '%s' lacks '%s'", line, err, want_err);
+}
+
+static void test_batch_line(void) {
+    const char *req = "{\"volume\":\"phantom:ml:16\",\"width\":8,\"height\":4,\"materials\":"
+                      "[{\"range\":[0.5,1],\"color\":[1,1,1],\"opacity\":0.5}]}";
+    char line[1024], out[PROTO_PATH_MAX], err[256], field[64];
+    proto_request r, direct;
+    snprintf(line, sizeof line, " {\"output\": \"dir/a.png\", \"request\": %s}\r\n", req);
+    int rc = proto_batch_line_parse(line, strlen(line), out, &r, err, field);
+    CHECK(rc == 0 && !strcmp(out, "dir/a.png"), "batch line: rc %d out '%s' err %s", rc, out, err);
+    CHECK(proto_request_parse(req, strlen(req), &direct, err, field) == 0, "direct: %s", err);
+    CHECK(rc == 0 && memcmp(&r, &direct, sizeof r) == 0, "batch request differs from the body's");
+    snprintf(line, sizeof line, "{\"request\": %s}", req);
+    rc = proto_batch_line_parse(line, strlen(line), out, &r, err, field);
+    CHECK(rc == 0 && out[0] == 0, "no output: rc %d out '%s' err %s", rc, out, err);
+
+    batch_reject(__LINE__, "", "", "batch line is empty");
+    batch_reject(__LINE__, "[1]", "", "batch line must be a JSON object");
+    batch_reject(__LINE__, "{\"output\": \"a.png\"", "", "batch line: invalid JSON");
+    batch_reject(__LINE__, "{\"output\": \"a.png\"}", "request", "request is required");
+    batch_reject(__LINE__, "{\"request\": 5}", "request", "request must be a JSON object");
+    snprintf(line, sizeof line, "{\"output\": 7, \"request\": %s}", req);
+    batch_reject(__LINE__, line, "output", "output must be a string");
+    snprintf(line, sizeof line, "{\"output\": \"\", \"request\": %s}", req);
+    batch_reject(__LINE__, line, "output", "output must not be empty");
+    snprintf(line, sizeof line, "{\"output\": \"a\\u0000.png\", \"request\": %s}", req);
+    batch_reject(__LINE__, line, "", "must not contain \\u0000");
+    snprintf(line, sizeof line, "{\"output\": \"a\x01.png\", \"request\": %s}", req);
+    batch_reject(__LINE__, line, "", "control character 0x01");
+    snprintf(line, sizeof line, "{\"outpt\": \"a.png\", \"request\": %s}", req);
+    batch_reject(__LINE__, line, "outpt", "outpt: unknown field (did you mean \"output\"?)");
+    snprintf(line, sizeof line, "{\"output\": \"a.png\", \"output\": \"b.png\", \"request\": %s}",
+             req);
+    batch_reject(__LINE__, line, "output", "output: duplicate field");
+    batch_reject(__LINE__, "{\"request\": {\"volume\": \"phantom:ml\", \"width\": 0}}",
+                 "request.width", "request.width must be");
+    batch_reject(__LINE__,
+                 "{\"request\": {\"volume\": \"phantom:ml\", \"width\": 8, \"height\": 8, "
+                 "\"materials\": [{\"range\": [1, 0], \"color\": [1, 1, 1], \"opacity\": 0.5}]}}",
+                 "request.materials[0].range", "request.materials[0].range");
+    batch_reject(__LINE__, "{\"request\": {\"volume\": \"x\", \"widht\": 8}}", "request.widht",
+                 "request.widht: unknown field");
+    batch_reject(__LINE__, "{\"request\": []}", "request", "request must be a JSON object");
+}
+
 int main(void) {
     test_example();
     test_defaults();
@@ -745,5 +801,6 @@ int main(void) {
     test_threads();
     test_formats();
     test_stats();
+    test_batch_line();
     return CHECK_DONE();
 }
