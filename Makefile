@@ -81,7 +81,9 @@ test: all data
 	@sh tests/run.sh $(BUILD) $(BIN)
 
 # The same tests under AddressSanitizer + UndefinedBehaviorSanitizer, in their own build tree.
+# tests/lsan.supp: what third-party libraries keep until exit (explained there).
 asan: | deps
+	LSAN_OPTIONS="suppressions=$(CURDIR)/tests/lsan.supp:print_suppressions=0" \
 	$(MAKE) BUILD=build-asan BIN=build-asan/bin OPT="-O1 -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" \
 	    LDFLAGS="-fsanitize=address,undefined" COHRAY_SANITIZED=1 test
 
