@@ -19,7 +19,7 @@ for t in $TESTS; do targets="$targets $TB/tests/$t"; done
 # The jobserver of an outer make is not ours: a clean sub-make.
 if ! MAKEFLAGS= MFLAGS= make -s -j2 BUILD="$TB" BIN="$TB/bin" OPT="-O1 -fsanitize=thread" \
         LDFLAGS="-fsanitize=thread" COHRAY_SANITIZED=1 $targets "$TB/bin/cohray-server" \
-        "$TB/bin/cohray-render" \
+        "$TB/bin/cohray-render" "$TB/bin/cohray-image.so" \
         >"$TB/build.log" 2>&1; then
     tail -n 30 "$TB/build.log"
     echo "FAIL test_tsan: the ThreadSanitizer build failed (log: $TB/build.log)"
