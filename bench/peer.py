@@ -3,7 +3,8 @@
 
 For each scene of bench/peer-scenes.json (a cohray request without a size) it renders the
 exact answer once (cohray's "reference" algorithm), then the same view with cohray-render
-(coherent, --threads N) and with VTK 9.1's vtkFixedPointVolumeRayCastMapper at each sample
+(coherent, --threads N, one --batch process fed a line per frame, so that it keeps its volume
+and cell classes between frames as VTK keeps its tables) and with VTK 9.1's vtkFixedPointVolumeRayCastMapper at each sample
 distance asked for (N threads too), interleaved frame by frame: one untimed warm-up frame each,
 then RUNS timed frames whose camera turns by k * WIGGLE degrees (the same for both renderers) so
 that nothing is reused. It prints the median times, the ratio cohray / VTK, and the PSNR and
@@ -174,8 +175,9 @@ def wiggle(camera, deg):
 
 
 # ---------------------------------------------------------------------------------------------
-# cohray: bin/cohray-render, one process per frame (the stats' render time excludes start-up,
-# load and encoding).
+# cohray: one bin/cohray-render --batch process for the whole run, fed one request line per
+# frame, so that cohray keeps its volume and cell classes between frames as VTK keeps its
+# tables (the stats' render time excludes start-up, load and encoding either way).
 
 
 class Cohray:
@@ -185,26 +187,38 @@ class Cohray:
         self.tmp = tmp
         if not os.access(self.exe, os.X_OK):
             sys.exit(f"peer: {self.exe} not found (run make first)")
+        self.proc = subprocess.Popen([self.exe, "--threads", str(threads), "--quiet", "--batch",
+                                      "-"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE)
 
-    def render(self, req, image=None, timeout=900):
-        cmd = [self.exe, "--threads", str(self.threads), "--quiet", "-"]
+    def close(self):
+        if self.proc:
+            self.proc.stdin.close()
+            self.proc.wait(timeout=60)
+            self.proc = None
+
+    def render(self, req, image=None):
+        line = {"request": req}
         if image:
-            cmd += ["-o", image]
-        p = subprocess.run(cmd, input=json.dumps(req).encode(), capture_output=True,
-                           timeout=timeout)
-        if p.returncode != 0:
-            sys.exit(f"peer: cohray-render failed ({p.returncode}): "
-                     f"{p.stderr.decode(errors='replace').strip()}\nrequest: {json.dumps(req)}")
-        lines = [s for s in p.stdout.decode().splitlines() if s.strip()]
+            line["output"] = image
+        self.proc.stdin.write((json.dumps(line) + "\n").encode())
+        self.proc.stdin.flush()
+        out = self.proc.stdout.readline()
+        if not out:
+            err = self.proc.stderr.read().decode(errors="replace").strip()
+            sys.exit(f"peer: cohray-render --batch ended: {err}\nrequest: {json.dumps(req)}")
         try:
-            stats = json.loads(lines[-1])
-            ms = float(stats["time_ms"]["render"])
-        except (IndexError, ValueError, KeyError, TypeError):
-            sys.exit(f"peer: cohray-render printed no stats JSON: {p.stdout[:400]!r}")
+            res = json.loads(out)
+        except ValueError:
+            sys.exit(f"peer: cohray-render printed no result JSON: {out[:400]!r}")
+        if "error" in res:
+            sys.exit(f"peer: cohray-render: {res['error']} ({res.get('field', '')})\n"
+                     f"request: {json.dumps(req)}")
+        stats = res["stats"]
         if stats.get("threads") != self.threads:
             sys.exit(f"peer: cohray-render ran {stats.get('threads')} threads, "
                      f"not {self.threads}")
-        return ms, float(stats["cpu_ms"])
+        return float(stats["time_ms"]["render"]), float(stats["cpu_ms"])
 
     def image(self, req, name):
         """Renders req into a float32 RGBA raw file; returns render ms, CPU ms, H x W x 4."""
@@ -501,6 +515,7 @@ def main():
                             "cohray": co_res, "vtk": vres,
                             "scene_s": time.perf_counter() - t0})
             del peers
+        co.close()
 
     print()
     print(LEGEND)
@@ -528,7 +543,8 @@ def main():
     doc = {"vtk_version": vtk.vtkVersion.GetVTKVersion(), "cpus": os.cpu_count(),
            "threads": a.threads, "size": a.size, "runs": a.runs, "wiggle_deg": a.wiggle,
            "sample_distances": sds,
-           "cohray_time": "stats time_ms.render of bin/cohray-render --threads N",
+           "cohray_time": "stats time_ms.render of bin/cohray-render --threads N --batch -"
+                          " (one process: volume and cell classes kept between frames)",
            "vtk_time": "VolumeMapperRenderStartEvent to VolumeMapperRenderEndEvent"
                        " (frame_ms: the whole vtkRenderWindow.Render call)",
            "cohray_image": "float32 raw quantised to round(255*clamp(v)), as its PNG",
