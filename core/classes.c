@@ -29,11 +29,32 @@ static int slot_f(const cls_table *c, float v) {
     return k;
 }
 
-/* Chebyshev distance transform over the brick grid: two raster passes over the 26-neighbourhood
- * (exact for the chessboard metric), capped at 255. */
+/* A brick's kind for the distances: its material slot, one kind for every blank slot, and mixed
+ * bricks a kind of their own (distance 0). */
+#define KIND_BLANK 0xFE
+static unsigned char kind_of(const cls_table *c, unsigned char cls) {
+    if (cls == CLS_MIXED) return CLS_MIXED;
+    return (c->material_slots >> cls & 1) ? cls : KIND_BLANK;
+}
+
+/* The Chebyshev distance from each brick that is not mixed to the nearest brick of another kind,
+ * capped at 255: two raster passes over the 26-neighbourhood, where a neighbour of the same
+ * kind offers its distance + 1 and one of another kind offers 1. Exact: every brick closer to b
+ * than its nearest brick of another kind is of b's kind, so the shortest chessboard paths stay
+ * in b's region and the passes find them as they find them in open space. */
 static void distances(cls_table *c) {
     int bx = c->bx, by = c->by, bz = c->bz;
     unsigned char *d = c->dist;
+    size_t nb = (size_t)bx * by * bz;
+    unsigned char *kind = malloc(nb);
+    if (!kind) { /* no leaps: every distance 1 is always safe */
+        for (size_t i = 0; i < nb; i++) d[i] = c->brick[i] == CLS_MIXED ? 0 : 1;
+        return;
+    }
+    for (size_t i = 0; i < nb; i++) {
+        kind[i] = kind_of(c, c->brick[i]);
+        d[i] = kind[i] == CLS_MIXED ? 0 : 255;
+    }
     for (int pass = 0; pass < 2; pass++) {
         int s = pass ? -1 : 1;
         for (int kk = 0; kk < bz; kk++) {
@@ -44,7 +65,7 @@ static void distances(cls_table *c) {
                     int i = pass ? bx - 1 - ii : ii;
                     size_t idx = ((size_t)k * by + j) * bx + i;
                     int best = d[idx];
-                    if (best == 0) continue;
+                    if (best <= 1) continue;
                     /* The 13 neighbours already visited in this pass's order. */
                     for (int dk = -1; dk <= 0; dk++)
                         for (int dj = -1; dj <= 1; dj++)
@@ -53,7 +74,8 @@ static void distances(cls_table *c) {
                                 int ni = i + s * di, nj = j + s * dj, nk = k + s * dk;
                                 if (ni < 0 || nj < 0 || nk < 0 || ni >= bx || nj >= by || nk >= bz)
                                     continue;
-                                int q = d[((size_t)nk * by + nj) * bx + ni] + 1;
+                                size_t n = ((size_t)nk * by + nj) * bx + ni;
+                                int q = kind[n] == kind[idx] ? d[n] + 1 : 1;
                                 if (q < best) best = q;
                             }
                     d[idx] = (unsigned char)best;
@@ -61,6 +83,7 @@ static void distances(cls_table *c) {
             }
         }
     }
+    free(kind);
 }
 
 cls_table *cls_new(const vol *v, const mat_set *ms, char err[256]) {
@@ -96,9 +119,7 @@ cls_table *cls_new(const vol *v, const mat_set *ms, char err[256]) {
             for (int i = 0; i < c->bx; i++, bi++) {
                 int s0 = mat_slot(ms, v->bricks.min[bi]), s1 = mat_slot(ms, v->bricks.max[bi]);
                 c->brick[bi] = s0 == s1 ? (unsigned char)s0 : CLS_MIXED;
-                int blank = s0 == s1 && ms->slot_mat[s0] < 0;
-                c->dist[bi] = blank ? 255 : 0;
-                if (blank) continue;
+                if (s0 == s1 && ms->slot_mat[s0] < 0) continue; /* blank */
                 int b[3] = {i, j, k};
                 for (int a = 0; a < 3; a++) {
                     int lo = b[a] * VOL_BRICK, hi = lo + VOL_BRICK;

@@ -6,8 +6,9 @@
  * the slot of its smallest and largest corner. It does not depend on colours or extinctions, so
  * a viewer that orbits, or edits a colour, keeps the same classes. What is held:
  *   - per brick (VOL_BRICK^3 cells): the slot it lies in throughout, or CLS_MIXED; built at once;
- *   - per blank brick: the Chebyshev distance, in bricks, to the nearest brick that is not blank
- *     (capped at 255), so a ray crosses empty space in a few leaps; built at once;
+ *   - per brick that is not mixed: the Chebyshev distance, in bricks, to the nearest brick of
+ *     another kind (another material, blank, or mixed; capped at 255), so a ray crosses empty
+ *     space, and space in one material, in a few leaps; built at once;
  *   - the box of the bricks that are not blank, that rays are clipped to;
  *   - per cell, the same slot-or-CLS_MIXED byte, stored brick by brick (the 64 cells of a brick
  *     in one cache line), filled lazily: the first ray to enter a mixed brick classifies its
@@ -41,7 +42,7 @@ typedef struct cls_table {
     unsigned long long material_slots; /* bit k: slot k holds a material */
     int bx, by, bz;                    /* the volume's brick grid */
     unsigned char *brick;              /* per brick: its slot, or CLS_MIXED */
-    unsigned char *dist;               /* per brick: 0 when not blank, else distance (>= 1) */
+    unsigned char *dist;               /* per brick: 0 when mixed, else distance (>= 1) */
     double occ_lo[3], occ_hi[3];       /* world box of the bricks not blank (lo > hi: none) */
     unsigned char *cell;               /* CLS_CELLS per brick, brick-major; see cls_cell_index */
     atomic_uchar *state;               /* per brick: cells not filled / being filled / ready */

@@ -376,8 +376,8 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
     }
 }
 
-/* Where the ray leaves the cube of bricks within Chebyshev distance d - 1 of brick c, all blank
- * (the brick's distance is d): per axis, the far face of that cube in the ray's direction. */
+/* Where the ray leaves the cube of bricks within Chebyshev distance d - 1 of brick c, all of c's
+ * kind (the brick's distance is d): per axis, the far face of that cube in the ray's direction. */
 static double leap_exit(const walk_ray *r, const int c[3], int d) {
     double t = INFINITY;
     for (int k = 0; k < 3; k++) {
@@ -411,22 +411,24 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
                 walk_start(&w, x->r, t, VOL_BRICK, b, lo, hi);
                 continue;
             }
-            if (slot_mat[cls] >= 0) {
+            int m = slot_mat[cls]; /* -1: blank */
+            if (m >= 0)
                 x->st->bricks_uniform++;
-                if (batch_segment(x, bt, slot_mat[cls], te - w.t)) return 1;
-            } else {
+            else
                 x->st->bricks_skipped++;
-                int d = C->dist[bi];
-                if (d >= 2) {
-                    double tx = leap_exit(x->r, w.c, d);
-                    if (tx >= t1) return 0;
-                    if (tx > te) {
-                        x->st->bricks_leaps++;
-                        walk_begin(&w, x->r, tx, VOL_BRICK, lo, hi);
-                        continue;
-                    }
-                }
+            /* The bricks within distance - 1 are all of this brick's kind: one segment to
+             * where the ray leaves them. */
+            int d = C->dist[bi];
+            double tx = d >= 2 ? leap_exit(x->r, w.c, d) : te;
+            if (tx > te) {
+                x->st->bricks_leaps++;
+                if (tx > t1) tx = t1;
+                if (m >= 0 && batch_segment(x, bt, m, tx - w.t)) return 1;
+                if (tx >= t1) return 0;
+                walk_begin(&w, x->r, tx, VOL_BRICK, lo, hi);
+                continue;
             }
+            if (m >= 0 && batch_segment(x, bt, m, te - w.t)) return 1;
         }
         if (te >= t1 || !walk_next(&w, ax)) return 0;
     }

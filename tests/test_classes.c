@@ -1,7 +1,8 @@
 /* test_classes.c - the cell classes (core/classes.c) and the tables frames share (cls_set).
  *
  * Classes: every brick's and every cell's class equals one computed here from its corners by
- * brute force; the Chebyshev distances equal a brute-force search over the brick grid; the
+ * brute force; the Chebyshev distances (to the nearest brick of another kind) equal a
+ * brute-force search over the brick grid; the
  * occupied box holds every brick that is not blank. Sharing: images rendered with a shared
  * table (cold, then warm) are bit-identical to images with the frame's own table; a table is
  * only reused for the same volume and the same boundaries and material slots (a colour or
@@ -89,15 +90,17 @@ static void check_table(const vol *v, const mat_set *ms) {
                 int want = s0 == s1 ? s0 : CLS_MIXED;
                 if (c->brick[b] != want) bad_brick++;
                 int blank = want != CLS_MIXED && ms->slot_mat[want] < 0;
-                /* Distance: the nearest brick that is not blank, by brute force. */
-                int best = 255;
-                if (!blank) best = 0;
-                for (int k = 0; blank && k < c->bz; k++)
+                /* Distance: the nearest brick of another kind (material, blank, mixed), by
+                 * brute force; 0 for a mixed brick. */
+                int kind = want == CLS_MIXED ? -2 : ms->slot_mat[want]; /* -1: blank */
+                int best = want == CLS_MIXED ? 0 : 255;
+                for (int k = 0; best && k < c->bz; k++)
                     for (int j = 0; j < c->by; j++)
                         for (int i = 0; i < c->bx; i++) {
                             size_t o = ((size_t)k * c->by + j) * c->bx + i;
                             int oc = c->brick[o];
-                            if (oc != CLS_MIXED && ms->slot_mat[oc] < 0) continue;
+                            int ok = oc == CLS_MIXED ? -2 : ms->slot_mat[oc];
+                            if (ok == kind) continue;
                             int d = abs(i - bi);
                             d = abs(j - bj) > d ? abs(j - bj) : d;
                             d = abs(k - bk) > d ? abs(k - bk) : d;
