@@ -130,6 +130,7 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
 
 typedef struct batch {
     int nv, nc;
+    double depth; /* optical depth of the queued material segments (complex cells add >= 0) */
     int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
     double len[PENDING];
     /* Complex cells, by lane: */
@@ -221,6 +222,39 @@ static void batch_cubics(const rc_frame *f, batch *b, const double u[3]) {
     }
 }
 
+/* The corners of every queued cell, by lane, from its first sample's index: loaded at flush
+ * time, when the prefetches issued at push time have brought their rows in (a cell's corners
+ * lie in two rows of two slices: four cache lines a ray going across the volume rarely shares
+ * with its previous cell). One switch per batch. */
+#define LOAD_CORNERS(T)                                                                            \
+    do {                                                                                           \
+        for (int i = 0; i < b->nc; i++) {                                                          \
+            const T *s = (const T *)v->data + b->id[i];                                            \
+            b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1];                                \
+            b->c[2][i] = (int32_t)s[sy], b->c[3][i] = (int32_t)s[sy + 1];                          \
+            b->c[4][i] = (int32_t)s[sz], b->c[5][i] = (int32_t)s[sz + 1];                          \
+            b->c[6][i] = (int32_t)s[sz + sy], b->c[7][i] = (int32_t)s[sz + sy + 1];                \
+        }                                                                                          \
+    } while (0)
+
+static void load_corners(const vol *v, batch *b) {
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    switch (v->type) {
+    case VOL_U8:
+        LOAD_CORNERS(uint8_t);
+        return;
+    case VOL_U16:
+        LOAD_CORNERS(uint16_t);
+        return;
+    case VOL_I16:
+        LOAD_CORNERS(int16_t);
+        return;
+    default:
+        LOAD_CORNERS(uint32_t); /* the float bits */
+        return;
+    }
+}
+
 /* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
 static int complex_done(ray_ctx *x, batch *b, int i, double len) {
     const mat_set *ms = &x->f->mats;
@@ -235,12 +269,16 @@ static int complex_done(ray_ctx *x, batch *b, int i, double len) {
  * terminated. */
 static int batch_flush(ray_ctx *x, batch *b) {
     int stop = 0;
-    if (b->nc) batch_cubics(x->f, b, x->r->v);
+    if (b->nc) {
+        load_corners(x->f->v, b);
+        batch_cubics(x->f, b, x->r->v);
+    }
     for (int v = 0; v < b->nv && !stop; v++) {
         int w = b->what[v];
         stop = w >= 0 ? integ_add(x->I, w, b->len[v]) : complex_done(x, b, -1 - w, b->len[v]);
     }
     b->nv = b->nc = 0;
+    b->depth = 0;
     return stop;
 }
 
@@ -249,18 +287,10 @@ static inline int batch_segment(ray_ctx *x, batch *b, int m, double len) {
     if (b->nc == 0) return integ_add(x->I, m, len);
     b->what[b->nv] = m;
     b->len[b->nv++] = len;
-    return b->nv == PENDING ? batch_flush(x, b) : 0;
+    /* Once what is queued is sure to stop the ray, stop walking: flush. */
+    b->depth += x->f->mats.m[m].extinction * len;
+    return b->nv == PENDING || integ_depth(x->I) + b->depth >= x->I->stop ? batch_flush(x, b) : 0;
 }
-
-/* The 8 corners of the cell whose first sample is at index id into lane i. */
-#define LANE_CORNERS(T)                                                                            \
-    do {                                                                                           \
-        const T *s = (const T *)v->data + id;                                                      \
-        b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1], b->c[2][i] = (int32_t)s[sy];       \
-        b->c[3][i] = (int32_t)s[sy + 1], b->c[4][i] = (int32_t)s[sz];                              \
-        b->c[5][i] = (int32_t)s[sz + 1], b->c[6][i] = (int32_t)s[sz + sy];                         \
-        b->c[7][i] = (int32_t)s[sz + sy + 1];                                                      \
-    } while (0)
 
 /* A complex cell met along [w->t, w->t + len], its first sample at index id. Exact splitting
  * queues it in the batch; the paper's bisection (with its own rules, reuse included) takes it
@@ -281,26 +311,13 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
         return complex_bisect(x, id, &q, w->t, len);
     }
     int i = b->nc++;
-    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
-    switch (v->type) {
-    case VOL_U8:
-        LANE_CORNERS(uint8_t);
-        break;
-    case VOL_U16:
-        LANE_CORNERS(uint16_t);
-        break;
-    case VOL_I16:
-        LANE_CORNERS(int16_t);
-        break;
-    default: {
-        const uint32_t *s = (const uint32_t *)v->data + id; /* the float bits */
-        b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1], b->c[2][i] = (int32_t)s[sy];
-        b->c[3][i] = (int32_t)s[sy + 1], b->c[4][i] = (int32_t)s[sz];
-        b->c[5][i] = (int32_t)s[sz + 1], b->c[6][i] = (int32_t)s[sz + sy];
-        b->c[7][i] = (int32_t)s[sz + sy + 1];
-        break;
-    }
-    }
+    size_t es = v->type == VOL_U8 ? 1 : v->type == VOL_F32 ? 4 : 2;
+    size_t sy = (size_t)v->nx * es, sz = sy * (size_t)v->ny;
+    const char *s0 = (const char *)v->data + id * es;
+    __builtin_prefetch(s0);
+    __builtin_prefetch(s0 + sy);
+    __builtin_prefetch(s0 + sz);
+    __builtin_prefetch(s0 + sz + sy);
     b->p[0][i] = p0, b->p[1][i] = p1, b->p[2][i] = p2;
     b->id[i] = id;
     b->t[i] = w->t;
@@ -437,6 +454,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
 int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
     batch bt;
     bt.nv = bt.nc = 0;
+    bt.depth = 0;
     if (coherent_walk(x, &bt, t0, t1)) return 1;
     return batch_flush(x, &bt);
 }

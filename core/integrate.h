@@ -83,6 +83,11 @@ __attribute__((always_inline)) static inline int integ_add(integ *I, int m, doub
     return 0;
 }
 
+/* The optical depth so far, the pending segment included. */
+static inline double integ_depth(const integ *I) {
+    return I->m >= 0 ? I->depth + I->ms->m[I->m].extinction * I->len : I->depth;
+}
+
 /* Flushes and writes the pixel: colour plus transmittance x background (DESIGN.md "Pixels"). */
 static inline void integ_end(integ *I, const float bg[4], float out[4]) {
     integ_flush(I);
