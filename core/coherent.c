@@ -134,22 +134,26 @@ typedef struct batch {
     int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
     double len[PENDING];
     /* Complex cells, by lane: */
-    size_t id[BATCH];         /* first sample */
+    size_t id[BATCH];          /* first sample */
     double t[BATCH], L[BATCH]; /* ray parameter at entry, length in the cell */
+    int32_t cell[3][BATCH];    /* its coordinates */
     /* The corners as loaded: integers (u8, u16, i16) as int32, f32 samples as their bits;
      * converted in the vector loop (a scalar int-to-double conversion per corner costs three
      * instructions, one of them only there to break a false dependency). */
     int32_t c[8][BATCH];
-    double p[3][BATCH];
     double q[4][BATCH];          /* the cubic's coefficients */
     double lo[BATCH], hi[BATCH]; /* its Bernstein hull, widened by the rounding margin */
+    int32_t klo[BATCH], khi[BATCH]; /* boundaries below lo and below hi: one slot if equal */
 } batch;
 
-/* The cubics (split_cubic_from_cell) and hulls (split_one_slot) of lanes [0, BATCH); lanes past
- * b->nc hold stale numbers, computed and ignored. */
-__attribute__((always_inline)) static inline void batch_lanes(batch *b, const double u[3],
+/* The cubics (split_cubic_from_cell), hulls and slots (split_one_slot) of lanes [0, BATCH) for
+ * the ray P(t) = p0 + t u (grid units); lanes past b->nc hold stale numbers, computed and
+ * ignored. */
+__attribute__((always_inline)) static inline void batch_lanes(batch *b, const walk_ray *r,
+                                                              const double *bd, int nb,
                                                               int corners_are_float) {
-    double X1 = u[0], Y1 = u[1], Z1 = u[2];
+    double X1 = r->v[0], Y1 = r->v[1], Z1 = r->v[2];
+    double P0 = r->p0[0], P1 = r->p0[1], P2 = r->p0[2];
     for (int i = 0; i < BATCH; i++) {
         double c[8];
         for (int k = 0; k < 8; k++) {
@@ -157,7 +161,10 @@ __attribute__((always_inline)) static inline void batch_lanes(batch *b, const do
             memcpy(&f, &b->c[k][i], sizeof f);
             c[k] = corners_are_float ? (double)f : (double)b->c[k][i];
         }
-        double X0 = b->p[0][i], Y0 = b->p[1][i], Z0 = b->p[2][i];
+        /* The entry point in cell-local coordinates. */
+        double t = b->t[i];
+        double X0 = P0 + t * X1 - b->cell[0][i], Y0 = P1 + t * Y1 - b->cell[1][i];
+        double Z0 = P2 + t * Z1 - b->cell[2][i];
         /* x lerps of the four edges (y, z), as polynomials in s */
         double d00 = c[1] - c[0], d10 = c[3] - c[2], d01 = c[5] - c[4], d11 = c[7] - c[6];
         double g000 = c[0] + d00 * X0, g001 = d00 * X1;
@@ -185,39 +192,44 @@ __attribute__((always_inline)) static inline void batch_lanes(batch *b, const do
         double margin = SPLIT_HULL_MARGIN * (fabs(b0) + (hi - lo) + 1);
         b->lo[i] = lo - margin;
         b->hi[i] = hi + margin;
+        b->klo[i] = b->khi[i] = 0;
     }
+    /* Boundaries below each end of the hull: boundary by boundary, lanes in the inner loop. */
+    for (int k = 0; k < nb; k++)
+        for (int i = 0; i < BATCH; i++) {
+            b->klo[i] += bd[k] < b->lo[i];
+            b->khi[i] += bd[k] < b->hi[i];
+        }
 }
 
 /* One kernel per vector width and corner kind, chosen by the frame (rc_frame.simd, from the
  * CPU at rc_frame_init). Plain dispatch, not target_clones: an ifunc resolver runs before the
  * sanitizers' runtimes are up and crashes the ASan and TSan builds. */
 #define BATCH_KERNEL(name, isa, is_float)                                                          \
-    __attribute__((target(isa), optimize("O3"), noinline)) static void name(batch *b,             \
-                                                                             const double u[3]) {  \
-        batch_lanes(b, u, is_float);                                                               \
+    __attribute__((target(isa), optimize("O3"), noinline)) static void name(                      \
+        batch *b, const walk_ray *r, const double *bd, int nb) {                                   \
+        batch_lanes(b, r, bd, nb, is_float);                                                       \
     }
 BATCH_KERNEL(batch_int_avx512, "avx512f", 0)
 BATCH_KERNEL(batch_f32_avx512, "avx512f", 1)
 BATCH_KERNEL(batch_int_avx2, "avx2", 0)
 BATCH_KERNEL(batch_f32_avx2, "avx2", 1)
-__attribute__((optimize("O3"), noinline)) static void batch_int_base(batch *b, const double u[3]) {
-    batch_lanes(b, u, 0);
-}
-__attribute__((optimize("O3"), noinline)) static void batch_f32_base(batch *b, const double u[3]) {
-    batch_lanes(b, u, 1);
-}
+BATCH_KERNEL(batch_int_base, "default", 0)
+BATCH_KERNEL(batch_f32_base, "default", 1)
 
-static void batch_cubics(const rc_frame *f, batch *b, const double u[3]) {
+static void batch_cubics(const rc_frame *f, batch *b, const walk_ray *r) {
     int fl = f->v->type == VOL_F32;
+    const double *bd = f->mats.bd;
+    int nb = f->mats.nb;
     switch (f->simd) {
     case RC_SIMD_AVX512:
-        (fl ? batch_f32_avx512 : batch_int_avx512)(b, u);
+        (fl ? batch_f32_avx512 : batch_int_avx512)(b, r, bd, nb);
         return;
     case RC_SIMD_AVX2:
-        (fl ? batch_f32_avx2 : batch_int_avx2)(b, u);
+        (fl ? batch_f32_avx2 : batch_int_avx2)(b, r, bd, nb);
         return;
     default:
-        (fl ? batch_f32_base : batch_int_base)(b, u);
+        (fl ? batch_f32_base : batch_int_base)(b, r, bd, nb);
         return;
     }
 }
@@ -258,9 +270,7 @@ static void load_corners(const vol *v, batch *b) {
 /* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
 static int complex_done(ray_ctx *x, batch *b, int i, double len) {
     const mat_set *ms = &x->f->mats;
-    int k = 0;
-    while (k < ms->nb && ms->bd[k] < b->lo[i]) k++;
-    if (k == ms->nb || ms->bd[k] >= b->hi[i]) return integ_add(x->I, ms->slot_mat[k], len);
+    if (b->klo[i] == b->khi[i]) return integ_add(x->I, ms->slot_mat[b->klo[i]], len);
     split_cubic q = {b->q[0][i], b->q[1][i], b->q[2][i], b->q[3][i]};
     return complex_exact(x, b->id[i], &q, b->t[i], len);
 }
@@ -271,7 +281,7 @@ static int batch_flush(ray_ctx *x, batch *b) {
     int stop = 0;
     if (b->nc) {
         load_corners(x->f->v, b);
-        batch_cubics(x->f, b, x->r->v);
+        batch_cubics(x->f, b, x->r);
     }
     for (int v = 0; v < b->nv && !stop; v++) {
         int w = b->what[v];
@@ -299,12 +309,11 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
     const walk_ray *r = x->r;
     const vol *v = x->f->v;
     x->st->cells_complex++;
-    double p0 = r->p0[0] + w->t * r->v[0] - w->c[0], p1 = r->p0[1] + w->t * r->v[1] - w->c[1];
-    double p2 = r->p0[2] + w->t * r->v[2] - w->c[2];
     if (x->f->opt.split != RC_SPLIT_EXACT) {
         float c[8];
         vol_cell_corners(v, w->c[0], w->c[1], w->c[2], c);
-        double p[3] = {p0, p1, p2};
+        double p[3];
+        for (int k = 0; k < 3; k++) p[k] = r->p0[k] + w->t * r->v[k] - w->c[k];
         split_cubic q;
         split_cubic_from_cell(c, p, r->v, &q);
         if (batch_flush(x, b)) return 1;
@@ -318,7 +327,7 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
     __builtin_prefetch(s0 + sy);
     __builtin_prefetch(s0 + sz);
     __builtin_prefetch(s0 + sz + sy);
-    b->p[0][i] = p0, b->p[1][i] = p1, b->p[2][i] = p2;
+    b->cell[0][i] = w->c[0], b->cell[1][i] = w->c[1], b->cell[2][i] = w->c[2];
     b->id[i] = id;
     b->t[i] = w->t;
     b->L[i] = len;

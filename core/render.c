@@ -186,9 +186,11 @@ static int fixed_ray(ray_ctx *x, double t0, double t1) {
     return 0;
 }
 
-void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s) {
-    if (y0 < 0) y0 = 0;
-    if (y1 > f->height) y1 = f->height;
+/* The tile's rows into rgba; counters into *st, which is the tile's own local copy: the
+ * caller's stats of neighbouring tiles share cache lines, and counting into them from two
+ * threads at once (one increment per cell) would bounce those lines between the cores. */
+static void render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
+                        rc_scratch *s) {
     if (f->opt.algorithm == RC_REFERENCE) {
         rc_reference_tile(f, y0, y1, rgba, st);
         return;
@@ -231,4 +233,13 @@ void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st
             st->segments += I.segments;
         }
     }
+}
+
+void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s) {
+    if (y0 < 0) y0 = 0;
+    if (y1 > f->height) y1 = f->height;
+    rc_stats local;
+    memset(&local, 0, sizeof local);
+    render_rows(f, y0, y1, rgba, &local, s);
+    rc_stats_add(st, &local);
 }
