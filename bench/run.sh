@@ -1,7 +1,9 @@
 #!/bin/sh
 # run.sh BUILD BIN - make bench: the accuracy/speed table (bench/accuracy.c) on the phantoms
-# and on every real volume prepared under data/ (make data), then cohray-server's latency and
-# throughput under load (bench/latency.c, which starts the server from BIN); JSON into bench/out/.
+# and on every real volume prepared under data/ (make data), the coherent renderer's cost per
+# unit of work on the peer benchmark's scenes (bench/cost.c: bench/scenes/*.json and the
+# presets' views), then cohray-server's latency and throughput under load (bench/latency.c,
+# which starts the server from BIN); JSON into bench/out/.
 BUILD=${1:-build}
 BIN=${2:-bin}   # kept before `set --` below clears the arguments
 mkdir -p bench/out
@@ -12,6 +14,15 @@ for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz; do
     [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
 done
 "$BUILD"/bench/accuracy "$@"; rc=$?
-# Both run even if the first fails; either failing fails make bench.
+# Each runs even if one before it fails; any failing fails make bench.
+set --
+for f in bench/scenes/*.json; do
+    v=$(sed -n 's/.*"volume": *"\([^"]*\)".*/\1/p' "$f")
+    [ -f "$v" ] && set -- "$@" "$f"
+done
+for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz; do
+    [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
+done
+[ $# -gt 0 ] && { "$BUILD"/bench/cost "$@" || rc=1; }
 COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1
 exit $rc
