@@ -30,9 +30,23 @@ void rc_options_default(rc_options *o) {
     o->min_transmittance = RC_DEFAULT_MIN_TRANSMITTANCE;
     o->reuse = 1;
     o->background[3] = 1;
+    o->shading.ambient = 0.1; /* VTK's defaults; off until on is set */
+    o->shading.diffuse = 0.7;
+    o->shading.specular = 0.2;
+    o->shading.power = 10;
 }
 
 static const char *const alg_names[] = {"coherent", "fixed", "reference"};
+static const char *const mode_names[] = {"composite", "mip", "minip", "average", "isosurface"};
+
+const char *rc_mode_name(rc_mode m) {
+    return (unsigned)m < 5 ? mode_names[m] : "?";
+}
+int rc_mode_parse(const char *s, rc_mode *out) {
+    for (int i = 0; i < 5; i++)
+        if (strcmp(s, mode_names[i]) == 0) return *out = (rc_mode)i, 0;
+    return -1;
+}
 static const char *const split_names[] = {"exact", "bisect"};
 
 const char *rc_algorithm_name(rc_algorithm a) {

@@ -41,8 +41,40 @@ typedef enum { RC_SPLIT_EXACT = 0, RC_SPLIT_BISECT } rc_split;
  * request can ask for unbounded work. */
 #define RC_MAX_STEPS (1 << 17)
 
+/* What a ray reports. Composite: emission and absorption along it (materials or a transfer
+ * function). MIP / MinIP: the largest / smallest value on it, coloured by the optical model at
+ * that value (colour c, alpha its opacity a: the pixel is c a + (1 - a) background). Average:
+ * the mean value over the ray's path in the volume (clipped), coloured the same way.
+ * Isosurface: the first point where the value crosses `iso`, shaded, opaque. */
+typedef enum { RC_MODE_COMPOSITE = 0, RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE, RC_MODE_ISO }
+rc_mode;
+
+/* Blinn-Phong with a headlight (a directional light from the eye, both sides of a surface lit),
+ * VTK's meaning: colour c becomes c (ambient + diffuse |n.l|) + specular |n.h|^power, n the
+ * normalized gradient (central differences of the samples, trilinearly interpolated). Where the
+ * gradient is zero there is no normal: the colour is c (ambient + diffuse), as if lit head-on
+ * (VTK gives such points ambient only, which darkens homogeneous regions). */
+typedef struct rc_shading {
+    int on;
+    double ambient, diffuse, specular, power; /* each >= 0; power > 0 */
+} rc_shading;
+
+/* Up to RC_CLIP_MAX planes keep the points x with (x - point) . normal >= 0; a crop box keeps
+ * [lo, hi] per axis. World coordinates. Both cut each ray's interval exactly. */
+#define RC_CLIP_MAX 6
+typedef struct rc_clip {
+    int nplanes;
+    double point[RC_CLIP_MAX][3], normal[RC_CLIP_MAX][3]; /* normals nonzero (not unit) */
+    int crop;                                             /* 1: crop_lo/crop_hi apply */
+    double crop_lo[3], crop_hi[3];
+} rc_clip;
+
 typedef struct rc_options {
     rc_algorithm algorithm;
+    rc_mode mode;
+    double iso; /* RC_MODE_ISO: the value of the surface */
+    rc_shading shading;
+    rc_clip clip;
     rc_split split;
     double step;              /* RC_FIXED: step length in world units, > 0 */
     double bisect_tol;        /* RC_SPLIT_BISECT: merge tolerance e, world units, > 0 */
@@ -110,6 +142,9 @@ void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st
 
 /* The widest rc_simd level this CPU supports. */
 rc_simd rc_simd_detect(void);
+
+const char *rc_mode_name(rc_mode m);
+int rc_mode_parse(const char *s, rc_mode *out); /* "composite", "mip", ...; 0 or -1 */
 
 const char *rc_algorithm_name(rc_algorithm a);
 int rc_algorithm_parse(const char *s, rc_algorithm *out);
