@@ -12,7 +12,7 @@ enum { ST_EMPTY = 0, ST_FILLING = 1, ST_READY = 2 };
 static unsigned long long material_mask(const mat_set *ms) {
     unsigned long long m = 0;
     for (int k = 0; k <= ms->nb; k++)
-        if (ms->slot_mat[k] >= 0) m |= 1ull << k;
+        if (ms->slot_mat[k] != MAT_GAP) m |= 1ull << k;
     return m;
 }
 
@@ -119,7 +119,7 @@ cls_table *cls_new(const vol *v, const mat_set *ms, char err[256]) {
             for (int i = 0; i < c->bx; i++, bi++) {
                 int s0 = mat_slot(ms, v->bricks.min[bi]), s1 = mat_slot(ms, v->bricks.max[bi]);
                 c->brick[bi] = s0 == s1 ? (unsigned char)s0 : CLS_MIXED;
-                if (s0 == s1 && ms->slot_mat[s0] < 0) continue; /* blank */
+                if (s0 == s1 && ms->slot_mat[s0] == MAT_GAP) continue; /* blank */
                 int b[3] = {i, j, k};
                 for (int a = 0; a < 3; a++) {
                     int lo = b[a] * VOL_BRICK, hi = lo + VOL_BRICK;

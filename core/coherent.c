@@ -17,27 +17,139 @@
 #include <math.h>
 #include <string.h>
 
+#include "optics.h"
 #include "render_internal.h"
 #include "split.h"
+#include "tf.h"
+
+/* Where a cell segment starts: the cell and the ray parameter at its entry. */
+typedef struct cell_at {
+    int c[3];
+    double t;
+} cell_at;
+
+/* ---- varying pieces ----
+ *
+ * A piece of a cell segment lies in one slot, where the colour and opacity are smooth functions
+ * of the value (a transfer function is linear in it there), but they vary along the ray: with
+ * the value (a ramp), the gradient (shading, gradient opacity), or both. It is integrated by
+ * 3-point Gauss-Legendre on parts of optical depth at most PIECE_TAU (and, when shading, at
+ * most PIECE_LEN world units long): the part's optical depth from the nodes' extinctions, the
+ * attenuation up to each node from the quadratic through them, and the emitted light
+ * sum_j W_j c_j w_j e^(-tau_j). The integrand is smooth, so the error falls as the part's size
+ * to the sixth power; the bounds below keep a pixel's error far below 1/255 (tests/test_modes.c
+ * holds it against the reference's fine quadrature). */
+#define PIECE_TAU 0.25
+#define PIECE_LEN 0.5
+
+static const double GL_U[3] = {0.1127016653792583, 0.5, 0.8872983346207417};
+static const double GL_W[3] = {5.0 / 18, 8.0 / 18, 5.0 / 18};
+/* GL_M[j][i]: the integral from 0 to GL_U[j] of the Lagrange basis of node i. */
+static const double GL_M[3][3] = {{0.13888888888888887, -0.03597666752493888, 0.009789444015308322},
+                                  {0.3002631949808645, 0.22222222222222227, -0.022485417203086805},
+                                  {0.26798833376246933, 0.4804211119693833, 0.13888888888888906}};
+
+/* The cell's corner gradients, from the scratch when the last piece was in the same cell. */
+static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
+    rc_scratch *s = x->scratch;
+    if (s->gvol != x->f->v || s->gc[0] != ca->c[0] || s->gc[1] != ca->c[1] ||
+        s->gc[2] != ca->c[2]) {
+        optics_cell_gradients(x->f->v, ca->c, s->G);
+        s->gvol = x->f->v;
+        memcpy(s->gc, ca->c, sizeof s->gc);
+    }
+    return (const double(*)[3])s->G;
+}
+
+/* Colour (shaded) and extinction at parameter s of the cell segment. */
+static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double s,
+                       const double (*G)[3], float rgb[3], double *w) {
+    const rc_frame *f = x->f;
+    double v = split_eval(q, s), g[3], gf = 1;
+    if (G) {
+        const walk_ray *r = x->r;
+        double p[3];
+        for (int a = 0; a < 3; a++) {
+            p[a] = r->p0[a] + (ca->t + s) * r->v[a] - ca->c[a];
+            p[a] = p[a] < 0 ? 0 : p[a] > 1 ? 1 : p[a];
+        }
+        optics_gradient(G, p, g);
+        if (f->mats.ngrad) gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
+    }
+    optics_at(&f->mats, k, v, gf, rgb, w, NULL);
+    if (f->opt.shading.on) {
+        double l[3] = {-x->dir[0], -x->dir[1], -x->dir[2]};
+        optics_shade(&f->opt.shading, g, l, rgb, rgb);
+    }
+}
+
+/* The varying piece [sa, sb] of a cell segment in slot k. Returns 1 when the ray terminated. */
+static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa, double sb) {
+    const rc_frame *f = x->f;
+    double L = sb - sa;
+    if (!(L > 0)) return 0;
+    const double(*G)[3] = f->opt.shading.on || f->mats.ngrad ? cell_gradients(x, ca) : NULL;
+    float c[3][3];
+    double w[3];
+    for (int j = 0; j < 3; j++) piece_node(x, ca, k, q, sa + GL_U[j] * L, G, c[j], &w[j]);
+    double tau = L * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]);
+    int n = 1;
+    if (tau > PIECE_TAU) n = (int)ceil(tau / PIECE_TAU);
+    if (G && L > PIECE_LEN * n) n = (int)ceil(L / PIECE_LEN);
+    if (n > 4096) n = 4096; /* a bound on the work; tau per part is then tau / 4096 */
+    x->st->pieces++;
+    double h = L / n;
+    for (int part = 0; part < n; part++) {
+        if (n > 1) {
+            for (int j = 0; j < 3; j++)
+                piece_node(x, ca, k, q, sa + (part + GL_U[j]) * h, G, c[j], &w[j]);
+            tau = h * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]);
+        }
+        double e[3] = {0, 0, 0};
+        for (int j = 0; j < 3; j++) {
+            double tj = h * (GL_M[j][0] * w[0] + GL_M[j][1] * w[1] + GL_M[j][2] * w[2]);
+            double kj = h * GL_W[j] * w[j] * exp(-tj);
+            e[0] += kj * c[j][0], e[1] += kj * c[j][1], e[2] += kj * c[j][2];
+        }
+        if (integ_part(x->I, tau, e)) return 1;
+    }
+    return 0;
+}
+
+/* The segment [sa, sb] of a cell segment in slot k, however its slot is integrated. */
+static int slot_segment(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa,
+                        double sb) {
+    switch (x->f->slot_kind[k]) {
+    case KIND_GAP:
+        return 0;
+    case KIND_FLAT:
+        return integ_add(x->I, x->f->mats.slot_mat[k], sb - sa);
+    default:
+        return piece(x, ca, k, q, sa, sb);
+    }
+}
 
 /* Integrates the segments of a split cell: slot `cur` up to s[0], then each split's new slot. */
-static int integrate_splits(ray_ctx *x, int cur, const double *s, const int *to, int n, double L) {
-    const mat_set *ms = &x->f->mats;
+static int integrate_splits(ray_ctx *x, const cell_at *ca, const split_cubic *q, int cur,
+                            const double *s, const int *to, int n, double L) {
     double prev = 0;
     for (int i = 0; i < n; i++) {
-        if (integ_add(x->I, ms->slot_mat[cur], s[i] - prev)) return 1;
+        if (slot_segment(x, ca, cur, q, prev, s[i])) return 1;
         cur = to[i];
         prev = s[i];
     }
-    return integ_add(x->I, ms->slot_mat[cur], L - prev);
+    return slot_segment(x, ca, cur, q, prev, L);
 }
 
-/* A complex cell, exact splitting. t: ray parameter at cell entry, L: length in the cell. */
-static int complex_exact(ray_ctx *x, uint64_t cell, const split_cubic *q, double t, double L) {
+/* A complex cell, exact splitting. ca: the cell and the ray parameter at its entry, L: length in
+ * the cell. */
+static int complex_exact(ray_ctx *x, uint64_t cell, const cell_at *ca, const split_cubic *q,
+                         double L) {
     const mat_set *ms = &x->f->mats;
+    double t = ca->t;
     split_plan plan;
     if (split_plan_make(q, L, ms, &plan) == 0)
-        return integ_add(x->I, ms->slot_mat[plan.slot_in], L); /* one material: rule 1, exact */
+        return slot_segment(x, ca, plan.slot_in, q, 0, L); /* one slot: rule 1, exact */
     double seeds[SPLIT_MAX], s[SPLIT_MAX];
     int to[SPLIT_MAX];
     const double *seed = NULL;
@@ -71,13 +183,15 @@ static int complex_exact(ray_ctx *x, uint64_t cell, const split_cubic *q, double
     }
     for (int i = 0; i < plan.n; i++)
         to[i] = plan.x[i].up ? plan.x[i].boundary + 1 : plan.x[i].boundary;
-    return integrate_splits(x, plan.slot_in, s, to, plan.n, L);
+    return integrate_splits(x, ca, q, plan.slot_in, s, to, plan.n, L);
 }
 
 /* A complex cell, the paper's bisection splitting, with its reuse: a neighbour's split point is
  * taken when the samples e/2 either side of it still show the same change of slot. */
-static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, double t, double L) {
+static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const split_cubic *q,
+                          double L) {
     const mat_set *ms = &x->f->mats;
+    double t = ca->t;
     double e = x->f->opt.bisect_tol, s[SPLIT_MAX];
     int to[SPLIT_MAX], slot_in, n = -1;
     coh_entry *c = x->f->opt.reuse ? coh_find(&x->scratch->coh, cell) : NULL;
@@ -114,7 +228,7 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
         c->n = (signed char)n;
         for (int i = 0; i < n; i++) c->code[i] = (short)to[i], c->t[i] = t + s[i];
     }
-    return integrate_splits(x, slot_in, s, to, n, L);
+    return integrate_splits(x, ca, q, slot_in, s, to, n, L);
 }
 
 /* ---- complex cells in batches ----
@@ -269,10 +383,10 @@ static void load_corners(const vol *v, batch *b) {
 
 /* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
 static int complex_done(ray_ctx *x, batch *b, int i, double len) {
-    const mat_set *ms = &x->f->mats;
-    if (b->klo[i] == b->khi[i]) return integ_add(x->I, ms->slot_mat[b->klo[i]], len);
     split_cubic q = {b->q[0][i], b->q[1][i], b->q[2][i], b->q[3][i]};
-    return complex_exact(x, b->id[i], &q, b->t[i], len);
+    cell_at ca = {{b->cell[0][i], b->cell[1][i], b->cell[2][i]}, b->t[i]};
+    if (b->klo[i] == b->khi[i]) return slot_segment(x, &ca, b->klo[i], &q, 0, len);
+    return complex_exact(x, b->id[i], &ca, &q, len);
 }
 
 /* Computes the batch and integrates its segments in order; empties it. Returns 1 when the ray
@@ -317,7 +431,8 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
         split_cubic q;
         split_cubic_from_cell(c, p, r->v, &q);
         if (batch_flush(x, b)) return 1;
-        return complex_bisect(x, id, &q, w->t, len);
+        cell_at ca = {{w->c[0], w->c[1], w->c[2]}, w->t};
+        return complex_bisect(x, id, &ca, &q, len);
     }
     int i = b->nc++;
     size_t es = v->type == VOL_U8 ? 1 : v->type == VOL_F32 ? 4 : 2;
@@ -346,6 +461,7 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
     cls_table *C = x->f->cls;
     const vol *v = x->f->v;
     const signed char *slot_mat = x->f->mats.slot_mat;
+    const unsigned char *kind_of = x->f->slot_kind, *walk_in = x->f->brick_cells;
     int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
     for (int k = 0; k < 3; k++) {
         lo[k] = bc[k] * VOL_BRICK;
@@ -370,15 +486,13 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
         double len = te - w.t;
         if (len > 0) {
             unsigned k = cells[li];
-            if (k != CLS_MIXED) {
-                int m = slot_mat[k];
-                if (m < 0) {
-                    x->st->cells_blank++;
-                } else {
-                    x->st->cells_voxel++;
-                    if (batch_segment(x, bt, m, len)) return CELLS_STOP;
-                }
-            } else if (complex_cell(x, bt, &w, id, len)) {
+            int kind = k == CLS_MIXED ? KIND_VARY : kind_of[k];
+            if (kind == KIND_GAP) {
+                x->st->cells_blank++;
+            } else if (kind == KIND_FLAT) {
+                x->st->cells_voxel++;
+                if (batch_segment(x, bt, slot_mat[k], len)) return CELLS_STOP;
+            } else if (complex_cell(x, bt, &w, id, len)) { /* the cubic decides */
                 return CELLS_STOP;
             }
         }
@@ -392,7 +506,7 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
         }
         /* Into the next brick along ax. */
         bi += (size_t)db[ax];
-        if (C->brick[bi] != CLS_MIXED) {
+        if (!walk_in[C->brick[bi]]) {
             *t = w.t;
             for (int k = 0; k < 3; k++) bc[k] = w.c[k] / VOL_BRICK;
             return CELLS_BRICK;
@@ -428,7 +542,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
         if (te > w.t) {
             size_t bi = ((size_t)w.c[2] * C->by + w.c[1]) * C->bx + w.c[0];
             unsigned cls = C->brick[bi];
-            if (cls == CLS_MIXED) {
+            if (x->f->brick_cells[cls]) { /* mixed, or varying along the ray */
                 x->st->bricks_complex++;
                 double t = w.t;
                 int b[3] = {w.c[0], w.c[1], w.c[2]};
@@ -437,7 +551,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
                 walk_start(&w, x->r, t, VOL_BRICK, b, lo, hi);
                 continue;
             }
-            int m = slot_mat[cls]; /* -1: blank */
+            int m = slot_mat[cls]; /* a material, or MAT_GAP */
             if (m >= 0)
                 x->st->bricks_uniform++;
             else

@@ -83,6 +83,20 @@ __attribute__((always_inline)) static inline int integ_add(integ *I, int m, doub
     return 0;
 }
 
+/* Adds a part of optical depth tau whose emitted light, for a transmittance of 1 in front of
+ * it, is e (RGB): a piece whose colour or extinction varies, integrated by the caller. The
+ * pending material segment goes first. Returns 1 when the ray may stop. */
+static inline int integ_part(integ *I, double tau, const double e[3]) {
+    integ_flush(I);
+    I->rgb[0] += I->T * e[0];
+    I->rgb[1] += I->T * e[1];
+    I->rgb[2] += I->T * e[2];
+    I->T *= exp(-tau);
+    I->depth += tau;
+    I->segments++;
+    return I->depth >= I->stop;
+}
+
 /* The optical depth so far, the pending segment included. */
 static inline double integ_depth(const integ *I) {
     return I->m >= 0 ? I->depth + I->ms->m[I->m].extinction * I->len : I->depth;

@@ -82,6 +82,7 @@ void rc_stats_add(rc_stats *a, const rc_stats *s) {
     a->splits_reused += s->splits_reused;
     a->samples += s->samples;
     a->segments += s->segments;
+    a->pieces += s->pieces;
 }
 
 int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
@@ -128,6 +129,13 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
     f->height = height;
     f->stop_depth = integ_stop_depth(opt->min_transmittance);
     f->simd = rc_simd_detect();
+    int vary_all = opt->shading.on || mats->ngrad > 0;
+    for (int k = 0; k <= mats->nb; k++) {
+        int m = mats->slot_mat[k];
+        f->slot_kind[k] = m == MAT_GAP ? KIND_GAP : m >= 0 && !vary_all ? KIND_FLAT : KIND_VARY;
+    }
+    for (int c = 0; c < 256; c++)
+        f->brick_cells[c] = c == CLS_MIXED || (c <= mats->nb && f->slot_kind[c] == KIND_VARY);
     if (opt->algorithm != RC_COHERENT) return 0;
     if (cls && cls_matches(cls, v, mats)) {
         f->cls = cls;
@@ -233,7 +241,7 @@ static void render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats
             if (clip_ray(org, dir, lo, hi, &t0, &t1)) {
                 st->rays_hit++;
                 walk_ray_set(&r, org, dir, sp);
-                ray_ctx x = {f, &r, &I, st, s};
+                ray_ctx x = {f, &r, dir, &I, st, s};
                 int stop = 0;
                 if (f->opt.algorithm == RC_FIXED) {
                     stop = fixed_ray(&x, t0, t1);

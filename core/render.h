@@ -93,6 +93,10 @@ typedef struct rc_frame {
     int width, height;
     double stop_depth; /* optical depth of early termination (integ_stop_depth) */
     rc_simd simd;      /* the widest this CPU runs (rc_simd_detect); a test may lower it */
+    /* Per slot: how it is integrated (render_internal.h KIND_*), and per brick class (a slot or
+     * CLS_MIXED): 1 when a ray walks its cells. */
+    unsigned char slot_kind[MAT_SLOTS];
+    unsigned char brick_cells[256];
     /* RC_COHERENT: the cell classes under these materials' boundaries; borrowed from the caller
      * (rc_frame_init_shared) or owned (own_cls). NULL for the other algorithms. */
     cls_table *cls;
@@ -113,6 +117,7 @@ typedef struct rc_stats {
     uint64_t splits_reused; /* split points found from a neighbour's seed */
     uint64_t samples;       /* fixed-step samples */
     uint64_t segments;      /* homogeneous segments integrated (exp evaluations) */
+    uint64_t pieces;        /* varying pieces integrated by quadrature */
 } rc_stats;
 
 void rc_stats_add(rc_stats *acc, const rc_stats *s);

@@ -13,16 +13,26 @@
 struct rc_scratch {
     coh_table coh;
     unsigned char cells[CLS_CELLS];
+    /* The corner gradients of the last cell a varying piece was shaded in (coherent.c). */
+    const vol *gvol;
+    int gc[3];
+    double G[8][3];
 };
 
 /* One ray of a tile: what its algorithm reads and writes. */
 typedef struct ray_ctx {
     const rc_frame *f;
     const walk_ray *r;
+    const double *dir; /* the ray's unit direction, world units (the headlight is -dir) */
     integ *I;
     rc_stats *st;
     rc_scratch *scratch;
 } ray_ctx;
+
+/* How a slot is integrated (rc_frame.slot_kind): not at all, in closed form as one material, or
+ * as a varying piece by quadrature (a transfer-function ramp; with shading or gradient opacity,
+ * every slot that is not a gap). */
+enum { KIND_GAP = 0, KIND_FLAT = 1, KIND_VARY = 2 };
 
 /* The coherent algorithm along the ray's clipped interval [t0, t1] (coherent.c). Returns 1 when
  * the ray terminated early. */

@@ -1,0 +1,86 @@
+/* optics.h - what the fast renderers (coherent, fixed) evaluate at a point: the optical model's
+ * colour and extinction at a value, the gradient of the data, and Blinn-Phong shading.
+ *
+ * Gradients are those of render.h's rc_shading: central differences of the samples (one-sided
+ * at the volume's faces), per world unit, interpolated trilinearly inside a cell from its 8
+ * corners. optics_cell_gradients() computes a cell's 8 corner gradients from the samples around
+ * it (the 4x4x4 neighbourhood) once per cell visit; optics_gradient() interpolates them at a
+ * point of the cell. Computed on the fly, not kept: a gradient volume would cost 6 to 12 bytes
+ * per sample (a 512^3 volume: 0.8 to 1.6 GB), and a cell visit reads the neighbourhood once for
+ * all the points it evaluates.
+ *
+ * The reference renderer (reference.c) has its own versions of all of this, by design.
+ * Pure functions; thread-safe. */
+#ifndef COHRAY_OPTICS_H
+#define COHRAY_OPTICS_H
+
+#include <math.h>
+
+#include "materials.h"
+#include "render.h"
+#include "volume.h"
+
+/* Colour and extinction (per world unit) of the model at value v, in slot k (mat_slot_d(ms, v),
+ * given by the caller who usually knows it), with the gradient-opacity factor gf (1: none).
+ * Opacity a (per unit distance; materials: per world unit) in *opacity if not NULL. */
+static inline void optics_at(const mat_set *ms, int k, double v, double gf, float rgb[3],
+                             double *w, double *opacity) {
+    int m = ms->slot_mat[k];
+    double a;
+    if (m == MAT_GAP) {
+        rgb[0] = rgb[1] = rgb[2] = 0;
+        *w = 0;
+        if (opacity) *opacity = 0;
+        return;
+    }
+    double d = ms->from_tf ? ms->unit_distance : 1;
+    if (m >= 0) {
+        rgb[0] = ms->m[m].color[0], rgb[1] = ms->m[m].color[1], rgb[2] = ms->m[m].color[2];
+        if (gf == 1 && !opacity) {
+            *w = ms->m[m].extinction;
+            return;
+        }
+        a = -expm1(-ms->m[m].extinction * d);
+    } else {
+        const mat_ramp *r = &ms->ramp[k];
+        double u = r->v1 > r->v0 ? (v - r->v0) / (r->v1 - r->v0) : 0;
+        u = u < 0 ? 0 : u > 1 ? 1 : u;
+        for (int c = 0; c < 3; c++) rgb[c] = (float)(r->c0[c] + (r->c1[c] - r->c0[c]) * u);
+        a = r->a0 + (r->a1 - r->a0) * u;
+    }
+    a *= gf;
+    if (opacity) *opacity = a;
+    *w = -log1p(-a) / d;
+}
+
+/* The 8 corner gradients of cell c (its corner k at c + (k&1, k>>1&1, k>>2&1)), world units. */
+void optics_cell_gradients(const vol *v, const int c[3], double g[8][3]);
+
+/* The gradient at cell-local point p in [0,1]^3 from the cell's corner gradients. */
+static inline void optics_gradient(const double g[8][3], const double p[3], double out[3]) {
+    double x = p[0], y = p[1], z = p[2];
+    for (int k = 0; k < 3; k++) {
+        double a = g[0][k] + x * (g[1][k] - g[0][k]), b = g[2][k] + x * (g[3][k] - g[2][k]);
+        double c = g[4][k] + x * (g[5][k] - g[4][k]), d = g[6][k] + x * (g[7][k] - g[6][k]);
+        double e = a + y * (b - a), f = c + y * (d - c);
+        out[k] = e + z * (f - e);
+    }
+}
+
+/* Blinn-Phong with a headlight along unit direction l (toward the eye): colour c shaded by the
+ * gradient g into out, each component clamped to [0, 1]. A zero gradient is lit head-on. */
+static inline void optics_shade(const rc_shading *sh, const double g[3], const double l[3],
+                                const float c[3], float out[3]) {
+    double n2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2], nl = 1;
+    if (n2 > 0) nl = fabs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / sqrt(n2);
+    if (nl > 1) nl = 1;
+    /* The headlight's half vector is the light itself: n.h = n.l. */
+    double spec = sh->specular > 0 ? sh->specular * pow(nl, sh->power) : 0;
+    double lit = sh->ambient + sh->diffuse * nl;
+    for (int k = 0; k < 3; k++) {
+        double o = c[k] * lit + spec;
+        out[k] = (float)(o > 1 ? 1 : o);
+    }
+}
+
+#endif
