@@ -91,6 +91,10 @@ typedef struct rc_frame {
     mat_set mats;
     rc_options opt;
     int width, height;
+    /* Output (the caller's, may be NULL): RC_MODE_ISO writes each pixel's hit distance along its
+     * ray (world units from the ray's origin: the eye, or the orthographic image plane), NaN
+     * where the ray meets no surface; width*height floats, rows as rgba's. */
+    float *depth;
     double stop_depth; /* optical depth of early termination (integ_stop_depth) */
     rc_simd simd;      /* the widest this CPU runs (rc_simd_detect); a test may lower it */
     /* Per slot: how it is integrated (render_internal.h KIND_*), and per brick class (a slot or
