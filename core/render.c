@@ -111,6 +111,45 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
             snprintf(err, 256, "background: each component must be in [0, 1]");
             return -1;
         }
+    if ((unsigned)opt->mode > RC_MODE_ISO) {
+        snprintf(err, 256, "mode: unknown (%d)", (int)opt->mode);
+        return -1;
+    }
+    if (opt->mode == RC_MODE_ISO && !isfinite(opt->iso)) {
+        snprintf(err, 256, "iso must be a finite number");
+        return -1;
+    }
+    const rc_shading *sh = &opt->shading;
+    if (sh->on && !(sh->ambient >= 0 && sh->diffuse >= 0 && sh->specular >= 0 &&
+                    isfinite(sh->ambient + sh->diffuse + sh->specular) && sh->power > 0 &&
+                    isfinite(sh->power))) {
+        snprintf(err, 256, "shading: ambient, diffuse and specular must be >= 0, "
+                           "specular_power > 0, all finite");
+        return -1;
+    }
+    const rc_clip *cl = &opt->clip;
+    if (cl->nplanes < 0 || cl->nplanes > RC_CLIP_MAX) {
+        snprintf(err, 256, "clip_planes: at most %d planes", RC_CLIP_MAX);
+        return -1;
+    }
+    for (int i = 0; i < cl->nplanes; i++) {
+        double n2 = 0;
+        for (int k = 0; k < 3; k++) {
+            if (!isfinite(cl->point[i][k]) || !isfinite(cl->normal[i][k])) n2 = NAN;
+            n2 += cl->normal[i][k] * cl->normal[i][k];
+        }
+        if (!(n2 > 0)) {
+            snprintf(err, 256, "clip_planes[%d]: point and normal must be finite, the normal "
+                               "nonzero", i);
+            return -1;
+        }
+    }
+    for (int k = 0; cl->crop && k < 3; k++)
+        if (!(isfinite(cl->crop_lo[k]) && isfinite(cl->crop_hi[k]) &&
+              cl->crop_lo[k] < cl->crop_hi[k])) {
+            snprintf(err, 256, "crop: need finite lo < hi on each axis");
+            return -1;
+        }
     double ext[3];
     vol_extent(v, ext);
     double diag = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
@@ -136,8 +175,11 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
     }
     for (int c = 0; c < 256; c++)
         f->brick_cells[c] = c == CLS_MIXED || (c <= mats->nb && f->slot_kind[c] == KIND_VARY);
-    if (opt->algorithm != RC_COHERENT) return 0;
-    if (cls && cls_matches(cls, v, mats)) {
+    /* The cell classes: of the optical model (composite), of the surface (isosurface); the
+     * other modes walk the volume's own brick min/max. */
+    if (opt->algorithm != RC_COHERENT || !rc_uses_classes(opt->mode)) return 0;
+    rc_traversal_model(mats, opt, &f->cls_model);
+    if (cls && cls_matches(cls, v, &f->cls_model)) {
         f->cls = cls;
         return 0;
     }
@@ -145,9 +187,29 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
         snprintf(err, 256, "internal: the cell classes given were built for other materials");
         return -1;
     }
-    if (!(f->cls = cls_new(v, mats, err))) return -1;
+    if (!(f->cls = cls_new(v, &f->cls_model, err))) return -1;
     f->own_cls = 1;
     return 0;
+}
+
+int rc_uses_classes(rc_mode mode) {
+    return mode == RC_MODE_COMPOSITE || mode == RC_MODE_ISO;
+}
+
+void rc_traversal_model(const mat_set *mats, const rc_options *opt, mat_set *out) {
+    if (opt->mode != RC_MODE_ISO) {
+        *out = *mats;
+        return;
+    }
+    /* One boundary, the iso value: a cell is "complex" exactly when the surface may pass
+     * through it; both sides are gaps, so the brick walk leaps over either. */
+    memset(out, 0, sizeof *out);
+    out->nb = 1;
+    out->bd[0] = opt->iso;
+    float b = (float)opt->iso;
+    if ((double)b > opt->iso) b = nextafterf(b, -INFINITY);
+    out->b[0] = b;
+    out->slot_mat[0] = out->slot_mat[1] = MAT_GAP;
 }
 
 rc_simd rc_simd_detect(void) {
@@ -170,42 +232,89 @@ void rc_scratch_free(rc_scratch *s) {
     free(s);
 }
 
-/* Trilinear value at grid point q (grid units), clamped into the volume. */
-static double trilinear(const vol *v, const double q[3]) {
-    int n[3] = {v->nx, v->ny, v->nz}, c[3];
-    double fr[3];
-    for (int k = 0; k < 3; k++) {
-        double qk = q[k] < 0 ? 0 : q[k] > n[k] ? n[k] : q[k];
-        int fl = walk_floor(qk);
-        int i = fl < 0 ? 0 : fl > n[k] - 2 ? n[k] - 2 : fl;
-        c[k] = i;
-        fr[k] = q[k] - i;
-        fr[k] = fr[k] < 0 ? 0 : fr[k] > 1 ? 1 : fr[k];
+/* The clip planes (keep (x - point).normal >= 0) and the crop box narrow [*t0, *t1] of the ray
+ * org + t dir. Returns 0 when nothing is left. */
+static int clip_cut(const rc_clip *c, const double org[3], const double dir[3], double *t0,
+                    double *t1) {
+    for (int i = 0; i < c->nplanes; i++) {
+        double num = 0, den = 0;
+        for (int k = 0; k < 3; k++) {
+            num += (org[k] - c->point[i][k]) * c->normal[i][k];
+            den += dir[k] * c->normal[i][k];
+        }
+        if (den == 0) {
+            if (num < 0) return 0;
+        } else if (den > 0) {
+            double t = -num / den;
+            if (t > *t0) *t0 = t;
+        } else {
+            double t = -num / den;
+            if (t < *t1) *t1 = t;
+        }
     }
-    float s[8];
-    vol_cell_corners(v, c[0], c[1], c[2], s);
-    double x = fr[0], y = fr[1], z = fr[2];
-    double a = s[0] + x * (s[1] - s[0]), b = s[2] + x * (s[3] - s[2]);
-    double d = s[4] + x * (s[5] - s[4]), e = s[6] + x * (s[7] - s[6]);
-    double ab = a + y * (b - a), de = d + y * (e - d);
-    return ab + z * (de - ab);
+    if (c->crop) {
+        double a, b;
+        if (!clip_ray(org, dir, c->crop_lo, c->crop_hi, &a, &b)) return 0;
+        if (a > *t0) *t0 = a;
+        if (b < *t1) *t1 = b;
+    }
+    return *t0 < *t1;
 }
 
-/* The fixed-step algorithm: steps of `step` from the entry, each integrated in the material of
- * the trilinear value at its midpoint (the last step is the remainder). */
-static int fixed_ray(ray_ctx *x, double t0, double t1) {
-    const vol *v = x->f->v;
-    double step = x->f->opt.step;
-    double span = t1 - t0;
-    double nsteps = ceil(span / step);
-    for (double k = 0; k < nsteps; k++) {
-        double ta = t0 + k * step, tb = ta + step < t1 ? ta + step : t1;
-        double tm = 0.5 * (ta + tb), q[3];
-        for (int a = 0; a < 3; a++) q[a] = x->r->p0[a] + tm * x->r->v[a];
-        x->st->samples++;
-        if (integ_add(x->I, mat_of(&x->f->mats, trilinear(v, q)), tb - ta)) return 1;
+/* One ray of a frame in its mode, into px (and its depth). */
+static void render_ray(const rc_frame *f, const double org[3], const double dir[3], float *px,
+                       float *depth, rc_stats *st, rc_scratch *s) {
+    const vol *v = f->v;
+    const rc_clip *cl = &f->opt.clip;
+    double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3], t0 = 0, t1 = 0;
+    double value = NAN;
+    vol_extent(v, hi);
+    rc_mode mode = f->opt.mode;
+    walk_ray r;
+    walk_ray_set(&r, org, dir, sp);
+    integ I;
+    integ_begin_depth(&I, &f->mats, f->stop_depth);
+    ray_ctx x = {f, &r, dir, &I, st, s};
+    st->rays++;
+    int in = clip_ray(org, dir, lo, hi, &t0, &t1);
+    if (in) st->rays_hit++;
+    if (in && (cl->nplanes || cl->crop)) in = clip_cut(cl, org, dir, &t0, &t1);
+    if (in) {
+        int stop = 0;
+        if (f->opt.algorithm == RC_FIXED) {
+            stop = rc_fixed_ray(&x, t0, t1, &value) && mode == RC_MODE_COMPOSITE;
+        } else if (mode == RC_MODE_MIP || mode == RC_MODE_MINIP) {
+            int sign = mode == RC_MODE_MIP ? 1 : -1;
+            value = sign * -INFINITY;
+            stop = rc_extreme_ray(&x, t0, t1, sign, &value);
+            if (isinf(value)) value = NAN;
+        } else if (mode == RC_MODE_AVERAGE) {
+            value = rc_integral_ray(&x, t0, t1) / (t1 - t0);
+        } else {
+            /* Only the box of the bricks that are not blank can change the pixel (or, for the
+             * isosurface, hold the surface). */
+            double o0, o1;
+            if (clip_ray(org, dir, f->cls->occ_lo, f->cls->occ_hi, &o0, &o1)) {
+                o0 = o0 > t0 ? o0 : t0;
+                o1 = o1 < t1 ? o1 : t1;
+                if (o0 < o1 && mode == RC_MODE_ISO) value = rc_iso_ray(&x, o0, o1);
+                if (o0 < o1 && mode == RC_MODE_COMPOSITE) stop = rc_coherent_ray(&x, o0, o1);
+            }
+        }
+        if (stop) st->early_terminated++;
     }
-    return 0;
+    if (mode == RC_MODE_COMPOSITE) {
+        integ_end(&I, f->opt.background, px);
+        st->segments += I.segments;
+    } else if (mode == RC_MODE_ISO) {
+        if (isnan(value))
+            rc_value_pixel(f, NAN, px);
+        else
+            rc_iso_pixel(f, &r, dir, value, px);
+        if (depth) *depth = (float)value;
+    } else {
+        rc_value_pixel(f, value, px);
+    }
 }
 
 /* The tile's rows into rgba; counters into *st, which is the tile's own local copy: the
@@ -217,42 +326,20 @@ static void render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats
         rc_reference_tile(f, y0, y1, rgba, st);
         return;
     }
-    const vol *v = f->v;
     const cam *c = &f->camera;
-    double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3];
-    vol_extent(v, hi);
     coh_reset(&s->coh);
     /* Every ray comes from the camera formula itself, not from the previous ray plus a
      * constant: summed increments drift in the last bits, and a ray that the formula puts
      * exactly in a sample plane (axis-aligned views, data whose values sit on a material
      * boundary) must stay exactly in it, or its material can flip for the whole ray. Along the
      * ray, the plane crossings are still additions (walk.h). */
-    const cls_table *C = f->cls;
     for (int j = y0; j < y1; j++) {
-        double org[3], dir[3];
-        walk_ray r;
         float *row = rgba + (size_t)j * f->width * 4;
+        float *drow = f->depth ? f->depth + (size_t)j * f->width : NULL;
         for (int i = 0; i < f->width; i++) {
+            double org[3], dir[3];
             cam_ray(c, i, j, org, dir);
-            integ I;
-            integ_begin_depth(&I, &f->mats, f->stop_depth);
-            st->rays++;
-            double t0, t1;
-            if (clip_ray(org, dir, lo, hi, &t0, &t1)) {
-                st->rays_hit++;
-                walk_ray_set(&r, org, dir, sp);
-                ray_ctx x = {f, &r, dir, &I, st, s};
-                int stop = 0;
-                if (f->opt.algorithm == RC_FIXED) {
-                    stop = fixed_ray(&x, t0, t1);
-                } else if (clip_ray(org, dir, C->occ_lo, C->occ_hi, &t0, &t1)) {
-                    /* Only the box of the bricks that are not blank can change the pixel. */
-                    stop = rc_coherent_ray(&x, t0, t1);
-                }
-                if (stop) st->early_terminated++;
-            }
-            integ_end(&I, f->opt.background, row + (size_t)i * 4);
-            st->segments += I.segments;
+            render_ray(f, org, dir, row + (size_t)i * 4, drow ? drow + i : NULL, st, s);
         }
     }
 }

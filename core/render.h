@@ -101,8 +101,10 @@ typedef struct rc_frame {
      * CLS_MIXED): 1 when a ray walks its cells. */
     unsigned char slot_kind[MAT_SLOTS];
     unsigned char brick_cells[256];
-    /* RC_COHERENT: the cell classes under these materials' boundaries; borrowed from the caller
-     * (rc_frame_init_shared) or owned (own_cls). NULL for the other algorithms. */
+    /* RC_COHERENT in the modes that use them (rc_uses_classes): the cell classes of cls_model
+     * (rc_traversal_model), borrowed from the caller (rc_frame_init_shared) or owned (own_cls).
+     * NULL otherwise. */
+    mat_set cls_model;
     cls_table *cls;
     int own_cls;
 } rc_frame;
@@ -131,12 +133,18 @@ void rc_stats_add(rc_stats *acc, const rc_stats *s);
 int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                   const rc_options *opt, int width, int height, char err[256]);
 /* The same with the cell classes a caller keeps across frames (a cache per volume and set of
- * boundaries): cls must be cls_matches() for v and mats and outlive the frame; NULL builds the
- * frame's own (what rc_frame_init does). */
+ * boundaries): cls must be cls_matches() for v and rc_traversal_model(mats, opt) and outlive
+ * the frame; NULL builds the frame's own (what rc_frame_init does). */
 int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                          const rc_options *opt, int width, int height, cls_table *cls,
                          char err[256]);
 void rc_frame_destroy(rc_frame *f);
+
+/* 1 when a coherent frame of this mode reads cell classes. */
+int rc_uses_classes(rc_mode mode);
+/* The model whose cell classes a coherent frame reads: the optical model itself, or for the
+ * isosurface the single boundary at iso. A cache of classes is keyed by it. */
+void rc_traversal_model(const mat_set *mats, const rc_options *opt, mat_set *out);
 
 typedef struct rc_scratch rc_scratch;
 rc_scratch *rc_scratch_new(void);

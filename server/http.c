@@ -639,9 +639,11 @@ static void render_start(req_ctx *c) {
     /* The coherent algorithm reads the cell classes, shared through the cache by every frame
      * with the same material boundaries. None to be had (out of memory): the frame builds its
      * own, and says so if that fails too. */
-    if (c->req.opt.algorithm == RC_COHERENT) {
+    if (c->req.opt.algorithm == RC_COHERENT && rc_uses_classes(c->req.opt.mode)) {
         char cerr[256];
-        c->cls = cache_classes(s->cache, c->v, &c->req.mats, cerr);
+        mat_set model;
+        rc_traversal_model(&c->req.mats, &c->req.opt, &model);
+        c->cls = cache_classes(s->cache, c->v, &model, cerr);
     }
     if (job_init(&c->job, c->v, &c->req, s->tile_rows, pool_threads(s->pool), c->cls, err)) {
         render_release(c);

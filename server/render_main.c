@@ -171,10 +171,12 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
     if (out && !req->format_given && format_from_name(out, &fmt) != 0) fmt = REQ_FMT_PNG;
     job j;
     cls_table *cls = NULL;
-    if (classes && req->opt.algorithm == RC_COHERENT) {
+    if (classes && req->opt.algorithm == RC_COHERENT && rc_uses_classes(req->opt.mode)) {
         size_t added, freed;
         char cerr[256];
-        cls = cls_set_acquire(classes, &req->mats, &added, &freed, cerr); /* NULL: own */
+        mat_set model;
+        rc_traversal_model(&req->mats, &req->opt, &model);
+        cls = cls_set_acquire(classes, &model, &added, &freed, cerr); /* NULL: own */
     }
     if (job_init(&j, v, req, tile_rows, pool_threads(p), cls, err)) {
         job_destroy(&j);

@@ -1,0 +1,353 @@
+/* modes.c - the single-value modes of the coherent algorithm: MIP, MinIP, average, isosurface.
+ *
+ * MIP / MinIP: the exact extreme of the trilinear value along the ray, per cell the cubic's
+ * value at the segment's ends and at its derivative's roots. Bricks are walked with the
+ * volume's brick min/max (walk.h at scale VOL_BRICK): a brick that cannot beat the extreme so
+ * far is passed whole, and a cell likewise by its corners; the ray stops once the extreme is the
+ * volume's own.
+ * Average: the exact integral of the cubic over every cell the ray crosses (closed form), a
+ * brick of one value throughout taken whole, divided by the length of the ray's path.
+ * Isosurface: the first root of v(s) - iso, exact: the frame's cell classes are those of the
+ * single boundary iso (rc_traversal_model), so bricks and cells on one side of it are passed by
+ * the brick walk's leaps, a complex cell's cubic is checked by its Bernstein hull and, where it
+ * may cross, planned and solved as the composite path does (split.c).
+ * The fixed-step algorithm's versions (samples at the steps' midpoints) are here too. */
+#include <math.h>
+#include <string.h>
+
+#include "optics.h"
+#include "render_internal.h"
+#include "split.h"
+#include "tf.h"
+
+/* ---- shared pieces ---- */
+
+static size_t brick_index(const vol_bricks *b, const int c[3]) {
+    return ((size_t)c[2] * b->by + c[1]) * b->bx + c[0];
+}
+
+/* The cubic of cell w->c along the ray from parameter w->t. */
+static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic *q) {
+    const walk_ray *r = x->r;
+    double p[3];
+    vol_cell_corners(x->f->v, w->c[0], w->c[1], w->c[2], c);
+    for (int k = 0; k < 3; k++) p[k] = r->p0[k] + w->t * r->v[k] - w->c[k];
+    split_cubic_from_cell(c, p, r->v, q);
+}
+
+/* The cell range of brick bc, and a cell walk over it from t. */
+static void cells_of_brick(const vol *v, const int bc[3], int lo[3], int hi[3]) {
+    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1};
+    for (int k = 0; k < 3; k++) {
+        lo[k] = bc[k] * VOL_BRICK;
+        hi[k] = lo[k] + VOL_BRICK < n[k] ? lo[k] + VOL_BRICK - 1 : n[k] - 1;
+    }
+}
+
+/* ---- MIP and MinIP ---- */
+
+int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
+    const vol *v = x->f->v;
+    const vol_bricks *B = &v->bricks;
+    double top = sign > 0 ? v->vmax : -v->vmin; /* nothing beats the volume's own extreme */
+    int lo[3] = {0, 0, 0}, hi[3] = {B->bx - 1, B->by - 1, B->bz - 1};
+    walk wb;
+    walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
+    for (;;) {
+        int ax = walk_axis(&wb);
+        double te = wb.tn[ax] < t1 ? wb.tn[ax] : t1;
+        size_t bi = brick_index(B, wb.c);
+        double bmax = sign > 0 ? B->max[bi] : -B->min[bi];
+        if (te > wb.t && bmax > sign * *best) {
+            x->st->bricks_complex++;
+            int clo[3], chi[3];
+            cells_of_brick(v, wb.c, clo, chi);
+            walk w;
+            walk_begin(&w, x->r, wb.t, 1.0, clo, chi);
+            for (;;) {
+                int cx = walk_axis(&w);
+                double ce = w.tn[cx] < te ? w.tn[cx] : te;
+                double L = ce - w.t;
+                if (L > 0) {
+                    float c[8];
+                    split_cubic q;
+                    cell_cubic(x, &w, c, &q);
+                    float cm = sign * c[0];
+                    for (int k = 1; k < 8; k++) cm = sign * c[k] > cm ? sign * c[k] : cm;
+                    if (cm > sign * *best) { /* the cell's corners bound it: it may beat best */
+                        x->st->cells_complex++;
+                        double r[2], s[4] = {0, L};
+                        int n = 2 + split_quadratic_roots(q.c1, 2 * q.c2, 3 * q.c3, 0, L, r);
+                        if (n > 2) s[2] = r[0];
+                        if (n > 3) s[3] = r[1];
+                        for (int i = 0; i < n; i++) {
+                            double val = split_eval(&q, s[i]);
+                            if (sign * val > sign * *best) *best = val;
+                        }
+                    } else {
+                        x->st->cells_blank++;
+                    }
+                }
+                if (ce >= te || !walk_next(&w, cx)) break;
+            }
+            if (sign * *best >= top) return 1; /* the rest cannot change it */
+        } else if (te > wb.t) {
+            x->st->bricks_skipped++;
+        }
+        if (te >= t1 || !walk_next(&wb, ax)) return 0;
+    }
+}
+
+/* ---- average ---- */
+
+double rc_integral_ray(ray_ctx *x, double t0, double t1) {
+    const vol *v = x->f->v;
+    const vol_bricks *B = &v->bricks;
+    int lo[3] = {0, 0, 0}, hi[3] = {B->bx - 1, B->by - 1, B->bz - 1};
+    double sum = 0;
+    walk wb;
+    walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
+    for (;;) {
+        int ax = walk_axis(&wb);
+        double te = wb.tn[ax] < t1 ? wb.tn[ax] : t1;
+        size_t bi = brick_index(B, wb.c);
+        if (te > wb.t && B->min[bi] == B->max[bi]) {
+            x->st->bricks_uniform++;
+            sum += (double)B->min[bi] * (te - wb.t);
+        } else if (te > wb.t) {
+            x->st->bricks_complex++;
+            int clo[3], chi[3];
+            cells_of_brick(v, wb.c, clo, chi);
+            walk w;
+            walk_begin(&w, x->r, wb.t, 1.0, clo, chi);
+            for (;;) {
+                int cx = walk_axis(&w);
+                double ce = w.tn[cx] < te ? w.tn[cx] : te;
+                double L = ce - w.t;
+                if (L > 0) {
+                    float c[8];
+                    split_cubic q;
+                    cell_cubic(x, &w, c, &q);
+                    x->st->cells_complex++;
+                    sum += L * (q.c0 + L * (q.c1 / 2 + L * (q.c2 / 3 + L * q.c3 / 4)));
+                }
+                if (ce >= te || !walk_next(&w, cx)) break;
+            }
+        }
+        if (te >= t1 || !walk_next(&wb, ax)) return sum;
+    }
+}
+
+/* ---- isosurface ---- */
+
+/* The first crossing of the cubic q of the cell at w (length L) with the model's single
+ * boundary, or NaN. */
+static double iso_cell(ray_ctx *x, const walk *w, double L) {
+    const mat_set *ms = &x->f->cls_model;
+    float c[8];
+    split_cubic q;
+    cell_cubic(x, w, c, &q);
+    x->st->cells_complex++;
+    int slot;
+    if (split_one_slot(&q, L, ms, &slot)) return NAN;
+    split_plan plan;
+    if (split_plan_make(&q, L, ms, &plan) == 0) return NAN;
+    split_plan one = plan;
+    one.n = 1; /* the first crossing only */
+    double s;
+    split_solve(&q, ms, &one, NULL, &s);
+    x->st->splits_computed++;
+    return w->t + s;
+}
+
+double rc_iso_ray(ray_ctx *x, double t0, double t1) {
+    const cls_table *C = x->f->cls;
+    const vol *v = x->f->v;
+    int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
+    unsigned char tmp[CLS_CELLS];
+    walk wb;
+    walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
+    for (;;) {
+        int ax = walk_axis(&wb);
+        double te = wb.tn[ax] < t1 ? wb.tn[ax] : t1;
+        if (te > wb.t) {
+            size_t bi = brick_index(&v->bricks, wb.c);
+            if (C->brick[bi] == CLS_MIXED) {
+                x->st->bricks_complex++;
+                const unsigned char *cells = cls_brick_cells((cls_table *)C, bi, tmp);
+                int clo[3], chi[3];
+                cells_of_brick(v, wb.c, clo, chi);
+                walk w;
+                walk_begin(&w, x->r, wb.t, 1.0, clo, chi);
+                for (;;) {
+                    int cx = walk_axis(&w);
+                    double ce = w.tn[cx] < te ? w.tn[cx] : te;
+                    if (ce > w.t) {
+                        if (cells[cls_cell_index(w.c[0], w.c[1], w.c[2])] == CLS_MIXED) {
+                            double h = iso_cell(x, &w, ce - w.t);
+                            if (!isnan(h)) return h;
+                        } else {
+                            x->st->cells_blank++;
+                        }
+                    }
+                    if (ce >= te || !walk_next(&w, cx)) break;
+                }
+            } else {
+                /* One side of the surface throughout: its distance leaps over the bricks
+                 * around it that are too. */
+                x->st->bricks_skipped++;
+                int d = C->dist[bi];
+                if (d >= 2) {
+                    double tx = INFINITY;
+                    for (int k = 0; k < 3; k++) {
+                        if (x->r->v[k] == 0) continue;
+                        int face = x->r->v[k] > 0 ? wb.c[k] + d : wb.c[k] - d + 1;
+                        double tk = face * (double)VOL_BRICK * x->r->inv[k] + x->r->phase[k];
+                        if (tk < tx) tx = tk;
+                    }
+                    if (tx >= t1) return NAN;
+                    if (tx > te) {
+                        x->st->bricks_leaps++;
+                        walk_begin(&wb, x->r, tx, VOL_BRICK, lo, hi);
+                        continue;
+                    }
+                }
+            }
+        }
+        if (te >= t1 || !walk_next(&wb, ax)) return NAN;
+    }
+}
+
+/* ---- colours of the single-value modes ---- */
+
+void rc_value_pixel(const rc_frame *f, double v, float out[4]) {
+    const float *bg = f->opt.background;
+    if (isnan(v)) {
+        memcpy(out, bg, 4 * sizeof(float));
+        return;
+    }
+    float rgb[3];
+    double w, a;
+    optics_at(&f->mats, mat_slot_d(&f->mats, v), v, 1, rgb, &w, &a);
+    for (int k = 0; k < 3; k++) out[k] = (float)(rgb[k] * a + (1 - a) * bg[k]);
+    out[3] = (float)(1 - (1 - a) * (1 - bg[3]));
+}
+
+void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], double t,
+                  float out[4]) {
+    const mat_set *ms = &f->mats;
+    float rgb[3] = {1, 1, 1};
+    if (ms->nb > 0) {
+        int k = mat_slot_d(ms, f->opt.iso);
+        if (ms->slot_mat[k] != MAT_GAP) {
+            double w;
+            optics_at(ms, k, f->opt.iso, 1, rgb, &w, NULL);
+        }
+    }
+    if (f->opt.shading.on) {
+        const vol *v = f->v;
+        int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, c[3];
+        double p[3], G[8][3], g[3];
+        for (int k = 0; k < 3; k++) {
+            double q = r->p0[k] + t * r->v[k];
+            c[k] = walk_floor(q);
+            c[k] = c[k] < 0 ? 0 : c[k] > n[k] - 1 ? n[k] - 1 : c[k];
+            p[k] = q - c[k];
+            p[k] = p[k] < 0 ? 0 : p[k] > 1 ? 1 : p[k];
+        }
+        optics_cell_gradients(v, c, G);
+        optics_gradient(G, p, g);
+        double l[3] = {-dir[0], -dir[1], -dir[2]};
+        optics_shade(&f->opt.shading, g, l, rgb, rgb);
+    }
+    out[0] = rgb[0], out[1] = rgb[1], out[2] = rgb[2], out[3] = 1;
+}
+
+/* ---- the fixed-step versions ---- */
+
+/* The trilinear value and, if G is not NULL, the gradient at grid point q (clamped into the
+ * volume). */
+static double fixed_sample(const vol *v, const double q[3], double g[3]) {
+    int n[3] = {v->nx, v->ny, v->nz}, c[3];
+    double fr[3];
+    for (int k = 0; k < 3; k++) {
+        double qk = q[k] < 0 ? 0 : q[k] > n[k] ? n[k] : q[k];
+        int fl = walk_floor(qk);
+        int i = fl < 0 ? 0 : fl > n[k] - 2 ? n[k] - 2 : fl;
+        c[k] = i;
+        fr[k] = q[k] - i;
+        fr[k] = fr[k] < 0 ? 0 : fr[k] > 1 ? 1 : fr[k];
+    }
+    float s[8];
+    vol_cell_corners(v, c[0], c[1], c[2], s);
+    if (g) {
+        double G[8][3];
+        optics_cell_gradients(v, c, G);
+        optics_gradient(G, fr, g);
+    }
+    double x = fr[0], y = fr[1], z = fr[2];
+    double a = s[0] + x * (s[1] - s[0]), b = s[2] + x * (s[3] - s[2]);
+    double d = s[4] + x * (s[5] - s[4]), e = s[6] + x * (s[7] - s[6]);
+    double ab = a + y * (b - a), de = d + y * (e - d);
+    return ab + z * (de - ab);
+}
+
+int rc_fixed_ray(ray_ctx *x, double t0, double t1, double *value) {
+    const rc_frame *f = x->f;
+    const vol *v = f->v;
+    const mat_set *ms = &f->mats;
+    double step = f->opt.step, nsteps = ceil((t1 - t0) / step);
+    rc_mode mode = f->opt.mode;
+    int vary = f->opt.shading.on || ms->ngrad > 0;
+    double best = mode == RC_MODE_MINIP ? INFINITY : -INFINITY, sum = 0, prev = NAN, tprev = 0;
+    for (double k = 0; k < nsteps; k++) {
+        double ta = t0 + k * step, tb = ta + step < t1 ? ta + step : t1;
+        double tm = 0.5 * (ta + tb), q[3], g[3];
+        for (int a = 0; a < 3; a++) q[a] = x->r->p0[a] + tm * x->r->v[a];
+        x->st->samples++;
+        int need_g = mode == RC_MODE_COMPOSITE && vary;
+        double val = fixed_sample(v, q, need_g ? g : NULL);
+        switch (mode) {
+        case RC_MODE_MIP:
+            best = val > best ? val : best;
+            break;
+        case RC_MODE_MINIP:
+            best = val < best ? val : best;
+            break;
+        case RC_MODE_AVERAGE:
+            sum += val * (tb - ta);
+            break;
+        case RC_MODE_ISO:
+            /* The first pair of samples on two sides: linear between them. */
+            if (!isnan(prev) && (prev <= f->opt.iso) != (val <= f->opt.iso)) {
+                *value = tprev + (tm - tprev) * (f->opt.iso - prev) / (val - prev);
+                return 1;
+            }
+            prev = val, tprev = tm;
+            break;
+        default: {
+            int slot = mat_slot_d(ms, val), m = ms->slot_mat[slot];
+            if (!vary && m != MAT_RAMP) {
+                if (integ_add(x->I, m, tb - ta)) return 1;
+                break;
+            }
+            float rgb[3];
+            double w, gf = 1;
+            if (ms->ngrad) gf = tf_gradient_factor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
+            optics_at(ms, slot, val, gf, rgb, &w, NULL);
+            if (f->opt.shading.on) {
+                double l[3] = {-x->dir[0], -x->dir[1], -x->dir[2]};
+                optics_shade(&f->opt.shading, g, l, rgb, rgb);
+            }
+            double tau = w * (tb - ta), a = -expm1(-tau);
+            double e[3] = {a * rgb[0], a * rgb[1], a * rgb[2]};
+            if (integ_part(x->I, tau, e)) return 1;
+            break;
+        }
+        }
+    }
+    if (mode == RC_MODE_MIP || mode == RC_MODE_MINIP) *value = isinf(best) ? NAN : best;
+    if (mode == RC_MODE_AVERAGE) *value = t1 > t0 ? sum / (t1 - t0) : NAN;
+    if (mode == RC_MODE_ISO) *value = NAN;
+    return 0;
+}
