@@ -33,8 +33,8 @@ typedef struct cell_at {
  * A piece of a cell segment lies in one slot, where the colour and opacity are smooth functions
  * of the value (a transfer function is linear in it there), but they vary along the ray: with
  * the value (a ramp), the gradient (shading, gradient opacity), or both. It is integrated by
- * 3-point Gauss-Legendre on parts of optical depth at most PIECE_TAU (and, when shading, at
- * most PIECE_LEN world units long): the part's optical depth from the nodes' extinctions, the
+ * 3-point Gauss-Legendre on parts of optical depth at most PIECE_TAU (and, with shading or
+ * gradient opacity, at most PIECE_LEN world units long and refined adaptively, see adapt()): the part's optical depth from the nodes' extinctions, the
  * attenuation up to each node from the quadratic through them, and the emitted light
  * sum_j W_j c_j w_j e^(-tau_j). The integrand is smooth, so the error falls as the part's size
  * to the sixth power; the bounds below keep a pixel's error far below 1/255 (tests/test_modes.c
@@ -83,35 +83,64 @@ static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *
     }
 }
 
+/* 3-point Gauss-Legendre on the part [a, a + h]: its optical depth and emitted light. */
+typedef struct part_sum {
+    double tau, e[3];
+} part_sum;
+
+static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
+                    const double (*G)[3]) {
+    float c[3][3];
+    double w[3];
+    for (int j = 0; j < 3; j++) piece_node(x, ca, k, q, a + GL_U[j] * h, G, c[j], &w[j]);
+    part_sum p = {h * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]), {0, 0, 0}};
+    for (int j = 0; j < 3; j++) {
+        double tj = h * (GL_M[j][0] * w[0] + GL_M[j][1] * w[1] + GL_M[j][2] * w[2]);
+        double kj = h * GL_W[j] * w[j] * exp(-tj);
+        p.e[0] += kj * c[j][0], p.e[1] += kj * c[j][1], p.e[2] += kj * c[j][2];
+    }
+    return p;
+}
+
+/* Shaded or gradient-weighted parts: the shaded colour and the gradient factor are not smooth
+ * everywhere (|n.l| at silhouettes, the clamp at 1, the factor's kinks, the normal where the
+ * gradient vanishes), so a part is checked against its two halves and split while they
+ * disagree by more than PIECE_ADAPT_TOL (in optical depth and in light; the halves' sum, the
+ * more accurate, is what is kept), to PIECE_DEPTH levels. */
+#define PIECE_ADAPT_TOL 1e-5
+#define PIECE_DEPTH     8
+
+static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
+                 const double (*G)[3], part_sum whole, int depth) {
+    part_sum l = gl3(x, ca, k, q, a, h / 2, G), r = gl3(x, ca, k, q, a + h / 2, h / 2, G);
+    double tl = exp(-l.tau), dmax = fabs(l.tau + r.tau - whole.tau);
+    for (int c = 0; c < 3; c++) {
+        double d = fabs(l.e[c] + tl * r.e[c] - whole.e[c]);
+        dmax = d > dmax ? d : dmax;
+    }
+    if (depth >= PIECE_DEPTH || dmax <= PIECE_ADAPT_TOL)
+        return integ_part(x->I, l.tau, l.e) || integ_part(x->I, r.tau, r.e);
+    return adapt(x, ca, k, q, a, h / 2, G, l, depth + 1) ||
+           adapt(x, ca, k, q, a + h / 2, h / 2, G, r, depth + 1);
+}
+
 /* The varying piece [sa, sb] of a cell segment in slot k. Returns 1 when the ray terminated. */
 static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa, double sb) {
     const rc_frame *f = x->f;
     double L = sb - sa;
     if (!(L > 0)) return 0;
     const double(*G)[3] = f->opt.shading.on || f->mats.ngrad ? cell_gradients(x, ca) : NULL;
-    float c[3][3];
-    double w[3];
-    for (int j = 0; j < 3; j++) piece_node(x, ca, k, q, sa + GL_U[j] * L, G, c[j], &w[j]);
-    double tau = L * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]);
+    part_sum p = gl3(x, ca, k, q, sa, L, G);
     int n = 1;
-    if (tau > PIECE_TAU) n = (int)ceil(tau / PIECE_TAU);
+    if (p.tau > PIECE_TAU) n = (int)ceil(p.tau / PIECE_TAU);
     if (G && L > PIECE_LEN * n) n = (int)ceil(L / PIECE_LEN);
     if (n > 4096) n = 4096; /* a bound on the work; tau per part is then tau / 4096 */
     x->st->pieces++;
     double h = L / n;
     for (int part = 0; part < n; part++) {
-        if (n > 1) {
-            for (int j = 0; j < 3; j++)
-                piece_node(x, ca, k, q, sa + (part + GL_U[j]) * h, G, c[j], &w[j]);
-            tau = h * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]);
-        }
-        double e[3] = {0, 0, 0};
-        for (int j = 0; j < 3; j++) {
-            double tj = h * (GL_M[j][0] * w[0] + GL_M[j][1] * w[1] + GL_M[j][2] * w[2]);
-            double kj = h * GL_W[j] * w[j] * exp(-tj);
-            e[0] += kj * c[j][0], e[1] += kj * c[j][1], e[2] += kj * c[j][2];
-        }
-        if (integ_part(x->I, tau, e)) return 1;
+        if (n > 1) p = gl3(x, ca, k, q, sa + part * h, h, G);
+        if (G ? adapt(x, ca, k, q, sa + part * h, h, G, p, 0) : integ_part(x->I, p.tau, p.e))
+            return 1;
     }
     return 0;
 }

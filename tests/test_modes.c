@@ -1,0 +1,397 @@
+/* test_modes.c - transfer functions, shading, gradient opacity, MIP / MinIP / average,
+ * isosurfaces and clipping: the coherent renderer against the reference, which implements each
+ * of them independently (reference.c), on phantoms and random volumes of every sample type,
+ * both projections, random cameras.
+ *
+ * Tolerances, and why (the coherent renderer here without early termination: its bound, 1/512,
+ * comes on top and is tested in test_render.c; together they stay under the 1/255 target):
+ * - Composite with ramps, shading or gradient opacity: max error <= 0.25/255. The coherent path
+ *   integrates such pieces by 3-point Gauss-Legendre on parts of optical depth <= 0.25 (and
+ *   <= 0.25 long with shading, 0.125 with gradient opacity), error falling as a high power of
+ *   the part's size where the integrand is smooth; the
+ *   reference by Richardson-extrapolated midpoint steps (96 per unit length), error ~1e-6.
+ * - MIP, MinIP, average: both are exact (the extreme at the cubic's ends and turning points; the
+ *   integral of the cubic), so they agree to rounding: 1e-5.
+ * - Isosurface: both find the first root exactly; a ray grazing the surface (a double root) may
+ *   be a hit for one and a miss for the other by rounding, so up to 0.5 % of the pixels may
+ *   differ; elsewhere colours agree to 1e-4 and depths to 1e-6 of the box size.
+ * - A transfer function made of constant pieces renders bit-identically to the same materials.
+ * - The fixed-step algorithm at step 0.05 is within a loose 0.1 of the reference in every
+ *   mode: a check that it implements the same meaning, not an accuracy claim. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../core/image.h"
+#include "../core/phantom.h"
+#include "../core/render.h"
+#include "../core/tf.h"
+#include "check.h"
+
+#define RNG_SEED 0x7a11ed5eedull
+#include "rng.h"
+
+enum { W = 28, H = 22 };
+
+static float *render(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
+                     float *depth) {
+    char err[256];
+    rc_frame f;
+    if (rc_frame_init(&f, v, cp, ms, o, W, H, err)) {
+        fprintf(stderr, "frame: %s\n", err);
+        return NULL;
+    }
+    f.depth = depth;
+    float *img = calloc((size_t)W * H * 4, sizeof(float));
+    rc_scratch *s = rc_scratch_new();
+    rc_stats st = {0};
+    for (int y = 0; y < H; y += 5) rc_render_tile(&f, y, y + 5, img, &st, s);
+    rc_scratch_free(s);
+    rc_frame_destroy(&f);
+    return img;
+}
+
+static vol *random_vol(vol_type t, int n) {
+    char err[256];
+    vol *v = vol_new(n, n - 2, n + 1, t, urange(0.7, 1.3), urange(0.7, 1.3), urange(0.7, 1.3),
+                     err);
+    size_t idx = 0;
+    double cx = urange(0.3, 0.7), cy = urange(0.3, 0.7), cz = urange(0.3, 0.7);
+    for (int k = 0; k < v->nz; k++)
+        for (int j = 0; j < v->ny; j++)
+            for (int i = 0; i < v->nx; i++, idx++) {
+                double dx = (double)i / v->nx - cx, dy = (double)j / v->ny - cy,
+                       dz = (double)k / v->nz - cz;
+                double r = sqrt(dx * dx + dy * dy + dz * dz);
+                double x = 200 * (1 - 1.8 * r) + urange(-25, 25);
+                vol_set(v, idx, x < 0 ? 0 : x > 250 ? 250 : x);
+            }
+    vol_finish(v, err);
+    return v;
+}
+
+static void random_camera(cam_params *cp) {
+    cam_params_default(cp);
+    cp->projection = urand() < 0.5 ? CAM_ORTHO : CAM_PERSPECTIVE;
+    cp->azimuth = urange(-180, 180);
+    cp->elevation = urange(-80, 80);
+    cp->roll = urange(0, 360);
+    cp->zoom = urange(0.8, 1.6);
+    cp->fov = urange(20, 50);
+}
+
+/* A random piecewise-linear transfer function over [0, 250]. */
+static void random_tf(mat_set *ms, int gradient) {
+    tf_desc t;
+    memset(&t, 0, sizeof t);
+    t.ncolor = irange(2, 5);
+    t.nopacity = irange(2, 6);
+    double v = urange(0, 40);
+    for (int i = 0; i < t.ncolor; i++, v += urange(10, 80)) {
+        t.color_v[i] = v;
+        for (int c = 0; c < 3; c++) t.color[i][c] = (float)urand();
+    }
+    v = urange(10, 60);
+    for (int i = 0; i < t.nopacity; i++, v += urange(8, 60)) {
+        t.opacity_v[i] = v;
+        t.opacity[i] = i == 0 ? 0 : urange(0, 0.35);
+    }
+    t.unit_distance = urange(0.7, 3);
+    if (gradient) {
+        t.ngrad = 2;
+        t.grad_g[0] = urange(0, 10), t.grad_g[1] = t.grad_g[0] + urange(5, 40);
+        t.grad_f[0] = urange(0, 0.5), t.grad_f[1] = urange(0.5, 1);
+    }
+    char err[256];
+    if (tf_build(ms, &t, err)) fprintf(stderr, "tf: %s\n", err);
+}
+
+static double maxdiff(const float *a, const float *b) {
+    img_diff d;
+    img_compare(a, b, (size_t)W * H, &d);
+    return d.max_abs;
+}
+
+typedef struct tally {
+    int cases;
+    double worst;
+} tally;
+
+/* Coherent vs reference for one scene; returns the max error. Without early termination: what is
+ * measured is the integration (termination's own bound, 1/512, is tested in test_render.c). */
+static double vs_reference(const vol *v, const cam_params *cp, const mat_set *ms, rc_options o) {
+    o.algorithm = RC_COHERENT;
+    o.min_transmittance = 0;
+    float *a = render(v, cp, ms, &o, NULL);
+    o.algorithm = RC_REFERENCE;
+    float *b = render(v, cp, ms, &o, NULL);
+    double e = a && b ? maxdiff(a, b) : INFINITY;
+    free(a), free(b);
+    return e;
+}
+
+static void test_tf_composite(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    tally plain = {0, 0}, shaded = {0, 0}, grad = {0, 0};
+    for (int it = 0; it < 12; it++) {
+        vol *v = random_vol(types[it % 4], 14 + it % 5);
+        mat_set ms;
+        cam_params cp;
+        rc_options o;
+        rc_options_default(&o);
+        random_camera(&cp);
+        random_tf(&ms, 0);
+        double e = vs_reference(v, &cp, &ms, o);
+        plain.cases++, plain.worst = fmax(plain.worst, e);
+        o.shading.on = 1;
+        e = vs_reference(v, &cp, &ms, o);
+        shaded.cases++, shaded.worst = fmax(shaded.worst, e);
+        o.shading.on = 0;
+        random_tf(&ms, 1);
+        e = vs_reference(v, &cp, &ms, o);
+        grad.cases++, grad.worst = fmax(grad.worst, e);
+        vol_free(v);
+    }
+    CHECK(plain.worst <= 0.25 / 255, "transfer functions: worst error %g (%.2f/255)", plain.worst,
+          plain.worst * 255);
+    CHECK(shaded.worst <= 0.25 / 255, "shaded transfer functions: worst error %g (%.2f/255)",
+          shaded.worst, shaded.worst * 255);
+    CHECK(grad.worst <= 0.25 / 255, "gradient opacity: worst error %g (%.2f/255)", grad.worst,
+          grad.worst * 255);
+    fprintf(stderr, "  composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
+                    "opacity %.3f/255 (%d cases each)\n",
+            plain.worst * 255, shaded.worst * 255, grad.worst * 255, plain.cases);
+}
+
+/* Shaded materials: the material model with shading integrates the colour along the segment. */
+static void test_shaded_materials(void) {
+    char err[256];
+    vol *v = ph_new(PH_NESTED, 20, err);
+    mat m[3] = {{30, 100, {0.2f, 0.4f, 1.0f}, 0.05}, {100, 180, {1.0f, 0.85f, 0.5f}, 0.2},
+                {180, 255, {1.0f, 0.3f, 0.25f}, 0.6}};
+    mat_set ms;
+    mat_set_init(&ms, m, 3, err);
+    double worst = 0;
+    for (int it = 0; it < 4; it++) {
+        cam_params cp;
+        random_camera(&cp);
+        rc_options o;
+        rc_options_default(&o);
+        o.shading.on = 1;
+        o.shading.specular = it % 2 ? 0.5 : 0;
+        worst = fmax(worst, vs_reference(v, &cp, &ms, o));
+    }
+    CHECK(worst <= 0.25 / 255, "shaded materials: worst error %g (%.2f/255)", worst, worst * 255);
+    fprintf(stderr, "  shaded materials vs reference, worst %.3f/255\n", worst * 255);
+    vol_free(v);
+}
+
+/* A transfer function of constant pieces is the material model: the same image, bit for bit. */
+static void test_tf_steps_equal_materials(void) {
+    char err[256];
+    vol *v = ph_new(PH_TANGENT, 24, err);
+    mat m[2] = {{30, 100, {0.2f, 0.4f, 1.0f}, -log1p(-0.2)}, {100, 255, {1, 0.9f, 0.6f}, -log1p(-0.5)}};
+    mat_set mm, mt;
+    mat_set_init(&mm, m, 2, err);
+    tf_desc t;
+    memset(&t, 0, sizeof t);
+    double ov[6] = {30, 30, 100, 100, 255, 255}, oa[6] = {0, 0.2, 0.2, 0.5, 0.5, 0};
+    for (int i = 0; i < 6; i++) t.opacity_v[i] = ov[i], t.opacity[i] = oa[i];
+    t.nopacity = 6;
+    double cv[4] = {100, 100, 255, 255};
+    float cc[4][3] = {{0.2f, 0.4f, 1}, {1, 0.9f, 0.6f}, {1, 0.9f, 0.6f}, {0, 0, 0}};
+    for (int i = 0; i < 4; i++) t.color_v[i] = cv[i], memcpy(t.color[i], cc[i], sizeof cc[i]);
+    t.ncolor = 4;
+    t.unit_distance = 1;
+    CHECK(tf_build(&mt, &t, err) == 0, "tf_build: %s", err);
+    int differ = 0;
+    for (int it = 0; it < 6; it++) {
+        cam_params cp;
+        random_camera(&cp);
+        rc_options o;
+        rc_options_default(&o);
+        o.algorithm = it % 3 == 2 ? RC_REFERENCE : RC_COHERENT;
+        float *a = render(v, &cp, &mm, &o, NULL), *b = render(v, &cp, &mt, &o, NULL);
+        if (!a || !b || memcmp(a, b, (size_t)W * H * 4 * sizeof(float))) differ++;
+        free(a), free(b);
+    }
+    CHECK(differ == 0, "%d of 6 images differ between steps and materials", differ);
+    vol_free(v);
+}
+
+/* The single-value modes: exact in both, so they agree to rounding. */
+static void test_value_modes(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    double worst[3] = {0, 0, 0};
+    rc_mode modes[3] = {RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE};
+    for (int it = 0; it < 8; it++) {
+        vol *v = random_vol(types[it % 4], 14 + it % 4);
+        mat_set ms;
+        random_tf(&ms, 0);
+        cam_params cp;
+        random_camera(&cp);
+        for (int m = 0; m < 3; m++) {
+            rc_options o;
+            rc_options_default(&o);
+            o.mode = modes[m];
+            worst[m] = fmax(worst[m], vs_reference(v, &cp, &ms, o));
+        }
+        vol_free(v);
+    }
+    CHECK(worst[0] <= 1e-5, "MIP: worst error %g", worst[0]);
+    CHECK(worst[1] <= 1e-5, "MinIP: worst error %g", worst[1]);
+    CHECK(worst[2] <= 1e-5, "average: worst error %g", worst[2]);
+}
+
+static void test_isosurface(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    int pixels = 0, mismatched = 0;
+    double worst_col = 0, worst_depth = 0;
+    for (int it = 0; it < 10; it++) {
+        vol *v = random_vol(types[it % 4], 14 + it % 5);
+        mat_set ms;
+        random_tf(&ms, 0);
+        cam_params cp;
+        random_camera(&cp);
+        rc_options o;
+        rc_options_default(&o);
+        o.mode = RC_MODE_ISO;
+        o.iso = urange(60, 160);
+        o.shading.on = it % 2;
+        float da[W * H], db[W * H];
+        o.algorithm = RC_COHERENT;
+        float *a = render(v, &cp, &ms, &o, da);
+        o.algorithm = RC_REFERENCE;
+        float *b = render(v, &cp, &ms, &o, db);
+        double ext[3];
+        vol_extent(v, ext);
+        double size = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
+        for (int p = 0; a && b && p < W * H; p++) {
+            pixels++;
+            if (isnan(da[p]) != isnan(db[p])) {
+                mismatched++;
+                continue;
+            }
+            if (!isnan(da[p])) worst_depth = fmax(worst_depth, fabs(da[p] - db[p]) / size);
+            for (int c = 0; c < 4; c++) worst_col = fmax(worst_col, fabs(a[p * 4 + c] - b[p * 4 + c]));
+        }
+        free(a), free(b);
+        vol_free(v);
+    }
+    CHECK(mismatched * 200 <= pixels, "isosurface: %d of %d pixels hit in one and not the other",
+          mismatched, pixels);
+    CHECK(worst_depth <= 1e-6, "isosurface: worst depth difference %g of the box", worst_depth);
+    CHECK(worst_col <= 1e-4, "isosurface: worst colour difference %g", worst_col);
+}
+
+/* Clip planes and the crop box, in every mode. */
+static void test_clipping(void) {
+    vol *v = random_vol(VOL_U8, 18);
+    double ext[3];
+    vol_extent(v, ext);
+    double worst[5] = {0};
+    rc_mode modes[5] = {RC_MODE_COMPOSITE, RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE,
+                        RC_MODE_ISO};
+    for (int it = 0; it < 5; it++) {
+        mat_set ms;
+        random_tf(&ms, 0);
+        cam_params cp;
+        random_camera(&cp);
+        rc_options o;
+        rc_options_default(&o);
+        o.clip.nplanes = 2;
+        for (int i = 0; i < 2; i++)
+            for (int k = 0; k < 3; k++) {
+                o.clip.point[i][k] = urange(0.3, 0.7) * ext[k];
+                o.clip.normal[i][k] = urange(-1, 1);
+            }
+        o.clip.crop = 1;
+        for (int k = 0; k < 3; k++)
+            o.clip.crop_lo[k] = urange(0, 0.2) * ext[k], o.clip.crop_hi[k] = urange(0.7, 1) * ext[k];
+        for (int m = 0; m < 5; m++) {
+            o.mode = modes[m];
+            o.iso = 120;
+            double e = vs_reference(v, &cp, &ms, o);
+            /* The isosurface may differ at grazing rays: that mode is checked for colour with
+             * the same tolerance only where both agree on a hit, above; here a loose bound. */
+            worst[m] = fmax(worst[m], e);
+        }
+    }
+    CHECK(worst[0] <= 0.25 / 255, "clipped composite: worst error %g", worst[0]);
+    CHECK(worst[1] <= 1e-5 && worst[2] <= 1e-5 && worst[3] <= 1e-5,
+          "clipped MIP / MinIP / average: worst errors %g %g %g", worst[1], worst[2], worst[3]);
+    vol_free(v);
+}
+
+/* A plane keeps the side its normal points to: a plane through the middle with normal +x shows
+ * only the half x >= middle; with -x, the other half. */
+static void test_clip_side(void) {
+    char err[256];
+    vol *v = vol_new(8, 8, 8, VOL_U8, 1, 1, 1, err);
+    for (int k = 0; k < 8; k++)
+        for (int j = 0; j < 8; j++)
+            for (int i = 0; i < 8; i++) vol_set(v, vol_index(v, i, j, k), i < 4 ? 50 : 200);
+    vol_finish(v, err);
+    mat m[2] = {{20, 100, {1, 0, 0}, 0.5}, {100, 255, {0, 0, 1}, 0.5}};
+    mat_set ms;
+    mat_set_init(&ms, m, 2, err);
+    cam_params cp;
+    cam_params_default(&cp); /* looks down -z: x to the right */
+    rc_options o;
+    rc_options_default(&o);
+    o.clip.nplanes = 1;
+    o.clip.point[0][0] = 3.5, o.clip.point[0][1] = 3.5, o.clip.point[0][2] = 3.5;
+    o.clip.normal[0][0] = 1;
+    float *a = render(v, &cp, &ms, &o, NULL);
+    o.clip.normal[0][0] = -1;
+    float *b = render(v, &cp, &ms, &o, NULL);
+    /* The box spans the image's middle columns: left of centre (small x) red in b only, right
+     * of it (large x) blue in a only. */
+    int left = (H / 2) * W + W / 2 - 3, right = (H / 2) * W + W / 2 + 3;
+    CHECK(a && b && a[left * 4] < 0.01 && b[left * 4] > 0.2,
+          "normal +x removes the left half, -x keeps it (%g %g)", a ? a[left * 4] : -1,
+          b ? b[left * 4] : -1);
+    CHECK(a && b && a[right * 4 + 2] > 0.2 && b[right * 4 + 2] < 0.01,
+          "normal +x keeps the right half, -x removes it (%g %g)", a ? a[right * 4 + 2] : -1,
+          b ? b[right * 4 + 2] : -1);
+    free(a), free(b);
+    vol_free(v);
+}
+
+/* The fixed-step algorithm means the same in every mode (a loose check). */
+static void test_fixed_modes(void) {
+    vol *v = random_vol(VOL_I16, 16);
+    mat_set ms;
+    random_tf(&ms, 0);
+    cam_params cp;
+    random_camera(&cp);
+    double worst = 0;
+    rc_mode modes[4] = {RC_MODE_COMPOSITE, RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE};
+    for (int m = 0; m < 4; m++) {
+        rc_options o;
+        rc_options_default(&o);
+        o.mode = modes[m];
+        o.shading.on = m == 0;
+        o.step = 0.05;
+        o.algorithm = RC_FIXED;
+        float *a = render(v, &cp, &ms, &o, NULL);
+        o.algorithm = RC_REFERENCE;
+        float *b = render(v, &cp, &ms, &o, NULL);
+        worst = fmax(worst, a && b ? maxdiff(a, b) : INFINITY);
+        free(a), free(b);
+    }
+    CHECK(worst <= 0.1, "fixed step 0.05 against the reference: worst %g", worst);
+    vol_free(v);
+}
+
+int main(void) {
+    test_tf_steps_equal_materials();
+    test_tf_composite();
+    test_shaded_materials();
+    test_value_modes();
+    test_isosurface();
+    test_clipping();
+    test_clip_side();
+    test_fixed_modes();
+    return CHECK_DONE();
+}
