@@ -67,6 +67,14 @@ int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows
     size_t npx = (size_t)r->width * (size_t)r->height; /* <= REQ_MAX_PIXELS: no overflow */
     j->nthreads = pool_threads > 0 ? pool_threads : 1;
     j->rgba = malloc(npx * 4 * sizeof(float));
+    if (r->opt.mode == RC_MODE_ISO) {
+        j->depth = malloc(npx * sizeof(float));
+        if (!j->depth) {
+            snprintf(err, 256, "out of memory for a %dx%d depth image", r->width, r->height);
+            return -1;
+        }
+        j->frame.depth = j->depth;
+    }
     j->tile_stats = calloc((size_t)j->ntiles, sizeof *j->tile_stats);
     j->tile_ms = calloc((size_t)j->ntiles, sizeof *j->tile_ms);
     j->tile_cpu_ms = calloc((size_t)j->ntiles, sizeof *j->tile_cpu_ms);
@@ -84,6 +92,7 @@ int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows
 void job_destroy(job *j) {
     rc_frame_destroy(&j->frame);
     free(j->rgba);
+    free(j->depth);
     free(j->tile_stats);
     free(j->tile_ms);
     free(j->tile_cpu_ms);
