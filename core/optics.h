@@ -67,6 +67,22 @@ static inline void optics_gradient(const double g[8][3], const double p[3], doub
     }
 }
 
+/* x^p for x in [0, 1]: by squaring when p is a whole number (the usual specular powers), which
+ * is exact to rounding and several times cheaper than pow. */
+static inline double optics_pow(double x, double p) {
+    if (p == (double)(int)p && p >= 1 && p <= 256) {
+        int e = (int)p;
+        double r = 1, b = x;
+        while (e) {
+            if (e & 1) r *= b;
+            b *= b;
+            e >>= 1;
+        }
+        return r;
+    }
+    return pow(x, p);
+}
+
 /* Blinn-Phong with a headlight along unit direction l (toward the eye): colour c shaded by the
  * gradient g into out, each component clamped to [0, 1]. A zero gradient is lit head-on. */
 static inline void optics_shade(const rc_shading *sh, const double g[3], const double l[3],
@@ -75,7 +91,7 @@ static inline void optics_shade(const rc_shading *sh, const double g[3], const d
     if (n2 > 0) nl = fabs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / sqrt(n2);
     if (nl > 1) nl = 1;
     /* The headlight's half vector is the light itself: n.h = n.l. */
-    double spec = sh->specular > 0 ? sh->specular * pow(nl, sh->power) : 0;
+    double spec = sh->specular > 0 ? sh->specular * optics_pow(nl, sh->power) : 0;
     double lit = sh->ambient + sh->diffuse * nl;
     for (int k = 0; k < 3; k++) {
         double o = c[k] * lit + spec;
