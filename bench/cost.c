@@ -131,7 +131,7 @@ static int add_sample(samples *S, const double x[NF], double y) {
  * Gauss-Jordan with partial pivoting). Returns 0, or -1 when singular. */
 static int lsq(const samples *S, const int *use, double *coef) {
     double scale[NF], A[NF][NF + 1];
-    int idx[NF], m = 0;
+    int idx[NF] = {0}, m = 0;
     for (int k = 0; k < NF; k++)
         if (use[k]) idx[m++] = k;
     for (int a = 0; a < m; a++) {

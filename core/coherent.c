@@ -348,17 +348,24 @@ __attribute__((always_inline)) static inline void batch_lanes(batch *b, const wa
 /* One kernel per vector width and corner kind, chosen by the frame (rc_frame.simd, from the
  * CPU at rc_frame_init). Plain dispatch, not target_clones: an ifunc resolver runs before the
  * sanitizers' runtimes are up and crashes the ASan and TSan builds. */
-#define BATCH_KERNEL(name, isa, is_float)                                                          \
-    __attribute__((target(isa), optimize("O3"), noinline)) static void name(                      \
-        batch *b, const walk_ray *r, const double *bd, int nb) {                                   \
+/* GCC vectorizes these loops at -O3 only; clang has no optimize attribute (it vectorizes them
+ * at its -O2). */
+#if defined(__clang__)
+#define KERNEL_ATTRS(...) __attribute__((__VA_ARGS__ noinline))
+#else
+#define KERNEL_ATTRS(...) __attribute__((__VA_ARGS__ optimize("O3"), noinline))
+#endif
+#define BATCH_KERNEL(name, is_float, ...)                                                          \
+    KERNEL_ATTRS(__VA_ARGS__) static void name(batch *b, const walk_ray *r, const double *bd,    \
+                                               int nb) {                                           \
         batch_lanes(b, r, bd, nb, is_float);                                                       \
     }
-BATCH_KERNEL(batch_int_avx512, "avx512f", 0)
-BATCH_KERNEL(batch_f32_avx512, "avx512f", 1)
-BATCH_KERNEL(batch_int_avx2, "avx2", 0)
-BATCH_KERNEL(batch_f32_avx2, "avx2", 1)
-BATCH_KERNEL(batch_int_base, "default", 0)
-BATCH_KERNEL(batch_f32_base, "default", 1)
+BATCH_KERNEL(batch_int_avx512, 0, target("avx512f"), )
+BATCH_KERNEL(batch_f32_avx512, 1, target("avx512f"), )
+BATCH_KERNEL(batch_int_avx2, 0, target("avx2"), )
+BATCH_KERNEL(batch_f32_avx2, 1, target("avx2"), )
+BATCH_KERNEL(batch_int_base, 0, )
+BATCH_KERNEL(batch_f32_base, 1, )
 
 static void batch_cubics(const rc_frame *f, batch *b, const walk_ray *r) {
     int fl = f->v->type == VOL_F32;
