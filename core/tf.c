@@ -152,7 +152,9 @@ int tf_build(mat_set *ms, const tf_desc *t, char err[256]) {
         }
         int flat = r.a0 == r.a1 && r.c0[0] == r.c1[0] && r.c0[1] == r.c1[1] &&
                    r.c0[2] == r.c1[2];
-        if (flat && r.a0 == 0) {
+        /* Opacity 0 throughout is a gap whatever the colour does there (materials.h): nothing
+         * is emitted or absorbed, and empty-space skipping must see it as blank. */
+        if (r.a0 == 0 && r.a1 == 0) {
             ms->slot_mat[k] = MAT_GAP;
         } else if (flat) {
             /* A material, integrated in closed form; its extinction the way materials.c takes
