@@ -15,8 +15,8 @@
  *   4. Each object's keys are checked first, against the list of known keys: unknown keys and
  *      duplicates (cJSON keeps both, and its lookups return the first) are errors. Then the
  *      values are checked in a fixed order, so the error reported does not depend on key order.
- *   5. Cross-field checks (tile_rows against height, eye/center/up together), then
- *      mat_set_init() derives the material set.
+ *   5. Cross-field checks (tile_rows against height, eye/center/up together, the optical model
+ *      against the mode), then mat_set_init() or tf_build() derives the material set.
  *
  * A batch line of cohray-render ({"output": FILE, "request": {...}}) goes through steps 1 to 3
  * as a whole, then its two keys are checked as in step 4 and its "request" object goes through
@@ -121,11 +121,15 @@ static int edit_distance(const char *a, const char *b) {
     return d[la][lb] > 2 ? 3 : d[la][lb];
 }
 
-/* The known key an unknown one was probably meant to be, or NULL: the same up to case, one a
- * prefix of the other ("azim" -> "azimuth"), or one or two edits away ("widht" -> "width"). */
+/* The known key an unknown one was probably meant to be, or NULL: the same up to case or one
+ * edit away ("widht" -> "width", "specularpower" -> "specular_power", not "specular"), one a
+ * prefix of the other ("azim" -> "azimuth"), or two edits away. */
 static const char *typo_hint(const char *k, const char *const *keys, int nkeys) {
     size_t kl = strlen(k);
     if (kl < 3) return NULL;
+    for (int d = 0; d <= 1; d++)
+        for (int i = 0; i < nkeys; i++)
+            if (edit_distance(k, keys[i]) == d) return keys[i];
     for (int i = 0; i < nkeys; i++) {
         size_t nl = strlen(keys[i]);
         if (strncasecmp(k, keys[i], kl < nl ? kl : nl) == 0) return keys[i];
@@ -334,6 +338,20 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
 
 /* ---- materials ----------------------------------------------------------------------------- */
 
+/* A message from core/ (mat_set_init, tf_build) starts with the path at fault ("materials[2].range
+ * overlaps ...", "transfer_function.opacity[3]: ..."): that path becomes the field. A message
+ * that does not start with `whole` is put under it ("materials: ..."). */
+static int fail_core(pctx *c, const char *msg, const char *whole) {
+    size_t w = strlen(whole);
+    if (strncmp(msg, whole, w) != 0) return fail(c, whole, "%s: %s", whole, msg);
+    char path[64];
+    size_t k = strspn(msg, "abcdefghijklmnopqrstuvwxyz_.[]0123456789");
+    if (k >= sizeof path) k = sizeof path - 1;
+    memcpy(path, msg, k);
+    path[k] = '\0';
+    return fail(c, path, "%s", msg);
+}
+
 static const char *const material_keys[] = {"range", "color", "extinction", "opacity"};
 
 static int parse_material(pctx *c, const cJSON *o, int idx, mat *m) {
@@ -414,27 +432,269 @@ static int parse_materials(pctx *c, const cJSON *a, proto_request *r) {
         }
 
     char merr[256];
-    if (mat_set_init(&r->mats, r->materials, n, merr)) {
-        /* Its message starts with the path ("materials[2].range ..."): make that the field. */
-        char path[64] = "materials";
-        if (strncmp(merr, "materials", 9) == 0) {
-            size_t k = strspn(merr, "abcdefghijklmnopqrstuvwxyz_.[]0123456789");
-            if (k >= sizeof path) k = sizeof path - 1;
-            memcpy(path, merr, k);
-            path[k] = '\0';
-            return fail(c, path, "%s", merr);
-        }
-        return fail(c, path, "materials: %s", merr);
+    if (mat_set_init(&r->mats, r->materials, n, merr)) return fail_core(c, merr, "materials");
+    return 0;
+}
+
+/* ---- transfer functions --------------------------------------------------------------------- */
+
+/* One column of a control point: its name in messages and its range [lo, hi], or [lo, hi) when
+ * hi_open. */
+typedef struct pcol {
+    const char *name;
+    double lo, hi;
+    int hi_open;
+} pcol;
+
+/* An array of 1..MAT_MAX control points, each an array of ncol (<= 4) finite numbers within
+ * their columns' ranges: "transfer_function.color": [[v, r, g, b], ...]. Point i's column k goes
+ * to out[i][k]. The array is the field for its own shape, point i ("...opacity[2]") for
+ * anything wrong inside it. The order of the values is left to tf_build(). */
+static int get_points(pctx *c, const cJSON *a, const char *path, const pcol *col, int ncol,
+                      double out[][4], int *n) {
+    char g[GOT_LEN], shape[48];
+    size_t sl = 0;
+    for (int k = 0; k < ncol; k++)
+        sl += (size_t)snprintf(shape + sl, sizeof shape - sl, "%s%s", k ? ", " : "[", col[k].name);
+    snprintf(shape + sl, sizeof shape - sl, "]");
+    int m = cJSON_IsArray(a) ? cJSON_GetArraySize(a) : -1;
+    if (m < 1 || m > MAT_MAX) {
+        if (m >= 0)
+            snprintf(g, sizeof g, "got %d", m);
+        else
+            got(g, a);
+        return fail(c, path, "%s must be an array of 1..%d points %s (%s)", path, MAT_MAX, shape,
+                    g);
     }
+    int i = 0;
+    for (const cJSON *e = a->child; e; e = e->next, i++) {
+        char pp[64];
+        snprintf(pp, sizeof pp, "%s[%d]", path, i);
+        if (get_vec(c, e, pp, ncol, -HUGE_VAL, HUGE_VAL, out[i])) return -1;
+        for (int k = 0; k < ncol; k++) {
+            double d = out[i][k];
+            if (d < col[k].lo || d > col[k].hi || (col[k].hi_open && d == col[k].hi))
+                return fail(c, pp, "%s: %s must be in [%g, %g%c (got %.15g)", pp, col[k].name,
+                            col[k].lo, col[k].hi, col[k].hi_open ? ')' : ']', d);
+        }
+    }
+    *n = m;
+    return 0;
+}
+
+static const char *const tf_keys[] = {"color", "opacity", "unit_distance"};
+
+/* "transfer_function" (and "gradient_opacity", g: NULL when not given) into r->tf, built into
+ * r->mats. */
+static int parse_tf(pctx *c, const cJSON *o, const cJSON *g, proto_request *r) {
+    static const pcol color[] = {
+        {"v", -HUGE_VAL, HUGE_VAL, 0}, {"r", 0, 1, 0}, {"g", 0, 1, 0}, {"b", 0, 1, 0}};
+    static const pcol opacity[] = {{"v", -HUGE_VAL, HUGE_VAL, 0}, {"a", 0, 1, 1}};
+    static const pcol grad[] = {{"g", 0, HUGE_VAL, 0}, {"factor", 0, 1, 0}};
+    char gt[GOT_LEN];
+    double p[MAT_MAX][4];
+    const cJSON *v;
+    tf_desc *t = &r->tf;
+    if (!cJSON_IsObject(o)) {
+        got(gt, o);
+        return fail(c, "transfer_function",
+                    "transfer_function must be an object {color, opacity, unit_distance} (%s)", gt);
+    }
+    if (check_keys(c, o, "transfer_function", tf_keys, (int)(sizeof tf_keys / sizeof *tf_keys)))
+        return -1;
+    if (!(v = item(o, "color")))
+        return fail(c, "transfer_function.color",
+                    "transfer_function.color is required ([[v, r, g, b], ...])");
+    if (get_points(c, v, "transfer_function.color", color, 4, p, &t->ncolor)) return -1;
+    for (int i = 0; i < t->ncolor; i++) {
+        t->color_v[i] = p[i][0];
+        for (int k = 0; k < 3; k++) t->color[i][k] = (float)p[i][k + 1];
+    }
+    if (!(v = item(o, "opacity")))
+        return fail(c, "transfer_function.opacity",
+                    "transfer_function.opacity is required ([[v, a], ...])");
+    if (get_points(c, v, "transfer_function.opacity", opacity, 2, p, &t->nopacity)) return -1;
+    for (int i = 0; i < t->nopacity; i++) {
+        t->opacity_v[i] = p[i][0];
+        t->opacity[i] = p[i][1];
+    }
+    t->unit_distance = 1;
+    if ((v = item(o, "unit_distance"))) {
+        if (get_number(c, v, "transfer_function.unit_distance", &t->unit_distance)) return -1;
+        if (!(t->unit_distance > 0))
+            return fail(c, "transfer_function.unit_distance",
+                        "transfer_function.unit_distance must be > 0 (got %.15g)",
+                        t->unit_distance);
+    }
+    if (g) {
+        if (get_points(c, g, "gradient_opacity", grad, 2, p, &t->ngrad)) return -1;
+        for (int i = 0; i < t->ngrad; i++) {
+            t->grad_g[i] = p[i][0];
+            t->grad_f[i] = p[i][1];
+        }
+    }
+    char terr[256];
+    if (tf_build(&r->mats, t, terr))
+        return fail_core(c, terr,
+                         strncmp(terr, "gradient_opacity", 16) == 0 ? "gradient_opacity"
+                                                                    : "transfer_function");
+    r->has_tf = 1;
+    return 0;
+}
+
+/* ---- mode, model, shading, clipping ---------------------------------------------------------- */
+
+/* "mode" and "iso" (required by isosurface, refused by the other modes) into *o. */
+static int parse_mode(pctx *c, const cJSON *root, rc_options *o) {
+    char g[GOT_LEN];
+    const cJSON *v = item(root, "mode"), *iso = item(root, "iso");
+    if (v && (!cJSON_IsString(v) || !v->valuestring || rc_mode_parse(v->valuestring, &o->mode))) {
+        got(g, v);
+        return fail(c, "mode",
+                    "mode must be one of composite, mip, minip, average, isosurface (%s)", g);
+    }
+    if (o->mode != RC_MODE_ISO) {
+        if (iso)
+            return fail(c, "iso", "iso is only for mode \"isosurface\" (mode is \"%s\")",
+                        rc_mode_name(o->mode));
+        return 0;
+    }
+    if (!iso)
+        return fail(c, "iso", "iso is required for mode \"isosurface\" (the surface's value)");
+    return get_number(c, iso, "iso", &o->iso);
+}
+
+/* The optical model: exactly one of materials and transfer_function (gradient_opacity only with
+ * the latter); an isosurface may have neither, and then gets the empty model (request.h). After
+ * parse_mode(). */
+static int parse_model(pctx *c, const cJSON *root, proto_request *r) {
+    const cJSON *m = item(root, "materials"), *t = item(root, "transfer_function"),
+                *g = item(root, "gradient_opacity");
+    if (m && t)
+        return fail(c, "transfer_function",
+                    "transfer_function cannot be combined with materials (give one of them)");
+    if (g && !t)
+        return fail(c, "gradient_opacity",
+                    "gradient_opacity needs a transfer_function (materials have none)");
+    if (m) return parse_materials(c, m, r);
+    if (t) return parse_tf(c, t, g, r);
+    if (r->opt.mode != RC_MODE_ISO)
+        return fail(c, "materials",
+                    "materials is required (or transfer_function; only mode \"isosurface\" may "
+                    "have neither)");
+    memset(&r->mats, 0, sizeof r->mats);
+    r->mats.slot_mat[0] = MAT_GAP;
+    return 0;
+}
+
+static const char *const shading_keys[] = {"ambient", "diffuse", "specular", "specular_power"};
+
+/* "shading": true (on, with the defaults), false (off), or an object of coefficients (on; those
+ * not given keep their defaults). */
+static int parse_shading(pctx *c, const cJSON *v, rc_shading *s) {
+    char g[GOT_LEN];
+    if (cJSON_IsBool(v)) {
+        s->on = cJSON_IsTrue(v) ? 1 : 0;
+        return 0;
+    }
+    if (!cJSON_IsObject(v)) {
+        got(g, v);
+        return fail(c, "shading",
+                    "shading must be true, false or an object {ambient, diffuse, specular, "
+                    "specular_power} (%s)",
+                    g);
+    }
+    const int nk = (int)(sizeof shading_keys / sizeof *shading_keys);
+    if (check_keys(c, v, "shading", shading_keys, nk)) return -1;
+    double *dst[] = {&s->ambient, &s->diffuse, &s->specular, &s->power};
+    for (int i = 0; i < nk; i++) {
+        const cJSON *e = item(v, shading_keys[i]);
+        char path[64];
+        path_key(path, "shading", shading_keys[i]);
+        if (!e) continue;
+        if (get_number(c, e, path, dst[i])) return -1;
+        int power = dst[i] == &s->power;
+        if (power ? !(*dst[i] > 0) : !(*dst[i] >= 0))
+            return fail(c, path, "%s must be %s (got %.15g)", path, power ? "> 0" : ">= 0",
+                        *dst[i]);
+    }
+    s->on = 1;
+    return 0;
+}
+
+static const char *const plane_keys[] = {"point", "normal"};
+
+/* "clip_planes": 1..RC_CLIP_MAX objects {point, normal}, both required, the normal of nonzero
+ * finite length. */
+static int parse_clip_planes(pctx *c, const cJSON *a, rc_clip *cl) {
+    char g[GOT_LEN];
+    int n = cJSON_IsArray(a) ? cJSON_GetArraySize(a) : -1;
+    if (n < 1 || n > RC_CLIP_MAX) {
+        if (n >= 0)
+            snprintf(g, sizeof g, "got %d", n);
+        else
+            got(g, a);
+        return fail(c, "clip_planes",
+                    "clip_planes must be an array of 1..%d planes {point, normal} (%s)",
+                    RC_CLIP_MAX, g);
+    }
+    int i = 0;
+    for (const cJSON *o = a->child; o; o = o->next, i++) {
+        char pre[64], path[64];
+        snprintf(pre, sizeof pre, "clip_planes[%d]", i);
+        if (!cJSON_IsObject(o)) {
+            got(g, o);
+            return fail(c, pre, "%s must be an object {point, normal} (%s)", pre, g);
+        }
+        if (check_keys(c, o, pre, plane_keys, 2)) return -1;
+        double *dst[2] = {cl->point[i], cl->normal[i]};
+        for (int k = 0; k < 2; k++) {
+            const cJSON *v = item(o, plane_keys[k]);
+            path_key(path, pre, plane_keys[k]);
+            if (!v) return fail(c, path, "%s is required ([x, y, z])", path);
+            if (get_vec(c, v, path, 3, -HUGE_VAL, HUGE_VAL, dst[k])) return -1;
+        }
+        double l = sqrt(dot3(cl->normal[i], cl->normal[i]));
+        if (!(l > 0) || !isfinite(l))
+            return fail(c, path, "%s must be a nonzero vector of finite length", path);
+    }
+    cl->nplanes = n;
+    return 0;
+}
+
+/* "crop": [x0, x1, y0, y1, z0, z1], finite, each low end below its high end. */
+static int parse_crop(pctx *c, const cJSON *v, rc_clip *cl) {
+    double b[6];
+    if (get_vec(c, v, "crop", 6, -HUGE_VAL, HUGE_VAL, b)) return -1;
+    for (int k = 0; k < 3; k++) {
+        if (!(b[2 * k] < b[2 * k + 1]))
+            return fail(c, "crop", "crop must have %c0 < %c1 (got %.15g, %.15g)", "xyz"[k],
+                        "xyz"[k], b[2 * k], b[2 * k + 1]);
+        cl->crop_lo[k] = b[2 * k];
+        cl->crop_hi[k] = b[2 * k + 1];
+    }
+    cl->crop = 1;
+    return 0;
+}
+
+/* Shading and clipping: the fields that change how the model is seen, not what it is. */
+static int parse_look(pctx *c, const cJSON *root, rc_options *o) {
+    const cJSON *v;
+    if ((v = item(root, "shading")) && parse_shading(c, v, &o->shading)) return -1;
+    if ((v = item(root, "clip_planes")) && parse_clip_planes(c, v, &o->clip)) return -1;
+    if ((v = item(root, "crop")) && parse_crop(c, v, &o->clip)) return -1;
     return 0;
 }
 
 /* ---- the body ------------------------------------------------------------------------------ */
 
+/* clang-format off */
 static const char *const top_keys[] = {
-    "volume", "width",     "height", "camera",  "materials",  "background",
-    "mode",   "algorithm", "split",  "step",    "bisect_tol", "min_transmittance",
-    "reuse",  "tile_rows", "format", "quality", "response",   "transfer"};
+    "volume", "width", "height", "camera", "materials", "background", "mode", "algorithm",
+    "split", "step", "bisect_tol", "min_transmittance", "reuse", "tile_rows", "format",
+    "quality", "response", "transfer_function", "gradient_opacity", "iso", "shading",
+    "clip_planes", "crop"};
+/* clang-format on */
 
 /* Step 1: raw control characters, which JSON allows only escaped inside strings and cJSON would
  * take for whitespace anywhere. */
@@ -504,20 +764,12 @@ static int validate_request(pctx *c, const cJSON *root, proto_request *r) {
 
     if ((v = item(root, "camera")) && parse_camera(c, v, &r->camera)) return -1;
 
-    if ((v = item(root, "transfer")))
-        return fail(c, "transfer", "transfer: not supported yet (use materials)");
-    if (!(v = item(root, "materials"))) return fail(c, "materials", "materials is required");
-    if (parse_materials(c, v, r)) return -1;
+    if (parse_mode(c, root, &r->opt) || parse_model(c, root, r)) return -1;
 
     if ((v = item(root, "background"))) {
         double bg[4];
         if (get_vec(c, v, "background", 4, 0.0, 1.0, bg)) return -1;
         for (int i = 0; i < 4; i++) r->opt.background[i] = (float)bg[i];
-    }
-    if ((v = item(root, "mode"))) {
-        static const char *const modes[] = {"composite"};
-        if (get_choice(c, v, "mode", modes, 1, "\"composite\", the only mode so far", &k))
-            return -1;
     }
     if ((v = item(root, "algorithm"))) {
         if (!cJSON_IsString(v) || !v->valuestring ||
@@ -575,7 +827,7 @@ static int validate_request(pctx *c, const cJSON *root, proto_request *r) {
         if (get_choice(c, v, "response", resp, 2, "image, json", &k)) return -1;
         r->response = k == 0 ? REQ_RESP_IMAGE : REQ_RESP_JSON;
     }
-    return 0;
+    return parse_look(c, root, &r->opt);
 }
 
 void proto_request_default(proto_request *r) {
@@ -702,14 +954,21 @@ int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_
 
 /* ---- query parameters ---------------------------------------------------------------------- */
 
-typedef enum { QK_STRING, QK_NUMBER, QK_BOOL, QK_VECTOR, QK_MATERIALS } qkind;
+typedef enum { QK_STRING, QK_NUMBER, QK_BOOL, QK_VECTOR, QK_MATERIALS, QK_POINTS, QK_PLANES } qkind;
 
-/* Every parameter: its name, whether it is one of the camera's fields (which go into the
- * "camera" object), and how its text becomes a JSON value. Values are converted in this order,
- * whatever the order of the parameters, so the error reported does not depend on it. */
+/* The object a parameter's value goes into: the request itself (0), "camera" (1), or one of
+ * the others below; qgroups[] names them. */
+#define QG_TF      2
+#define QG_SHADING 3
+static const char *const qgroups[] = {"", "camera", "transfer_function", "shading"};
+
+/* Every parameter: its name, the object it goes into, and how its text becomes a JSON value. Its
+ * key in that object is its name, less the "tf_" of the transfer function's parameters. Values
+ * are converted in this order, whatever the order of the parameters, so the error reported does
+ * not depend on it. */
 static const struct qparam {
     const char *key;
-    int in_camera;
+    int group;
     qkind kind;
 } qparams[] = {
     {"volume", 0, QK_STRING},
@@ -724,10 +983,21 @@ static const struct qparam {
     {"eye", 1, QK_VECTOR},
     {"center", 1, QK_VECTOR},
     {"up", 1, QK_VECTOR},
-    {"transfer", 0, QK_STRING},
     {"materials", 0, QK_MATERIALS},
     {"background", 0, QK_VECTOR},
     {"mode", 0, QK_STRING},
+    {"iso", 0, QK_NUMBER},
+    {"tf_color", QG_TF, QK_POINTS},
+    {"tf_opacity", QG_TF, QK_POINTS},
+    {"tf_unit_distance", QG_TF, QK_NUMBER},
+    {"gradient_opacity", 0, QK_POINTS},
+    {"shading", 0, QK_BOOL},
+    {"ambient", QG_SHADING, QK_NUMBER},
+    {"diffuse", QG_SHADING, QK_NUMBER},
+    {"specular", QG_SHADING, QK_NUMBER},
+    {"specular_power", QG_SHADING, QK_NUMBER},
+    {"clip_planes", 0, QK_PLANES},
+    {"crop", 0, QK_VECTOR},
     {"algorithm", 0, QK_STRING},
     {"split", 0, QK_STRING},
     {"step", 0, QK_NUMBER},
@@ -741,9 +1011,14 @@ static const struct qparam {
 };
 #define NQPARAMS ((int)(sizeof qparams / sizeof *qparams))
 
-/* The JSON path of parameter i: "camera.zoom" for the camera's fields, else the key. */
+/* Parameter i's key in its JSON object ("color" for tf_color). */
+static const char *qparam_json(int i) {
+    return qparams[i].group == QG_TF ? qparams[i].key + 3 : qparams[i].key;
+}
+
+/* The JSON path of parameter i: "camera.zoom", "transfer_function.color", "width". */
 static void qparam_path(char out[64], int i) {
-    path_key(out, qparams[i].in_camera ? "camera" : "", qparams[i].key);
+    path_key(out, qgroups[qparams[i].group], qparam_json(i));
 }
 
 /* Whether s is a number and nothing else: only sign, digits, '.' and exponent characters (strtod
@@ -867,9 +1142,39 @@ static int q_material(pctx *c, char *s, int idx, cJSON *arr) {
     return 0;
 }
 
-/* materials=M1;M2;... -> an array of q_material()s. "" stays a string, so the message shows it.
- * Returns the value, or NULL with *rc = -1 (error set) or -2 (out of memory). */
-static cJSON *q_materials(pctx *c, const char *s, int *rc) {
+/* One control point "v,r,g,b" (any count; the validation checks it) -> an array of numbers,
+ * added to arr. Returns 0, or -2 when out of memory. */
+static int q_point(pctx *c, char *s, int idx, cJSON *arr) {
+    (void)c, (void)idx;
+    cJSON *p = q_vector(s);
+    if (p && cJSON_AddItemToArray(arr, p)) return 0;
+    cJSON_Delete(p);
+    return -2;
+}
+
+/* One clip plane "px,py,pz,nx,ny,nz" (s is modified) -> {"point": [px, py, pz], "normal":
+ * [nx, ny, nz]}, added to arr. The count is checked here, the values by the validation.
+ * Returns 0, -1 with the error set, or -2 when out of memory. */
+static int q_plane(pctx *c, char *s, int idx, cJSON *arr) {
+    char *piece[6];
+    int n = q_split(s, ',', piece, 6);
+    if (n != 6) {
+        char path[64];
+        snprintf(path, sizeof path, "clip_planes[%d]", idx);
+        return fail(c, path, "%s must be 6 numbers px,py,pz,nx,ny,nz (got %d)", path, n);
+    }
+    cJSON *p = cJSON_CreateObject();
+    if (p && q_add(p, "point", q_array(piece, 0, 3)) && q_add(p, "normal", q_array(piece, 3, 6)) &&
+        cJSON_AddItemToArray(arr, p))
+        return 0;
+    cJSON_Delete(p);
+    return -2;
+}
+
+/* "A;B;..." -> an array of item(A), item(B), ... (q_material, q_point, q_plane: each adds its
+ * piece, modified, to the array). "" stays a string, so the message shows it. Returns the
+ * value, or NULL with *rc = -1 (error set) or -2 (out of memory). */
+static cJSON *q_list(pctx *c, const char *s, int (*item)(pctx *, char *, int, cJSON *), int *rc) {
     *rc = -2;
     if (!s[0]) return cJSON_CreateString(s);
     char *buf = strdup(s);
@@ -882,7 +1187,7 @@ static cJSON *q_materials(pctx *c, const char *s, int *rc) {
     for (char *p = buf;; idx++) {
         char *q = strchr(p, ';');
         if (q) *q = '\0';
-        int e = q_material(c, p, idx, a);
+        int e = item(c, p, idx, a);
         if (e) {
             *rc = e;
             cJSON_Delete(a);
@@ -896,7 +1201,7 @@ static cJSON *q_materials(pctx *c, const char *s, int *rc) {
     return a;
 }
 
-/* The JSON value of parameter i's text (see q_materials for *rc). */
+/* The JSON value of parameter i's text (see q_list for *rc). */
 static cJSON *q_value(pctx *c, int i, const char *s, int *rc) {
     *rc = -2;
     switch (qparams[i].kind) {
@@ -911,30 +1216,68 @@ static cJSON *q_value(pctx *c, int i, const char *s, int *rc) {
     case QK_VECTOR:
         return q_vector(s);
     case QK_MATERIALS:
-        return q_materials(c, s, rc);
+        return q_list(c, s, q_material, rc);
+    case QK_POINTS:
+        return q_list(c, s, q_point, rc);
+    case QK_PLANES:
+        return q_list(c, s, q_plane, rc);
     }
     return NULL;
 }
 
 /* Which parameter key k is, or an error naming it (with a hint when it looks like a typo of
- * one, or like a JSON path: "camera.zoom" -> "zoom"). */
+ * one, or like a JSON path or key, or a typo of a path: "camera.zoom" -> "zoom",
+ * "transfer_function.color" and "color" -> "tf_color", "transfer" -> "tf_color"). */
 static int q_lookup(pctx *c, const char *k, int *idx) {
     for (int i = 0; i < NQPARAMS; i++)
         if (strcmp(k, qparams[i].key) == 0) {
             *idx = i;
             return 0;
         }
-    const char *names[NQPARAMS];
-    for (int i = 0; i < NQPARAMS; i++) names[i] = qparams[i].key;
+    const char *names[NQPARAMS], *paths[NQPARAMS];
+    char pbuf[NQPARAMS][64];
+    for (int i = 0; i < NQPARAMS; i++) {
+        names[i] = qparams[i].key;
+        qparam_path(pbuf[i], i);
+        paths[i] = pbuf[i];
+    }
     const char *hint = NULL, *dot = strrchr(k, '.');
-    if (dot)
+    for (int i = 0; i < NQPARAMS && !hint; i++)
+        if (strcmp(k, paths[i]) == 0 || strcmp(k, qparam_json(i)) == 0) hint = names[i];
+    if (dot && !hint)
         for (int i = 0; i < NQPARAMS && !hint; i++)
             if (strcmp(dot + 1, names[i]) == 0) hint = names[i];
     if (!hint) hint = typo_hint(k, names, NQPARAMS);
+    if (!hint) { /* close to a JSON path: "transfer" -> "tf_color" */
+        const char *p = typo_hint(k, paths, NQPARAMS);
+        for (int i = 0; p && i < NQPARAMS && !hint; i++)
+            if (p == paths[i]) hint = names[i];
+    }
     char name[48];
     proto_sanitize(name, k);
     if (hint) return fail(c, name, "%s: unknown parameter (did you mean \"%s\"?)", name, hint);
     return fail(c, name, "%s: unknown parameter", name);
+}
+
+/* The object of group g in root, made on first use, for parameter i. "shading" may already be
+ * there as the boolean of shading=: true becomes the object (coefficients turn shading on, as
+ * in JSON); false (or anything else) with a coefficient is a contradiction JSON cannot express,
+ * so an error. NULL with *rc = -1 (error set) or -2 (out of memory). */
+static cJSON *q_group(pctx *c, cJSON *root, int g, int i, int *rc) {
+    const char *name = qgroups[g];
+    cJSON *o = cJSON_GetObjectItemCaseSensitive(root, name);
+    if (cJSON_IsObject(o)) return o;
+    if (o && !cJSON_IsTrue(o)) {
+        *rc = fail(c, name, "%s: cannot be %s when %s is given (leave it out, or give true)", name,
+                   cJSON_IsFalse(o) ? "false" : "anything but true", qparams[i].key);
+        return NULL;
+    }
+    cJSON_DeleteItemFromObjectCaseSensitive(root, name);
+    if (!q_add(root, name, o = cJSON_CreateObject())) {
+        *rc = -2;
+        return NULL;
+    }
+    return o;
 }
 
 int proto_request_parse_query(const char *const *keys, const char *const *values, int n,
@@ -964,24 +1307,18 @@ int proto_request_parse_query(const char *const *keys, const char *const *values
 
     /* The request object, as the JSON body would have it. */
     int rc = 0;
-    cJSON *root = cJSON_CreateObject(), *camera = NULL;
+    cJSON *root = cJSON_CreateObject();
     if (!root) rc = -2;
     for (int i = 0; rc == 0 && i < NQPARAMS; i++) {
         if (given[i] < 0) continue;
         const char *s = values && values[given[i]] ? values[given[i]] : "";
         cJSON *parent = root;
-        if (qparams[i].in_camera) {
-            if (!camera && !q_add(root, "camera", camera = cJSON_CreateObject())) {
-                rc = -2;
-                break;
-            }
-            parent = camera;
-        }
+        if (qparams[i].group && !(parent = q_group(&c, root, qparams[i].group, i, &rc))) break;
         int vrc = -2;
         cJSON *v = q_value(&c, i, s, &vrc);
         if (!v)
             rc = vrc;
-        else if (!q_add(parent, qparams[i].key, v))
+        else if (!q_add(parent, qparam_json(i), v))
             rc = -2;
     }
     if (rc == 0) rc = validate_request(&c, root, r);

@@ -14,6 +14,7 @@
 #include "../core/camera.h"
 #include "../core/materials.h"
 #include "../core/render.h"
+#include "../core/tf.h"
 
 #define REQ_MAX_VOLUME 512
 #define REQ_MAX_SIDE   8192 /* width and height limit */
@@ -28,9 +29,14 @@ typedef struct proto_request {
     cam_params camera;
     int nmat;
     mat materials[MAT_MAX]; /* as given (validated by mat_set_init) */
-    mat_set mats;           /* derived */
-    rc_options opt;         /* algorithm, split, step, background, ... */
-    int tile_rows;          /* 1..height; 0 = not given (caller's default) */
+    /* The optical model is materials (nmat > 0), a transfer function (has_tf; gradient_opacity
+     * in tf.grad_*), or, for mode "isosurface" only, neither: then mats is the empty model (no
+     * boundaries, nb = 0; its one slot a gap), the renderer's cue to shade the surface white. */
+    int has_tf;
+    tf_desc tf;     /* as given (validated by tf_build); zero unless has_tf */
+    mat_set mats;   /* derived: mat_set_init() of the materials, or tf_build() of tf */
+    rc_options opt; /* algorithm, split, step, background, mode, iso, shading, clip, ... */
+    int tile_rows;  /* 1..height; 0 = not given (caller's default) */
     req_format format;
     int format_given; /* 1 if "format" was in the request */
     int quality;      /* JPEG 1..100, default 90 */
@@ -66,11 +72,16 @@ int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_
  * and name the same fields in errors ("camera.zoom", "materials[1].color", "width").
  *
  * Parameters: the top-level JSON fields by name (volume, width, height, algorithm, split, step,
- * bisect_tol, min_transmittance, tile_rows, format, quality, response, mode, reuse = true, false,
- * 1 or 0; transfer, refused as in JSON); the camera's fields flat (projection, azimuth, elevation,
+ * bisect_tol, min_transmittance, tile_rows, format, quality, response, mode, iso, reuse = true,
+ * false, 1 or 0); the camera's fields flat (projection, azimuth, elevation,
  * roll, zoom, fov; eye, center and up as "x,y,z"); background as "r,g,b,a"; materials as
  *   lo,hi,r,g,b,OPACITY  or  lo,hi,r,g,b,wEXTINCTION   (';' between materials)
- * e.g. materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18. A number must be all number
+ * e.g. materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18. The transfer function's fields
+ * with "tf_" in front: tf_color=v,r,g,b;v,r,g,b;...  tf_opacity=v,a;...  tf_unit_distance=d;
+ * gradient_opacity=g,f;... ; shading=true|false|1|0 and the coefficients flat (ambient, diffuse,
+ * specular, specular_power: any of them makes "shading" the object, as in JSON, so shading may
+ * then only be left out or true); clip_planes=px,py,pz,nx,ny,nz;... ; crop=x0,x1,y0,y1,z0,z1.
+ * A number must be all number
  * (digits, sign, '.', exponent; finite): "12px", " 5", "0x10", "inf" are errors. Unknown
  * parameters (`field` = the name as given; with a hint when one is close) and parameters given
  * twice (`field` = the JSON path) are errors. Returns 0 or -1 exactly like proto_request_parse().

@@ -117,6 +117,62 @@ static void same_request(int line, const proto_request *a, const proto_request *
         snprintf(w, sizeof w, "mats.slot_mat[%d]", i);
         SAME(w, a->mats.slot_mat[i], b->mats.slot_mat[i]);
     }
+    SAME("has_tf", a->has_tf, b->has_tf);
+    const tf_desc *ta = &a->tf, *tb = &b->tf;
+    SAME("tf.ncolor", ta->ncolor, tb->ncolor);
+    SAME("tf.nopacity", ta->nopacity, tb->nopacity);
+    SAME("tf.ngrad", ta->ngrad, tb->ngrad);
+    SAME("tf.unit_distance", ta->unit_distance, tb->unit_distance);
+    for (int i = 0; i < MAT_MAX; i++) {
+        snprintf(w, sizeof w, "tf.color[%d]", i);
+        SAME(w, ta->color_v[i], tb->color_v[i]);
+        for (int k = 0; k < 3; k++) SAME(w, ta->color[i][k], tb->color[i][k]);
+        snprintf(w, sizeof w, "tf.opacity[%d]", i);
+        SAME(w, ta->opacity_v[i], tb->opacity_v[i]);
+        SAME(w, ta->opacity[i], tb->opacity[i]);
+        snprintf(w, sizeof w, "tf.grad[%d]", i);
+        SAME(w, ta->grad_g[i], tb->grad_g[i]);
+        SAME(w, ta->grad_f[i], tb->grad_f[i]);
+    }
+    SAME("mats.from_tf", a->mats.from_tf, b->mats.from_tf);
+    SAME("mats.unit_distance", a->mats.unit_distance, b->mats.unit_distance);
+    SAME("mats.ngrad", a->mats.ngrad, b->mats.ngrad);
+    for (int i = 0; i <= a->mats.nb && i <= 2 * MAT_MAX; i++) {
+        const mat_ramp *ra = &a->mats.ramp[i], *rb = &b->mats.ramp[i];
+        snprintf(w, sizeof w, "mats.ramp[%d]", i);
+        SAME(w, ra->v0, rb->v0);
+        SAME(w, ra->v1, rb->v1);
+        SAME(w, ra->a0, rb->a0);
+        SAME(w, ra->a1, rb->a1);
+        for (int k = 0; k < 3; k++) {
+            SAME(w, ra->c0[k], rb->c0[k]);
+            SAME(w, ra->c1[k], rb->c1[k]);
+        }
+    }
+    SAME("opt.mode", a->opt.mode, b->opt.mode);
+    SAME("opt.iso", a->opt.iso, b->opt.iso);
+    const rc_shading *sa = &a->opt.shading, *sb = &b->opt.shading;
+    SAME("opt.shading.on", sa->on, sb->on);
+    SAME("opt.shading.ambient", sa->ambient, sb->ambient);
+    SAME("opt.shading.diffuse", sa->diffuse, sb->diffuse);
+    SAME("opt.shading.specular", sa->specular, sb->specular);
+    SAME("opt.shading.power", sa->power, sb->power);
+    const rc_clip *ca_ = &a->opt.clip, *cb_ = &b->opt.clip;
+    SAME("opt.clip.nplanes", ca_->nplanes, cb_->nplanes);
+    for (int i = 0; i < RC_CLIP_MAX; i++)
+        for (int k = 0; k < 3; k++) {
+            snprintf(w, sizeof w, "opt.clip.point[%d][%d]", i, k);
+            SAME(w, ca_->point[i][k], cb_->point[i][k]);
+            snprintf(w, sizeof w, "opt.clip.normal[%d][%d]", i, k);
+            SAME(w, ca_->normal[i][k], cb_->normal[i][k]);
+        }
+    SAME("opt.clip.crop", ca_->crop, cb_->crop);
+    for (int k = 0; k < 3; k++) {
+        snprintf(w, sizeof w, "opt.clip.crop_lo[%d]", k);
+        SAME(w, ca_->crop_lo[k], cb_->crop_lo[k]);
+        snprintf(w, sizeof w, "opt.clip.crop_hi[%d]", k);
+        SAME(w, ca_->crop_hi[k], cb_->crop_hi[k]);
+    }
     SAME("opt.algorithm", a->opt.algorithm, b->opt.algorithm);
     SAME("opt.split", a->opt.split, b->opt.split);
     SAME("opt.step", a->opt.step, b->opt.step);
@@ -134,6 +190,8 @@ static void same_request(int line, const proto_request *a, const proto_request *
     SAME("response", a->response, b->response);
     CHECK(ndiff == 0, "line %d: %d fields differ between the JSON and the query request", line,
           ndiff);
+    /* And whatever the list above misses (both start from proto_request_default's zeros). */
+    CHECK(memcmp(a, b, sizeof *a) == 0, "line %d: the requests' bytes differ", line);
 }
 
 /* The JSON body and the query string must both parse, to equal requests. */
@@ -318,8 +376,8 @@ static void test_strings(void) {
     BADQ("format=gif", "format", "gif");
     BADQ("format=PNG", "format", "png");
     BADQ("response=html", "response", "image, json");
-    BADQ("mode=mip", "mode", "composite");
-    BADQ("transfer=0,0,0,0", "transfer", "not supported");
+    BADQ("mode=MIP", "mode", "composite, mip, minip, average, isosurface");
+    BADQ("transfer=0,0,0,0", "transfer", "did you mean \"tf_color\"");
     BADQ("reuse=yes", "reuse", "true or false");
     BADQ("reuse=TRUE", "reuse", "true or false");
     BADQ("reuse=2", "reuse", "true or false");
@@ -397,6 +455,156 @@ static void test_materials(void) {
 #undef MQ
 }
 
+/* ---- transfer functions, modes, shading, clipping ------------------------------------------ */
+
+#define JBASE "\"volume\": \"v\", \"width\": 8, \"height\": 8"
+#define QBASE "volume=v&width=8&height=8"
+#define JTF                                                                                        \
+    "\"transfer_function\": {\"color\": [[0, 0, 0, 0], [100, 1, 0.5, 0.25], [100, 0.5, 0.5, "      \
+    "0.5], [2e2, 1, 1, 1]], \"opacity\": [[20, 0], [100, 0.5], [250, 0.9]]"
+#define QTF                                                                                        \
+    "tf_color=0,0,0,0;100,1,0.5,0.25;100,0.5,0.5,0.5;2e2,1,1,1&tf_opacity=20,0;100,0.5;250,0.9"
+
+static void test_features_equal(void) {
+    /* A transfer function, with and without its optional parts. */
+    EQUAL("{" JBASE ", " JTF "}}", QBASE "&" QTF);
+    EQUAL("{" JBASE ", " JTF ", \"unit_distance\": 0.25}, \"gradient_opacity\": [[0, 0], [5, 1]]}",
+          QBASE "&gradient_opacity=0,0;5,1&" QTF "&tf_unit_distance=0.25");
+    CHECK(RQ.has_tf && RQ.tf.unit_distance == 0.25 && RQ.tf.ngrad == 2, "query tf");
+    EQUAL("{" JBASE ", \"transfer_function\": {\"color\": [[-1e3, 0, 1, 0]], \"opacity\": [[5, "
+          "0]]}}",
+          QBASE "&tf_color=-1e3,0,1,0&tf_opacity=5,0");
+    /* The modes; isosurface with each model and with none. */
+    static const char *const modes[] = {"composite", "mip", "minip", "average"};
+    for (int i = 0; i < 4; i++) {
+        char j[512], q[512];
+        snprintf(j, sizeof j, "{" JBASE ", \"mode\": \"%s\", " JTF "}}", modes[i]);
+        snprintf(q, sizeof q, QBASE "&mode=%s&" QTF, modes[i]);
+        EQUAL(j, q);
+        snprintf(j, sizeof j,
+                 "{" JBASE ", \"mode\": \"%s\", \"materials\": [{\"range\": [0, 1], \"color\": "
+                 "[1, 1, 1], \"opacity\": 0.5}]}",
+                 modes[i]);
+        snprintf(q, sizeof q, QBASE "&mode=%s&materials=0,1,1,1,1,0.5", modes[i]);
+        EQUAL(j, q);
+    }
+    EQUAL("{" JBASE ", \"mode\": \"isosurface\", \"iso\": -7.5}",
+          QBASE "&mode=isosurface&iso=-7.5");
+    EQUAL("{" JBASE ", \"mode\": \"isosurface\", \"iso\": 100, " JTF "}}",
+          QBASE "&" QTF "&iso=100&mode=isosurface");
+    EQUAL("{" JBASE ", \"mode\": \"isosurface\", \"iso\": 0.5, \"materials\": [{\"range\": [0, "
+          "1], \"color\": [1, 0, 0], \"extinction\": 2}]}",
+          QBASE "&mode=isosurface&iso=0.5&materials=0,1,1,0,0,w2");
+    /* Shading: the boolean, the coefficients (alone, or with true). */
+#define JM ", \"materials\": [{\"range\": [0, 1], \"color\": [1, 1, 1], \"opacity\": 0.5}]"
+#define QM "&materials=0,1,1,1,1,0.5"
+    EQUAL("{" JBASE JM ", \"shading\": true}", QBASE QM "&shading=true");
+    EQUAL("{" JBASE JM ", \"shading\": true}", QBASE QM "&shading=1");
+    EQUAL("{" JBASE JM ", \"shading\": false}", QBASE QM "&shading=0");
+    EQUAL("{" JBASE JM ", \"shading\": false}", QBASE QM "&shading=false");
+    EQUAL("{" JBASE JM ", \"shading\": {\"ambient\": 0.3}}", QBASE QM "&ambient=0.3");
+    EQUAL("{" JBASE JM ", \"shading\": {\"diffuse\": 0.5, \"specular_power\": 64}}",
+          QBASE QM "&specular_power=64&shading=true&diffuse=0.5");
+    EQUAL("{" JBASE JM ", \"shading\": {\"ambient\": 0, \"diffuse\": 1, \"specular\": 0.5, "
+          "\"specular_power\": 1e1}}",
+          QBASE QM "&ambient=0&diffuse=1&specular=0.5&specular_power=1e1");
+    CHECK(RQ.opt.shading.on && RQ.opt.shading.specular == 0.5 && RQ.opt.shading.power == 10,
+          "query shading");
+    /* Clipping. */
+    EQUAL("{" JBASE JM ", \"clip_planes\": [{\"point\": [1, 2, 3], \"normal\": [0, 0, -1]}]}",
+          QBASE QM "&clip_planes=1,2,3,0,0,-1");
+    EQUAL("{" JBASE JM
+          ", \"clip_planes\": [{\"point\": [0, 0, 0], \"normal\": [1, 0, 0]}, {\"point\": [5, 5, "
+          "5], \"normal\": [-1, -1, 0]}], \"crop\": [0, 10, -2.5, 2.5, 1e1, 2e1]}",
+          QBASE QM "&crop=0,10,-2.5,2.5,1e1,2e1&clip_planes=0,0,0,1,0,0;5,5,5,-1,-1,0");
+    CHECK(RQ.opt.clip.nplanes == 2 && RQ.opt.clip.crop && RQ.opt.clip.crop_hi[2] == 20,
+          "query clip");
+    /* Everything at once. */
+    EQUAL("{" JBASE ", \"mode\": \"mip\", " JTF ", \"unit_distance\": 3}, \"gradient_opacity\": "
+          "[[1, 0.5]], \"shading\": {\"specular\": 0}, \"clip_planes\": [{\"point\": [0, 0, 0], "
+          "\"normal\": [0, 1, 0]}], \"crop\": [0, 1, 0, 1, 0, 1]}",
+          QBASE "&mode=mip&" QTF "&tf_unit_distance=3&gradient_opacity=1,0.5&specular=0"
+                "&clip_planes=0,0,0,0,1,0&crop=0,1,0,1,0,1");
+#undef JM
+#undef QM
+}
+
+static void test_features_bad(void) {
+#define QT(extra) QBASE "&" QTF "&" extra
+    /* The transfer function's parameters name their JSON fields. */
+    BADL(QBASE "&tf_opacity=0,0.5", "transfer_function.color", "required");
+    BADL(QBASE "&tf_color=0,1,1,1", "transfer_function.opacity", "required");
+    BADL(QBASE "&tf_unit_distance=2", "transfer_function.color", "required");
+    BADL(QBASE "&tf_color=&tf_opacity=0,0.5", "transfer_function.color", "got \"\"");
+    BADL(QBASE "&tf_color&tf_opacity=0,0.5", "transfer_function.color", "got \"\"");
+    BADL(QBASE "&tf_color=0,1,1&tf_opacity=0,0.5", "transfer_function.color[0]",
+         "4 numbers (got 3)");
+    BADL(QBASE "&tf_color=0,1,1,1;&tf_opacity=0,0.5", "transfer_function.color[1]", "got \"\"");
+    BADL(QBASE "&tf_color=0,1,1,1;;1,1,1,1&tf_opacity=0,0.5", "transfer_function.color[1]",
+         "got \"\"");
+    BADL(QBASE "&tf_color=0,1,x,1&tf_opacity=0,0.5", "transfer_function.color[0]",
+         "transfer_function.color[0][2]");
+    BADL(QBASE "&tf_color=0,1,1.5,1&tf_opacity=0,0.5", "transfer_function.color[0]",
+         "g must be in [0, 1]");
+    BADL(QBASE "&tf_color=5,1,1,1;4,1,1,1&tf_opacity=0,0.5", "transfer_function.color[1]",
+         "must not decrease");
+    BADL(QBASE "&tf_color=0,1,1,1&tf_opacity=0,1", "transfer_function.opacity[0]", "[0, 1)");
+    BADL(QBASE "&tf_color=0,1,1,1&tf_opacity=0,0.5,1", "transfer_function.opacity[0]", "2 numbers");
+    BADL(QT("tf_unit_distance=0"), "transfer_function.unit_distance", "> 0");
+    BADL(QT("tf_unit_distance=inf"), "transfer_function.unit_distance", "number");
+    BADL(QT("tf_unit_distance="), "transfer_function.unit_distance", "number");
+    BADL(QT("gradient_opacity=0,1;0,0"), "gradient_opacity[1]", "increase");
+    BADL(QT("gradient_opacity=-1,1"), "gradient_opacity[0]", "g must be");
+    BADL(QT("gradient_opacity=0,2"), "gradient_opacity[0]", "factor must be");
+    BADL(QT("gradient_opacity="), "gradient_opacity", "points");
+    BADL(QT(MAT), "transfer_function", "cannot be combined with materials");
+    BADQ("gradient_opacity=0,1", "gradient_opacity", "needs a transfer_function");
+    BADL(QT("tf_color=0,1,1,1"), "transfer_function.color", "twice");
+    /* Modes. */
+    BADQ("mode=isosurface", "iso", "required");
+    BADQ("iso=5", "iso", "only for mode");
+    BADQ("mode=isosurface&iso=x", "iso", "number");
+    BADQ("mode=isosurface&iso=", "iso", "number");
+    BADL(QBASE "&mode=mip", "materials", "required");
+    BADL(QBASE, "materials", "required");
+    /* Shading: the coefficients' fields, and shading= against them. */
+    BADQ("shading=yes", "shading", "true, false or an object");
+    BADQ("shading=", "shading", "true, false or an object");
+    BADQ("ambient=-1", "shading.ambient", ">= 0");
+    BADQ("diffuse=1e999", "shading.diffuse", "finite");
+    BADQ("specular=x", "shading.specular", "number");
+    BADQ("specular_power=0", "shading.specular_power", "> 0");
+    BADQ("shading=false&ambient=0.2", "shading", "cannot be false when ambient is given");
+    BADQ("specular=0.2&shading=0", "shading", "cannot be false when specular is given");
+    BADQ("shading=yes&diffuse=0.2", "shading", "anything but true");
+    BADQ("ambient=0.1&ambient=0.2", "shading.ambient", "twice");
+    /* Clipping. */
+    BADQ("clip_planes=", "clip_planes", "1..6 planes");
+    BADQ("clip_planes=0,0,0,1,0", "clip_planes[0]", "6 numbers px,py,pz,nx,ny,nz (got 5)");
+    BADQ("clip_planes=0,0,0,1,0,0;1,1,1,1,1,1,1", "clip_planes[1]", "got 7");
+    BADQ("clip_planes=0,0,0,1,0,0;", "clip_planes[1]", "got 0");
+    BADQ("clip_planes=0,0,0,0,0,0", "clip_planes[0].normal", "nonzero");
+    BADQ("clip_planes=0,x,0,1,0,0", "clip_planes[0].point", "clip_planes[0].point[1]");
+    BADQ("clip_planes=0,0,0,1,0,1e999", "clip_planes[0].normal", "clip_planes[0].normal[2]");
+    {
+        char q[1024] = BASEQ "&clip_planes=";
+        for (int i = 0; i <= RC_CLIP_MAX; i++) strcat(q, i ? ";0,0,0,1,0,0" : "0,0,0,1,0,0");
+        BADL(q, "clip_planes", "got 7");
+    }
+    BADQ("crop=0,1,0,1,0", "crop", "6 numbers");
+    BADQ("crop=0,1,1,0,0,1", "crop", "y0 < y1");
+    BADQ("crop=0,1,0,1,0,x", "crop", "crop[5]");
+    BADQ("crop=", "crop", "6 numbers");
+    /* Names: JSON paths and keys point at the parameter. */
+    BADQ("transfer_function.color=0,1,1,1", "transfer_function.color", "did you mean \"tf_color\"");
+    BADQ("unit_distance=2", "unit_distance", "did you mean \"tf_unit_distance\"");
+    BADQ("opacity=0,0.5", "opacity", "did you mean \"tf_opacity\"");
+    BADQ("shading.ambient=0.1", "shading.ambient", "did you mean \"ambient\"");
+    BADQ("specularpower=5", "specularpower", "did you mean \"specular_power\"");
+    BADQ("clip_plane=0,0,0,1,0,0", "clip_plane", "did you mean \"clip_planes\"");
+#undef QT
+}
+
 static void test_keys(void) {
     /* Unknown: named, with a hint when one is close. */
     BADQ("widht=64", "widht", "unknown parameter");
@@ -448,28 +656,36 @@ static void test_keys(void) {
  * accepted or rejected with a message, never crash; accepted ones must equal what the JSON form
  * of the same request gives (checked for the unmutated query in test_equal). */
 static void test_robustness(void) {
-    const char *good = "volume=phantom:nested&width=32&height=24&projection=perspective"
-                       "&eye=0,1,5&center=0,0,0&up=0,1,0&fov=40"
-                       "&materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18"
-                       "&background=0,0,0,1&tile_rows=4&reuse=0";
+    static const char *const good[] = {
+        "volume=phantom:nested&width=32&height=24&projection=perspective"
+        "&eye=0,1,5&center=0,0,0&up=0,1,0&fov=40"
+        "&materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18"
+        "&background=0,0,0,1&tile_rows=4&reuse=0",
+        "volume=phantom:nested&width=32&height=24&mode=isosurface&iso=50"
+        "&tf_color=0,1,1,1;50,0.5,0.5,0&tf_opacity=0,0;100,0.9&tf_unit_distance=2"
+        "&gradient_opacity=0,0;9,1&shading=1&ambient=0.2&specular_power=8"
+        "&clip_planes=0,0,0,1,0,0;1,2,3,0,-1,0&crop=0,9,0,9,-1,9"};
     static const char subst[] = {'&', '=', ',', ';', 'w', '.', 'e', '-', '9', 'x', '\0'};
-    size_t n = strlen(good);
-    int accepted = 0, rejected = 0, silent = 0;
-    char q[512], err[256], field[64];
-    for (size_t i = 0; i < n; i++)
-        for (size_t s = 0; s < sizeof subst; s++) {
-            memcpy(q, good, n + 1);
-            q[i] = subst[s];
-            err[0] = '\0';
-            if (parse_q(q, &RQ, err, field) == 0)
-                accepted++;
-            else if (err[0])
-                rejected++;
-            else
-                silent++;
-        }
-    CHECK(silent == 0, "%d rejections without a message", silent);
-    CHECK(accepted > 0 && rejected > 0, "mutations: %d accepted, %d rejected", accepted, rejected);
+    for (size_t g = 0; g < sizeof good / sizeof *good; g++) {
+        size_t n = strlen(good[g]);
+        int accepted = 0, rejected = 0, silent = 0;
+        char q[512], err[256], field[64];
+        for (size_t i = 0; i < n; i++)
+            for (size_t s = 0; s < sizeof subst; s++) {
+                memcpy(q, good[g], n + 1);
+                q[i] = subst[s];
+                err[0] = '\0';
+                if (parse_q(q, &RQ, err, field) == 0)
+                    accepted++;
+                else if (err[0])
+                    rejected++;
+                else
+                    silent++;
+            }
+        CHECK(silent == 0, "query %zu: %d rejections without a message", g, silent);
+        CHECK(accepted > 0 && rejected > 0, "query %zu: mutations: %d accepted, %d rejected", g,
+              accepted, rejected);
+    }
 }
 
 /* Out of memory at each of cJSON's allocations in turn: an error saying so, never a crash or a
@@ -481,24 +697,31 @@ static void *failing_malloc(size_t n) {
     return malloc(n);
 }
 static void test_out_of_memory(void) {
-    const char *good = "volume=v&width=8&height=8&zoom=2&eye=0,0,5&center=0,0,0&up=0,1,0"
-                       "&materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18&reuse=1";
+    static const char *const good[] = {
+        "volume=v&width=8&height=8&zoom=2&eye=0,0,5&center=0,0,0&up=0,1,0"
+        "&materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18&reuse=1",
+        /* The transfer function's object, shading=true replaced by the object, the planes. */
+        "volume=v&width=8&height=8&mode=mip&tf_color=0,1,1,1;5,0,0,0&tf_opacity=0,0;5,0.5"
+        "&tf_unit_distance=2&gradient_opacity=0,1&shading=1&ambient=0.2&specular_power=4"
+        "&clip_planes=0,0,0,1,0,0;1,1,1,0,1,0&crop=0,1,0,1,0,1"};
     cJSON_Hooks hooks = {failing_malloc, free};
     cJSON_InitHooks(&hooks);
-    int ok_at = -1, bad_msgs = 0;
-    for (int k = 0; k < 500 && ok_at < 0; k++) {
-        char err[256] = "", field[64];
-        alloc_left = k;
-        int rc = parse_q(good, &RQ, err, field);
-        if (rc == 0)
-            ok_at = k;
-        else if (!strstr(err, "out of memory"))
-            bad_msgs++;
+    for (size_t g = 0; g < sizeof good / sizeof *good; g++) {
+        int ok_at = -1, bad_msgs = 0;
+        for (int k = 0; k < 500 && ok_at < 0; k++) {
+            char err[256] = "", field[64];
+            alloc_left = k;
+            int rc = parse_q(good[g], &RQ, err, field);
+            if (rc == 0)
+                ok_at = k;
+            else if (!strstr(err, "out of memory"))
+                bad_msgs++;
+        }
+        alloc_left = -1;
+        CHECK(ok_at > 10, "query %zu: succeeds once cJSON may allocate %d times", g, ok_at);
+        CHECK(bad_msgs == 0, "query %zu: %d failures without \"out of memory\"", g, bad_msgs);
     }
-    alloc_left = -1;
     cJSON_InitHooks(NULL);
-    CHECK(ok_at > 10, "succeeds once cJSON may allocate %d times", ok_at);
-    CHECK(bad_msgs == 0, "%d failures without \"out of memory\"", bad_msgs);
 }
 
 int main(void) {
@@ -507,6 +730,8 @@ int main(void) {
     test_strings();
     test_vectors();
     test_materials();
+    test_features_equal();
+    test_features_bad();
     test_keys();
     test_robustness();
     test_out_of_memory();

@@ -255,6 +255,317 @@ static void test_options(void) {
     }
 }
 
+/* ---- transfer functions, modes, shading, clipping ------------------------------------------ */
+
+/* A transfer function: two ramps and a step, as VTK would take it. */
+#define TF_OK                                                                                      \
+    "\"transfer_function\": {\"color\": [[0, 0, 0, 0], [100, 1, 0.5, 0.25], [200, 1, 1, 1]], "     \
+    "\"opacity\": [[20, 0], [100, 0.5], [100, 0.25], [250, 0.9]]"
+
+static void test_transfer_function(void) {
+    const char *M = "materials";
+    if (GOOD(M, TF_OK "}") == 0) {
+        CHECK(R.has_tf == 1 && R.nmat == 0, "has_tf %d nmat %d", R.has_tf, R.nmat);
+        CHECK(R.tf.ncolor == 3 && R.tf.nopacity == 4 && R.tf.ngrad == 0, "counts %d %d %d",
+              R.tf.ncolor, R.tf.nopacity, R.tf.ngrad);
+        CHECK(R.tf.color_v[1] == 100 && R.tf.color[1][0] == 1 && R.tf.color[1][1] == 0.5f &&
+                  R.tf.color[1][2] == 0.25f,
+              "color[1]");
+        CHECK(R.tf.opacity_v[2] == 100 && R.tf.opacity[2] == 0.25 && R.tf.opacity[3] == 0.9,
+              "opacity");
+        CHECK(R.tf.unit_distance == 1, "unit_distance defaults to 1: %g", R.tf.unit_distance);
+        CHECK(R.mats.from_tf == 1 && R.mats.unit_distance == 1, "built by tf_build");
+        /* Boundaries: 0, 20, 100, 200, 250. */
+        CHECK(R.mats.nb == 5 && R.mats.bd[0] == 0 && R.mats.bd[2] == 100 && R.mats.bd[4] == 250,
+              "boundaries: nb %d", R.mats.nb);
+        CHECK(R.mats.slot_mat[1] == MAT_GAP && R.mats.slot_mat[2] == MAT_RAMP, "slots");
+        float rgb[3];
+        double a, w;
+        tf_eval(&R.mats, 60, rgb, &a, &w);
+        CHECK_NEAR(a, 0.25, 1e-15, "opacity at 60");
+        CHECK_NEAR(rgb[0], 0.6, 1e-6, "red at 60");
+        tf_eval(&R.mats, 100, rgb, &a, &w);
+        CHECK_NEAR(a, 0.5, 1e-15, "the step's value belongs below");
+    }
+    if (GOOD(M, TF_OK ", \"unit_distance\": 2.5}, \"gradient_opacity\": [[0, 0], [10, 1]]") == 0) {
+        CHECK(R.tf.unit_distance == 2.5 && R.mats.unit_distance == 2.5, "unit_distance");
+        CHECK(R.tf.ngrad == 2 && R.tf.grad_g[1] == 10 && R.tf.grad_f[1] == 1, "gradient points");
+        CHECK(R.mats.ngrad == 2 && tf_gradient_factor(&R.mats, 5) == 0.5, "gradient factor");
+    }
+    /* One point each, a constant: one slot each side, and 32 points are the limit. */
+    if (GOOD(M, "\"transfer_function\": {\"color\": [[5, 1, 1, 1]], \"opacity\": [[7, 0.5]]}") == 0)
+        CHECK(R.mats.nb == 2 && R.mats.n == 3, "constant: nb %d n %d", R.mats.nb, R.mats.n);
+    {
+        char pts[2048], extra[2200];
+        size_t n = 0;
+        for (int i = 0; i < MAT_MAX; i++)
+            n += (size_t)snprintf(pts + n, sizeof pts - n, "%s[%d, 0.5]", i ? ", " : "", i);
+        snprintf(extra, sizeof extra,
+                 "\"transfer_function\": {\"color\": [[0, 1, 1, 1]], \"opacity\": [%s]}", pts);
+        if (GOOD(M, extra) == 0) CHECK(R.tf.nopacity == MAT_MAX, "32 points");
+        snprintf(extra, sizeof extra,
+                 "\"transfer_function\": {\"color\": [[0, 1, 1, 1]], \"opacity\": [%s, [99, 0]]}",
+                 pts);
+        BAD(M, extra, "transfer_function.opacity", "got 33");
+    }
+
+    /* One model, exactly. */
+    BAD(NULL, TF_OK "}", "transfer_function", "cannot be combined with materials");
+    BAD(M, NULL, "materials", "required");
+    BAD(M, "\"gradient_opacity\": [[0, 1]]", "gradient_opacity", "needs a transfer_function");
+    BAD(NULL, "\"gradient_opacity\": [[0, 1]]", "gradient_opacity", "needs a transfer_function");
+
+    /* The object. */
+    BAD(M, "\"transfer_function\": [[0, 1, 1, 1]]", "transfer_function", "object");
+    BAD(M, "\"transfer_function\": {\"opacity\": [[0, 0.5]]}", "transfer_function.color",
+        "required");
+    BAD(M, "\"transfer_function\": {\"color\": [[0, 1, 1, 1]]}", "transfer_function.opacity",
+        "required");
+    BAD(M, TF_OK ", \"colour\": []}", "transfer_function.colour", "did you mean \"color\"");
+    BAD(M, TF_OK ", \"unit_distance\": 1, \"unit_distance\": 2}", "transfer_function.unit_distance",
+        "duplicate");
+    BAD(M, TF_OK ", \"unit_distance\": 0}", "transfer_function.unit_distance", "> 0");
+    BAD(M, TF_OK ", \"unit_distance\": -1}", "transfer_function.unit_distance", "> 0");
+    BAD(M, TF_OK ", \"unit_distance\": 1e999}", "transfer_function.unit_distance", "finite");
+    BAD(M, TF_OK ", \"unit_distance\": \"1\"}", "transfer_function.unit_distance", "number");
+
+    /* The points: the array's shape, then each point's. */
+#define TFC(c) "\"transfer_function\": {\"color\": " c ", \"opacity\": [[0, 0.5]]}"
+#define TFO(o) "\"transfer_function\": {\"color\": [[0, 1, 1, 1]], \"opacity\": " o "}"
+    BAD(M, TFC("[]"), "transfer_function.color", "1..32 points [v, r, g, b] (got 0)");
+    BAD(M, TFC("{}"), "transfer_function.color", "got an object");
+    BAD(M, TFC("[0, 1, 1, 1]"), "transfer_function.color[0]", "4 numbers");
+    BAD(M, TFC("[[0, 1, 1, 1], [1, 1, 1]]"), "transfer_function.color[1]", "4 numbers (got 3)");
+    BAD(M, TFC("[[0, 1, 1, 1, 1]]"), "transfer_function.color[0]", "got 5");
+    BAD(M, TFC("[[0, 1, \"x\", 1]]"), "transfer_function.color[0]",
+        "transfer_function.color[0][2] must be a finite number");
+    BAD(M, TFC("[[1e999, 1, 1, 1]]"), "transfer_function.color[0]", "finite");
+    BAD(M, TFC("[[0, 1, 1, 1], [1, 1.5, 1, 1]]"), "transfer_function.color[1]",
+        "r must be in [0, 1] (got 1.5)");
+    BAD(M, TFC("[[0, 1, 1, -0.25]]"), "transfer_function.color[0]", "b must be in [0, 1]");
+    BAD(M, TFC("[[0, 1, 1, 1], [-1, 1, 1, 1]]"), "transfer_function.color[1]", "must not decrease");
+    BAD(M, TFC("[[0, 1, 1, 1], [0, 1, 1, 1], [0, 0, 0, 0]]"), "transfer_function.color[2]",
+        "at most two points");
+    BAD(M, TFO("[[0, 0.5], [1, 1]]"), "transfer_function.opacity[1]",
+        "a must be in [0, 1) (got 1)");
+    BAD(M, TFO("[[0, -0.1]]"), "transfer_function.opacity[0]", "a must be in [0, 1)");
+    BAD(M, TFO("[[0]]"), "transfer_function.opacity[0]", "2 numbers");
+    BAD(M, TFO("[[0, 0.5], [null, 0.5]]"), "transfer_function.opacity[1]", "null");
+    BAD(M, TFO("[[5, 0.5], [4, 0.5]]"), "transfer_function.opacity[1]", "must not decrease");
+    BAD(M, TFO("\"0,0.5\""), "transfer_function.opacity", "got \"0,0.5\"");
+#undef TFC
+#undef TFO
+
+    /* Gradient opacity. */
+#define GO(g) TF_OK "}, \"gradient_opacity\": " g
+    BAD(M, GO("[]"), "gradient_opacity", "1..32 points [g, factor] (got 0)");
+    BAD(M, GO("[[0, 1], [1]]"), "gradient_opacity[1]", "2 numbers");
+    BAD(M, GO("[[-1, 1]]"), "gradient_opacity[0]", "g must be in [0, inf]");
+    BAD(M, GO("[[0, 1.5]]"), "gradient_opacity[0]", "factor must be in [0, 1]");
+    BAD(M, GO("[[0, 0], [0, 1]]"), "gradient_opacity[1]", "increase");
+    BAD(M, GO("[[2, 0], [1, 1]]"), "gradient_opacity[1]", "increase");
+    BAD(M, GO("[[0, 1e999]]"), "gradient_opacity[0]", "finite");
+    BAD(M, GO("0.5"), "gradient_opacity", "array");
+#undef GO
+}
+
+/* Materials and the transfer function made of the same constant pieces (opacity, unit distance
+ * 1) give the renderer the same slots, bit for bit: what bit-identical images rest on. */
+static void same_slots(int line, const mat_set *a, const mat_set *b) {
+    int d = a->nb != b->nb || a->n != b->n;
+    for (int k = 0; !d && k < a->nb; k++) d |= a->bd[k] != b->bd[k] || a->b[k] != b->b[k];
+    for (int k = 0; !d && k <= a->nb; k++) d |= a->slot_mat[k] != b->slot_mat[k];
+    for (int i = 0; !d && i < a->n; i++)
+        d |= a->m[i].lo != b->m[i].lo || a->m[i].hi != b->m[i].hi ||
+             memcmp(a->m[i].color, b->m[i].color, sizeof a->m[i].color) != 0 ||
+             a->m[i].extinction != b->m[i].extinction;
+    CHECK(!d, "line %d: the transfer function's slots differ from the materials'", line);
+}
+
+static void test_tf_as_materials(void) {
+    static const struct {
+        const char *materials, *tf;
+    } pairs[] = {
+        /* Touching ranges: a step from one to the other. */
+        {"[{\"range\": [30, 100], \"color\": [0.2, 0.4, 1.0], \"opacity\": 0.3}, "
+         "{\"range\": [100, 255], \"color\": [1.0, 0.9, 0.6], \"opacity\": 0.18}]",
+         "{\"color\": [[30, 0.2, 0.4, 1.0], [100, 0.2, 0.4, 1.0], [100, 1.0, 0.9, 0.6], "
+         "[255, 1.0, 0.9, 0.6]], \"opacity\": [[30, 0], [30, 0.3], [100, 0.3], [100, 0.18], "
+         "[255, 0.18], [255, 0]]}"},
+        /* A gap between them, where the colour runs from one to the other at opacity 0. */
+        {"[{\"range\": [-5, 10], \"color\": [0, 1, 0], \"opacity\": 0.9}, "
+         "{\"range\": [20, 30], \"color\": [1, 0, 0.5], \"opacity\": 0.01}]",
+         "{\"color\": [[-5, 0, 1, 0], [10, 0, 1, 0], [20, 1, 0, 0.5], [30, 1, 0, 0.5]], "
+         "\"opacity\": [[-5, 0], [-5, 0.9], [10, 0.9], [10, 0], [20, 0], [20, 0.01], [30, 0.01], "
+         "[30, 0]]}"},
+    };
+    for (size_t i = 0; i < sizeof pairs / sizeof *pairs; i++) {
+        char b[4096], extra[2048], err[256], field[64];
+        snprintf(extra, sizeof extra, "\"materials\": %s", pairs[i].materials);
+        build(b, sizeof b, "materials", extra);
+        if (parse(b, err, field)) {
+            CHECK(0, "pair %zu: materials rejected: %s", i, err);
+            continue;
+        }
+        mat_set m = R.mats;
+        snprintf(extra, sizeof extra, "\"transfer_function\": %s", pairs[i].tf);
+        build(b, sizeof b, "materials", extra);
+        if (parse(b, err, field)) {
+            CHECK(0, "pair %zu: transfer function rejected: %s", i, err);
+            continue;
+        }
+        same_slots(__LINE__, &m, &R.mats);
+    }
+}
+
+static void test_modes(void) {
+    static const char *const names[] = {"composite", "mip", "minip", "average"};
+    static const rc_mode modes[] = {RC_MODE_COMPOSITE, RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE};
+    for (int i = 0; i < 4; i++) {
+        char extra[512];
+        snprintf(extra, sizeof extra, "\"mode\": \"%s\"", names[i]);
+        if (GOOD(NULL, extra) == 0) CHECK(R.opt.mode == modes[i], "mode %s", names[i]);
+        /* With a transfer function too; without a model, no. */
+        snprintf(extra, sizeof extra, "\"mode\": \"%s\", " TF_OK "}", names[i]);
+        if (GOOD("materials", extra) == 0) CHECK(R.opt.mode == modes[i] && R.has_tf, "tf");
+        snprintf(extra, sizeof extra, "\"mode\": \"%s\"", names[i]);
+        BAD("materials", extra, "materials", "only mode \"isosurface\" may have neither");
+        snprintf(extra, sizeof extra, "\"mode\": \"%s\", \"iso\": 50", names[i]);
+        BAD(NULL, extra, "iso", "only for mode \"isosurface\"");
+    }
+    if (GOOD(NULL, NULL) == 0) CHECK(R.opt.mode == RC_MODE_COMPOSITE, "default mode");
+    BAD(NULL, "\"iso\": 50", "iso", "(mode is \"composite\")");
+
+    /* Isosurface: iso required; any model, or none. */
+    if (GOOD(NULL, "\"mode\": \"isosurface\", \"iso\": -12.5") == 0)
+        CHECK(R.opt.mode == RC_MODE_ISO && R.opt.iso == -12.5 && R.nmat == 1, "iso, materials");
+    if (GOOD("materials", "\"mode\": \"isosurface\", \"iso\": 80, " TF_OK "}") == 0)
+        CHECK(R.opt.iso == 80 && R.has_tf && R.mats.from_tf, "iso, transfer function");
+    if (GOOD("materials", "\"mode\": \"isosurface\", \"iso\": 80") == 0) {
+        CHECK(R.nmat == 0 && !R.has_tf, "no model");
+        CHECK(R.mats.n == 0 && R.mats.nb == 0 && R.mats.slot_mat[0] == MAT_GAP && !R.mats.from_tf &&
+                  mat_of(&R.mats, 80) == MAT_GAP,
+              "the empty model");
+    }
+    BAD(NULL, "\"mode\": \"isosurface\"", "iso", "required");
+    BAD(NULL, "\"mode\": \"isosurface\", \"iso\": \"80\"", "iso", "number");
+    BAD(NULL, "\"mode\": \"isosurface\", \"iso\": 1e999", "iso", "finite");
+    BAD(NULL, "\"mode\": \"isosurface\", \"iso\": null", "iso", "got null");
+    BAD(NULL, "\"mode\": \"isosurface\", \"iso\": 1, " TF_OK "}", "transfer_function",
+        "cannot be combined");
+    BAD("materials", "\"mode\": \"isosurface\", \"iso\": 1, \"gradient_opacity\": [[0, 1]]",
+        "gradient_opacity", "needs");
+    BAD(NULL, "\"mode\": \"iso\"", "mode", "isosurface");
+    BAD(NULL, "\"mode\": null", "mode", "got null");
+}
+
+static void test_shading(void) {
+    if (GOOD(NULL, NULL) == 0)
+        CHECK(R.opt.shading.on == 0 && R.opt.shading.ambient == 0.1 &&
+                  R.opt.shading.diffuse == 0.7 && R.opt.shading.specular == 0.2 &&
+                  R.opt.shading.power == 10,
+              "default: off, VTK's coefficients");
+    if (GOOD(NULL, "\"shading\": true") == 0)
+        CHECK(R.opt.shading.on == 1 && R.opt.shading.ambient == 0.1 && R.opt.shading.power == 10,
+              "true: VTK's defaults");
+    if (GOOD(NULL, "\"shading\": false") == 0) CHECK(R.opt.shading.on == 0, "false");
+    if (GOOD(NULL, "\"shading\": {}") == 0)
+        CHECK(R.opt.shading.on == 1 && R.opt.shading.diffuse == 0.7, "{}: on, defaults");
+    if (GOOD(NULL, "\"shading\": {\"ambient\": 0.3}") == 0)
+        CHECK(R.opt.shading.on == 1 && R.opt.shading.ambient == 0.3 &&
+                  R.opt.shading.diffuse == 0.7 && R.opt.shading.specular == 0.2 &&
+                  R.opt.shading.power == 10,
+              "one coefficient, the rest default");
+    if (GOOD(NULL, "\"shading\": {\"ambient\": 0, \"diffuse\": 2, \"specular\": 0, "
+                   "\"specular_power\": 0.5}") == 0)
+        CHECK(R.opt.shading.on == 1 && R.opt.shading.ambient == 0 && R.opt.shading.diffuse == 2 &&
+                  R.opt.shading.specular == 0 && R.opt.shading.power == 0.5,
+              "all four");
+    BAD(NULL, "\"shading\": 1", "shading", "true, false or an object");
+    BAD(NULL, "\"shading\": \"on\"", "shading", "got \"on\"");
+    BAD(NULL, "\"shading\": null", "shading", "got null");
+    BAD(NULL, "\"shading\": [0.1, 0.7]", "shading", "got an array");
+    BAD(NULL, "\"shading\": {\"ambient\": -0.1}", "shading.ambient", ">= 0");
+    BAD(NULL, "\"shading\": {\"diffuse\": 1e999}", "shading.diffuse", "finite");
+    BAD(NULL, "\"shading\": {\"specular\": \"0.2\"}", "shading.specular", "number");
+    BAD(NULL, "\"shading\": {\"specular_power\": 0}", "shading.specular_power", "> 0");
+    BAD(NULL, "\"shading\": {\"specular_power\": -1}", "shading.specular_power", "> 0");
+    BAD(NULL, "\"shading\": {\"specularpower\": 5}", "shading.specularpower",
+        "did you mean \"specular_power\"");
+    BAD(NULL, "\"shading\": {\"on\": true}", "shading.on", "unknown field");
+    BAD(NULL, "\"shading\": {\"ambient\": 0.1, \"ambient\": 0.2}", "shading.ambient", "duplicate");
+}
+
+static void test_clipping(void) {
+    if (GOOD(NULL, "\"clip_planes\": [{\"point\": [1, 2, 3], \"normal\": [0, 0, -2]}]") == 0) {
+        const rc_clip *cl = &R.opt.clip;
+        CHECK(cl->nplanes == 1 && cl->crop == 0, "one plane");
+        CHECK(cl->point[0][0] == 1 && cl->point[0][1] == 2 && cl->point[0][2] == 3, "point");
+        CHECK(cl->normal[0][0] == 0 && cl->normal[0][1] == 0 && cl->normal[0][2] == -2,
+              "normal as given (not unit)");
+    }
+    {
+        char planes[1024], extra[1100];
+        size_t n = 0;
+        for (int i = 0; i <= RC_CLIP_MAX; i++)
+            n += (size_t)snprintf(planes + n, sizeof planes - n,
+                                  "%s{\"normal\": [%d, 1, 0], \"point\": [0, %d.5, 0]}",
+                                  i ? ", " : "", i, i);
+        snprintf(extra, sizeof extra, "\"clip_planes\": [%s]", planes);
+        BAD(NULL, extra, "clip_planes", "1..6 planes {point, normal} (got 7)");
+        *strrchr(planes, '{') = '\0';
+        *strrchr(planes, ',') = '\0';
+        snprintf(extra, sizeof extra, "\"clip_planes\": [%s]", planes);
+        if (GOOD(NULL, extra) == 0)
+            CHECK(R.opt.clip.nplanes == RC_CLIP_MAX && R.opt.clip.normal[5][0] == 5 &&
+                      R.opt.clip.point[5][1] == 5.5,
+                  "six planes, in order");
+    }
+    if (GOOD(NULL, "\"crop\": [-1, 1, 0, 0.5, 10, 20]") == 0) {
+        const rc_clip *cl = &R.opt.clip;
+        CHECK(cl->crop == 1 && cl->nplanes == 0, "crop");
+        CHECK(cl->crop_lo[0] == -1 && cl->crop_hi[0] == 1 && cl->crop_lo[1] == 0 &&
+                  cl->crop_hi[1] == 0.5 && cl->crop_lo[2] == 10 && cl->crop_hi[2] == 20,
+              "crop box");
+    }
+    /* Clipping goes with every mode. */
+    if (GOOD(NULL, "\"mode\": \"mip\", \"crop\": [0, 1, 0, 1, 0, 1], \"clip_planes\": "
+                   "[{\"point\": [0, 0, 0], \"normal\": [1, 0, 0]}]") == 0)
+        CHECK(R.opt.mode == RC_MODE_MIP && R.opt.clip.crop && R.opt.clip.nplanes == 1, "mip");
+
+#define PL(p) "\"clip_planes\": [{\"point\": [0, 0, 0], \"normal\": [1, 0, 0]}, " p "]"
+    BAD(NULL, "\"clip_planes\": []", "clip_planes", "got 0");
+    BAD(NULL, "\"clip_planes\": {\"point\": [0, 0, 0], \"normal\": [1, 0, 0]}", "clip_planes",
+        "got an object");
+    BAD(NULL, PL("[0, 0, 0, 1, 0, 0]"), "clip_planes[1]", "object");
+    BAD(NULL, PL("{\"normal\": [1, 0, 0]}"), "clip_planes[1].point", "required");
+    BAD(NULL, PL("{\"point\": [1, 0, 0]}"), "clip_planes[1].normal", "required");
+    BAD(NULL, PL("{\"point\": [0, 0], \"normal\": [1, 0, 0]}"), "clip_planes[1].point",
+        "3 numbers");
+    BAD(NULL, PL("{\"point\": [0, \"x\", 0], \"normal\": [1, 0, 0]}"), "clip_planes[1].point",
+        "clip_planes[1].point[1]");
+    BAD(NULL, PL("{\"point\": [0, 0, 0], \"normal\": [1e999, 0, 0]}"), "clip_planes[1].normal",
+        "finite");
+    BAD(NULL, PL("{\"point\": [0, 0, 0], \"normal\": [0, 0, 0]}"), "clip_planes[1].normal",
+        "nonzero");
+    BAD(NULL, PL("{\"point\": [0, 0, 0], \"normal\": [1e200, 0, 0]}"), "clip_planes[1].normal",
+        "finite length");
+    BAD(NULL, PL("{\"point\": [0, 0, 0], \"normal\": [1, 0, 0], \"offset\": 1}"),
+        "clip_planes[1].offset", "unknown field");
+    BAD(NULL, PL("{\"origin\": [0, 0, 0], \"normal\": [1, 0, 0]}"), "clip_planes[1].origin",
+        "unknown field");
+    BAD(NULL, PL("{\"point\": [0, 0, 0], \"point\": [0, 0, 0], \"normal\": [1, 0, 0]}"),
+        "clip_planes[1].point", "duplicate");
+#undef PL
+    BAD(NULL, "\"crop\": [0, 1, 0, 1, 0]", "crop", "6 numbers");
+    BAD(NULL, "\"crop\": [0, 1, 0, 1, 0, 1, 0]", "crop", "6 numbers");
+    BAD(NULL, "\"crop\": [1, 1, 0, 1, 0, 1]", "crop", "x0 < x1 (got 1, 1)");
+    BAD(NULL, "\"crop\": [0, 1, 2, 1, 0, 1]", "crop", "y0 < y1");
+    BAD(NULL, "\"crop\": [0, 1, 0, 1, 5, -5]", "crop", "z0 < z1");
+    BAD(NULL, "\"crop\": [0, 1, 0, 1e999, 0, 1]", "crop", "crop[3] must be a finite number");
+    BAD(NULL, "\"crop\": \"all\"", "crop", "array");
+}
+
 /* ---- bad paths ----------------------------------------------------------------------------- */
 
 static void test_body(void) {
@@ -294,7 +605,7 @@ static void test_body(void) {
     }
     BADJ("{\"a\": 1}", "a", "unknown field");
     BAD("volume", "\"volume\": \"a\\u0000b\"", "", "\\u0000");
-    BAD(NULL, "\"transfer\": []", "transfer", "not supported");
+    BAD(NULL, "\"transfer\": []", "transfer", "did you mean \"transfer_function\"");
     /* Errors come in a fixed order, not the keys' order: unknown keys first. */
     BADJ("{\"width\": 0, \"bogus\": 1}", "bogus", "unknown field");
 }
@@ -492,7 +803,7 @@ static void test_options_bad(void) {
     BAD(NULL, "\"format\": \"PNG\"", "format", "png");
     BAD(NULL, "\"format\": null", "format", NULL);
     BAD(NULL, "\"response\": \"html\"", "response", "image, json");
-    BAD(NULL, "\"mode\": \"mip\"", "mode", "composite");
+    BAD(NULL, "\"mode\": \"MIP\"", "mode", "composite, mip, minip, average, isosurface");
     BAD(NULL, "\"mode\": 0", "mode", NULL);
     BAD(NULL, "\"colour\": [1, 1, 1]", "colour", "unknown field");
     BAD(NULL, "\"Width\": 64", "Width", "did you mean \"width\"");
@@ -797,6 +1108,11 @@ int main(void) {
     test_camera();
     test_materials();
     test_options_bad();
+    test_transfer_function();
+    test_tf_as_materials();
+    test_modes();
+    test_shading();
+    test_clipping();
     test_robustness();
     test_threads();
     test_formats();

@@ -253,6 +253,13 @@ int main(int argc, char **argv) {
           " \"reuse\": false, \"min_transmittance\": 0.002, \"format\": \"jpeg\", \"quality\": 50,"
           " \"response\": \"json\", \"mode\": \"composite\", \"algorithm\": \"fixed\","
           " \"materials\": [{\"range\": [-1e3, 2.5], \"color\": [0, 0.5, 1], \"opacity\": 0.5}]}");
+    puts2("request", "tf.json",
+          "{\"volume\": \"phantom:ml\", \"width\": 16, \"height\": 16, \"mode\": \"isosurface\","
+          " \"iso\": 0.5, \"transfer_function\": {\"color\": [[0, 1, 1, 1], [0.5, 1, 0, 0],"
+          " [0.5, 0, 1, 0]], \"opacity\": [[0, 0], [1, 0.9]], \"unit_distance\": 2},"
+          " \"gradient_opacity\": [[0, 0], [4, 1]], \"shading\": {\"ambient\": 0.2,"
+          " \"specular_power\": 8}, \"clip_planes\": [{\"point\": [0, 0, 0], \"normal\":"
+          " [1, 0, 0]}], \"crop\": [0, 1, 0, 1, 0, 1]}");
 
     /* ---- DICOM: one 8x8 slice per transfer syntax (fuzz_dicom adds a second slice) ---- */
     {
