@@ -167,8 +167,17 @@ static int encode_8bit(enc_format fmt, const float *rgba, int width, int height,
     return rc;
 }
 
+void enc_f32_to_le(unsigned char *dst, const float *src, size_t n) {
+    copy_f32_le(dst, (const unsigned char *)src, n);
+}
+
 int enc_encode(enc_format fmt, const float *rgba, int width, int height, int quality,
                unsigned char **out, size_t *out_len, char err[256]) {
+    return enc_encode_depth(fmt, rgba, NULL, width, height, quality, out, out_len, err);
+}
+
+int enc_encode_depth(enc_format fmt, const float *rgba, const float *depth, int width, int height,
+                     int quality, unsigned char **out, size_t *out_len, char err[256]) {
     if (err) err[0] = '\0';
     if (!out || !out_len) {
         set_err(err, "encode: NULL output pointer");
@@ -206,7 +215,7 @@ int enc_encode(enc_format fmt, const float *rgba, int width, int height, int qua
     if (fmt == ENC_EXR) {
         char e[256];
         const enc_module *m = need_module(e);
-        int rc = m ? m->encode_exr(rgba, width, height, out, out_len, e) : -1;
+        int rc = m ? m->encode_exr(rgba, depth, width, height, out, out_len, e) : -1;
         if (rc) set_err(err, "%s", e);
         return rc;
     }
@@ -273,6 +282,25 @@ int enc_decode(const unsigned char *data, size_t len, int fmt_hint, float **rgba
     char e[256];
     const enc_module *m = need_module(e);
     int rc = m ? m->decode(data, len, rgba, width, height, e) : -1;
+    if (rc) set_err(err, "%s", e);
+    return rc;
+}
+
+int enc_decode_depth(const unsigned char *data, size_t len, float **depth, int *width, int *height,
+                     char err[256]) {
+    if (err) err[0] = '\0';
+    if (!depth || !width || !height) {
+        set_err(err, "decode depth: NULL output pointer");
+        return -1;
+    }
+    *depth = NULL;
+    if (!data || len == 0) {
+        set_err(err, "decode depth: no input bytes");
+        return -1;
+    }
+    char e[256];
+    const enc_module *m = need_module(e);
+    int rc = m ? m->decode_depth(data, len, depth, width, height, e) : -1;
     if (rc) set_err(err, "%s", e);
     return rc;
 }

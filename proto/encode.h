@@ -3,7 +3,8 @@
  *
  * enc_encode() turns a linear float RGBA framebuffer into the bytes of a file: PNG (8-bit RGBA,
  * straight alpha; libpng), JPEG (8-bit RGB, quality 1..100; libjpeg), EXR (32-bit float RGBA,
- * unrounded; OpenImageIO) or raw (width*height*4 little-endian f32, no header, no library).
+ * unrounded; OpenImageIO) or raw (width*height*4 little-endian f32, no header, no library);
+ * enc_encode_depth() adds a depth buffer, which EXR carries as a Z channel.
  * 8-bit values are round(255*clamp(v,0,1)), no gamma (core/image.h). enc_decode() reads any of
  * these back to float RGBA (for tests and tools). Both are thread-safe; returned buffers are
  * malloc'd and owned by the caller (free()).
@@ -38,12 +39,29 @@ typedef enum { ENC_PNG = 0, ENC_JPEG, ENC_EXR, ENC_RAW } enc_format;
 int enc_encode(enc_format fmt, const float *rgba, int width, int height, int quality,
                unsigned char **out, size_t *out_len, char err[256]);
 
+/* enc_encode() with a depth buffer: depth holds width*height floats, row by row from the top
+ * like rgba (the isosurface's distance along each ray; NaN where it hit nothing), or is NULL
+ * (then exactly enc_encode()). EXR stores it as a fifth 32-bit float channel "Z" (channels R, G,
+ * B, A, Z); PNG, JPEG and raw have no place for it and are written as without. */
+int enc_encode_depth(enc_format fmt, const float *rgba, const float *depth, int width, int height,
+                     int quality, unsigned char **out, size_t *out_len, char err[256]);
+
+/* n floats into 4n little-endian bytes (IEEE 754 binary32, NaN payloads kept): raw output and
+ * the depth buffer of JSON replies. */
+void enc_f32_to_le(unsigned char *dst, const float *src, size_t n);
+
 /* Decodes an in-memory PNG/JPEG/EXR (format detected from the bytes) into a malloc'd float RGBA
  * buffer (*rgba, width*height*4; 8-bit channels come back as v/255; a missing alpha is 1).
  * ENC_RAW needs the size: pass fmt_hint = ENC_RAW and *width, *height set; any other hint
  * (-1, ENC_PNG, ENC_JPEG, ENC_EXR) detects the format from the bytes. Returns 0 or -1. */
 int enc_decode(const unsigned char *data, size_t len, int fmt_hint, float **rgba, int *width,
                int *height, char err[256]);
+
+/* The Z channel of an in-memory EXR (as enc_encode_depth() writes it) into a malloc'd buffer of
+ * *width * *height floats, rows from the top. Returns 0, or -1 with err when the bytes are not
+ * an EXR or it has no Z channel. */
+int enc_decode_depth(const unsigned char *data, size_t len, float **depth, int *width, int *height,
+                     char err[256]);
 
 /* Opens the image module now (once per process; later calls return at once) instead of at
  * first use: a long-lived program calls it at start so that a broken install fails there.

@@ -43,19 +43,24 @@ int enc_jpeg_write(const uint8_t *rgb, int width, int height, int quality, unsig
  * equal ENC_MODULE_ABI: a module left from an older build is refused with a message saying to
  * rebuild. The fuzz build links encode_oiio.cpp into the program instead (COHRAY_IMAGE_STATIC)
  * and calls the same function directly. */
-#define ENC_MODULE_ABI    1
+#define ENC_MODULE_ABI    2
 #define ENC_MODULE_SYMBOL "cohray_image_module"
 
 typedef struct enc_module {
     int abi;
-    /* 32-bit float RGBA (width*height*4, straight alpha) into an EXR: zip at zlib level 1, no
-     * capture date, so the same pixels give the same bytes. Arguments already validated. */
-    int (*encode_exr)(const float *rgba, int width, int height, unsigned char **out,
-                      size_t *out_len, char err[256]);
+    /* 32-bit float RGBA (width*height*4, straight alpha) into an EXR, with a fifth channel Z
+     * from depth (width*height floats) when depth is not NULL: zip at zlib level 1, no capture
+     * date, so the same pixels give the same bytes. Arguments already validated. */
+    int (*encode_exr)(const float *rgba, const float *depth, int width, int height,
+                      unsigned char **out, size_t *out_len, char err[256]);
     /* A PNG, JPEG or EXR in memory (the bytes decide which) into float RGBA, as enc_decode()
      * promises; data is non-NULL with len > 0, the pointers non-NULL. */
     int (*decode)(const unsigned char *data, size_t len, float **rgba, int *width, int *height,
                   char err[256]);
+    /* The Z channel of an EXR in memory into a malloc'd float buffer, as enc_decode_depth()
+     * promises; data is non-NULL with len > 0, the pointers non-NULL. */
+    int (*decode_depth)(const unsigned char *data, size_t len, float **depth, int *width,
+                        int *height, char err[256]);
     /* The PNG/TIFF reader of image stacks (core/stack_load.h); a static table. */
     const struct stack_reader *stack;
     /* enc_write_slices() of a .tif/.tiff once its arguments are checked: `pages` pages,

@@ -140,15 +140,33 @@ int oiio_write(const char *fname, ImageSpec &spec, const void *data,
     return 0;
 }
 
-int encode_exr_impl(const float *rgba, int width, int height, unsigned char **out, size_t *out_len,
-                    char *err) {
+/* RGBA, or RGBA and Z (depth non-NULL: a fifth channel, interleaved here as OIIO wants). */
+int encode_exr_impl(const float *rgba, const float *depth, int width, int height,
+                    unsigned char **out, size_t *out_len, char *err) {
     std::vector<unsigned char> bytes;
-    ImageSpec spec(width, height, 4, TypeDesc::FLOAT);
+    ImageSpec spec(width, height, depth ? 5 : 4, TypeDesc::FLOAT);
     spec.attribute("compression", ENC_EXR_COMPRESSION);
     /* OIIO stamps EXR with the wall clock (capDate) unless told otherwise; an empty one keeps
      * the bytes a pure function of the pixels (caching, ETags, tests). */
     spec.attribute("DateTime", "");
-    if (oiio_write("memory.exr", spec, rgba, bytes, err)) return -1;
+    if (!depth) {
+        if (oiio_write("memory.exr", spec, rgba, bytes, err)) return -1;
+        return give_bytes(bytes, out, out_len, err);
+    }
+    spec.channelnames = {"R", "G", "B", "A", "Z"};
+    spec.alpha_channel = 3;
+    spec.z_channel = 4;
+    size_t n;
+    if (!pixel_count(width, height, &n) || n > SIZE_MAX / (5 * sizeof(float))) {
+        set_err(err, "encode exr: %dx%d pixels overflow size_t", width, height);
+        return -1;
+    }
+    std::vector<float> px(n * 5);
+    for (size_t i = 0; i < n; i++) {
+        std::memcpy(&px[5 * i], rgba + 4 * i, 4 * sizeof(float));
+        px[5 * i + 4] = depth[i];
+    }
+    if (oiio_write("memory.exr", spec, px.data(), bytes, err)) return -1;
     return give_bytes(bytes, out, out_len, err);
 }
 
@@ -277,6 +295,61 @@ int decode_oiio(const unsigned char *data, size_t len, const char *format, float
         o[3] = alpha >= 0 ? chan(i, alpha) : 1.0f;
     }
     *rgba = p;
+    *width = w;
+    *height = h;
+    return 0;
+}
+
+/* The channel named "Z" of an EXR in memory. */
+int decode_depth_impl(const unsigned char *data, size_t len, float **depth, int *width, int *height,
+                      char *err) {
+    const char *format = sniff(data, len);
+    if (!format || std::strcmp(format, "openexr") != 0) {
+        set_err(err, "decode depth: not an EXR image (only EXR carries a Z channel)");
+        return -1;
+    }
+    OIIO::Filesystem::IOMemReader mem(data, len);
+    OIIO::Filesystem::IOProxy *proxy = &mem;
+    ImageSpec config;
+    config.attribute("oiio:ioproxy", TypeDesc::PTR, &proxy);
+    auto in = ImageInput::create(format, false, &config, proxy);
+    if (!in) {
+        set_err(err, "decode depth: no OpenImageIO reader: %s",
+                first_line(OIIO::geterror()).c_str());
+        return -1;
+    }
+    in->threads(1);
+    ImageSpec spec;
+    if (!in->open("memory", spec, config)) {
+        set_err(err, "decode depth: %s", first_line(in->geterror()).c_str());
+        return -1;
+    }
+    const int w = spec.width, h = spec.height;
+    size_t n;
+    if (spec.deep || w < 1 || h < 1 || w > ENC_MAX_DIM || h > ENC_MAX_DIM || spec.depth != 1 ||
+        !pixel_count(w, h, &n) || n > ENC_MAX_DECODE_PIXELS) {
+        set_err(err, "decode depth: unsupported image %dx%dx%d", w, h, spec.depth);
+        return -1;
+    }
+    int z = -1;
+    for (int c = 0; c < spec.nchannels && c < int(spec.channelnames.size()); c++)
+        if (spec.channelnames[size_t(c)] == "Z") z = c;
+    if (z < 0) {
+        set_err(err, "decode depth: the EXR has no Z channel");
+        return -1;
+    }
+    float *p = static_cast<float *>(std::malloc(n * sizeof(float)));
+    if (!p) {
+        set_err(err, "decode depth: out of memory (%zu pixels)", n);
+        return -1;
+    }
+    if (!in->read_image(0, 0, z, z + 1, TypeDesc::FLOAT, p)) {
+        set_err(err, "decode depth: %s", first_line(in->geterror()).c_str());
+        std::free(p);
+        return -1;
+    }
+    in->close();
+    *depth = p;
     *width = w;
     *height = h;
     return 0;
@@ -728,11 +801,11 @@ int write_tiff_impl(const char *path, int width, int height, int pages, vol_type
 
 /* The module's entry points: C linkage for the table, and no exception crosses into C. */
 extern "C" {
-static int module_encode_exr(const float *rgba, int width, int height, unsigned char **out,
-                             size_t *out_len, char err[256]) {
+static int module_encode_exr(const float *rgba, const float *depth, int width, int height,
+                             unsigned char **out, size_t *out_len, char err[256]) {
     err[0] = '\0';
     try {
-        return encode_exr_impl(rgba, width, height, out, out_len, err);
+        return encode_exr_impl(rgba, depth, width, height, out, out_len, err);
     } catch (...) {
         report_exception(err, "encode exr");
         return -1;
@@ -746,6 +819,17 @@ static int module_decode(const unsigned char *data, size_t len, float **rgba, in
         return decode_impl(data, len, rgba, width, height, err);
     } catch (...) {
         report_exception(err, "decode");
+        return -1;
+    }
+}
+
+static int module_decode_depth(const unsigned char *data, size_t len, float **depth, int *width,
+                               int *height, char err[256]) {
+    err[0] = '\0';
+    try {
+        return decode_depth_impl(data, len, depth, width, height, err);
+    } catch (...) {
+        report_exception(err, "decode depth");
         return -1;
     }
 }
@@ -814,8 +898,8 @@ static void stack_reader_close(void *file) {
 static const stack_reader oiio_reader = {stack_reader_open, stack_reader_page, stack_reader_read,
                                          stack_reader_close};
 
-static const enc_module oiio_module = {ENC_MODULE_ABI, module_encode_exr, module_decode,
-                                       &oiio_reader, module_write_tiff};
+static const enc_module oiio_module = {ENC_MODULE_ABI,      module_encode_exr, module_decode,
+                                       module_decode_depth, &oiio_reader,      module_write_tiff};
 
 /* The one symbol the module exports (the build hides every other: -fvisibility=hidden). */
 extern "C" __attribute__((visibility("default"))) const enc_module *cohray_image_module(void) {

@@ -1,6 +1,6 @@
 /* test_encode.c - proto/encode: PNG, JPEG, EXR and raw round trips through memory, the 8-bit
- * clamping rule, the exact bytes of every format (golden hashes), error reporting, concurrent
- * use, and (printed only) the encode cost at 512x512.
+ * clamping rule, the exact bytes of every format (golden hashes), the depth buffer (EXR's Z
+ * channel), error reporting, concurrent use, and (printed only) the encode cost at 512x512.
  *
  * The test image mixes gradients with varied alpha, including alpha 0 pixels that still carry
  * colour: a premultiplying encoder or decoder would turn those to black (or divide by zero). */
@@ -385,6 +385,96 @@ static void test_grey(void) {
     free(d);
 }
 
+/* The isosurface's depth: EXR carries it as a fifth float channel Z, bit for bit (NaN where a
+ * ray hit nothing, and any other float), beside RGBA unchanged; the other formats write the same
+ * bytes as without it, and so does EXR when depth is NULL. */
+static void test_depth(int w, int h) {
+    float *img = make_image(w, h);
+    float *depth = malloc((size_t)w * h * sizeof(float));
+    if (!img || !depth) {
+        CHECK(0, "out of memory for %dx%d", w, h);
+        free(img);
+        free(depth);
+        return;
+    }
+    for (size_t i = 0; i < (size_t)w * h; i++)
+        depth[i] = i % 3 == 0 ? NAN : i % 7 == 1 ? wild[i % NWILD] : 10.0f + 0.25f * (float)i;
+    char err[256];
+    for (int f = ENC_PNG; f <= ENC_RAW; f++) {
+        unsigned char *a = NULL, *b = NULL, *c = NULL;
+        size_t la = 0, lb = 0, lc = 0;
+        int ra = enc_encode((enc_format)f, img, w, h, 90, &a, &la, err);
+        int rb = enc_encode_depth((enc_format)f, img, NULL, w, h, 90, &b, &lb, err);
+        int rc = enc_encode_depth((enc_format)f, img, depth, w, h, 90, &c, &lc, err);
+        CHECK(ra == 0 && rb == 0 && rc == 0, "format %d %dx%d: %s", f, w, h, err);
+        CHECK(la == lb && a && b && memcmp(a, b, la) == 0, "format %d: NULL depth changes bytes",
+              f);
+        if (f != ENC_EXR)
+            CHECK(la == lc && c && memcmp(a, c, la) == 0, "format %d: depth changes bytes", f);
+        if (f == ENC_EXR && rc == 0) {
+            CHECK(lc > la, "exr with Z is larger: %zu vs %zu", lc, la);
+            float *rgba = NULL, *z = NULL;
+            int dw = 0, dh = 0, zw = 0, zh = 0;
+            int d1 = enc_decode(c, lc, -1, &rgba, &dw, &dh, err);
+            CHECK(d1 == 0 && dw == w && dh == h, "exr+Z decodes as RGBA: %s", err);
+            size_t bad = 0;
+            for (size_t i = 0; d1 == 0 && i < (size_t)w * h * 4; i++)
+                bad += !same_bits(rgba[i], img[i]);
+            CHECK(bad == 0, "%dx%d: %zu RGBA floats changed by the Z channel", w, h, bad);
+            int d2 = enc_decode_depth(c, lc, &z, &zw, &zh, err);
+            CHECK(d2 == 0 && z && zw == w && zh == h, "Z decodes: %s", err);
+            bad = 0;
+            for (size_t i = 0; d2 == 0 && i < (size_t)w * h; i++) bad += !same_bits(z[i], depth[i]);
+            CHECK(bad == 0, "%dx%d: %zu depth values changed", w, h, bad);
+            free(rgba);
+            free(z);
+            /* The same pixels, the same bytes. */
+            unsigned char *again = NULL;
+            size_t lg = 0;
+            CHECK(enc_encode_depth(ENC_EXR, img, depth, w, h, 90, &again, &lg, err) == 0 &&
+                      lg == lc && memcmp(again, c, lc) == 0,
+                  "exr+Z bytes are a function of the pixels");
+            free(again);
+            /* Without a Z channel, or not an EXR: an error. */
+            z = (float *)1;
+            CHECK(enc_decode_depth(a, la, &z, &zw, &zh, err) == -1 && z == NULL &&
+                      strstr(err, "no Z channel"),
+                  "exr without Z: %s", err);
+        }
+        if (f == ENC_PNG) {
+            float *z = (float *)1;
+            int zw = 0, zh = 0;
+            CHECK(enc_decode_depth(a, la, &z, &zw, &zh, err) == -1 && z == NULL &&
+                      strstr(err, "not an EXR"),
+                  "png: %s", err);
+        }
+        free(a);
+        free(b);
+        free(c);
+    }
+    free(img);
+    free(depth);
+}
+
+/* enc_f32_to_le: IEEE binary32, little-endian, NaN kept. */
+static void test_f32_le(void) {
+    const float v[3] = {1.0f, -2.0f, NAN};
+    unsigned char b[12];
+    enc_f32_to_le(b, v, 3);
+    uint32_t nan_bits;
+    memcpy(&nan_bits, &v[2], 4);
+    const unsigned char want[8] = {0x00, 0x00, 0x80, 0x3f, 0x00, 0x00, 0x00, 0xc0};
+    CHECK(memcmp(b, want, 8) == 0, "1, -2 little-endian");
+    uint32_t got =
+        (uint32_t)b[8] | (uint32_t)b[9] << 8 | (uint32_t)b[10] << 16 | (uint32_t)b[11] << 24;
+    CHECK(got == nan_bits, "NaN bits 0x%08x, want 0x%08x", got, nan_bits);
+    char err[256];
+    float *z = NULL;
+    int w = 0, h = 0;
+    CHECK(enc_decode_depth(NULL, 0, &z, &w, &h, err) == -1 && err[0], "no bytes: %s", err);
+    CHECK(enc_decode_depth(b, 12, NULL, &w, &h, err) == -1 && err[0], "NULL out: %s", err);
+}
+
 /* Raw is little-endian f32 RGBA with no header, whatever the host. */
 static void test_raw_layout(void) {
     const float px[4] = {1.0f, -2.0f, 0.5f, 0.0f};
@@ -682,6 +772,10 @@ int main(void) {
     test_clamp_rule();
     test_grey();
     test_raw_layout();
+    test_f32_le();
+    test_depth(1, 1);
+    test_depth(37, 13);
+    test_depth(256, 256);
 
     float *img = make_image(64, 64);
     if (img) {
