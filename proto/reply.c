@@ -4,6 +4,7 @@
  * Built with cJSON like stats.c: it escapes the strings (error messages quote user input, ids
  * come from file names) and writes non-finite numbers as null. */
 #include "reply.h"
+#include "encode.h"
 
 #include <cjson/cJSON.h>
 #include <stdint.h>
@@ -147,8 +148,19 @@ char *proto_health_json(double uptime_s, int threads, int jobs) {
     return finish(root, bad);
 }
 
+/* width*height floats as base64 of little-endian float32, or NULL when out of memory. */
+static char *depth_b64(const float *depth, int width, int height) {
+    size_t n = (size_t)(width > 0 ? width : 0) * (size_t)(height > 0 ? height : 0);
+    unsigned char *le = malloc(n ? 4 * n : 1);
+    if (!le) return NULL;
+    enc_f32_to_le(le, depth, n);
+    char *b = proto_base64(le, 4 * n, NULL);
+    free(le);
+    return b;
+}
+
 char *proto_render_json(const char *b64, const char *format, int width, int height,
-                        const char *stats_json) {
+                        const float *depth, const char *stats_json) {
     int bad = 0;
     cJSON *root = cJSON_CreateObject();
     if (!root) return NULL;
@@ -156,6 +168,14 @@ char *proto_render_json(const char *b64, const char *format, int width, int heig
     add_str(root, "format", format, &bad);
     add_num(root, "width", width, &bad);
     add_num(root, "height", height, &bad);
+    if (depth) {
+        char *d = depth_b64(depth, width, height);
+        if (d)
+            add_str(root, "depth", d, &bad);
+        else
+            bad = 1;
+        free(d);
+    }
     cJSON *st = stats_json ? cJSON_Parse(stats_json) : NULL;
     if (!st) st = cJSON_CreateNull();
     if (!st || !cJSON_AddItemToObject(root, "stats", st)) {

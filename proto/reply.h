@@ -54,10 +54,12 @@ char *proto_volumes_json(const proto_volume_info *v, int n);
 char *proto_health_json(double uptime_s, int threads, int jobs);
 
 /* `{"image": b64, "format": format, "width": w, "height": h, "stats": {...}}` for a render
- * answered with response "json". stats_json is the text proto_stats_json() made; it is embedded
- * as an object (null if it does not parse). */
+ * answered with response "json", and `"depth": b64` after "height" when depth is not NULL: the
+ * width*height floats (rows from the top; NaN where a ray hit nothing) as little-endian float32,
+ * in base64 like the image. stats_json is the text proto_stats_json() made; it is embedded as an
+ * object (null if it does not parse). */
 char *proto_render_json(const char *b64, const char *format, int width, int height,
-                        const char *stats_json);
+                        const float *depth, const char *stats_json);
 
 /* One render in flight, for GET /api/stats "in_flight". */
 typedef struct proto_render_progress {

@@ -543,9 +543,9 @@ static struct MHD_Response *image_response(req_ctx *c, unsigned char *img, size_
     if (r->response == REQ_RESP_JSON) {
         char *b64 = proto_base64(img, n, NULL);
         free(img);
-        char *body =
-            b64 ? proto_render_json(b64, proto_format_name(r->format), r->width, r->height, stats)
-                : NULL;
+        char *body = b64 ? proto_render_json(b64, proto_format_name(r->format), r->width, r->height,
+                                             c->job.depth, stats)
+                         : NULL;
         free(b64);
         if (!body) return NULL; /* the caller answers 500 */
         resp = json_response(body);
@@ -599,8 +599,8 @@ static void render_done(job *j, void *user) {
         _Static_assert((int)REQ_FMT_PNG == (int)ENC_PNG && (int)REQ_FMT_JPEG == (int)ENC_JPEG &&
                            (int)REQ_FMT_EXR == (int)ENC_EXR && (int)REQ_FMT_RAW == (int)ENC_RAW,
                        "request and encoder formats match");
-        if (enc_encode((enc_format)c->req.format, j->rgba, c->req.width, c->req.height,
-                       c->req.quality, &img, &n, err)) {
+        if (enc_encode_depth((enc_format)c->req.format, j->rgba, j->depth, c->req.width,
+                             c->req.height, c->req.quality, &img, &n, err)) {
             status = MHD_HTTP_INTERNAL_SERVER_ERROR;
             resp = error_response(err[0] ? err : "image encoding failed", "format");
         } else {

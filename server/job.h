@@ -28,7 +28,8 @@ typedef void (*job_done_fn)(job *j, void *user);
 
 struct job {
     rc_frame frame;
-    float *rgba; /* width*height*4 linear floats, owned */
+    float *rgba;  /* width*height*4 linear floats, owned */
+    float *depth; /* mode isosurface: width*height distances to the hit (NaN: none), else NULL */
     int tile_rows, ntiles;
     rc_stats *tile_stats; /* per tile, owned */
     double *tile_ms;      /* per tile wall time, owned */

@@ -208,8 +208,8 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
         unsigned char *img = NULL;
         size_t img_len = 0;
         char e[256];
-        int rc = enc_encode((enc_format)fmt, j.rgba, req->width, req->height, req->quality, &img,
-                            &img_len, e);
+        int rc = enc_encode_depth((enc_format)fmt, j.rgba, j.depth, req->width, req->height,
+                                  req->quality, &img, &img_len, e);
         if (rc) snprintf(err, 256, "%.100s: %.150s", out, e);
         /* enc_write_file's message starts "write FILE: ". */
         if (rc == 0 && (rc = enc_write_file(out, img, img_len, e)) != 0)
