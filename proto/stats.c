@@ -56,6 +56,15 @@ static cJSON *add_obj(cJSON *o, const char *k, int *bad) {
     return c;
 }
 
+void proto_timing_describe(proto_timing *t, const rc_options *o, const mat_set *m) {
+    t->mode = rc_mode_name(o->mode);
+    t->iso = o->iso;
+    t->optical_model = m->from_tf ? "transfer_function" : m->nb > 0 ? "materials" : "none";
+    t->shading = o->shading.on != 0;
+    t->clip_planes = o->clip.nplanes;
+    t->crop = o->clip.crop != 0;
+}
+
 char *proto_stats_json(const rc_stats *s, const proto_timing *t) {
     int bad = 0;
     cJSON *root = cJSON_CreateObject();
@@ -65,6 +74,15 @@ char *proto_stats_json(const rc_stats *s, const proto_timing *t) {
     add_num(root, "height", t->height, &bad);
     if (t->algorithm && !cJSON_AddStringToObject(root, "algorithm", t->algorithm)) bad = 1;
     if (t->split && !cJSON_AddStringToObject(root, "split", t->split)) bad = 1;
+    if (t->mode) {
+        if (!cJSON_AddStringToObject(root, "mode", t->mode)) bad = 1;
+        if (strcmp(t->mode, rc_mode_name(RC_MODE_ISO)) == 0) add_num(root, "iso", t->iso, &bad);
+        const char *m = t->optical_model ? t->optical_model : "none";
+        if (!cJSON_AddStringToObject(root, "optical_model", m)) bad = 1;
+        if (!cJSON_AddBoolToObject(root, "shading", t->shading)) bad = 1;
+        add_num(root, "clip_planes", t->clip_planes, &bad);
+        if (!cJSON_AddBoolToObject(root, "crop", t->crop)) bad = 1;
+    }
 
     cJSON *tm = add_obj(root, "time_ms", &bad);
     if (tm) {

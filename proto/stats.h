@@ -7,6 +7,8 @@
  *
  * Shape (one line, no whitespace; times in milliseconds, rounded to microseconds):
  *   {"width":512,"height":512,"algorithm":"coherent","split":"exact",
+ *    "mode":"composite","optical_model":"materials","shading":false,"clip_planes":0,
+ *    "crop":false,
  *    "time_ms":{"queue":..,"load":..,"render":..,"encode":..,"total":..},
  *    "cpu_ms":..,"threads":8,
  *    "tiles":{"count":64,"min_ms":..,"median_ms":..,"max_ms":..},
@@ -15,7 +17,9 @@
  *    "bricks":{"skipped":..,"uniform":..},
  *    "splits":{"computed":..,"reused":..},
  *    "samples":..,"segments":..}
- * "algorithm" and "split" are left out when NULL. Counters are JSON numbers, exact up to 2^53.
+ * "algorithm" and "split" are left out when NULL, "mode" to "crop" when mode is NULL; mode
+ * "isosurface" adds "iso":value after "mode". optical_model is "materials", "transfer_function"
+ * or "none" (an isosurface without either). Counters are JSON numbers, exact up to 2^53.
  * A time that is not finite is written as null. Thread-safe; no globals.
  *
  * It also writes the server-wide stats of GET /api/stats (proto_server_stats_json, below). */
@@ -38,6 +42,11 @@ typedef struct proto_timing {
     int threads;      /* worker threads that rendered tiles of this frame */
     int tiles;        /* tiles in the frame */
     double tile_ms_min, tile_ms_median, tile_ms_max; /* see proto_tile_summary() */
+    /* What was rendered (proto_timing_describe()); mode NULL omits it all. */
+    const char *mode;               /* rc_mode_name() */
+    double iso;                     /* mode isosurface: the surface's value */
+    const char *optical_model;      /* "materials", "transfer_function", "none" */
+    int shading, clip_planes, crop; /* shading on; planes; a crop box */
     int width, height;
     const char *algorithm, *split; /* rc_algorithm_name() / rc_split_name(); NULL to omit */
 } proto_timing;
@@ -46,6 +55,10 @@ typedef struct proto_timing {
  * even count is the mean of the middle two; all 0 when n == 0). `ms` is not modified. Returns 0,
  * or -1 when out of memory (it sorts a copy; the fields are then left unchanged). */
 int proto_tile_summary(const double *ms, int n, proto_timing *t);
+
+/* Sets what was rendered (mode to crop) from a frame's options and optical model (a mat_set with
+ * no boundaries is the empty model of an isosurface without one: "none"). */
+void proto_timing_describe(proto_timing *t, const rc_options *o, const mat_set *m);
 
 /* The stats JSON as a malloc'd NUL-terminated string (caller frees), or NULL when out of
  * memory. */

@@ -181,6 +181,7 @@ void job_summary(job *j, rc_stats *total, proto_timing *t) {
     t->render_ms = first && last > first ? (double)(last - first) * 1e-6 : 0;
     t->cpu_ms = cpu;
     t->threads = j->nthreads;
+    proto_timing_describe(t, &j->frame.opt, &j->frame.mats);
     t->width = j->frame.width;
     t->height = j->frame.height;
     t->algorithm = rc_algorithm_name(j->frame.opt.algorithm);

@@ -1,5 +1,5 @@
-/* test_request.c - proto/request (JSON -> proto_request, and cohray-render's batch lines) and
- * proto/stats (stats JSON).
+/* test_request.c - proto/request (JSON -> proto_request, and cohray-render's batch lines),
+ * proto/stats (stats JSON) and the depth of proto/reply's render JSON.
  *
  * The parser is the system's front door, so beside the good paths every malformed field is
  * tried and must be rejected with its path in `field` and in the message; every prefix of a
@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "../proto/reply.h"
 #include "../proto/request.h"
 #include "../proto/stats.h"
 #include "check.h"
@@ -1043,6 +1044,106 @@ static void test_stats(void) {
     free(js);
 }
 
+/* What was rendered: the mode (iso for an isosurface), the optical model, shading, clipping,
+ * from the request's frame options as job_summary() passes them. */
+static void test_stats_render(void) {
+    static const struct {
+        const char *extra, *omit, *mode, *model;
+        int shading, planes, crop;
+        double iso;
+    } cases[] = {
+        {NULL, NULL, "composite", "materials", 0, 0, 0, 0},
+        {"\"mode\": \"mip\", \"shading\": true, " TF_OK "}", "materials", "mip",
+         "transfer_function", 1, 0, 0, 0},
+        {"\"mode\": \"isosurface\", \"iso\": 42.5, \"crop\": [0, 1, 0, 1, 0, 1], \"clip_planes\": "
+         "[{\"point\": [0, 0, 0], \"normal\": [0, 1, 0]}, {\"point\": [0, 0, 0], \"normal\": [1, "
+         "0, 0]}]",
+         "materials", "isosurface", "none", 0, 2, 1, 42.5},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {
+        if (GOOD(cases[i].omit, cases[i].extra)) continue;
+        proto_timing t = {0};
+        rc_stats s = {0};
+        proto_timing_describe(&t, &R.opt, &R.mats);
+        char *js = proto_stats_json(&s, &t);
+        cJSON *o = js ? cJSON_Parse(js) : NULL;
+        CHECK(o != NULL, "case %zu: stats parse", i);
+        if (o) {
+            const cJSON *m = cJSON_GetObjectItemCaseSensitive(o, "mode");
+            const cJSON *om = cJSON_GetObjectItemCaseSensitive(o, "optical_model");
+            const cJSON *sh = cJSON_GetObjectItemCaseSensitive(o, "shading");
+            const cJSON *cr = cJSON_GetObjectItemCaseSensitive(o, "crop");
+            const cJSON *iso = cJSON_GetObjectItemCaseSensitive(o, "iso");
+            CHECK(cJSON_IsString(m) && !strcmp(m->valuestring, cases[i].mode), "case %zu: mode", i);
+            CHECK(cJSON_IsString(om) && !strcmp(om->valuestring, cases[i].model),
+                  "case %zu: optical_model %s", i, cJSON_IsString(om) ? om->valuestring : "?");
+            CHECK(cJSON_IsBool(sh) && cJSON_IsTrue(sh) == cases[i].shading, "case %zu: shading", i);
+            CHECK(num(o, "clip_planes", NULL) == cases[i].planes, "case %zu: clip_planes", i);
+            CHECK(cJSON_IsBool(cr) && cJSON_IsTrue(cr) == cases[i].crop, "case %zu: crop", i);
+            if (cases[i].iso != 0)
+                CHECK(cJSON_IsNumber(iso) && iso->valuedouble == cases[i].iso, "case %zu: iso", i);
+            else
+                CHECK(iso == NULL, "case %zu: iso only for isosurfaces", i);
+        }
+        cJSON_Delete(o);
+        free(js);
+    }
+}
+
+/* Standard base64 back to bytes (the test's own, to check proto_base64's output). */
+static size_t unbase64(const char *s, unsigned char *out, size_t cap) {
+    static const char tab[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    size_t n = 0;
+    uint32_t acc = 0;
+    int bits = 0;
+    for (; *s && *s != '='; s++) {
+        const char *p = strchr(tab, *s);
+        if (!p) return (size_t)-1;
+        acc = acc << 6 | (uint32_t)(p - tab);
+        bits += 6;
+        if (bits >= 8) {
+            bits -= 8;
+            if (n < cap) out[n] = (unsigned char)(acc >> bits);
+            n++;
+        }
+    }
+    return n;
+}
+
+/* response "json": "depth" (after the image's size) when a depth buffer is given: base64 of
+ * little-endian float32, NaN kept; absent otherwise. */
+static void test_render_json_depth(void) {
+    const float depth[6] = {1.5f, NAN, 0.0f, 1e30f, -0.0f, 123.25f};
+    const char *stats = "{\"rays\":6}";
+    char *js = proto_render_json("AAAA", "exr", 3, 2, depth, stats);
+    cJSON *o = js ? cJSON_Parse(js) : NULL;
+    CHECK(o != NULL, "render json parses: %s", js ? js : "(null)");
+    const cJSON *d = o ? cJSON_GetObjectItemCaseSensitive(o, "depth") : NULL;
+    CHECK(cJSON_IsString(d), "depth present");
+    if (cJSON_IsString(d)) {
+        unsigned char b[64];
+        size_t n = unbase64(d->valuestring, b, sizeof b);
+        CHECK(n == 24, "depth: %zu bytes, want 24", n);
+        int bad = 0;
+        for (int i = 0; i < 6 && n == 24; i++) {
+            uint32_t u = (uint32_t)b[4 * i] | (uint32_t)b[4 * i + 1] << 8 |
+                         (uint32_t)b[4 * i + 2] << 16 | (uint32_t)b[4 * i + 3] << 24,
+                     w;
+            memcpy(&w, &depth[i], 4);
+            bad += u != w;
+        }
+        CHECK(bad == 0, "%d depth values differ", bad);
+    }
+    CHECK(o && num(o, "width", NULL) == 3 && num(o, "stats", "rays") == 6, "the rest as before");
+    cJSON_Delete(o);
+    free(js);
+    js = proto_render_json("AAAA", "png", 3, 2, NULL, stats);
+    o = js ? cJSON_Parse(js) : NULL;
+    CHECK(o && !cJSON_GetObjectItemCaseSensitive(o, "depth"), "no depth without a buffer");
+    cJSON_Delete(o);
+    free(js);
+}
+
 /* One line of a cohray-render batch: {"output": FILE, "request": {...}}. The request inside is
  * held to the same validation as a body, its fields named under "request.". */
 static void batch_reject(int line, const char *json, const char *want_field, const char *want_err) {
@@ -1117,6 +1218,8 @@ int main(void) {
     test_threads();
     test_formats();
     test_stats();
+    test_stats_render();
+    test_render_json_depth();
     test_batch_line();
     return CHECK_DONE();
 }
