@@ -5,7 +5,8 @@
  * back, decoding of PNG/JPEG/EXR in memory, and the PNG/TIFF files of image stacks (the
  * stack_reader core/stack_load.c uses, and the multi-page TIFF writer). PNG and JPEG encoding
  * and raw are not here (encode_png.c, encode_jpeg.c, encode.c): they must not pay for loading
- * OpenImageIO. encode.c checks every argument before a call gets here. The stack part explains itself where it starts ("image stacks" below).
+ * OpenImageIO. encode.c checks every argument before a call gets here. The stack part explains
+ * itself where it starts ("image stacks" below).
  *
  * Why it looks the way it does (NOTES-deps.md "OpenImageIO 2.4.7" has the measurements):
  * - Output goes to an in-memory Filesystem::IOVecOutput named by "oiio:ioproxy"; input comes
