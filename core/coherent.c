@@ -40,7 +40,7 @@ typedef struct cell_at {
  * to the sixth power; the bounds below keep a pixel's error far below 1/255 (tests/test_modes.c
  * holds it against the reference's fine quadrature). */
 #define PIECE_TAU 0.25
-#define PIECE_LEN 0.5
+#define PIECE_LEN 1.0
 
 static const double GL_U[3] = {0.1127016653792583, 0.5, 0.8872983346207417};
 static const double GL_W[3] = {5.0 / 18, 8.0 / 18, 5.0 / 18};
@@ -76,7 +76,7 @@ static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *
         optics_gradient(G, p, g);
         if (f->mats.ngrad) gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
     }
-    optics_at(&f->mats, k, v, gf, rgb, w, NULL);
+    optics_at(&f->mats, k, v, gf, rgb, w, NULL, f->wtab);
     if (f->opt.shading.on) {
         double l[3] = {-x->dir[0], -x->dir[1], -x->dir[2]};
         optics_shade(&f->opt.shading, g, l, rgb, rgb);
@@ -106,19 +106,22 @@ static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, 
  * everywhere (|n.l| at silhouettes, the clamp at 1, the factor's kinks, the normal where the
  * gradient vanishes), so a part is checked against its two halves and split while they
  * disagree by more than PIECE_ADAPT_TOL (in optical depth and in light; the halves' sum, the
- * more accurate, is what is kept), to PIECE_DEPTH levels. */
+ * more accurate, is what is kept), to PIECE_DEPTH levels. The light's tolerance is divided by
+ * the transmittance in front of the part (at least 1/64 of it): what the part adds reaches the
+ * pixel times that. */
 #define PIECE_ADAPT_TOL 1e-5
 #define PIECE_DEPTH     8
 
 static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
                  const double (*G)[3], part_sum whole, int depth) {
     part_sum l = gl3(x, ca, k, q, a, h / 2, G), r = gl3(x, ca, k, q, a + h / 2, h / 2, G);
-    double tl = exp(-l.tau), dmax = fabs(l.tau + r.tau - whole.tau);
+    double tl = exp(-l.tau), de = 0, T = x->I->T > 1.0 / 64 ? x->I->T : 1.0 / 64;
     for (int c = 0; c < 3; c++) {
         double d = fabs(l.e[c] + tl * r.e[c] - whole.e[c]);
-        dmax = d > dmax ? d : dmax;
+        de = d > de ? d : de;
     }
-    if (depth >= PIECE_DEPTH || dmax <= PIECE_ADAPT_TOL)
+    int ok = fabs(l.tau + r.tau - whole.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
+    if (depth >= PIECE_DEPTH || ok)
         return integ_part(x->I, l.tau, l.e) || integ_part(x->I, r.tau, r.e);
     return adapt(x, ca, k, q, a, h / 2, G, l, depth + 1) ||
            adapt(x, ca, k, q, a + h / 2, h / 2, G, r, depth + 1);
@@ -132,7 +135,9 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const double(*G)[3] = f->opt.shading.on || f->mats.ngrad ? cell_gradients(x, ca) : NULL;
     part_sum p = gl3(x, ca, k, q, sa, L, G);
     int n = 1;
-    if (p.tau > PIECE_TAU) n = (int)ceil(p.tau / PIECE_TAU);
+    /* Adaptive parts (G) start larger: adapt() splits them where the halves disagree. */
+    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
+    if (p.tau > tau_max) n = (int)ceil(p.tau / tau_max);
     if (G && L > PIECE_LEN * n) n = (int)ceil(L / PIECE_LEN);
     if (n > 4096) n = 4096; /* a bound on the work; tau per part is then tau / 4096 */
     x->st->pieces++;

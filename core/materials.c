@@ -78,3 +78,22 @@ int mat_set_init(mat_set *s, const mat *m, int n, char err[256]) {
     }
     return 0;
 }
+
+void mat_merge_gaps(mat_set *s) {
+    int k = 0;
+    while (k < s->nb) {
+        /* Boundary k separates slots k and k + 1. */
+        if (s->slot_mat[k] == MAT_GAP && s->slot_mat[k + 1] == MAT_GAP) {
+            /* Slot k + 1 goes; the merged slot keeps slot k's lower end and k+1's upper. */
+            s->ramp[k].v1 = s->ramp[k + 1].v1;
+            for (int j = k; j + 1 < s->nb; j++) s->bd[j] = s->bd[j + 1], s->b[j] = s->b[j + 1];
+            for (int j = k + 1; j < s->nb; j++) {
+                s->slot_mat[j] = s->slot_mat[j + 1];
+                s->ramp[j] = s->ramp[j + 1];
+            }
+            s->nb--;
+        } else {
+            k++;
+        }
+    }
+}

@@ -80,6 +80,12 @@ static inline int mat_of(const mat_set *s, double v) {
     return s->slot_mat[mat_slot_d(s, v)];
 }
 
+/* Drops every boundary between two gap slots (a transfer function's colour points inside a
+ * transparent range make them): the slots they separate are both transparent, and a cell that
+ * spans one is then blank, not complex with crossings to solve for nothing. Materials are left
+ * as they are; the model means the same at every value. */
+void mat_merge_gaps(mat_set *s);
+
 /* Extinction from an opacity per unit length (VTK "unit distance"): w = -ln(1 - a), a in [0,1). */
 double mat_extinction_from_opacity(double a);
 

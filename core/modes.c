@@ -228,7 +228,7 @@ void rc_value_pixel(const rc_frame *f, double v, float out[4]) {
     }
     float rgb[3];
     double w, a;
-    optics_at(&f->mats, mat_slot_d(&f->mats, v), v, 1, rgb, &w, &a);
+    optics_at(&f->mats, mat_slot_d(&f->mats, v), v, 1, rgb, &w, &a, NULL);
     for (int k = 0; k < 3; k++) out[k] = (float)(rgb[k] * a + (1 - a) * bg[k]);
     out[3] = (float)(1 - (1 - a) * (1 - bg[3]));
 }
@@ -236,12 +236,17 @@ void rc_value_pixel(const rc_frame *f, double v, float out[4]) {
 void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], double t,
                   float out[4]) {
     const mat_set *ms = &f->mats;
-    float rgb[3] = {1, 1, 1};
+    float rgb[3] = {1, 1, 1}; /* no model: white */
     if (ms->nb > 0) {
         int k = mat_slot_d(ms, f->opt.iso);
         if (ms->slot_mat[k] != MAT_GAP) {
             double w;
-            optics_at(ms, k, f->opt.iso, 1, rgb, &w, NULL);
+            optics_at(ms, k, f->opt.iso, 1, rgb, &w, NULL, NULL);
+        } else if (ms->from_tf) { /* a transfer function keeps its colour where it is clear */
+            const mat_ramp *r = &ms->ramp[k];
+            double u = r->v1 > r->v0 ? (f->opt.iso - r->v0) / (r->v1 - r->v0) : 0;
+            u = u < 0 ? 0 : u > 1 ? 1 : u;
+            for (int c = 0; c < 3; c++) rgb[c] = (float)(r->c0[c] + (r->c1[c] - r->c0[c]) * u);
         }
     }
     if (f->opt.shading.on) {
@@ -334,7 +339,7 @@ int rc_fixed_ray(ray_ctx *x, double t0, double t1, double *value) {
             float rgb[3];
             double w, gf = 1;
             if (ms->ngrad) gf = tf_gradient_factor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
-            optics_at(ms, slot, val, gf, rgb, &w, NULL);
+            optics_at(ms, slot, val, gf, rgb, &w, NULL, f->wtab);
             if (f->opt.shading.on) {
                 double l[3] = {-x->dir[0], -x->dir[1], -x->dir[2]};
                 optics_shade(&f->opt.shading, g, l, rgb, rgb);

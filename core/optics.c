@@ -1,6 +1,8 @@
 /* optics.c - a cell's corner gradients from the samples around it (see optics.h). */
 #include "optics.h"
 
+#include <pthread.h>
+
 /* The 4x4x4 samples around cell c (the cell's own 2x2x2 and one more on each side, repeated at
  * the volume's faces) into s[k][j][i], and the central differences at the cell's corners from
  * them: (s[+1] - s[-1]) / (2 spacing), one-sided (s[0] - s[-1] or s[+1] - s[0], over one
@@ -50,4 +52,19 @@ void optics_cell_gradients(const vol *v, const int c[3], double g[8][3]) {
         g[q][1] = (s[k][j + 1][i] - s[k][j - 1][i]) / den[1][q >> 1 & 1];
         g[q][2] = (s[k + 1][j][i] - s[k - 1][j][i]) / den[2][q >> 2 & 1];
     }
+}
+
+static double wtab[OPTICS_WTAB + 1];
+static pthread_once_t wtab_once = PTHREAD_ONCE_INIT;
+
+static void wtab_make(void) {
+    for (int i = 0; i <= OPTICS_WTAB; i++) {
+        double a = (double)i / OPTICS_WTAB;
+        wtab[i] = i < OPTICS_WTAB ? -log1p(-a) : INFINITY;
+    }
+}
+
+const double *optics_wtab(void) {
+    pthread_once(&wtab_once, wtab_make);
+    return wtab;
 }

@@ -425,7 +425,13 @@ static void ref_iso_pixel(const ref_ray *r, double t, float *px) {
         double c0[3];
         int k = mat_slot_d(ms, f->opt.iso);
         ref_model(ms, k, f->opt.iso, c0, &a);
-        if (ms->slot_mat[k] != MAT_GAP) memcpy(rgb, c0, sizeof rgb);
+        if (ms->slot_mat[k] != MAT_GAP) {
+            memcpy(rgb, c0, sizeof rgb);
+        } else if (ms->from_tf) { /* the colour of a clear part of a transfer function */
+            const mat_ramp *rp = &ms->ramp[k];
+            double u = rp->v1 > rp->v0 ? fmin(fmax((f->opt.iso - rp->v0) / (rp->v1 - rp->v0), 0), 1) : 0;
+            for (int q = 0; q < 3; q++) rgb[q] = rp->c0[q] * (1 - u) + rp->c1[q] * u;
+        }
     }
     if (f->opt.shading.on) {
         int c[3];

@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "clip.h"
+#include "optics.h"
 #include "render_internal.h"
 
 
@@ -163,18 +164,22 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
     if (cam_setup(&f->camera, cp, ext, width, height, err) != 0) return -1;
     f->v = v;
     f->mats = *mats;
+    /* Composite: transparent slots side by side are one (the isosurface keeps them: it colours
+     * its surface by the transfer function even where it is clear). */
+    if (opt->mode == RC_MODE_COMPOSITE) mat_merge_gaps(&f->mats);
     f->opt = *opt;
     f->width = width;
     f->height = height;
     f->stop_depth = integ_stop_depth(opt->min_transmittance);
     f->simd = rc_simd_detect();
-    int vary_all = opt->shading.on || mats->ngrad > 0;
-    for (int k = 0; k <= mats->nb; k++) {
-        int m = mats->slot_mat[k];
+    f->wtab = optics_wtab();
+    int vary_all = opt->shading.on || f->mats.ngrad > 0;
+    for (int k = 0; k <= f->mats.nb; k++) {
+        int m = f->mats.slot_mat[k];
         f->slot_kind[k] = m == MAT_GAP ? KIND_GAP : m >= 0 && !vary_all ? KIND_FLAT : KIND_VARY;
     }
     for (int c = 0; c < 256; c++)
-        f->brick_cells[c] = c == CLS_MIXED || (c <= mats->nb && f->slot_kind[c] == KIND_VARY);
+        f->brick_cells[c] = c == CLS_MIXED || (c <= f->mats.nb && f->slot_kind[c] == KIND_VARY);
     /* The cell classes: of the optical model (composite), of the surface (isosurface); the
      * other modes walk the volume's own brick min/max. */
     if (opt->algorithm != RC_COHERENT || !rc_uses_classes(opt->mode)) return 0;
@@ -199,6 +204,7 @@ int rc_uses_classes(rc_mode mode) {
 void rc_traversal_model(const mat_set *mats, const rc_options *opt, mat_set *out) {
     if (opt->mode != RC_MODE_ISO) {
         *out = *mats;
+        mat_merge_gaps(out);
         return;
     }
     /* One boundary, the iso value: a cell is "complex" exactly when the surface may pass

@@ -97,6 +97,7 @@ typedef struct rc_frame {
     float *depth;
     double stop_depth; /* optical depth of early termination (integ_stop_depth) */
     rc_simd simd;      /* the widest this CPU runs (rc_simd_detect); a test may lower it */
+    const double *wtab; /* optics_wtab(): -ln(1 - a) by table */
     /* Per slot: how it is integrated (render_internal.h KIND_*), and per brick class (a slot or
      * CLS_MIXED): 1 when a ray walks its cells. */
     unsigned char slot_kind[MAT_SLOTS];
