@@ -109,7 +109,7 @@ static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, 
  * more accurate, is what is kept), to PIECE_DEPTH levels. The light's tolerance is divided by
  * the transmittance in front of the part (at least 1/64 of it): what the part adds reaches the
  * pixel times that. */
-#define PIECE_ADAPT_TOL 1e-5
+#define PIECE_ADAPT_TOL 2e-4
 #define PIECE_DEPTH     8
 
 static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
