@@ -111,6 +111,8 @@ static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, 
  * pixel times that. */
 #define PIECE_ADAPT_TOL 2e-4
 #define PIECE_DEPTH     8
+#define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
+#define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule */
 
 static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
                  const double (*G)[3], part_sum whole, int depth) {
@@ -127,12 +129,42 @@ static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
            adapt(x, ca, k, q, a + h / 2, h / 2, G, r, depth + 1);
 }
 
+/* 1 when n.l keeps one sign, clear of zero, on [a, a + h] of the cell segment: gl is the cubic
+ * of g(s).l along it (the trilinear interpolant of the corners' g.l), shifted to the part and
+ * bounded by its Bernstein hull. The shaded colour is then smooth on the part (|n.l| has no
+ * kink, the normal no blow-up), and one Gauss-Legendre rule integrates it. */
+static int shade_smooth(const split_cubic *gl, double a, double h, double margin) {
+    double d0 = split_eval(gl, a), d1 = split_deriv(gl, a) * h;
+    double d2 = (gl->c2 + 3 * gl->c3 * a) * h * h, d3 = gl->c3 * h * h * h;
+    double b0 = d0, b1 = d0 + d1 / 3, b2 = d0 + (2 * d1 + d2) / 3, b3 = d0 + d1 + d2 + d3;
+    double lo = fmin(fmin(b0, b1), fmin(b2, b3)), hi = fmax(fmax(b0, b1), fmax(b2, b3));
+    return lo > margin || hi < -margin;
+}
+
 /* The varying piece [sa, sb] of a cell segment in slot k. Returns 1 when the ray terminated. */
 static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa, double sb) {
     const rc_frame *f = x->f;
     double L = sb - sa;
     if (!(L > 0)) return 0;
     const double(*G)[3] = f->opt.shading.on || f->mats.ngrad ? cell_gradients(x, ca) : NULL;
+    /* Shading alone (no gradient opacity, whose factor has kinks of its own): where n.l keeps
+     * its sign the parts need no checking. */
+    split_cubic gl = {0, 0, 0, 0};
+    double margin = 0;
+    int smooth_test = G && f->opt.shading.on && !f->mats.ngrad;
+    if (smooth_test) {
+        const walk_ray *r = x->r;
+        float dq[8];
+        double gmax = 0, p[3];
+        for (int c = 0; c < 8; c++) {
+            dq[c] = (float)-(G[c][0] * x->dir[0] + G[c][1] * x->dir[1] + G[c][2] * x->dir[2]);
+            double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
+            gmax = g2 > gmax ? g2 : gmax;
+        }
+        for (int a = 0; a < 3; a++) p[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
+        split_cubic_from_cell(dq, p, r->v, &gl);
+        margin = SHADE_MARGIN * sqrt(gmax);
+    }
     part_sum p = gl3(x, ca, k, q, sa, L, G);
     int n = 1;
     /* Adaptive parts (G) start larger: adapt() splits them where the halves disagree. */
@@ -143,9 +175,20 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     x->st->pieces++;
     double h = L / n;
     for (int part = 0; part < n; part++) {
-        if (n > 1) p = gl3(x, ca, k, q, sa + part * h, h, G);
-        if (G ? adapt(x, ca, k, q, sa + part * h, h, G, p, 0) : integ_part(x->I, p.tau, p.e))
+        double a = sa + part * h;
+        if (n > 1) p = gl3(x, ca, k, q, a, h, G);
+        if (!G) {
+            if (integ_part(x->I, p.tau, p.e)) return 1;
+        } else if (smooth_test && shade_smooth(&gl, a, h, margin)) {
+            /* Smooth, but the highlight's power varies fast: sub-parts of SMOOTH_LEN. */
+            int m = h > SMOOTH_LEN ? (int)ceil(h / SMOOTH_LEN) : 1;
+            for (int j = 0; j < m; j++) {
+                part_sum sp = m == 1 ? p : gl3(x, ca, k, q, a + j * h / m, h / m, G);
+                if (integ_part(x->I, sp.tau, sp.e)) return 1;
+            }
+        } else if (adapt(x, ca, k, q, a, h, G, p, 0)) {
             return 1;
+        }
     }
     return 0;
 }

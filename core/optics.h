@@ -98,7 +98,9 @@ static inline double optics_pow(double x, double p) {
 }
 
 /* Blinn-Phong with a headlight along unit direction l (toward the eye): colour c shaded by the
- * gradient g into out, each component clamped to [0, 1]. A zero gradient is lit head-on. */
+ * gradient g into out. Not clamped: light emitted above 1 (a specular highlight) is light, the
+ * pixel is clamped when it is stored; a clamp here would put a kink into the integrand wherever
+ * the shaded colour crosses 1. A zero gradient is lit head-on. */
 static inline void optics_shade(const rc_shading *sh, const double g[3], const double l[3],
                                 const float c[3], float out[3]) {
     double n2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2], nl = 1;
@@ -108,8 +110,7 @@ static inline void optics_shade(const rc_shading *sh, const double g[3], const d
     double spec = sh->specular > 0 ? sh->specular * optics_pow(nl, sh->power) : 0;
     double lit = sh->ambient + sh->diffuse * nl;
     for (int k = 0; k < 3; k++) {
-        double o = c[k] * lit + spec;
-        out[k] = (float)(o > 1 ? 1 : o);
+        out[k] = (float)(c[k] * lit + spec);
     }
 }
 

@@ -182,13 +182,13 @@ static void ref_model(const mat_set *ms, int k, double v, double rgb[3], double 
     }
 }
 
-/* Headlight Blinn-Phong (render.h rc_shading), each component clamped to [0, 1]. */
+/* Headlight Blinn-Phong (render.h rc_shading), not clamped. */
 static void ref_shade(const rc_shading *sh, const double g[3], const double d[3], double rgb[3]) {
     double gn = sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
     double nl = gn > 0 ? fabs(g[0] * d[0] + g[1] * d[1] + g[2] * d[2]) / gn : 1;
     nl = fmin(nl, 1);
     double spec = sh->specular > 0 ? sh->specular * pow(nl, sh->power) : 0;
-    for (int q = 0; q < 3; q++) rgb[q] = fmin(rgb[q] * (sh->ambient + sh->diffuse * nl) + spec, 1);
+    for (int q = 0; q < 3; q++) rgb[q] = rgb[q] * (sh->ambient + sh->diffuse * nl) + spec;
 }
 
 /* Colour and extinction at parameter t (value val, slot k) with gradient opacity and shading. */

@@ -171,6 +171,12 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
     f->width = width;
     f->height = height;
     f->stop_depth = integ_stop_depth(opt->min_transmittance);
+    if (opt->shading.on && opt->min_transmittance > 0) {
+        /* Shaded light may exceed 1: the rest of a ray can change a pixel by T times the
+         * brightest emitted colour, so the ray goes on until that is below the threshold. */
+        double e = opt->shading.ambient + opt->shading.diffuse + opt->shading.specular;
+        if (e > 1) f->stop_depth = integ_stop_depth(opt->min_transmittance / e);
+    }
     f->simd = rc_simd_detect();
     f->wtab = optics_wtab();
     int vary_all = opt->shading.on || f->mats.ngrad > 0;

@@ -52,8 +52,11 @@ rc_mode;
 /* Blinn-Phong with a headlight (a directional light from the eye, both sides of a surface lit),
  * VTK's meaning: colour c becomes c (ambient + diffuse |n.l|) + specular |n.h|^power, n the
  * normalized gradient (central differences of the samples, trilinearly interpolated). Where the
- * gradient is zero there is no normal: the colour is c (ambient + diffuse), as if lit head-on
- * (VTK gives such points ambient only, which darkens homogeneous regions). */
+ * gradient is zero there is no normal: the colour is c (ambient + diffuse) + specular, as if lit
+ * head-on (VTK gives such points ambient only, which darkens homogeneous regions). The emitted
+ * colour is not clamped (highlights above 1 are light; the pixel is clamped when stored), and
+ * early termination allows for it: a ray stops once the transmittance times the brightest
+ * colour the model can emit is below min_transmittance. */
 typedef struct rc_shading {
     int on;
     double ambient, diffuse, specular, power; /* each >= 0; power > 0 */
