@@ -29,7 +29,10 @@ void rc_options_default(rc_options *o) {
     o->step = 0.5;
     o->bisect_tol = 0.01;
     o->min_transmittance = RC_DEFAULT_MIN_TRANSMITTANCE;
-    o->reuse = 1;
+    /* Measured: with Newton started from the cubic Hermite guess of its own bracket, a
+     * neighbour's split point saves less than the table lookups and the cache lines they cost
+     * (make bench: 2-3 % more cycles on the CT and MRI scenes with it). Available, not default. */
+    o->reuse = 0;
     o->background[3] = 1;
     o->shading.ambient = 0.1; /* VTK's defaults; off until on is set */
     o->shading.diffuse = 0.7;

@@ -82,7 +82,8 @@ typedef struct rc_options {
     double step;              /* RC_FIXED: step length in world units, > 0 */
     double bisect_tol;        /* RC_SPLIT_BISECT: merge tolerance e, world units, > 0 */
     double min_transmittance; /* early termination threshold, [0, 1); RC_REFERENCE ignores it */
-    int reuse;                /* 1: seed split points from the neighbouring ray (coherent) */
+    int reuse;                /* 1: seed split points from the neighbouring ray (coherent;
+                                 default 0, see rc_options_default) */
     float background[4];      /* linear RGBA, each in [0,1] */
 } rc_options;
 

@@ -277,6 +277,7 @@ static void test_reuse_and_tiles(void) {
         cp.azimuth = 25, cp.elevation = 15;
         rc_options o;
         rc_options_default(&o);
+        o.reuse = 1;
         rc_stats on, off;
         float *a = render(v, &cp, &ms, &o, W, H, 8, &on);
         o.reuse = 0;

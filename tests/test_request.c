@@ -161,7 +161,7 @@ static void test_defaults(void) {
     CHECK_NEAR(R.opt.step, 0.5, 0, "default step");
     CHECK_NEAR(R.opt.bisect_tol, 0.01, 0, "default bisect_tol");
     CHECK_NEAR(R.opt.min_transmittance, RC_DEFAULT_MIN_TRANSMITTANCE, 0, "min_transmittance");
-    CHECK(R.opt.reuse == 1, "default reuse");
+    CHECK(R.opt.reuse == 0, "default reuse (off: rc_options_default says why)");
     CHECK(R.opt.background[0] == 0 && R.opt.background[1] == 0 && R.opt.background[2] == 0 &&
               R.opt.background[3] == 1,
           "default background");
@@ -174,7 +174,7 @@ static void test_defaults(void) {
     proto_request d;
     proto_request_default(&d);
     CHECK(d.camera.zoom == 1 && d.quality == 90 && d.format == REQ_FMT_PNG && d.tile_rows == 0 &&
-              d.opt.reuse == 1 && d.opt.step == 0.5 && d.opt.background[3] == 1,
+              d.opt.reuse == 0 && d.opt.step == 0.5 && d.opt.background[3] == 1,
           "proto_request_default");
 }
 

@@ -31,7 +31,7 @@ export function defaultState() {
     step: 0.5,
     split: 'exact',
     bisect_tol: 0.01,
-    reuse: true,
+    reuse: false,
   };
 }
 
@@ -79,7 +79,7 @@ export function renderBody(s, { width, height, format = 'png', quality = 80 } = 
   if (s.algorithm === 'coherent') {
     b.split = s.split;
     if (s.split === 'bisect') b.bisect_tol = s.bisect_tol;
-    if (!s.reuse) b.reuse = false;
+    if (s.reuse) b.reuse = true;
   }
   b.format = format;
   if (format === 'jpeg') b.quality = quality;

@@ -17,7 +17,7 @@ const deg = Math.PI / 180;
   const s = S.defaultState();
   Object.assign(s, {
     volume: 'phantom:ml:64', width: 320, height: 200, axis: '-z',
-    background: [0.1, 0.2, 0.3, 0], algorithm: 'fixed', step: 0.125, split: 'bisect', bisect_tol: 0.002, reuse: false,
+    background: [0.1, 0.2, 0.3, 0], algorithm: 'fixed', step: 0.125, split: 'bisect', bisect_tol: 0.002, reuse: true,
   });
   s.camera = { projection: 'perspective', azimuth: -123.45, elevation: 89.99, roll: 179.5, zoom: 2.375, fov: 42 };
   s.materials = [S.material(-0.5, 0.25, [0.1, 0.2, 1], 'opacity', 0.3), S.material(0.25, 1e-3 + 1, [1, 0.5, 0], 'extinction', 12.5)];
@@ -27,7 +27,7 @@ const deg = Math.PI / 180;
   t.ok(back.ignored.length === 0, 'fragment round trip ignores nothing', back.ignored.join());
   t.ok(/materials=-0.5,0.25,0.1,0.2,1,0.3;0.25,1.001,1,0.5,0,w12.5/.test(h), 'materials use the GET /api/render syntax', h);
   const bad = S.fromHash('#width=12px&materials=1,2,3&reuse=yes&bogus=1&volume=phantom:tangent');
-  t.ok(bad.state.width === 512 && bad.state.materials.length === 0 && bad.state.reuse === true && bad.state.volume === 'phantom:tangent',
+  t.ok(bad.state.width === 512 && bad.state.materials.length === 0 && bad.state.reuse === false && bad.state.volume === 'phantom:tangent',
     'unreadable fragment values are not taken', JSON.stringify(bad.state));
   t.ok(['width', 'materials', 'reuse', 'bogus'].every((k) => bad.ignored.includes(k)), 'and are listed as ignored', bad.ignored.join());
 }

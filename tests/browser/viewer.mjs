@@ -41,7 +41,7 @@ const WAIT = 20000; // ms for any one frame (the slowest here takes well under a
 const SCENE =
   '#volume=phantom:tangent:64&width=160&height=120&projection=orthographic&azimuth=30&elevation=20' +
   '&roll=0&zoom=1&fov=30&axis=y&materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18' +
-  '&background=0,0,0,1&algorithm=coherent&step=0.5&split=exact&bisect_tol=0.01&reuse=true';
+  '&background=0,0,0,1&algorithm=coherent&step=0.5&split=exact&bisect_tol=0.01&reuse=false';
 
 // ---- helpers -----------------------------------------------------------------------------------
 
