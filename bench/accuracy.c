@@ -35,6 +35,7 @@ typedef struct scene {
     vol *v;
     mat_set ms;
     int has_cam; /* a preset's camera, rendered instead of the two standard views */
+    rc_options opt; /* the preset's options (mode, shading, clipping...); defaults otherwise */
     cam_params cam;
 } scene;
 
@@ -187,6 +188,7 @@ static int add_preset(scene *s, const char *preset, const char *path) {
     snprintf(s->name, sizeof s->name, "%s, preset %s", vb ? vb + 1 : path, pb ? pb + 1 : preset);
     s->ms = r->mats;
     s->cam = r->camera;
+    s->opt = r->opt;
     s->has_cam = 1;
     free(r);
     return 0;
@@ -261,6 +263,7 @@ int main(int argc, char **argv) {
             int last = si == n - 1 && (proj == 1 || s->has_cam);
             rc_options o;
             rc_options_default(&o);
+            if (s->has_cam) o = s->opt; /* the preset's mode, shading, clipping */
             result r;
             const char *pname = s->has_cam ? "the preset's camera"
                                 : proj     ? "perspective fov 30 (azimuth 30, elevation 20)"

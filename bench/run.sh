@@ -10,7 +10,8 @@ mkdir -p bench/out
 set --
 for f in data/*.nhdr data/*.nrrd data/*.nii.gz; do [ -f "$f" ] && set -- "$@" "$f"; done
 # The presets' views of the real volumes too: what a user of the viewer gets.
-for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz; do
+for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz \
+         ct-head-shaded-bone:data/ct-head.nhdr mri-head-shaded:data/mri-head.nii.gz; do
     [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
 done
 "$BUILD"/bench/accuracy "$@"; rc=$?
@@ -20,7 +21,8 @@ for f in bench/scenes/*.json; do
     v=$(sed -n 's/.*"volume": *"\([^"]*\)".*/\1/p' "$f")
     [ -f "$v" ] && set -- "$@" "$f"
 done
-for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz; do
+for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz \
+         ct-head-shaded-bone:data/ct-head.nhdr mri-head-shaded:data/mri-head.nii.gz; do
     [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
 done
 [ $# -gt 0 ] && { "$BUILD"/bench/cost "$@" || rc=1; }
