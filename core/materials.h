@@ -20,6 +20,10 @@
 #define MAT_MAX   32                /* materials in a request; control points per function */
 #define MAT_SLOTS (2 * MAT_MAX + 1) /* slots of the widest model (2 * MAT_MAX boundaries) */
 
+/* A transfer function's opacity may be 1 (VTK's "opaque"); its extinction is then that of
+ * 1 - 2^-20: the light through one unit distance is 1e-6 of what went in. */
+#define MAT_OPACITY_MAX (1 - 0x1p-20)
+
 /* slot_mat values other than a material index. */
 #define MAT_GAP  (-1) /* transparent */
 #define MAT_RAMP (-2) /* a transfer-function piece that varies: ramp[slot] */

@@ -26,13 +26,18 @@ static size_t brick_index(const vol_bricks *b, const int c[3]) {
     return ((size_t)c[2] * b->by + c[1]) * b->bx + c[0];
 }
 
-/* The cubic of cell w->c along the ray from parameter w->t. */
-static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic *q) {
+/* The cubic along the ray from parameter w->t of the cell w->c whose corners are c. */
+static void cell_cubic_of(const ray_ctx *x, const walk *w, const float c[8], split_cubic *q) {
     const walk_ray *r = x->r;
     double p[3];
-    vol_cell_corners(x->f->v, w->c[0], w->c[1], w->c[2], c);
     for (int k = 0; k < 3; k++) p[k] = r->p0[k] + w->t * r->v[k] - w->c[k];
     split_cubic_from_cell(c, p, r->v, q);
+}
+
+/* The same, loading the corners. */
+static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic *q) {
+    vol_cell_corners(x->f->v, w->c[0], w->c[1], w->c[2], c);
+    cell_cubic_of(x, w, c, q);
 }
 
 /* The cell range of brick bc, and a cell walk over it from t. */
@@ -70,11 +75,12 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
                 double L = ce - w.t;
                 if (L > 0) {
                     float c[8];
-                    split_cubic q;
-                    cell_cubic(x, &w, c, &q);
+                    vol_cell_corners(v, w.c[0], w.c[1], w.c[2], c);
                     float cm = sign * c[0];
                     for (int k = 1; k < 8; k++) cm = sign * c[k] > cm ? sign * c[k] : cm;
                     if (cm > sign * *best) { /* the cell's corners bound it: it may beat best */
+                        split_cubic q;
+                        cell_cubic_of(x, &w, c, &q);
                         x->st->cells_complex++;
                         double r[2], s[4] = {0, L};
                         int n = 2 + split_quadratic_roots(q.c1, 2 * q.c2, 3 * q.c3, 0, L, r);

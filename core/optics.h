@@ -64,6 +64,7 @@ static inline void optics_at(const mat_set *ms, int k, double v, double gf, floa
     }
     a *= gf;
     if (opacity) *opacity = a;
+    if (a > MAT_OPACITY_MAX) a = MAT_OPACITY_MAX;
     *w = (wtab ? optics_w(wtab, a) : -log1p(-a)) / d;
 }
 

@@ -200,7 +200,7 @@ static void ref_point(const ref_ray *r, const int c[3], int k, double val, doubl
     ref_model(ms, k, val, rgb, &a);
     if (ms->ngrad || f->opt.shading.on) ref_gradient(r, c, t, g);
     if (ms->ngrad) a *= ref_gfactor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
-    *w = -log(1 - a) / (ms->from_tf ? ms->unit_distance : 1);
+    *w = -log(1 - fmin(a, MAT_OPACITY_MAX)) / (ms->from_tf ? ms->unit_distance : 1);
     if (f->opt.shading.on) ref_shade(&f->opt.shading, g, r->d, rgb);
 }
 

@@ -88,8 +88,8 @@ int tf_build(mat_set *ms, const tf_desc *t, char err[256]) {
                 return -1;
             }
     for (int i = 0; i < t->nopacity; i++)
-        if (!(t->opacity[i] >= 0 && t->opacity[i] < 1)) {
-            snprintf(err, 256, "transfer_function.opacity[%d]: the opacity must be in [0, 1)", i);
+        if (!(t->opacity[i] >= 0 && t->opacity[i] <= 1)) {
+            snprintf(err, 256, "transfer_function.opacity[%d]: the opacity must be in [0, 1]", i);
             return -1;
         }
     if (!(isfinite(t->unit_distance) && t->unit_distance > 0)) {
@@ -163,7 +163,8 @@ int tf_build(mat_set *ms, const tf_desc *t, char err[256]) {
             m->lo = k == 0 ? -DBL_MAX : lo;
             m->hi = k == ms->nb ? DBL_MAX : hi;
             memcpy(m->color, r.c0, sizeof m->color);
-            m->extinction = mat_extinction_from_opacity(r.a0) / t->unit_distance;
+            m->extinction = mat_extinction_from_opacity(r.a0 < MAT_OPACITY_MAX ? r.a0 : MAT_OPACITY_MAX) /
+                            t->unit_distance;
             ms->slot_mat[k] = (signed char)ms->n++;
         } else {
             ms->slot_mat[k] = MAT_RAMP;
@@ -194,7 +195,8 @@ void tf_eval(const mat_set *ms, double v, float rgb[3], double *opacity, double 
     u = u < 0 ? 0 : u > 1 ? 1 : u;
     for (int c = 0; c < 3; c++) rgb[c] = (float)(r->c0[c] + (r->c1[c] - r->c0[c]) * u);
     *opacity = r->a0 + (r->a1 - r->a0) * u;
-    *extinction = -log1p(-*opacity) / ms->unit_distance;
+    double a = *opacity < MAT_OPACITY_MAX ? *opacity : MAT_OPACITY_MAX;
+    *extinction = -log1p(-a) / ms->unit_distance;
 }
 
 double tf_gradient_factor(const mat_set *ms, double g) {

@@ -489,7 +489,7 @@ static const char *const tf_keys[] = {"color", "opacity", "unit_distance"};
 static int parse_tf(pctx *c, const cJSON *o, const cJSON *g, proto_request *r) {
     static const pcol color[] = {
         {"v", -HUGE_VAL, HUGE_VAL, 0}, {"r", 0, 1, 0}, {"g", 0, 1, 0}, {"b", 0, 1, 0}};
-    static const pcol opacity[] = {{"v", -HUGE_VAL, HUGE_VAL, 0}, {"a", 0, 1, 1}};
+    static const pcol opacity[] = {{"v", -HUGE_VAL, HUGE_VAL, 0}, {"a", 0, 1, 0}};
     static const pcol grad[] = {{"g", 0, HUGE_VAL, 0}, {"factor", 0, 1, 0}};
     char gt[GOT_LEN];
     double p[MAT_MAX][4];

@@ -548,7 +548,7 @@ static void test_features_bad(void) {
          "g must be in [0, 1]");
     BADL(QBASE "&tf_color=5,1,1,1;4,1,1,1&tf_opacity=0,0.5", "transfer_function.color[1]",
          "must not decrease");
-    BADL(QBASE "&tf_color=0,1,1,1&tf_opacity=0,1", "transfer_function.opacity[0]", "[0, 1)");
+    BADL(QBASE "&tf_color=0,1,1,1&tf_opacity=0,1.5", "transfer_function.opacity[0]", "[0, 1]");
     BADL(QBASE "&tf_color=0,1,1,1&tf_opacity=0,0.5,1", "transfer_function.opacity[0]", "2 numbers");
     BADL(QT("tf_unit_distance=0"), "transfer_function.unit_distance", "> 0");
     BADL(QT("tf_unit_distance=inf"), "transfer_function.unit_distance", "number");

@@ -347,9 +347,9 @@ static void test_transfer_function(void) {
     BAD(M, TFC("[[0, 1, 1, 1], [-1, 1, 1, 1]]"), "transfer_function.color[1]", "must not decrease");
     BAD(M, TFC("[[0, 1, 1, 1], [0, 1, 1, 1], [0, 0, 0, 0]]"), "transfer_function.color[2]",
         "at most two points");
-    BAD(M, TFO("[[0, 0.5], [1, 1]]"), "transfer_function.opacity[1]",
-        "a must be in [0, 1) (got 1)");
-    BAD(M, TFO("[[0, -0.1]]"), "transfer_function.opacity[0]", "a must be in [0, 1)");
+    BAD(M, TFO("[[0, 0.5], [1, 1.5]]"), "transfer_function.opacity[1]",
+        "a must be in [0, 1] (got 1.5)");
+    BAD(M, TFO("[[0, -0.1]]"), "transfer_function.opacity[0]", "a must be in [0, 1]");
     BAD(M, TFO("[[0]]"), "transfer_function.opacity[0]", "2 numbers");
     BAD(M, TFO("[[0, 0.5], [null, 0.5]]"), "transfer_function.opacity[1]", "null");
     BAD(M, TFO("[[5, 0.5], [4, 0.5]]"), "transfer_function.opacity[1]", "must not decrease");

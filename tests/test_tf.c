@@ -444,7 +444,7 @@ static void test_errors(void) {
              ERR("transfer_function.color[2]: at most two points at one value");
     RESET(), T.color[1][2] = 1.5f, ERR("transfer_function.color[1]: r, g, b must be in [0, 1]");
     RESET(), T.color[0][0] = NAN, ERR("transfer_function.color[0]: r, g, b");
-    RESET(), T.opacity[2] = 1, ERR("transfer_function.opacity[2]: the opacity must be in [0, 1)");
+    RESET(), T.opacity[2] = 1.5, ERR("transfer_function.opacity[2]: the opacity must be in [0, 1]");
     RESET(), T.opacity[0] = -0.01, ERR("transfer_function.opacity[0]: the opacity");
     RESET(), T.opacity[1] = NAN, ERR("transfer_function.opacity[1]: the opacity");
     RESET(), T.unit_distance = 0, ERR("transfer_function.unit_distance must be finite and > 0");
