@@ -1,0 +1,180 @@
+/* http_internal.h - what the files of cohray-server's HTTP front share (server/http*.c): the
+ * server and request-context structs, the context's suspend/resume states, and the helpers each
+ * file offers the others. Nothing outside server/http*.c includes it; like core/render_internal.h
+ * it is the seam between the files of one module, not an API.
+ *
+ * The files, by concern:
+ *   http.c          the daemon: start, quiesce, stop, free; the listening socket
+ *   http_route.c    the access handler: routing, methods, bodies, completion
+ *   http_reply.c    responses: JSON bodies, errors, the status a code maps to, queueing
+ *   http_ctx.c      request contexts: references, suspend and resume, the pending list
+ *   http_volume.c   the volume routes (list, entry, load, histogram, evict) and acquiring volumes
+ *   http_render.c   the render route: parse, job, encode, answer
+ *   http_status.c   health, stats, metrics, presets
+ *   http_static.c   the viewer's static files
+ *
+ * Threads: the HTTP thread (libmicrohttpd's one polling thread) runs the access handler and the
+ * completion callback; pool workers run loads, tiles and render_done. What each field is
+ * guarded by is said next to it. */
+#ifndef COHRAY_HTTP_INTERNAL_H
+#define COHRAY_HTTP_INTERNAL_H
+
+#include <microhttpd.h>
+
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stddef.h>
+
+#include "../proto/request.h"
+#include "http.h"
+#include "job.h"
+
+#define MAX_QUERY_ARGS 64
+#define BODY_INITIAL   4096
+/* A body over the cap is read on (and dropped) up to this many more bytes for its 413. */
+#define DROP_LIMIT ((size_t)64 << 20)
+/* How long http_stop lets the answers it just released go out before stopping the daemon. */
+#define STOP_FLUSH_S 2.0
+/* Idle keep-alive connections are closed after this (suspended ones never time out). */
+#define CONNECTION_TIMEOUT_S 60
+
+typedef enum {
+    R_NOT_FOUND = 0, /* an unknown /api route */
+    R_RENDER,
+    R_VOLUMES,
+    R_VOLUME,
+    R_VOLUME_LOAD,
+    R_VOLUME_HIST,
+    R_PRESETS,
+    R_HEALTH,
+    R_STATS,
+    R_METRICS,
+    R_STATIC
+} route;
+
+enum { M_GET = 1, M_HEAD = 2, M_POST = 4, M_DELETE = 8, M_OPTIONS = 16, M_OTHER = 32 };
+
+typedef enum { A_NONE = 0, A_RENDER, A_LOAD, A_HIST } async_kind;
+
+/* Where the connection is, as far as suspend/resume goes (guarded by the server mutex). */
+typedef enum {
+    C_ACTIVE = 0, /* libmicrohttpd drives it */
+    C_SUSPENDED,  /* waiting for the asynchronous side */
+    C_RESUMED,    /* resumed with an answer in resp, the handler not yet called again */
+    C_GONE        /* completed: libmicrohttpd has let go of it */
+} conn_state;
+
+typedef struct req_ctx req_ctx;
+
+struct http_server {
+    struct MHD_Daemon *d;
+    int listen_fd;
+    int port;
+    pool *pool;
+    cache *cache;
+    metrics *metrics;
+    int tile_rows;
+    size_t max_body;
+    int max_queue;
+    char *web_real; /* realpath of the web directory, NULL when there is none */
+    char *presets;  /* the GET /api/presets body */
+    double t_start;
+
+    pthread_mutex_t mu;
+    req_ctx *pending;    /* contexts whose asynchronous side is still running */
+    int parked;          /* contexts in C_SUSPENDED or C_RESUMED */
+    int stopping;        /* http_stop has begun: suspend no more */
+    atomic_int quiesced; /* no new connections; open ones are told to close */
+    unsigned long long next_render_id;
+    atomic_int active;    /* contexts libmicrohttpd still holds */
+    atomic_int hard_stop; /* renders in flight skip their remaining tiles */
+};
+
+struct req_ctx {
+    http_server *s;
+    struct MHD_Connection *conn;
+    route rt;
+    int method;
+    char *url;             /* R_STATIC only: the decoded path */
+    char id[CACHE_ID_MAX]; /* R_VOLUME*: the id from the path ("" if too long) */
+    int bins;              /* R_VOLUME_HIST: histogram bins asked for */
+    double t_accept;       /* monotonic seconds when the headers were in */
+
+    /* Body (HTTP thread only). */
+    char *body;
+    size_t len, cap, seen;
+    size_t dropped; /* bytes read past the cap */
+    int keep_body, too_large;
+
+    /* Guarded by s->mu. */
+    int refs;
+    conn_state cs;
+    int detached;              /* no answer from the asynchronous side is wanted any more */
+    struct MHD_Response *resp; /* the answer for C_RESUMED (NULL: close the connection) */
+    unsigned int status;
+    req_ctx *prev, *next; /* s->pending */
+    int job_live;         /* job initialised and not yet destroyed (for progress) */
+
+    /* The asynchronous side (one thread at a time: the handler, then the workers in turn). */
+    async_kind kind;
+    unsigned long long render_id;
+    proto_request req;
+    const vol *v;
+    cls_table *cls; /* the cache's cell classes for this render, or NULL */
+    double t_load0, load_ms;
+    job job;
+    int fd; /* the client's socket, for should_stop */
+    atomic_int client_gone;
+};
+
+/* ---- http_reply.c ---- */
+void http_add_common(struct MHD_Response *r);
+struct MHD_Response *http_body_response(char *body, const char *type);
+struct MHD_Response *http_json_response(char *body);
+struct MHD_Response *http_error_response(const char *msg, const char *field);
+struct MHD_Response *http_busy_response(const char *msg);
+void http_record(req_ctx *c, unsigned int status);
+enum MHD_Result http_queue(req_ctx *c, unsigned int status, struct MHD_Response *resp);
+enum MHD_Result http_reply(req_ctx *c, unsigned int status, struct MHD_Response *resp);
+enum MHD_Result http_reply_error(req_ctx *c, unsigned int status, const char *msg,
+                                 const char *field);
+enum MHD_Result http_reply_ok(req_ctx *c, char *body, const char *type);
+enum MHD_Result http_not_found(req_ctx *c, const char *what);
+enum MHD_Result http_method_not_allowed(req_ctx *c, const char *allow);
+
+/* ---- http_ctx.c ---- */
+void http_ctx_free(req_ctx *c);
+int http_go_async(req_ctx *c, async_kind kind);
+void http_async_finish(req_ctx *c, unsigned int status, struct MHD_Response *resp);
+int http_is_detached(req_ctx *c);
+
+/* ---- http_volume.c ---- */
+struct MHD_Response *http_volume_entry(http_server *s, const char *id, int held,
+                                       unsigned int *status);
+enum MHD_Result http_handle_volumes(req_ctx *c);
+void http_acquire(req_ctx *c, const char *id);
+enum MHD_Result http_handle_load(req_ctx *c);
+enum MHD_Result http_handle_histogram(req_ctx *c);
+enum MHD_Result http_handle_evict(req_ctx *c);
+
+/* ---- http_render.c ---- */
+void http_render_start(req_ctx *c);
+enum MHD_Result http_handle_render(req_ctx *c);
+
+/* ---- http_status.c ---- */
+enum MHD_Result http_handle_health(req_ctx *c);
+enum MHD_Result http_handle_stats(req_ctx *c);
+enum MHD_Result http_handle_metrics(req_ctx *c);
+enum MHD_Result http_handle_presets(req_ctx *c);
+
+/* ---- http_static.c ---- */
+enum MHD_Result http_handle_static(req_ctx *c);
+
+/* ---- http_route.c ---- */
+enum MHD_Result http_on_request(void *cls, struct MHD_Connection *conn, const char *url,
+                                const char *method, const char *version, const char *upload_data,
+                                size_t *upload_data_size, void **con_cls);
+void http_on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
+                       enum MHD_RequestTerminationCode toe);
+
+#endif
