@@ -20,7 +20,6 @@
 #include "clip.h"
 #include "render_internal.h"
 
-
 void rc_options_default(rc_options *o) {
     memset(o, 0, sizeof *o);
     o->algorithm = RC_COHERENT;
@@ -186,12 +185,22 @@ static int fixed_ray(ray_ctx *x, double t0, double t1) {
     return 0;
 }
 
-void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s) {
+/* Has the caller asked the tile to stop? One relaxed load per ray: nothing next to a ray. */
+static int cancelled(const rc_frame *f) {
+    return f->cancel && atomic_load_explicit(f->cancel, memory_order_relaxed);
+}
+
+int rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s) {
     if (y0 < 0) y0 = 0;
     if (y1 > f->height) y1 = f->height;
+    if (y1 <= y0) return 0;
     if (f->opt.algorithm == RC_REFERENCE) {
-        rc_reference_tile(f, y0, y1, rgba, st);
-        return;
+        /* A row at a time, so that a cancel waits for one row at most. */
+        for (int j = y0; j < y1; j++) {
+            if (cancelled(f)) return j - y0;
+            rc_reference_tile(f, j, j + 1, rgba, st);
+        }
+        return y1 - y0;
     }
     const vol *v = f->v;
     const cam *c = &f->camera;
@@ -209,6 +218,7 @@ void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st
         walk_ray r;
         float *row = rgba + (size_t)j * f->width * 4;
         for (int i = 0; i < f->width; i++) {
+            if (cancelled(f)) return j - y0;
             cam_ray(c, i, j, org, dir);
             integ I;
             integ_begin_depth(&I, &f->mats, f->stop_depth);
@@ -231,4 +241,5 @@ void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st
             st->segments += I.segments;
         }
     }
+    return y1 - y0;
 }

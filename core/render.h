@@ -15,11 +15,13 @@
  *   RC_REFERENCE the exact answer the slow safe way: double precision, every cell, no coherence,
  *                no skipping, no early termination.
  *
- * Memory: rc_frame_init() allocates (the cell classes, coherent only); rc_frame_destroy() frees. rc_scratch_new()
- * returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one per thread. */
+ * Memory: rc_frame_init() allocates (the cell classes, coherent only); rc_frame_destroy() frees.
+ * rc_scratch_new() returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one
+ * per thread. */
 #ifndef COHRAY_RENDER_H
 #define COHRAY_RENDER_H
 
+#include <stdatomic.h>
 #include <stdint.h>
 
 #include "camera.h"
@@ -65,6 +67,10 @@ typedef struct rc_frame {
      * (rc_frame_init_shared) or owned (own_cls). NULL for the other algorithms. */
     cls_table *cls;
     int own_cls;
+    /* Optional (NULL after rc_frame_init): set by the caller to a flag it may raise from any
+     * thread while tiles run; rc_render_tile then stops at the next ray (coherent, fixed) or
+     * row (reference) and reports how far it got. Borrowed; must outlive the frame's tiles. */
+    const atomic_int *cancel;
 } rc_frame;
 
 /* Counters of one tile (or, summed, of one frame). */
@@ -76,7 +82,7 @@ typedef struct rc_stats {
     uint64_t bricks_skipped;                          /* blank bricks passed whole */
     uint64_t bricks_uniform;                          /* one-material bricks integrated whole */
     uint64_t bricks_complex;                          /* bricks walked cell by cell */
-    uint64_t bricks_leaps; /* leaps over several blank bricks at once */
+    uint64_t bricks_leaps;                            /* leaps over several blank bricks at once */
     uint64_t splits_computed;                         /* split points found from scratch */
     uint64_t splits_reused; /* split points found from a neighbour's seed */
     uint64_t samples;       /* fixed-step samples */
@@ -105,8 +111,11 @@ void rc_scratch_free(rc_scratch *s);
  * DESIGN.md "Pixels": RGB = accumulated colour + transmittance x background RGB, alpha =
  * 1 - transmittance x (1 - background alpha); over a transparent background the RGB is thus the
  * colour premultiplied by alpha. Writes only those rows. Adds its counters to *st. The tile's
- * coherence state starts empty in `s`, so the result depends only on the frame and [y0, y1). */
-void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s);
+ * coherence state starts empty in `s`, so the result depends only on the frame and [y0, y1).
+ * Returns the rows rendered in full: y1 - y0 (after clamping to the frame), or fewer when
+ * f->cancel was raised meanwhile (the rows after those, a partial one included, are then
+ * unfinished; the counters cover the rays that were cast). */
+int rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s);
 
 /* The widest rc_simd level this CPU supports. */
 rc_simd rc_simd_detect(void);
