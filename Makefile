@@ -18,7 +18,10 @@ CORE_SRC  := $(wildcard core/*.c)
 CORE_CXX  := $(wildcard core/*.cpp)
 PROTO_SRC := $(wildcard proto/*.c)
 PROTO_CXX := $(filter-out proto/encode_oiio.cpp,$(wildcard proto/*.cpp))
-SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c,$(wildcard server/*.c))
+SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c server/fault_wrap.c,$(wildcard server/*.c))
+# The server's allocations pass through server/fault_wrap.c (fault.h: failure injection for the
+# fault tests, armed only by COHRAY_FAULT_ALLOC).
+FAULT_WRAP := -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc
 
 LIB_OBJ := $(CORE_SRC:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o) $(PROTO_SRC:%.c=$(BUILD)/%.o) \
            $(PROTO_CXX:%.cpp=$(BUILD)/%.o) $(SERVER_LIB_SRC:%.c=$(BUILD)/%.o)
@@ -68,9 +71,9 @@ $(BIN)/cohray-render: $(BUILD)/server/render_main.o $(LIB)
 	@mkdir -p $(BIN)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
 
-$(BIN)/cohray-server: $(BUILD)/server/main.o $(LIB)
+$(BIN)/cohray-server: $(BUILD)/server/main.o $(BUILD)/server/fault_wrap.o $(LIB)
 	@mkdir -p $(BIN)
-	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(FAULT_WRAP) $(LDLIBS)
 
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIB)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)

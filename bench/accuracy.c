@@ -25,6 +25,7 @@
 #include "../core/render.h"
 #include "../proto/presets.h"
 #include "../proto/request.h"
+#include "../server/clock.h"
 #include "../server/job.h"
 #include "../server/pool.h"
 
@@ -74,9 +75,9 @@ static int time_frame(pool *p, rc_frame *f, float *rgba, int runs, result *res) 
     frame_run fr = {f, rgba, rows, scratch, ts};
     for (int r = 0; r < runs; r++) {
         memset(ts, 0, (size_t)ntiles * sizeof *ts);
-        double t0 = job_now();
+        double t0 = clk_now();
         pool_run(p, ntiles, tile_task, &fr);
-        times[r] = (job_now() - t0) * 1e3;
+        times[r] = (clk_now() - t0) * 1e3;
     }
     qsort(times, (size_t)runs, sizeof *times, cmp_double);
     res->ms = runs % 2 ? times[runs / 2] : 0.5 * (times[runs / 2 - 1] + times[runs / 2]);

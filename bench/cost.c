@@ -9,8 +9,8 @@
  * fixed-step algorithm at step 0.5 and its ratio to coherent, the figure "coherent beats
  * simple ray casting" rests on.
  *
- * usage: cost [--runs R] [--size N] [--json FILE] [--fixed 0|1] REQUEST.json... [--preset P.json VOLUME]...
- * Volumes in a request are paths (the CLI's convention). */
+ * usage: cost [--runs R] [--size N] [--json FILE] [--fixed 0|1] REQUEST.json... [--preset P.json
+ * VOLUME]... Volumes in a request are paths (the CLI's convention). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -21,6 +21,7 @@
 #include "../core/render.h"
 #include "../proto/presets.h"
 #include "../proto/request.h"
+#include "../server/clock.h"
 #include "../server/job.h"
 #include "../server/pool.h"
 
@@ -71,9 +72,9 @@ static double render_once(pool *p, rc_frame *f, float *rgba, rc_scratch **scratc
     rc_stats *ts = calloc((size_t)ntiles, sizeof *ts);
     double *tc = calloc((size_t)ntiles, sizeof *tc);
     tile_run tr = {f, rgba, rows, scratch, ts, tc};
-    double t0 = job_now();
+    double t0 = clk_now();
     pool_run(p, ntiles, tile_task, &tr);
-    double ms = (job_now() - t0) * 1e3;
+    double ms = (clk_now() - t0) * 1e3;
     memset(sum, 0, sizeof *sum);
     double c = 0;
     for (int i = 0; i < ntiles; i++) rc_stats_add(sum, &ts[i]), c += tc[i];
@@ -131,8 +132,9 @@ int main(int argc, char **argv) {
             if (ns < 32 && load_scene(&sc[ns], argv[i + 1], argv[i + 2]) == 0) ns++;
             i += 2;
         } else if (argv[i][0] == '-') {
-            fprintf(stderr, "usage: cost [--runs R] [--size N] [--json FILE] [--fixed 0|1] REQUEST.json... "
-                            "[--preset P.json VOLUME]...\n");
+            fprintf(stderr,
+                    "usage: cost [--runs R] [--size N] [--json FILE] [--fixed 0|1] REQUEST.json... "
+                    "[--preset P.json VOLUME]...\n");
             return 2;
         } else if (ns < 32 && load_scene(&sc[ns], argv[i], NULL) == 0)
             ns++;
@@ -169,7 +171,8 @@ int main(int argc, char **argv) {
             fprintf(stderr, "cost: %s: %s\n", sc[s].name, err);
             return 1;
         }
-        double *t1 = calloc((size_t)runs, sizeof(double)), *t2 = calloc((size_t)runs, sizeof(double));
+        double *t1 = calloc((size_t)runs, sizeof(double)),
+               *t2 = calloc((size_t)runs, sizeof(double));
         double *ratio = calloc((size_t)runs, sizeof(double));
         rc_stats st;
         render_once(p2, &f, rgba, scratch, &st, NULL); /* warm-up: caches, page faults */
@@ -197,8 +200,8 @@ int main(int argc, char **argv) {
                 rc_frame_destroy(&f);
             }
         }
-        double hit = (double)st.rays_hit, bsteps = (double)(st.bricks_skipped + st.bricks_uniform +
-                                                              st.bricks_complex);
+        double hit = (double)st.rays_hit,
+               bsteps = (double)(st.bricks_skipped + st.bricks_uniform + st.bricks_complex);
         double cells = (double)(st.cells_blank + st.cells_voxel + st.cells_complex);
         double ns1 = mc * 1e6;
         printf("\n%s (%s %dx%d)\n", sc[s].name,
@@ -206,7 +209,8 @@ int main(int argc, char **argv) {
                r->height);
         printf("  time: 1 thread %.1f ms (CPU %.1f ms), 2 threads %.1f ms, scaling %.2f", m1, mc,
                m2, sc2);
-        if (do_fixed) printf("; fixed 0.5 (2 threads) %.1f ms = %.2fx coherent", fixed_ms, fixed_ratio);
+        if (do_fixed)
+            printf("; fixed 0.5 (2 threads) %.1f ms = %.2fx coherent", fixed_ms, fixed_ratio);
         printf("\n  work: %llu rays, %llu hit, %llu early-terminated; brick steps %.0f "
                "(blank %llu, uniform %llu, complex %llu); cells %.0f (blank %llu, voxel %llu, "
                "complex %llu); splits %llu (reused %llu); segments %llu\n",
@@ -225,7 +229,8 @@ int main(int argc, char **argv) {
                    ? ns1 / (double)(st.splits_computed + st.splits_reused)
                    : 0);
         fprintf(j,
-                "  {\"scene\": \"%s\", \"ms_1\": %.3f, \"cpu_ms_1\": %.3f, \"ms_2\": %.3f, \"scaling\": %.3f, "
+                "  {\"scene\": \"%s\", \"ms_1\": %.3f, \"cpu_ms_1\": %.3f, \"ms_2\": %.3f, "
+                "\"scaling\": %.3f, "
                 "\"fixed_half_ms\": %.3f, \"fixed_half_over_coherent\": %.3f, \"rays\": %llu, "
                 "\"rays_hit\": %llu, \"brick_steps\": %.0f, \"bricks_blank\": %llu, "
                 "\"bricks_uniform\": %llu, \"bricks_complex\": %llu, \"cells_blank\": %llu, "
@@ -243,8 +248,8 @@ int main(int argc, char **argv) {
         if (do_fixed && fixed_ratio < worst_fixed) worst_fixed = fixed_ratio;
         free(t1), free(t2), free(ratio), free(rgba);
     }
-    fprintf(j, "], \"min_scaling\": %.3f, \"min_fixed_half_over_coherent\": %.3f}\n",
-            worst_scaling, do_fixed ? worst_fixed : 0);
+    fprintf(j, "], \"min_scaling\": %.3f, \"min_fixed_half_over_coherent\": %.3f}\n", worst_scaling,
+            do_fixed ? worst_fixed : 0);
     fclose(j);
     printf("\nover all scenes: 2-thread scaling >= %.2f (target 1.85)", worst_scaling);
     if (do_fixed) printf("; fixed 0.5 / coherent >= %.2f (target 2)", worst_fixed);

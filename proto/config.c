@@ -34,6 +34,12 @@ void proto_config_default(proto_config *c) {
     c->shutdown_timeout_s = 10;
     c->max_phantom_n = 512;
     snprintf(c->presets_dir, sizeof c->presets_dir, "config/presets");
+    c->max_render_s = 60;
+    c->frame_budget_mib = 0;
+    c->request_timeout_s = 30;
+    c->send_timeout_s = 60;
+    c->max_connections = 1000;
+    c->max_connections_per_ip = 64;
 }
 
 static int fail(char err[256], const char *fmt, ...) __attribute__((format(printf, 2, 3)));
@@ -305,11 +311,81 @@ static int get_volumes(const char *path, const cJSON *v, proto_config *c, char e
     return 0;
 }
 
-static const char *const config_keys[] = {"listen",         "threads",     "cache_mib",
-                                          "data_dir",       "web_dir",     "tile_rows",
-                                          "max_body_bytes", "max_queue",   "shutdown_timeout_s",
-                                          "max_phantom_n",  "presets_dir", "volumes"};
+static const char *const config_keys[] = {"listen",
+                                          "threads",
+                                          "cache_mib",
+                                          "data_dir",
+                                          "web_dir",
+                                          "tile_rows",
+                                          "max_body_bytes",
+                                          "max_queue",
+                                          "shutdown_timeout_s",
+                                          "max_phantom_n",
+                                          "presets_dir",
+                                          "volumes",
+                                          "max_render_s",
+                                          "frame_budget_mib",
+                                          "request_timeout_s",
+                                          "send_timeout_s",
+                                          "max_connections",
+                                          "max_connections_per_ip",
+                                          "admin_token",
+                                          "hosts"};
 #define NKEYS ((int)(sizeof config_keys / sizeof *config_keys))
+
+/* A real number of seconds in [lo, hi]. */
+static int get_seconds(const char *path, const cJSON *v, double lo, double hi, double *out,
+                       char err[256]) {
+    double d = cJSON_IsNumber(v) ? v->valuedouble : NAN;
+    if (!isfinite(d) || d < lo || d > hi) {
+        char g[64];
+        got(g, v);
+        return fail(err, "%s: %s must be a number of seconds in %g..%g (%s)", path, v->string, lo,
+                    hi, g);
+    }
+    *out = d;
+    return 0;
+}
+
+/* "admin_token": printable ASCII without spaces, long enough not to be guessed. */
+static int get_token(const char *path, const cJSON *v, proto_config *c, char err[256]) {
+    char g[64];
+    if (!cJSON_IsString(v) || !v->valuestring) {
+        got(g, v);
+        return fail(err, "%s: admin_token must be a string (%s)", path, g);
+    }
+    size_t n = strlen(v->valuestring);
+    if (n < 16 || n >= sizeof c->admin_token)
+        return fail(err, "%s: admin_token must be 16..%zu characters (got %zu)", path,
+                    sizeof c->admin_token - 1, n);
+    for (size_t i = 0; i < n; i++)
+        if (v->valuestring[i] <= 0x20 || v->valuestring[i] >= 0x7f)
+            return fail(err, "%s: admin_token must be printable ASCII without spaces", path);
+    snprintf(c->admin_token, sizeof c->admin_token, "%s", v->valuestring);
+    return 0;
+}
+
+/* "hosts": names for the Host check. */
+static int get_hosts(const char *path, const cJSON *v, proto_config *c, char err[256]) {
+    if (!cJSON_IsArray(v)) return fail(err, "%s: hosts must be an array of names", path);
+    int n = cJSON_GetArraySize(v);
+    if (n > PROTO_MAX_HOSTS)
+        return fail(err, "%s: hosts: at most %d names (got %d)", path, PROTO_MAX_HOSTS, n);
+    int i = 0;
+    for (const cJSON *h = v->child; h; h = h->next, i++) {
+        size_t len = cJSON_IsString(h) && h->valuestring ? strlen(h->valuestring) : 0;
+        if (len == 0 || len >= sizeof c->hosts[0])
+            return fail(err, "%s: hosts[%d] must be a name of 1..255 bytes", path, i);
+        for (size_t k = 0; k < len; k++) {
+            unsigned char ch = (unsigned char)h->valuestring[k];
+            if (ch <= 0x20 || ch >= 0x7f || ch == '/')
+                return fail(err, "%s: hosts[%d] must be a host name or address", path, i);
+        }
+        snprintf(c->hosts[i], sizeof c->hosts[i], "%s", h->valuestring);
+    }
+    c->nhosts = n;
+    return 0;
+}
 
 /* One member of the object into *c (k: its index in config_keys). */
 static int apply(const char *path, int k, const cJSON *v, proto_config *c, char err[256]) {
@@ -367,6 +443,28 @@ static int apply(const char *path, int k, const cJSON *v, proto_config *c, char 
         return get_dir(path, v, c->presets_dir, sizeof c->presets_dir, err);
     case 11:
         return get_volumes(path, v, c, err);
+    case 12:
+        return get_seconds(path, v, 0.1, 86400, &c->max_render_s, err);
+    case 13:
+        if (get_whole(path, v, 0, 1048576, &d, err)) return -1;
+        c->frame_budget_mib = (size_t)d;
+        return 0;
+    case 14:
+        return get_seconds(path, v, 1, 3600, &c->request_timeout_s, err);
+    case 15:
+        return get_seconds(path, v, 1, 86400, &c->send_timeout_s, err);
+    case 16:
+        if (get_whole(path, v, 1, 100000, &d, err)) return -1;
+        c->max_connections = (int)d;
+        return 0;
+    case 17:
+        if (get_whole(path, v, 1, 100000, &d, err)) return -1;
+        c->max_connections_per_ip = (int)d;
+        return 0;
+    case 18:
+        return get_token(path, v, c, err);
+    case 19:
+        return get_hosts(path, v, c, err);
     }
     return fail(err, "%s: internal error: key %d", path, k);
 }
@@ -423,11 +521,8 @@ int proto_config_load(const char *path, proto_config *c, char err[256]) {
         char name[48];
         proto_sanitize(name, k);
         if (idx < 0)
-            rc = fail(err,
-                      "%s: %s: unknown key (known: listen, threads, cache_mib, data_dir, "
-                      "web_dir, tile_rows, max_body_bytes, max_queue, shutdown_timeout_s, "
-                      "max_phantom_n, presets_dir, volumes)",
-                      path, name);
+            rc = fail(err, "%s: %s: unknown key (README \"Configuration\" lists the keys)", path,
+                      name);
         else if (seen[idx]++)
             rc = fail(err, "%s: %s: given twice", path, name);
     }

@@ -14,6 +14,8 @@
 
 /* Catalog entries the file may add (README "Real data"). */
 #define PROTO_MAX_VOLUMES 64
+/* Names the config may add to the Host check. */
+#define PROTO_MAX_HOSTS 16
 
 typedef struct proto_volume_entry {
     char id[128];   /* the catalog id (the cache checks its spelling) */
@@ -36,13 +38,24 @@ typedef struct proto_config {
     double shutdown_timeout_s; /* how long a graceful stop waits for renders in flight */
     int max_phantom_n;         /* largest "phantom:NAME:N" a request may ask for */
     char presets_dir[512];     /* the viewer's presets (GET /api/presets) */
-    int nvolumes;              /* entries in volumes[] */
+    /* Limits (README "Limits"): */
+    double max_render_s;        /* a render's deadline from its arrival (504 past it) */
+    size_t frame_budget_mib;    /* memory for frames in flight; 0 = a quarter of the RAM */
+    double request_timeout_s;   /* headers and body must arrive within this (and idle waits) */
+    double send_timeout_s;      /* a response must be taken by the client within this */
+    int max_connections;        /* open connections at once */
+    int max_connections_per_ip; /* of those from one client address */
+    char admin_token[256];      /* "" = none: state-changing routes from loopback only */
+    int nhosts;                 /* extra names the Host header may carry (besides loopback's) */
+    char hosts[PROTO_MAX_HOSTS][256];
+    int nvolumes; /* entries in volumes[] */
     proto_volume_entry volumes[PROTO_MAX_VOLUMES];
 } proto_config;
 
 /* 127.0.0.1:8080, threads 0, cache 1024 MiB, "data", "web", tile_rows 8, max body 1 MiB,
  * max queue 64, shutdown timeout 10 s, max phantom 512, presets "config/presets", no volume
- * entries. */
+ * entries; max_render_s 60, frame budget 0 (a quarter of the RAM), request timeout 30 s, send
+ * timeout 60 s, 1000 connections, 64 per client address, no admin token, no extra hosts. */
 void proto_config_default(proto_config *c);
 
 /* Reads the JSON object in file `path` over *c: the keys it has replace those fields, the others
@@ -52,6 +65,12 @@ void proto_config_default(proto_config *c);
  *   "tile_rows": 1..8192                   "max_body_bytes": 1024..1073741824
  *   "max_queue": 1..1000000                "shutdown_timeout_s": 0..86400 (any real number)
  *   "max_phantom_n": 2..1024               "presets_dir": like data_dir
+ *   "max_render_s": 0.1..86400             "frame_budget_mib": 0..1048576 (0: a quarter of RAM)
+ *   "request_timeout_s": 1..3600           "send_timeout_s": 1..86400
+ *   "max_connections": 1..100000           "max_connections_per_ip": 1..100000
+ *   "admin_token": a string of 16..255 printable ASCII characters without spaces
+ *   "hosts": an array of at most PROTO_MAX_HOSTS names (1..255 bytes each: a host name, an
+ *     address, or "*" for any) the Host header may carry besides the loopback names
  *   "volumes": an array of at most PROTO_MAX_VOLUMES catalog entries, each an object with
  *     "id" (required), "path" (required; relative to data_dir), "spacing" ([sx, sy, sz], each
  *     finite and > 0; replaces the file's), and for a headerless file "format": "raw" with

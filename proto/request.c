@@ -431,10 +431,11 @@ static int parse_materials(pctx *c, const cJSON *a, proto_request *r) {
 
 /* ---- the body ------------------------------------------------------------------------------ */
 
-static const char *const top_keys[] = {
-    "volume", "width",     "height", "camera",  "materials",  "background",
-    "mode",   "algorithm", "split",  "step",    "bisect_tol", "min_transmittance",
-    "reuse",  "tile_rows", "format", "quality", "response",   "transfer"};
+static const char *const top_keys[] = {"volume",    "width",      "height",     "camera",
+                                       "materials", "background", "mode",       "algorithm",
+                                       "split",     "step",       "bisect_tol", "min_transmittance",
+                                       "reuse",     "tile_rows",  "format",     "quality",
+                                       "response",  "transfer",   "timeout_ms"};
 
 /* Step 1: raw control characters, which JSON allows only escaped inside strings and cJSON would
  * take for whitespace anywhere. */
@@ -575,6 +576,9 @@ static int validate_request(pctx *c, const cJSON *root, proto_request *r) {
         if (get_choice(c, v, "response", resp, 2, "image, json", &k)) return -1;
         r->response = k == 0 ? REQ_RESP_IMAGE : REQ_RESP_JSON;
     }
+    if ((v = item(root, "timeout_ms")) &&
+        get_whole(c, v, "timeout_ms", 1, REQ_MAX_TIMEOUT_MS, &r->timeout_ms))
+        return -1;
     return 0;
 }
 
@@ -738,6 +742,7 @@ static const struct qparam {
     {"format", 0, QK_STRING},
     {"quality", 0, QK_NUMBER},
     {"response", 0, QK_STRING},
+    {"timeout_ms", 0, QK_NUMBER},
 };
 #define NQPARAMS ((int)(sizeof qparams / sizeof *qparams))
 

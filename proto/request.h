@@ -15,9 +15,10 @@
 #include "../core/materials.h"
 #include "../core/render.h"
 
-#define REQ_MAX_VOLUME 512
-#define REQ_MAX_SIDE   8192 /* width and height limit */
-#define REQ_MAX_PIXELS ((long)8192 * 8192)
+#define REQ_MAX_VOLUME     512
+#define REQ_MAX_SIDE       8192 /* width and height limit */
+#define REQ_MAX_PIXELS     ((long)8192 * 8192)
+#define REQ_MAX_TIMEOUT_MS 86400000 /* a day */
 
 typedef enum { REQ_FMT_PNG = 0, REQ_FMT_JPEG, REQ_FMT_EXR, REQ_FMT_RAW } req_format;
 typedef enum { REQ_RESP_IMAGE = 0, REQ_RESP_JSON } req_response;
@@ -35,6 +36,7 @@ typedef struct proto_request {
     int format_given; /* 1 if "format" was in the request */
     int quality;      /* JPEG 1..100, default 90 */
     req_response response;
+    int timeout_ms; /* 1..REQ_MAX_TIMEOUT_MS: the client's deadline; 0 = not given (the server's) */
 } proto_request;
 
 /* Parses `len` bytes of JSON (need not be NUL-terminated). Returns 0, or -1 with `err` a message
@@ -66,7 +68,8 @@ int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_
  * and name the same fields in errors ("camera.zoom", "materials[1].color", "width").
  *
  * Parameters: the top-level JSON fields by name (volume, width, height, algorithm, split, step,
- * bisect_tol, min_transmittance, tile_rows, format, quality, response, mode, reuse = true, false,
+ * bisect_tol, min_transmittance, tile_rows, format, quality, response, timeout_ms, mode, reuse =
+ * true, false,
  * 1 or 0; transfer, refused as in JSON); the camera's fields flat (projection, azimuth, elevation,
  * roll, zoom, fov; eye, center and up as "x,y,z"); background as "r,g,b,a"; materials as
  *   lo,hi,r,g,b,OPACITY  or  lo,hi,r,g,b,wEXTINCTION   (';' between materials)

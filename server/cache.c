@@ -1,5 +1,5 @@
-/* cache.c - the volume cache and catalog behind cache.h (DESIGN.md "One request, end to end",
- * step 2): requests name a volume by id, the cache hands out a shared, reference-counted,
+/* cache.c - the volume cache and catalog behind cache.h (docs/DESIGN.md "One request, end to
+ * end"): requests name a volume by id, the cache hands out a shared, reference-counted,
  * immutable vol, loading it at most once at a time on the worker pool so the HTTP thread never
  * reads a file or generates a phantom.
  *
@@ -16,6 +16,7 @@
  * (its task never runs, only done) still tells every waiter instead of leaving them hanging. */
 #include "cache.h"
 
+#include <assert.h>
 #include <dirent.h>
 #include <errno.h>
 #include <limits.h>
@@ -31,6 +32,7 @@
 #include "../core/load.h"
 #include "../core/sample_io.h"
 #include "../core/phantom.h"
+#include "fault.h"
 
 #define PH_PREFIX  "phantom:"
 #define SOURCE_MAX 512
@@ -56,9 +58,11 @@ typedef struct entry {
     int has_raw;
     double spacing[3];
     vol_progress progress; /* of the load in flight, or of the last one */
+    size_t est_bytes;      /* while ST_LOADING: what the load reserved in the budget */
+    size_t known_bytes;    /* the footprint the last load measured (0: not loaded yet) */
     struct cache *cache;
     entry_state state;
-    vol *v;          /* while ST_LOADED */
+    vol *v;           /* while ST_LOADED */
     cls_set *classes; /* while ST_LOADED: the cell classes frames share (NULL: out of memory) */
     int refs;
     size_t bytes;   /* while ST_LOADED */
@@ -79,7 +83,9 @@ struct cache {
     pthread_cond_t idle; /* signalled when in_flight drops to 0 */
     pool *pool;
     size_t budget, bytes;
-    entry **ents; /* builtins, then files in sorted order, then dynamic phantoms */
+    size_t reserved; /* est_bytes of the loads in flight */
+    char *root;      /* realpath of the data directory (NULL: none), cut from what users see */
+    entry **ents;    /* builtins, then files in sorted order, then dynamic phantoms */
     int n, cap;
     int in_flight; /* loads submitted whose done has not finished */
     uint64_t clock;
@@ -276,27 +282,17 @@ static entry *lookup(cache *c, const char *id, int add, char err[256], int *not_
     int n;
     char perr[256];
     if (ph_parse(id, &kind, &n, perr) != 1) {
-        /* ph_parse's own limit is the generator's (1024), which would mislead about a size
-         * between this server's limit and that one, or above both: say the server's limit
-         * whenever the name is good and only the size is too large. */
+        /* ph_parse's own limit is the generator's (1024), which would mislead about this
+         * server's: when the name is good and only the size is bad, say the server's range. */
         const char *name = id + strlen(PH_PREFIX);
         const char *colon = strchr(name, ':');
-        if (colon) {
+        char base[CACHE_ID_MAX];
+        snprintf(base, sizeof base, "%.*s", colon ? (int)(colon - id) : 0, id);
+        if (colon && ph_parse(base, &kind, &n, perr) == 1) {
             const char *d = colon + 1;
-            size_t nd = strspn(d, "0123456789");
-            long val = 0;
-            for (size_t i = 0; i < nd && val <= c->max_phantom_n; i++)
-                val = val * 10 + (d[i] - '0');
-            char base[CACHE_ID_MAX];
-            snprintf(base, sizeof base, "%.*s", (int)(colon - id), id);
-            if (nd > 0 && d[nd] == '\0' && val > c->max_phantom_n &&
-                ph_parse(base, &kind, &n, perr) == 1) {
-                set_err(err,
-                        "volume '%.100s': phantom size %.20s%s is over this server's limit "
-                        "(2..%d)",
-                        id, d, nd > 20 ? "..." : "", c->max_phantom_n);
-                return NULL;
-            }
+            set_err(err, "volume '%.100s': phantom size %.20s%s must be a whole number in 2..%d",
+                    id, d, strlen(d) > 20 ? "..." : "", c->max_phantom_n);
+            return NULL;
         }
         set_err(err, "volume '%.100s': %.140s", id, perr);
         return NULL;
@@ -348,6 +344,7 @@ static void unloaded_free(unloaded u) {
 /* Under c->mu. Drops e's volume (and its classes) from the cache. */
 static unloaded unload(cache *c, entry *e) {
     unloaded u = {e->v, e->classes};
+    assert(e->refs == 0 && e->bytes <= c->bytes);
     c->bytes -= e->bytes;
     e->v = NULL;
     e->classes = NULL;
@@ -394,7 +391,7 @@ static void victims_free(victims *vs) {
 /* Under c->mu. Evicts unreferenced volumes, least recently used first, while over budget.
  * A linear scan per victim: the catalog is small and evictions are rare next to loads. */
 static void evict_over_budget(cache *c, victims *vs) {
-    while (c->bytes > c->budget) {
+    while (c->bytes > c->budget || c->reserved > c->budget - c->bytes) {
         entry *lru = NULL;
         for (int i = 0; i < c->n; i++) {
             entry *e = c->ents[i];
@@ -418,10 +415,109 @@ static void load_task(void *arg, int task, int worker) {
     vol_progress_reset(&e->progress);
     vol_load_opts o = {.progress = &e->progress, .raw = e->has_raw ? &e->raw : NULL};
     memcpy(o.spacing, e->spacing, sizeof o.spacing);
+    fault_begin(FAULT_LOAD);
     e->result = vol_load(e->source, &o, e->result_err);
+    fault_end();
     e->result_ms = now_ms() - t0;
     if (!e->result && !e->result_err[0])
         snprintf(e->result_err, sizeof e->result_err, "%.200s: load failed", e->source);
+}
+
+/* What loading e will take in the budget, before it is loaded: the footprint of its last load
+ * if there was one; for a phantom exactly (n^3 samples: u8 for tangent and nested, f32 for ml,
+ * plus bricks and histogram), for a file its bytes on disk and those of the files beside it that
+ * share its name (a detached header's data file), for a directory the bytes of its files. A
+ * compressed file is counted as stored, so the first load of one may find it larger (load_done
+ * checks the real size again). */
+static size_t estimate(cache *c, const entry *e) {
+    if (e->known_bytes) return e->known_bytes;
+    ph_kind kind;
+    int n;
+    char perr[256];
+    if (!strncmp(e->source, PH_PREFIX, strlen(PH_PREFIX)) &&
+        ph_parse(e->source, &kind, &n, perr) == 1) {
+        size_t nn = (size_t)n, b = ((nn - 1) + VOL_BRICK - 1) / VOL_BRICK;
+        return nn * nn * nn * (kind == PH_ML ? 4 : 1) + b * b * b * 2 * sizeof(float) +
+               VOL_HIST_BINS * sizeof(uint64_t);
+    }
+    (void)c;
+    struct stat st;
+    if (stat(e->source, &st) != 0) return 0;
+    size_t total = 0;
+    const char *slash = strrchr(e->source, '/');
+    char dir[SOURCE_MAX];
+    const char *stem = NULL;
+    size_t stem_n = 0;
+    if (S_ISDIR(st.st_mode)) {
+        snprintf(dir, sizeof dir, "%s", e->source);
+    } else {
+        total = (size_t)st.st_size;
+        if (!slash) return total;
+        snprintf(dir, sizeof dir, "%.*s", (int)(slash - e->source), e->source);
+        stem = slash + 1;
+        const char *dot = strchr(stem, '.');
+        stem_n = dot ? (size_t)(dot - stem) : strlen(stem);
+    }
+    DIR *d = opendir(dir);
+    if (!d) return total;
+    struct dirent *de;
+    char path[SOURCE_MAX + 256];
+    while ((de = readdir(d))) {
+        if (de->d_name[0] == '.') continue;
+        if (stem && (strncmp(de->d_name, stem, stem_n) || de->d_name[stem_n] != '.' ||
+                     !strcmp(de->d_name, slash + 1)))
+            continue;
+        snprintf(path, sizeof path, "%s/%s", dir, de->d_name);
+        struct stat fs;
+        if (stat(path, &fs) == 0 && S_ISREG(fs.st_mode))
+            total = total > SIZE_MAX - (size_t)fs.st_size ? SIZE_MAX : total + (size_t)fs.st_size;
+    }
+    closedir(d);
+    return total;
+}
+
+#define MIB (1024.0 * 1024.0)
+
+/* Under c->mu. Makes room for `need` more bytes: evicts unreferenced volumes (least recently used
+ * first) while the loaded and reserved bytes and `need` are over the budget. Returns CR_OK,
+ * CR_ETOOBIG (need alone is over the budget) or CR_EBUSY (volumes in use and loads in flight
+ * leave no room now), with err. */
+static cr_code make_room(cache *c, const char *id, size_t need, victims *vs, char err[256]) {
+    if (need > c->budget) {
+        set_err(err,
+                "volume '%.100s': needs %.0f MiB, more than this server's volume cache budget "
+                "of %.0f MiB",
+                id, need / MIB, c->budget / MIB);
+        return CR_ETOOBIG;
+    }
+    for (;;) {
+        size_t held = c->bytes > SIZE_MAX - c->reserved ? SIZE_MAX : c->bytes + c->reserved;
+        if (held <= c->budget && need <= c->budget - held) return CR_OK;
+        entry *lru = NULL;
+        for (int i = 0; i < c->n; i++) {
+            entry *e = c->ents[i];
+            if (e->state == ST_LOADED && e->refs == 0 && (!lru || e->used < lru->used)) lru = e;
+        }
+        if (!lru || victims_push(vs, (unloaded){lru->v, lru->classes}) != 0) {
+            set_err(err,
+                    "volume '%.100s': the volume cache is full (%.0f MiB in use or loading of "
+                    "%.0f MiB; this one needs %.0f MiB): try again",
+                    id, held / MIB, c->budget / MIB, need / MIB);
+            return CR_EBUSY;
+        }
+        unload(c, lru);
+    }
+}
+
+/* msg with every mention of the data directory cut, so a path names the file inside it. */
+static void scrub(const cache *c, char *msg) {
+    if (!c->root) return;
+    size_t rl = strlen(c->root);
+    char *at;
+    while (rl > 1 && (at = strstr(msg, c->root)) != NULL) {
+        size_t skip = rl + (at[rl] == '/');
+        memmove(at, at + skip, strlen(at + skip) + 1);
+    }
 }
 
 static void load_done(void *arg) {
@@ -429,28 +525,51 @@ static void load_done(void *arg) {
     cache *c = e->cache;
     /* skipped > 0: pool_free (or a cancel) dropped the job before the task ran. */
     vol *v = e->job.skipped > 0 ? NULL : e->result;
+    cr_code code = CR_OK;
     char msg[256] = "";
-    if (e->job.skipped > 0)
+    if (e->job.skipped > 0) {
+        code = CR_ESHUTDOWN;
         snprintf(msg, sizeof msg, "volume '%.100s': load cancelled (server shutting down)", e->id);
-    else if (!v) {
-        /* The loader's message names the file and then the reason: keep as much as fits. */
+    } else if (!v) {
+        /* The loader's message names the file and then the reason: the whole of it goes to the
+         * log, and to the client with the data directory cut (a name inside it, no path). */
+        code = CR_EIO;
+        fprintf(stderr, "cohray-server: volume '%s': %s\n", e->id, e->result_err);
         int l = snprintf(msg, sizeof msg, "volume '%.100s': ", e->id);
         if (l > 0 && (size_t)l < sizeof msg) {
             size_t k = strnlen(e->result_err, sizeof msg - (size_t)l - 1);
             memcpy(msg + l, e->result_err, k);
             msg[(size_t)l + k] = '\0';
         }
+        scrub(c, msg);
     }
     e->result = NULL;
 
     victims vs;
     victims_init(&vs);
+    vol *drop = NULL;
     pthread_mutex_lock(&c->mu);
     waiter *w = e->wait_head;
     int nwait = 0;
     for (waiter *q = w; q; q = q->next) nwait++;
     e->wait_head = e->wait_tail = NULL;
+    assert(e->est_bytes <= c->reserved);
+    c->reserved -= e->est_bytes;
+    e->est_bytes = 0;
     if (e->job.skipped == 0) e->load_ms = e->result_ms;
+    if (v) {
+        /* The estimate was a guess for files: the real size must fit too, next to the volumes
+         * in use, or the load is dropped and its waiters told why. */
+        size_t fp = vol_footprint(v);
+        e->known_bytes = fp;
+        code = make_room(c, e->id, fp, &vs, msg);
+        if (code != CR_OK) {
+            drop = v;
+            v = NULL;
+            e->state = ST_NONE;
+            snprintf(e->error, sizeof e->error, "%s", msg);
+        }
+    }
     if (v) {
         e->state = ST_LOADED;
         e->v = v;
@@ -463,23 +582,25 @@ static void load_done(void *arg) {
         /* The new volume counts: with no waiters (a prefetch) it may be the one to go. */
         evict_over_budget(c, &vs);
         if (e->state != ST_LOADED) v = NULL;
-    } else {
+    } else if (!drop) {
         e->state = ST_NONE;
         snprintf(e->error, sizeof e->error, "%s", msg);
         if (e->job.skipped == 0) c->load_failures++;
     }
     pthread_mutex_unlock(&c->mu);
     victims_free(&vs);
+    vol_free(drop);
 
     while (w) {
         waiter *next = w->next;
-        w->fn(w->user, v, v ? NULL : msg);
+        w->fn(w->user, v, v ? CR_OK : code, v ? NULL : msg);
         free(w);
         w = next;
     }
 
     /* Last touch of the entry and cache: once in_flight reaches 0, cache_free may proceed. */
     pthread_mutex_lock(&c->mu);
+    assert(c->in_flight > 0);
     if (--c->in_flight == 0) pthread_cond_broadcast(&c->idle);
     pthread_mutex_unlock(&c->mu);
 }
@@ -521,6 +642,7 @@ cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[25
         cache_free(c);
         return NULL;
     }
+    if (data_dir) c->root = realpath(data_dir, NULL); /* NULL: nothing to cut */
     return c;
 }
 
@@ -540,18 +662,20 @@ void cache_free(cache *c) {
         free(e);
     }
     free(c->ents);
+    free(c->root);
     pthread_cond_destroy(&c->idle);
     pthread_mutex_destroy(&c->mu);
     free(c);
 }
 
 int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, void *user,
-                  int *not_found, char err[256]) {
-    int nf_local;
-    if (!not_found) not_found = &nf_local;
-    *not_found = 0;
+                  cr_code *code, char err[256]) {
+    cr_code code_local;
+    if (!code) code = &code_local;
+    *code = CR_OK;
     if (out) *out = NULL;
     if (!c || !id || !out) {
+        *code = CR_EINVAL;
         set_err(err, "cache_acquire: bad arguments");
         return -1;
     }
@@ -560,6 +684,7 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
     if (fn) {
         w = malloc(sizeof *w);
         if (!w) {
+            *code = CR_ENOMEM;
             set_err(err, "volume '%.100s': out of memory", id);
             return -1;
         }
@@ -568,17 +693,22 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
         w->next = NULL;
     }
 
+    victims vs;
+    victims_init(&vs);
     pthread_mutex_lock(&c->mu);
-    entry *e = lookup(c, id, 1, err, not_found);
+    int not_found = 0;
+    entry *e = lookup(c, id, 1, err, &not_found);
     if (!e) {
         pthread_mutex_unlock(&c->mu);
         free(w);
+        *code = not_found ? CR_ENOENT : CR_ENOMEM;
         return -1;
     }
     if (e->state == ST_LOADED) {
         if (e->refs == INT_MAX) {
             pthread_mutex_unlock(&c->mu);
             free(w);
+            *code = CR_EBUSY;
             set_err(err, "volume '%.100s': too many references", e->id);
             return -1;
         }
@@ -591,17 +721,29 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
         return 1;
     }
     if (e->state == ST_NONE) {
+        /* The budget holds for volumes in use too: the load reserves its size first (evicting
+         * what nobody uses), or is refused. */
+        size_t need = estimate(c, e);
+        cr_code rc = make_room(c, e->id, need, &vs, err);
         /* Submitted under our lock: the job's done needs that lock, so it cannot publish
          * before the entry is fully marked loading. The pool never calls us with its own lock
-         * held, so the order cache -> pool cannot deadlock. */
-        if (c->in_flight == INT_MAX ||
-            pool_submit(c->pool, &e->job, 1, load_task, load_done, e) != 0) {
-            pthread_mutex_unlock(&c->mu);
-            free(w);
+         * held, so the order cache -> pool cannot deadlock. Loads may run long: heavy. */
+        if (rc == CR_OK &&
+            (c->in_flight == INT_MAX ||
+             pool_submit_flags(c->pool, &e->job, 1, load_task, load_done, e, POOL_HEAVY) != 0)) {
+            rc = CR_EBUSY;
             set_err(err, "volume '%.100s': server busy, cannot queue the load (try again)", e->id);
+        }
+        if (rc != CR_OK) {
+            pthread_mutex_unlock(&c->mu);
+            victims_free(&vs);
+            free(w);
+            *code = rc;
             return -1;
         }
         e->state = ST_LOADING;
+        e->est_bytes = need;
+        c->reserved += need;
         c->in_flight++;
         c->loads++;
     }
@@ -614,6 +756,7 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
     }
     c->misses++;
     pthread_mutex_unlock(&c->mu);
+    victims_free(&vs);
     return 0;
 }
 
@@ -625,7 +768,7 @@ void cache_release(cache *c, const vol *v) {
     for (int i = 0; i < c->n; i++) {
         entry *e = c->ents[i];
         if (e->state != ST_LOADED || e->v != v) continue;
-        if (e->refs > 0) e->refs--;
+        if (e->refs > 0) e->refs--; /* a release too many is ignored (cache.h) */
         e->used = ++c->clock;
         if (e->refs == 0) evict_over_budget(c, &vs);
         break;
@@ -685,40 +828,44 @@ void cache_classes_release(cache *c, const vol *v, cls_table *t) {
     pthread_mutex_unlock(&c->mu);
 }
 
-int cache_evict(cache *c, const char *id, char err[256]) {
+cr_code cache_evict(cache *c, const char *id, char err[256]) {
     if (!c || !id) {
         set_err(err, "cache_evict: bad arguments");
-        return -1;
+        return CR_EINVAL;
     }
     int nf;
     pthread_mutex_lock(&c->mu);
     entry *e = lookup(c, id, 0, err, &nf);
     if (!e) {
         pthread_mutex_unlock(&c->mu);
-        return -1;
+        return CR_ENOENT;
     }
     if (e->state != ST_LOADED) {
         set_err(err, "volume '%.100s': not loaded%s", e->id,
                 e->state == ST_LOADING ? " (loading)" : "");
         pthread_mutex_unlock(&c->mu);
-        return -1;
+        return CR_ENOENT;
     }
     if (e->refs > 0) {
         set_err(err, "volume '%.100s': in use (%d references)", e->id, e->refs);
         pthread_mutex_unlock(&c->mu);
-        return -2;
+        return CR_EINUSE;
     }
     unloaded u = unload(c, e);
     pthread_mutex_unlock(&c->mu);
     unloaded_free(u);
-    return 0;
+    return CR_OK;
 }
 
 /* Under c->mu. */
-static void fill_info(const entry *e, cache_info *out) {
+static void fill_info(const cache *c, const entry *e, cache_info *out) {
     memset(out, 0, sizeof *out);
     snprintf(out->id, sizeof out->id, "%s", e->id);
-    snprintf(out->source, sizeof out->source, "%s", e->source);
+    /* A file is shown by its name inside the data directory, never by its path. */
+    size_t rl = c->root ? strlen(c->root) : 0;
+    const char *src = e->source;
+    if (rl && !strncmp(src, c->root, rl) && src[rl] == '/') src += rl + 1;
+    snprintf(out->source, sizeof out->source, "%s", src);
     out->loaded = e->state == ST_LOADED;
     out->loading = e->state == ST_LOADING;
     out->refs = e->refs;
@@ -726,6 +873,7 @@ static void fill_info(const entry *e, cache_info *out) {
     out->vmin = out->vmax = NAN;
     out->load_ms = e->load_ms;
     snprintf(out->error, sizeof out->error, "%s", e->error);
+    out->need_bytes = e->known_bytes ? e->known_bytes : estimate((cache *)c, e);
     if (e->state == ST_LOADED) {
         const vol *v = e->v;
         out->nx = v->nx;
@@ -822,7 +970,7 @@ int cache_list(cache *c, cache_info *out, int max) {
     if (!c) return 0;
     pthread_mutex_lock(&c->mu);
     int n = c->n;
-    for (int i = 0; out && i < n && i < max; i++) fill_info(c->ents[i], &out[i]);
+    for (int i = 0; out && i < n && i < max; i++) fill_info(c, c->ents[i], &out[i]);
     pthread_mutex_unlock(&c->mu);
     return n;
 }
@@ -833,7 +981,7 @@ int cache_get(cache *c, const char *id, cache_info *out) {
     int nf;
     pthread_mutex_lock(&c->mu);
     entry *e = lookup(c, id, 0, err, &nf);
-    if (e) fill_info(e, out);
+    if (e) fill_info(c, e, out);
     pthread_mutex_unlock(&c->mu);
     return e ? 0 : -1;
 }

@@ -11,8 +11,13 @@
  * on the caller's thread) and every other acquire of that id while it runs waits for the same
  * load: the callback of each waiter runs once, on the loading worker, with the volume (and a
  * reference) or with the load's error. A failed load is not cached: the next acquire tries
- * again. Volumes beyond the memory budget are evicted least recently used first, never one with
- * references. All functions are thread-safe.
+ * again. The memory budget holds for volumes in use too: a load reserves its size before it
+ * starts (exact for phantoms, the bytes on disk for files, the measured size once loaded), and
+ * is refused when that cannot fit next to the volumes in use and the loads in flight (evicting
+ * unreferenced volumes, least recently used first, makes room; one with references is never
+ * evicted). All functions are thread-safe. Users see no server paths: a file's source is its
+ * name inside the data directory, and load errors have the directory cut (the full message
+ * goes to stderr).
  *
  * Ids: a file's id is its name without the last extension; names other than [A-Za-z0-9._-],
  * hidden files, non-regular files and files whose real path (symlinks resolved, at
@@ -29,6 +34,7 @@
 #include "../core/classes.h"
 #include "../core/load.h"
 #include "../core/volume.h"
+#include "errcode.h"
 #include "pool.h"
 
 #define CACHE_ID_MAX 128
@@ -44,13 +50,12 @@ size_t vol_footprint(const vol *v);
 
 /* Called once per acquire that did not complete at once: v is the volume with a reference the
  * caller now holds (release it with cache_release), or NULL and err says why. */
-typedef void (*cache_ready_fn)(void *user, const vol *v, const char *err);
+typedef void (*cache_ready_fn)(void *user, const vol *v, cr_code code, const char *err);
 
-/* data_dir may be NULL (phantoms only). budget_bytes: memory for samples and bricks of the
- * volumes kept (SIZE_MAX: no limit; 0 keeps nothing once unreferenced). A volume in use is
- * never evicted, so the total can exceed the budget while references are held (also when one
- * volume alone is larger than the budget: it lives while referenced). The pool runs the loads
- * (each a one-task job: it counts toward the pool's max_jobs). Returns NULL with err.
+/* data_dir may be NULL (phantoms only). budget_bytes: memory for samples, bricks, histograms
+ * and cell classes of the volumes kept and being loaded (SIZE_MAX: no limit). Cell classes made
+ * for frames in flight may take a volume in use past it. The pool runs the loads (each a
+ * one-task POOL_HEAVY job: it counts toward the pool's max_jobs). Returns NULL with err.
  * cache_free waits for loads in flight, then frees every volume. Shutdown order: no acquire
  * after pool_free (the pool is gone); freeing the pool first is fine (queued loads are then
  * cancelled and their waiters get an error). */
@@ -61,17 +66,19 @@ void cache_set_max_phantom_n(cache *c, int n);
 void cache_free(cache *c); /* no acquire may be pending; NULL safe */
 
 /* Returns: 1 = loaded, *out set, reference taken (fn is not called); 0 = loading, fn will be
- * called; -1 = unknown id or the load could not be queued, err filled (404-worthy when the id is
- * unknown: *not_found set to 1). not_found is 1 for every id the catalog does not hold and
- * cannot add (also a malformed or too large phantom spec); 0 when the pool refused the load
- * (full: answer "busy") or the arguments are bad. fn may be NULL: a prefetch, which starts the
- * load (return 0) but takes no reference and is told nothing.
+ * called (with CR_OK and the volume, or a code and the error: CR_EIO the load failed, CR_EBUSY
+ * or CR_ETOOBIG its measured size does not fit, CR_ESHUTDOWN the pool dropped it); -1 = refused,
+ * err filled and *code: CR_ENOENT for every id the catalog does not hold and cannot add (also a
+ * malformed or too large phantom spec), CR_ETOOBIG a volume larger than the whole budget,
+ * CR_EBUSY the budget or the pool is full now (try again), CR_ENOMEM, CR_EINVAL bad arguments.
+ * fn may be NULL: a prefetch, which starts the load (return 0) but takes no reference and is
+ * told nothing.
  * Stats: hits count acquires that returned 1, misses those that returned 0 (the volume was not
  * ready: they started a load or joined one in flight), loads the loads started; so
  * misses - loads acquires were spared a load by sharing another's. A refused acquire counts in
  * none of them. */
 int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, void *user,
-                  int *not_found, char err[256]);
+                  cr_code *code, char err[256]);
 void cache_release(cache *c, const vol *v); /* v from acquire or a callback; NULL safe */
 
 /* The cell classes (core/classes.h) of loaded volume v under ms's boundaries, shared by every
@@ -84,12 +91,13 @@ void cache_release(cache *c, const vol *v); /* v from acquire or a callback; NUL
 cls_table *cache_classes(cache *c, const vol *v, const mat_set *ms, char err[256]);
 void cache_classes_release(cache *c, const vol *v, cls_table *t); /* t may be NULL */
 
-/* Evicts a volume now. Returns 0, -1 if unknown or not loaded, -2 if in use (err filled). */
-int cache_evict(cache *c, const char *id, char err[256]);
+/* Evicts a volume now. Returns CR_OK, CR_ENOENT if unknown or not loaded, CR_EINUSE if in use
+ * (err filled). */
+cr_code cache_evict(cache *c, const char *id, char err[256]);
 
 typedef struct cache_info {
     char id[CACHE_ID_MAX];
-    char source[512];    /* the spec or file path it loads from */
+    char source[512];    /* the spec, or the file's name inside the data directory (no path) */
     int loaded, loading; /* state now */
     int refs;
     /* Known once loaded (zero/NaN before): */
@@ -97,9 +105,10 @@ typedef struct cache_info {
     double sx, sy, sz;
     const char *type; /* vol_type_name, or NULL */
     double vmin, vmax;
-    size_t bytes;    /* samples, bricks, histogram and the cell classes kept */
-    double load_ms;  /* how long the last load took (also a failed one; NaN: none yet) */
-    char error[256]; /* why the last load failed, "" if it did not */
+    size_t bytes;      /* samples, bricks, histogram and the cell classes kept */
+    double load_ms;    /* how long the last load took (also a failed one; NaN: none yet) */
+    char error[256];   /* why the last load failed, "" if it did not */
+    size_t need_bytes; /* what a load takes in the budget: measured, or estimated before one */
     /* Bytes of sample data the load in flight (or the last one) has read, of how many (0:
      * not known yet; phantoms, generated rather than read, report none). */
     uint64_t load_done, load_total;

@@ -89,6 +89,11 @@ static int bound_port(int fd) {
     return -1;
 }
 
+/* x when given (> 0), else the default. */
+static double or_default(double x, double d) {
+    return x > 0 ? x : d;
+}
+
 http_server *http_start(const http_options *o, pool *p, cache *c, metrics *m, char err[256]) {
     if (!o || !p || !c || !m) {
         snprintf(err, 256, "http_start: missing pool, cache or metrics");
@@ -109,14 +114,31 @@ http_server *http_start(const http_options *o, pool *p, cache *c, metrics *m, ch
     s->tile_rows = o->tile_rows > 0 ? o->tile_rows : 8;
     s->max_body = o->max_body;
     s->max_queue = o->max_queue;
-    s->t_start = job_now();
+    s->max_render_s = or_default(o->max_render_s, 60);
+    s->request_timeout_s = or_default(o->request_timeout_s, 30);
+    s->send_timeout_s = or_default(o->send_timeout_s, 60);
+    s->t_start = clk_now();
     s->listen_fd = -1;
     atomic_init(&s->active, 0);
     atomic_init(&s->hard_stop, 0);
     atomic_init(&s->quiesced, 0);
-    pthread_mutex_init(&s->mu, NULL);
+    atomic_init(&s->watch_stop, 0);
+    int rc = pthread_mutex_init(&s->mu, NULL);
+    if (rc == 0 && (rc = pthread_mutex_init(&s->conn_mu, NULL)) != 0) pthread_mutex_destroy(&s->mu);
+    if (rc) {
+        snprintf(err, 256, "http: mutex init: %s", strerror(rc));
+        free(s);
+        return NULL;
+    }
+    s->sync_ok = 1;
+    if ((rc = budget_init(&s->frames, o->frame_budget)) != 0) {
+        snprintf(err, 256, "http: mutex init: %s", strerror(rc));
+        http_free(s);
+        return NULL;
+    }
+    s->frames_ok = 1;
     if (o->web_dir && o->web_dir[0]) s->web_real = realpath(o->web_dir, NULL);
-    if (o->presets_json && !(s->presets = strdup(o->presets_json))) {
+    if ((o->presets_json && !(s->presets = strdup(o->presets_json))) || http_guard_init(s, o)) {
         snprintf(err, 256, "http: out of memory");
         http_free(s);
         return NULL;
@@ -129,14 +151,23 @@ http_server *http_start(const http_options *o, pool *p, cache *c, metrics *m, ch
         return NULL;
     }
     s->port = bound_port(s->listen_fd);
+    if (http_watch_start(s, err)) {
+        http_free(s);
+        return NULL;
+    }
     unsigned int flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL |
                          MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
     if (family == AF_INET6) flags |= MHD_USE_IPv6;
+    unsigned int conns = o->max_connections > 0 ? (unsigned)o->max_connections : 1000;
+    unsigned int per_ip = o->max_connections_per_ip > 0 ? (unsigned)o->max_connections_per_ip : 64;
     s->d = MHD_start_daemon(flags, (uint16_t)s->port, NULL, NULL, http_on_request, s,
                             MHD_OPTION_EXTERNAL_LOGGER, mhd_log, NULL, /* first, or ignored */
                             MHD_OPTION_LISTEN_SOCKET, s->listen_fd, MHD_OPTION_NOTIFY_COMPLETED,
-                            http_on_completed, s, MHD_OPTION_CONNECTION_TIMEOUT,
-                            (unsigned int)CONNECTION_TIMEOUT_S, MHD_OPTION_END);
+                            http_on_completed, s, MHD_OPTION_NOTIFY_CONNECTION, http_conn_notify, s,
+                            MHD_OPTION_UNESCAPE_CALLBACK, http_unescape, s,
+                            MHD_OPTION_CONNECTION_LIMIT, conns, MHD_OPTION_PER_IP_CONNECTION_LIMIT,
+                            per_ip, MHD_OPTION_CONNECTION_TIMEOUT,
+                            (unsigned int)(s->request_timeout_s + 0.999), MHD_OPTION_END);
     if (!s->d) {
         snprintf(err, 256, "libmicrohttpd failed to start on port %d", s->port);
         http_free(s);
@@ -163,32 +194,36 @@ int http_active(http_server *s) {
 void http_stop(http_server *s) {
     if (!s || !s->d) return;
     http_quiesce(s);
+    http_watch_stop(s);
     /* Whatever still waits gets a 503 now (suspended connections must all be resumed before
-     * the daemon stops), and renders still on the pool skip their remaining tiles. */
+     * the daemon stops), and renders still on the pool stop at their next ray. */
     atomic_store(&s->hard_stop, 1);
     pthread_mutex_lock(&s->mu);
     s->stopping = 1;
     for (req_ctx *c = s->pending; c; c = c->next) {
+        int none = CR_OK;
+        atomic_compare_exchange_strong(&c->why, &none, CR_ESHUTDOWN);
+        atomic_store(&c->cancel, 1);
         if (c->detached || c->cs != C_SUSPENDED) continue;
         c->detached = 1;
         c->resp = http_busy_response("server is shutting down");
         c->status = MHD_HTTP_SERVICE_UNAVAILABLE;
         c->cs = C_RESUMED;
-        metrics_request(s->metrics, MHD_HTTP_SERVICE_UNAVAILABLE, (job_now() - c->t_accept) * 1e3);
+        metrics_request(s->metrics, MHD_HTTP_SERVICE_UNAVAILABLE, (clk_now() - c->t_accept) * 1e3);
         MHD_resume_connection(c->conn);
     }
     pthread_mutex_unlock(&s->mu);
     /* Let libmicrohttpd take them back and send those answers. */
-    double end = job_now() + STOP_FLUSH_S;
+    double end = clk_now() + STOP_FLUSH_S;
     for (;;) {
         pthread_mutex_lock(&s->mu);
         int parked = s->parked;
         pthread_mutex_unlock(&s->mu);
-        if (parked == 0 || job_now() > end) break;
+        if (parked == 0 || clk_now() > end) break;
         struct timespec ts = {0, 10 * 1000 * 1000};
         nanosleep(&ts, NULL);
     }
-    MHD_stop_daemon(s->d); /* closes the remaining connections: http_on_completed for each */
+    MHD_stop_daemon(s->d); /* closes the remaining connections: on_completed for each */
     s->d = NULL;
     if (s->listen_fd >= 0) close(s->listen_fd);
     s->listen_fd = -1;
@@ -197,6 +232,7 @@ void http_stop(http_server *s) {
 void http_free(http_server *s) {
     if (!s) return;
     if (s->d) http_stop(s);
+    http_watch_stop(s);
     if (s->listen_fd >= 0) close(s->listen_fd);
     /* Contexts still pending here belong to an asynchronous side that never answered (the pool
      * and the cache are gone, so it never will): free them. */
@@ -204,10 +240,17 @@ void http_free(http_server *s) {
     while (c) {
         req_ctx *n = c->next;
         if (c->job_live) job_destroy(&c->job);
+        c->job_live = 0;
+        c->refs = 0;
         http_ctx_free(c);
         c = n;
     }
-    pthread_mutex_destroy(&s->mu);
+    if (s->frames_ok) budget_destroy(&s->frames);
+    if (s->sync_ok) {
+        pthread_mutex_destroy(&s->mu);
+        pthread_mutex_destroy(&s->conn_mu);
+    }
+    free(s->hosts);
     free(s->web_real);
     free(s->presets);
     free(s);

@@ -1,8 +1,9 @@
 /* http.h - cohray-server's HTTP front: the routes of README.md "HTTP API" on libmicrohttpd.
  *
- * http.c is the only file that includes libmicrohttpd. It owns the daemon (one internal polling
- * thread, epoll, suspend/resume) and glues the other modules together per DESIGN.md "One
- * request, end to end": the access handler reads a bounded body, proto parses and validates it,
+ * server/http*.c are the only files that include libmicrohttpd (http_internal.h lists them). The
+ * front owns the daemon (one internal polling thread, epoll, suspend/resume) and a watch thread
+ * (deadlines), and glues the other modules together per docs/DESIGN.md "One request, end to
+ * end": the access handler reads a bounded body, proto parses and validates it,
  * the cache provides the volume (a load runs on the pool while the connection is suspended), the
  * job renders the tiles on the pool, and the worker that finishes the last tile encodes the
  * image, builds the response and resumes the connection. Nothing heavy runs on the HTTP thread.
@@ -32,6 +33,17 @@ typedef struct http_options {
     size_t max_body;          /* request bodies larger than this answer 413 */
     int max_queue;            /* the pool's job limit (0 = none), to tell "busy" from "broken" */
     const char *presets_json; /* the body of GET /api/presets (copied; NULL: an empty list) */
+    /* Limits (README "Limits"; 0 = the default in brackets): */
+    double max_render_s;        /* a render's deadline from its arrival [60] */
+    double request_timeout_s;   /* for a request's header and body, and idle waits [30] */
+    double send_timeout_s;      /* for the client to take its answer [60] */
+    size_t frame_budget;        /* bytes for frames in flight [a quarter of the RAM] */
+    int max_connections;        /* [1000] */
+    int max_connections_per_ip; /* [64] */
+    /* Who may do what (README "Who may do what"): */
+    const char *admin_token;  /* NULL or "": state-changing routes from loopback only (copied) */
+    const char (*hosts)[256]; /* nhosts extra names for the Host check, "*" = any (copied) */
+    int nhosts;
 } http_options;
 
 typedef struct http_server http_server;

@@ -12,13 +12,44 @@
  * asynchronous side then only cleans up). */
 #include "http_internal.h"
 
+#include <assert.h>
 #include <stdlib.h>
 
 void http_ctx_free(req_ctx *c) {
+    assert(c->refs == 0 && !c->job_live);
     if (c->resp) MHD_destroy_response(c->resp);
+    if (c->reserved) budget_give(&c->s->frames, c->reserved);
     free(c->body);
     free(c->url);
     free(c);
+}
+
+void http_ctx_unref(req_ctx *c) {
+    pthread_mutex_lock(&c->s->mu);
+    assert(c->refs > 0);
+    int left = --c->refs;
+    pthread_mutex_unlock(&c->s->mu);
+    if (left == 0) http_ctx_free(c);
+}
+
+int http_answer_early(req_ctx *c, unsigned int status, struct MHD_Response *resp) {
+    http_server *s = c->s;
+    int taken = 0;
+    pthread_mutex_lock(&s->mu);
+    if (!c->detached && c->cs == C_SUSPENDED && !s->stopping) {
+        assert(c->refs >= 2); /* libmicrohttpd's and the asynchronous side's */
+        c->detached = 1;
+        if (resp) http_record(c, status);
+        c->resp = resp;
+        c->status = status;
+        c->cs = C_RESUMED;
+        resp = NULL;
+        taken = 1;
+        MHD_resume_connection(c->conn);
+    }
+    pthread_mutex_unlock(&s->mu);
+    if (resp) MHD_destroy_response(resp);
+    return taken;
 }
 
 /* With s->mu held. */
@@ -45,8 +76,10 @@ int http_go_async(req_ctx *c, async_kind kind) {
         pthread_mutex_unlock(&s->mu);
         return -1;
     }
+    assert(c->cs == C_ACTIVE && c->refs == 1);
     c->refs++;
     c->cs = C_SUSPENDED;
+    c->acquiring = kind == A_RENDER;
     s->parked++;
     if (kind == A_RENDER) c->render_id = ++s->next_render_id;
     c->next = s->pending;
@@ -63,6 +96,7 @@ int http_go_async(req_ctx *c, async_kind kind) {
 void http_async_finish(req_ctx *c, unsigned int status, struct MHD_Response *resp) {
     http_server *s = c->s;
     pthread_mutex_lock(&s->mu);
+    assert(c->refs >= 1);
     pending_unlink(s, c);
     if (!c->detached && c->cs == C_SUSPENDED) {
         /* Recorded before the resume, so a client that reads /api/stats right after its

@@ -12,6 +12,10 @@
  *   http_render.c   the render route: parse, job, encode, answer
  *   http_status.c   health, stats, metrics, presets
  *   http_static.c   the viewer's static files
+ *   http_guard.c    who may do what: the Host check, the admin token, cross-origin and NUL
+ *                   checks
+ *   http_conn.c     connections and deadlines: the per-connection track, the watch thread
+ *                   (request and send timeouts, render deadlines, clients that left)
  *
  * Threads: the HTTP thread (libmicrohttpd's one polling thread) runs the access handler and the
  * completion callback; pool workers run loads, tiles and render_done. What each field is
@@ -26,6 +30,9 @@
 #include <stddef.h>
 
 #include "../proto/request.h"
+#include "budget.h"
+#include "clock.h"
+#include "errcode.h"
 #include "http.h"
 #include "job.h"
 
@@ -35,8 +42,8 @@
 #define DROP_LIMIT ((size_t)64 << 20)
 /* How long http_stop lets the answers it just released go out before stopping the daemon. */
 #define STOP_FLUSH_S 2.0
-/* Idle keep-alive connections are closed after this (suspended ones never time out). */
-#define CONNECTION_TIMEOUT_S 60
+/* How often the watch thread looks at renders in flight and at connections. */
+#define WATCH_PERIOD_S 0.01
 
 typedef enum {
     R_NOT_FOUND = 0, /* an unknown /api route */
@@ -56,13 +63,34 @@ enum { M_GET = 1, M_HEAD = 2, M_POST = 4, M_DELETE = 8, M_OPTIONS = 16, M_OTHER 
 
 typedef enum { A_NONE = 0, A_RENDER, A_LOAD, A_HIST } async_kind;
 
-/* Where the connection is, as far as suspend/resume goes (guarded by the server mutex). */
+/* Where the connection is, as far as suspend/resume goes (guarded by the server mutex).
+ * Transitions: ACTIVE -> SUSPENDED (http_go_async) -> RESUMED (the asynchronous side's answer,
+ * an early answer of the watch thread, or http_stop) -> ACTIVE (the handler queues it); any ->
+ * GONE (the completion callback). */
 typedef enum {
     C_ACTIVE = 0, /* libmicrohttpd drives it */
     C_SUSPENDED,  /* waiting for the asynchronous side */
     C_RESUMED,    /* resumed with an answer in resp, the handler not yet called again */
     C_GONE        /* completed: libmicrohttpd has let go of it */
 } conn_state;
+
+/* What a connection is doing, for its deadlines (http_conn.c). */
+typedef enum {
+    P_READ = 0, /* waiting for a request's header and body: request_timeout_s */
+    P_HANDLE,   /* the request is in, being answered (renders have their own deadline) */
+    P_SEND      /* the answer is queued, the client is taking it: send_timeout_s */
+} conn_phase;
+
+/* One open connection, from libmicrohttpd's "started" notice to its "closed" one (its socket
+ * context). fd is our own duplicate of the socket, so shutting it down from the watch thread
+ * never races with libmicrohttpd closing (and the kernel reusing) its descriptor. */
+typedef struct conn_track {
+    struct conn_track *prev, *next; /* s->conns, under s->conn_mu */
+    int fd;
+    atomic_int phase;      /* conn_phase */
+    atomic_llong since_ns; /* when the phase began (monotonic) */
+    int cut;               /* shut down by the watch thread (under s->conn_mu) */
+} conn_track;
 
 typedef struct req_ctx req_ctx;
 
@@ -80,6 +108,18 @@ struct http_server {
     char *presets;  /* the GET /api/presets body */
     double t_start;
 
+    /* Limits (fixed after http_start). */
+    double max_render_s, request_timeout_s, send_timeout_s;
+    budget frames; /* memory for frames in flight */
+    int frames_ok; /* frames was made */
+    /* Who may do what (fixed after http_start). */
+    char token[256]; /* the admin token, "" for none */
+    size_t token_len;
+    char (*hosts)[256]; /* names the Host header may carry besides loopback and IP literals */
+    int nhosts;
+    int any_host; /* "*" among them, or a wildcard listen address without names */
+
+    int sync_ok; /* mu and conn_mu were made */
     pthread_mutex_t mu;
     req_ctx *pending;    /* contexts whose asynchronous side is still running */
     int parked;          /* contexts in C_SUSPENDED or C_RESUMED */
@@ -87,18 +127,31 @@ struct http_server {
     atomic_int quiesced; /* no new connections; open ones are told to close */
     unsigned long long next_render_id;
     atomic_int active;    /* contexts libmicrohttpd still holds */
-    atomic_int hard_stop; /* renders in flight skip their remaining tiles */
+    atomic_int hard_stop; /* renders in flight stop now */
+
+    /* Connections (http_conn.c), under conn_mu. */
+    pthread_mutex_t conn_mu;
+    conn_track *conns;
+    int nconns;
+    /* The watch thread (http_conn.c). */
+    pthread_t watch;
+    int watch_started;
+    atomic_int watch_stop;
 };
 
 struct req_ctx {
     http_server *s;
     struct MHD_Connection *conn;
+    conn_track *ct; /* its connection's track (NULL if none) */
     route rt;
     int method;
-    char *url;             /* R_STATIC only: the decoded path */
+    int http10;            /* an HTTP/1.0 request (no interim responses) */
+    char *url;             /* the decoded path */
     char id[CACHE_ID_MAX]; /* R_VOLUME*: the id from the path ("" if too long) */
     int bins;              /* R_VOLUME_HIST: histogram bins asked for */
     double t_accept;       /* monotonic seconds when the headers were in */
+    double deadline;       /* A_RENDER: monotonic seconds after which it answers 504 */
+    size_t reserved;       /* A_RENDER: bytes of s->frames this request holds */
 
     /* Body (HTTP thread only). */
     char *body;
@@ -114,6 +167,8 @@ struct req_ctx {
     unsigned int status;
     req_ctx *prev, *next; /* s->pending */
     int job_live;         /* job initialised and not yet destroyed (for progress) */
+    int probed;           /* the half-close probe was sent (http_conn.c) */
+    int acquiring;        /* A_RENDER: waiting for its volume (http_go_async .. render start) */
 
     /* The asynchronous side (one thread at a time: the handler, then the workers in turn). */
     async_kind kind;
@@ -123,8 +178,10 @@ struct req_ctx {
     cls_table *cls; /* the cache's cell classes for this render, or NULL */
     double t_load0, load_ms;
     job job;
-    int fd; /* the client's socket, for should_stop */
-    atomic_int client_gone;
+    int fd;            /* the client's socket (libmicrohttpd's), while suspended */
+    atomic_int cancel; /* the job's cancel flag: raised with a reason in why */
+    atomic_int why;    /* CR_OK, or why the render is stopped: CR_ECANCELED (the client left),
+                          CR_ETIMEDOUT (its deadline), CR_ESHUTDOWN */
 };
 
 /* ---- http_reply.c ---- */
@@ -133,6 +190,13 @@ struct MHD_Response *http_body_response(char *body, const char *type);
 struct MHD_Response *http_json_response(char *body);
 struct MHD_Response *http_error_response(const char *msg, const char *field);
 struct MHD_Response *http_busy_response(const char *msg);
+/* The HTTP status of an error code (the one table: errcode.h's comments). */
+unsigned int http_status_of(cr_code code);
+/* The error answer for a code: its status, a JSON body naming the field, Retry-After on a
+ * CR_EBUSY / CR_ESHUTDOWN; stats (may be NULL) is added as "stats". */
+struct MHD_Response *http_code_response(cr_code code, const char *msg, const char *field,
+                                        const char *stats, unsigned int *status);
+enum MHD_Result http_reply_code(req_ctx *c, cr_code code, const char *msg, const char *field);
 void http_record(req_ctx *c, unsigned int status);
 enum MHD_Result http_queue(req_ctx *c, unsigned int status, struct MHD_Response *resp);
 enum MHD_Result http_reply(req_ctx *c, unsigned int status, struct MHD_Response *resp);
@@ -144,6 +208,12 @@ enum MHD_Result http_method_not_allowed(req_ctx *c, const char *allow);
 
 /* ---- http_ctx.c ---- */
 void http_ctx_free(req_ctx *c);
+/* Drops a reference taken under s->mu; frees c when it was the last. */
+void http_ctx_unref(req_ctx *c);
+/* Answers a suspended request now, before its asynchronous side is done (a deadline, a client
+ * gone, shutdown): the side then only cleans up. resp NULL closes the connection. Any thread;
+ * not with s->mu held. Returns 1 if this answer was taken, 0 if another came first. */
+int http_answer_early(req_ctx *c, unsigned int status, struct MHD_Response *resp);
 int http_go_async(req_ctx *c, async_kind kind);
 void http_async_finish(req_ctx *c, unsigned int status, struct MHD_Response *resp);
 int http_is_detached(req_ctx *c);
@@ -169,6 +239,27 @@ enum MHD_Result http_handle_presets(req_ctx *c);
 
 /* ---- http_static.c ---- */
 enum MHD_Result http_handle_static(req_ctx *c);
+
+/* ---- http_guard.c ---- */
+/* The request's checks before its route runs: control bytes in the path or query, the Host,
+ * and for state-changing routes the origin, the admin token or loopback. Returns CR_OK, or a
+ * code with msg and field (the answer). */
+cr_code http_guard(req_ctx *c, char msg[256], char field[64]);
+/* 1 when the route changes server state (load, evict). */
+int http_route_mutates(route r, int method);
+/* libmicrohttpd's unescape callback: %XX decoded, %00 kept visible (as byte 0x01) so that
+ * http_guard can refuse it instead of the string ending there. */
+size_t http_unescape(void *cls, struct MHD_Connection *conn, char *s);
+/* Fills s's Host rules from the options. Returns 0, or -1 (out of memory). */
+int http_guard_init(http_server *s, const http_options *o);
+
+/* ---- http_conn.c ---- */
+void http_conn_notify(void *cls, struct MHD_Connection *conn, void **socket_context,
+                      enum MHD_ConnectionNotificationCode toe);
+/* The connection's phase changes (HTTP thread). ct may be NULL. */
+void http_conn_phase(conn_track *ct, conn_phase p);
+int http_watch_start(http_server *s, char err[256]);
+void http_watch_stop(http_server *s);
 
 /* ---- http_route.c ---- */
 enum MHD_Result http_on_request(void *cls, struct MHD_Connection *conn, const char *url,

@@ -66,18 +66,25 @@ static int route_methods(route r, const char **allow) {
 }
 
 static enum MHD_Result dispatch(req_ctx *c, const char *url) {
+    http_conn_phase(c->ct, P_HANDLE); /* the request is in */
     if (c->too_large) {
         char msg[256];
         snprintf(msg, sizeof msg, "request body larger than %zu bytes", c->s->max_body);
         return http_reply_error(c, MHD_HTTP_CONTENT_TOO_LARGE, msg, "");
     }
+    char msg[256], field[64];
+    cr_code g = http_guard(c, msg, field);
+    if (g != CR_OK) return http_reply_code(c, g, msg, field);
     if (c->method == M_OPTIONS) {
-        /* The CORS preflight, on any path. */
+        /* The CORS preflight, on any path. Routes that change server state allow no other
+         * origin: their preflight names only the reading methods, so a browser refuses. */
         struct MHD_Response *r =
             MHD_create_response_from_buffer(0, (void *)"", MHD_RESPMEM_PERSISTENT);
         if (!r) return MHD_NO;
         http_add_common(r);
-        MHD_add_response_header(r, "Access-Control-Allow-Methods", "GET, POST, DELETE, OPTIONS");
+        int mutating = c->rt == R_VOLUME || c->rt == R_VOLUME_LOAD;
+        MHD_add_response_header(r, "Access-Control-Allow-Methods",
+                                mutating ? "GET, HEAD, OPTIONS" : "GET, HEAD, POST, OPTIONS");
         MHD_add_response_header(r, "Access-Control-Allow-Headers", "Content-Type");
         MHD_add_response_header(r, "Access-Control-Max-Age", "86400");
         return http_reply(c, MHD_HTTP_NO_CONTENT, r);
@@ -145,7 +152,6 @@ static int take_body(req_ctx *c, const char *data, size_t n) {
 enum MHD_Result http_on_request(void *cls, struct MHD_Connection *conn, const char *url,
                                 const char *method, const char *version, const char *upload_data,
                                 size_t *upload_data_size, void **con_cls) {
-    (void)version;
     http_server *s = cls;
     req_ctx *c = *con_cls;
     if (!c) {
@@ -154,16 +160,21 @@ enum MHD_Result http_on_request(void *cls, struct MHD_Connection *conn, const ch
         if (!c) return MHD_NO;
         c->s = s;
         c->conn = conn;
-        c->t_accept = job_now();
+        c->t_accept = clk_now();
         c->refs = 1; /* libmicrohttpd's, dropped in on_completed */
         c->fd = -1;
-        atomic_init(&c->client_gone, 0);
         c->method = method_bit(method);
+        c->http10 = version && !strcmp(version, MHD_HTTP_VERSION_1_0);
         c->rt = route_of(c, url);
-        if (c->rt == R_STATIC && !(c->url = strdup(url))) {
+        if (!(c->url = strdup(url))) {
             free(c);
             return MHD_NO;
         }
+        const union MHD_ConnectionInfo *ci =
+            MHD_get_connection_info(conn, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+        c->ct = ci ? ci->socket_context : NULL;
+        atomic_init(&c->cancel, 0);
+        atomic_init(&c->why, CR_OK);
         c->keep_body = c->rt == R_RENDER && c->method == M_POST;
         *con_cls = c;
         atomic_fetch_add(&s->active, 1);
@@ -226,11 +237,16 @@ void http_on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
      * it: it no longer exists. */
     c->detached = 1;
     c->cs = C_GONE;
+    http_conn_phase(c->ct, P_READ); /* a keep-alive connection waits for its next request */
+    c->ct = NULL;                   /* the connection's, gone with it */
     struct MHD_Response *resp = c->resp;
     c->resp = NULL;
     int left = --c->refs;
     pthread_mutex_unlock(&s->mu);
-    atomic_store(&c->client_gone, 1); /* nobody to answer: a render still running stops */
+    /* Nobody to answer: a render still running stops. */
+    int none = CR_OK;
+    atomic_compare_exchange_strong(&c->why, &none, CR_ECANCELED);
+    atomic_store(&c->cancel, 1);
     if (resp) MHD_destroy_response(resp);
     atomic_fetch_sub(&s->active, 1);
     if (left == 0) http_ctx_free(c);

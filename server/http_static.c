@@ -60,7 +60,9 @@ static int open_static(http_server *s, const char *url, const char **type, size_
     if (!sio_under(s->web_real, real)) return -1;
     *type = content_type(real);
     if (!*type) return -1;
-    int fd = open(real, O_RDONLY | O_CLOEXEC);
+    /* O_NONBLOCK: a FIFO (or a device) would block the HTTP thread in open(); the type is
+     * checked on what was opened, so nothing can be swapped in between. */
+    int fd = open(real, O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
     if (fd < 0) return -1;
     struct stat st;
     if (fstat(fd, &st) || !S_ISREG(st.st_mode)) {

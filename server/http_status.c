@@ -9,7 +9,7 @@
 enum MHD_Result http_handle_health(req_ctx *c) {
     http_server *s = c->s;
     char *body =
-        proto_health_json(job_now() - s->t_start, pool_threads(s->pool), pool_jobs(s->pool));
+        proto_health_json(clk_now() - s->t_start, pool_threads(s->pool), pool_jobs(s->pool));
     return http_reply_ok(c, body, "application/json");
 }
 
@@ -31,7 +31,7 @@ static int in_flight(http_server *s, proto_render_progress **out) {
         e->tiles_total = c->job_live ? c->job.ntiles : 0;
         e->tiles_done = c->job_live ? atomic_load(&c->job.tiles_done) : 0;
         e->loading = !c->job_live;
-        e->elapsed_ms = (job_now() - c->t_accept) * 1e3;
+        e->elapsed_ms = (clk_now() - c->t_accept) * 1e3;
     }
     pthread_mutex_unlock(&s->mu);
     /* The cache's lock is taken after ours is released: never the two at once. */

@@ -79,13 +79,6 @@ enum MHD_Result http_handle_volumes(req_ctx *c) {
     return http_reply_ok(c, body, "application/json");
 }
 
-/* When a queueing failure is the pool being full, it is 503 (try again), not 500. */
-static int pool_full(http_server *s) {
-    return s->max_queue > 0 && pool_jobs(s->pool) >= s->max_queue;
-}
-
-void http_render_start(req_ctx *c);
-
 /* The histogram of a volume c holds, as the answer; releases the volume. Any thread. */
 static void histogram_finish(req_ctx *c, const vol *v) {
     http_server *s = c->s;
@@ -101,8 +94,7 @@ static void histogram_finish(req_ctx *c, const vol *v) {
         if (body) {
             r = http_json_response(body);
         } else {
-            st = MHD_HTTP_INTERNAL_SERVER_ERROR;
-            r = http_error_response("out of memory", "");
+            r = http_code_response(CR_ENOMEM, "out of memory", "", NULL, &st);
         }
     }
     cache_release(s->cache, v);
@@ -131,37 +123,43 @@ static void with_volume(req_ctx *c, const vol *v, double load_ms) {
     }
 }
 
+/* An acquire that failed: the answer its code maps to, naming the volume. */
+static void acquire_failed(req_ctx *c, cr_code code, const char *err) {
+    unsigned int st;
+    struct MHD_Response *r = http_is_detached(c)
+                                 ? NULL
+                                 : http_code_response(code,
+                                                      err && err[0] ? err
+                                                                    : "volume: load "
+                                                                      "failed",
+                                                      code == CR_EBUSY ? "" : "volume", NULL, &st);
+    http_async_finish(c, r ? st : 0, r);
+}
+
 /* The cache's answer for an acquire that had to wait (on the loading worker). */
-static void volume_ready(void *user, const vol *v, const char *err) {
+static void volume_ready(void *user, const vol *v, cr_code code, const char *err) {
     req_ctx *c = user;
     if (!v) {
-        http_async_finish(c, MHD_HTTP_INTERNAL_SERVER_ERROR,
-                          http_error_response(err ? err : "volume: load failed", "volume"));
+        acquire_failed(c, code, err);
         return;
     }
-    with_volume(c, v, (job_now() - c->t_load0) * 1e3);
+    with_volume(c, v, (clk_now() - c->t_load0) * 1e3);
 }
 
 /* Acquires c->id (or the request's volume) for the asynchronous side already begun. */
 void http_acquire(req_ctx *c, const char *id) {
     http_server *s = c->s;
     char err[256] = "";
-    int not_found = 0;
+    cr_code code = CR_OK;
     const vol *v = NULL;
-    c->t_load0 = job_now();
-    int rc = cache_acquire(s->cache, id, &v, volume_ready, c, &not_found, err);
+    c->t_load0 = clk_now();
+    int rc = cache_acquire(s->cache, id, &v, volume_ready, c, &code, err);
     /* rc == 0: volume_ready continues on a worker, and c may already be gone. */
     if (rc == 1) {
         with_volume(c, v, 0);
     } else if (rc < 0) {
         if (!err[0]) snprintf(err, sizeof err, "volume '%.*s': cannot load it", 120, id);
-        if (not_found)
-            http_async_finish(c, MHD_HTTP_NOT_FOUND, http_error_response(err, "volume"));
-        else if (pool_full(s))
-            http_async_finish(c, MHD_HTTP_SERVICE_UNAVAILABLE, http_busy_response(err));
-        else
-            http_async_finish(c, MHD_HTTP_INTERNAL_SERVER_ERROR,
-                              http_error_response(err, "volume"));
+        acquire_failed(c, code, err);
     }
 }
 
@@ -174,8 +172,7 @@ static enum MHD_Result with_volume_async(req_ctx *c, async_kind kind) {
         return http_reply(c, st, r);
     }
     if (http_go_async(c, kind))
-        return http_reply(c, MHD_HTTP_SERVICE_UNAVAILABLE,
-                          http_busy_response("server is shutting down"));
+        return http_reply_code(c, CR_ESHUTDOWN, "server is shutting down", "");
     http_acquire(c, c->id);
     return MHD_YES;
 }
@@ -202,8 +199,8 @@ enum MHD_Result http_handle_histogram(req_ctx *c) {
 
 enum MHD_Result http_handle_evict(req_ctx *c) {
     char err[256] = "";
-    int rc = c->id[0] ? cache_evict(c->s->cache, c->id, err) : -1;
-    if (rc == 0) {
+    cr_code rc = c->id[0] ? cache_evict(c->s->cache, c->id, err) : CR_ENOENT;
+    if (rc == CR_OK) {
         unsigned int st;
         struct MHD_Response *r = http_volume_entry(c->s, c->id, 0, &st);
         return http_reply(c, st, r);
@@ -211,5 +208,5 @@ enum MHD_Result http_handle_evict(req_ctx *c) {
     if (!err[0])
         snprintf(err, sizeof err, "volume '%.*s': unknown volume (see GET /api/volumes)", 120,
                  c->id);
-    return http_reply_error(c, rc == -2 ? MHD_HTTP_CONFLICT : MHD_HTTP_NOT_FOUND, err, "volume");
+    return http_reply_code(c, rc, err, "volume");
 }

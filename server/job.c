@@ -1,29 +1,25 @@
 /* job.c - a render request as tiles on the pool (see job.h). */
 #include "job.h"
 
+#include <assert.h>
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
-double job_now(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
-}
+#include "clock.h"
+#include "fault.h"
 
-static long long now_ns(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
-}
-
-static double thread_cpu_ms(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return (double)ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
+/* What one ray costs, in nanoseconds, as measured on the 2-core machine (docs/DESIGN.md
+ * "Bounded work"): per cell a ray may cross (nx + ny + nz bounds that) for coherent and for
+ * reference, per step for fixed, plus a constant per ray. Estimates: they size tiles, nothing
+ * depends on them being exact. */
+#define COST_RAY_NS       50.0
+#define COST_COHERENT_NS  1.5
+#define COST_REFERENCE_NS 30.0
+#define COST_FIXED_NS     10.0
 
 /* Each worker thread's scratch (the coherence table, ~330 KiB): made on the thread's first tile
  * and freed when the thread exits, so a request pays nothing for it. */
@@ -50,35 +46,90 @@ static rc_scratch *thread_scratch(void) {
     return s;
 }
 
-int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows, int pool_threads,
-             cls_table *cls, char err[256]) {
-    memset(j, 0, sizeof *j);
-    pthread_mutex_init(&j->mu, NULL);
-    pthread_cond_init(&j->cv, NULL);
-    j->t_accept = job_now();
-    if (rc_frame_init_shared(&j->frame, v, &r->camera, &r->mats, &r->opt, r->width, r->height,
-                             cls, err))
-        return -1;
-    int rows = r->tile_rows > 0 ? r->tile_rows : default_tile_rows;
+/* The estimated nanoseconds of one ray of r through v. */
+static double ray_cost_ns(const vol *v, const proto_request *r) {
+    double cells = (double)v->nx + v->ny + v->nz;
+    switch (r->opt.algorithm) {
+    case RC_FIXED: {
+        double ext[3];
+        vol_extent(v, ext);
+        double diag = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
+        double steps = r->opt.step > 0 ? diag / r->opt.step : RC_MAX_STEPS;
+        if (!(steps <= RC_MAX_STEPS)) steps = RC_MAX_STEPS;
+        return COST_RAY_NS + COST_FIXED_NS * steps;
+    }
+    case RC_REFERENCE:
+        return COST_RAY_NS + COST_REFERENCE_NS * cells;
+    default:
+        return COST_RAY_NS + COST_COHERENT_NS * cells;
+    }
+}
+
+int job_tile_rows(const vol *v, const proto_request *r, int default_rows) {
+    int rows = r->tile_rows > 0 ? r->tile_rows : default_rows;
     if (rows < 1) rows = 8;
+    double row_ns = ray_cost_ns(v, r) * (r->width > 0 ? r->width : 1);
+    double fit = floor(JOB_TILE_BUDGET_MS * 1e6 / row_ns);
+    if (fit < rows) rows = fit < 1 ? 1 : (int)fit;
     if (rows > r->height) rows = r->height;
-    j->tile_rows = rows;
-    j->ntiles = (r->height + rows - 1) / rows;
+    return rows < 1 ? 1 : rows;
+}
+
+cr_code job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows,
+                 int pool_threads, cls_table *cls, char err[256]) {
+    memset(j, 0, sizeof *j);
+    int rc = pthread_mutex_init(&j->mu, NULL);
+    if (rc == 0 && (rc = clk_cond_init(&j->cv)) != 0) pthread_mutex_destroy(&j->mu);
+    if (rc) {
+        snprintf(err, 256, "job: mutex/condvar init: %s", strerror(rc));
+        return CR_ENOMEM;
+    }
+    j->sync_ok = 1;
+    j->t_accept = clk_now();
+    atomic_init(&j->tiles_done, 0);
+    atomic_init(&j->tiles_skipped, 0);
+    atomic_init(&j->cancel, 0);
+    atomic_init(&j->scratch_failed, 0);
+    atomic_init(&j->t_first_ns, 0);
+    atomic_init(&j->t_last_ns, 0);
+    fault_begin(FAULT_JOB);
+    if (rc_frame_init_shared(&j->frame, v, &r->camera, &r->mats, &r->opt, r->width, r->height, cls,
+                             err)) {
+        fault_end();
+        /* The options and camera are checked before the coherent frame builds its cell
+         * classes, and building those fails only for memory: the same frame as reference (no
+         * classes) tells which it was. */
+        rc_frame probe;
+        rc_options o = r->opt;
+        o.algorithm = RC_REFERENCE;
+        char perr[256];
+        if (r->opt.algorithm == RC_COHERENT &&
+            rc_frame_init_shared(&probe, v, &r->camera, &r->mats, &o, r->width, r->height, NULL,
+                                 perr) == 0) {
+            rc_frame_destroy(&probe);
+            return CR_ENOMEM;
+        }
+        return CR_EINVAL;
+    }
+    j->cancel_flag = &j->cancel;
+    j->frame.cancel = j->cancel_flag;
+    j->tile_rows = job_tile_rows(v, r, default_tile_rows);
+    /* A row over the tile budget (fixed with a tiny step, reference at a great width) makes the
+     * job heavy: its tiles leave one worker to everyone else (pool.h). */
+    j->heavy = ray_cost_ns(v, r) * r->width > JOB_TILE_BUDGET_MS * 1e6;
+    j->ntiles = (r->height + j->tile_rows - 1) / j->tile_rows;
     size_t npx = (size_t)r->width * (size_t)r->height; /* <= REQ_MAX_PIXELS: no overflow */
     j->nthreads = pool_threads > 0 ? pool_threads : 1;
     j->rgba = malloc(npx * 4 * sizeof(float));
     j->tile_stats = calloc((size_t)j->ntiles, sizeof *j->tile_stats);
     j->tile_ms = calloc((size_t)j->ntiles, sizeof *j->tile_ms);
     j->tile_cpu_ms = calloc((size_t)j->ntiles, sizeof *j->tile_cpu_ms);
+    fault_end();
     if (!j->rgba || !j->tile_stats || !j->tile_ms || !j->tile_cpu_ms) {
         snprintf(err, 256, "out of memory for a %dx%d frame", r->width, r->height);
-        return -1;
+        return CR_ENOMEM;
     }
-    atomic_init(&j->tiles_done, 0);
-    atomic_init(&j->tiles_skipped, 0);
-    atomic_init(&j->t_first_ns, 0);
-    atomic_init(&j->t_last_ns, 0);
-    return 0;
+    return CR_OK;
 }
 
 void job_destroy(job *j) {
@@ -87,45 +138,54 @@ void job_destroy(job *j) {
     free(j->tile_stats);
     free(j->tile_ms);
     free(j->tile_cpu_ms);
-    pthread_mutex_destroy(&j->mu);
-    pthread_cond_destroy(&j->cv);
+    if (j->sync_ok) {
+        pthread_mutex_destroy(&j->mu);
+        pthread_cond_destroy(&j->cv);
+    }
     memset(j, 0, sizeof *j);
 }
 
 static void run_tile(void *arg, int task, int worker) {
+    (void)worker;
     job *j = arg;
-    if (j->should_stop && j->should_stop(j->user)) {
+    if (atomic_load(j->cancel_flag)) {
         /* This tile is dropped too; pool_cancel skips the ones not started. */
         atomic_fetch_add(&j->tiles_skipped, 1);
         pool_cancel(&j->pj);
         return;
     }
-    long long start = now_ns(), zero = 0;
+    long long start = clk_now_ns(), zero = 0;
     atomic_compare_exchange_strong(&j->t_first_ns, &zero, start);
-    (void)worker;
     rc_scratch *s = thread_scratch();
     int y0 = task * j->tile_rows, y1 = y0 + j->tile_rows;
-    double cpu0 = thread_cpu_ms();
+    if (y1 > j->frame.height) y1 = j->frame.height;
+    double cpu0 = clk_thread_cpu_ms();
+    int full = 0;
     if (s) {
-        rc_render_tile(&j->frame, y0, y1, j->rgba, &j->tile_stats[task], s);
+        int rows = rc_render_tile(&j->frame, y0, y1, j->rgba, &j->tile_stats[task], s);
+        assert(rows >= 0 && rows <= y1 - y0);
+        full = rows == y1 - y0;
+        if (!full) atomic_fetch_add(&j->tiles_skipped, 1); /* cancelled inside */
     } else {
         /* Out of memory for the coherence table: render nothing rather than crash; the
          * tile is counted as skipped so the stats show the frame is incomplete. */
+        atomic_store(&j->scratch_failed, 1);
         atomic_fetch_add(&j->tiles_skipped, 1);
     }
-    j->tile_cpu_ms[task] = thread_cpu_ms() - cpu0;
-    long long end = now_ns();
+    j->tile_cpu_ms[task] = clk_thread_cpu_ms() - cpu0;
+    long long end = clk_now_ns();
     j->tile_ms[task] = (double)(end - start) * 1e-6;
     long long last = atomic_load(&j->t_last_ns);
     while (end > last && !atomic_compare_exchange_weak(&j->t_last_ns, &last, end)) {
     }
-    atomic_fetch_add(&j->tiles_done, 1);
+    if (full) atomic_fetch_add(&j->tiles_done, 1);
 }
 
 static void job_finished(void *arg) {
     job *j = arg;
     int skipped = j->pj.skipped;
     if (skipped) atomic_fetch_add(&j->tiles_skipped, skipped);
+    assert(atomic_load(&j->tiles_skipped) <= j->ntiles);
     job_done_fn cb = j->on_done;
     void *user = j->user;
     /* Signal the waiter first: on_done may free the job (the server does). */
@@ -139,10 +199,17 @@ static void job_finished(void *arg) {
 int job_start(job *j, pool *p, job_done_fn on_done, void *user) {
     j->on_done = on_done;
     j->user = user;
-    return pool_submit(p, &j->pj, j->ntiles, run_tile, job_finished, j);
+    unsigned flags = j->heavy ? POOL_HEAVY : 0;
+    return pool_submit_flags(p, &j->pj, j->ntiles, run_tile, job_finished, j, flags);
+}
+
+void job_share_cancel(job *j, atomic_int *flag) {
+    j->cancel_flag = flag;
+    j->frame.cancel = flag;
 }
 
 void job_cancel(job *j) {
+    if (j->cancel_flag) atomic_store(j->cancel_flag, 1);
     pool_cancel(&j->pj);
 }
 
@@ -151,11 +218,7 @@ int job_wait(job *j, double timeout_s) {
     if (timeout_s < 0) {
         while (!j->finished) pthread_cond_wait(&j->cv, &j->mu);
     } else if (!j->finished) {
-        struct timespec ts;
-        clock_gettime(CLOCK_REALTIME, &ts);
-        double end = ts.tv_sec + ts.tv_nsec * 1e-9 + timeout_s;
-        ts.tv_sec = (time_t)end;
-        ts.tv_nsec = (long)((end - (double)ts.tv_sec) * 1e9);
+        struct timespec ts = clk_deadline(timeout_s);
         while (!j->finished)
             if (pthread_cond_timedwait(&j->cv, &j->mu, &ts) == ETIMEDOUT) break;
     }

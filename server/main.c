@@ -27,6 +27,7 @@
 #include "../proto/presets.h"
 #include "cache.h"
 #include "http.h"
+#include "clock.h"
 #include "job.h"
 #include "metrics.h"
 #include "pool.h"
@@ -200,9 +201,9 @@ static void *signal_thread(void *arg) {
     int active = http_active(sc->http);
     fprintf(stderr, "cohray-server: %s, stopping (%d request%s in flight, waiting up to %g s)\n",
             sig == SIGINT ? "SIGINT" : "SIGTERM", active, active == 1 ? "" : "s", sc->timeout_s);
-    double end = job_now() + sc->timeout_s;
+    double end = clk_now() + sc->timeout_s;
     struct timespec tick = {0, 50 * 1000 * 1000};
-    while (http_active(sc->http) > 0 && job_now() < end) {
+    while (http_active(sc->http) > 0 && clk_now() < end) {
         /* A second signal means "now". */
         if (sigtimedwait(&sc->set, NULL, &tick) > 0) {
             fprintf(stderr, "cohray-server: second signal, stopping now\n");

@@ -1,20 +1,25 @@
-/* pool.c - the worker pool behind server/job (DESIGN.md "One request, end to end", step 4): a
- * fixed set of pthreads that run the tiles of every job in flight, interleaved round-robin so
- * one large frame does not hold up the small ones queued after it.
+/* pool.c - the worker pool behind server/job (docs/DESIGN.md "One request, end to end"): a
+ * fixed set of pthreads that run the tiles of every job in flight, shared by time (each job's
+ * virtual clock, pool.h) so one large frame does not hold up the small ones queued after it.
  *
  * One mutex guards everything mutable: the run list, the job counters and the stop flag. A job
- * sits on the run list exactly while it has tasks to hand out (not cancelled, next < ntasks).
+ * sits on the run list exactly while it has tasks to hand out (not cancelled, next < ntasks),
+ * in submission order; a worker scans it for the smallest virtual clock (O(jobs), bounded by
+ * max_jobs, next to a tile of milliseconds).
  * A task is taken and finished under the lock (two short critical sections per task, cheap
  * next to a tile of about a millisecond); fn and done always run with no lock held, so they may
  * call back into the pool (pool_cancel from a task is how an abandoned request stops). */
 #include "pool.h"
 
+#include <assert.h>
 #include <limits.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
+
+#include "clock.h"
 
 /* More threads than this is a configuration mistake, not a wish: refuse it rather than try to
  * create them. */
@@ -30,6 +35,8 @@ struct pool {
     pthread_cond_t work;   /* signalled when the run list gains a job, or on stop */
     pool_job *head, *tail; /* run list: jobs with tasks to hand out */
     int njobs;             /* submitted and not yet complete */
+    int heavy_running;     /* tasks of POOL_HEAVY jobs running now */
+    int heavy_cap;         /* most of those at once: threads - 1, at least 1 */
     int max_jobs;          /* 0 = no limit */
     int stop;
     int threads;
@@ -68,8 +75,10 @@ static void unlink_job(pool *p, pool_job *j) {
  * task or cancel_locked took it off). Returns 1 when the caller must run done, unlocked. */
 static int try_complete(pool *p, pool_job *j) {
     if (j->completed || j->running > 0 || has_tasks(j)) return 0;
+    assert(j->finished + j->skipped == j->ntasks);
     j->completed = 1;
     p->njobs--;
+    assert(p->njobs >= 0);
     return 1;
 }
 
@@ -82,38 +91,62 @@ static int cancel_locked(pool *p, pool_job *j) {
     return try_complete(p, j);
 }
 
+/* With p->mu held. The job a free worker serves next: the smallest virtual clock among the
+ * jobs with tasks (the first in submission order among equals), heavy ones only while fewer
+ * than heavy_cap heavy tasks run. *prev gets its predecessor on the run list. NULL: none. */
+static pool_job *pick(pool *p, pool_job **prev) {
+    pool_job *best = NULL, *q_prev = NULL;
+    for (pool_job *q = p->head; q; q_prev = q, q = q->link) {
+        if ((q->flags & POOL_HEAVY) && p->heavy_running >= p->heavy_cap) continue;
+        if (!best || q->vclock_ns < best->vclock_ns) {
+            best = q;
+            *prev = q_prev;
+        }
+    }
+    return best;
+}
+
 static void *worker_main(void *arg) {
     worker_slot *w = arg;
     pool *p = w->pool;
     pthread_mutex_lock(&p->mu);
     for (;;) {
-        while (!p->stop && !p->head) pthread_cond_wait(&p->work, &p->mu);
+        pool_job *j = NULL, *prev = NULL;
+        while (!p->stop && !(j = pick(p, &prev))) pthread_cond_wait(&p->work, &p->mu);
         if (p->stop) break;
 
-        pool_job *j = p->head;
+        assert(has_tasks(j));
         int task = j->next++;
         j->running++;
-        /* Round-robin: the job goes to the back of the line if it still has tasks, so every job
-         * in flight gets one task per pass whatever its size. */
-        p->head = j->link;
-        j->link = NULL;
-        if (!p->head) p->tail = NULL;
-        if (j->next < j->ntasks) {
-            if (p->tail)
-                p->tail->link = j;
+        int heavy = (j->flags & POOL_HEAVY) != 0;
+        if (heavy) p->heavy_running++;
+        assert(p->heavy_running <= p->heavy_cap);
+        if (j->next == j->ntasks) { /* its last task handed out: off the run list */
+            if (prev)
+                prev->link = j->link;
             else
-                p->head = j;
-            p->tail = j;
+                p->head = j->link;
+            if (p->tail == j) p->tail = prev;
+            j->link = NULL;
         }
         pool_task_fn fn = j->fn;
         void *fn_arg = j->arg;
         pthread_mutex_unlock(&p->mu);
 
+        long long t0 = clk_now_ns();
         fn(fn_arg, task, w->index);
+        long long ran = clk_now_ns() - t0;
 
         pthread_mutex_lock(&p->mu);
+        j->vclock_ns += ran > 0 ? ran : 0;
+        if (heavy) {
+            p->heavy_running--;
+            /* A heavy job may have been waiting for this slot. */
+            pthread_cond_signal(&p->work);
+        }
         j->running--;
         j->finished++;
+        assert(j->running >= 0 && j->finished + j->skipped <= j->ntasks);
         if (try_complete(p, j)) {
             pool_done_fn done = j->done;
             void *done_arg = j->arg;
@@ -165,6 +198,7 @@ pool *pool_new(int threads, int max_jobs, char err[256]) {
     }
     p->threads = threads;
     p->max_jobs = max_jobs;
+    p->heavy_cap = threads > 1 ? threads - 1 : 1;
     int rc = pthread_mutex_init(&p->mu, NULL);
     if (rc == 0) {
         rc = pthread_cond_init(&p->work, NULL);
@@ -234,6 +268,11 @@ int pool_threads(const pool *p) {
 }
 
 int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done, void *arg) {
+    return pool_submit_flags(p, job, ntasks, fn, done, arg, 0);
+}
+
+int pool_submit_flags(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done,
+                      void *arg, unsigned flags) {
     if (!p || !job || !fn || ntasks < 1) return -1;
     pthread_mutex_lock(&p->mu);
     if (p->stop || p->njobs == INT_MAX || (p->max_jobs > 0 && p->njobs >= p->max_jobs)) {
@@ -247,6 +286,12 @@ int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_f
     job->ntasks = ntasks;
     job->next = job->running = job->finished = job->skipped = 0;
     job->cancelled = job->completed = 0;
+    job->flags = flags;
+    /* Its clock starts level with the earliest job waiting: it neither jumps the queue of
+     * time nor owes the time the others have had. */
+    job->vclock_ns = 0;
+    for (pool_job *q = p->head; q; q = q->link)
+        if (q == p->head || q->vclock_ns < job->vclock_ns) job->vclock_ns = q->vclock_ns;
     job->link = NULL;
     job->pool = p;
     if (p->tail)
@@ -325,7 +370,7 @@ int pool_run(pool *p, int ntasks, pool_task_fn fn, void *arg) {
     int rc = pool_submit(p, &r.job, ntasks, run_task, run_done, &r);
     if (rc == 0) {
         pthread_mutex_lock(&r.mu);
-        while (!r.done) pthread_cond_wait(&r.cv, &r.mu);
+        while (!r.done) pthread_cond_wait(&r.cv, &r.mu); /* no deadline: the CLI's own wait */
         pthread_mutex_unlock(&r.mu);
         /* Tasks dropped means pool_free cancelled the job: not every task ran. */
         if (r.job.skipped > 0) rc = -1;

@@ -1,9 +1,14 @@
 /* pool.h - the worker pool that renders tiles: N pthreads, jobs of numbered tasks, fair.
  *
  * A job is `ntasks` calls of fn(arg, task, worker) (task 0..ntasks-1, worker 0..threads-1 so
- * the caller can keep per-worker scratch). Tasks of concurrent jobs interleave round-robin: a
- * worker takes one task from the job at the head of the run list and moves that job to the
- * tail, so a small request never waits behind all the tiles of a large one. When the last task
+ * the caller can keep per-worker scratch). Tasks of concurrent jobs share the workers by time,
+ * not by count (start-time fair queuing): each job has a virtual clock, the nanoseconds its tasks
+ * have run, which starts at the smallest clock of the jobs waiting when it is submitted; a free
+ * worker takes the next task of the job whose clock is smallest (the oldest among equals). So a
+ * small request never waits behind all the tiles of a large one, and a job of slow tiles gets
+ * the time of a job of fast ones, not more. Jobs submitted with POOL_HEAVY (tasks that may run
+ * long: volume loads, tiles over their cost budget) hold at most threads - 1 workers at once
+ * (all of them on a one-thread pool), so one worker always serves the others. When the last task
  * of a job has finished (or been skipped by pool_cancel), `done(arg)` runs once, on the worker
  * that finished it (or on the thread of pool_cancel / pool_free, see there); once done has been
  * called the pool no longer touches the job, so done may free it. fn and done run with no pool
@@ -34,6 +39,8 @@ typedef struct pool_job {
     int skipped;  /* tasks dropped by pool_cancel */
     int cancelled;
     int completed;         /* done has been (or is being) called; guards against a second call */
+    unsigned flags;        /* POOL_HEAVY */
+    long long vclock_ns;   /* virtual clock: the time its tasks have run, from its start value */
     struct pool_job *link; /* run list */
     struct pool *pool;
 } pool_job;
@@ -52,6 +59,10 @@ int pool_threads(const pool *p);
 /* Queues a job. Returns 0, or -1 when the pool already holds max_jobs jobs (the caller answers
  * "busy") or ntasks < 1. done may be NULL. */
 int pool_submit(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done, void *arg);
+/* The same with flags: POOL_HEAVY for tasks that may run long (see above). */
+#define POOL_HEAVY 1u
+int pool_submit_flags(pool *p, pool_job *job, int ntasks, pool_task_fn fn, pool_done_fn done,
+                      void *arg, unsigned flags);
 
 /* Drops the job's tasks not yet started (counted in skipped, so finished + skipped == ntasks
  * at done); done still runs once the running ones end, on the worker that ends the last one.

@@ -31,6 +31,7 @@
 #include "../proto/request.h"
 #include "../proto/stats.h"
 #include "cache.h"
+#include "clock.h"
 #include "job.h"
 #include "pool.h"
 
@@ -135,15 +136,15 @@ static vol *load_with_progress(const char *spec, int quiet, char err[256]) {
         snprintf(err, 256, "%.200s: cannot start the load", spec);
         return NULL;
     }
-    double start = job_now();
+    double start = clk_now();
     int shown = 0;
     double next = start + 0.5; /* a load that takes longer than this shows its progress */
     while (!atomic_load(&a->done)) {
         struct timespec ts = {0, 2 * 1000 * 1000};
         nanosleep(&ts, NULL);
         uint64_t d = atomic_load(&a->prog.done), n = atomic_load(&a->prog.total);
-        if (!quiet && n > 0 && job_now() > next && !atomic_load(&a->done)) {
-            next = job_now() + 0.2;
+        if (!quiet && n > 0 && clk_now() > next && !atomic_load(&a->done)) {
+            next = clk_now() + 0.2;
             fprintf(stderr, "\rloading: %.1f of %.1f MiB (%.0f%%)", d / 1048576.0, n / 1048576.0,
                     100.0 * (double)d / (double)n);
             shown = 1;
@@ -188,9 +189,9 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
         return NULL;
     }
     int shown = 0;
-    double start = job_now();
+    double start = clk_now();
     while (!job_wait(&j, 0.2)) {
-        if (show_progress && job_now() - start > 0.5) {
+        if (show_progress && clk_now() - start > 0.5) {
             fprintf(stderr, "\rrendering: %d/%d tiles (%.0f%%)", atomic_load(&j.tiles_done),
                     j.ntiles, 100 * job_progress(&j));
             shown = 1;
@@ -203,7 +204,7 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
     cls_set_release(classes, cls, CACHE_CLASSES_KEEP); /* the render is done with them */
     t.load_ms = load_ms;
     t.queue_ms = 0; /* the CLI queues nothing before the pool */
-    double te = job_now();
+    double te = clk_now();
     if (out) {
         unsigned char *img = NULL;
         size_t img_len = 0;
@@ -221,8 +222,8 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
             return NULL;
         }
     }
-    t.encode_ms = (job_now() - te) * 1e3;
-    t.total_ms = (job_now() - t0) * 1e3;
+    t.encode_ms = (clk_now() - te) * 1e3;
+    t.total_ms = (clk_now() - t0) * 1e3;
     job_destroy(&j);
     char *json = proto_stats_json(&total, &t);
     if (!json) snprintf(err, 256, "out of memory");
@@ -251,13 +252,13 @@ static int render_one(const char *in, const char *out, const char *stats_path, i
         fprintf(stderr, "cohray-render: bad request: %s\n", err);
         return 1;
     }
-    double t0 = job_now();
+    double t0 = clk_now();
     vol *v = load_with_progress(req.volume, quiet, err);
     if (!v) {
         fprintf(stderr, "cohray-render: volume: %s\n", err);
         return 1;
     }
-    double load_ms = (job_now() - t0) * 1e3;
+    double load_ms = (clk_now() - t0) * 1e3;
     pool *p = pool_new(threads, 0, err);
     if (!p) {
         fprintf(stderr, "cohray-render: %s\n", err);
@@ -265,8 +266,7 @@ static int render_one(const char *in, const char *out, const char *stats_path, i
         return 1;
     }
     int status = 1;
-    char *json =
-        render_request(p, &req, v, NULL, out, tile_rows, !quiet, t0, load_ms, err, field);
+    char *json = render_request(p, &req, v, NULL, out, tile_rows, !quiet, t0, load_ms, err, field);
     if (!json) {
         fprintf(stderr, "cohray-render: %s\n", err);
     } else {
@@ -326,9 +326,9 @@ static kept *table_get(vol_table *t, const char *spec, int quiet, int *cached, d
         t->e = ne;
         t->cap = cap;
     }
-    double t0 = job_now();
+    double t0 = clk_now();
     vol *v = load_with_progress(spec, quiet, err);
-    *load_ms = (job_now() - t0) * 1e3;
+    *load_ms = (clk_now() - t0) * 1e3;
     if (!v) return NULL;
     kept *k = &t->e[t->n++];
     snprintf(k->spec, sizeof k->spec, "%s", spec);
@@ -432,7 +432,7 @@ typedef struct batch {
 
 static void progress(batch *b, int final) {
     if (b->quiet) return;
-    double now = job_now();
+    double now = clk_now();
     if (!final && (now - b->start < 0.5 || now < b->next_progress)) return;
     if (final && !b->progress_shown) return;
     b->next_progress = now + 0.2;
@@ -473,7 +473,7 @@ static void batch_line(batch *b, long line, const char *text, size_t len, int to
         line_failed(b, line, output, err, field);
         return;
     }
-    double t0 = job_now(), load_ms = 0;
+    double t0 = clk_now(), load_ms = 0;
     int cached = 0;
     kept *k = table_get(&b->vols, req.volume, b->quiet, &cached, &load_ms, err);
     if (!k) {
@@ -481,8 +481,8 @@ static void batch_line(batch *b, long line, const char *text, size_t len, int to
         return;
     }
     const char *out = output[0] ? output : NULL;
-    char *stats = render_request(b->p, &req, k->v, k->classes, out, b->tile_rows, 0, t0, load_ms,
-                                 err, field);
+    char *stats =
+        render_request(b->p, &req, k->v, k->classes, out, b->tile_rows, 0, t0, load_ms, err, field);
     table_recount(&b->vols, k);
     if (!stats) {
         line_failed(b, line, output, err, field);
@@ -520,7 +520,7 @@ static int run_batch(const char *path, const char *stats_path, int threads, int 
         return 1;
     }
     b.total = count_requests(f);
-    b.start = job_now();
+    b.start = clk_now();
     char *buf = NULL;
     size_t cap = 0, len = 0;
     int too_long;

@@ -80,7 +80,8 @@ typedef struct slot {
     int calls;
 } slot;
 
-static void on_ready(void *user, const vol *v, const char *err) {
+static void on_ready(void *user, const vol *v, cr_code code, const char *err) {
+    (void)code;
     slot *s = user;
     s->v = v;
     snprintf(s->err, sizeof s->err, "%s", err ? err : "");
@@ -94,7 +95,7 @@ static const vol *acquire_wait(cache *c, const char *id) {
     latch_init(&l);
     slot s = {&l, NULL, "", 0};
     const vol *v = NULL;
-    int nf = 0;
+    cr_code nf = CR_OK;
     int r = cache_acquire(c, id, &v, on_ready, &s, &nf, s.err);
     if (r == 0) {
         if (!latch_wait(&l, 1)) fprintf(stderr, "acquire %s: callback never ran\n", id);
@@ -198,11 +199,6 @@ static int find_info(const cache_info *in, int n, const char *id) {
     return -1;
 }
 
-static int ends_with(const char *s, const char *suffix) {
-    size_t n = strlen(s), m = strlen(suffix);
-    return n >= m && strcmp(s + n - m, suffix) == 0;
-}
-
 static void test_catalog(pool *p) {
     char err[256] = "";
     cache *c = cache_new(p, dir, SIZE_MAX, err);
@@ -220,10 +216,11 @@ static void test_catalog(pool *p) {
     for (size_t i = 0; i < sizeof absent / sizeof absent[0]; i++)
         CHECK(find_info(in, n, absent[i]) < 0, "'%s' must not be listed", absent[i]);
     int k = find_info(in, n, "dup");
-    CHECK(k >= 0 && ends_with(in[k].source, "/dup.NRRD"), "dup comes from %s",
+    /* Sources are names inside the data directory, never paths. */
+    CHECK(k >= 0 && strcmp(in[k].source, "dup.NRRD") == 0, "dup comes from %s",
           k >= 0 ? in[k].source : "?");
     k = find_info(in, n, "alias");
-    CHECK(k >= 0 && ends_with(in[k].source, "/good8.nrrd"), "alias resolves to %s",
+    CHECK(k >= 0 && strcmp(in[k].source, "good8.nrrd") == 0, "alias resolves to %s",
           k >= 0 ? in[k].source : "?");
     k = find_info(in, n, "phantom:ml");
     CHECK(k >= 0 && strcmp(in[k].source, "phantom:ml") == 0, "phantom source %s",
@@ -244,9 +241,10 @@ static void test_catalog(pool *p) {
     CHECK(v && v->nx == 8 && v->ny == 8 && v->nz == 8 && v->type == VOL_U8, "good8 loaded");
     if (v) CHECK(((const unsigned char *)v->data)[300] == 300 - 256, "good8 sample 300");
     const vol *v2 = NULL;
-    int nf = -1;
+    cr_code nf = CR_EINVAL;
     int r = cache_acquire(c, "good8", &v2, on_ready, NULL, &nf, err);
-    CHECK(r == 1 && v2 == v && nf == 0, "loaded: acquire returns 1 at once with the same volume");
+    CHECK(r == 1 && v2 == v && nf == CR_OK,
+          "loaded: acquire returns 1 at once with the same volume");
     cache_info g;
     CHECK(cache_get(c, "good8", &g) == 0, "cache_get good8");
     CHECK(g.loaded && !g.loading && g.refs == 2, "loaded=%d refs=%d", g.loaded, g.refs);
@@ -325,24 +323,24 @@ static void test_catalog(pool *p) {
         {"phantom:tangent:513", "512"},
         {"phantom:ml:99999999999999999999", "512"},
         {"phantom:bogus", "unknown phantom"},
-        {"phantom:tangent:", "integer"},
-        {"phantom:tangent:1", "integer"},
-        {"phantom:tangent:12x", "integer"},
+        {"phantom:tangent:", "whole number in 2..512"},
+        {"phantom:tangent:1", "whole number in 2..512"},
+        {"phantom:tangent:12x", "whole number in 2..512"},
     };
     for (size_t i = 0; i < sizeof bad_ids / sizeof bad_ids[0]; i++) {
         const vol *o = (const vol *)1;
         err[0] = '\0';
-        nf = 0;
+        nf = CR_OK;
         r = cache_acquire(c, bad_ids[i].id, &o, on_ready, NULL, &nf, err);
-        CHECK(r == -1 && nf == 1 && o == NULL && strstr(err, bad_ids[i].want),
+        CHECK(r == -1 && nf == CR_ENOENT && o == NULL && strstr(err, bad_ids[i].want),
               "'%s': r=%d nf=%d err '%s'", bad_ids[i].id, r, nf, err);
     }
     char longid[300];
     memset(longid, 'a', sizeof longid - 1);
     longid[sizeof longid - 1] = '\0';
-    nf = 0;
+    nf = CR_OK;
     r = cache_acquire(c, longid, &v2, on_ready, NULL, &nf, err);
-    CHECK(r == -1 && nf == 1 && strlen(err) < 256, "long id refused: %d", r);
+    CHECK(r == -1 && nf == CR_ENOENT && strlen(err) < 256, "long id refused: %d", r);
     CHECK(cache_list(c, NULL, 0) == 8, "refused ids add nothing");
 
     /* Dynamic phantoms join the catalog, under one canonical id per volume. */
@@ -360,7 +358,8 @@ static void test_catalog(pool *p) {
     /* The server's limit (config max_phantom_n) applies to new dynamic ids. */
     cache_set_max_phantom_n(c, 24);
     r = cache_acquire(c, "phantom:nested:30", &ph2, on_ready, NULL, &nf, err);
-    CHECK(r == -1 && nf == 1 && strstr(err, "2..24") != NULL, "limit 24 refuses N = 30: %s", err);
+    CHECK(r == -1 && nf == CR_ENOENT && strstr(err, "2..24") != NULL, "limit 24 refuses N = 30: %s",
+          err);
     cache_set_max_phantom_n(c, CACHE_PHANTOM_MAX_N);
     cache_release(c, ph);
     cache_release(c, ph2);
@@ -386,7 +385,7 @@ typedef struct racer {
 
 static void *race_main(void *arg) {
     racer *x = arg;
-    int nf;
+    cr_code nf;
     pthread_barrier_wait(x->bar);
     x->r = cache_acquire(x->c, x->id, &x->direct, on_ready, &x->s, &nf, x->s.err);
     if (x->r == 1) latch_add(x->s.l); /* counts as done for the waiting test */
@@ -475,33 +474,49 @@ static void test_eviction(pool *p) {
     CHECK(b && !is_loaded(c, A) && is_loaded(c, B) && st.evictions == 1 && st.bytes == fp,
           "B in, A evicted: evictions %llu bytes %zu", (unsigned long long)st.evictions, st.bytes);
 
-    /* Holding B, load A: both in use, so both stay although over budget. */
-    a = acquire_wait(c, A);
+    /* Holding B, load A: the budget holds for volumes in use too, so A is refused now (busy:
+     * try again), with the sizes named, and nothing is loaded for it. */
+    cache_stats before;
+    cache_get_stats(c, &before);
+    const vol *o2 = NULL;
+    cr_code code = CR_OK;
+    int r2 = cache_acquire(c, A, &o2, on_ready, NULL, &code, err);
     cache_get_stats(c, &st);
-    CHECK(a && is_loaded(c, A) && is_loaded(c, B) && st.bytes == 2 * fp && st.bytes > st.budget &&
-              st.evictions == 1,
-          "both in use, over budget: %zu > %zu", st.bytes, st.budget);
-    CHECK(cache_evict(c, B, err) == -2 && strstr(err, "in use"), "evict in use: %s", err);
+    CHECK(r2 == -1 && code == CR_EBUSY && strstr(err, "cache is full") && !is_loaded(c, A) &&
+              st.loads == before.loads && st.bytes == fp,
+          "A while B is in use: r=%d %s '%s' (loads %llu -> %llu)", r2, cr_code_name(code), err,
+          (unsigned long long)before.loads, (unsigned long long)st.loads);
+    CHECK(cache_evict(c, B, err) == CR_EINUSE && strstr(err, "in use"), "evict in use: %s", err);
     cache_release(c, b); /* now B may go */
+    CHECK(is_loaded(c, B), "B unreferenced but within the budget: stays");
+    a = acquire_wait(c, A); /* makes room by evicting the unreferenced B */
     cache_get_stats(c, &st);
-    CHECK(is_loaded(c, A) && !is_loaded(c, B) && st.evictions == 2, "released B evicted");
-    /* Hold A, load B, release A: A evicted. */
-    b = acquire_wait(c, B);
-    CHECK(b && is_loaded(c, A) && is_loaded(c, B), "hold A, load B: both loaded");
+    CHECK(a && is_loaded(c, A) && !is_loaded(c, B) && st.evictions == 2 && st.bytes == fp,
+          "A loads once B is unreferenced: B evicted (evictions %llu)",
+          (unsigned long long)st.evictions);
     cache_release(c, a);
-    cache_get_stats(c, &st);
-    CHECK(!is_loaded(c, A) && is_loaded(c, B) && st.evictions == 3 && st.bytes == fp,
-          "released A evicted (evictions %llu)", (unsigned long long)st.evictions);
+    b = acquire_wait(c, B);
+    CHECK(b && !is_loaded(c, A) && is_loaded(c, B), "then B again: A evicted");
     cache_release(c, b);
     CHECK(is_loaded(c, B), "B alone fits: stays");
+    CHECK(cache_evict(c, A, err) == CR_ENOENT && strstr(err, "not loaded"), "evict not loaded: %s",
+          err);
+    /* Back to the state the codes below expect: A loaded once more, then evicted for B. */
+    a = acquire_wait(c, A);
+    cache_release(c, a);
+    b = acquire_wait(c, B);
+    cache_release(c, b);
 
     /* cache_evict codes. */
-    CHECK(cache_evict(c, "nope", err) == -1, "evict unknown -1");
-    CHECK(cache_evict(c, A, err) == -1 && strstr(err, "not loaded"), "evict not loaded: %s", err);
-    CHECK(cache_evict(c, B, err) == 0 && !is_loaded(c, B), "evict B");
+    CHECK(cache_evict(c, "nope", err) == CR_ENOENT, "evict unknown");
+    CHECK(cache_evict(c, A, err) == CR_ENOENT && strstr(err, "not loaded"), "evict not loaded: %s",
+          err);
+    cache_get_stats(c, &before);
+    CHECK(cache_evict(c, B, err) == CR_OK && !is_loaded(c, B), "evict B");
     cache_get_stats(c, &st);
-    CHECK(st.evictions == 4 && st.bytes == 0 && st.entries_loaded == 0, "evict counted");
-    CHECK(cache_evict(c, B, err) == -1, "evict twice -1");
+    CHECK(st.evictions == before.evictions + 1 && st.bytes == 0 && st.entries_loaded == 0,
+          "evict counted");
+    CHECK(cache_evict(c, B, err) == CR_ENOENT, "evict twice -1");
     cache_free(c);
 
     /* LRU, not FIFO: A loaded first but used last survives C. */
@@ -521,25 +536,24 @@ static void test_eviction(pool *p) {
     cache_release(c, cc);
     cache_free(c);
 
-    /* A volume larger than the budget lives while referenced. */
+    /* A volume larger than the budget is refused up front, naming the budget and its size
+     * (a phantom's size is known before it is generated): no load starts, prefetch or not. */
     c = cache_new(p, NULL, 100, err);
     CHECK(c != NULL, "cache_new: %s", err);
     if (!c) return;
-    a = acquire_wait(c, A);
-    CHECK(a && is_loaded(c, A), "over-budget volume kept while referenced");
-    cache_release(c, a);
-    cache_get_stats(c, &st);
-    CHECK(!is_loaded(c, A) && st.bytes == 0 && st.evictions == 1, "and evicted on release");
-    /* A prefetch (no callback) of it is loaded and dropped at once: nobody holds it. */
     const vol *o = NULL;
-    int nf;
-    CHECK(cache_acquire(c, B, &o, NULL, NULL, &nf, err) == 0 && o == NULL, "prefetch starts");
-    double t0 = now_s();
-    cache_info g;
-    while (cache_get(c, B, &g) == 0 && g.loading && now_s() - t0 < 10) sleep_ms(1);
+    cache_get_stats(c, &before);
+    int rr = cache_acquire(c, A, &o, on_ready, NULL, &code, err);
+    CHECK(rr == -1 && code == CR_ETOOBIG && strstr(err, "MiB") && strstr(err, "budget") &&
+              !is_loaded(c, A),
+          "over-budget volume refused: r=%d %s '%s'", rr, cr_code_name(code), err);
+    rr = cache_acquire(c, B, &o, NULL, NULL, &code, err);
     cache_get_stats(c, &st);
-    CHECK(!g.loading && !g.loaded && st.loads == 2 && st.evictions == 2,
-          "prefetch over budget: loaded then evicted");
+    CHECK(rr == -1 && code == CR_ETOOBIG && st.loads == before.loads && st.bytes == 0,
+          "over-budget prefetch refused too: r=%d loads %llu", rr, (unsigned long long)st.loads);
+    cache_info g;
+    CHECK(cache_get(c, A, &g) == 0 && g.need_bytes == fp, "need_bytes of A %zu, want %zu",
+          g.need_bytes, fp);
     cache_free(c);
 }
 
@@ -563,9 +577,10 @@ static void test_pool_limits(void) {
     gate gt;
     CHECK(gate_close(&gt, p, 1), "gate fills the pool");
     const vol *o = NULL;
-    int nf = -1;
+    cr_code nf = CR_EINVAL;
     int r = cache_acquire(c, "phantom:tangent:16", &o, on_ready, NULL, &nf, err);
-    CHECK(r == -1 && nf == 0 && strstr(err, "busy"), "full pool: r=%d nf=%d '%s'", r, nf, err);
+    CHECK(r == -1 && nf == CR_EBUSY && strstr(err, "busy"), "full pool: r=%d nf=%d '%s'", r, nf,
+          err);
     cache_info g;
     CHECK(cache_get(c, "phantom:tangent:16", &g) == 0 && !g.loading && !g.loaded,
           "refused load leaves the entry idle");
@@ -615,7 +630,7 @@ static void test_free_in_flight(pool *p) {
     CHECK(c != NULL, "cache_new: %s", err);
     if (!c) return;
     const vol *o = NULL;
-    int nf;
+    cr_code nf;
     CHECK(cache_acquire(c, "phantom:ml:48", &o, NULL, NULL, &nf, err) == 0, "prefetch");
     CHECK(cache_acquire(c, "phantom:tangent:48", &o, NULL, NULL, &nf, err) == 0, "prefetch");
     cache_free(c); /* waits for both loads, then frees them */
@@ -664,9 +679,10 @@ static void test_classes(pool *p) {
     cache_classes_release(c, a, t1b);
     cache_classes_release(c, a, t2);
     cache_get_stats(c, &st);
-    CHECK(st.bytes == base + cls_bytes(t1) + cls_bytes(t2), "unused tables kept for the next frame");
+    CHECK(st.bytes == base + cls_bytes(t1) + cls_bytes(t2),
+          "unused tables kept for the next frame");
     cache_release(c, a);
-    CHECK(cache_evict(c, A, err) == 0, "evict: %s", err);
+    CHECK(cache_evict(c, A, err) == CR_OK, "evict: %s", err);
     cache_get_stats(c, &st);
     CHECK(st.bytes == 0, "evicted with the volume: %zu bytes left", st.bytes);
     const vol *a2 = acquire_wait(c, A); /* reloaded */

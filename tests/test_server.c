@@ -1519,19 +1519,30 @@ static void test_eviction(void) {
     CHECK(r.status == 409 && is_error_json(&r, NULL), "DELETE of A in use: %d %.200s", r.status,
           r.body ? r.body : r.err);
     resp_free(&r);
+    /* The budget holds for volumes in use too: B cannot be loaded next to A now, so it is
+     * refused with 503 and Retry-After (try again), and A stays. */
     st = render(s.port, &qb, 0, &r, &img, &n);
-    CHECK(st == 200, "render B while A is in use: %d %.200s", st, r.body ? r.body : r.err);
+    char ra[32] = "";
+    CHECK(st == 503 && hdr(&r, "Retry-After", ra, sizeof ra) && is_error_json(&r, "") &&
+              strstr(r.body, "cache is full"),
+          "render B while A is in use: want 503 (cache full), got %d %.200s", st,
+          r.body ? r.body : r.err);
     free(img);
     resp_free(&r);
     int still_running = !__atomic_load_n(&slow.done, __ATOMIC_SEQ_CST);
     int a_loaded = vol_loaded(s.port, A, &refs);
     CHECK(still_running,
-          "the slow render of A ended before B was rendered: the in-use check proves nothing");
+          "the slow render of A ended before B was asked for: the in-use check proves nothing");
     CHECK(a_loaded == 1 || !still_running, "A evicted while its render runs (refs %g)", refs);
     pthread_join(th, NULL);
     CHECK(slow.r.status == 200 && image_looks_right(&slow.q, slow.img, slow.n),
           "slow render of A: %d %s %.200s", slow.r.status, slow.r.err,
           slow.r.body ? slow.r.body : "");
+    /* A released: B now loads, evicting it. */
+    st = render(s.port, &qb, 0, &r, &img, &n);
+    CHECK(st == 200, "render B once A is released: %d %.200s", st, r.body ? r.body : r.err);
+    free(img);
+    resp_free(&r);
     task_free(&slow);
     int rc = server_stop(&s, 30000 * g_scale);
     CHECK(rc == 0, "eviction server exit status %d", rc);
