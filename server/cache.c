@@ -415,6 +415,7 @@ static void load_task(void *arg, int task, int worker) {
     vol_progress_reset(&e->progress);
     vol_load_opts o = {.progress = &e->progress, .raw = e->has_raw ? &e->raw : NULL};
     memcpy(o.spacing, e->spacing, sizeof o.spacing);
+    fault_load_pause();
     fault_begin(FAULT_LOAD);
     e->result = vol_load(e->source, &o, e->result_err);
     fault_end();

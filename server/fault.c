@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 static const char *const site_names[FAULT_SITES] = {"load", "job", "encode"};
 static long armed[FAULT_SITES];       /* the N-th allocation to fail; 0 = never */
@@ -55,4 +56,17 @@ int fault_alloc_fails(void) {
     if (s < 0 || !armed[s]) return 0;
     if (++t_count != armed[s]) return 0;
     return atomic_exchange(&fired[s], 1) == 0;
+}
+
+static long load_delay_ms;
+
+void fault_set_load_delay_ms(long ms) {
+    load_delay_ms = ms > 0 ? ms : 0;
+}
+
+void fault_load_pause(void) {
+    if (!load_delay_ms) return;
+    struct timespec ts = {load_delay_ms / 1000, (load_delay_ms % 1000) * 1000000L};
+    while (nanosleep(&ts, &ts) != 0) {
+    }
 }

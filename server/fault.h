@@ -24,4 +24,10 @@ void fault_end(void);
 /* For the wrapper: 1 when this allocation is the one to fail. */
 int fault_alloc_fails(void);
 
+/* The other hook: COHRAY_FAULT_LOAD_DELAY_MS (main reads it) makes every volume load wait that
+ * long before it reads its source, so that a test can truncate, replace or remove the file, or
+ * signal the server, while a load is in flight. 0 (the default): no wait. */
+void fault_set_load_delay_ms(long ms);
+void fault_load_pause(void);
+
 #endif

@@ -26,8 +26,9 @@
 #include "../proto/encode.h"
 #include "../proto/presets.h"
 #include "cache.h"
-#include "http.h"
 #include "clock.h"
+#include "fault.h"
+#include "http.h"
 #include "job.h"
 #include "metrics.h"
 #include "pool.h"
@@ -48,9 +49,15 @@ static void usage(FILE *f) {
             "  --tile-rows N    scanlines per tile when a request gives none\n"
             "  --max-body BYTES largest request body (413 beyond)\n"
             "  --max-queue N    render jobs queued or running before 503\n"
+            "  --max-render-s S       a render's deadline (504 past it)\n"
+            "  --frame-budget-mib N   memory for frames in flight (0: a quarter of the RAM)\n"
+            "  --request-timeout-s S  for a request's header and body to arrive\n"
+            "  --send-timeout-s S     for a client to take its answer\n"
+            "  --max-connections-per-ip N  open connections from one address\n"
             "  -h, --help       this text\n"
             "Flags override the config file. SIGINT/SIGTERM stop gracefully (a second one stops\n"
-            "at once).\n");
+            "at once). The admin token comes from the config's admin_token or from the\n"
+            "environment variable COHRAY_ADMIN_TOKEN (which wins).\n");
 }
 
 static int parse_ll(const char *s, long long lo, long long hi, long long *out) {
@@ -58,6 +65,15 @@ static int parse_ll(const char *s, long long lo, long long hi, long long *out) {
     errno = 0;
     long long v = strtoll(s, &end, 10);
     if (!*s || *end || errno == ERANGE || v < lo || v > hi) return -1;
+    *out = v;
+    return 0;
+}
+
+static int parse_seconds(const char *s, double lo, double hi, double *out) {
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (!*s || *end || errno == ERANGE || !(v >= lo && v <= hi)) return -1;
     *out = v;
     return 0;
 }
@@ -150,6 +166,35 @@ static int apply_flags(int argc, char **argv, proto_config *cfg, flags *fl) {
                 return -1;
             }
             cfg->max_body_bytes = (size_t)n;
+        } else if ((v = opt_value(argc, argv, &i, "--max-render-s", &missing))) {
+            if (parse_seconds(v, 0.1, 86400, &cfg->max_render_s)) {
+                fprintf(stderr, "cohray-server: --max-render-s must be seconds in 0.1..86400\n");
+                return -1;
+            }
+        } else if ((v = opt_value(argc, argv, &i, "--request-timeout-s", &missing))) {
+            if (parse_seconds(v, 1, 3600, &cfg->request_timeout_s)) {
+                fprintf(stderr, "cohray-server: --request-timeout-s must be seconds in 1..3600\n");
+                return -1;
+            }
+        } else if ((v = opt_value(argc, argv, &i, "--send-timeout-s", &missing))) {
+            if (parse_seconds(v, 1, 86400, &cfg->send_timeout_s)) {
+                fprintf(stderr, "cohray-server: --send-timeout-s must be seconds in 1..86400\n");
+                return -1;
+            }
+        } else if ((v = opt_value(argc, argv, &i, "--frame-budget-mib", &missing))) {
+            if (parse_ll(v, 0, 1048576, &n)) {
+                fprintf(stderr, "cohray-server: --frame-budget-mib must be a whole number in "
+                                "0..1048576\n");
+                return -1;
+            }
+            cfg->frame_budget_mib = (size_t)n;
+        } else if ((v = opt_value(argc, argv, &i, "--max-connections-per-ip", &missing))) {
+            if (parse_ll(v, 1, 100000, &n)) {
+                fprintf(stderr, "cohray-server: --max-connections-per-ip must be a whole number "
+                                "in 1..100000\n");
+                return -1;
+            }
+            cfg->max_connections_per_ip = (int)n;
         } else if ((v = opt_value(argc, argv, &i, "--max-queue", &missing))) {
             if (parse_ll(v, 1, 1000000, &n)) {
                 fprintf(stderr, "cohray-server: --max-queue must be a whole number in "
@@ -183,6 +228,11 @@ static const char *config_flag(int argc, char **argv) {
         if (missing) return "";
     }
     return path;
+}
+
+/* 127.0.0.0/8, ::1 or localhost: only this machine can connect. */
+static int is_loopback_name(const char *h) {
+    return !strcmp(h, "localhost") || !strcmp(h, "::1") || !strncmp(h, "127.", 4);
 }
 
 typedef struct shutdown_ctx {
@@ -244,6 +294,25 @@ int main(int argc, char **argv) {
         return 0;
     }
     if (rc < 0) return 2;
+    const char *env_token = getenv("COHRAY_ADMIN_TOKEN");
+    if (env_token && env_token[0]) {
+        size_t tl = strlen(env_token);
+        int ok = tl >= 16 && tl < sizeof cfg.admin_token;
+        for (size_t k = 0; ok && k < tl; k++) ok = env_token[k] > 0x20 && env_token[k] < 0x7f;
+        if (!ok) {
+            fprintf(stderr, "cohray-server: COHRAY_ADMIN_TOKEN must be 16..255 printable ASCII "
+                            "characters without spaces\n");
+            return 2;
+        }
+        snprintf(cfg.admin_token, sizeof cfg.admin_token, "%s", env_token);
+    }
+    /* The fault tests' hook (fault.h); unset, it arms nothing. */
+    if (fault_configure(getenv("COHRAY_FAULT_ALLOC"), err)) {
+        fprintf(stderr, "cohray-server: %s\n", err);
+        return 2;
+    }
+    const char *delay = getenv("COHRAY_FAULT_LOAD_DELAY_MS");
+    if (delay && delay[0]) fault_set_load_delay_ms(atol(delay));
 
     /* Before any thread exists, so every thread inherits the mask and only sigwait() sees
      * these. A client that disconnects mid-write must not kill the server either. */
@@ -323,12 +392,29 @@ int main(int argc, char **argv) {
                        .tile_rows = cfg.tile_rows,
                        .max_body = cfg.max_body_bytes,
                        .max_queue = cfg.max_queue,
-                       .presets_json = presets};
+                       .presets_json = presets,
+                       .max_render_s = cfg.max_render_s,
+                       .request_timeout_s = cfg.request_timeout_s,
+                       .send_timeout_s = cfg.send_timeout_s,
+                       .frame_budget = cfg.frame_budget_mib * (size_t)1024 * 1024,
+                       .max_connections = cfg.max_connections,
+                       .max_connections_per_ip = cfg.max_connections_per_ip,
+                       .admin_token = cfg.admin_token,
+                       .hosts = (const char(*)[256])cfg.hosts,
+                       .nhosts = cfg.nhosts};
     h = http_start(&ho, p, c, m, err);
     if (!h) {
         fprintf(stderr, "cohray-server: %s\n", err);
         goto done;
     }
+
+    if (!cfg.admin_token[0] && !is_loopback_name(cfg.listen_host))
+        fprintf(stderr,
+                "cohray-server: warning: listening on %s with no admin token: loading and "
+                "evicting volumes are refused to every client but this machine; set "
+                "admin_token (or COHRAY_ADMIN_TOKEN) to allow them remotely, and list the names "
+                "clients use for this server in the config's \"hosts\"\n",
+                cfg.listen_host);
 
     shutdown_ctx sc = {.http = h, .set = set, .timeout_s = cfg.shutdown_timeout_s};
     pthread_t st;

@@ -14,6 +14,7 @@
 #include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <arpa/inet.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
@@ -370,7 +371,8 @@ typedef struct resp {
     char *head; /* status line and headers, NUL-terminated */
     char *body; /* NUL-terminated one past len */
     size_t len;
-    double ms; /* wall time of the exchange */
+    double ms;   /* wall time of the exchange */
+    int interim; /* 1xx responses skipped before it */
     char err[160];
 } resp;
 
@@ -524,6 +526,15 @@ static void read_resp(int fd, resp *r, double deadline, int head_only) {
         }
         if (!hend && b.p) {
             char *e = strstr(b.p, "\r\n\r\n");
+            int st1 = 0;
+            if (e && sscanf(b.p, "HTTP/1.%*d %d", &st1) == 1 && st1 >= 100 && st1 < 200) {
+                /* An interim response (100 Continue): skip it, the real one follows. */
+                size_t skip = (size_t)(e - b.p) + 4;
+                memmove(b.p, b.p + skip, b.n - skip + 1);
+                b.n -= skip;
+                r->interim++;
+                e = strstr(b.p, "\r\n\r\n");
+            }
             if (e) {
                 hend = (size_t)(e - b.p) + 4;
                 r->head = strndup(b.p, hend - 2);
@@ -1297,6 +1308,28 @@ static void test_errors(int port) {
 #undef SUBST
 }
 
+/* A client evicting the mix's volumes in a loop; st[] counts its answers (st[0]: other). */
+typedef struct evictor {
+    int port;
+    volatile int stop;
+    int st[512];
+} evictor;
+
+static void *evict_main(void *arg) {
+    evictor *e = arg;
+    static const char *const paths[] = {"/api/volumes/phantom:tangent:64",
+                                        "/api/volumes/phantom:nested:64",
+                                        "/api/volumes/phantom:ml:48", "/api/volumes/small"};
+    for (int i = 0; !__atomic_load_n(&e->stop, __ATOMIC_SEQ_CST) && i < 100000; i++) {
+        resp r;
+        http_ex(e->port, "DELETE", paths[i % 4], NULL, NULL, 0, &r);
+        int s = r.status;
+        e->st[s == 200 || s == 404 || s == 409 ? s : 0]++;
+        resp_free(&r);
+    }
+    return NULL;
+}
+
 /* 32 mixed requests from 32 threads at once give the bytes they give one at a time. */
 static void test_concurrent_mix(int port) {
     enum { N = 32 };
@@ -1345,6 +1378,11 @@ static void test_concurrent_mix(int port) {
         t[i].start = &bar;
         pthread_create(&th[i], NULL, task_main, &t[i]);
     }
+    /* Meanwhile another client keeps evicting the volumes being rendered from: in use they
+     * answer 409, and no render may fail or change for it. */
+    evictor ev = {port, 0, {0}};
+    pthread_t evt;
+    pthread_create(&evt, NULL, evict_main, &ev);
     int same = 0, ok = 0;
     for (int i = 0; i < N; i++) {
         pthread_join(th[i], NULL);
@@ -1363,6 +1401,12 @@ static void test_concurrent_mix(int port) {
         free(ref[i]);
     }
     pthread_barrier_destroy(&bar);
+    __atomic_store_n(&ev.stop, 1, __ATOMIC_SEQ_CST);
+    pthread_join(evt, NULL);
+    CHECK(ev.st[0] == 0 && ev.st[409] > 0,
+          "evictions during the mix: %d x 409, %d x 200, %d x 404, "
+          "%d other",
+          ev.st[409], ev.st[200], ev.st[404], ev.st[0]);
     CHECK(ok == N, "concurrent mix: %d of %d succeeded", ok, N);
     CHECK(same == N, "concurrent mix: %d of %d identical to sequential", same, N);
     free(t);
@@ -1860,6 +1904,588 @@ static void test_catalog(void) {
     rmdir(pdir);
 }
 
+/* ---- hostile clients, limits and faults (issue: the server under hostile load) ---- */
+
+/* A raw connection from source address `src` (NULL: any) to 127.0.0.1:port; -1 on failure. */
+static int tcp_connect_from(int port, const char *src, double deadline) {
+    int fd = socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+    if (fd < 0) return -1;
+    if (src) {
+        struct sockaddr_in b = {0};
+        b.sin_family = AF_INET;
+        inet_pton(AF_INET, src, &b.sin_addr);
+        if (bind(fd, (struct sockaddr *)&b, sizeof b) != 0) {
+            close(fd);
+            return -1;
+        }
+    }
+    struct sockaddr_in a = {0};
+    a.sin_family = AF_INET;
+    a.sin_port = htons((uint16_t)port);
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (connect(fd, (struct sockaddr *)&a, sizeof a) != 0 && errno != EINPROGRESS) {
+        close(fd);
+        return -1;
+    }
+    if (wait_fd(fd, POLLOUT, deadline) != 1) {
+        close(fd);
+        return -1;
+    }
+    return fd;
+}
+
+/* Waits until the server closes fd (reads and drops what comes). Returns ms until the end of
+ * stream or reset, or -1 when it stayed open until the deadline. */
+static double wait_closed(int fd, double deadline) {
+    double t0 = now_ms();
+    char b[65536];
+    while (now_ms() < deadline) {
+        if (wait_fd(fd, POLLIN, deadline) != 1) break;
+        ssize_t k = recv(fd, b, sizeof b, 0);
+        if (k == 0 || (k < 0 && errno != EAGAIN && errno != EINTR)) return now_ms() - t0;
+    }
+    return -1;
+}
+
+/* Sends a request head (and body) on a fresh connection without reading: returns the fd. */
+static int send_request(int port, const char *method, const char *path, const char *extra,
+                        const char *body) {
+    char err[160], head[2048];
+    double deadline = now_ms() + 5000 * g_scale;
+    int fd = tcp_connect(port, deadline, err, sizeof err);
+    if (fd < 0) return -1;
+    size_t bl = body ? strlen(body) : 0;
+    int hl = snprintf(head, sizeof head,
+                      "%s %s HTTP/1.1\r\nHost: 127.0.0.1:%d\r\n%sContent-Length: %zu\r\n\r\n",
+                      method, path, port, extra ? extra : "", bl);
+    if (send_all(fd, head, (size_t)hl, deadline) || (bl && send_all(fd, body, bl, deadline))) {
+        close(fd);
+        return -1;
+    }
+    return fd;
+}
+
+static double stat_of(int port, const char *path) {
+    char *s = get_stats(port);
+    double v = js_numd(s, path);
+    free(s);
+    return v;
+}
+
+/* The worst request the server accepts: 8192² at the smallest fixed step phantom:tangent
+ * allows (RC_MAX_STEPS per ray), materials no ray terminates early in: minutes of work. */
+static const char *WORST_JSON =
+    "{\"volume\":\"phantom:tangent\",\"width\":8192,\"height\":8192,\"algorithm\":\"fixed\","
+    "\"step\":0.0017,\"materials\":[{\"range\":[254,255],\"color\":[1,1,1],"
+    "\"extinction\":0.0001}]}";
+
+/* Deadlines, cancellation inside a tile, fairness next to the worst request, frame memory. */
+static void test_limits(void) {
+    server s;
+    const char *extra[] = {"--frame-budget-mib", "1400", "--max-render-s", "30", NULL};
+    if (server_start(&s, "limits", "2", g_tmp, extra) != 0) return;
+    resp r;
+    unsigned char *img;
+    size_t n;
+    rq small = {"phantom:tangent", 128, 128, NULL, 30, 20, 0, 1, MAT_SPHERES, NULL, "png", 0, 0};
+    int st = render(s.port, &small, 0, &r, &img, &n); /* loads the volume */
+    CHECK(st == 200, "small render: %d", st);
+    free(img);
+    resp_free(&r);
+    double usual = 1e9;
+    for (int i = 0; i < 5; i++) {
+        render(s.port, &small, 0, &r, &img, &n);
+        if (r.ms < usual) usual = r.ms;
+        free(img);
+        resp_free(&r);
+    }
+
+    /* timeout_ms: a render past it stops and answers 504 with the stats so far. */
+    const char *slow = "{\"volume\":\"phantom:tangent\",\"width\":1024,\"height\":1024,"
+                       "\"algorithm\":\"reference\",\"timeout_ms\":200,\"materials\":"
+                       "[{\"range\":[30,100],\"color\":[1,1,1],\"extinction\":0.02}]}";
+    http_post(s.port, "/api/render", slow, &r);
+    CHECK(r.status == 504 && is_error_json(&r, "timeout_ms") &&
+              js_type(r.body, "stats.rays") == 'n' &&
+              js_numd(r.body, "stats.rays") < 1024.0 * 1024 &&
+              js_numd(r.body, "stats.tiles.count") > 0,
+          "timeout_ms 200: want 504 with partial stats, got %d %.300s", r.status,
+          r.body ? r.body : r.err);
+    printf("limits: timeout_ms 200 answered 504 after %.0f ms (%g of %d rays)\n", r.ms,
+           js_numd(r.body, "stats.rays"), 1024 * 1024);
+    resp_free(&r);
+    http_post(s.port, "/api/render",
+              "{\"volume\":\"phantom:tangent\",\"width\":8,\"height\":8,\"timeout_ms\":0,"
+              "\"materials\":[{\"range\":[30,100],\"color\":[1,1,1],\"extinction\":0.02}]}",
+              &r);
+    CHECK(r.status == 400 && is_error_json(&r, "timeout_ms"), "timeout_ms 0: %d %.200s", r.status,
+          r.body ? r.body : r.err);
+    resp_free(&r);
+
+    /* Frame memory: 1400 MiB holds one 8192² PNG (1 GiB of floats and its PNG) but not two;
+     * 8192² raw as JSON (frame, raw, base64, body: ~4.7 GiB) can never fit. */
+    http_post(s.port, "/api/render",
+              "{\"volume\":\"phantom:tangent\",\"width\":8192,\"height\":8192,\"format\":\"raw\","
+              "\"response\":\"json\",\"materials\":[{\"range\":[30,100],\"color\":[1,1,1],"
+              "\"extinction\":0.02}]}",
+              &r);
+    CHECK(r.status == 413 && is_error_json(&r, "width") && strstr(r.body, "MiB"),
+          "8192² raw json over the frame budget: want 413 naming width, got %d %.200s", r.status,
+          r.body ? r.body : r.err);
+    resp_free(&r);
+
+    /* The worst request in flight: small renders still get their turn (one worker is kept
+     * for the others), a second 8192² is refused for memory, and closing its connection
+     * stops it inside its current tile. */
+    int big = send_request(s.port, "POST", "/api/render", "Content-Type: application/json\r\n",
+                           WORST_JSON);
+    CHECK(big >= 0, "sending the worst request");
+    double t0 = now_ms(), jobs = 0;
+    while (now_ms() - t0 < 5000 * g_scale) {
+        http_get(s.port, "/api/health", &r);
+        jobs = js_numd(r.body, "jobs");
+        resp_free(&r);
+        if (jobs >= 1) break;
+        sleep_ms(10);
+    }
+    CHECK(jobs >= 1, "the worst request never started");
+    sleep_ms(300); /* into its tiles */
+    double worst_small = 0;
+    int small_ok = 0;
+    for (int i = 0; i < 10; i++) {
+        st = render(s.port, &small, 0, &r, &img, &n);
+        small_ok += st == 200 && image_looks_right(&small, img, n);
+        if (r.ms > worst_small) worst_small = r.ms;
+        free(img);
+        resp_free(&r);
+    }
+    http_get(s.port, "/api/health", &r);
+    double jobs_after = js_numd(r.body, "jobs");
+    resp_free(&r);
+    CHECK(small_ok == 10 && jobs_after >= 1,
+          "next to the worst request: %d of 10 small renders ok, it still running: %g", small_ok,
+          jobs_after);
+    printf("limits: 128² next to the worst request: worst %.1f ms of 10 (alone %.1f ms)\n",
+           worst_small, usual);
+    http_post(s.port, "/api/render",
+              "{\"volume\":\"phantom:tangent\",\"width\":8192,\"height\":8192,"
+              "\"materials\":[{\"range\":[30,100],\"color\":[1,1,1],\"extinction\":0.02}]}",
+              &r);
+    char ra[32];
+    CHECK(r.status == 503 && hdr(&r, "Retry-After", ra, sizeof ra) && is_error_json(&r, ""),
+          "second 8192² while one is in flight: want 503 (frame memory), got %d %.200s", r.status,
+          r.body ? r.body : r.err);
+    resp_free(&r);
+    double c0 = stat_of(s.port, "renders.cancelled");
+    double t_close = now_ms();
+    if (big >= 0) close(big);
+    double c1 = c0;
+    while (now_ms() - t_close < 20000 * g_scale && c1 <= c0) {
+        sleep_ms(2);
+        c1 = stat_of(s.port, "renders.cancelled");
+    }
+    double cancel_ms = now_ms() - t_close;
+    CHECK(c1 == c0 + 1, "the worst request was not cancelled after its client left (%g -> %g)", c0,
+          c1);
+    http_get(s.port, "/api/health", &r);
+    CHECK(r.status == 200 && js_numd(r.body, "jobs") == 0, "jobs after the cancel: %.200s",
+          r.body ? r.body : r.err);
+    resp_free(&r);
+    printf("limits: the worst request cancelled %.0f ms after its client closed\n", cancel_ms);
+
+    /* A client that half-closes after its request still gets its answer (one interim
+     * 100 Continue first, to tell it from a client that left). */
+    const char *half = "{\"volume\":\"phantom:tangent\",\"width\":512,\"height\":512,"
+                       "\"algorithm\":\"reference\",\"format\":\"raw\",\"materials\":"
+                       "[{\"range\":[30,100],\"color\":[1,1,1],\"extinction\":0.02}]}";
+    int hf =
+        send_request(s.port, "POST", "/api/render", "Content-Type: application/json\r\n", half);
+    if (hf >= 0) {
+        shutdown(hf, SHUT_WR);
+        memset(&r, 0, sizeof r);
+        read_resp(hf, &r, now_ms() + 60000 * g_scale, 0);
+        close(hf);
+        CHECK(r.status == 200 && r.len == 512u * 512 * 16 && r.interim >= 1,
+              "half-closed client: want 200 with %u bytes after a 100, got %d, %zu bytes, %d "
+              "interim %s",
+              512u * 512 * 16, r.status, r.len, r.interim, r.err);
+        resp_free(&r);
+    }
+    int rc = server_stop(&s, 30000 * g_scale);
+    CHECK(rc == 0, "limits server exit status %d", rc);
+}
+
+/* Slow clients: a dribbled header, a short body, too many sockets from one address, a reader
+ * that never reads; and a FIFO among the static files. */
+static void test_slow_clients(void) {
+    char web[600], p[700];
+    snprintf(web, sizeof web, "%s/web", g_tmp);
+    mkdir(web, 0755);
+    write_text(web, "index.html", "<p>hi</p>");
+    snprintf(p, sizeof p, "%s/fifo.html", web);
+    CHECK(mkfifo(p, 0644) == 0, "mkfifo %s: %s", p, strerror(errno));
+    server s;
+    const char *extra[] = {"--request-timeout-s",
+                           "1",
+                           "--send-timeout-s",
+                           "1",
+                           "--max-connections-per-ip",
+                           "8",
+                           "--web-dir",
+                           web,
+                           NULL};
+    if (server_start(&s, "slow", "2", g_tmp, extra) != 0) return;
+    resp r;
+    /* A header one byte at a time: cut at the request deadline, not kept alive by each byte. */
+    double deadline = now_ms() + 20000 * g_scale;
+    int fd = tcp_connect_from(s.port, NULL, deadline);
+    const char *req = "GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: aaaaaaaaaaaaaaaa";
+    double t0 = now_ms(), closed_ms = -1;
+    for (size_t i = 0; fd >= 0 && i < strlen(req) && now_ms() < deadline; i++) {
+        if (send(fd, req + i, 1, MSG_NOSIGNAL) != 1) {
+            closed_ms = now_ms() - t0;
+            break;
+        }
+        sleep_ms(200);
+        char b;
+        ssize_t k = recv(fd, &b, 1, MSG_DONTWAIT);
+        if (k == 0 || (k < 0 && errno != EAGAIN)) {
+            closed_ms = now_ms() - t0;
+            break;
+        }
+    }
+    if (fd >= 0) close(fd);
+    CHECK(closed_ms > 0, "a header sent a byte every 200 ms was never cut");
+    printf("slow: a dribbled header was cut after %.0f ms (request timeout 1 s)\n", closed_ms);
+
+    /* A Content-Length longer than the body: closed at the deadline, not held for minutes. */
+    fd = tcp_connect_from(s.port, NULL, deadline);
+    if (fd >= 0) {
+        const char *shortb = "POST /api/render HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: "
+                             "application/json\r\nContent-Length: 100\r\n\r\n{\"volume\":";
+        send_all(fd, shortb, strlen(shortb), deadline);
+        double ms = wait_closed(fd, now_ms() + 10000 * g_scale);
+        close(fd);
+        CHECK(ms >= 0, "a body shorter than its Content-Length kept its connection open");
+        printf("slow: a short body was cut after %.0f ms\n", ms);
+    }
+
+    /* Per-address cap: 20 sockets from 127.0.0.2, at most 8 kept; 127.0.0.1 still served. */
+    int fds[20], kept = 0;
+    for (int i = 0; i < 20; i++) fds[i] = tcp_connect_from(s.port, "127.0.0.2", deadline);
+    sleep_ms(200);
+    for (int i = 0; i < 20; i++) {
+        if (fds[i] < 0) continue;
+        char b;
+        ssize_t k = recv(fds[i], &b, 1, MSG_DONTWAIT);
+        kept += k < 0 && errno == EAGAIN; /* still open */
+    }
+    http_get(s.port, "/api/health", &r);
+    CHECK(r.status == 200, "health from 127.0.0.1 with 20 sockets open from 127.0.0.2: %d %s",
+          r.status, r.err);
+    resp_free(&r);
+    CHECK(kept <= 8, "%d of 20 sockets from one address kept open (cap 8)", kept);
+    for (int i = 0; i < 20; i++)
+        if (fds[i] >= 0) close(fds[i]);
+
+    /* A reader that takes nothing: its 16 MiB answer is dropped at the send timeout. */
+    char body[512];
+    snprintf(body, sizeof body,
+             "{\"volume\":\"phantom:tangent:32\",\"width\":1024,\"height\":1024,\"format\":\"raw\","
+             "\"materials\":[{\"range\":[30,100],\"color\":[1,1,1],\"extinction\":0.02}]}");
+    fd = send_request(s.port, "POST", "/api/render", "Content-Type: application/json\r\n", body);
+    if (fd >= 0) {
+        int small_buf = 4096;
+        setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &small_buf, sizeof small_buf);
+        sleep_ms(3000 * g_scale);
+        memset(&r, 0, sizeof r);
+        read_resp(fd, &r, now_ms() + 10000 * g_scale, 0);
+        close(fd);
+        CHECK(r.status == 0 && strstr(r.err, "body"),
+              "a reader that took nothing for 3 s got its whole answer (%d, %s)", r.status, r.err);
+        resp_free(&r);
+    }
+
+    /* A FIFO in the web directory: 404 at once, the HTTP thread not blocked. */
+    http_get(s.port, "/fifo.html", &r);
+    CHECK(r.status == 404, "FIFO under the web dir: %d %s", r.status, r.err);
+    resp_free(&r);
+    http_get(s.port, "/api/health", &r);
+    CHECK(r.status == 200, "health after the FIFO: %d %s", r.status, r.err);
+    resp_free(&r);
+    int rc = server_stop(&s, 30000 * g_scale);
+    CHECK(rc == 0, "slow-clients server exit status %d", rc);
+    unlink(p);
+    snprintf(p, sizeof p, "%s/index.html", web);
+    unlink(p);
+    rmdir(web);
+}
+
+/* NUL bytes, Host, origins, the admin token, and no server paths in what clients see. */
+static void test_who_may(void) {
+    char cfg[600];
+    snprintf(cfg, sizeof cfg, "%s/token.json", g_tmp);
+    write_text(g_tmp, "token.json",
+               "{\"admin_token\": \"s3cret-token-0123456789\", \"hosts\": [\"cohray.test\"]}");
+    server s;
+    const char *extra[] = {"--config", cfg, NULL};
+    if (server_start(&s, "who", "2", g_tmp, extra) != 0) return;
+    resp r;
+    char b[1024];
+    snprintf(b, sizeof b,
+             "/api/render?volume=phantom:tangent:32&width=6%%004&height=8&materials=%s",
+             MATS[0].query);
+    http_get(s.port, b, &r);
+    CHECK(r.status == 400 && is_error_json(&r, "width"), "%%00 in width: %d %.200s", r.status,
+          r.body ? r.body : r.err);
+    resp_free(&r);
+    http_ex(s.port, "DELETE", "/api/volumes/small%00x",
+            "Authorization: Bearer s3cret-token-0123456789\r\n", NULL, 0, &r);
+    CHECK(r.status == 400 && is_error_json(&r, "volume"), "%%00 in a volume id: %d %.200s",
+          r.status, r.body ? r.body : r.err);
+    resp_free(&r);
+    /* Host: loopback names, IP literals and the configured names only. */
+    const struct {
+        const char *host;
+        int status;
+    } hosts[] = {{"evil.example", 403}, {"localhost", 200}, {"cohray.test", 200},
+                 {"127.0.0.1", 200},    {"[::1]", 200},     {"cohray.test.evil", 403}};
+    for (size_t i = 0; i < sizeof hosts / sizeof hosts[0]; i++) {
+        char head[256];
+        snprintf(head, sizeof head,
+                 "GET /api/health HTTP/1.1\r\nHost: %s:%d\r\nConnection: close\r\n\r\n",
+                 hosts[i].host, s.port);
+        char err[160];
+        int fd = tcp_connect(s.port, now_ms() + 5000 * g_scale, err, sizeof err);
+        memset(&r, 0, sizeof r);
+        if (fd >= 0) {
+            send_all(fd, head, strlen(head), now_ms() + 5000 * g_scale);
+            read_resp(fd, &r, now_ms() + 10000 * g_scale, 0);
+            close(fd);
+        }
+        CHECK(r.status == hosts[i].status, "Host %s: want %d, got %d %.200s", hosts[i].host,
+              hosts[i].status, r.status, r.body ? r.body : r.err);
+        resp_free(&r);
+    }
+    /* State-changing routes: the token, and no other origin; their preflight allows neither. */
+    http_ex(s.port, "POST", "/api/volumes/small/load", NULL, NULL, 0, &r);
+    char v[128];
+    CHECK(r.status == 401 && hdr(&r, "WWW-Authenticate", v, sizeof v) && is_error_json(&r, ""),
+          "load without the token: %d %.200s", r.status, r.body ? r.body : r.err);
+    resp_free(&r);
+    http_ex(s.port, "DELETE", "/api/volumes/small",
+            "Authorization: Bearer s3cret-token-012345678X\r\n", NULL, 0, &r);
+    CHECK(r.status == 401, "evict with a wrong token: %d", r.status);
+    resp_free(&r);
+    http_ex(s.port, "POST", "/api/volumes/small/load",
+            "Authorization: Bearer s3cret-token-0123456789\r\nOrigin: http://evil.example\r\n",
+            NULL, 0, &r);
+    CHECK(r.status == 403, "load with the token from another origin: %d", r.status);
+    resp_free(&r);
+    http_ex(s.port, "POST", "/api/volumes/small/load",
+            "Authorization: Bearer s3cret-token-0123456789\r\n", NULL, 0, &r);
+    CHECK(r.status == 200 && js_bool(r.body, "loaded") == 1, "load with the token: %d %.200s",
+          r.status, r.body ? r.body : r.err);
+    resp_free(&r);
+    http_ex(s.port, "OPTIONS", "/api/volumes/small",
+            "Origin: http://evil.example\r\nAccess-Control-Request-Method: DELETE\r\n", NULL, 0,
+            &r);
+    CHECK(r.status == 204 && hdr(&r, "Access-Control-Allow-Methods", v, sizeof v) &&
+              !strstr(v, "DELETE") && !strstr(v, "POST"),
+          "preflight of DELETE allows it: %d \"%s\"", r.status, v);
+    resp_free(&r);
+    /* No server paths: sources are names in the data directory, load errors too. */
+    http_get(s.port, "/api/volumes", &r);
+    CHECK(r.status == 200 && !strstr(r.body, g_tmp) &&
+              js_str_is(js_find_id(r.body, "volumes", "small"), "source", "small.nrrd"),
+          "/api/volumes shows a server path: %.300s", r.body ? r.body : r.err);
+    resp_free(&r);
+    int rc = server_stop(&s, 30000 * g_scale);
+    CHECK(rc == 0, "token server exit status %d", rc);
+}
+
+/* Faults: a file truncated, replaced or removed while it loads, allocation failures in a load,
+ * a job's setup and an encoding; SIGTERM during a load and with 20 renders in flight. */
+static void test_faults(void) {
+    char dir[600], p[700], q[700];
+    snprintf(dir, sizeof dir, "%s/faults", g_tmp);
+    mkdir(dir, 0755);
+    /* Three copies of the 16³ NRRD the main server uses. */
+    size_t n = 0;
+    snprintf(p, sizeof p, "%s/small.nrrd", g_tmp);
+    unsigned char *nrrd = read_file(p, &n);
+    const char *names[] = {"trunc.nrrd", "swap.nrrd", "gone.nrrd", "other.nrrd"};
+    for (int i = 0; i < 4; i++) {
+        snprintf(q, sizeof q, "%s/%s", dir, names[i]);
+        CHECK(nrrd && write_file(q, nrrd, n) == 0, "writing %s", q);
+    }
+    free(nrrd);
+    setenv("COHRAY_FAULT_LOAD_DELAY_MS", "400", 1);
+    setenv("COHRAY_FAULT_ALLOC", "load:1,job:1,encode:1", 1);
+    server s;
+    int started = server_start(&s, "faults", "2", dir, NULL);
+    unsetenv("COHRAY_FAULT_LOAD_DELAY_MS");
+    unsetenv("COHRAY_FAULT_ALLOC");
+    if (started != 0) return;
+    resp r;
+    unsigned char *img;
+    size_t in;
+    /* Allocation failures: the first job setup and the first encoding fail (500, a message),
+     * then the same request succeeds: nothing was left half-made. */
+    rq q1 = {"phantom:tangent:32", 32, 32, NULL, 0, 0, 0, 1, MAT_SPHERES, NULL, "png", 0, 0};
+    int st = render(s.port, &q1, 0, &r, &img, &in);
+    CHECK(st == 500 && is_error_json(&r, "volume") && strstr(r.body, "out of memory"),
+          "a load without memory: want 500 naming the volume, got %d %.200s", st,
+          r.body ? r.body : r.err);
+    free(img);
+    resp_free(&r);
+    st = render(s.port, &q1, 0, &r, &img, &in);
+    CHECK(st == 500 && is_error_json(&r, "") && strstr(r.body, "out of memory"),
+          "job setup without memory: want 500, got %d %.200s", st, r.body ? r.body : r.err);
+    free(img);
+    resp_free(&r);
+    st = render(s.port, &q1, 0, &r, &img, &in);
+    CHECK(st == 500 && is_error_json(&r, NULL), "encoding without memory: want 500, got %d %.200s",
+          st, r.body ? r.body : r.err);
+    free(img);
+    resp_free(&r);
+    st = render(s.port, &q1, 0, &r, &img, &in);
+    CHECK(st == 200 && image_looks_right(&q1, img, in), "the same render after the faults: %d", st);
+    free(img);
+    resp_free(&r);
+
+    /* Truncated while it loads (the load waits 400 ms before reading): 500 naming the volume,
+     * no path. */
+    rq qt = {"trunc", 16, 16, NULL, 0, 0, 0, 1, MAT_SMALL, NULL, "png", 0, 0};
+    task t;
+    memset(&t, 0, sizeof t);
+    t.port = s.port;
+    t.q = qt;
+    pthread_t th;
+    pthread_create(&th, NULL, task_main, &t);
+    sleep_ms(150);
+    snprintf(q, sizeof q, "%s/trunc.nrrd", dir);
+    CHECK(truncate(q, 80) == 0, "truncate: %s", strerror(errno));
+    pthread_join(th, NULL);
+    CHECK(t.r.status == 500 && is_error_json(&t.r, "volume") && !strstr(t.r.body, dir),
+          "truncated while loading: want 500 naming the volume without a path, got %d %.300s",
+          t.r.status, t.r.body ? t.r.body : t.r.err);
+    task_free(&t);
+    /* Replaced while it loads: the new file's volume, or an error; never a crash. */
+    memset(&t, 0, sizeof t);
+    t.port = s.port;
+    t.q = qt;
+    t.q.volume = "swap";
+    pthread_create(&th, NULL, task_main, &t);
+    sleep_ms(150);
+    snprintf(p, sizeof p, "%s/other.nrrd", dir);
+    snprintf(q, sizeof q, "%s/swap.nrrd", dir);
+    CHECK(rename(p, q) == 0, "rename: %s", strerror(errno));
+    pthread_join(th, NULL);
+    CHECK(t.r.status == 200 || (t.r.status == 500 && is_error_json(&t.r, "volume")),
+          "replaced while loading: %d %.300s", t.r.status, t.r.body ? t.r.body : t.r.err);
+    task_free(&t);
+    /* The data directory gone: catalog volumes fail cleanly, phantoms still render. */
+    for (int i = 0; i < 4; i++) {
+        snprintf(q, sizeof q, "%s/%s", dir, names[i]);
+        unlink(q);
+    }
+    CHECK(rmdir(dir) == 0, "rmdir %s: %s", dir, strerror(errno));
+    qt.volume = "gone";
+    st = render(s.port, &qt, 0, &r, &img, &in);
+    CHECK(st == 500 && is_error_json(&r, "volume") && !strstr(r.body, g_tmp),
+          "a volume whose directory is gone: %d %.300s", st, r.body ? r.body : r.err);
+    free(img);
+    resp_free(&r);
+    http_get(s.port, "/api/volumes", &r);
+    CHECK(r.status == 200, "/api/volumes with the data dir gone: %d", r.status);
+    resp_free(&r);
+    st = render(s.port, &q1, 0, &r, &img, &in);
+    CHECK(st == 200, "a phantom with the data dir gone: %d", st);
+    free(img);
+    resp_free(&r);
+
+    /* SIGTERM during a load: a graceful stop lets the load and its render finish (within
+     * shutdown_timeout_s), the client gets its image, the server exits 0. */
+    memset(&t, 0, sizeof t);
+    t.port = s.port;
+    t.q = q1;
+    t.q.volume = "phantom:ml:40";
+    pthread_create(&th, NULL, task_main, &t);
+    sleep_ms(150);
+    double t_term = now_ms();
+    int rc = server_stop(&s, 30000 * g_scale);
+    double exit_ms = now_ms() - t_term;
+    pthread_join(th, NULL);
+    CHECK(rc == 0 && t.r.status == 200 && image_looks_right(&t.q, t.img, t.n),
+          "SIGTERM during a load: exit %d, the client got %d %.200s", rc, t.r.status,
+          t.r.status == 200 ? ""
+          : t.r.body        ? t.r.body
+                            : t.r.err);
+    printf("faults: SIGTERM during a load: exited %.0f ms after the signal\n", exit_ms);
+    task_free(&t);
+}
+
+/* SIGTERM with 20 renders in flight: each client gets a whole answer, 200 or 503; exit 0. */
+static void test_sigterm_busy(void) {
+    char cfg[600];
+    snprintf(cfg, sizeof cfg, "%s/short.json", g_tmp);
+    write_text(g_tmp, "short.json", "{\"shutdown_timeout_s\": 1}");
+    server s;
+    const char *extra[] = {"--config", cfg, NULL};
+    if (server_start(&s, "sigterm20", "2", g_tmp, extra) != 0) return;
+    resp r;
+    http_ex(s.port, "POST", "/api/volumes/phantom:tangent/load", NULL, NULL, 0, &r);
+    resp_free(&r);
+    enum { N = 20 };
+    task *t = calloc(N, sizeof *t);
+    pthread_t th[N];
+    for (int i = 0; i < N; i++) {
+        t[i].q = (rq){"phantom:tangent",
+                      768,
+                      768,
+                      NULL,
+                      9.0 * i,
+                      20,
+                      0,
+                      1,
+                      MAT_SPHERES,
+                      i % 2 ? "reference" : "fixed",
+                      "raw",
+                      0,
+                      0};
+        t[i].port = s.port;
+        pthread_create(&th[i], NULL, task_main, &t[i]);
+    }
+    double t0 = now_ms(), jobs = 0;
+    while (now_ms() - t0 < 10000 * g_scale && jobs < N) {
+        http_get(s.port, "/api/health", &r);
+        jobs = js_numd(r.body, "jobs");
+        resp_free(&r);
+        sleep_ms(10);
+    }
+    CHECK(jobs >= N, "health jobs reached %g of %d before SIGTERM", jobs, N);
+    double t_term = now_ms();
+    int rc = server_stop(&s, 60000 * g_scale);
+    double exit_ms = now_ms() - t_term;
+    int n200 = 0, n503 = 0;
+    for (int i = 0; i < N; i++) {
+        pthread_join(th[i], NULL);
+        if (t[i].r.status == 200 && image_looks_right(&t[i].q, t[i].img, t[i].n))
+            n200++;
+        else if (t[i].r.status == 503 && is_error_json(&t[i].r, ""))
+            n503++;
+        else
+            fprintf(stderr, "sigterm20 request %d: %d %s\n", i, t[i].r.status, t[i].r.err);
+        task_free(&t[i]);
+    }
+    free(t);
+    CHECK(rc == 0 && n200 + n503 == N, "SIGTERM with %d in flight: exit %d, %d x 200, %d x 503", N,
+          rc, n200, n503);
+    printf("sigterm20: exit %d after %.0f ms (shutdown_timeout_s 1): %d x 200, %d x 503\n", rc,
+           exit_ms, n200, n503);
+}
+
 static void dump_logs(void) {
     for (int i = 0; i < g_nlogs; i++) {
         size_t n;
@@ -1947,7 +2573,12 @@ int main(void) {
     } own[] = {{"eviction", test_eviction},
                {"queue full", test_queue_full},
                {"sigterm", test_sigterm},
-               {"catalog", test_catalog}};
+               {"catalog", test_catalog},
+               {"limits", test_limits},
+               {"slow clients", test_slow_clients},
+               {"who may", test_who_may},
+               {"faults", test_faults},
+               {"sigterm busy", test_sigterm_busy}};
     for (size_t i = 0; i < sizeof own / sizeof own[0]; i++) {
         double t0 = now_ms();
         int f0 = check_fail;
