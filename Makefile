@@ -40,7 +40,7 @@ MODULE      := $(BIN)/cohray-image.so
 MODULE_OBJ  := $(BUILD)/module/proto/encode_oiio.o
 MODULE_LIBS := -lOpenImageIO -lOpenImageIO_Util
 
-.PHONY: all deps data test asan tsan bench bench-peer run format lint clean
+.PHONY: all deps data test asan tsan bench bench-peer soak run format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
 all: $(PROGS) $(MODULE) $(TEST_BIN) $(BENCH_BIN)
@@ -133,6 +133,12 @@ data:
 
 bench: all data
 	@sh bench/run.sh $(BUILD) $(BIN)
+
+# cohray-server under a minute of mixed load (wrk), a disconnect storm and valgrind memcheck over
+# a short mixed run (bench/soak.sh; installs wrk and valgrind). A benchmark: make test does not
+# run it.
+soak: all data
+	@sh bench/soak.sh $(BUILD) $(BIN)
 
 # cohray against VTK's CPU ray caster on the same scenes (bench/peer-scenes.json); installs VTK,
 # numpy and Xvfb on first use. Not part of make test. PEER_ARGS passes options to bench/peer.py

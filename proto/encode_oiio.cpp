@@ -7,7 +7,7 @@
  * they must not pay for loading OpenImageIO. encode.c checks every argument before a call gets
  * here. The stack part explains itself where it starts ("image stacks" below).
  *
- * Why it looks the way it does (NOTES-deps.md "OpenImageIO 2.4.7" has the measurements):
+ * Why it looks the way it does (docs/DEPENDENCIES.md "OpenImageIO 2.4.7" has the facts):
  * - Output goes to an in-memory Filesystem::IOVecOutput named by "oiio:ioproxy"; input comes
  *   from a Filesystem::IOMemReader, and the proxy is put into the open() config as well,
  *   because ImageInput::open ignores a separate proxy argument when a config is given.

@@ -325,8 +325,13 @@ int main(int argc, char **argv) {
     stack_set_reader(enc_stack_reader());
     /* The image module (OpenImageIO: EXR, image stacks) is opened on first use; a long-lived
      * server opens it now, so that a broken install fails at start, not at the first EXR. */
+    /* COHRAY_IMAGE_MODULE_LAZY=1 leaves it to the first use, as cohray-render does: the valgrind
+     * run of make soak needs that (valgrind 3.19 stops with SIGILL on an rdtscp instruction in
+     * libhwy, which OpenImageIO's dependencies run when loaded; a run without EXR or image
+     * stacks then never loads them). */
+    const char *lazy = getenv("COHRAY_IMAGE_MODULE_LAZY");
     char module_err[256];
-    if (enc_module_load(module_err)) {
+    if (!(lazy && !strcmp(lazy, "1")) && enc_module_load(module_err)) {
         fprintf(stderr, "cohray-server: %s\n", module_err);
         return 1;
     }
