@@ -11,8 +11,9 @@
  * cores the server process got (its CPU time over the wall time: the machine may be shared);
  * then the two targets, and writes bench/out/latency.json.
  *
- * Self-contained like tests/test_server.c (plain POSIX sockets, a tiny JSON lookup), so it
- * measures the server as any HTTP client sees it. */
+ * The HTTP client and the server's start and stop are tests/http_client.h, shared with
+ * tests/test_server.c (plain POSIX sockets), so it measures the server as any HTTP client sees
+ * it. */
 #include <ctype.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -35,151 +36,31 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "../tests/http_client.h"
+
 #define THREADS 2      /* server worker threads */
 #define RUN_MS  5000.0 /* time cap per configuration */
 #define WARMUP  2
 #define MAX_REQ 64 /* max(20, 4·16) */
 
-static double now_ms(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
-}
-
-static void sleep_ms(double ms) {
-    struct timespec t = {(time_t)(ms / 1000), (long)(fmod(ms, 1000) * 1e6)};
-    while (nanosleep(&t, &t) != 0 && errno == EINTR) {
-    }
-}
-
-/* ---- HTTP: one request per connection ---------------------------------------------- */
-
-static int wait_fd(int fd, short ev, double deadline) {
-    for (;;) {
-        double left = deadline - now_ms();
-        if (left <= 0) return 0;
-        struct pollfd p = {fd, ev, 0};
-        int r = poll(&p, 1, (int)left + 1);
-        if (r > 0) return 1;
-        if (r < 0 && errno != EINTR) return -1;
-    }
-}
-
+/* One POST of body to /api/render on its own connection (tests/http_client.h); the stats
+ * header into rp->stats. Returns 0 on a complete response. */
 typedef struct reply {
     int status;
     size_t body_len;
     char stats[4096]; /* X-Cohray-Stats, "" when absent */
 } reply;
 
-/* Case-insensitive header value from a NUL-terminated header block. */
-static int find_header(const char *head, const char *name, char *out, size_t n) {
-    size_t nl = strlen(name);
-    for (const char *l = strstr(head, "\r\n"); l; l = strstr(l, "\r\n")) {
-        l += 2;
-        if (!strncasecmp(l, name, nl) && l[nl] == ':') {
-            const char *v = l + nl + 1;
-            while (*v == ' ') v++;
-            size_t vl = strcspn(v, "\r\n");
-            if (vl >= n) vl = n - 1;
-            memcpy(out, v, vl);
-            out[vl] = 0;
-            return 1;
-        }
-    }
-    return 0;
-}
-
-/* POSTs body to /api/render; reads the whole response (Content-Length, else to EOF; the
- * server's image responses carry a length). Returns 0 on a complete response. */
 static int post_render(int port, const char *body, reply *rp, double timeout_ms) {
     memset(rp, 0, sizeof *rp);
-    double deadline = now_ms() + timeout_ms;
-    int fd = socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-    if (fd < 0) return -1;
-    struct sockaddr_in a = {0};
-    a.sin_family = AF_INET;
-    a.sin_port = htons((uint16_t)port);
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    int rc = -1;
-    char *b = NULL;
-    if (connect(fd, (struct sockaddr *)&a, sizeof a) != 0) {
-        int e = 0;
-        socklen_t el = sizeof e;
-        if (errno != EINPROGRESS || wait_fd(fd, POLLOUT, deadline) != 1 ||
-            getsockopt(fd, SOL_SOCKET, SO_ERROR, &e, &el) != 0 || e)
-            goto out;
+    hc_resp r;
+    int rc = hc_exchange(port, "POST", "/api/render", NULL, body, strlen(body), &r, timeout_ms);
+    if (rc == 0) {
+        rp->status = r.status;
+        rp->body_len = r.len;
+        hc_header(&r, "X-Cohray-Stats", rp->stats, sizeof rp->stats);
     }
-    int one = 1;
-    setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-    char head[512];
-    size_t bl = strlen(body);
-    int hl = snprintf(head, sizeof head,
-                      "POST /api/render HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nConnection: close\r\n"
-                      "Content-Type: application/json\r\nContent-Length: %zu\r\n\r\n",
-                      port, bl);
-    /* One buffer, one send: headers and body leave in the same segment. */
-    size_t total = (size_t)hl + bl, sent = 0;
-    char *req = malloc(total);
-    if (!req) goto out;
-    memcpy(req, head, (size_t)hl);
-    memcpy(req + hl, body, bl);
-    while (sent < total) {
-        ssize_t w = send(fd, req + sent, total - sent, MSG_NOSIGNAL);
-        if (w > 0)
-            sent += (size_t)w;
-        else if (w < 0 && (errno == EAGAIN || errno == EINTR)) {
-            if (wait_fd(fd, POLLOUT, deadline) != 1) break;
-        } else
-            break;
-    }
-    free(req);
-    if (sent < total) goto out;
-    size_t n = 0, cap = 1 << 16, hend = 0, clen = 0;
-    int have_clen = 0;
-    b = malloc(cap + 1);
-    if (!b) goto out;
-    for (;;) {
-        if (hend && have_clen && n - hend >= clen) break;
-        if (n == cap) {
-            char *q = realloc(b, cap * 2 + 1);
-            if (!q) goto out;
-            b = q;
-            cap *= 2;
-        }
-        ssize_t k = recv(fd, b + n, cap - n, 0);
-        if (k > 0) {
-            n += (size_t)k;
-            b[n] = 0;
-        } else if (k == 0) {
-            break;
-        } else if (errno == EAGAIN || errno == EINTR) {
-            if (wait_fd(fd, POLLIN, deadline) != 1) goto out;
-            continue;
-        } else {
-            goto out;
-        }
-        if (!hend) {
-            char *e = strstr(b, "\r\n\r\n");
-            if (e) {
-                hend = (size_t)(e - b) + 4;
-                *e = 0; /* headers as a string; the body starts after the blank line */
-                sscanf(b, "HTTP/1.%*d %d", &rp->status);
-                char v[64];
-                if (find_header(b, "Content-Length", v, sizeof v)) {
-                    have_clen = 1;
-                    clen = strtoul(v, NULL, 10);
-                }
-                find_header(b, "X-Cohray-Stats", rp->stats, sizeof rp->stats);
-            }
-        }
-    }
-    if (hend && (!have_clen || n - hend >= clen)) {
-        rp->body_len = n - hend;
-        rc = 0;
-    }
-out:
-    free(b);
-    close(fd);
+    hc_resp_free(&r);
     return rc;
 }
 
@@ -209,67 +90,22 @@ static double stat_num(const char *json, const char *path) {
 
 /* ---- the server ---------------------------------------------------------------------- */
 
-static pid_t g_pid = -1;
-static int g_out = -1;
+static hc_server g_srv;
 static char g_log[256];
 
-static void *drain_main(void *arg) {
-    (void)arg;
-    int fd = open(g_log, O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
-    char b[4096];
-    ssize_t n;
-    while ((n = read(g_out, b, sizeof b)) > 0 || (n < 0 && errno == EINTR))
-        if (n > 0 && fd >= 0) {
-            ssize_t w = write(fd, b, (size_t)n);
-            (void)w;
-        }
-    if (fd >= 0) close(fd);
-    return NULL;
-}
-
 static int start_server(const char *bin, const char *data_dir, int *port) {
-    char path[512];
+    char path[512], threads[16], err[256] = "";
     snprintf(path, sizeof path, "%s/cohray-server", bin);
-    int pfd[2];
-    if (pipe2(pfd, O_CLOEXEC) != 0) return -1;
-    int lfd = open(g_log, O_WRONLY | O_CREAT | O_TRUNC | O_APPEND | O_CLOEXEC, 0644);
-    char threads[16];
     snprintf(threads, sizeof threads, "%d", THREADS);
-    pid_t pid = fork();
-    if (pid == 0) {
-        prctl(PR_SET_PDEATHSIG, SIGKILL); /* never outlive the bench */
-        signal(SIGPIPE, SIG_DFL);
-        dup2(pfd[1], 1);
-        if (lfd >= 0) dup2(lfd, 2);
-        /* --max-queue 64: the c = 16 runs measure queueing, not the default queue bound. */
-        execl(path, path, "--listen", "127.0.0.1:0", "--threads", threads, "--data-dir", data_dir,
-              "--web-dir", "web", "--max-queue", "64", (char *)NULL);
-        _exit(127);
-    }
-    close(pfd[1]);
-    if (lfd >= 0) close(lfd);
-    if (pid < 0) return -1;
-    g_pid = pid;
-    g_out = pfd[0];
-    char line[256];
-    size_t n = 0;
-    double deadline = now_ms() + 20000;
-    while (n < sizeof line - 1 && wait_fd(g_out, POLLIN, deadline) == 1) {
-        ssize_t k = read(g_out, line + n, 1);
-        if (k <= 0) break;
-        if (line[n] == '\n') break;
-        n++;
-    }
-    line[n] = 0;
-    const char *pre = "cohray-server listening on http://127.0.0.1:";
-    *port = strncmp(line, pre, strlen(pre)) ? 0 : atoi(line + strlen(pre));
-    pthread_t th;
-    if (pthread_create(&th, NULL, drain_main, NULL) == 0) pthread_detach(th);
-    if (*port <= 0) {
-        fprintf(stderr, "latency: no \"%s...\" line from %s (got \"%s\"); log: %s\n", pre, path,
-                line, g_log);
+    /* --max-queue 64: the c = 16 runs measure queueing, not the default queue bound. */
+    const char *argv[] = {path,    "--listen",    "127.0.0.1:0", "--threads",
+                          threads, "--data-dir",  data_dir,      "--web-dir",
+                          "web",   "--max-queue", "64",          NULL};
+    if (hc_server_start(&g_srv, argv, g_log, 20000, err) != 0) {
+        fprintf(stderr, "latency: %s: %s; log: %s\n", path, err, g_log);
         return -1;
     }
+    *port = g_srv.port;
     return 0;
 }
 
@@ -278,7 +114,7 @@ static int start_server(const char *bin, const char *data_dir, int *port) {
  * little then. NAN when unreadable. */
 static double server_cpu_s(void) {
     char path[64], b[1024];
-    snprintf(path, sizeof path, "/proc/%d/stat", (int)g_pid);
+    snprintf(path, sizeof path, "/proc/%d/stat", (int)g_srv.pid);
     FILE *f = fopen(path, "r");
     if (!f) return NAN;
     size_t n = fread(b, 1, sizeof b - 1, f);
@@ -292,20 +128,7 @@ static double server_cpu_s(void) {
 }
 
 static int stop_server(void) {
-    if (g_pid <= 0) return -1;
-    kill(g_pid, SIGTERM);
-    double deadline = now_ms() + 30000;
-    int st;
-    for (;;) {
-        if (waitpid(g_pid, &st, WNOHANG) == g_pid)
-            return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        if (now_ms() > deadline) {
-            kill(g_pid, SIGKILL);
-            waitpid(g_pid, &st, 0);
-            return -1;
-        }
-        sleep_ms(20);
-    }
+    return g_srv.pid > 0 ? hc_server_stop(&g_srv, 30000) : -1;
 }
 
 /* ---- one configuration --------------------------------------------------------------- */
@@ -328,12 +151,12 @@ static void *client_main(void *arg) {
     run *r = arg;
     for (;;) {
         int i = __atomic_fetch_add(&r->next, 1, __ATOMIC_SEQ_CST);
-        if (i >= r->total || now_ms() - r->t0 > RUN_MS) break;
+        if (i >= r->total || hc_now_ms() - r->t0 > RUN_MS) break;
         reply rp;
-        double t = now_ms();
+        double t = hc_now_ms();
         int ok = post_render(r->port, r->body, &rp, 60000) == 0;
         sample *s = &r->s[i];
-        s->ms = now_ms() - t;
+        s->ms = hc_now_ms() - t;
         s->status = ok ? rp.status : 0;
         s->total = stat_num(rp.stats, "time_ms.total");
         s->render = stat_num(rp.stats, "time_ms.render");
@@ -380,10 +203,10 @@ static void run_config(int port, const char *body, result *res) {
     r->total = res->conc * 4 > 20 ? res->conc * 4 : 20;
     pthread_t th[16];
     double cpu0 = server_cpu_s();
-    r->t0 = now_ms();
+    r->t0 = hc_now_ms();
     for (int c = 0; c < res->conc; c++) pthread_create(&th[c], NULL, client_main, r);
     for (int c = 0; c < res->conc; c++) pthread_join(th[c], NULL);
-    double wall = now_ms() - r->t0;
+    double wall = hc_now_ms() - r->t0;
     res->cores = (server_cpu_s() - cpu0) / (wall / 1000.0);
     int done = r->next < r->total ? r->next : r->total;
     /* Requests claimed after the time cap were never sent: their slots are zero. */

@@ -40,7 +40,9 @@ function setup(thread)
 end
 
 local n, refs = 0, {}
-local counts, same, differ = {}, 0, 0
+-- Per-thread counters: plain numbers, which thread:get can copy out in done().
+same, differ = 0, 0
+s200, s400, s503, s504, sother = 0, 0, 0, 0, 0
 
 function init(args)
   for i = 1, #good do
@@ -62,7 +64,11 @@ function request()
 end
 
 function response(status, headers, body)
-  counts[status] = (counts[status] or 0) + 1
+  if status == 200 then s200 = s200 + 1
+  elseif status == 400 then s400 = s400 + 1
+  elseif status == 503 then s503 = s503 + 1
+  elseif status == 504 then s504 = s504 + 1
+  else sother = sother + 1 end
   if status == 200 then
     local hit = false
     for _, r in pairs(refs) do
@@ -73,16 +79,15 @@ function response(status, headers, body)
 end
 
 function done(summary, latency, requests)
-  local total, s, d = {}, 0, 0
+  local k = {"s200", "s400", "s503", "s504", "sother"}
+  local total, s, d = {0, 0, 0, 0, 0}, 0, 0
   for _, t in ipairs(threads) do
-    local c = t:get("counts")
-    for st, v in pairs(c) do total[st] = (total[st] or 0) + v end
+    for i, name in ipairs(k) do total[i] = total[i] + t:get(name) end
     s = s + t:get("same")
     d = d + t:get("differ")
   end
-  local line = "soak-status:"
-  for st, v in pairs(total) do line = line .. " " .. st .. "=" .. v end
-  print(line)
+  print(string.format("soak-status: 200=%d 400=%d 503=%d 504=%d other=%d", total[1], total[2],
+    total[3], total[4], total[5]))
   print(string.format("soak-identical: %d of %d", s, s + d))
   print(string.format("soak-latency-ms: p50 %.1f p90 %.1f p99 %.1f max %.1f",
     latency:percentile(50) / 1000, latency:percentile(90) / 1000,

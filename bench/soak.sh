@@ -34,7 +34,9 @@ fail=0
 
 # Starts the server ($@: the command), sets PID and URL.
 start() {
+    # Every client here is 127.0.0.1: the per-address cap must hold them all.
     "$@" --listen 127.0.0.1:0 --threads 2 --data-dir data --max-queue 256 \
+        --max-connections-per-ip 1000 \
         >"$OUT/server.out" 2>>"$OUT/server.log" &
     PID=$!
     i=0
@@ -108,12 +110,15 @@ grep -q '^soak-identical: \([0-9]*\) of \1$' "$OUT/wrk.txt" || { say "soak: some
 
 # ---- 3: the disconnect storm ----
 c0=$(stat_num cancelled)
+d0=$(stat_num completed)
 for b in $(seq 1 10); do
+    pids=""
     for i in $(seq 1 50); do
         curl -s -o /dev/null --max-time 0.1 -H 'Content-Type: application/json' -d "$SLOW" \
             "$URL/api/render" &
+        pids="$pids $!"
     done
-    wait
+    wait $pids
 done
 t_last=$(date +%s%N)
 idle_ms=-1
@@ -129,7 +134,8 @@ for i in $(seq 1 100); do
 done
 sleep 0.3
 c1=$(stat_num cancelled)
-say "storm: 500 requests dropped after 0.1 s: $((${c1%.*} - ${c0%.*})) renders cancelled, CPU idle $idle_ms ms after the last client left"
+d1=$(stat_num completed)
+say "storm: 500 requests dropped after 0.1 s: $((${c1%.*} - ${c0%.*})) renders cancelled, $((${d1%.*} - ${d0%.*})) completed (the rest never reached the server whole), CPU idle $idle_ms ms after the last client left"
 kill -TERM $PID
 t0=$(date +%s%N)
 wait $PID

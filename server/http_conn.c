@@ -136,6 +136,11 @@ static void watch_renders(http_server *s, double now) {
                      (c->deadline - c->t_accept) * 1e3);
             r = http_code_response(CR_ETIMEDOUT, msg, c->req.timeout_ms ? "timeout_ms" : "", NULL,
                                    &st);
+        } else {
+            /* Its client left before it began: a cancelled render all the same. */
+            rc_stats none;
+            memset(&none, 0, sizeof none);
+            metrics_render(s->metrics, &none, 0, 0, 0, 1);
         }
         http_answer_early(c, st, r);
         http_ctx_unref(c);

@@ -7,8 +7,8 @@
  * The test starts the servers itself ($COHRAY_BIN/cohray-server, default bin/) on port 0 and
  * reads the port from the first stdout line; each server's stdout and stderr go to a log in
  * the test's temp dir, whose tail is printed when a check failed. Self-contained on purpose: a
- * small HTTP/1.1 client (Content-Length or chunked, Connection: close), a small JSON reader and
- * base64, so the test judges the server's bytes with no code shared with it. Every wait is
+ * small HTTP/1.1 client (tests/http_client.h, shared with bench/latency.c), a small JSON reader
+ * and base64, so the test judges the server's bytes with no code shared with it. Every wait is
  * bounded; CHECK runs on the main thread only (check.h's counters are not atomic). */
 #include <ctype.h>
 #include <dirent.h>
@@ -34,45 +34,16 @@
 #include <unistd.h>
 
 #include "check.h"
+#include "http_client.h"
+
+typedef hc_resp resp;
+typedef hc_buf buf;
 
 /* ---- clock, buffers, files ------------------------------------------------------------- */
 
 static double g_scale = 1.0; /* timeouts grow under sanitizers (COHRAY_SANITIZED) */
 static const char *g_bin = "bin";
 static char g_tmp[256];
-
-static double now_ms(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec * 1e3 + (double)t.tv_nsec / 1e6;
-}
-
-static void sleep_ms(double ms) {
-    struct timespec t = {(time_t)(ms / 1000), (long)(fmod(ms, 1000) * 1e6)};
-    while (nanosleep(&t, &t) != 0 && errno == EINTR) {
-    }
-}
-
-typedef struct buf {
-    char *p;
-    size_t n, cap;
-} buf;
-
-/* Keeps a NUL after the data so text bodies can be searched as strings. */
-static int buf_add(buf *b, const void *d, size_t n) {
-    if (b->n + n + 1 > b->cap) {
-        size_t c = b->cap ? b->cap : 4096;
-        while (c < b->n + n + 1) c *= 2;
-        char *q = realloc(b->p, c);
-        if (!q) return -1;
-        b->p = q;
-        b->cap = c;
-    }
-    if (n) memcpy(b->p + b->n, d, n);
-    b->n += n;
-    b->p[b->n] = 0;
-    return 0;
-}
 
 static int write_file(const char *path, const void *d, size_t n) {
     FILE *f = fopen(path, "wb");
@@ -87,9 +58,9 @@ static unsigned char *read_file(const char *path, size_t *n) {
     buf b = {0};
     char tmp[65536];
     size_t r;
-    while ((r = fread(tmp, 1, sizeof tmp, f)) > 0) buf_add(&b, tmp, r);
+    while ((r = fread(tmp, 1, sizeof tmp, f)) > 0) hc_buf_add(&b, tmp, r);
     fclose(f);
-    if (!b.p) buf_add(&b, "", 0);
+    if (!b.p) hc_buf_add(&b, "", 0);
     *n = b.n;
     return (unsigned char *)b.p;
 }
@@ -366,215 +337,11 @@ static unsigned char *b64_decode(const char *s, size_t *out_n) {
 
 /* ---- HTTP client --------------------------------------------------------------------- */
 
-typedef struct resp {
-    int status; /* 0: no response (err says why) */
-    char *head; /* status line and headers, NUL-terminated */
-    char *body; /* NUL-terminated one past len */
-    size_t len;
-    double ms;   /* wall time of the exchange */
-    int interim; /* 1xx responses skipped before it */
-    char err[160];
-} resp;
-
-static void resp_free(resp *r) {
-    free(r->head);
-    free(r->body);
-    memset(r, 0, sizeof *r);
-}
-
-/* Value of header `name` (case-insensitive) into out; 1 if present. */
-static int hdr(const resp *r, const char *name, char *out, size_t n) {
-    if (!r->head) return 0;
-    size_t nl = strlen(name);
-    for (const char *l = strstr(r->head, "\r\n"); l; l = strstr(l, "\r\n")) {
-        l += 2;
-        if (!strncasecmp(l, name, nl) && l[nl] == ':') {
-            const char *v = l + nl + 1;
-            while (*v == ' ' || *v == '\t') v++;
-            size_t vl = strcspn(v, "\r\n");
-            while (vl && (v[vl - 1] == ' ' || v[vl - 1] == '\t')) vl--;
-            if (out && n) {
-                if (vl >= n) vl = n - 1;
-                memcpy(out, v, vl);
-                out[vl] = 0;
-            }
-            return 1;
-        }
-    }
-    return 0;
-}
-
 /* Every response must carry Access-Control-Allow-Origin: * (README); counted from any thread,
  * checked once at the end on the main thread. */
 static pthread_mutex_t g_cors_mu = PTHREAD_MUTEX_INITIALIZER;
 static int g_cors_missing, g_responses;
 static char g_cors_first[256];
-
-static int wait_fd(int fd, short ev, double deadline) {
-    for (;;) {
-        double left = deadline - now_ms();
-        if (left <= 0) return 0;
-        struct pollfd p = {fd, ev, 0};
-        int r = poll(&p, 1, (int)left + 1);
-        if (r > 0) return 1;
-        if (r < 0 && errno != EINTR) return -1;
-    }
-}
-
-static int tcp_connect(int port, double deadline, char *err, size_t errn) {
-    int fd = socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-    if (fd < 0) {
-        snprintf(err, errn, "socket: %s", strerror(errno));
-        return -1;
-    }
-    struct sockaddr_in a = {0};
-    a.sin_family = AF_INET;
-    a.sin_port = htons((uint16_t)port);
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    if (connect(fd, (struct sockaddr *)&a, sizeof a) != 0) {
-        if (errno != EINPROGRESS) {
-            snprintf(err, errn, "connect: %s", strerror(errno));
-            close(fd);
-            return -1;
-        }
-        int e = 0;
-        socklen_t el = sizeof e;
-        if (wait_fd(fd, POLLOUT, deadline) != 1 ||
-            getsockopt(fd, SOL_SOCKET, SO_ERROR, &e, &el) != 0 || e) {
-            snprintf(err, errn, "connect: %s", e ? strerror(e) : "timed out");
-            close(fd);
-            return -1;
-        }
-    }
-    int one = 1;
-    setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-    return fd;
-}
-
-static int send_all(int fd, const void *d, size_t n, double deadline) {
-    const char *p = d;
-    while (n) {
-        ssize_t w = send(fd, p, n, MSG_NOSIGNAL);
-        if (w > 0) {
-            p += w;
-            n -= (size_t)w;
-        } else if (w < 0 && (errno == EAGAIN || errno == EINTR)) {
-            if (wait_fd(fd, POLLOUT, deadline) != 1) return -1;
-        } else {
-            return -1;
-        }
-    }
-    return 0;
-}
-
-/* Decodes a chunked body in place; 1 when complete, 0 when more bytes are needed, -1 bad. */
-static int dechunk(const char *src, size_t n, buf *out) {
-    size_t i = 0;
-    out->n = 0;
-    for (;;) {
-        const char *crlf = memmem(src + i, n - i, "\r\n", 2);
-        if (!crlf) return 0;
-        char *e;
-        unsigned long sz = strtoul(src + i, &e, 16);
-        if (e == src + i) return -1;
-        i = (size_t)(crlf - src) + 2;
-        if (sz == 0) { /* trailers end with an empty line */
-            return memmem(src + i - 2, n - i + 2, "\r\n\r\n", 4) ? 1 : 0;
-        }
-        if (n - i < sz + 2) return 0;
-        buf_add(out, src + i, sz);
-        i += sz + 2;
-    }
-}
-
-/* Reads one response (headers, then Content-Length bytes, a chunked body, or up to EOF). */
-static void read_resp(int fd, resp *r, double deadline, int head_only) {
-    buf b = {0};
-    size_t hend = 0, clen = 0;
-    int have_clen = 0, chunked = 0, eof = 0;
-    char tmp[65536];
-    for (;;) {
-        if (hend) {
-            size_t got = b.n - hend;
-            if (head_only || r->status == 204 || r->status == 304) break;
-            if (have_clen && got >= clen) break;
-            if (chunked) {
-                buf d = {0};
-                int c = dechunk(b.p + hend, got, &d);
-                free(d.p);
-                if (c != 0) break;
-            }
-        }
-        if (eof) break;
-        ssize_t k = recv(fd, tmp, sizeof tmp, 0);
-        if (k > 0) {
-            buf_add(&b, tmp, (size_t)k);
-        } else if (k == 0) {
-            eof = 1;
-        } else if (errno == EAGAIN || errno == EINTR) {
-            int w = wait_fd(fd, POLLIN, deadline);
-            if (w != 1) {
-                snprintf(r->err, sizeof r->err, "%s after %zu bytes",
-                         w == 0 ? "timed out" : "poll failed", b.n);
-                break;
-            }
-            continue;
-        } else {
-            if (!hend || !(have_clen || chunked))
-                snprintf(r->err, sizeof r->err, "recv: %s after %zu bytes", strerror(errno), b.n);
-            eof = 1;
-        }
-        if (!hend && b.p) {
-            char *e = strstr(b.p, "\r\n\r\n");
-            int st1 = 0;
-            if (e && sscanf(b.p, "HTTP/1.%*d %d", &st1) == 1 && st1 >= 100 && st1 < 200) {
-                /* An interim response (100 Continue): skip it, the real one follows. */
-                size_t skip = (size_t)(e - b.p) + 4;
-                memmove(b.p, b.p + skip, b.n - skip + 1);
-                b.n -= skip;
-                r->interim++;
-                e = strstr(b.p, "\r\n\r\n");
-            }
-            if (e) {
-                hend = (size_t)(e - b.p) + 4;
-                r->head = strndup(b.p, hend - 2);
-                int st = 0;
-                if (sscanf(b.p, "HTTP/1.%*d %d", &st) == 1) r->status = st;
-                char v[64];
-                if (hdr(r, "Content-Length", v, sizeof v)) {
-                    have_clen = 1;
-                    clen = strtoul(v, NULL, 10);
-                }
-                if (hdr(r, "Transfer-Encoding", v, sizeof v) && strcasestr(v, "chunked"))
-                    chunked = 1;
-            }
-        }
-    }
-    if (!hend) {
-        if (!r->err[0]) snprintf(r->err, sizeof r->err, "no response headers (%zu bytes)", b.n);
-        r->status = 0;
-        free(b.p);
-        return;
-    }
-    size_t got = b.n - hend;
-    buf body = {0};
-    if (chunked) {
-        if (dechunk(b.p + hend, got, &body) != 1) {
-            snprintf(r->err, sizeof r->err, "truncated chunked body");
-            r->status = 0;
-        }
-    } else {
-        if (have_clen && got < clen) {
-            snprintf(r->err, sizeof r->err, "body %zu of %zu bytes", got, clen);
-            r->status = 0;
-        }
-        buf_add(&body, b.p + hend, have_clen && got > clen ? clen : got);
-    }
-    if (!body.p) buf_add(&body, "", 0);
-    r->body = body.p;
-    r->len = body.n;
-    free(b.p);
-}
 
 static double g_http_timeout_ms = 90000;
 
@@ -582,31 +349,12 @@ static double g_http_timeout_ms = 90000;
  * Transfer-Encoding header among them the body is sent as given (the caller framed it). */
 static int http_ex(int port, const char *method, const char *path, const char *extra,
                    const void *body, size_t blen, resp *r) {
-    memset(r, 0, sizeof *r);
-    double t0 = now_ms(), deadline = t0 + g_http_timeout_ms;
-    int fd = tcp_connect(port, deadline, r->err, sizeof r->err);
-    if (fd < 0) return -1;
-    char head[2048];
-    int framed = extra && strcasestr(extra, "Transfer-Encoding");
-    int hl = snprintf(head, sizeof head,
-                      "%s %s HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nConnection: close\r\n%s", method,
-                      path, port, extra ? extra : "");
-    if (body && !framed)
-        hl += snprintf(head + hl, sizeof head - (size_t)hl,
-                       "Content-Type: application/json\r\nContent-Length: %zu\r\n", blen);
-    hl += snprintf(head + hl, sizeof head - (size_t)hl, "\r\n");
-    /* A send error is not final: a server refusing a body (413) may answer and close before
-     * reading it all, and the answer is what we judge. */
-    if (send_all(fd, head, (size_t)hl, deadline) == 0 && body && blen)
-        send_all(fd, body, blen, deadline);
-    read_resp(fd, r, deadline, !strcmp(method, "HEAD"));
-    close(fd);
-    r->ms = now_ms() - t0;
+    hc_exchange(port, method, path, extra, body, blen, r, g_http_timeout_ms);
     if (r->status) {
         char v[64];
         pthread_mutex_lock(&g_cors_mu);
         g_responses++;
-        if (!hdr(r, "Access-Control-Allow-Origin", v, sizeof v) || strcmp(v, "*")) {
+        if (!hc_header(r, "Access-Control-Allow-Origin", v, sizeof v) || strcmp(v, "*")) {
             if (!g_cors_missing++)
                 snprintf(g_cors_first, sizeof g_cors_first, "%s %s -> %d", method, path, r->status);
         }
@@ -625,48 +373,20 @@ static int http_post(int port, const char *path, const char *json, resp *r) {
 
 /* ---- the server process -------------------------------------------------------------- */
 
-typedef struct server {
-    pid_t pid;
-    int port;
-    int out_fd;
-    pthread_t drain;
-    int draining;
-    char log[320];
-} server;
+typedef hc_server server;
 
 /* Server logs to print when something failed. */
 static char g_logs[8][320];
 static int g_nlogs;
 
-/* Copies the server's stdout (after the first line) into its log, so a chatty server never
- * blocks on a full pipe. */
-static void *drain_main(void *arg) {
-    server *s = arg;
-    int fd = open(s->log, O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
-    char b[4096];
-    for (;;) {
-        ssize_t n = read(s->out_fd, b, sizeof b);
-        if (n < 0 && errno == EINTR) continue;
-        if (n <= 0) break;
-        if (fd >= 0) {
-            ssize_t w = write(fd, b, (size_t)n);
-            (void)w;
-        }
-    }
-    if (fd >= 0) close(fd);
-    return NULL;
-}
-
 /* Starts cohray-server with the common flags and `extra` (NULL-terminated). Returns 0 with
  * s->port, or -1 (a failed check names why). */
 static int server_start(server *s, const char *name, const char *threads, const char *data_dir,
                         const char *const *extra) {
-    memset(s, 0, sizeof *s);
-    s->pid = -1;
-    char path[512];
+    char path[512], log[320], err[256] = "";
     snprintf(path, sizeof path, "%s/cohray-server", g_bin);
-    snprintf(s->log, sizeof s->log, "%s/server-%s.log", g_tmp, name);
-    if (g_nlogs < 8) snprintf(g_logs[g_nlogs++], sizeof g_logs[0], "%s", s->log);
+    snprintf(log, sizeof log, "%s/server-%s.log", g_tmp, name);
+    if (g_nlogs < 8) snprintf(g_logs[g_nlogs++], sizeof g_logs[0], "%s", log);
     const char *argv[48];
     int a = 0;
     argv[a++] = path;
@@ -680,112 +400,20 @@ static int server_start(server *s, const char *name, const char *threads, const 
     argv[a++] = "web";
     for (int i = 0; extra && extra[i] && a < 47; i++) argv[a++] = extra[i];
     argv[a] = NULL;
-
-    int pfd[2];
-    if (pipe2(pfd, O_CLOEXEC) != 0) {
-        CHECK(0, "pipe: %s", strerror(errno));
-        return -1;
-    }
-    int lfd = open(s->log, O_WRONLY | O_CREAT | O_TRUNC | O_APPEND | O_CLOEXEC, 0644);
-    pid_t pid = fork();
-    if (pid == 0) {
-        /* Only async-signal-safe calls here. The server must not outlive a crashed test, and
-         * gets SIGPIPE's default back (we ignore it) so it is tested as a user starts it. */
-        prctl(PR_SET_PDEATHSIG, SIGKILL);
-        setpgid(0, 0); /* its own group: a hung server is killed with whatever it started */
-        struct sigaction sa;
-        memset(&sa, 0, sizeof sa);
-        sa.sa_handler = SIG_DFL;
-        sigaction(SIGPIPE, &sa, NULL);
-        dup2(pfd[1], 1);
-        if (lfd >= 0) dup2(lfd, 2);
-        execv(path, (char *const *)argv);
-        _exit(127);
-    }
-    close(pfd[1]);
-    if (lfd >= 0) close(lfd);
-    if (pid < 0) {
-        close(pfd[0]);
-        CHECK(0, "fork: %s", strerror(errno));
-        return -1;
-    }
-    s->pid = pid;
-    s->out_fd = pfd[0];
-
-    /* The first stdout line names the port; a server that buffers it (stdout to a pipe is
-     * fully buffered unless flushed) fails here. */
-    char line[512];
-    size_t n = 0;
-    double deadline = now_ms() + 20000 * g_scale;
-    int ok = 0;
-    while (n < sizeof line - 1) {
-        if (wait_fd(s->out_fd, POLLIN, deadline) != 1) break;
-        ssize_t k = read(s->out_fd, line + n, 1);
-        if (k < 0 && errno == EINTR) continue;
-        if (k <= 0) break;
-        if (line[n] == '\n') {
-            ok = 1;
-            break;
-        }
-        n++;
-    }
-    line[n] = 0;
-    int port = 0;
-    const char *pre = "cohray-server listening on http://127.0.0.1:";
-    if (ok && !strncmp(line, pre, strlen(pre))) {
-        char *e;
-        port = (int)strtol(line + strlen(pre), &e, 10);
-        if (strcmp(e, "/") != 0) port = 0;
-    }
-    CHECK(port > 0 && port < 65536, "server %s: first stdout line \"%s\" (%s)", name, line,
-          ok ? "not the contract's form" : "none within the timeout");
-    if (pthread_create(&s->drain, NULL, drain_main, s) == 0) s->draining = 1;
-    if (port <= 0) {
-        /* Killing it closes the pipe, so the drain thread ends and can be joined before the
-         * caller's struct goes away. */
-        kill(-s->pid, SIGKILL);
-        waitpid(s->pid, NULL, 0);
-        s->pid = -1;
-        if (s->draining) pthread_join(s->drain, NULL);
-        s->draining = 0;
-        close(s->out_fd);
-        s->out_fd = -1;
-        return -1;
-    }
-    s->port = port;
-    return 0;
+    int rc = hc_server_start(s, argv, log, 20000 * g_scale, err);
+    CHECK(rc == 0, "server %s: %s", name, err);
+    return rc;
 }
 
 /* SIGTERM, then waits up to timeout_ms. Returns the exit status (128 + signal when killed by
  * one), or -1 when it hung (then SIGKILL). */
 static int server_stop(server *s, double timeout_ms) {
-    int rc = -2;
-    if (s->pid > 0) {
-        kill(s->pid, SIGTERM);
-        double deadline = now_ms() + timeout_ms;
-        int st;
-        for (;;) {
-            pid_t w = waitpid(s->pid, &st, WNOHANG);
-            if (w == s->pid) {
-                rc = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-                break;
-            }
-            if (now_ms() > deadline) {
-                kill(-s->pid, SIGKILL);
-                waitpid(s->pid, &st, 0);
-                rc = -1;
-                break;
-            }
-            sleep_ms(20);
-        }
-        s->pid = -1;
-    }
-    if (s->draining) pthread_join(s->drain, NULL);
-    s->draining = 0;
-    if (s->out_fd > 0) close(s->out_fd);
-    s->out_fd = -1;
-    return rc;
+    return hc_server_stop(s, timeout_ms);
 }
+
+/* Server logs to print when something failed. */
+static char g_logs[8][320];
+static int g_nlogs;
 
 /* Runs cohray-render on a request file; returns its exit status (-1 if it hung). */
 static int run_cli(const char *req, const char *out) {
@@ -799,16 +427,16 @@ static int run_cli(const char *req, const char *out) {
         _exit(127);
     }
     if (pid < 0) return -1;
-    double deadline = now_ms() + 120000 * g_scale;
+    double deadline = hc_now_ms() + 120000 * g_scale;
     int st;
     for (;;) {
         if (waitpid(pid, &st, WNOHANG) == pid) return WIFEXITED(st) ? WEXITSTATUS(st) : 128;
-        if (now_ms() > deadline) {
+        if (hc_now_ms() > deadline) {
             kill(pid, SIGKILL);
             waitpid(pid, &st, 0);
             return -1;
         }
-        sleep_ms(10);
+        hc_sleep_ms(10);
     }
 }
 
@@ -940,7 +568,7 @@ static char *get_stats(int port) {
     char *s = NULL;
     if (r.status == 200 && js_valid(r.body)) s = strdup(r.body);
     CHECK(s, "GET /api/stats: %d %s %.200s", r.status, r.err, r.body ? r.body : "");
-    resp_free(&r);
+    hc_resp_free(&r);
     return s;
 }
 
@@ -965,7 +593,7 @@ static void *task_main(void *arg) {
 }
 
 static void task_free(task *t) {
-    resp_free(&t->r);
+    hc_resp_free(&t->r);
     free(t->img);
     t->img = NULL;
 }
@@ -1008,20 +636,21 @@ static void test_render_routes(int port) {
     /* POST raw: float32 RGBA, identical bytes to the CLI (tolerance 0). */
     int st = render(port, &q, 0, &r, &img, &n);
     CHECK(st == 200, "POST raw: %d %s %.300s", st, r.err, r.body ? r.body : "");
-    CHECK(hdr(&r, "Content-Type", v, sizeof v) && !strncmp(v, "application/octet-stream", 24),
-          "raw Content-Type \"%s\"", hdr(&r, "Content-Type", v, sizeof v) ? v : "(none)");
+    CHECK(hc_header(&r, "Content-Type", v, sizeof v) && !strncmp(v, "application/octet-stream", 24),
+          "raw Content-Type \"%s\"", hc_header(&r, "Content-Type", v, sizeof v) ? v : "(none)");
     CHECK(cli && n == cn && !memcmp(img, cli, n),
           "POST raw differs from cohray-render (%zu vs %zu bytes)", n, cn);
-    int hs = hdr(&r, "X-Cohray-Stats", v, sizeof v);
+    int hs = hc_header(&r, "X-Cohray-Stats", v, sizeof v);
     CHECK(hs && strstr(v, "\"rays\"") && js_valid(v), "X-Cohray-Stats \"%.300s\"",
           hs ? v : "(none)");
     CHECK(js_numd(v, "rays") == q.w * q.h, "X-Cohray-Stats rays %g", js_numd(v, "rays"));
     const char *miss = hs ? missing_stat(v) : "all";
     CHECK(!miss, "X-Cohray-Stats lacks %s", miss);
-    CHECK(hdr(&r, "Access-Control-Expose-Headers", v, sizeof v) && strcasestr(v, "X-Cohray-Stats"),
+    CHECK(hc_header(&r, "Access-Control-Expose-Headers", v, sizeof v) &&
+              strcasestr(v, "X-Cohray-Stats"),
           "Access-Control-Expose-Headers missing X-Cohray-Stats");
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* GET raw, materials in the compact form: identical bytes again (tolerance 0). */
     st = render(port, &q, 1, &r, &img, &n);
@@ -1029,7 +658,7 @@ static void test_render_routes(int port) {
     CHECK(cli && n == cn && !memcmp(img, cli, n),
           "GET raw differs from cohray-render (%zu vs %zu bytes)", n, cn);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* response "json", both routes: the base64 image decodes to the CLI's bytes (tolerance 0). */
     q.json = 1;
@@ -1038,7 +667,7 @@ static void test_render_routes(int port) {
         const char *how = via_get ? "GET" : "POST";
         CHECK(st == 200 && js_valid(r.body), "%s json: %d %s %.300s", how, st, r.err,
               r.body ? r.body : "");
-        CHECK(hdr(&r, "Content-Type", v, sizeof v) && !strncmp(v, "application/json", 16),
+        CHECK(hc_header(&r, "Content-Type", v, sizeof v) && !strncmp(v, "application/json", 16),
               "%s json Content-Type \"%s\"", how, v);
         CHECK(cli && img && n == cn && !memcmp(img, cli, n),
               "%s json image differs from cohray-render (%zu vs %zu bytes)", how, n, cn);
@@ -1050,7 +679,7 @@ static void test_render_routes(int port) {
         CHECK(!miss, "%s json stats lack %s", how, miss);
         CHECK(js_numd(sj, "rays") == q.w * q.h, "%s json stats.rays", how);
         free(img);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
     q.json = 0;
     free(cli);
@@ -1068,20 +697,20 @@ static void test_render_routes(int port) {
         CHECK(image_looks_right(&q, a, an), "%s POST image malformed (%zu bytes)", fmts[f], an);
         CHECK(a && b && an == bn && !memcmp(a, b, an), "%s: POST and GET differ (%zu vs %zu bytes)",
               fmts[f], an, bn);
-        CHECK(hdr(&ra, "Content-Type", v, sizeof v) && !strcmp(v, mimes[f]),
+        CHECK(hc_header(&ra, "Content-Type", v, sizeof v) && !strcmp(v, mimes[f]),
               "%s Content-Type \"%s\"", fmts[f], v);
         free(a);
         free(b);
-        resp_free(&ra);
-        resp_free(&rb);
+        hc_resp_free(&ra);
+        hc_resp_free(&rb);
     }
     q.format = "exr";
     st = render(port, &q, 0, &r, &img, &n);
     CHECK(st == 200 && image_looks_right(&q, img, n), "POST exr: %d, %zu bytes", st, n);
-    CHECK(hdr(&r, "Content-Type", v, sizeof v) && !strcmp(v, "image/x-exr"),
+    CHECK(hc_header(&r, "Content-Type", v, sizeof v) && !strcmp(v, "image/x-exr"),
           "exr Content-Type \"%s\"", v);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
 }
 
 /* The volume routes, health, stats, metrics, CORS preflight. */
@@ -1100,14 +729,14 @@ static void test_volume_routes(int port) {
         for (int k = 0; e && k < 11; k++)
             CHECK(js_type(e, keys[k]), "/api/volumes entry %s lacks \"%s\"", ids[i], keys[k]);
     }
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* The test's own NRRD: unloaded (dims null), then loaded with its dims and value range. */
     http_get(port, "/api/volumes/small", &r);
     CHECK(r.status == 200 && js_str_is(r.body, "id", "small") && js_bool(r.body, "loaded") == 0 &&
               js_type(r.body, "dims") == 'z',
           "GET /api/volumes/small: %d %.300s", r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(port, "POST", "/api/volumes/small/load", NULL, NULL, 0, &r);
     CHECK(r.status == 200 && js_bool(r.body, "loaded") == 1 && js_bool(r.body, "loading") == 0,
           "POST /api/volumes/small/load: %d %.300s", r.status, r.body ? r.body : r.err);
@@ -1117,39 +746,39 @@ static void test_volume_routes(int port) {
     CHECK(js_numd(r.body, "range[0]") == 10 && js_numd(r.body, "range[1]") == 200,
           "small range: %.300s", r.body ? r.body : "");
     CHECK(js_numd(r.body, "bytes") >= 4096, "small bytes %g", js_numd(r.body, "bytes"));
-    resp_free(&r);
+    hc_resp_free(&r);
     http_get(port, "/api/volumes", &r);
     const char *e = js_find_id(r.body, "volumes", "small");
     CHECK(e && js_bool(e, "loaded") == 1, "/api/volumes: small not loaded after load");
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(port, "DELETE", "/api/volumes/small", NULL, NULL, 0, &r);
     CHECK(r.status == 200, "DELETE /api/volumes/small: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_get(port, "/api/volumes/small", &r);
     CHECK(r.status == 200 && js_bool(r.body, "loaded") == 0, "small after DELETE: %d %.200s",
           r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     /* 404: not loaded, and unknown. */
     http_ex(port, "DELETE", "/api/volumes/small", NULL, NULL, 0, &r);
     CHECK(r.status == 404 && is_error_json(&r, NULL), "DELETE not loaded: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(port, "DELETE", "/api/volumes/nosuch", NULL, NULL, 0, &r);
     CHECK(r.status == 404 && is_error_json(&r, NULL), "DELETE unknown: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_get(port, "/api/volumes/nosuch", &r);
     CHECK(r.status == 404 && is_error_json(&r, NULL), "GET unknown volume: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     http_get(port, "/api/health", &r);
     CHECK(r.status == 200 && js_str_is(r.body, "status", "ok") &&
               js_type(r.body, "uptime_s") == 'n' && js_numd(r.body, "threads") == 2 &&
               js_type(r.body, "jobs") == 'n',
           "GET /api/health: %d %.200s", r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     char *st = get_stats(port);
     static const char *const skeys[] = {"cache.hits",      "cache.misses", "cache.loads",
                                         "cache.evictions", "cache.bytes",  "renders.cancelled",
@@ -1160,17 +789,17 @@ static void test_volume_routes(int port) {
     http_get(port, "/metrics", &r);
     CHECK(r.status == 200 && r.body && strstr(r.body, "cohray_requests_total"),
           "GET /metrics: %d %.200s", r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     const char *opts[] = {"/api/render", "/api/volumes/phantom:ml", "/anything"};
     for (int i = 0; i < 3; i++) {
         http_ex(port, "OPTIONS", opts[i],
                 "Origin: http://example.org\r\nAccess-Control-Request-Method: POST\r\n", NULL, 0,
                 &r);
         char v[64];
-        CHECK(r.status == 204 && hdr(&r, "Access-Control-Allow-Origin", v, sizeof v) &&
+        CHECK(r.status == 204 && hc_header(&r, "Access-Control-Allow-Origin", v, sizeof v) &&
                   !strcmp(v, "*"),
               "OPTIONS %s: %d %s", opts[i], r.status, r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
 }
 
@@ -1221,7 +850,7 @@ static void test_errors(int port) {
         CHECK(r.status == cases[i].status && is_error_json(&r, cases[i].field),
               "%s: want %d field \"%s\", got %d %.300s", cases[i].what, cases[i].status,
               cases[i].field, r.status, r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
 
     /* Body over --max-body 4096: 8 KB with Content-Length, and 8 KB chunked (no length to
@@ -1234,21 +863,21 @@ static void test_errors(int port) {
     http_ex(port, "POST", "/api/render", NULL, big, 8192, &r);
     CHECK(r.status == 413 && is_error_json(&r, NULL), "8 KB body: %d %s %.200s", r.status, r.err,
           r.body ? r.body : "");
-    resp_free(&r);
+    hc_resp_free(&r);
     buf ch = {0};
     for (int i = 0; i < 8; i++) {
         char line[16];
         int ll = snprintf(line, sizeof line, "400\r\n");
-        buf_add(&ch, line, (size_t)ll);
-        buf_add(&ch, big + i * 1024, 1024);
-        buf_add(&ch, "\r\n", 2);
+        hc_buf_add(&ch, line, (size_t)ll);
+        hc_buf_add(&ch, big + i * 1024, 1024);
+        hc_buf_add(&ch, "\r\n", 2);
     }
-    buf_add(&ch, "0\r\n\r\n", 5);
+    hc_buf_add(&ch, "0\r\n\r\n", 5);
     http_ex(port, "POST", "/api/render",
             "Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n", ch.p, ch.n, &r);
     CHECK(r.status == 413 && is_error_json(&r, NULL), "8 KB chunked body: %d %s %.200s", r.status,
           r.err, r.body ? r.body : "");
-    resp_free(&r);
+    hc_resp_free(&r);
     free(ch.p);
     free(big);
 
@@ -1256,15 +885,15 @@ static void test_errors(int port) {
     http_get(port, "/api/nosuchroute", &r);
     CHECK(r.status == 404 && is_error_json(&r, NULL), "unknown route: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(port, "PUT", "/api/render", NULL, ok, strlen(ok), &r);
     CHECK(r.status == 405 && is_error_json(&r, NULL), "PUT /api/render: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(port, "POST", "/api/health", NULL, "{}", 2, &r);
     CHECK(r.status == 405 && is_error_json(&r, NULL), "POST /api/health: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* GET with a bad query parameter: 400 naming it. For zoom the field may be given as the
      * parameter or as its JSON path, so only "names zoom" is required. */
@@ -1287,7 +916,7 @@ static void test_errors(int port) {
             CHECK(f && strstr(f, "zoom"), "GET zoom=0 names field \"%s\"", f ? f : "(none)");
             free(f);
         }
-        resp_free(&r);
+        hc_resp_free(&r);
     }
     http_get(port, "/api/render?volume=phantom:tangent:64&width=32&height=32&materials=30,100,1",
              &r);
@@ -1295,15 +924,15 @@ static void test_errors(int port) {
     CHECK(r.status == 400 && f && !strncmp(f, "materials", 9),
           "GET short materials: %d field \"%s\"", r.status, f ? f : "");
     free(f);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_get(port, "/api/render?volume=phantom:tangent:64&width=32&height=32", &r);
     CHECK(r.status == 400 && is_error_json(&r, "materials"), "GET without materials: %d %.200s",
           r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     http_get(port, "/api/health", &r);
     CHECK(r.status == 200, "health after the malformed requests: %d %s", r.status, r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
 #undef CASE
 #undef SUBST
 }
@@ -1325,7 +954,7 @@ static void *evict_main(void *arg) {
         http_ex(e->port, "DELETE", paths[i % 4], NULL, NULL, 0, &r);
         int s = r.status;
         e->st[s == 200 || s == 404 || s == 409 ? s : 0]++;
-        resp_free(&r);
+        hc_resp_free(&r);
     }
     return NULL;
 }
@@ -1368,7 +997,7 @@ static void test_concurrent_mix(int port) {
             CHECK(0, "sequential request %d (%s %s): %d %s %.200s", i, t[i].q.volume, t[i].q.format,
                   st, r.err, r.body ? r.body : "");
         }
-        resp_free(&r);
+        hc_resp_free(&r);
     }
     CHECK(seq_ok, "sequential mix");
     pthread_barrier_t bar;
@@ -1460,8 +1089,8 @@ static void test_disconnect(int port) {
             MAT_SPHERES,          "reference", "png", 1,    0};
     char json[4096], head[256], err[160];
     rq_json(&q, json, sizeof json);
-    double deadline = now_ms() + 5000;
-    int fd = tcp_connect(port, deadline, err, sizeof err);
+    double deadline = hc_now_ms() + 5000;
+    int fd = hc_tcp_connect(port, deadline, err, sizeof err);
     CHECK(fd >= 0, "connect: %s", err);
     if (fd < 0) return;
     int hl = snprintf(
@@ -1469,32 +1098,32 @@ static void test_disconnect(int port) {
         "POST /api/render HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
         "Content-Length: %zu\r\n\r\n",
         strlen(json));
-    send_all(fd, head, (size_t)hl, deadline);
-    send_all(fd, json, strlen(json), deadline);
-    sleep_ms(100);
-    double t_close = now_ms();
+    hc_send_all(fd, head, (size_t)hl, deadline);
+    hc_send_all(fd, json, strlen(json), deadline);
+    hc_sleep_ms(100);
+    double t_close = hc_now_ms();
     close(fd);
     double c1 = c0, k1 = k0;
     char *s1 = NULL;
-    while (now_ms() - t_close < 20000 * g_scale) {
+    while (hc_now_ms() - t_close < 20000 * g_scale) {
         free(s1);
         s1 = get_stats(port);
         if (!s1) break;
         c1 = js_numd(s1, "renders.cancelled");
         k1 = js_numd(s1, "tiles.skipped");
         if (c1 > c0 && k1 > k0) break;
-        sleep_ms(100);
+        hc_sleep_ms(100);
     }
     CHECK(c0 >= 0 && c1 > c0 && k1 > k0,
           "after a disconnect: renders.cancelled %g -> %g, tiles.skipped %g -> %g: %.400s", c0, c1,
           k0, k1, s1 ? s1 : "");
     printf("disconnect: cancelled within %.0f ms of the close, %g tiles skipped\n",
-           now_ms() - t_close, k1 - k0);
+           hc_now_ms() - t_close, k1 - k0);
     free(s1);
     resp r;
     http_get(port, "/api/health", &r);
     CHECK(r.status == 200, "health after a disconnect: %d %s", r.status, r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
 }
 
 /* Is volume id loaded (1), not (0), or missing (-1), per GET /api/volumes; refs into *refs. */
@@ -1504,7 +1133,7 @@ static int vol_loaded(int port, const char *id, double *refs) {
     const char *e = r.status == 200 ? js_find_id(r.body, "volumes", id) : NULL;
     int l = e ? js_bool(e, "loaded") : -1;
     if (refs) *refs = e ? js_numd(e, "refs") : -1;
-    resp_free(&r);
+    hc_resp_free(&r);
     return l;
 }
 
@@ -1528,11 +1157,11 @@ static void test_eviction(void) {
     int st = render(s.port, &qa, 0, &r, &img, &n);
     CHECK(st == 200, "render A: %d %.200s", st, r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     st = render(s.port, &qb, 0, &r, &img, &n);
     CHECK(st == 200, "render B: %d %.200s", st, r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     char *s1 = get_stats(s.port);
     CHECK(js_numd(s1, "cache.evictions") >= e0 + 1, "cache.evictions %g -> %g after A, B", e0,
           js_numd(s1, "cache.evictions"));
@@ -1549,30 +1178,30 @@ static void test_eviction(void) {
     slow.q = (rq){A, 1024, 1024, NULL, 30, 20, 0, 1, MAT_ML, "reference", "png", 0, 0};
     pthread_t th;
     pthread_create(&th, NULL, task_main, &slow);
-    double refs = 0, t0 = now_ms();
+    double refs = 0, t0 = hc_now_ms();
     int held = 0;
-    while (now_ms() - t0 < 20000 * g_scale && !__atomic_load_n(&slow.done, __ATOMIC_SEQ_CST)) {
+    while (hc_now_ms() - t0 < 20000 * g_scale && !__atomic_load_n(&slow.done, __ATOMIC_SEQ_CST)) {
         if (vol_loaded(s.port, A, &refs) == 1 && refs >= 1) {
             held = 1;
             break;
         }
-        sleep_ms(20);
+        hc_sleep_ms(20);
     }
     CHECK(held, "A never showed loaded with a reference during its render (refs %g)", refs);
     http_ex(s.port, "DELETE", "/api/volumes/phantom:ml:96", NULL, NULL, 0, &r);
     CHECK(r.status == 409 && is_error_json(&r, NULL), "DELETE of A in use: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     /* The budget holds for volumes in use too: B cannot be loaded next to A now, so it is
      * refused with 503 and Retry-After (try again), and A stays. */
     st = render(s.port, &qb, 0, &r, &img, &n);
     char ra[32] = "";
-    CHECK(st == 503 && hdr(&r, "Retry-After", ra, sizeof ra) && is_error_json(&r, "") &&
+    CHECK(st == 503 && hc_header(&r, "Retry-After", ra, sizeof ra) && is_error_json(&r, "") &&
               strstr(r.body, "cache is full"),
           "render B while A is in use: want 503 (cache full), got %d %.200s", st,
           r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     int still_running = !__atomic_load_n(&slow.done, __ATOMIC_SEQ_CST);
     int a_loaded = vol_loaded(s.port, A, &refs);
     CHECK(still_running,
@@ -1586,7 +1215,7 @@ static void test_eviction(void) {
     st = render(s.port, &qb, 0, &r, &img, &n);
     CHECK(st == 200, "render B once A is released: %d %.200s", st, r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     task_free(&slow);
     int rc = server_stop(&s, 30000 * g_scale);
     CHECK(rc == 0, "eviction server exit status %d", rc);
@@ -1601,7 +1230,7 @@ static void test_queue_full(void) {
     /* Loaded first so that every request goes straight to the render queue. */
     http_ex(s.port, "POST", "/api/volumes/phantom:tangent:64/load", NULL, NULL, 0, &r);
     CHECK(r.status == 200, "preload: %d %.200s", r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     enum { N = 6 };
     task t[N];
     memset(t, 0, sizeof t);
@@ -1622,7 +1251,7 @@ static void test_queue_full(void) {
         char v[64];
         if (t[i].r.status == 503) {
             n503++;
-            good503 += hdr(&t[i].r, "Retry-After", v, sizeof v) && atoi(v) >= 1 &&
+            good503 += hc_header(&t[i].r, "Retry-After", v, sizeof v) && atoi(v) >= 1 &&
                        is_error_json(&t[i].r, NULL);
         } else if (t[i].r.status == 200) {
             n200++;
@@ -1638,14 +1267,14 @@ static void test_queue_full(void) {
     CHECK(good503 == n503, "%d of %d 503s carry Retry-After and a JSON error", good503, n503);
     http_get(s.port, "/api/health", &r);
     CHECK(r.status == 200, "health after 503s: %d", r.status);
-    resp_free(&r);
+    hc_resp_free(&r);
     rq q = {"phantom:tangent:64", 32, 32, NULL, 0, 0, 0, 1, MAT_SPHERES, NULL, "png", 0, 0};
     unsigned char *img;
     size_t n;
     int st = render(s.port, &q, 0, &r, &img, &n);
     CHECK(st == 200, "render after 503s: %d", st);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     int rc = server_stop(&s, 30000 * g_scale);
     CHECK(rc == 0, "queue server exit status %d", rc);
 }
@@ -1658,7 +1287,7 @@ static void test_sigterm(void) {
     resp r;
     http_ex(s.port, "POST", "/api/volumes/phantom:tangent:64/load", NULL, NULL, 0, &r);
     CHECK(r.status == 200, "preload: %d", r.status);
-    resp_free(&r);
+    hc_resp_free(&r);
     enum { N = 3 };
     task t[N];
     memset(t, 0, sizeof t);
@@ -1675,16 +1304,16 @@ static void test_sigterm(void) {
     }
     /* Accepted = the server counts them as jobs (health "jobs"); bounded, and the renders take
      * far longer than this wait. */
-    double t0 = now_ms(), jobs = 0;
-    while (now_ms() - t0 < 5000 * g_scale) {
+    double t0 = hc_now_ms(), jobs = 0;
+    while (hc_now_ms() - t0 < 5000 * g_scale) {
         http_get(s.port, "/api/health", &r);
         jobs = js_numd(r.body, "jobs");
-        resp_free(&r);
+        hc_resp_free(&r);
         if (jobs >= N) break;
-        sleep_ms(10);
+        hc_sleep_ms(10);
     }
     CHECK(jobs >= N, "health jobs reached %g, not %d, before SIGTERM", jobs, N);
-    double t_term = now_ms();
+    double t_term = hc_now_ms();
     int rc = server_stop(&s, 60000 * g_scale);
     for (int i = 0; i < N; i++) {
         pthread_join(th[i], NULL);
@@ -1694,7 +1323,7 @@ static void test_sigterm(void) {
         task_free(&t[i]);
     }
     CHECK(rc == 0, "exit status after SIGTERM %d (-1: hung)", rc);
-    printf("sigterm: exited %.0f ms after the signal\n", now_ms() - t_term);
+    printf("sigterm: exited %.0f ms after the signal\n", hc_now_ms() - t_term);
 }
 
 /* ---- the catalog from the config, presets, histograms, load progress ---- */
@@ -1728,13 +1357,13 @@ static void server_refuses(const char *config, const char *want, const char *wha
         _exit(127);
     }
     int st = 0, done = 0;
-    double deadline = now_ms() + 20000 * g_scale;
-    while (pid > 0 && now_ms() < deadline) {
+    double deadline = hc_now_ms() + 20000 * g_scale;
+    while (pid > 0 && hc_now_ms() < deadline) {
         if (waitpid(pid, &st, WNOHANG) == pid) {
             done = 1;
             break;
         }
-        sleep_ms(20);
+        hc_sleep_ms(20);
     }
     if (pid > 0 && !done) {
         kill(pid, SIGKILL);
@@ -1799,14 +1428,14 @@ static void test_catalog(void) {
                   !js_type(r.body, "presets[2]"),
               "GET /api/presets: the two presets in name order, named, fields kept: %d %.500s",
               r.status, r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
 
         http_get(s.port, "/api/volumes/rawvol", &r);
         CHECK(r.status == 200 && js_bool(r.body, "loaded") == 0 &&
                   js_type(r.body, "load_progress.bytes_read") == 'n',
               "rawvol listed, not loaded, with load_progress: %d %.300s", r.status,
               r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
 
         /* Histogram: loads the volume; counts match a count made here. */
         int bins = 16;
@@ -1828,12 +1457,12 @@ static void test_catalog(void) {
         CHECK(ok && !js_type(r.body, "counts[16]"),
               "histogram of rawvol (16 bins over [%d, %d], counted here): %d %.600s", lo, hi,
               r.status, r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
         http_get(s.port, "/api/volumes/rawvol/histogram", &r);
         CHECK(r.status == 200 && js_numd(r.body, "bins") == 256 && js_type(r.body, "counts[255]") &&
                   js_numd(r.body, "samples") == n,
               "histogram default 256 bins: %d %.200s", r.status, r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
         const char *bad[] = {"bins=3", "bins=0", "bins=8192", "bins=16x", "bins=", "bins=-4"};
         for (int i = 0; i < 6; i++) {
             char path[128];
@@ -1841,12 +1470,12 @@ static void test_catalog(void) {
             http_get(s.port, path, &r);
             CHECK(r.status == 400 && is_error_json(&r, "bins"), "histogram %s: %d %.200s", bad[i],
                   r.status, r.body ? r.body : r.err);
-            resp_free(&r);
+            hc_resp_free(&r);
         }
         http_get(s.port, "/api/volumes/nosuch/histogram", &r);
         CHECK(r.status == 404 && is_error_json(&r, "volume"), "histogram of unknown: %d %.200s",
               r.status, r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
 
         /* Loaded now: the description's dims and spacing, every sample byte read. */
         http_get(s.port, "/api/volumes/rawvol", &r);
@@ -1860,7 +1489,7 @@ static void test_catalog(void) {
                   js_numd(r.body, "load_progress.fraction") == 1,
               "rawvol loaded as described, progress complete: %d %.400s", r.status,
               r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
         int rc = server_stop(&s, 30000 * g_scale);
         CHECK(rc == 0, "catalog server exit status %d", rc);
     }
@@ -1927,7 +1556,7 @@ static int tcp_connect_from(int port, const char *src, double deadline) {
         close(fd);
         return -1;
     }
-    if (wait_fd(fd, POLLOUT, deadline) != 1) {
+    if (hc_wait_fd(fd, POLLOUT, deadline) != 1) {
         close(fd);
         return -1;
     }
@@ -1937,12 +1566,12 @@ static int tcp_connect_from(int port, const char *src, double deadline) {
 /* Waits until the server closes fd (reads and drops what comes). Returns ms until the end of
  * stream or reset, or -1 when it stayed open until the deadline. */
 static double wait_closed(int fd, double deadline) {
-    double t0 = now_ms();
+    double t0 = hc_now_ms();
     char b[65536];
-    while (now_ms() < deadline) {
-        if (wait_fd(fd, POLLIN, deadline) != 1) break;
+    while (hc_now_ms() < deadline) {
+        if (hc_wait_fd(fd, POLLIN, deadline) != 1) break;
         ssize_t k = recv(fd, b, sizeof b, 0);
-        if (k == 0 || (k < 0 && errno != EAGAIN && errno != EINTR)) return now_ms() - t0;
+        if (k == 0 || (k < 0 && errno != EAGAIN && errno != EINTR)) return hc_now_ms() - t0;
     }
     return -1;
 }
@@ -1951,14 +1580,15 @@ static double wait_closed(int fd, double deadline) {
 static int send_request(int port, const char *method, const char *path, const char *extra,
                         const char *body) {
     char err[160], head[2048];
-    double deadline = now_ms() + 5000 * g_scale;
-    int fd = tcp_connect(port, deadline, err, sizeof err);
+    double deadline = hc_now_ms() + 5000 * g_scale;
+    int fd = hc_tcp_connect(port, deadline, err, sizeof err);
     if (fd < 0) return -1;
     size_t bl = body ? strlen(body) : 0;
     int hl = snprintf(head, sizeof head,
                       "%s %s HTTP/1.1\r\nHost: 127.0.0.1:%d\r\n%sContent-Length: %zu\r\n\r\n",
                       method, path, port, extra ? extra : "", bl);
-    if (send_all(fd, head, (size_t)hl, deadline) || (bl && send_all(fd, body, bl, deadline))) {
+    if (hc_send_all(fd, head, (size_t)hl, deadline) ||
+        (bl && hc_send_all(fd, body, bl, deadline))) {
         close(fd);
         return -1;
     }
@@ -1991,13 +1621,13 @@ static void test_limits(void) {
     int st = render(s.port, &small, 0, &r, &img, &n); /* loads the volume */
     CHECK(st == 200, "small render: %d", st);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     double usual = 1e9;
     for (int i = 0; i < 5; i++) {
         render(s.port, &small, 0, &r, &img, &n);
         if (r.ms < usual) usual = r.ms;
         free(img);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
 
     /* timeout_ms: a render past it stops and answers 504 with the stats so far. */
@@ -2013,14 +1643,14 @@ static void test_limits(void) {
           r.body ? r.body : r.err);
     printf("limits: timeout_ms 200 answered 504 after %.0f ms (%g of %d rays)\n", r.ms,
            js_numd(r.body, "stats.rays"), 1024 * 1024);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_post(s.port, "/api/render",
               "{\"volume\":\"phantom:tangent\",\"width\":8,\"height\":8,\"timeout_ms\":0,"
               "\"materials\":[{\"range\":[30,100],\"color\":[1,1,1],\"extinction\":0.02}]}",
               &r);
     CHECK(r.status == 400 && is_error_json(&r, "timeout_ms"), "timeout_ms 0: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* Frame memory: 1400 MiB holds one 8192² PNG (1 GiB of floats and its PNG) but not two;
      * 8192² raw as JSON (frame, raw, base64, body: ~4.7 GiB) can never fit. */
@@ -2032,7 +1662,7 @@ static void test_limits(void) {
     CHECK(r.status == 413 && is_error_json(&r, "width") && strstr(r.body, "MiB"),
           "8192² raw json over the frame budget: want 413 naming width, got %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* The worst request in flight: small renders still get their turn (one worker is kept
      * for the others), a second 8192² is refused for memory, and closing its connection
@@ -2040,16 +1670,16 @@ static void test_limits(void) {
     int big = send_request(s.port, "POST", "/api/render", "Content-Type: application/json\r\n",
                            WORST_JSON);
     CHECK(big >= 0, "sending the worst request");
-    double t0 = now_ms(), jobs = 0;
-    while (now_ms() - t0 < 5000 * g_scale) {
+    double t0 = hc_now_ms(), jobs = 0;
+    while (hc_now_ms() - t0 < 5000 * g_scale) {
         http_get(s.port, "/api/health", &r);
         jobs = js_numd(r.body, "jobs");
-        resp_free(&r);
+        hc_resp_free(&r);
         if (jobs >= 1) break;
-        sleep_ms(10);
+        hc_sleep_ms(10);
     }
     CHECK(jobs >= 1, "the worst request never started");
-    sleep_ms(300); /* into its tiles */
+    hc_sleep_ms(300); /* into its tiles */
     double worst_small = 0;
     int small_ok = 0;
     for (int i = 0; i < 10; i++) {
@@ -2057,11 +1687,11 @@ static void test_limits(void) {
         small_ok += st == 200 && image_looks_right(&small, img, n);
         if (r.ms > worst_small) worst_small = r.ms;
         free(img);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
     http_get(s.port, "/api/health", &r);
     double jobs_after = js_numd(r.body, "jobs");
-    resp_free(&r);
+    hc_resp_free(&r);
     CHECK(small_ok == 10 && jobs_after >= 1,
           "next to the worst request: %d of 10 small renders ok, it still running: %g", small_ok,
           jobs_after);
@@ -2072,25 +1702,25 @@ static void test_limits(void) {
               "\"materials\":[{\"range\":[30,100],\"color\":[1,1,1],\"extinction\":0.02}]}",
               &r);
     char ra[32];
-    CHECK(r.status == 503 && hdr(&r, "Retry-After", ra, sizeof ra) && is_error_json(&r, ""),
+    CHECK(r.status == 503 && hc_header(&r, "Retry-After", ra, sizeof ra) && is_error_json(&r, ""),
           "second 8192² while one is in flight: want 503 (frame memory), got %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     double c0 = stat_of(s.port, "renders.cancelled");
-    double t_close = now_ms();
+    double t_close = hc_now_ms();
     if (big >= 0) close(big);
     double c1 = c0;
-    while (now_ms() - t_close < 20000 * g_scale && c1 <= c0) {
-        sleep_ms(2);
+    while (hc_now_ms() - t_close < 20000 * g_scale && c1 <= c0) {
+        hc_sleep_ms(2);
         c1 = stat_of(s.port, "renders.cancelled");
     }
-    double cancel_ms = now_ms() - t_close;
+    double cancel_ms = hc_now_ms() - t_close;
     CHECK(c1 == c0 + 1, "the worst request was not cancelled after its client left (%g -> %g)", c0,
           c1);
     http_get(s.port, "/api/health", &r);
     CHECK(r.status == 200 && js_numd(r.body, "jobs") == 0, "jobs after the cancel: %.200s",
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     printf("limits: the worst request cancelled %.0f ms after its client closed\n", cancel_ms);
 
     /* A client that half-closes after its request still gets its answer (one interim
@@ -2103,13 +1733,13 @@ static void test_limits(void) {
     if (hf >= 0) {
         shutdown(hf, SHUT_WR);
         memset(&r, 0, sizeof r);
-        read_resp(hf, &r, now_ms() + 60000 * g_scale, 0);
+        hc_read_resp(hf, &r, hc_now_ms() + 60000 * g_scale, 0);
         close(hf);
         CHECK(r.status == 200 && r.len == 512u * 512 * 16 && r.interim >= 1,
               "half-closed client: want 200 with %u bytes after a 100, got %d, %zu bytes, %d "
               "interim %s",
               512u * 512 * 16, r.status, r.len, r.interim, r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
     int rc = server_stop(&s, 30000 * g_scale);
     CHECK(rc == 0, "limits server exit status %d", rc);
@@ -2137,20 +1767,20 @@ static void test_slow_clients(void) {
     if (server_start(&s, "slow", "2", g_tmp, extra) != 0) return;
     resp r;
     /* A header one byte at a time: cut at the request deadline, not kept alive by each byte. */
-    double deadline = now_ms() + 20000 * g_scale;
+    double deadline = hc_now_ms() + 20000 * g_scale;
     int fd = tcp_connect_from(s.port, NULL, deadline);
     const char *req = "GET /api/health HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: aaaaaaaaaaaaaaaa";
-    double t0 = now_ms(), closed_ms = -1;
-    for (size_t i = 0; fd >= 0 && i < strlen(req) && now_ms() < deadline; i++) {
+    double t0 = hc_now_ms(), closed_ms = -1;
+    for (size_t i = 0; fd >= 0 && i < strlen(req) && hc_now_ms() < deadline; i++) {
         if (send(fd, req + i, 1, MSG_NOSIGNAL) != 1) {
-            closed_ms = now_ms() - t0;
+            closed_ms = hc_now_ms() - t0;
             break;
         }
-        sleep_ms(200);
+        hc_sleep_ms(200);
         char b;
         ssize_t k = recv(fd, &b, 1, MSG_DONTWAIT);
         if (k == 0 || (k < 0 && errno != EAGAIN)) {
-            closed_ms = now_ms() - t0;
+            closed_ms = hc_now_ms() - t0;
             break;
         }
     }
@@ -2163,8 +1793,8 @@ static void test_slow_clients(void) {
     if (fd >= 0) {
         const char *shortb = "POST /api/render HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: "
                              "application/json\r\nContent-Length: 100\r\n\r\n{\"volume\":";
-        send_all(fd, shortb, strlen(shortb), deadline);
-        double ms = wait_closed(fd, now_ms() + 10000 * g_scale);
+        hc_send_all(fd, shortb, strlen(shortb), deadline);
+        double ms = wait_closed(fd, hc_now_ms() + 10000 * g_scale);
         close(fd);
         CHECK(ms >= 0, "a body shorter than its Content-Length kept its connection open");
         printf("slow: a short body was cut after %.0f ms\n", ms);
@@ -2173,7 +1803,7 @@ static void test_slow_clients(void) {
     /* Per-address cap: 20 sockets from 127.0.0.2, at most 8 kept; 127.0.0.1 still served. */
     int fds[20], kept = 0;
     for (int i = 0; i < 20; i++) fds[i] = tcp_connect_from(s.port, "127.0.0.2", deadline);
-    sleep_ms(200);
+    hc_sleep_ms(200);
     for (int i = 0; i < 20; i++) {
         if (fds[i] < 0) continue;
         char b;
@@ -2183,7 +1813,7 @@ static void test_slow_clients(void) {
     http_get(s.port, "/api/health", &r);
     CHECK(r.status == 200, "health from 127.0.0.1 with 20 sockets open from 127.0.0.2: %d %s",
           r.status, r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     CHECK(kept <= 8, "%d of 20 sockets from one address kept open (cap 8)", kept);
     for (int i = 0; i < 20; i++)
         if (fds[i] >= 0) close(fds[i]);
@@ -2197,22 +1827,22 @@ static void test_slow_clients(void) {
     if (fd >= 0) {
         int small_buf = 4096;
         setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &small_buf, sizeof small_buf);
-        sleep_ms(3000 * g_scale);
+        hc_sleep_ms(3000 * g_scale);
         memset(&r, 0, sizeof r);
-        read_resp(fd, &r, now_ms() + 10000 * g_scale, 0);
+        hc_read_resp(fd, &r, hc_now_ms() + 10000 * g_scale, 0);
         close(fd);
         CHECK(r.status == 0 && strstr(r.err, "body"),
               "a reader that took nothing for 3 s got its whole answer (%d, %s)", r.status, r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
 
     /* A FIFO in the web directory: 404 at once, the HTTP thread not blocked. */
     http_get(s.port, "/fifo.html", &r);
     CHECK(r.status == 404, "FIFO under the web dir: %d %s", r.status, r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_get(s.port, "/api/health", &r);
     CHECK(r.status == 200, "health after the FIFO: %d %s", r.status, r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     int rc = server_stop(&s, 30000 * g_scale);
     CHECK(rc == 0, "slow-clients server exit status %d", rc);
     unlink(p);
@@ -2238,12 +1868,12 @@ static void test_who_may(void) {
     http_get(s.port, b, &r);
     CHECK(r.status == 400 && is_error_json(&r, "width"), "%%00 in width: %d %.200s", r.status,
           r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(s.port, "DELETE", "/api/volumes/small%00x",
             "Authorization: Bearer s3cret-token-0123456789\r\n", NULL, 0, &r);
     CHECK(r.status == 400 && is_error_json(&r, "volume"), "%%00 in a volume id: %d %.200s",
           r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     /* Host: loopback names, IP literals and the configured names only. */
     const struct {
         const char *host;
@@ -2256,50 +1886,51 @@ static void test_who_may(void) {
                  "GET /api/health HTTP/1.1\r\nHost: %s:%d\r\nConnection: close\r\n\r\n",
                  hosts[i].host, s.port);
         char err[160];
-        int fd = tcp_connect(s.port, now_ms() + 5000 * g_scale, err, sizeof err);
+        int fd = hc_tcp_connect(s.port, hc_now_ms() + 5000 * g_scale, err, sizeof err);
         memset(&r, 0, sizeof r);
         if (fd >= 0) {
-            send_all(fd, head, strlen(head), now_ms() + 5000 * g_scale);
-            read_resp(fd, &r, now_ms() + 10000 * g_scale, 0);
+            hc_send_all(fd, head, strlen(head), hc_now_ms() + 5000 * g_scale);
+            hc_read_resp(fd, &r, hc_now_ms() + 10000 * g_scale, 0);
             close(fd);
         }
         CHECK(r.status == hosts[i].status, "Host %s: want %d, got %d %.200s", hosts[i].host,
               hosts[i].status, r.status, r.body ? r.body : r.err);
-        resp_free(&r);
+        hc_resp_free(&r);
     }
     /* State-changing routes: the token, and no other origin; their preflight allows neither. */
     http_ex(s.port, "POST", "/api/volumes/small/load", NULL, NULL, 0, &r);
     char v[128];
-    CHECK(r.status == 401 && hdr(&r, "WWW-Authenticate", v, sizeof v) && is_error_json(&r, ""),
+    CHECK(r.status == 401 && hc_header(&r, "WWW-Authenticate", v, sizeof v) &&
+              is_error_json(&r, ""),
           "load without the token: %d %.200s", r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(s.port, "DELETE", "/api/volumes/small",
             "Authorization: Bearer s3cret-token-012345678X\r\n", NULL, 0, &r);
     CHECK(r.status == 401, "evict with a wrong token: %d", r.status);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(s.port, "POST", "/api/volumes/small/load",
             "Authorization: Bearer s3cret-token-0123456789\r\nOrigin: http://evil.example\r\n",
             NULL, 0, &r);
     CHECK(r.status == 403, "load with the token from another origin: %d", r.status);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(s.port, "POST", "/api/volumes/small/load",
             "Authorization: Bearer s3cret-token-0123456789\r\n", NULL, 0, &r);
     CHECK(r.status == 200 && js_bool(r.body, "loaded") == 1, "load with the token: %d %.200s",
           r.status, r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_ex(s.port, "OPTIONS", "/api/volumes/small",
             "Origin: http://evil.example\r\nAccess-Control-Request-Method: DELETE\r\n", NULL, 0,
             &r);
-    CHECK(r.status == 204 && hdr(&r, "Access-Control-Allow-Methods", v, sizeof v) &&
+    CHECK(r.status == 204 && hc_header(&r, "Access-Control-Allow-Methods", v, sizeof v) &&
               !strstr(v, "DELETE") && !strstr(v, "POST"),
           "preflight of DELETE allows it: %d \"%s\"", r.status, v);
-    resp_free(&r);
+    hc_resp_free(&r);
     /* No server paths: sources are names in the data directory, load errors too. */
     http_get(s.port, "/api/volumes", &r);
     CHECK(r.status == 200 && !strstr(r.body, g_tmp) &&
               js_str_is(js_find_id(r.body, "volumes", "small"), "source", "small.nrrd"),
           "/api/volumes shows a server path: %.300s", r.body ? r.body : r.err);
-    resp_free(&r);
+    hc_resp_free(&r);
     int rc = server_stop(&s, 30000 * g_scale);
     CHECK(rc == 0, "token server exit status %d", rc);
 }
@@ -2338,21 +1969,21 @@ static void test_faults(void) {
           "a load without memory: want 500 naming the volume, got %d %.200s", st,
           r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     st = render(s.port, &q1, 0, &r, &img, &in);
     CHECK(st == 500 && is_error_json(&r, "") && strstr(r.body, "out of memory"),
           "job setup without memory: want 500, got %d %.200s", st, r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     st = render(s.port, &q1, 0, &r, &img, &in);
     CHECK(st == 500 && is_error_json(&r, NULL), "encoding without memory: want 500, got %d %.200s",
           st, r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     st = render(s.port, &q1, 0, &r, &img, &in);
     CHECK(st == 200 && image_looks_right(&q1, img, in), "the same render after the faults: %d", st);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* Truncated while it loads (the load waits 400 ms before reading): 500 naming the volume,
      * no path. */
@@ -2363,7 +1994,7 @@ static void test_faults(void) {
     t.q = qt;
     pthread_t th;
     pthread_create(&th, NULL, task_main, &t);
-    sleep_ms(150);
+    hc_sleep_ms(150);
     snprintf(q, sizeof q, "%s/trunc.nrrd", dir);
     CHECK(truncate(q, 80) == 0, "truncate: %s", strerror(errno));
     pthread_join(th, NULL);
@@ -2377,7 +2008,7 @@ static void test_faults(void) {
     t.q = qt;
     t.q.volume = "swap";
     pthread_create(&th, NULL, task_main, &t);
-    sleep_ms(150);
+    hc_sleep_ms(150);
     snprintf(p, sizeof p, "%s/other.nrrd", dir);
     snprintf(q, sizeof q, "%s/swap.nrrd", dir);
     CHECK(rename(p, q) == 0, "rename: %s", strerror(errno));
@@ -2396,14 +2027,14 @@ static void test_faults(void) {
     CHECK(st == 500 && is_error_json(&r, "volume") && !strstr(r.body, g_tmp),
           "a volume whose directory is gone: %d %.300s", st, r.body ? r.body : r.err);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
     http_get(s.port, "/api/volumes", &r);
     CHECK(r.status == 200, "/api/volumes with the data dir gone: %d", r.status);
-    resp_free(&r);
+    hc_resp_free(&r);
     st = render(s.port, &q1, 0, &r, &img, &in);
     CHECK(st == 200, "a phantom with the data dir gone: %d", st);
     free(img);
-    resp_free(&r);
+    hc_resp_free(&r);
 
     /* SIGTERM during a load: a graceful stop lets the load and its render finish (within
      * shutdown_timeout_s), the client gets its image, the server exits 0. */
@@ -2412,10 +2043,10 @@ static void test_faults(void) {
     t.q = q1;
     t.q.volume = "phantom:ml:40";
     pthread_create(&th, NULL, task_main, &t);
-    sleep_ms(150);
-    double t_term = now_ms();
+    hc_sleep_ms(150);
+    double t_term = hc_now_ms();
     int rc = server_stop(&s, 30000 * g_scale);
-    double exit_ms = now_ms() - t_term;
+    double exit_ms = hc_now_ms() - t_term;
     pthread_join(th, NULL);
     CHECK(rc == 0 && t.r.status == 200 && image_looks_right(&t.q, t.img, t.n),
           "SIGTERM during a load: exit %d, the client got %d %.200s", rc, t.r.status,
@@ -2436,7 +2067,7 @@ static void test_sigterm_busy(void) {
     if (server_start(&s, "sigterm20", "2", g_tmp, extra) != 0) return;
     resp r;
     http_ex(s.port, "POST", "/api/volumes/phantom:tangent/load", NULL, NULL, 0, &r);
-    resp_free(&r);
+    hc_resp_free(&r);
     enum { N = 20 };
     task *t = calloc(N, sizeof *t);
     pthread_t th[N];
@@ -2457,17 +2088,17 @@ static void test_sigterm_busy(void) {
         t[i].port = s.port;
         pthread_create(&th[i], NULL, task_main, &t[i]);
     }
-    double t0 = now_ms(), jobs = 0;
-    while (now_ms() - t0 < 10000 * g_scale && jobs < N) {
+    double t0 = hc_now_ms(), jobs = 0;
+    while (hc_now_ms() - t0 < 10000 * g_scale && jobs < N) {
         http_get(s.port, "/api/health", &r);
         jobs = js_numd(r.body, "jobs");
-        resp_free(&r);
-        sleep_ms(10);
+        hc_resp_free(&r);
+        hc_sleep_ms(10);
     }
     CHECK(jobs >= N, "health jobs reached %g of %d before SIGTERM", jobs, N);
-    double t_term = now_ms();
+    double t_term = hc_now_ms();
     int rc = server_stop(&s, 60000 * g_scale);
-    double exit_ms = now_ms() - t_term;
+    double exit_ms = hc_now_ms() - t_term;
     int n200 = 0, n503 = 0;
     for (int i = 0; i < N; i++) {
         pthread_join(th[i], NULL);
@@ -2516,7 +2147,7 @@ int main(void) {
     if (getenv("COHRAY_BIN") && *getenv("COHRAY_BIN")) g_bin = getenv("COHRAY_BIN");
     if (getenv("COHRAY_SANITIZED")) g_scale = 4;
     g_http_timeout_ms *= g_scale;
-    double t_start = now_ms();
+    double t_start = hc_now_ms();
     char exe[512];
     snprintf(exe, sizeof exe, "%s/cohray-server", g_bin);
     if (access(exe, X_OK) != 0) {
@@ -2532,10 +2163,10 @@ int main(void) {
     {
         const char *h = "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 16 16 16\nencoding: raw\n\n";
         buf b = {0};
-        buf_add(&b, h, strlen(h));
+        hc_buf_add(&b, h, strlen(h));
         for (int i = 0; i < 4096; i++) {
             unsigned char v = (unsigned char)(10 + i * 7 % 191);
-            buf_add(&b, &v, 1);
+            hc_buf_add(&b, &v, 1);
         }
         char p[320];
         snprintf(p, sizeof p, "%s/small.nrrd", g_tmp);
@@ -2558,11 +2189,11 @@ int main(void) {
                      {"single load", test_single_load},
                      {"disconnect", test_disconnect}};
         for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++) {
-            double t0 = now_ms();
+            double t0 = hc_now_ms();
             int f0 = check_fail;
             tests[i].fn(s.port);
             printf("%-16s %s (%.1f s)\n", tests[i].name, check_fail > f0 ? "FAILED" : "ok",
-                   (now_ms() - t0) / 1000);
+                   (hc_now_ms() - t0) / 1000);
         }
         int rc = server_stop(&s, 30000 * g_scale);
         CHECK(rc == 0, "main server exit status %d (-1: hung after SIGTERM)", rc);
@@ -2580,16 +2211,16 @@ int main(void) {
                {"faults", test_faults},
                {"sigterm busy", test_sigterm_busy}};
     for (size_t i = 0; i < sizeof own / sizeof own[0]; i++) {
-        double t0 = now_ms();
+        double t0 = hc_now_ms();
         int f0 = check_fail;
         own[i].fn();
         printf("%-16s %s (%.1f s)\n", own[i].name, check_fail > f0 ? "FAILED" : "ok",
-               (now_ms() - t0) / 1000);
+               (hc_now_ms() - t0) / 1000);
     }
     CHECK(g_responses > 0 && g_cors_missing == 0,
           "%d of %d responses lack Access-Control-Allow-Origin: * (first: %s)", g_cors_missing,
           g_responses, g_cors_first);
-    printf("test_server: %.1f s\n", (now_ms() - t_start) / 1000);
+    printf("test_server: %.1f s\n", (hc_now_ms() - t_start) / 1000);
     if (check_fail) dump_logs();
     rm_tmp();
     return CHECK_DONE();
