@@ -56,7 +56,7 @@ static int has_control(const char *s) {
 /* s shown safely in a message or field: control bytes as '?', at most 40 bytes. */
 static void shown(char out[48], const char *s) {
     size_t i = 0;
-    for (; s[i] && i < 40; i++) out[i] = (unsigned char)s[i] < 0x20 || s[i] == 0x7f ? '?' : s[i];
+    for (; i < 40 && s[i]; i++) out[i] = (unsigned char)s[i] < 0x20 || s[i] == 0x7f ? '?' : s[i];
     out[i] = '\0';
 }
 

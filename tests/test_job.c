@@ -93,6 +93,54 @@ int main(void) {
         job_destroy(&j);
         pool_free(p);
     }
+    /* Tiles sized by cost: small frames keep their rows; the worst fixed request (8192 wide,
+     * the smallest step) gets one row per tile and is heavy; a deadline-style cancel from a
+     * shared flag stops a running job inside its tiles. */
+    {
+        char body[1024], field[64];
+        proto_request r;
+        snprintf(body, sizeof body, REQ, "orthographic", "coherent", 8);
+        CHECK(proto_request_parse(body, strlen(body), &r, err, field) == 0, "%s", err);
+        CHECK(job_tile_rows(v, &r, 8) == 8, "coherent 96 wide: %d rows", job_tile_rows(v, &r, 8));
+        r.width = 8192;
+        r.height = 8192;
+        r.opt.algorithm = RC_FIXED;
+        r.opt.step = 0.0005;
+        CHECK(job_tile_rows(v, &r, 8) == 1, "fixed 8192 wide at step 0.0005: %d rows",
+              job_tile_rows(v, &r, 8));
+        r.opt.algorithm = RC_REFERENCE;
+        int ref_rows = job_tile_rows(v, &r, 8);
+        CHECK(ref_rows >= 1 && ref_rows < 8, "reference 8192 wide: %d rows", ref_rows);
+        r.tile_rows = 3;
+        r.width = 16;
+        r.height = 2;
+        CHECK(job_tile_rows(v, &r, 8) == 2, "rows capped by the height: %d",
+              job_tile_rows(v, &r, 8));
+
+        snprintf(body, sizeof body, REQ, "perspective", "reference", 1);
+        CHECK(proto_request_parse(body, strlen(body), &r, err, field) == 0, "%s", err);
+        pool *p = pool_new(2, 0, err);
+        job j;
+        atomic_int flag;
+        atomic_init(&flag, 0);
+        CHECK(job_init(&j, v, &r, 8, 2, NULL, err) == CR_OK, "%s", err);
+        job_share_cancel(&j, &flag);
+        CHECK(job_start(&j, p, NULL, NULL) == 0, "start");
+        atomic_store(&flag, 1);
+        CHECK(job_wait(&j, 10) == 1, "a job cancelled through its shared flag did not finish");
+        CHECK(atomic_load(&j.tiles_done) + atomic_load(&j.tiles_skipped) == j.ntiles &&
+                  atomic_load(&j.tiles_skipped) > 0,
+              "shared cancel: done %d + skipped %d of %d", atomic_load(&j.tiles_done),
+              atomic_load(&j.tiles_skipped), j.ntiles);
+        job_destroy(&j);
+        /* A request valid on its own but not for the volume is CR_EINVAL. */
+        r.opt.algorithm = RC_FIXED;
+        r.opt.step = 1e-9;
+        CHECK(job_init(&j, v, &r, 8, 2, NULL, err) == CR_EINVAL && strstr(err, "step"),
+              "too small a step: %s", err);
+        job_destroy(&j);
+        pool_free(p);
+    }
     vol_free(v);
     return CHECK_DONE();
 }

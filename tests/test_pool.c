@@ -1,6 +1,7 @@
 /* test_pool.c - server/pool: every task runs exactly once on a valid worker, done runs once
  * after the last task, small jobs are not starved by large ones, cancel (from outside and from
- * inside a task), the max_jobs limit and pool_free with jobs still queued. Waits use condvars
+ * inside a task), the max_jobs limit, pool_free with jobs still queued, and heavy jobs holding at
+ * most threads - 1 workers so a light one runs beside them. Waits use condvars
  * with a deadline, so a pool bug fails a check instead of hanging the test run. */
 #include "../server/pool.h"
 
@@ -701,6 +702,83 @@ static void test_new(void) {
     pool_free(p);
 }
 
+/* ---- heavy jobs leave a worker free; jobs share by time ---- */
+
+typedef struct heavy_job {
+    pool_job job;
+    atomic_int *running, *peak; /* heavy tasks running now, and the most at once */
+    latch *dl;
+} heavy_job;
+
+static void heavy_task(void *arg, int task, int w) {
+    (void)task;
+    (void)w;
+    heavy_job *h = arg;
+    int now = atomic_fetch_add(h->running, 1) + 1;
+    int pk = atomic_load(h->peak);
+    while (now > pk && !atomic_compare_exchange_weak(h->peak, &pk, now)) {
+    }
+    sleep_us(20000);
+    atomic_fetch_sub(h->running, 1);
+}
+static void heavy_done(void *arg) {
+    latch_add(((heavy_job *)arg)->dl);
+}
+
+typedef struct light_job {
+    pool_job job;
+    atomic_int *heavy_running;
+    atomic_int ran_beside; /* tasks that ran while heavy ones held threads - 1 workers */
+    latch *dl;
+} light_job;
+
+static void light_task(void *arg, int task, int w) {
+    (void)task;
+    (void)w;
+    light_job *l = arg;
+    if (atomic_load(l->heavy_running) > 0) atomic_fetch_add(&l->ran_beside, 1);
+    sleep_us(1000);
+}
+static void light_done(void *arg) {
+    latch_add(((light_job *)arg)->dl);
+}
+
+static void test_heavy(void) {
+    const int threads[] = {1, 3};
+    for (int k = 0; k < 2; k++) {
+        char err[256] = "";
+        pool *p = pool_new(threads[k], 0, err);
+        CHECK(p != NULL, "pool_new: %s", err);
+        if (!p) continue;
+        atomic_int running, peak;
+        atomic_init(&running, 0);
+        atomic_init(&peak, 0);
+        latch dl;
+        latch_init(&dl);
+        heavy_job h[3];
+        for (int i = 0; i < 3; i++) {
+            h[i] = (heavy_job){.running = &running, .peak = &peak, .dl = &dl};
+            CHECK(pool_submit_flags(p, &h[i].job, 8, heavy_task, heavy_done, &h[i], POOL_HEAVY) ==
+                      0,
+                  "submit heavy");
+        }
+        light_job l = {.heavy_running = &running, .dl = &dl};
+        atomic_init(&l.ran_beside, 0);
+        sleep_us(5000);
+        CHECK(pool_submit(p, &l.job, 10, light_task, light_done, &l) == 0, "submit light");
+        CHECK(latch_wait(&dl, 4), "heavy and light jobs did not complete");
+        int cap = threads[k] > 1 ? threads[k] - 1 : 1;
+        CHECK(atomic_load(&peak) == cap, "threads %d: heavy tasks ran %d at once, want %d",
+              threads[k], atomic_load(&peak), cap);
+        /* With a worker kept free the light job runs beside the heavy ones, not after them. */
+        CHECK(threads[k] == 1 || atomic_load(&l.ran_beside) == 10,
+              "threads %d: %d of 10 light tasks ran beside the heavy ones", threads[k],
+              atomic_load(&l.ran_beside));
+        latch_destroy(&dl);
+        pool_free(p);
+    }
+}
+
 int main(void) {
     double t0 = now_s();
     test_new();
@@ -714,6 +792,7 @@ int main(void) {
     test_cancel_race();
     test_max_jobs();
     test_free_queued();
+    test_heavy();
     printf("test_pool: %.2f s\n", now_s() - t0);
     return CHECK_DONE();
 }
