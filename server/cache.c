@@ -32,6 +32,7 @@
 #include "../core/load.h"
 #include "../core/sample_io.h"
 #include "../core/phantom.h"
+#include "clock.h"
 #include "fault.h"
 
 #define PH_PREFIX  "phantom:"
@@ -100,12 +101,6 @@ static void set_err(char *err, const char *fmt, ...) {
     va_start(ap, fmt);
     vsnprintf(err, 256, fmt, ap);
     va_end(ap);
-}
-
-static double now_ms(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
 }
 
 /* Samples plus the two brick arrays. Saturates at SIZE_MAX instead of wrapping, which only
@@ -410,7 +405,7 @@ static void load_task(void *arg, int task, int worker) {
     (void)worker;
     entry *e = arg;
     /* e->source never changes once the entry is in the catalog, so it is read unlocked. */
-    double t0 = now_ms();
+    double t0 = clk_now();
     e->result_err[0] = '\0';
     vol_progress_reset(&e->progress);
     vol_load_opts o = {.progress = &e->progress, .raw = e->has_raw ? &e->raw : NULL};
@@ -419,7 +414,7 @@ static void load_task(void *arg, int task, int worker) {
     fault_begin(FAULT_LOAD);
     e->result = vol_load(e->source, &o, e->result_err);
     fault_end();
-    e->result_ms = now_ms() - t0;
+    e->result_ms = (clk_now() - t0) * 1e3;
     if (!e->result && !e->result_err[0])
         snprintf(e->result_err, sizeof e->result_err, "%.200s: load failed", e->source);
 }

@@ -17,6 +17,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "clock.h"
+
 /* Histogram: bucket b (0..NBUCKETS-1) holds [LAT_MIN * 2^(b/16), LAT_MIN * 2^((b+1)/16)) ms;
  * hist[0] is below LAT_MIN (and 0), hist[NBUCKETS + 1] at or above LAT_MIN * 2^OCTAVES. */
 #define PER_OCTAVE 16
@@ -39,12 +41,6 @@ struct metrics {
     rc_stats totals;
 };
 
-static double now_s(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 metrics *metrics_new(void) {
     metrics *m = calloc(1, sizeof *m);
     if (!m) return NULL;
@@ -52,7 +48,7 @@ metrics *metrics_new(void) {
         free(m);
         return NULL;
     }
-    m->t0 = now_s();
+    m->t0 = clk_now();
     return m;
 }
 
@@ -148,7 +144,7 @@ static double percentile(const metrics *m, double q) {
 void metrics_get(metrics *m, metrics_snapshot *out) {
     memset(out, 0, sizeof *out);
     if (!m) return;
-    double t = now_s();
+    double t = clk_now();
     pthread_mutex_lock(&m->mu);
     out->uptime_s = t > m->t0 ? t - m->t0 : 0;
     out->requests = m->requests;
