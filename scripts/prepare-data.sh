@@ -5,15 +5,22 @@
 # The CT head of invesalius-examples: Cranium.inv3 is a gzip tar holding main.plist (shape,
 # spacing, dtype) and matrix.dat (raw int16 little-endian samples in Hounsfield units, x
 # fastest). It is unpacked once and described by a detached NRRD header (ct-head.nhdr) that
-# teem reads. Idempotent: does nothing when the header is already there.
+# teem reads. Idempotent: does nothing when the header is already there. Every file is written
+# under a hidden temporary name in DIR and renamed into place once whole, so a disk that fills up
+# (or a write that fails) leaves no partial file for the next run to take as done.
 set -eu
 DIR=${1:-data}
 INV=/usr/share/doc/invesalius-examples/examples/Cranium.inv3
 MRI=/usr/share/mricron/templates/ch2.nii.gz
 mkdir -p "$DIR"
 sh "$(dirname "$0")/deps.sh" invesalius-examples mricron-data
+# put SRC NAME: copies SRC into DIR/NAME through a temporary file (removed if the copy fails).
+put() {
+    cp "$1" "$DIR/.$2.tmp" || { rm -f "$DIR/.$2.tmp"; echo "prepare-data: cannot write $DIR/$2" >&2; exit 1; }
+    mv "$DIR/.$2.tmp" "$DIR/$2"
+}
 if [ ! -f "$DIR/mri-head.nii.gz" ]; then
-    cp "$MRI" "$DIR/mri-head.nii.gz"
+    put "$MRI" mri-head.nii.gz
     echo "prepare-data: wrote $DIR/mri-head.nii.gz (from mricron-data)"
 fi
 [ -f "$DIR/ct-head.nhdr" ] && [ -f "$DIR/ct-head.raw" ] && exit 0
@@ -38,8 +45,8 @@ sx=$1; sy=$2; sz=$3
 [ "$dtype" = int16 ] || { echo "prepare-data: unexpected dtype '$dtype'" >&2; exit 1; }
 bytes=$(wc -c < "$matrix")
 [ "$bytes" -eq $((nx * ny * nz * 2)) ] || { echo "prepare-data: matrix.dat has $bytes bytes, want $((nx * ny * nz * 2))" >&2; exit 1; }
-cp "$matrix" "$DIR/ct-head.raw"
-cat > "$DIR/ct-head.nhdr" <<H
+put "$matrix" ct-head.raw
+cat > "$T/ct-head.nhdr" <<H
 NRRD0004
 # CT head from Debian's invesalius-examples (Cranium.inv3), Hounsfield units
 type: int16
@@ -50,4 +57,5 @@ endian: little
 encoding: raw
 data file: ct-head.raw
 H
+put "$T/ct-head.nhdr" ct-head.nhdr
 echo "prepare-data: wrote $DIR/ct-head.nhdr ($nx x $ny x $nz int16, spacing $sx $sy $sz)"
