@@ -241,12 +241,13 @@ void http_on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
     c->ct = NULL;                   /* the connection's, gone with it */
     struct MHD_Response *resp = c->resp;
     c->resp = NULL;
-    int left = --c->refs;
-    pthread_mutex_unlock(&s->mu);
-    /* Nobody to answer: a render still running stops. */
+    /* Nobody to answer: a render still running stops. (Before our reference goes: once it is
+     * gone the asynchronous side may free c.) */
     int none = CR_OK;
     atomic_compare_exchange_strong(&c->why, &none, CR_ECANCELED);
     atomic_store(&c->cancel, 1);
+    int left = --c->refs;
+    pthread_mutex_unlock(&s->mu);
     if (resp) MHD_destroy_response(resp);
     atomic_fetch_sub(&s->active, 1);
     if (left == 0) http_ctx_free(c);
