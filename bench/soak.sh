@@ -111,15 +111,17 @@ grep -q '^soak-identical: \([0-9]*\) of \1$' "$OUT/wrk.txt" || { say "soak: some
 # ---- 3: the disconnect storm ----
 c0=$(stat_num cancelled)
 d0=$(stat_num completed)
+: >"$OUT/storm.txt"
 for b in $(seq 1 10); do
     pids=""
     for i in $(seq 1 50); do
-        curl -s -o /dev/null --max-time 0.1 -H 'Content-Type: application/json' -d "$SLOW" \
-            "$URL/api/render" &
+        curl -s -o /dev/null -w '%{size_upload}\n' --max-time 0.1 -H 'Content-Type: application/json' \
+            -d "$SLOW" "$URL/api/render" >>"$OUT/storm.txt" &
         pids="$pids $!"
     done
     wait $pids
 done
+sent=$(grep -c -v '^0$' "$OUT/storm.txt")
 t_last=$(date +%s%N)
 idle_ms=-1
 prev=$(cpu_ticks)
@@ -135,7 +137,7 @@ done
 sleep 0.3
 c1=$(stat_num cancelled)
 d1=$(stat_num completed)
-say "storm: 500 requests dropped after 0.1 s: $((${c1%.*} - ${c0%.*})) renders cancelled, $((${d1%.*} - ${d0%.*})) completed (the rest never reached the server whole), CPU idle $idle_ms ms after the last client left"
+say "storm: 500 requests dropped after 0.1 s, $sent of them sent whole before their client left: $((${c1%.*} - ${c0%.*})) renders cancelled, $((${d1%.*} - ${d0%.*})) completed, CPU idle $idle_ms ms after the last client left"
 kill -TERM $PID
 t0=$(date +%s%N)
 wait $PID
