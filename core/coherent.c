@@ -17,27 +17,216 @@
 #include <math.h>
 #include <string.h>
 
+#include "optics.h"
 #include "render_internal.h"
 #include "split.h"
+#include "tf.h"
+
+/* Where a cell segment starts: the cell and the ray parameter at its entry. */
+typedef struct cell_at {
+    int c[3];
+    double t;
+} cell_at;
+
+/* ---- varying pieces ----
+ *
+ * A piece of a cell segment lies in one slot, where the colour and opacity are smooth functions
+ * of the value (a transfer function is linear in it there), but they vary along the ray: with
+ * the value (a ramp), the gradient (shading, gradient opacity), or both. It is integrated by
+ * 3-point Gauss-Legendre on parts of optical depth at most PIECE_TAU (and, with shading or
+ * gradient opacity, at most PIECE_LEN world units long and refined adaptively, see adapt()): the part's optical depth from the nodes' extinctions, the
+ * attenuation up to each node from the quadratic through them, and the emitted light
+ * sum_j W_j c_j w_j e^(-tau_j). The integrand is smooth, so the error falls as the part's size
+ * to the sixth power; the bounds below keep a pixel's error far below 1/255 (tests/test_modes.c
+ * holds it against the reference's fine quadrature). */
+#define PIECE_TAU 0.25
+#define PIECE_LEN 1.0
+
+static const double GL_U[3] = {0.1127016653792583, 0.5, 0.8872983346207417};
+static const double GL_W[3] = {5.0 / 18, 8.0 / 18, 5.0 / 18};
+/* GL_M[j][i]: the integral from 0 to GL_U[j] of the Lagrange basis of node i. */
+static const double GL_M[3][3] = {{0.13888888888888887, -0.03597666752493888, 0.009789444015308322},
+                                  {0.3002631949808645, 0.22222222222222227, -0.022485417203086805},
+                                  {0.26798833376246933, 0.4804211119693833, 0.13888888888888906}};
+
+/* The cell's corner gradients, from the scratch when the last piece was in the same cell. */
+static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
+    rc_scratch *s = x->scratch;
+    if (s->gvol != x->f->v || s->gc[0] != ca->c[0] || s->gc[1] != ca->c[1] ||
+        s->gc[2] != ca->c[2]) {
+        optics_cell_gradients(x->f->v, ca->c, s->G);
+        s->gvol = x->f->v;
+        memcpy(s->gc, ca->c, sizeof s->gc);
+    }
+    return (const double(*)[3])s->G;
+}
+
+/* Colour (shaded) and extinction at parameter s of the cell segment. */
+static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double s,
+                       const double (*G)[3], float rgb[3], double *w) {
+    const rc_frame *f = x->f;
+    double v = split_eval(q, s), g[3], gf = 1;
+    if (G) {
+        const walk_ray *r = x->r;
+        double p[3];
+        for (int a = 0; a < 3; a++) {
+            p[a] = r->p0[a] + (ca->t + s) * r->v[a] - ca->c[a];
+            p[a] = p[a] < 0 ? 0 : p[a] > 1 ? 1 : p[a];
+        }
+        optics_gradient(G, p, g);
+        if (f->mats.ngrad) gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
+    }
+    optics_at(&f->mats, k, v, gf, rgb, w, NULL, f->wtab);
+    if (f->opt.shading.on) {
+        double l[3] = {-x->dir[0], -x->dir[1], -x->dir[2]};
+        optics_shade(&f->opt.shading, g, l, rgb, rgb);
+    }
+}
+
+/* 3-point Gauss-Legendre on the part [a, a + h]: its optical depth and emitted light. */
+typedef struct part_sum {
+    double tau, e[3];
+} part_sum;
+
+static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
+                    const double (*G)[3]) {
+    float c[3][3];
+    double w[3];
+    for (int j = 0; j < 3; j++) piece_node(x, ca, k, q, a + GL_U[j] * h, G, c[j], &w[j]);
+    part_sum p = {h * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]), {0, 0, 0}};
+    for (int j = 0; j < 3; j++) {
+        double tj = h * (GL_M[j][0] * w[0] + GL_M[j][1] * w[1] + GL_M[j][2] * w[2]);
+        double kj = h * GL_W[j] * w[j] * exp(-tj);
+        p.e[0] += kj * c[j][0], p.e[1] += kj * c[j][1], p.e[2] += kj * c[j][2];
+    }
+    return p;
+}
+
+/* Shaded or gradient-weighted parts: the shaded colour and the gradient factor are not smooth
+ * everywhere (|n.l| at silhouettes, the clamp at 1, the factor's kinks, the normal where the
+ * gradient vanishes), so a part is checked against its two halves and split while they
+ * disagree by more than PIECE_ADAPT_TOL (in optical depth and in light; the halves' sum, the
+ * more accurate, is what is kept), to PIECE_DEPTH levels. The light's tolerance is divided by
+ * the transmittance in front of the part (at least 1/64 of it): what the part adds reaches the
+ * pixel times that. */
+#define PIECE_ADAPT_TOL 2e-4
+#define PIECE_DEPTH     8
+#define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
+#define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule */
+
+static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
+                 const double (*G)[3], part_sum whole, int depth) {
+    part_sum l = gl3(x, ca, k, q, a, h / 2, G), r = gl3(x, ca, k, q, a + h / 2, h / 2, G);
+    double tl = exp(-l.tau), de = 0, T = x->I->T > 1.0 / 64 ? x->I->T : 1.0 / 64;
+    for (int c = 0; c < 3; c++) {
+        double d = fabs(l.e[c] + tl * r.e[c] - whole.e[c]);
+        de = d > de ? d : de;
+    }
+    int ok = fabs(l.tau + r.tau - whole.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
+    if (depth >= PIECE_DEPTH || ok)
+        return integ_part(x->I, l.tau, l.e) || integ_part(x->I, r.tau, r.e);
+    return adapt(x, ca, k, q, a, h / 2, G, l, depth + 1) ||
+           adapt(x, ca, k, q, a + h / 2, h / 2, G, r, depth + 1);
+}
+
+/* 1 when n.l keeps one sign, clear of zero, on [a, a + h] of the cell segment: gl is the cubic
+ * of g(s).l along it (the trilinear interpolant of the corners' g.l), shifted to the part and
+ * bounded by its Bernstein hull. The shaded colour is then smooth on the part (|n.l| has no
+ * kink, the normal no blow-up), and one Gauss-Legendre rule integrates it. */
+static int shade_smooth(const split_cubic *gl, double a, double h, double margin) {
+    double d0 = split_eval(gl, a), d1 = split_deriv(gl, a) * h;
+    double d2 = (gl->c2 + 3 * gl->c3 * a) * h * h, d3 = gl->c3 * h * h * h;
+    double b0 = d0, b1 = d0 + d1 / 3, b2 = d0 + (2 * d1 + d2) / 3, b3 = d0 + d1 + d2 + d3;
+    double lo = fmin(fmin(b0, b1), fmin(b2, b3)), hi = fmax(fmax(b0, b1), fmax(b2, b3));
+    return lo > margin || hi < -margin;
+}
+
+/* The varying piece [sa, sb] of a cell segment in slot k. Returns 1 when the ray terminated. */
+static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa, double sb) {
+    const rc_frame *f = x->f;
+    double L = sb - sa;
+    if (!(L > 0)) return 0;
+    const double(*G)[3] = f->opt.shading.on || f->mats.ngrad ? cell_gradients(x, ca) : NULL;
+    /* Shading alone (no gradient opacity, whose factor has kinks of its own): where n.l keeps
+     * its sign the parts need no checking. */
+    split_cubic gl = {0, 0, 0, 0};
+    double margin = 0;
+    int smooth_test = G && f->opt.shading.on && !f->mats.ngrad;
+    if (smooth_test) {
+        const walk_ray *r = x->r;
+        float dq[8];
+        double gmax = 0, p[3];
+        for (int c = 0; c < 8; c++) {
+            dq[c] = (float)-(G[c][0] * x->dir[0] + G[c][1] * x->dir[1] + G[c][2] * x->dir[2]);
+            double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
+            gmax = g2 > gmax ? g2 : gmax;
+        }
+        for (int a = 0; a < 3; a++) p[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
+        split_cubic_from_cell(dq, p, r->v, &gl);
+        margin = SHADE_MARGIN * sqrt(gmax);
+    }
+    part_sum p = gl3(x, ca, k, q, sa, L, G);
+    int n = 1;
+    /* Adaptive parts (G) start larger: adapt() splits them where the halves disagree. */
+    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
+    if (p.tau > tau_max) n = (int)ceil(p.tau / tau_max);
+    if (G && L > PIECE_LEN * n) n = (int)ceil(L / PIECE_LEN);
+    if (n > 4096) n = 4096; /* a bound on the work; tau per part is then tau / 4096 */
+    x->st->pieces++;
+    double h = L / n;
+    for (int part = 0; part < n; part++) {
+        double a = sa + part * h;
+        if (n > 1) p = gl3(x, ca, k, q, a, h, G);
+        if (!G) {
+            if (integ_part(x->I, p.tau, p.e)) return 1;
+        } else if (smooth_test && shade_smooth(&gl, a, h, margin)) {
+            /* Smooth, but the highlight's power varies fast: sub-parts of SMOOTH_LEN. */
+            int m = h > SMOOTH_LEN ? (int)ceil(h / SMOOTH_LEN) : 1;
+            for (int j = 0; j < m; j++) {
+                part_sum sp = m == 1 ? p : gl3(x, ca, k, q, a + j * h / m, h / m, G);
+                if (integ_part(x->I, sp.tau, sp.e)) return 1;
+            }
+        } else if (adapt(x, ca, k, q, a, h, G, p, 0)) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* The segment [sa, sb] of a cell segment in slot k, however its slot is integrated. */
+static int slot_segment(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa,
+                        double sb) {
+    switch (x->f->slot_kind[k]) {
+    case KIND_GAP:
+        return 0;
+    case KIND_FLAT:
+        return integ_add(x->I, x->f->mats.slot_mat[k], sb - sa);
+    default:
+        return piece(x, ca, k, q, sa, sb);
+    }
+}
 
 /* Integrates the segments of a split cell: slot `cur` up to s[0], then each split's new slot. */
-static int integrate_splits(ray_ctx *x, int cur, const double *s, const int *to, int n, double L) {
-    const mat_set *ms = &x->f->mats;
+static int integrate_splits(ray_ctx *x, const cell_at *ca, const split_cubic *q, int cur,
+                            const double *s, const int *to, int n, double L) {
     double prev = 0;
     for (int i = 0; i < n; i++) {
-        if (integ_add(x->I, ms->slot_mat[cur], s[i] - prev)) return 1;
+        if (slot_segment(x, ca, cur, q, prev, s[i])) return 1;
         cur = to[i];
         prev = s[i];
     }
-    return integ_add(x->I, ms->slot_mat[cur], L - prev);
+    return slot_segment(x, ca, cur, q, prev, L);
 }
 
-/* A complex cell, exact splitting. t: ray parameter at cell entry, L: length in the cell. */
-static int complex_exact(ray_ctx *x, uint64_t cell, const split_cubic *q, double t, double L) {
+/* A complex cell, exact splitting. ca: the cell and the ray parameter at its entry, L: length in
+ * the cell. */
+static int complex_exact(ray_ctx *x, uint64_t cell, const cell_at *ca, const split_cubic *q,
+                         double L) {
     const mat_set *ms = &x->f->mats;
+    double t = ca->t;
     split_plan plan;
     if (split_plan_make(q, L, ms, &plan) == 0)
-        return integ_add(x->I, ms->slot_mat[plan.slot_in], L); /* one material: rule 1, exact */
+        return slot_segment(x, ca, plan.slot_in, q, 0, L); /* one slot: rule 1, exact */
     double seeds[SPLIT_MAX], s[SPLIT_MAX];
     int to[SPLIT_MAX];
     const double *seed = NULL;
@@ -71,13 +260,15 @@ static int complex_exact(ray_ctx *x, uint64_t cell, const split_cubic *q, double
     }
     for (int i = 0; i < plan.n; i++)
         to[i] = plan.x[i].up ? plan.x[i].boundary + 1 : plan.x[i].boundary;
-    return integrate_splits(x, plan.slot_in, s, to, plan.n, L);
+    return integrate_splits(x, ca, q, plan.slot_in, s, to, plan.n, L);
 }
 
 /* A complex cell, the paper's bisection splitting, with its reuse: a neighbour's split point is
  * taken when the samples e/2 either side of it still show the same change of slot. */
-static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, double t, double L) {
+static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const split_cubic *q,
+                          double L) {
     const mat_set *ms = &x->f->mats;
+    double t = ca->t;
     double e = x->f->opt.bisect_tol, s[SPLIT_MAX];
     int to[SPLIT_MAX], slot_in, n = -1;
     coh_entry *c = x->f->opt.reuse ? coh_find(&x->scratch->coh, cell) : NULL;
@@ -114,7 +305,7 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
         c->n = (signed char)n;
         for (int i = 0; i < n; i++) c->code[i] = (short)to[i], c->t[i] = t + s[i];
     }
-    return integrate_splits(x, slot_in, s, to, n, L);
+    return integrate_splits(x, ca, q, slot_in, s, to, n, L);
 }
 
 /* ---- complex cells in batches ----
@@ -130,25 +321,30 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const split_cubic *q, doubl
 
 typedef struct batch {
     int nv, nc;
+    double depth; /* optical depth of the queued material segments (complex cells add >= 0) */
     int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
     double len[PENDING];
     /* Complex cells, by lane: */
-    size_t id[BATCH];         /* first sample */
+    size_t id[BATCH];          /* first sample */
     double t[BATCH], L[BATCH]; /* ray parameter at entry, length in the cell */
+    int32_t cell[3][BATCH];    /* its coordinates */
     /* The corners as loaded: integers (u8, u16, i16) as int32, f32 samples as their bits;
      * converted in the vector loop (a scalar int-to-double conversion per corner costs three
      * instructions, one of them only there to break a false dependency). */
     int32_t c[8][BATCH];
-    double p[3][BATCH];
     double q[4][BATCH];          /* the cubic's coefficients */
     double lo[BATCH], hi[BATCH]; /* its Bernstein hull, widened by the rounding margin */
+    int32_t klo[BATCH], khi[BATCH]; /* boundaries below lo and below hi: one slot if equal */
 } batch;
 
-/* The cubics (split_cubic_from_cell) and hulls (split_one_slot) of lanes [0, BATCH); lanes past
- * b->nc hold stale numbers, computed and ignored. */
-__attribute__((always_inline)) static inline void batch_lanes(batch *b, const double u[3],
+/* The cubics (split_cubic_from_cell), hulls and slots (split_one_slot) of lanes [0, BATCH) for
+ * the ray P(t) = p0 + t u (grid units); lanes past b->nc hold stale numbers, computed and
+ * ignored. */
+__attribute__((always_inline)) static inline void batch_lanes(batch *b, const walk_ray *r,
+                                                              const double *bd, int nb,
                                                               int corners_are_float) {
-    double X1 = u[0], Y1 = u[1], Z1 = u[2];
+    double X1 = r->v[0], Y1 = r->v[1], Z1 = r->v[2];
+    double P0 = r->p0[0], P1 = r->p0[1], P2 = r->p0[2];
     for (int i = 0; i < BATCH; i++) {
         double c[8];
         for (int k = 0; k < 8; k++) {
@@ -156,7 +352,10 @@ __attribute__((always_inline)) static inline void batch_lanes(batch *b, const do
             memcpy(&f, &b->c[k][i], sizeof f);
             c[k] = corners_are_float ? (double)f : (double)b->c[k][i];
         }
-        double X0 = b->p[0][i], Y0 = b->p[1][i], Z0 = b->p[2][i];
+        /* The entry point in cell-local coordinates. */
+        double t = b->t[i];
+        double X0 = P0 + t * X1 - b->cell[0][i], Y0 = P1 + t * Y1 - b->cell[1][i];
+        double Z0 = P2 + t * Z1 - b->cell[2][i];
         /* x lerps of the four edges (y, z), as polynomials in s */
         double d00 = c[1] - c[0], d10 = c[3] - c[2], d01 = c[5] - c[4], d11 = c[7] - c[6];
         double g000 = c[0] + d00 * X0, g001 = d00 * X1;
@@ -184,63 +383,110 @@ __attribute__((always_inline)) static inline void batch_lanes(batch *b, const do
         double margin = SPLIT_HULL_MARGIN * (fabs(b0) + (hi - lo) + 1);
         b->lo[i] = lo - margin;
         b->hi[i] = hi + margin;
+        b->klo[i] = b->khi[i] = 0;
     }
+    /* Boundaries below each end of the hull: boundary by boundary, lanes in the inner loop. */
+    for (int k = 0; k < nb; k++)
+        for (int i = 0; i < BATCH; i++) {
+            b->klo[i] += bd[k] < b->lo[i];
+            b->khi[i] += bd[k] < b->hi[i];
+        }
 }
 
 /* One kernel per vector width and corner kind, chosen by the frame (rc_frame.simd, from the
  * CPU at rc_frame_init). Plain dispatch, not target_clones: an ifunc resolver runs before the
  * sanitizers' runtimes are up and crashes the ASan and TSan builds. */
-#define BATCH_KERNEL(name, isa, is_float)                                                          \
-    __attribute__((target(isa), optimize("O3"), noinline)) static void name(batch *b,             \
-                                                                             const double u[3]) {  \
-        batch_lanes(b, u, is_float);                                                               \
+/* GCC vectorizes these loops at -O3 only; clang has no optimize attribute (it vectorizes them
+ * at its -O2). */
+#if defined(__clang__)
+#define KERNEL_ATTRS(...) __attribute__((__VA_ARGS__ noinline))
+#else
+#define KERNEL_ATTRS(...) __attribute__((__VA_ARGS__ optimize("O3"), noinline))
+#endif
+#define BATCH_KERNEL(name, is_float, ...)                                                          \
+    KERNEL_ATTRS(__VA_ARGS__) static void name(batch *b, const walk_ray *r, const double *bd,    \
+                                               int nb) {                                           \
+        batch_lanes(b, r, bd, nb, is_float);                                                       \
     }
-BATCH_KERNEL(batch_int_avx512, "avx512f", 0)
-BATCH_KERNEL(batch_f32_avx512, "avx512f", 1)
-BATCH_KERNEL(batch_int_avx2, "avx2", 0)
-BATCH_KERNEL(batch_f32_avx2, "avx2", 1)
-__attribute__((optimize("O3"), noinline)) static void batch_int_base(batch *b, const double u[3]) {
-    batch_lanes(b, u, 0);
-}
-__attribute__((optimize("O3"), noinline)) static void batch_f32_base(batch *b, const double u[3]) {
-    batch_lanes(b, u, 1);
-}
+BATCH_KERNEL(batch_int_avx512, 0, target("avx512f"), )
+BATCH_KERNEL(batch_f32_avx512, 1, target("avx512f"), )
+BATCH_KERNEL(batch_int_avx2, 0, target("avx2"), )
+BATCH_KERNEL(batch_f32_avx2, 1, target("avx2"), )
+BATCH_KERNEL(batch_int_base, 0, )
+BATCH_KERNEL(batch_f32_base, 1, )
 
-static void batch_cubics(const rc_frame *f, batch *b, const double u[3]) {
+static void batch_cubics(const rc_frame *f, batch *b, const walk_ray *r) {
     int fl = f->v->type == VOL_F32;
+    const double *bd = f->mats.bd;
+    int nb = f->mats.nb;
     switch (f->simd) {
     case RC_SIMD_AVX512:
-        (fl ? batch_f32_avx512 : batch_int_avx512)(b, u);
+        (fl ? batch_f32_avx512 : batch_int_avx512)(b, r, bd, nb);
         return;
     case RC_SIMD_AVX2:
-        (fl ? batch_f32_avx2 : batch_int_avx2)(b, u);
+        (fl ? batch_f32_avx2 : batch_int_avx2)(b, r, bd, nb);
         return;
     default:
-        (fl ? batch_f32_base : batch_int_base)(b, u);
+        (fl ? batch_f32_base : batch_int_base)(b, r, bd, nb);
+        return;
+    }
+}
+
+/* The corners of every queued cell, by lane, from its first sample's index: loaded at flush
+ * time, when the prefetches issued at push time have brought their rows in (a cell's corners
+ * lie in two rows of two slices: four cache lines a ray going across the volume rarely shares
+ * with its previous cell). One switch per batch. */
+#define LOAD_CORNERS(T)                                                                            \
+    do {                                                                                           \
+        for (int i = 0; i < b->nc; i++) {                                                          \
+            const T *s = (const T *)v->data + b->id[i];                                            \
+            b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1];                                \
+            b->c[2][i] = (int32_t)s[sy], b->c[3][i] = (int32_t)s[sy + 1];                          \
+            b->c[4][i] = (int32_t)s[sz], b->c[5][i] = (int32_t)s[sz + 1];                          \
+            b->c[6][i] = (int32_t)s[sz + sy], b->c[7][i] = (int32_t)s[sz + sy + 1];                \
+        }                                                                                          \
+    } while (0)
+
+static void load_corners(const vol *v, batch *b) {
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    switch (v->type) {
+    case VOL_U8:
+        LOAD_CORNERS(uint8_t);
+        return;
+    case VOL_U16:
+        LOAD_CORNERS(uint16_t);
+        return;
+    case VOL_I16:
+        LOAD_CORNERS(int16_t);
+        return;
+    default:
+        LOAD_CORNERS(uint32_t); /* the float bits */
         return;
     }
 }
 
 /* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
 static int complex_done(ray_ctx *x, batch *b, int i, double len) {
-    const mat_set *ms = &x->f->mats;
-    int k = 0;
-    while (k < ms->nb && ms->bd[k] < b->lo[i]) k++;
-    if (k == ms->nb || ms->bd[k] >= b->hi[i]) return integ_add(x->I, ms->slot_mat[k], len);
     split_cubic q = {b->q[0][i], b->q[1][i], b->q[2][i], b->q[3][i]};
-    return complex_exact(x, b->id[i], &q, b->t[i], len);
+    cell_at ca = {{b->cell[0][i], b->cell[1][i], b->cell[2][i]}, b->t[i]};
+    if (b->klo[i] == b->khi[i]) return slot_segment(x, &ca, b->klo[i], &q, 0, len);
+    return complex_exact(x, b->id[i], &ca, &q, len);
 }
 
 /* Computes the batch and integrates its segments in order; empties it. Returns 1 when the ray
  * terminated. */
 static int batch_flush(ray_ctx *x, batch *b) {
     int stop = 0;
-    if (b->nc) batch_cubics(x->f, b, x->r->v);
+    if (b->nc) {
+        load_corners(x->f->v, b);
+        batch_cubics(x->f, b, x->r);
+    }
     for (int v = 0; v < b->nv && !stop; v++) {
         int w = b->what[v];
         stop = w >= 0 ? integ_add(x->I, w, b->len[v]) : complex_done(x, b, -1 - w, b->len[v]);
     }
     b->nv = b->nc = 0;
+    b->depth = 0;
     return stop;
 }
 
@@ -249,18 +495,10 @@ static inline int batch_segment(ray_ctx *x, batch *b, int m, double len) {
     if (b->nc == 0) return integ_add(x->I, m, len);
     b->what[b->nv] = m;
     b->len[b->nv++] = len;
-    return b->nv == PENDING ? batch_flush(x, b) : 0;
+    /* Once what is queued is sure to stop the ray, stop walking: flush. */
+    b->depth += x->f->mats.m[m].extinction * len;
+    return b->nv == PENDING || integ_depth(x->I) + b->depth >= x->I->stop ? batch_flush(x, b) : 0;
 }
-
-/* The 8 corners of the cell whose first sample is at index id into lane i. */
-#define LANE_CORNERS(T)                                                                            \
-    do {                                                                                           \
-        const T *s = (const T *)v->data + id;                                                      \
-        b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1], b->c[2][i] = (int32_t)s[sy];       \
-        b->c[3][i] = (int32_t)s[sy + 1], b->c[4][i] = (int32_t)s[sz];                              \
-        b->c[5][i] = (int32_t)s[sz + 1], b->c[6][i] = (int32_t)s[sz + sy];                         \
-        b->c[7][i] = (int32_t)s[sz + sy + 1];                                                      \
-    } while (0)
 
 /* A complex cell met along [w->t, w->t + len], its first sample at index id. Exact splitting
  * queues it in the batch; the paper's bisection (with its own rules, reuse included) takes it
@@ -269,39 +507,26 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
     const walk_ray *r = x->r;
     const vol *v = x->f->v;
     x->st->cells_complex++;
-    double p0 = r->p0[0] + w->t * r->v[0] - w->c[0], p1 = r->p0[1] + w->t * r->v[1] - w->c[1];
-    double p2 = r->p0[2] + w->t * r->v[2] - w->c[2];
     if (x->f->opt.split != RC_SPLIT_EXACT) {
         float c[8];
         vol_cell_corners(v, w->c[0], w->c[1], w->c[2], c);
-        double p[3] = {p0, p1, p2};
+        double p[3];
+        for (int k = 0; k < 3; k++) p[k] = r->p0[k] + w->t * r->v[k] - w->c[k];
         split_cubic q;
         split_cubic_from_cell(c, p, r->v, &q);
         if (batch_flush(x, b)) return 1;
-        return complex_bisect(x, id, &q, w->t, len);
+        cell_at ca = {{w->c[0], w->c[1], w->c[2]}, w->t};
+        return complex_bisect(x, id, &ca, &q, len);
     }
     int i = b->nc++;
-    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
-    switch (v->type) {
-    case VOL_U8:
-        LANE_CORNERS(uint8_t);
-        break;
-    case VOL_U16:
-        LANE_CORNERS(uint16_t);
-        break;
-    case VOL_I16:
-        LANE_CORNERS(int16_t);
-        break;
-    default: {
-        const uint32_t *s = (const uint32_t *)v->data + id; /* the float bits */
-        b->c[0][i] = (int32_t)s[0], b->c[1][i] = (int32_t)s[1], b->c[2][i] = (int32_t)s[sy];
-        b->c[3][i] = (int32_t)s[sy + 1], b->c[4][i] = (int32_t)s[sz];
-        b->c[5][i] = (int32_t)s[sz + 1], b->c[6][i] = (int32_t)s[sz + sy];
-        b->c[7][i] = (int32_t)s[sz + sy + 1];
-        break;
-    }
-    }
-    b->p[0][i] = p0, b->p[1][i] = p1, b->p[2][i] = p2;
+    size_t es = v->type == VOL_U8 ? 1 : v->type == VOL_F32 ? 4 : 2;
+    size_t sy = (size_t)v->nx * es, sz = sy * (size_t)v->ny;
+    const char *s0 = (const char *)v->data + id * es;
+    __builtin_prefetch(s0);
+    __builtin_prefetch(s0 + sy);
+    __builtin_prefetch(s0 + sz);
+    __builtin_prefetch(s0 + sz + sy);
+    b->cell[0][i] = w->c[0], b->cell[1][i] = w->c[1], b->cell[2][i] = w->c[2];
     b->id[i] = id;
     b->t[i] = w->t;
     b->L[i] = len;
@@ -320,6 +545,7 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
     cls_table *C = x->f->cls;
     const vol *v = x->f->v;
     const signed char *slot_mat = x->f->mats.slot_mat;
+    const unsigned char *kind_of = x->f->slot_kind, *walk_in = x->f->brick_cells;
     int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
     for (int k = 0; k < 3; k++) {
         lo[k] = bc[k] * VOL_BRICK;
@@ -344,15 +570,13 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
         double len = te - w.t;
         if (len > 0) {
             unsigned k = cells[li];
-            if (k != CLS_MIXED) {
-                int m = slot_mat[k];
-                if (m < 0) {
-                    x->st->cells_blank++;
-                } else {
-                    x->st->cells_voxel++;
-                    if (batch_segment(x, bt, m, len)) return CELLS_STOP;
-                }
-            } else if (complex_cell(x, bt, &w, id, len)) {
+            int kind = k == CLS_MIXED ? KIND_VARY : kind_of[k];
+            if (kind == KIND_GAP) {
+                x->st->cells_blank++;
+            } else if (kind == KIND_FLAT) {
+                x->st->cells_voxel++;
+                if (batch_segment(x, bt, slot_mat[k], len)) return CELLS_STOP;
+            } else if (complex_cell(x, bt, &w, id, len)) { /* the cubic decides */
                 return CELLS_STOP;
             }
         }
@@ -366,7 +590,7 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
         }
         /* Into the next brick along ax. */
         bi += (size_t)db[ax];
-        if (C->brick[bi] != CLS_MIXED) {
+        if (!walk_in[C->brick[bi]]) {
             *t = w.t;
             for (int k = 0; k < 3; k++) bc[k] = w.c[k] / VOL_BRICK;
             return CELLS_BRICK;
@@ -376,8 +600,8 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
     }
 }
 
-/* Where the ray leaves the cube of bricks within Chebyshev distance d - 1 of brick c, all blank
- * (the brick's distance is d): per axis, the far face of that cube in the ray's direction. */
+/* Where the ray leaves the cube of bricks within Chebyshev distance d - 1 of brick c, all of c's
+ * kind (the brick's distance is d): per axis, the far face of that cube in the ray's direction. */
 static double leap_exit(const walk_ray *r, const int c[3], int d) {
     double t = INFINITY;
     for (int k = 0; k < 3; k++) {
@@ -402,7 +626,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
         if (te > w.t) {
             size_t bi = ((size_t)w.c[2] * C->by + w.c[1]) * C->bx + w.c[0];
             unsigned cls = C->brick[bi];
-            if (cls == CLS_MIXED) {
+            if (x->f->brick_cells[cls]) { /* mixed, or varying along the ray */
                 x->st->bricks_complex++;
                 double t = w.t;
                 int b[3] = {w.c[0], w.c[1], w.c[2]};
@@ -411,22 +635,24 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
                 walk_start(&w, x->r, t, VOL_BRICK, b, lo, hi);
                 continue;
             }
-            if (slot_mat[cls] >= 0) {
+            int m = slot_mat[cls]; /* a material, or MAT_GAP */
+            if (m >= 0)
                 x->st->bricks_uniform++;
-                if (batch_segment(x, bt, slot_mat[cls], te - w.t)) return 1;
-            } else {
+            else
                 x->st->bricks_skipped++;
-                int d = C->dist[bi];
-                if (d >= 2) {
-                    double tx = leap_exit(x->r, w.c, d);
-                    if (tx >= t1) return 0;
-                    if (tx > te) {
-                        x->st->bricks_leaps++;
-                        walk_begin(&w, x->r, tx, VOL_BRICK, lo, hi);
-                        continue;
-                    }
-                }
+            /* The bricks within distance - 1 are all of this brick's kind: one segment to
+             * where the ray leaves them. */
+            int d = C->dist[bi];
+            double tx = d >= 2 ? leap_exit(x->r, w.c, d) : te;
+            if (tx > te) {
+                x->st->bricks_leaps++;
+                if (tx > t1) tx = t1;
+                if (m >= 0 && batch_segment(x, bt, m, tx - w.t)) return 1;
+                if (tx >= t1) return 0;
+                walk_begin(&w, x->r, tx, VOL_BRICK, lo, hi);
+                continue;
             }
+            if (m >= 0 && batch_segment(x, bt, m, te - w.t)) return 1;
         }
         if (te >= t1 || !walk_next(&w, ax)) return 0;
     }
@@ -435,6 +661,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
 int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
     batch bt;
     bt.nv = bt.nc = 0;
+    bt.depth = 0;
     if (coherent_walk(x, &bt, t0, t1)) return 1;
     return batch_flush(x, &bt);
 }

@@ -43,8 +43,43 @@ typedef enum { RC_SPLIT_EXACT = 0, RC_SPLIT_BISECT } rc_split;
  * request can ask for unbounded work. */
 #define RC_MAX_STEPS (1 << 17)
 
+/* What a ray reports. Composite: emission and absorption along it (materials or a transfer
+ * function). MIP / MinIP: the largest / smallest value on it, coloured by the optical model at
+ * that value (colour c, alpha its opacity a: the pixel is c a + (1 - a) background). Average:
+ * the mean value over the ray's path in the volume (clipped), coloured the same way.
+ * Isosurface: the first point where the value crosses `iso`, shaded, opaque. */
+typedef enum { RC_MODE_COMPOSITE = 0, RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE, RC_MODE_ISO }
+rc_mode;
+
+/* Blinn-Phong with a headlight (a directional light from the eye, both sides of a surface lit),
+ * VTK's meaning: colour c becomes c (ambient + diffuse |n.l|) + specular |n.h|^power, n the
+ * normalized gradient (central differences of the samples, trilinearly interpolated). Where the
+ * gradient is zero there is no normal: the colour is c (ambient + diffuse) + specular, as if lit
+ * head-on (VTK gives such points ambient only, which darkens homogeneous regions). The emitted
+ * colour is not clamped (highlights above 1 are light; the pixel is clamped when stored), and
+ * early termination allows for it: a ray stops once the transmittance times the brightest
+ * colour the model can emit is below min_transmittance. */
+typedef struct rc_shading {
+    int on;
+    double ambient, diffuse, specular, power; /* each >= 0; power > 0 */
+} rc_shading;
+
+/* Up to RC_CLIP_MAX planes keep the points x with (x - point) . normal >= 0; a crop box keeps
+ * [lo, hi] per axis. World coordinates. Both cut each ray's interval exactly. */
+#define RC_CLIP_MAX 6
+typedef struct rc_clip {
+    int nplanes;
+    double point[RC_CLIP_MAX][3], normal[RC_CLIP_MAX][3]; /* normals nonzero (not unit) */
+    int crop;                                             /* 1: crop_lo/crop_hi apply */
+    double crop_lo[3], crop_hi[3];
+} rc_clip;
+
 typedef struct rc_options {
     rc_algorithm algorithm;
+    rc_mode mode;
+    double iso; /* RC_MODE_ISO: the value of the surface */
+    rc_shading shading;
+    rc_clip clip;
     rc_split split;
     double step;              /* RC_FIXED: step length in world units, > 0 */
     double bisect_tol;        /* RC_SPLIT_BISECT: merge tolerance e, world units, > 0 */
@@ -61,10 +96,21 @@ typedef struct rc_frame {
     mat_set mats;
     rc_options opt;
     int width, height;
+    /* Output (the caller's, may be NULL): RC_MODE_ISO writes each pixel's hit distance along its
+     * ray (world units from the ray's origin: the eye, or the orthographic image plane), NaN
+     * where the ray meets no surface; width*height floats, rows as rgba's. */
+    float *depth;
     double stop_depth; /* optical depth of early termination (integ_stop_depth) */
     rc_simd simd;      /* the widest this CPU runs (rc_simd_detect); a test may lower it */
-    /* RC_COHERENT: the cell classes under these materials' boundaries; borrowed from the caller
-     * (rc_frame_init_shared) or owned (own_cls). NULL for the other algorithms. */
+    const double *wtab; /* optics_wtab(): -ln(1 - a) by table */
+    /* Per slot: how it is integrated (render_internal.h KIND_*), and per brick class (a slot or
+     * CLS_MIXED): 1 when a ray walks its cells. */
+    unsigned char slot_kind[MAT_SLOTS];
+    unsigned char brick_cells[256];
+    /* RC_COHERENT in the modes that use them (rc_uses_classes): the cell classes of cls_model
+     * (rc_traversal_model), borrowed from the caller (rc_frame_init_shared) or owned (own_cls).
+     * NULL otherwise. */
+    mat_set cls_model;
     cls_table *cls;
     int own_cls;
     /* Optional (NULL after rc_frame_init): set by the caller to a flag it may raise from any
@@ -87,6 +133,7 @@ typedef struct rc_stats {
     uint64_t splits_reused; /* split points found from a neighbour's seed */
     uint64_t samples;       /* fixed-step samples */
     uint64_t segments;      /* homogeneous segments integrated (exp evaluations) */
+    uint64_t pieces;        /* varying pieces integrated by quadrature */
 } rc_stats;
 
 void rc_stats_add(rc_stats *acc, const rc_stats *s);
@@ -96,12 +143,18 @@ void rc_stats_add(rc_stats *acc, const rc_stats *s);
 int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                   const rc_options *opt, int width, int height, char err[256]);
 /* The same with the cell classes a caller keeps across frames (a cache per volume and set of
- * boundaries): cls must be cls_matches() for v and mats and outlive the frame; NULL builds the
- * frame's own (what rc_frame_init does). */
+ * boundaries): cls must be cls_matches() for v and rc_traversal_model(mats, opt) and outlive
+ * the frame; NULL builds the frame's own (what rc_frame_init does). */
 int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                          const rc_options *opt, int width, int height, cls_table *cls,
                          char err[256]);
 void rc_frame_destroy(rc_frame *f);
+
+/* 1 when a coherent frame of this mode reads cell classes. */
+int rc_uses_classes(rc_mode mode);
+/* The model whose cell classes a coherent frame reads: the optical model itself, or for the
+ * isosurface the single boundary at iso. A cache of classes is keyed by it. */
+void rc_traversal_model(const mat_set *mats, const rc_options *opt, mat_set *out);
 
 typedef struct rc_scratch rc_scratch;
 rc_scratch *rc_scratch_new(void);
@@ -119,6 +172,9 @@ int rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
 
 /* The widest rc_simd level this CPU supports. */
 rc_simd rc_simd_detect(void);
+
+const char *rc_mode_name(rc_mode m);
+int rc_mode_parse(const char *s, rc_mode *out); /* "composite", "mip", ...; 0 or -1 */
 
 const char *rc_algorithm_name(rc_algorithm a);
 int rc_algorithm_parse(const char *s, rc_algorithm *out);

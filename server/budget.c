@@ -49,9 +49,15 @@ size_t budget_frame_bytes(const proto_request *r) {
     default:
         enc = add_sat(add_sat(mul_sat(px, 4), h), add_sat(mul_sat(px, 4) / 1000, 65536));
     }
-    size_t total = add_sat(frame, enc);
+    /* An isosurface also keeps a float depth per pixel, which EXR stores as a fifth channel and
+     * a JSON answer carries as base64 beside the image. */
+    int iso = r->opt.mode == RC_MODE_ISO;
+    size_t depth = iso ? mul_sat(px, 4) : 0;
+    if (iso && r->format == REQ_FMT_EXR) enc = add_sat(enc, depth);
+    size_t total = add_sat(add_sat(frame, depth), enc);
     if (r->response == REQ_RESP_JSON) {
         size_t b64 = add_sat(mul_sat(enc / 3 + 1, 4), 4);
+        if (iso) b64 = add_sat(b64, add_sat(mul_sat(depth / 3 + 1, 4), 4));
         total = add_sat(total, add_sat(b64, add_sat(b64, 8192))); /* base64, then the body */
     }
     return total;

@@ -28,7 +28,8 @@ typedef struct budget {
 int budget_init(budget *b, size_t cap_bytes);
 void budget_destroy(budget *b);
 
-/* The bytes request r can hold at its peak (saturating at SIZE_MAX: no overflow). */
+/* The bytes request r can hold at its peak (saturating at SIZE_MAX: no overflow): the float
+ * frame, an isosurface's depth buffer, the encoded image, a JSON answer's base64 and body. */
 size_t budget_frame_bytes(const proto_request *r);
 
 /* Reserves n bytes: CR_OK, CR_EBUSY (not now) or CR_ETOOBIG (never), err filled on refusal. */

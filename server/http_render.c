@@ -57,9 +57,9 @@ static struct MHD_Response *image_response(req_ctx *c, unsigned char *img, size_
     if (r->response == REQ_RESP_JSON) {
         char *b64 = proto_base64(img, n, NULL);
         free(img);
-        char *body =
-            b64 ? proto_render_json(b64, proto_format_name(r->format), r->width, r->height, stats)
-                : NULL;
+        char *body = b64 ? proto_render_json(b64, proto_format_name(r->format), r->width, r->height,
+                                             c->job.depth, stats)
+                         : NULL;
         free(b64);
         if (!body) return NULL; /* the caller answers 500 */
         resp = held_response(c, body, strlen(body));
@@ -96,8 +96,8 @@ static struct MHD_Response *encode_answer(req_ctx *c, job *j, rc_stats *total, p
                        (int)REQ_FMT_EXR == (int)ENC_EXR && (int)REQ_FMT_RAW == (int)ENC_RAW,
                    "request and encoder formats match");
     fault_begin(FAULT_ENCODE);
-    int rc = enc_encode((enc_format)c->req.format, j->rgba, c->req.width, c->req.height,
-                        c->req.quality, &img, &n, err);
+    int rc = enc_encode_depth((enc_format)c->req.format, j->rgba, j->depth, c->req.width,
+                              c->req.height, c->req.quality, &img, &n, err);
     struct MHD_Response *resp = NULL;
     if (rc == 0) {
         t->encode_ms = (clk_now() - te) * 1e3;
@@ -178,9 +178,11 @@ void http_render_start(req_ctx *c) {
     /* The coherent algorithm reads the cell classes, shared through the cache by every frame
      * with the same material boundaries. None to be had (out of memory): the frame builds its
      * own, and says so if that fails too. */
-    if (c->req.opt.algorithm == RC_COHERENT) {
+    if (c->req.opt.algorithm == RC_COHERENT && rc_uses_classes(c->req.opt.mode)) {
         char cerr[256];
-        c->cls = cache_classes(s->cache, c->v, &c->req.mats, cerr);
+        mat_set model;
+        rc_traversal_model(&c->req.mats, &c->req.opt, &model);
+        c->cls = cache_classes(s->cache, c->v, &model, cerr);
     }
     cr_code rc = job_init(&c->job, c->v, &c->req, s->tile_rows, pool_threads(s->pool), c->cls, err);
     if (rc != CR_OK) {

@@ -121,6 +121,15 @@ cr_code job_init(job *j, const vol *v, const proto_request *r, int default_tile_
     size_t npx = (size_t)r->width * (size_t)r->height; /* <= REQ_MAX_PIXELS: no overflow */
     j->nthreads = pool_threads > 0 ? pool_threads : 1;
     j->rgba = malloc(npx * 4 * sizeof(float));
+    if (r->opt.mode == RC_MODE_ISO) {
+        j->depth = malloc(npx * sizeof(float));
+        if (!j->depth) {
+            fault_end();
+            snprintf(err, 256, "out of memory for a %dx%d depth image", r->width, r->height);
+            return CR_ENOMEM;
+        }
+        j->frame.depth = j->depth;
+    }
     j->tile_stats = calloc((size_t)j->ntiles, sizeof *j->tile_stats);
     j->tile_ms = calloc((size_t)j->ntiles, sizeof *j->tile_ms);
     j->tile_cpu_ms = calloc((size_t)j->ntiles, sizeof *j->tile_cpu_ms);
@@ -135,6 +144,7 @@ cr_code job_init(job *j, const vol *v, const proto_request *r, int default_tile_
 void job_destroy(job *j) {
     rc_frame_destroy(&j->frame);
     free(j->rgba);
+    free(j->depth);
     free(j->tile_stats);
     free(j->tile_ms);
     free(j->tile_cpu_ms);
@@ -244,6 +254,7 @@ void job_summary(job *j, rc_stats *total, proto_timing *t) {
     t->render_ms = first && last > first ? (double)(last - first) * 1e-6 : 0;
     t->cpu_ms = cpu;
     t->threads = j->nthreads;
+    proto_timing_describe(t, &j->frame.opt, &j->frame.mats);
     t->width = j->frame.width;
     t->height = j->frame.height;
     t->algorithm = rc_algorithm_name(j->frame.opt.algorithm);

@@ -39,7 +39,8 @@ typedef void (*job_done_fn)(job *j, void *user);
 
 struct job {
     rc_frame frame;
-    float *rgba; /* width*height*4 linear floats, owned */
+    float *rgba;  /* width*height*4 linear floats, owned */
+    float *depth; /* isosurface: width*height hit distances (NaN: none), owned; else NULL */
     int tile_rows, ntiles;
     int heavy;                 /* one row is over JOB_TILE_BUDGET_MS: submitted POOL_HEAVY */
     rc_stats *tile_stats;      /* per tile, owned */

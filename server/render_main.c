@@ -172,10 +172,12 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
     if (out && !req->format_given && format_from_name(out, &fmt) != 0) fmt = REQ_FMT_PNG;
     job j;
     cls_table *cls = NULL;
-    if (classes && req->opt.algorithm == RC_COHERENT) {
+    if (classes && req->opt.algorithm == RC_COHERENT && rc_uses_classes(req->opt.mode)) {
         size_t added, freed;
         char cerr[256];
-        cls = cls_set_acquire(classes, &req->mats, &added, &freed, cerr); /* NULL: own */
+        mat_set model;
+        rc_traversal_model(&req->mats, &req->opt, &model);
+        cls = cls_set_acquire(classes, &model, &added, &freed, cerr); /* NULL: own */
     }
     if (job_init(&j, v, req, tile_rows, pool_threads(p), cls, err)) {
         job_destroy(&j);
@@ -209,8 +211,8 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
         unsigned char *img = NULL;
         size_t img_len = 0;
         char e[256];
-        int rc = enc_encode((enc_format)fmt, j.rgba, req->width, req->height, req->quality, &img,
-                            &img_len, e);
+        int rc = enc_encode_depth((enc_format)fmt, j.rgba, j.depth, req->width, req->height,
+                                  req->quality, &img, &img_len, e);
         if (rc) snprintf(err, 256, "%.100s: %.150s", out, e);
         /* enc_write_file's message starts "write FILE: ". */
         if (rc == 0 && (rc = enc_write_file(out, img, img_len, e)) != 0)

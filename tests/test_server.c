@@ -1293,10 +1293,10 @@ static void test_sigterm(void) {
     memset(t, 0, sizeof t);
     pthread_t th[N];
     for (int i = 0; i < N; i++) {
-        /* ~0.7 s each at 512² reference on 2 threads (256² under sanitizers, so the three stay
-         * well inside the server's shutdown timeout, 10 s by default); raw so "a full image" is
-         * an exact size. */
-        int side = g_scale > 1 ? 256 : 512;
+        /* ~0.2 s each at 256² reference on 2 idle threads, so the three stay well inside the
+         * server's shutdown timeout (10 s by default) even on a machine busy with other work;
+         * raw so "a full image" is an exact size. */
+        int side = 256;
         t[i].q = (rq){"phantom:tangent:64", side,        side,  NULL, 15.0 * i, 20, 0, 1,
                       MAT_SPHERES,          "reference", "raw", 0,    0};
         t[i].port = s.port;
