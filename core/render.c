@@ -123,9 +123,8 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
     if (sh->on && !(sh->ambient >= 0 && sh->diffuse >= 0 && sh->specular >= 0 &&
                     isfinite(sh->ambient + sh->diffuse + sh->specular) && sh->power > 0 &&
                     isfinite(sh->power))) {
-        snprintf(err, 256,
-                 "shading: ambient, diffuse and specular must be >= 0, "
-                 "specular_power > 0, all finite");
+        snprintf(err, 256, "shading: ambient, diffuse and specular must be >= 0, "
+                           "specular_power > 0, all finite");
         return -1;
     }
     const rc_clip *cl = &opt->clip;
@@ -140,10 +139,8 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
             n2 += cl->normal[i][k] * cl->normal[i][k];
         }
         if (!(n2 > 0)) {
-            snprintf(err, 256,
-                     "clip_planes[%d]: point and normal must be finite, the normal "
-                     "nonzero",
-                     i);
+            snprintf(err, 256, "clip_planes[%d]: point and normal must be finite, the normal "
+                               "nonzero", i);
             return -1;
         }
     }

@@ -15,9 +15,8 @@
  *   RC_REFERENCE the exact answer the slow safe way: double precision, every cell, no coherence,
  *                no skipping, no early termination.
  *
- * Memory: rc_frame_init() allocates (the cell classes, coherent only); rc_frame_destroy() frees.
- * rc_scratch_new() returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one
- * per thread. */
+ * Memory: rc_frame_init() allocates (the cell classes, coherent only); rc_frame_destroy() frees. rc_scratch_new()
+ * returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one per thread. */
 #ifndef COHRAY_RENDER_H
 #define COHRAY_RENDER_H
 
