@@ -398,6 +398,10 @@ static int server_start(server *s, const char *name, const char *threads, const 
     argv[a++] = data_dir;
     argv[a++] = "--web-dir";
     argv[a++] = "web";
+    /* Renders here are slow under sanitizers on a busy machine: no deadline unless a test sets
+     * its own (a later flag wins). */
+    argv[a++] = "--max-render-s";
+    argv[a++] = "3600";
     for (int i = 0; extra && extra[i] && a < 47; i++) argv[a++] = extra[i];
     argv[a] = NULL;
     int rc = hc_server_start(s, argv, log, 20000 * g_scale, err);
@@ -1281,9 +1285,17 @@ static void test_queue_full(void) {
 
 /* SIGTERM with renders in flight: they complete (raw, exactly W·H·16 bytes), then the process
  * exits 0. */
+static int write_text(const char *dir, const char *name, const char *text);
+
 static void test_sigterm(void) {
+    /* A shutdown timeout far beyond the renders' time, however busy the machine (sanitizers,
+     * other work): what is tested is that renders in flight finish, not how fast. */
+    char cfg[600];
+    snprintf(cfg, sizeof cfg, "%s/long-stop.json", g_tmp);
+    write_text(g_tmp, "long-stop.json", "{\"shutdown_timeout_s\": 300}");
     server s;
-    if (server_start(&s, "sigterm", "2", g_tmp, NULL) != 0) return;
+    const char *extra[] = {"--config", cfg, NULL};
+    if (server_start(&s, "sigterm", "2", g_tmp, extra) != 0) return;
     resp r;
     http_ex(s.port, "POST", "/api/volumes/phantom:tangent:64/load", NULL, NULL, 0, &r);
     CHECK(r.status == 200, "preload: %d", r.status);
