@@ -18,7 +18,10 @@ CORE_SRC  := $(wildcard core/*.c)
 CORE_CXX  := $(wildcard core/*.cpp)
 PROTO_SRC := $(wildcard proto/*.c)
 PROTO_CXX := $(filter-out proto/encode_oiio.cpp,$(wildcard proto/*.cpp))
-SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c,$(wildcard server/*.c))
+SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c server/fault_wrap.c,$(wildcard server/*.c))
+# The server's allocations pass through server/fault_wrap.c (fault.h: failure injection for the
+# fault tests, armed only by COHRAY_FAULT_ALLOC).
+FAULT_WRAP := -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc
 
 LIB_OBJ := $(CORE_SRC:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o) $(PROTO_SRC:%.c=$(BUILD)/%.o) \
            $(PROTO_CXX:%.cpp=$(BUILD)/%.o) $(SERVER_LIB_SRC:%.c=$(BUILD)/%.o)
@@ -37,7 +40,7 @@ MODULE      := $(BIN)/cohray-image.so
 MODULE_OBJ  := $(BUILD)/module/proto/encode_oiio.o
 MODULE_LIBS := -lOpenImageIO -lOpenImageIO_Util
 
-.PHONY: all deps data test asan tsan bench bench-peer run format lint clean
+.PHONY: all deps data test asan tsan bench bench-peer soak run format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
 all: $(PROGS) $(MODULE) $(TEST_BIN) $(BENCH_BIN)
@@ -68,9 +71,9 @@ $(BIN)/cohray-render: $(BUILD)/server/render_main.o $(LIB)
 	@mkdir -p $(BIN)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
 
-$(BIN)/cohray-server: $(BUILD)/server/main.o $(LIB)
+$(BIN)/cohray-server: $(BUILD)/server/main.o $(BUILD)/server/fault_wrap.o $(LIB)
 	@mkdir -p $(BIN)
-	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(FAULT_WRAP) $(LDLIBS)
 
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIB)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
@@ -130,6 +133,12 @@ data:
 
 bench: all data
 	@sh bench/run.sh $(BUILD) $(BIN)
+
+# cohray-server under a minute of mixed load (wrk), a disconnect storm and valgrind memcheck over
+# a short mixed run (bench/soak.sh; installs wrk and valgrind). A benchmark: make test does not
+# run it.
+soak: all data
+	@sh bench/soak.sh $(BUILD) $(BIN)
 
 # cohray against VTK's CPU ray caster on the same scenes (bench/peer-scenes.json); installs VTK,
 # numpy and Xvfb on first use. Not part of make test. PEER_ARGS passes options to bench/peer.py

@@ -27,6 +27,7 @@
 #include "../core/render.h"
 #include "../proto/presets.h"
 #include "../proto/request.h"
+#include "../server/clock.h"
 #include "../server/job.h"
 #include "../server/pool.h"
 
@@ -78,9 +79,9 @@ static double render_once(pool *p, rc_frame *f, float *rgba, rc_scratch **scratc
     int ntiles = (f->height + ROWS - 1) / ROWS;
     memset(tile_st, 0, (size_t)ntiles * sizeof *tile_st);
     tile_run tr = {f, rgba, scratch, tile_st, tile_cpu};
-    double t0 = job_now();
+    double t0 = clk_now();
     pool_run(p, ntiles, tile_task, &tr);
-    double ms = (job_now() - t0) * 1e3;
+    double ms = (clk_now() - t0) * 1e3;
     memset(sum, 0, sizeof *sum);
     for (int i = 0; i < ntiles; i++) rc_stats_add(sum, &tile_st[i]);
     return ms;

@@ -21,7 +21,6 @@
 #include "optics.h"
 #include "render_internal.h"
 
-
 void rc_options_default(rc_options *o) {
     memset(o, 0, sizeof *o);
     o->algorithm = RC_COHERENT;
@@ -332,14 +331,24 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
     }
 }
 
+/* Has the caller asked the tile to stop? One relaxed load per ray: nothing next to a ray. */
+static int cancelled(const rc_frame *f) {
+    return f->cancel && atomic_load_explicit(f->cancel, memory_order_relaxed);
+}
+
 /* The tile's rows into rgba; counters into *st, which is the tile's own local copy: the
  * caller's stats of neighbouring tiles share cache lines, and counting into them from two
- * threads at once (one increment per cell) would bounce those lines between the cores. */
-static void render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
-                        rc_scratch *s) {
+ * threads at once (one increment per cell) would bounce those lines between the cores.
+ * Returns the rows rendered in full (fewer when f->cancel was raised). */
+static int render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st,
+                       rc_scratch *s) {
     if (f->opt.algorithm == RC_REFERENCE) {
-        rc_reference_tile(f, y0, y1, rgba, st);
-        return;
+        /* A row at a time, so that a cancel waits for one row at most. */
+        for (int j = y0; j < y1; j++) {
+            if (cancelled(f)) return j - y0;
+            rc_reference_tile(f, j, j + 1, rgba, st);
+        }
+        return y1 - y0;
     }
     const cam *c = &f->camera;
     coh_reset(&s->coh);
@@ -352,18 +361,22 @@ static void render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats
         float *row = rgba + (size_t)j * f->width * 4;
         float *drow = f->depth ? f->depth + (size_t)j * f->width : NULL;
         for (int i = 0; i < f->width; i++) {
+            if (cancelled(f)) return j - y0;
             double org[3], dir[3];
             cam_ray(c, i, j, org, dir);
             render_ray(f, org, dir, row + (size_t)i * 4, drow ? drow + i : NULL, st, s);
         }
     }
+    return y1 - y0;
 }
 
-void rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s) {
+int rc_render_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st, rc_scratch *s) {
     if (y0 < 0) y0 = 0;
     if (y1 > f->height) y1 = f->height;
+    if (y1 <= y0) return 0;
     rc_stats local;
     memset(&local, 0, sizeof local);
-    render_rows(f, y0, y1, rgba, &local, s);
+    int rows = render_rows(f, y0, y1, rgba, &local, s);
     rc_stats_add(st, &local);
+    return rows;
 }
