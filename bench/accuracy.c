@@ -91,7 +91,9 @@ static int run_one(pool *p, const scene *s, const cam_params *cp, const rc_optio
                    int runs, const float *ref, float *img, result *res) {
     char err[256];
     rc_frame f;
-    if (rc_frame_init(&f, s->v, cp, &s->ms, o, size, size, err)) {
+    cam_params c = *cp; /* set up in the volume's world, as the server does (server/job.c) */
+    cam_params_set_volume(&c, s->v);
+    if (rc_frame_init(&f, s->v, &c, &s->ms, o, size, size, err)) {
         fprintf(stderr, "accuracy: %s: %s\n", s->name, err);
         return -1;
     }

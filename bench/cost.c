@@ -164,6 +164,7 @@ int main(int argc, char **argv) {
         float *rgba = malloc(npx * 4 * sizeof(float));
         rc_options o = r->opt;
         o.algorithm = RC_COHERENT;
+        cam_params_set_volume(&r->camera, sc[s].v); /* the volume's world, as server/job.c */
         rc_frame f;
         if (rc_frame_init(&f, sc[s].v, &r->camera, &r->mats, &o, r->width, r->height, err)) {
             fprintf(stderr, "cost: %s: %s\n", sc[s].name, err);

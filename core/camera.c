@@ -7,7 +7,73 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "volume.h"
+
 #define DEG (M_PI / 180.0)
+
+static const char *const view_names[] = {"",      "anterior", "posterior", "left",
+                                         "right", "superior", "inferior"};
+/* Each named view's azimuth and elevation in the patient frame (camera.h). */
+static const double view_angles[][2] = {{0, 0},   {0, 0},    {180, 0}, {90, 0},
+                                        {-90, 0}, {180, 90}, {0, -90}};
+
+int cam_view_parse(const char *s, cam_view *out) {
+    for (int i = 1; i < (int)(sizeof view_names / sizeof *view_names); i++)
+        if (strcmp(s, view_names[i]) == 0) {
+            *out = (cam_view)i;
+            return 0;
+        }
+    return -1;
+}
+
+const char *cam_view_name(cam_view v) {
+    return (unsigned)v < sizeof view_names / sizeof *view_names ? view_names[v] : "?";
+}
+
+/* The patient frame in LPS: columns X = left, Y = superior, Z = anterior (right-handed). */
+static const double patient_frame[3][3] = {{1, 0, 0}, {0, 0, -1}, {0, 1, 0}};
+
+static void frame_apply(const double a[3], double o[3]) {
+    double t[3];
+    for (int r = 0; r < 3; r++)
+        t[r] = patient_frame[r][0] * a[0] + patient_frame[r][1] * a[1] + patient_frame[r][2] * a[2];
+    memcpy(o, t, sizeof t);
+}
+
+void cam_params_set_volume(cam_params *p, const struct vol *v) {
+    memset(&p->space, 0, sizeof p->space);
+    const vol_orient *o = &v->orient;
+    p->space.patient = o->known;
+    if (!o->placed) return;
+    p->space.mapped = 1;
+    double s[3] = {v->sx, v->sy, v->sz};
+    for (int r = 0; r < 3; r++) {
+        for (int c = 0; c < 3; c++) p->space.d[r][c] = o->m[r][c] / s[c];
+        p->space.origin[r] = o->origin[r];
+    }
+}
+
+/* inv = d^-1 by cofactors; -1 when d is singular (or not finite). */
+static int invert3(const double d[3][3], double inv[3][3]) {
+    double c[3][3];
+    c[0][0] = d[1][1] * d[2][2] - d[1][2] * d[2][1];
+    c[0][1] = d[1][2] * d[2][0] - d[1][0] * d[2][2];
+    c[0][2] = d[1][0] * d[2][1] - d[1][1] * d[2][0];
+    c[1][0] = d[0][2] * d[2][1] - d[0][1] * d[2][2];
+    c[1][1] = d[0][0] * d[2][2] - d[0][2] * d[2][0];
+    c[1][2] = d[0][1] * d[2][0] - d[0][0] * d[2][1];
+    c[2][0] = d[0][1] * d[1][2] - d[0][2] * d[1][1];
+    c[2][1] = d[0][2] * d[1][0] - d[0][0] * d[1][2];
+    c[2][2] = d[0][0] * d[1][1] - d[0][1] * d[1][0];
+    double det = d[0][0] * c[0][0] + d[0][1] * c[0][1] + d[0][2] * c[0][2];
+    double scale = 0;
+    for (int r = 0; r < 3; r++)
+        for (int k = 0; k < 3; k++) scale = fmax(scale, fabs(d[r][k]));
+    if (!isfinite(det) || !(fabs(det) > 1e-9 * scale * scale * scale)) return -1;
+    for (int r = 0; r < 3; r++)
+        for (int k = 0; k < 3; k++) inv[r][k] = c[k][r] / det;
+    return 0;
+}
 
 void cam_params_default(cam_params *p) {
     memset(p, 0, sizeof *p);
@@ -46,11 +112,57 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
     c->projection = p->projection;
     c->width = width;
     c->height = height;
-    double ctr[3] = {ext[0] / 2, ext[1] / 2, ext[2] / 2};
-    double R = norm(ctr); /* half the box diagonal */
+    const cam_space *sp = &p->space;
+    double ctr[3], R;
+    if (sp->mapped) {
+        if (invert3(sp->d, c->inv) != 0) {
+            snprintf(err, 256, "the volume's placement in the world is singular");
+            return -1;
+        }
+        c->mapped = 1;
+        memcpy(c->origin, sp->origin, sizeof c->origin);
+        /* The world box of the renderer's box [0, ext]: each coordinate's extremes take each
+         * axis' term at its own extreme. */
+        double lo[3], hi[3], half[3];
+        for (int k = 0; k < 3; k++) {
+            lo[k] = hi[k] = sp->origin[k];
+            for (int a = 0; a < 3; a++) {
+                double t = sp->d[k][a] * ext[a];
+                if (t < 0)
+                    lo[k] += t;
+                else
+                    hi[k] += t;
+            }
+            ctr[k] = 0.5 * (lo[k] + hi[k]);
+            half[k] = 0.5 * (hi[k] - lo[k]);
+        }
+        R = norm(half);
+    } else {
+        for (int k = 0; k < 3; k++) ctr[k] = ext[k] / 2;
+        R = norm(ctr); /* half the box diagonal */
+    }
+    if (p->view != CAM_VIEW_NONE) {
+        if ((unsigned)p->view >= sizeof view_names / sizeof *view_names) {
+            snprintf(err, 256, "camera.view: unknown view %d", (int)p->view);
+            return -1;
+        }
+        if (p->explicit_eye) {
+            snprintf(err, 256, "camera.view cannot be combined with camera.eye/center/up");
+            return -1;
+        }
+        if (!sp->patient) {
+            snprintf(err, 256,
+                     "camera.view \"%s\" needs a volume with a patient orientation; this one has "
+                     "none (use azimuth and elevation)",
+                     view_names[p->view]);
+            return -1;
+        }
+    }
     double e[3], f[3], r[3], u[3];
     if (!p->explicit_eye) {
-        double A = p->azimuth * DEG, E = p->elevation * DEG, Q = p->roll * DEG;
+        double A = p->azimuth, E = p->elevation, Q = p->roll * DEG;
+        if (p->view != CAM_VIEW_NONE) A += view_angles[p->view][0], E += view_angles[p->view][1];
+        A *= DEG, E *= DEG;
         if (!(isfinite(A) && isfinite(E) && isfinite(Q))) {
             snprintf(err, 256, "camera: azimuth, elevation and roll must be finite");
             return -1;
@@ -63,13 +175,24 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
             u[k] = cos(Q) * u0[k] + sin(Q) * r0[k];
             r[k] = cos(Q) * r0[k] - sin(Q) * u0[k];
         }
+        if (sp->patient) { /* from the patient frame into the world (LPS) */
+            frame_apply(e, e);
+            frame_apply(f, f);
+            frame_apply(u, u);
+            frame_apply(r, r);
+        }
         for (int k = 0; k < 3; k++)
             c->eye[k] = p->projection == CAM_ORTHO ? ctr[k] + 2 * R * e[k]
                                                    : ctr[k] + e[k] * R / sin(p->fov * DEG / 2);
     } else {
-        double d[3];
+        double d[3], up[3] = {p->up[0], p->up[1], p->up[2]};
+        if (p->up_default) {
+            double y[3] = {0, 1, 0};
+            if (sp->patient) frame_apply(y, y);
+            memcpy(up, y, sizeof up);
+        }
         for (int k = 0; k < 3; k++) {
-            if (!(isfinite(p->eye[k]) && isfinite(p->center[k]) && isfinite(p->up[k]))) {
+            if (!(isfinite(p->eye[k]) && isfinite(p->center[k]) && isfinite(up[k]))) {
                 snprintf(err, 256, "camera: eye, center and up must be finite");
                 return -1;
             }
@@ -81,10 +204,16 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
             return -1;
         }
         for (int k = 0; k < 3; k++) f[k] = d[k] / L;
-        cross(f, p->up, r);
+        cross(f, up, r);
         double rl = norm(r);
-        if (!(rl > 1e-12 * (norm(p->up) + 1e-300))) {
-            snprintf(err, 256, "camera.up must not be zero or parallel to the view direction");
+        if (!(rl > 1e-12 * (norm(up) + 1e-300))) {
+            if (p->up_default)
+                snprintf(err, 256,
+                         "camera.up (not given: %s) is parallel to the view direction; give "
+                         "camera.up",
+                         sp->patient ? "superior" : "+y");
+            else
+                snprintf(err, 256, "camera.up must not be zero or parallel to the view direction");
             return -1;
         }
         for (int k = 0; k < 3; k++) r[k] /= rl;
@@ -122,7 +251,7 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
     return 0;
 }
 
-void cam_ray(const cam *c, double i, double j, double org[3], double dir[3]) {
+void cam_ray_world(const cam *c, double i, double j, double org[3], double dir[3]) {
     if (c->projection == CAM_ORTHO) {
         double a = ((i + 0.5) / c->width - 0.5) * c->w, b = (0.5 - (j + 0.5) / c->height) * c->h;
         for (int k = 0; k < 3; k++) {
@@ -139,5 +268,16 @@ void cam_ray(const cam *c, double i, double j, double org[3], double dir[3]) {
             org[k] = c->eye[k];
             dir[k] = d[k] / L;
         }
+    }
+}
+
+void cam_ray(const cam *c, double i, double j, double org[3], double dir[3]) {
+    cam_ray_world(c, i, j, org, dir);
+    if (!c->mapped) return;
+    double o[3] = {org[0] - c->origin[0], org[1] - c->origin[1], org[2] - c->origin[2]};
+    double d[3] = {dir[0], dir[1], dir[2]};
+    for (int k = 0; k < 3; k++) {
+        org[k] = c->inv[k][0] * o[0] + c->inv[k][1] * o[1] + c->inv[k][2] * o[2];
+        dir[k] = c->inv[k][0] * d[0] + c->inv[k][1] * d[1] + c->inv[k][2] * d[2];
     }
 }

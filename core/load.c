@@ -84,7 +84,8 @@ vol *vol_load(const char *spec, const vol_load_opts *o, char err[256]) {
         return NULL;
     }
     vol *v = load_file(spec, o, err);
-    /* Spacing places the samples and nothing derived from them (bricks, range) depends on it. */
-    if (v && replace) v->sx = s[0], v->sy = s[1], v->sz = s[2];
+    /* Spacing places the samples and nothing derived from them (bricks, range) depends on it;
+     * the placement in the world keeps its directions and origin. */
+    if (v && replace) vol_orient_respace(v, s);
     return v;
 }

@@ -9,6 +9,7 @@
 #include "histogram.h"
 
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -66,6 +67,7 @@ vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double
     if (!v) goto oom;
     v->nx = nx, v->ny = ny, v->nz = nz;
     v->sx = sx, v->sy = sy, v->sz = sz;
+    v->orient.m[0][0] = sx, v->orient.m[1][1] = sy, v->orient.m[2][2] = sz;
     v->type = type;
     v->bytes = n * vol_type_size(type);
     v->data = calloc(n, vol_type_size(type));
@@ -92,6 +94,115 @@ void vol_extent(const vol *v, double ext[3]) {
     ext[0] = (v->nx - 1) * v->sx;
     ext[1] = (v->ny - 1) * v->sy;
     ext[2] = (v->nz - 1) * v->sz;
+}
+
+int vol_orient_set(vol *v, const double m[3][3], const double origin[3], int known, char err[256]) {
+    double len[3];
+    for (int c = 0; c < 3; c++) {
+        double ss = 0;
+        for (int r = 0; r < 3; r++) {
+            if (!isfinite(m[r][c])) {
+                snprintf(err, 256, "orientation: axis %d direction is not finite", c);
+                return -1;
+            }
+            ss += m[r][c] * m[r][c];
+        }
+        if (!isfinite(origin[c])) {
+            snprintf(err, 256, "orientation: origin is not finite");
+            return -1;
+        }
+        len[c] = sqrt(ss);
+        if (!(len[c] > 0) || !isfinite(len[c])) {
+            snprintf(err, 256, "orientation: axis %d has a step of length %g", c, len[c]);
+            return -1;
+        }
+    }
+    double det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) -
+                 m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+                 m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    if (!(fabs(det) > 1e-6 * len[0] * len[1] * len[2])) {
+        snprintf(err, 256,
+                 "orientation: the index axes' directions are (nearly) dependent (determinant "
+                 "%g): not a 3-D grid",
+                 det);
+        return -1;
+    }
+    memcpy(v->orient.m, m, sizeof v->orient.m);
+    memcpy(v->orient.origin, origin, sizeof v->orient.origin);
+    v->orient.known = known != 0;
+    v->sx = len[0], v->sy = len[1], v->sz = len[2];
+    int plain = origin[0] == 0 && origin[1] == 0 && origin[2] == 0;
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++)
+            if (m[r][c] != (r == c ? len[c] : 0)) plain = 0;
+    v->orient.placed = !plain;
+    return 0;
+}
+
+void vol_orient_respace(vol *v, const double s[3]) {
+    double old[3] = {v->sx, v->sy, v->sz};
+    for (int c = 0; c < 3; c++)
+        for (int r = 0; r < 3; r++)
+            v->orient.m[r][c] =
+                r == c && !v->orient.placed ? s[c] : v->orient.m[r][c] / old[c] * s[c];
+    v->sx = s[0], v->sy = s[1], v->sz = s[2];
+}
+
+void vol_world_box(const vol *v, double lo[3], double hi[3]) {
+    const vol_orient *o = &v->orient;
+    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1};
+    for (int r = 0; r < 3; r++) lo[r] = hi[r] = o->origin[r];
+    /* Each coordinate is origin + a sum over axes of a step times 0 or n: its extremes take
+     * each axis' term at its own extreme. */
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) {
+            double t = o->m[r][c] * n[c];
+            if (t < 0)
+                lo[r] += t;
+            else
+                hi[r] += t;
+        }
+}
+
+void vol_orient_code(const vol *v, char code[4]) {
+    code[0] = '\0';
+    if (!v->orient.known) return;
+    static const char pos[3] = {'L', 'P', 'S'}, neg[3] = {'R', 'A', 'I'};
+    int used[3] = {0, 0, 0}, world[3] = {-1, -1, -1};
+    /* Greedy on the largest direction cosine first, so that two index axes never take one
+     * patient axis (an oblique grid at 45 degrees). */
+    for (int round = 0; round < 3; round++) {
+        double best = -1;
+        int bc = -1, br = -1;
+        for (int c = 0; c < 3; c++) {
+            if (world[c] >= 0) continue;
+            double len =
+                sqrt(v->orient.m[0][c] * v->orient.m[0][c] + v->orient.m[1][c] * v->orient.m[1][c] +
+                     v->orient.m[2][c] * v->orient.m[2][c]);
+            for (int r = 0; r < 3; r++) {
+                double a = fabs(v->orient.m[r][c]) / len;
+                if (!used[r] && a > best) best = a, bc = c, br = r;
+            }
+        }
+        world[bc] = br;
+        used[br] = 1;
+    }
+    for (int c = 0; c < 3; c++)
+        code[c] = v->orient.m[world[c]][c] >= 0 ? pos[world[c]] : neg[world[c]];
+    code[3] = '\0';
+}
+
+void vol_warn(vol *v, const char *fmt, ...) {
+    if (v->nwarn == VOL_WARN_MAX) {
+        v->nwarn_dropped++;
+        snprintf(v->warn[VOL_WARN_MAX - 1], VOL_WARN_LEN, "(%d more warnings not shown)",
+                 v->nwarn_dropped + 1);
+        return;
+    }
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(v->warn[v->nwarn++], VOL_WARN_LEN, fmt, ap);
+    va_end(ap);
 }
 
 /* One switch per cell, not per sample: this sits in the renderers' inner loop. */

@@ -6,6 +6,18 @@
  * in memory; the box is [0,(nx-1)sx] x [0,(ny-1)sy] x [0,(nz-1)sz]; between samples the value is
  * the trilinear interpolant of the cell's 8 corners. Values are in data units.
  *
+ * Patient space (vol_orient): each volume also carries where its samples sit in the world of its
+ * file - for medical formats the patient, in DICOM's patient coordinate system "LPS" (x toward
+ * the patient's left, y posterior, z superior, millimetres): p = origin + m (i, j, k). The
+ * renderer keeps the grid regular and casts rays in the space above; the camera is set up in the
+ * world and maps each ray through the inverse (camera.h). Column a of m is the step of index axis
+ * a, so its length is that axis' spacing (vol_orient_set keeps the two in step). A volume whose
+ * file says nothing has m = diag(sx, sy, sz), origin 0 and known = 0: its world is the space
+ * above, and it renders exactly as it did before volumes had orientations.
+ *
+ * Warnings (vol_warn): what a loader accepted but a user should know (slice positions that
+ * jitter, a resampled series, MONOCHROME1 inverted, ...), reported with the volume.
+ *
  * Memory: vol_new() returns a volume the caller owns and frees with vol_free() (NULL safe). The
  * sample buffer and the brick grid belong to the volume. */
 #ifndef COHRAY_VOLUME_H
@@ -39,6 +51,17 @@ typedef struct vol_bricks {
     float *min, *max; /* bx*by*bz each, x fastest */
 } vol_bricks;
 
+/* Where the samples sit in the world (see the file comment). */
+typedef struct vol_orient {
+    int known;      /* 1: the file named patient axes (the world is patient space, LPS); 0: not */
+    int placed;     /* 1: m or origin differ from the plain spacing transform */
+    double m[3][3]; /* world <- index: p = origin + m (i, j, k); m[row][col], column = index axis */
+    double origin[3]; /* world position of sample (0, 0, 0) */
+} vol_orient;
+
+#define VOL_WARN_MAX 8   /* warnings kept per volume (the last says when more were dropped) */
+#define VOL_WARN_LEN 240 /* bytes per warning, NUL included */
+
 typedef struct vol {
     int nx, ny, nz;    /* samples per axis, each >= 2 */
     double sx, sy, sz; /* spacing, world units, each > 0 and finite */
@@ -48,6 +71,10 @@ typedef struct vol {
     float vmin, vmax;  /* value range, set by vol_finish() */
     vol_bricks bricks; /* set by vol_finish() */
     uint64_t *hist;    /* VOL_HIST_BINS counts (histogram.h), set by vol_finish() */
+    vol_orient orient; /* world placement; vol_new sets the plain spacing transform */
+    int nwarn;         /* warnings in warn[] (at most VOL_WARN_MAX) */
+    int nwarn_dropped; /* warnings that did not fit */
+    char warn[VOL_WARN_MAX][VOL_WARN_LEN];
 } vol;
 
 /* Allocates a volume with zeroed samples. Fails (returns NULL, fills err) on dims < 2 or
@@ -106,6 +133,28 @@ void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]);
 
 /* Box extent in world units: (n-1)*s per axis. */
 void vol_extent(const vol *v, double ext[3]);
+
+/* Sets v's placement: m (world <- index, columns the index axes' steps) and origin, `known` as in
+ * vol_orient; the spacing becomes the columns' lengths (the caller made the volume with them
+ * already, or this changes them: only spacing places samples in the renderer's space). Refused
+ * (-1, err filled, v unchanged): a value not finite, a column of length 0, or columns that are
+ * (nearly) dependent (|det| below 1e-6 of the product of the lengths: a flat grid). */
+int vol_orient_set(vol *v, const double m[3][3], const double origin[3], int known, char err[256]);
+
+/* Scales the index axes' steps to new spacing s (the config's "spacing" replacing a file's),
+ * keeping their directions and the origin. */
+void vol_orient_respace(vol *v, const double s[3]);
+
+/* The world box of the volume: the bounding box of its 8 corners (lo <= hi per axis). */
+void vol_world_box(const vol *v, double lo[3], double hi[3]);
+
+/* The nearest axis code of a volume with known patient axes: per index axis the letter of the
+ * patient direction it points toward most (L/R, P/A, S/I; no letter twice), e.g. "LPS" for a
+ * DICOM axial series, "RAS" for a NIfTI in the usual orientation. "" when not known. */
+void vol_orient_code(const vol *v, char code[4]);
+
+/* Appends a warning (printf format). Beyond VOL_WARN_MAX the last one says how many more came. */
+void vol_warn(vol *v, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 
 #ifdef __cplusplus
 }

@@ -105,10 +105,12 @@ static cJSON *volume_obj(const proto_volume_info *v, int *bad) {
         add_triple(o, "range", v->vmin, v->vmax, 0, 2, bad);
         add_num(o, "bytes", v->bytes, bad);
         add_num(o, "load_ms", v->load_ms, bad);
+        proto_place_json(o, v->place, bad);
     } else {
         /* README: "dims and the rest are null until loaded". */
         static const char *const keys[] = {"dims", "spacing", "type", "range", "bytes", "load_ms"};
         for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++) add_null(o, keys[i], bad);
+        proto_place_json(o, NULL, bad);
     }
     add_load_progress(o, v->load_done, v->load_total, bad);
     return o;

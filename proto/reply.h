@@ -12,6 +12,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "place.h"
+
 /* `{"error": msg, "field": field}`; field NULL or "" is written as "" (the request as a whole
  * is at fault, or the route). */
 char *proto_error_json(const char *msg, const char *field);
@@ -41,10 +43,13 @@ typedef struct proto_volume_info {
     double load_ms;
     /* Sample bytes the load in flight (or the last one) has read, of how many (0: unknown). */
     double load_done, load_total;
+    /* Loaded: its placement and warnings (place.h); NULL: written as null. */
+    const proto_volume_place *place;
 } proto_volume_info;
 
 /* `{"id": .., "source": .., "loaded": bool, "loading": bool, "refs": n, "dims": [nx,ny,nz],
  * "spacing": [sx,sy,sz], "type": .., "range": [min,max], "bytes": n, "load_ms": ms,
+ * "orientation": {...}, "warnings": [...] (place.h),
  * "load_progress": {"bytes_read": n, "bytes_total": n, "fraction": 0..1 or null}}`. */
 char *proto_volume_json(const proto_volume_info *v);
 /* `{"volumes": [entry, ...]}`. */

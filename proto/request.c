@@ -244,7 +244,7 @@ static int get_vec(pctx *c, const cJSON *v, const char *path, int n, double lo, 
 /* ---- camera -------------------------------------------------------------------------------- */
 
 static const char *const camera_keys[] = {"projection", "azimuth", "elevation", "roll", "zoom",
-                                          "fov",        "eye",     "center",    "up"};
+                                          "fov",        "eye",     "center",    "up",   "view"};
 
 static double dot3(const double a[3], const double b[3]) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -283,13 +283,27 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
                         p->fov);
     }
 
-    /* eye/center/up: all three or none, and then no angles (they would be ignored, which is
+    /* A named view: a pair of angles in the patient's frame (camera.h); the angles given with
+     * it turn the camera from there. Whether the volume has patient axes is known only once it
+     * is loaded (cam_setup says so then). */
+    static const char *const views[] = {"anterior", "posterior", "left",
+                                        "right",    "superior",  "inferior"};
+    const cJSON *view = item(o, "view");
+    if (view) {
+        if (get_choice(c, view, "camera.view", views, 6,
+                       "anterior, posterior, left, right, superior, inferior", &k))
+            return -1;
+        p->view = (cam_view)(CAM_VIEW_ANTERIOR + k);
+    }
+
+    /* eye/center: both or neither, and up with them (optional: by default the frame's up,
+     * superior for a patient); then no angles and no view (they would be ignored, which is
      * worse than an error). */
     const cJSON *eye = item(o, "eye"), *center = item(o, "center"), *up = item(o, "up");
     if (!eye && !center && !up) return 0;
-    static const char *const vec_names[] = {"eye", "center", "up"};
-    const cJSON *vecs[3] = {eye, center, up};
-    for (int i = 0; i < 3; i++) {
+    static const char *const vec_names[] = {"eye", "center"};
+    const cJSON *vecs[2] = {eye, center};
+    for (int i = 0; i < 2; i++) {
         if (vecs[i]) continue;
         char path[64];
         path_key(path, "camera", vec_names[i]);
@@ -297,17 +311,17 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
                     "%s is required when any of camera.eye, camera.center, camera.up is given",
                     path);
     }
-    static const char *const angle_names[] = {"azimuth", "elevation", "roll"};
-    for (int i = 0; i < 3; i++) {
+    static const char *const angle_names[] = {"azimuth", "elevation", "roll", "view"};
+    for (int i = 0; i < 4; i++) {
         if (!item(o, angle_names[i])) continue;
         char path[64];
         path_key(path, "camera", angle_names[i]);
         return fail(c, path, "%s cannot be combined with camera.eye/center/up", path);
     }
-    double e[3], ce[3], u[3];
+    double e[3], ce[3], u[3] = {0, 0, 0};
     if (get_vec(c, eye, "camera.eye", 3, -HUGE_VAL, HUGE_VAL, e) ||
         get_vec(c, center, "camera.center", 3, -HUGE_VAL, HUGE_VAL, ce) ||
-        get_vec(c, up, "camera.up", 3, -HUGE_VAL, HUGE_VAL, u))
+        (up && get_vec(c, up, "camera.up", 3, -HUGE_VAL, HUGE_VAL, u)))
         return -1;
     /* Degenerate views are caught here too (cam_setup() checks again) so the user learns which
      * field is wrong. */
@@ -316,15 +330,19 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
     if (!(fl > 0) || !isfinite(fl))
         return fail(c, "camera.center",
                     "camera.center must differ from camera.eye by a finite nonzero distance");
-    if (!(ul > 0) || !isfinite(ul))
-        return fail(c, "camera.up", "camera.up must be a finite nonzero vector");
-    for (int i = 0; i < 3; i++) {
-        f[i] /= fl;
-        u[i] /= ul;
+    if (up) {
+        if (!(ul > 0) || !isfinite(ul))
+            return fail(c, "camera.up", "camera.up must be a finite nonzero vector");
+        for (int i = 0; i < 3; i++) {
+            f[i] /= fl;
+            u[i] /= ul;
+        }
+        double x[3] = {f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2],
+                       f[0] * u[1] - f[1] * u[0]};
+        if (!(sqrt(dot3(x, x)) > 1e-9))
+            return fail(c, "camera.up", "camera.up must not be parallel to the view direction");
     }
-    double x[3] = {f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2], f[0] * u[1] - f[1] * u[0]};
-    if (!(sqrt(dot3(x, x)) > 1e-9))
-        return fail(c, "camera.up", "camera.up must not be parallel to the view direction");
+    p->up_default = !up;
     p->explicit_eye = 1;
     memcpy(p->eye, e, sizeof e);
     memcpy(p->center, ce, sizeof ce);
@@ -707,6 +725,7 @@ typedef enum { QK_STRING, QK_NUMBER, QK_BOOL, QK_VECTOR, QK_MATERIALS } qkind;
 /* Every parameter: its name, whether it is one of the camera's fields (which go into the
  * "camera" object), and how its text becomes a JSON value. Values are converted in this order,
  * whatever the order of the parameters, so the error reported does not depend on it. */
+/* clang-format off */
 static const struct qparam {
     const char *key;
     int in_camera;
@@ -724,6 +743,7 @@ static const struct qparam {
     {"eye", 1, QK_VECTOR},
     {"center", 1, QK_VECTOR},
     {"up", 1, QK_VECTOR},
+    {"view", 1, QK_STRING},
     {"transfer", 0, QK_STRING},
     {"materials", 0, QK_MATERIALS},
     {"background", 0, QK_VECTOR},
@@ -739,6 +759,7 @@ static const struct qparam {
     {"quality", 0, QK_NUMBER},
     {"response", 0, QK_STRING},
 };
+/* clang-format on */
 #define NQPARAMS ((int)(sizeof qparams / sizeof *qparams))
 
 /* The JSON path of parameter i: "camera.zoom" for the camera's fields, else the key. */

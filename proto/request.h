@@ -68,7 +68,7 @@ int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_
  * Parameters: the top-level JSON fields by name (volume, width, height, algorithm, split, step,
  * bisect_tol, min_transmittance, tile_rows, format, quality, response, mode, reuse = true, false,
  * 1 or 0; transfer, refused as in JSON); the camera's fields flat (projection, azimuth, elevation,
- * roll, zoom, fov; eye, center and up as "x,y,z"); background as "r,g,b,a"; materials as
+ * roll, zoom, fov, view; eye, center and up as "x,y,z"); background as "r,g,b,a"; materials as
  *   lo,hi,r,g,b,OPACITY  or  lo,hi,r,g,b,wEXTINCTION   (';' between materials)
  * e.g. materials=30,100,0.2,0.4,1,w0.02;100,255,1,0.9,0.6,0.18. A number must be all number
  * (digits, sign, '.', exponent; finite): "12px", " 5", "0x10", "inf" are errors. Unknown

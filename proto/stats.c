@@ -5,6 +5,7 @@
  * non-finite number as null, and prints whole doubles without a fraction, so counters read back
  * exactly (up to 2^53, far beyond any frame's count). */
 #include "stats.h"
+#include "place.h"
 
 #include <cjson/cJSON.h>
 #include <math.h>
@@ -107,6 +108,25 @@ char *proto_stats_json(const rc_stats *s, const proto_timing *t) {
     }
     add_u64(root, "samples", s->samples, &bad);
     add_u64(root, "segments", s->segments, &bad);
+
+    if (t->volume) {
+        const vol *v = t->volume;
+        cJSON *vo = add_obj(root, "volume", &bad);
+        if (vo) {
+            double dims[3] = {v->nx, v->ny, v->nz}, sp[3] = {v->sx, v->sy, v->sz};
+            cJSON *d = cJSON_CreateDoubleArray(dims, 3), *p = cJSON_CreateDoubleArray(sp, 3);
+            if (!d || !cJSON_AddItemToObject(vo, "dims", d)) cJSON_Delete(d), bad = 1;
+            if (!p || !cJSON_AddItemToObject(vo, "spacing", p)) cJSON_Delete(p), bad = 1;
+            proto_volume_place *pl = malloc(sizeof *pl);
+            if (pl) {
+                proto_volume_place_of(pl, v);
+                proto_place_json(vo, pl, &bad);
+                free(pl);
+            } else {
+                bad = 1;
+            }
+        }
+    }
 
     char *txt = bad ? NULL : cJSON_PrintUnformatted(root);
     cJSON_Delete(root);

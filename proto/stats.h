@@ -14,8 +14,10 @@
  *    "cells":{"blank":..,"voxel":..,"complex":..},
  *    "bricks":{"skipped":..,"uniform":..},
  *    "splits":{"computed":..,"reused":..},
- *    "samples":..,"segments":..}
- * "algorithm" and "split" are left out when NULL. Counters are JSON numbers, exact up to 2^53.
+ *    "samples":..,"segments":..,
+ *    "volume":{"dims":[..],"spacing":[..],"orientation":{..},"warnings":[..]}}
+ * "algorithm" and "split" are left out when NULL, "volume" when t->volume is (its orientation
+ * and warnings as in place.h). Counters are JSON numbers, exact up to 2^53.
  * A time that is not finite is written as null. Thread-safe; no globals.
  *
  * It also writes the server-wide stats of GET /api/stats (proto_server_stats_json, below). */
@@ -40,6 +42,7 @@ typedef struct proto_timing {
     double tile_ms_min, tile_ms_median, tile_ms_max; /* see proto_tile_summary() */
     int width, height;
     const char *algorithm, *split; /* rc_algorithm_name() / rc_split_name(); NULL to omit */
+    const vol *volume; /* the volume rendered (read while the JSON is made); NULL to omit */
 } proto_timing;
 
 /* Sets t->tiles = n and t->tile_ms_min/median/max from the n tile times in ms (the median of an

@@ -738,6 +738,7 @@ static void fill_info(const entry *e, cache_info *out) {
         out->vmin = v->vmin;
         out->vmax = v->vmax;
         out->bytes = e->bytes;
+        proto_volume_place_of(&out->place, v);
     }
     out->load_done = atomic_load(&e->progress.done);
     out->load_total = atomic_load(&e->progress.total);

@@ -29,6 +29,7 @@
 #include "../core/classes.h"
 #include "../core/load.h"
 #include "../core/volume.h"
+#include "../proto/place.h"
 #include "pool.h"
 
 #define CACHE_ID_MAX 128
@@ -103,6 +104,7 @@ typedef struct cache_info {
     /* Bytes of sample data the load in flight (or the last one) has read, of how many (0:
      * not known yet; phantoms, generated rather than read, report none). */
     uint64_t load_done, load_total;
+    proto_volume_place place; /* once loaded: its placement in the world and its warnings */
 } cache_info;
 
 /* The catalog with each entry's state: fills up to max entries, returns how many there are. */

@@ -328,6 +328,7 @@ static void to_volume_info(const cache_info *ci, proto_volume_info *pi) {
     pi->load_ms = ci->load_ms;
     pi->load_done = (double)ci->load_done;
     pi->load_total = (double)ci->load_total;
+    pi->place = ci->loaded ? &ci->place : NULL;
 }
 
 /* 200 with one catalog entry, or 404. held: the caller holds a reference it is about to

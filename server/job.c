@@ -56,8 +56,10 @@ int job_init(job *j, const vol *v, const proto_request *r, int default_tile_rows
     pthread_mutex_init(&j->mu, NULL);
     pthread_cond_init(&j->cv, NULL);
     j->t_accept = job_now();
-    if (rc_frame_init_shared(&j->frame, v, &r->camera, &r->mats, &r->opt, r->width, r->height,
-                             cls, err))
+    /* The camera is set up in the volume's world (its patient space, when it has one). */
+    cam_params cp = r->camera;
+    cam_params_set_volume(&cp, v);
+    if (rc_frame_init_shared(&j->frame, v, &cp, &r->mats, &r->opt, r->width, r->height, cls, err))
         return -1;
     int rows = r->tile_rows > 0 ? r->tile_rows : default_tile_rows;
     if (rows < 1) rows = 8;
@@ -185,6 +187,7 @@ void job_summary(job *j, rc_stats *total, proto_timing *t) {
     t->height = j->frame.height;
     t->algorithm = rc_algorithm_name(j->frame.opt.algorithm);
     t->split = j->frame.opt.algorithm == RC_COHERENT ? rc_split_name(j->frame.opt.split) : NULL;
+    t->volume = j->frame.v; /* read while the stats are written, which the caller does first */
     /* Times of the tiles that were rendered (a skipped tile has no rays and no time). */
     int n = 0;
     for (int i = 0; i < j->ntiles; i++)

@@ -154,6 +154,10 @@ static vol *load_with_progress(const char *spec, int quiet, char err[256]) {
     vol *v = a->v;
     if (!v) snprintf(err, 256, "%s", a->err);
     free(a);
+    /* What the loader accepted but a user should know, on stderr whatever --quiet says (the
+     * stats' "volume.warnings" hold them too). */
+    for (int i = 0; v && i < v->nwarn; i++)
+        fprintf(stderr, "cohray-render: warning: %s: %s\n", spec, v->warn[i]);
     return v;
 }
 

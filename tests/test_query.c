@@ -169,6 +169,12 @@ static void test_equal(void) {
           "0.02}, {\"range\": [100, 255], \"color\": [1.0, 0.9, 0.6], \"opacity\": 0.18}]}",
           "fov=30&materials=30,100,0.2,0.4,1.0,w0.02;100,255,1.0,0.9,0.6,0.18&height=512"
           "&azimuth=30&volume=phantom:tangent:128&projection=perspective&width=512");
+    /* A named view with angles added to it. */
+    EQUAL("{\"volume\": \"mri-head\", \"width\": 64, \"height\": 64,"
+          " \"camera\": {\"view\": \"left\", \"elevation\": 10},"
+          " \"materials\": [{\"range\": [30, 100], \"color\": [1, 1, 1], \"extinction\": 0.1}]}",
+          "volume=mri-head&width=64&height=64&view=left&elevation=10"
+          "&materials=30,100,1,1,1,w0.1");
     /* Every other field: explicit eye/center/up, the other choices, exponents, signs. */
     EQUAL("{\"volume\": \"ct-head\", \"width\": 300, \"height\": 200,"
           " \"camera\": {\"projection\": \"orthographic\", \"eye\": [0, -2.5e2, 100],"
@@ -336,7 +342,8 @@ static void test_vectors(void) {
     const char *E = "eye=0,0,5&center=0,0,0&up=0,1,0";
     (void)E;
     BADQ("eye=0,0,5", "camera.center", "required");
-    BADQ("eye=0,0,5&center=0,0,0", "camera.up", "required");
+    BADQ("eye=0,0,5&center=0,0,0&view=left", "camera.view", "cannot be combined");
+    BADQ("view=front", "camera.view", "anterior");
     BADQ("eye=0,0&center=0,0,0&up=0,1,0", "camera.eye", "3 numbers");
     BADQ("eye=0,0,5,1&center=0,0,0&up=0,1,0", "camera.eye", "3 numbers");
     BADQ("eye=&center=0,0,0&up=0,1,0", "camera.eye", "3 numbers");

@@ -360,10 +360,29 @@ static void test_camera(void) {
     BAD(NULL, "\"camera\": {\"azim\": 30}", "camera.azim", "azimuth"); /* the hint */
     BAD(NULL, "\"camera\": {\"Zoom\": 2}", "camera.Zoom", "unknown field");
     BAD(NULL, "\"camera\": {\"zoom\": 2, \"zoom\": 3}", "camera.zoom", "duplicate");
-    /* eye/center/up: all three, and no angles. */
+    /* eye/center (and up, which may be left out), and no angles or view. */
     BAD(NULL, "\"camera\": {\"eye\": [0, 0, 5]}", "camera.center", "required");
-    BAD(NULL, "\"camera\": {\"eye\": [0, 0, 5], \"center\": [0, 0, 0]}", "camera.up", "required");
+    if (GOOD(NULL, "\"camera\": {\"eye\": [0, 0, 5], \"center\": [0, 0, 0]}") == 0)
+        CHECK(R.camera.explicit_eye && R.camera.up_default, "eye/center without up: up_default");
+    if (GOOD(NULL, "\"camera\": {\"eye\": [0, 0, 5], \"center\": [0, 0, 0], \"up\": [0, 2, 0]}") ==
+        0)
+        CHECK(!R.camera.up_default && R.camera.up[1] == 1, "up given: kept, normalized");
     BAD(NULL, "\"camera\": {\"up\": [0, 1, 0]}", "camera.eye", "required");
+    BAD(NULL, "\"camera\": {\"eye\": [0, 0, 5], \"center\": [0, 0, 0], \"view\": \"left\"}",
+        "camera.view", "cannot be combined");
+    /* Named views (patient volumes; cam_setup refuses them for others). */
+    static const char *const views[] = {"anterior", "posterior", "left",
+                                        "right",    "superior",  "inferior"};
+    for (int i = 0; i < 6; i++) {
+        char b[128];
+        snprintf(b, sizeof b, "\"camera\": {\"view\": \"%s\", \"azimuth\": 10}", views[i]);
+        if (GOOD(NULL, b) == 0)
+            CHECK(R.camera.view == (cam_view)(CAM_VIEW_ANTERIOR + i) && R.camera.azimuth == 10 &&
+                      strcmp(cam_view_name(R.camera.view), views[i]) == 0,
+                  "view %s", views[i]);
+    }
+    BAD(NULL, "\"camera\": {\"view\": \"front\"}", "camera.view", "anterior, posterior");
+    BAD(NULL, "\"camera\": {\"view\": 1}", "camera.view", "anterior");
     BAD(NULL,
         "\"camera\": {\"eye\": [0, 0, 5], \"center\": [0, 0, 0], \"up\": [0, 1, 0], "
         "\"azimuth\": 30}",
