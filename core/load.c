@@ -35,7 +35,26 @@ static int is_dir(const char *path) {
     return stat(path, &st) == 0 && S_ISDIR(st.st_mode);
 }
 
+#define SERIES_MARK "#series="
+
+int vol_spec_series(const char *spec, char *dir, size_t cap, const char **series) {
+    const char *m = strstr(spec, SERIES_MARK);
+    if (!m) return 0;
+    for (const char *n; (n = strstr(m + 1, SERIES_MARK));) m = n; /* the last one */
+    struct stat st;
+    if (stat(spec, &st) == 0) return 0; /* a name that holds the mark itself */
+    size_t len = (size_t)(m - spec);
+    if (len == 0 || len >= cap) return 0;
+    memcpy(dir, spec, len);
+    dir[len] = '\0';
+    *series = m + strlen(SERIES_MARK);
+    return 1;
+}
+
 int vol_load_supported(const char *path) {
+    char dir[4096];
+    const char *series;
+    if (vol_spec_series(path, dir, sizeof dir, &series)) return is_dir(dir) && dicom_dir_probe(dir);
     if (is_dir(path)) return dicom_dir_probe(path) || stack_probe(path);
     return ends_with(path, ".nrrd") || ends_with(path, ".nhdr") || ends_with(path, ".mhd") ||
            ends_with(path, ".mha") || is_nifti(path) || is_tiff(path);
@@ -54,9 +73,19 @@ static vol *load_file(const char *spec, const vol_load_opts *o, char err[256]) {
     if (is_nifti(spec) || ends_with(spec, ".img") || ends_with(spec, ".img.gz"))
         return nifti_load(spec, p, err);
     if (is_tiff(spec)) return stack_load(spec, p, err);
+    dicom_opts dop = {NULL, o ? o->resample : 0};
+    char dir[4096];
+    if (vol_spec_series(spec, dir, sizeof dir, &dop.series)) {
+        if (!is_dir(dir) || !dicom_dir_probe(dir)) {
+            snprintf(err, 256, "%.180s: a series is named, but this is no directory of DICOM files",
+                     dir);
+            return NULL;
+        }
+        return dicom_load_opts(dir, &dop, p, err);
+    }
     if (is_dir(spec)) {
         /* A directory holding DICOM files is a series, whatever else lies beside them. */
-        if (dicom_dir_probe(spec)) return dicom_load(spec, p, err);
+        if (dicom_dir_probe(spec)) return dicom_load_opts(spec, &dop, p, err);
         if (stack_probe(spec)) return stack_load(spec, p, err);
         snprintf(err, 256, "%.200s: directory holds no DICOM files and no PNG/TIFF slices", spec);
         return NULL;

@@ -9,6 +9,7 @@
 #ifndef COHRAY_LOAD_H
 #define COHRAY_LOAD_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "progress.h"
@@ -28,13 +29,21 @@ typedef struct vol_load_opts {
     const vol_raw_desc *raw; /* non-NULL: the file is raw samples as described */
     double spacing[3];       /* all three > 0: replaces the source's spacing (stacks and raw
                                 files carry none and default to 1); all 0: the source's own */
+    int resample;            /* DICOM: resample a series too irregular for one grid (else it is
+                                refused; dicom_load.h) */
 } vol_load_opts;
 
-/* opts may be NULL (no progress, the source's own spacing). */
+/* opts may be NULL (no progress, the source's own spacing). A DICOM directory holding several
+ * series is named with the one to load: "DIR#series=N" (its SeriesNumber) or
+ * "DIR#series=UID" (its SeriesInstanceUID); a path that exists as written is never split. */
 vol *vol_load(const char *spec, const vol_load_opts *opts, char err[256]);
 
 /* 1 if vol_load() knows the file's format by its name (regular files) or by what the
- * directory holds (directories), else 0. For catalog scans. */
+ * directory holds (directories; "DIR#series=..." too), else 0. For catalog scans. */
 int vol_load_supported(const char *path);
+
+/* Splits "DIR#series=ID" into dir (at most cap bytes, NUL included) and *series (pointing into
+ * spec): 1 when spec has that form and spec itself does not exist, else 0 (dir unchanged). */
+int vol_spec_series(const char *spec, char *dir, size_t cap, const char **series);
 
 #endif

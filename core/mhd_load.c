@@ -35,10 +35,10 @@
 
 /* ---- header text ---- */
 
-/* The keys we act on (a duplicate of one is an error). Every other key - the placement keys
- * Offset, Position, Origin, TransformMatrix, Rotation, Orientation, CenterOfRotation,
- * AnatomicalOrientation, which do not concern us since only spacing places samples, and the
- * rest (Comment, Name, ElementMin, ...) - is skipped unchecked, as MetaIO skips unknown keys. */
+/* The keys we act on (a duplicate of one is an error; MetaIO's synonyms count as one key:
+ * TransformMatrix = Rotation = Orientation, Offset = Position = Origin). Every other key -
+ * CenterOfRotation (which ITK ignores too), Comment, Name, ElementMin, ... - is skipped
+ * unchecked, as MetaIO skips unknown keys. */
 enum {
     K_OBJECTTYPE,
     K_NDIMS,
@@ -53,6 +53,9 @@ enum {
     K_CSIZE,
     K_HEADERSIZE,
     K_CHANNELS,
+    K_MATRIX,
+    K_OFFSET,
+    K_ANATOMY,
     K_DATAFILE,
     K_NKEYS
 };
@@ -69,7 +72,18 @@ static const char *const key_names[K_NKEYS] = {"ObjectType",
                                                "CompressedDataSize",
                                                "HeaderSize",
                                                "ElementNumberOfChannels",
+                                               "TransformMatrix",
+                                               "Offset",
+                                               "AnatomicalOrientation",
                                                "ElementDataFile"};
+/* MetaIO's other spellings of a key (k, name). */
+static const struct {
+    int k;
+    const char *name;
+} key_synonyms[] = {{K_MATRIX, "Rotation"},
+                    {K_MATRIX, "Orientation"},
+                    {K_OFFSET, "Position"},
+                    {K_OFFSET, "Origin"}};
 
 /* What a volume takes from a header. */
 typedef struct {
@@ -81,6 +95,10 @@ typedef struct {
     long long header_size; /* -1, or bytes to skip; 0 when absent */
     long long csize;       /* compressed bytes, or -1 when not given */
     long long data_at;     /* LOCAL: offset of the first byte after the header */
+    /* The placement (TransformMatrix, Offset; ITK's world, LPS): placed 0 when neither given. */
+    int placed, known;
+    double m[3][3], o[3];
+    char note[VOL_WARN_LEN]; /* a warning for the volume ("": none) */
 } mhd_header;
 
 typedef struct {
@@ -197,9 +215,15 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
             int k = -1;
             for (int i = 0; i < K_NKEYS; i++)
                 if (strcasecmp(p, key_names[i]) == 0) k = i;
+            for (size_t i = 0; k < 0 && i < sizeof key_synonyms / sizeof *key_synonyms; i++)
+                if (strcasecmp(p, key_synonyms[i].name) == 0) k = key_synonyms[i].k;
             if (k >= 0) {
-                if (h->val[k]) {
-                    sio_fail(err, path, "%s is given twice", key_names[k]);
+                if (h->val[k] && (k == K_MATRIX || k == K_OFFSET || k == K_ANATOMY) &&
+                    strcmp(h->val[k], v) == 0) {
+                    /* the same placement twice (also under another of MetaIO's names) */
+                } else if (h->val[k]) {
+                    sio_fail(err, path, "%s is given twice%s", key_names[k],
+                             strcasecmp(p, key_names[k]) ? " (under another of its names)" : "");
                     return -1;
                 }
                 h->val[k] = v;
@@ -223,6 +247,76 @@ static int split_header(const char *path, char *buf, size_t len, int complete, m
     }
     sio_fail(err, path, "no ElementDataFile (it must end the header)");
     return -1;
+}
+
+/* MetaIO's letter for the patient direction an axis points toward: its anatomical orientation
+ * names where the axis comes from ("RAI" is ITK's identity in LPS: x from right to left). */
+static char metaio_letter(const double d[3]) {
+    int k = 0;
+    for (int r = 1; r < 3; r++)
+        if (fabs(d[r]) > fabs(d[k])) k = r;
+    static const char from_pos[3] = {'R', 'A', 'I'}, from_neg[3] = {'L', 'P', 'S'};
+    return d[k] >= 0 ? from_pos[k] : from_neg[k];
+}
+
+/* The placement: TransformMatrix (ndims x ndims, each axis' direction after the other, as ITK
+ * reads it; of a 4-D header the spatial 3 x 3 block), default identity; Offset (ndims numbers,
+ * the world position of the first sample), default 0; each column scaled by its spacing. The
+ * world is ITK's, LPS: patient axes are known when the header gives TransformMatrix or
+ * AnatomicalOrientation. AnatomicalOrientation does not place anything (ITK reads it only
+ * into its dictionary); when it disagrees with the matrix the volume says so in a warning. */
+static int check_place(const char *path, mhd_header *h, int ndims, char err[256]) {
+    const char *const *val = h->val;
+    double d[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, o[4] = {0, 0, 0, 0};
+    h->placed = h->known = 0;
+    h->note[0] = '\0';
+    if (val[K_MATRIX]) {
+        double t[16];
+        if (parse_list(val[K_MATRIX], ndims * ndims, 0, 0, 0, t) != 0) {
+            sio_fail(err, path, "TransformMatrix = %.60s: need %d numbers", val[K_MATRIX],
+                     ndims * ndims);
+            return -1;
+        }
+        for (int a = 0; a < 3; a++)
+            for (int r = 0; r < 3; r++) d[r][a] = t[a * ndims + r];
+    }
+    if (val[K_OFFSET] && parse_list(val[K_OFFSET], ndims, 0, 0, 0, o) != 0) {
+        sio_fail(err, path, "Offset = %.60s: need %d numbers", val[K_OFFSET], ndims);
+        return -1;
+    }
+    if (!val[K_MATRIX] && !val[K_OFFSET] && !val[K_ANATOMY]) return 0;
+    for (int r = 0; r < 3; r++) {
+        for (int a = 0; a < 3; a++) h->m[r][a] = d[r][a] * h->s[a];
+        h->o[r] = o[r];
+    }
+    h->known = val[K_MATRIX] || val[K_ANATOMY];
+    vol probe;
+    memset(&probe, 0, sizeof probe);
+    char perr[256];
+    if (vol_orient_set(&probe, h->m, h->o, h->known, perr) != 0) {
+        sio_fail(err, path, "TransformMatrix / Offset: %s", perr + 13);
+        return -1;
+    }
+    h->placed = 1;
+    if (val[K_ANATOMY]) {
+        char code[4];
+        for (int a = 0; a < 3; a++) {
+            double col[3] = {d[0][a], d[1][a], d[2][a]};
+            code[a] = metaio_letter(col);
+        }
+        code[3] = '\0';
+        if (strcasecmp(val[K_ANATOMY], code) != 0) {
+            char shown[8];
+            snprintf(shown, sizeof shown, "%.7s", val[K_ANATOMY]);
+            for (char *q = shown; *q; q++)
+                if ((unsigned char)*q < 0x20 || (unsigned char)*q >= 0x7f) *q = '?';
+            snprintf(h->note, sizeof h->note,
+                     "AnatomicalOrientation %s disagrees with TransformMatrix (which is %s in "
+                     "MetaIO's letters): the matrix is used",
+                     shown, code);
+        }
+    }
+    return 0;
 }
 
 /* Checks the values split_header() found and derives shape, type and layout. */
@@ -351,6 +445,8 @@ static int check_header(const char *path, mhd_header *h, char err[256]) {
         sio_fail(err, path, "HeaderSize = -1 with compressed data needs CompressedDataSize");
         return -1;
     }
+
+    if (check_place(path, h, ndims, err) != 0) return -1;
 
     const char *df = val[K_DATAFILE];
     h->local = strcasecmp(df, "LOCAL") == 0;
@@ -613,6 +709,11 @@ vol *mhd_load(const char *path, vol_progress *prog, char err[256]) {
     if (sio_size(et->sio) > 1 && h.big != sio_host_big_endian())
         sio_swap(dst, count, sio_size(et->sio));
     if (sio_convert(dst, et->sio, v, path, err) != 0) goto fail_vol;
+    if (h.placed && vol_orient_set(v, h.m, h.o, h.known, verr) != 0) {
+        sio_fail(err, path, "%s", verr);
+        goto fail_vol;
+    }
+    if (h.note[0]) vol_warn(v, "%s", h.note);
     if (vol_finish(v, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         goto fail_vol;

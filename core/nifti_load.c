@@ -45,6 +45,12 @@ typedef struct {
     char *iname;    /* image file, malloc'd */
     int64_t offset; /* of the first sample in iname (decompressed bytes for .gz) */
     int swap;       /* file byte order differs from ours */
+    /* The index -> patient transform (sform, else qform), in LPS; xform 0: none (method 1). */
+    int xform;                  /* 0, or the NIfTI xform code of the one used */
+    const char *xform_name;     /* "sform" or "qform" */
+    double m[3][3], org[3];     /* LPS */
+    int snap[3];                /* the axis' voxel size is pixdim's, to float precision */
+    char note[2][VOL_WARN_LEN]; /* warnings for the volume ("" none) */
 } nii_header;
 
 /* Our own names, so that messages need no nifticlib call (and no lock). */
@@ -215,6 +221,72 @@ static int check_raw_header(const char *path, void *h, int nver, nii_header *hd,
     return -1;
 }
 
+/* The transform of nifti_image's 4x4 (RAS, as NIfTI's world is) into hd, in LPS: x and y
+ * negated. 0, or -1 when it is not finite or degenerate (why is set). */
+static int take_xform(const nifti_dmat44 *a, nii_header *hd, char why[120]) {
+    double m[3][3], o[3];
+    for (int r = 0; r < 3; r++) {
+        double sg = r < 2 ? -1 : 1;
+        for (int c = 0; c < 3; c++) m[r][c] = sg * a->m[r][c];
+        o[r] = sg * a->m[r][3];
+    }
+    vol probe;
+    memset(&probe, 0, sizeof probe);
+    char err[256];
+    if (vol_orient_set(&probe, m, o, 1, err) != 0) {
+        snprintf(why, 120, "%.110s", err + (strncmp(err, "orientation: ", 13) == 0 ? 13 : 0));
+        return -1;
+    }
+    memcpy(hd->m, m, sizeof m);
+    memcpy(hd->org, o, sizeof o);
+    return 0;
+}
+
+/* Chooses the transform: the sform when its code says it is one, else the qform, else none
+ * (NIfTI's method 1: pixdim alone). One that is not finite or degenerate is skipped with a
+ * warning. A chosen transform whose voxel size differs from pixdim is used, with a warning. */
+static void choose_xform(const nifti_image *nim, nii_header *hd) {
+    char why[120];
+    hd->xform = 0;
+    if (nim->sform_code > 0) {
+        if (take_xform(&nim->sto_xyz, hd, why) == 0) {
+            hd->xform = nim->sform_code, hd->xform_name = "sform";
+        } else {
+            snprintf(hd->note[0], VOL_WARN_LEN, "the sform (code %d) is unusable (%s): %s",
+                     nim->sform_code, why, nim->qform_code > 0 ? "the qform is used" : "ignored");
+        }
+    }
+    if (!hd->xform && nim->qform_code > 0) {
+        /* The qform from the quaternion with our spacing (|pixdim|): nifticlib's own qto_xyz
+         * takes a pixdim <= 0 as 1. */
+        nifti_dmat44 q = nifti_quatern_to_dmat44(nim->quatern_b, nim->quatern_c, nim->quatern_d,
+                                                 nim->qoffset_x, nim->qoffset_y, nim->qoffset_z,
+                                                 hd->s[0], hd->s[1], hd->s[2], nim->qfac);
+        if (take_xform(&q, hd, why) == 0)
+            hd->xform = nim->qform_code, hd->xform_name = "qform";
+        else
+            snprintf(hd->note[1], VOL_WARN_LEN, "the qform (code %d) is unusable (%s): ignored",
+                     nim->qform_code, why);
+    }
+    if (!hd->xform) return;
+    double len[3];
+    int differ = 0;
+    for (int c = 0; c < 3; c++) {
+        len[c] =
+            sqrt(hd->m[0][c] * hd->m[0][c] + hd->m[1][c] * hd->m[1][c] + hd->m[2][c] * hd->m[2][c]);
+        if (fabs(len[c] - hd->s[c]) > 1e-3 * hd->s[c]) differ = 1;
+        /* A transform stored in float (srow, or the quaternion's rotation) has the voxel size
+         * of pixdim only to float precision: then the spacing stays pixdim's exactly. */
+        hd->snap[c] = fabs(len[c] - hd->s[c]) <= 1e-5 * hd->s[c];
+    }
+    if (differ && !hd->note[1][0])
+        snprintf(hd->note[1], VOL_WARN_LEN,
+                 "the %s's voxel size %g x %g x %g differs from pixdim %g x %g x %g: the %s is "
+                 "used",
+                 hd->xform_name, len[0], len[1], len[2], hd->s[0], hd->s[1], hd->s[2],
+                 hd->xform_name);
+}
+
 /* The header pass, under the lock. Fills hd (hd->iname is ours to free) or err. */
 static int read_header(const char *path, nii_header *hd, char err[256]) {
     int rc = -1, nver = 0;
@@ -253,6 +325,7 @@ static int read_header(const char *path, nii_header *hd, char err[256]) {
      * reading stands. */
     if (nim->nifti_type == NIFTI_FTYPE_ANALYZE) slope = nim->scl_slope, inter = nim->scl_inter;
     if (set_scaling(path, slope, inter, hd, err) != 0) goto out;
+    if (nim->nifti_type != NIFTI_FTYPE_ANALYZE) choose_xform(nim, hd);
     hd->iname = strdup(nim->iname);
     if (!hd->iname) {
         sio_fail(err, path, "out of memory");
@@ -513,6 +586,19 @@ vol *nifti_load(const char *path, vol_progress *prog, char err[256]) {
     free(hd.iname);
     if (!v) return NULL;
     char verr[256];
+    /* Checked when it was chosen, so this cannot fail. */
+    if (hd.xform && vol_orient_set(v, hd.m, hd.org, 1, verr) != 0) {
+        sio_fail(err, path, "%s", verr);
+        vol_free(v);
+        return NULL;
+    }
+    /* A transform stored in float (srow, or the quaternion's rotation) has the voxel size of
+     * pixdim only to float precision: then the spacing stays pixdim's exactly. */
+    double *sp[3] = {&v->sx, &v->sy, &v->sz};
+    for (int c = 0; hd.xform && c < 3; c++)
+        if (hd.snap[c]) *sp[c] = hd.s[c];
+    for (int i = 0; i < 2; i++)
+        if (hd.note[i][0]) vol_warn(v, "%s", hd.note[i]);
     if (vol_finish(v, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         vol_free(v);

@@ -45,6 +45,10 @@ typedef struct {
     vol_type type;
     int nrrd_type;
     size_t nrrd_size; /* bytes per sample in the file */
+    /* The placement from `space`, `space directions` and `space origin` (place_of). */
+    int placed, known;       /* placed: m and origin apply; known: the space is anatomical */
+    double m[3][3], o[3];    /* world <- index, in LPS when known */
+    char note[VOL_WARN_LEN]; /* a warning for the volume ("": none) */
 } nrrd_shape;
 
 /* The header pass's result. */
@@ -157,9 +161,9 @@ static int map_type(int t, vol_type *out, size_t *size) {
     return 0;
 }
 
-/* Spacing of one axis: the norm of its `space directions` vector when it has one (the
- * orientation is ignored, only the length counts), else its `spacings` entry, else 1. NaN in
- * either field is NRRD's "unknown", which counts as absent. */
+/* Spacing of one axis: the norm of its `space directions` vector when it has one (the direction
+ * itself is the placement's, place_of), else its `spacings` entry, else 1. NaN in either field
+ * is NRRD's "unknown", which counts as absent. */
 static int axis_spacing(const Nrrd *nrrd, unsigned a, double *s, const char **from) {
     const NrrdAxisInfo *ai = &nrrd->axis[a];
     *s = 1.0, *from = "default";
@@ -172,6 +176,47 @@ static int axis_spacing(const Nrrd *nrrd, unsigned a, double *s, const char **fr
         *s = ai->spacing, *from = "spacings";
     }
     return isfinite(*s) && *s > 0 ? 0 : -1;
+}
+
+/* The placement: with a 3-D space (or a 3-D space with time, whose time components are
+ * ignored) and a direction for each of the three axes, m's columns are the directions and o the
+ * space origin (0 when not given). The anatomical spaces become LPS (RAS: x and y negated; LAS:
+ * y negated); scanner-xyz and 3D-right-handed are taken as they are, and 3D-left-handed with x
+ * negated (a left-handed frame shown in our right-handed world would be mirrored), all without
+ * patient axes. No space, or an axis without a direction: no placement (plain spacing), with a
+ * warning when some but not all axes have one. */
+static void place_of(const Nrrd *nrrd, nrrd_shape *sh) {
+    sh->placed = sh->known = 0;
+    sh->note[0] = '\0';
+    unsigned sd = nrrd->spaceDim;
+    int sp = nrrd->space;
+    int timed = sp == nrrdSpaceRightAnteriorSuperiorTime ||
+                sp == nrrdSpaceLeftAnteriorSuperiorTime ||
+                sp == nrrdSpaceLeftPosteriorSuperiorTime || sp == nrrdSpaceScannerXYZTime ||
+                sp == nrrdSpace3DRightHandedTime || sp == nrrdSpace3DLeftHandedTime;
+    if (!(sd == 3 || (sd == 4 && timed))) return;
+    int have = 0;
+    for (int c = 0; c < 3; c++) have += !isnan(nrrd->axis[sh->ax[c]].spaceDirection[0]);
+    if (have != 3) {
+        if (have)
+            snprintf(sh->note, sizeof sh->note,
+                     "only %d of the 3 axes have space directions: the placement is ignored", have);
+        return;
+    }
+    double flip[3] = {1, 1, 1};
+    if (sp == nrrdSpaceRightAnteriorSuperior || sp == nrrdSpaceRightAnteriorSuperiorTime)
+        flip[0] = flip[1] = -1;
+    else if (sp == nrrdSpaceLeftAnteriorSuperior || sp == nrrdSpaceLeftAnteriorSuperiorTime)
+        flip[1] = -1;
+    else if (sp == nrrdSpace3DLeftHanded || sp == nrrdSpace3DLeftHandedTime)
+        flip[0] = -1;
+    sh->known = (sp >= nrrdSpaceRightAnteriorSuperior && sp <= nrrdSpaceLeftPosteriorSuperiorTime);
+    for (int r = 0; r < 3; r++) {
+        for (int c = 0; c < 3; c++) sh->m[r][c] = flip[r] * nrrd->axis[sh->ax[c]].spaceDirection[r];
+        double o = nrrd->spaceOrigin[r];
+        sh->o[r] = isnan(o) ? 0 : flip[r] * o;
+    }
+    sh->placed = 1;
 }
 
 /* Checks a parsed header and says how it becomes a volume. 3-D data maps axis for axis; data
@@ -226,6 +271,27 @@ static int shape_of(const Nrrd *nrrd, const char *path, nrrd_shape *sh, char err
             return -1;
         }
     }
+    place_of(nrrd, sh);
+    if (sh->placed) {
+        vol probe;
+        memset(&probe, 0, sizeof probe);
+        char perr[256];
+        if (vol_orient_set(&probe, sh->m, sh->o, sh->known, perr) != 0) {
+            sio_fail(err, path, "space directions / space origin: %s", perr + 13);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* The header's placement and note onto the new volume v (checked by shape_of already). */
+static int finish_place(const char *path, const nrrd_shape *sh, vol *v, char err[256]) {
+    char perr[256];
+    if (sh->placed && vol_orient_set(v, sh->m, sh->o, sh->known, perr) != 0) {
+        sio_fail(err, path, "%s", perr);
+        return -1;
+    }
+    if (sh->note[0]) vol_warn(v, "%s", sh->note);
     return 0;
 }
 
@@ -396,6 +462,7 @@ static vol *load_direct(const char *path, const nrrd_header *hd, vol_progress *p
         rc = convert_samples(buf, sh->nrrd_type, v, path, err);
     }
     if (!same) free(buf);
+    if (rc == 0) rc = finish_place(path, sh, v, err);
     if (rc != 0) {
         vol_free(v);
         return NULL;
@@ -427,7 +494,8 @@ static vol *load_teem(const char *path, char err[256]) {
                 v = vol_new(sh.n[0], sh.n[1], sh.n[2], sh.type, sh.s[0], sh.s[1], sh.s[2], verr);
                 if (!v) {
                     sio_fail(err, path, "%s", verr);
-                } else if (convert_samples(nrrd->data, sh.nrrd_type, v, path, err) != 0) {
+                } else if (convert_samples(nrrd->data, sh.nrrd_type, v, path, err) != 0 ||
+                           finish_place(path, &sh, v, err) != 0) {
                     vol_free(v);
                     v = NULL;
                 }

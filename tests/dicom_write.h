@@ -70,6 +70,9 @@ typedef struct dw_slice {
                                (uncompressed syntaxes; length field matches) */
     const char *xfer_uid;   /* NULL: the syntax's; else this TransferSyntaxUID is
                                written over data encoded as `syntax` (error cases) */
+    const char *photometric;              /* NULL: MONOCHROME2 */
+    int series_number, has_series_number; /* SeriesNumber */
+    const char *series_description;       /* NULL: none */
 } dw_slice;
 
 /* ---- a growing byte buffer ---- */
@@ -352,15 +355,17 @@ static inline int dw_slice_bytes(const dw_slice *s, uint8_t **out, size_t *len, 
     dw_str(&b, e, 0x0008, 0x0016, "UI", sop_class);
     dw_str(&b, e, 0x0008, 0x0018, "UI", sop_inst);
     dw_str(&b, e, 0x0008, 0x0060, "CS", "CT");
+    if (s->series_description) dw_str(&b, e, 0x0008, 0x103e, "LO", s->series_description);
     if (s->thickness != 0) dw_ds(&b, e, 0x0018, 0x0050, &s->thickness, 1);
     if (s->between != 0) dw_ds(&b, e, 0x0018, 0x0088, &s->between, 1);
     dw_str(&b, e, 0x0020, 0x000d, "UI", "1.2.826.0.1.3680043.2.1125.7");
     if (s->series_uid) dw_str(&b, e, 0x0020, 0x000e, "UI", s->series_uid);
+    if (s->has_series_number) dw_is(&b, e, 0x0020, 0x0011, s->series_number);
     if (s->has_instance) dw_is(&b, e, 0x0020, 0x0013, s->instance);
     if (s->has_position) dw_ds(&b, e, 0x0020, 0x0032, s->position, 3);
     if (s->has_orientation) dw_ds(&b, e, 0x0020, 0x0037, s->orientation, 6);
     dw_us(&b, e, 0x0028, 0x0002, s->samples_per_pixel ? (unsigned)s->samples_per_pixel : 1);
-    dw_str(&b, e, 0x0028, 0x0004, "CS", "MONOCHROME2");
+    dw_str(&b, e, 0x0028, 0x0004, "CS", s->photometric ? s->photometric : "MONOCHROME2");
     if (s->frames) dw_is(&b, e, 0x0028, 0x0008, s->frames);
     dw_us(&b, e, 0x0028, 0x0010, (unsigned)s->rows);
     dw_us(&b, e, 0x0028, 0x0011, (unsigned)s->cols);
@@ -459,6 +464,10 @@ typedef struct dw_opts {
                                 <prefix>NNNN.dcm and its InstanceNumber the number + 1 */
     const char *series_uid;  /* NULL: a fixed UID */
     const char *prefix;      /* NULL: "im" */
+    const double (*pos)[3];  /* NULL: slice k at origin + k*sz*normal; else slice k's position */
+    const char *photometric; /* NULL: MONOCHROME2 (the values are written as they are) */
+    int series_number;       /* 0: none */
+    const char *series_description; /* NULL: none */
 } dw_opts;
 
 /* Writes v's z slices into dir (which must exist): the sample at (i, j, k) is stored as
@@ -517,7 +526,11 @@ static inline int dw_write_series(const char *dir, const vol *v, const dw_opts *
         s.stored = st + (size_t)k * plane;
         s.series_uid = o->series_uid ? o->series_uid : "1.2.826.0.1.3680043.2.1125.7.1";
         s.instance = num + 1, s.has_instance = 1;
-        for (int c = 0; c < 3; c++) s.position[c] = o->origin[c] + k * v->sz * n[c];
+        for (int c = 0; c < 3; c++)
+            s.position[c] = o->pos ? o->pos[k][c] : o->origin[c] + k * v->sz * n[c];
+        s.photometric = o->photometric;
+        s.series_number = o->series_number, s.has_series_number = o->series_number != 0;
+        s.series_description = o->series_description;
         memcpy(s.orientation, row, sizeof row);
         memcpy(s.orientation + 3, col, sizeof col);
         s.has_position = s.has_orientation = 1;
@@ -528,6 +541,194 @@ static inline int dw_write_series(const char *dir, const vol *v, const dw_opts *
         rc = dw_write_slice(path, &s, err);
     }
     free(st);
+    return rc;
+}
+
+/* ---- a volume as one multi-frame (enhanced) file ---- */
+
+/* Sequences and items of undefined length (PS3.5 7.5): the item tags have no VR in any syntax. */
+static inline void dw_seq_begin(dw_buf *b, dw_enc e, unsigned g, unsigned el) {
+    dw_head(b, e, g, el, "SQ", 0xffffffffu);
+}
+static inline void dw_item_begin(dw_buf *b, dw_enc e) {
+    dw_head(b, (dw_enc){1, e.big}, 0xfffe, 0xe000, "", 0xffffffffu);
+}
+static inline void dw_item_end(dw_buf *b, dw_enc e) {
+    dw_head(b, (dw_enc){1, e.big}, 0xfffe, 0xe00d, "", 0);
+}
+static inline void dw_seq_end(dw_buf *b, dw_enc e) {
+    dw_head(b, (dw_enc){1, e.big}, 0xfffe, 0xe0dd, "", 0);
+}
+
+typedef struct dw_mf_opts {
+    dw_syntax syntax;        /* DW_EXPLICIT_LE, DW_IMPLICIT_LE or DW_EXPLICIT_BE */
+    double row[3], col[3];   /* direction cosines; all zero: (1,0,0) and (0,1,0) */
+    double origin[3];        /* position of frame 0 (z slice 0) */
+    const double (*pos)[3];  /* NULL: slice k at origin + k*sz*normal; else slice k's position */
+    int orient_per_frame;    /* 1: PlaneOrientationSequence in each frame, else shared */
+    double slope, intercept; /* slope 0: none written (1 and 0) */
+    const int *frame_of;     /* frame number of z slice k (a permutation); NULL: k */
+    const char *series_uid;  /* NULL: a fixed UID */
+    int series_number;       /* 0: none */
+    const char *photometric; /* NULL: MONOCHROME2 */
+    int frames_claimed;      /* 0: nz; else NumberOfFrames written (error cases) */
+    int per_frame_items;     /* 0: nz; else this many per-frame items (error cases) */
+    int no_position;         /* 1: no PlanePositionSequence (error cases) */
+} dw_mf_opts;
+
+/* Writes v (u8: 8-bit words, others 16-bit; values (v - intercept) / slope, integers that fit)
+ * as one Enhanced CT file with per-frame positions and shared (or per-frame) orientation,
+ * pixel measures and rescale in the functional groups, so that dicom_load of its directory
+ * gives v back. */
+static inline int dw_write_multiframe(const char *path, const vol *v, const dw_mf_opts *o,
+                                      char err[256]) {
+    double row[3] = {1, 0, 0}, col[3] = {0, 1, 0};
+    if (o->row[0] || o->row[1] || o->row[2] || o->col[0] || o->col[1] || o->col[2])
+        memcpy(row, o->row, sizeof row), memcpy(col, o->col, sizeof col);
+    double n[3] = {row[1] * col[2] - row[2] * col[1], row[2] * col[0] - row[0] * col[2],
+                   row[0] * col[1] - row[1] * col[0]};
+    double slope = o->slope ? o->slope : 1, inter = o->slope ? o->intercept : 0;
+    int wide = v->type != VOL_U8, sgn = 0;
+    size_t plane = (size_t)v->nx * (size_t)v->ny, total = plane * (size_t)v->nz;
+    int32_t *st = (int32_t *)malloc(total * sizeof *st);
+    if (!st) {
+        snprintf(err, 256, "dicom_write: out of memory");
+        return -1;
+    }
+    for (size_t i = 0; i < total; i++) {
+        st[i] = (int32_t)floor(((double)vol_at(v, i) - inter) / slope + 0.5);
+        if (st[i] < 0) sgn = 1;
+    }
+    dw_enc e = {o->syntax == DW_IMPLICIT_LE, o->syntax == DW_EXPLICIT_BE};
+    const dw_enc meta = {0, 0};
+    dw_buf b = {0, 0, 0, 0}, m = {0, 0, 0, 0};
+    uint8_t pre[128];
+    memset(pre, 0, sizeof pre);
+    dw_put(&b, pre, sizeof pre);
+    dw_put(&b, "DICM", 4);
+    static const uint8_t version[2] = {0, 1};
+    const char *sop_class = "1.2.840.10008.5.1.4.1.1.2.1"; /* Enhanced CT Image Storage */
+    dw_head(&m, meta, 0x0002, 0x0001, "OB", 2);
+    dw_put(&m, version, 2);
+    dw_str(&m, meta, 0x0002, 0x0002, "UI", sop_class);
+    dw_str(&m, meta, 0x0002, 0x0003, "UI", "1.2.826.0.1.3680043.2.1125.9.1");
+    dw_str(&m, meta, 0x0002, 0x0010, "UI", dw_syntax_uid[o->syntax]);
+    dw_str(&m, meta, 0x0002, 0x0012, "UI", "1.2.826.0.1.3680043.2.1125.1");
+    dw_head(&b, meta, 0x0002, 0x0000, "UL", 4);
+    dw_u32(&b, (uint32_t)m.n, 0);
+    dw_put(&b, m.p, m.n);
+    if (m.oom) b.oom = 1;
+    free(m.p);
+
+    dw_str(&b, e, 0x0008, 0x0016, "UI", sop_class);
+    dw_str(&b, e, 0x0008, 0x0018, "UI", "1.2.826.0.1.3680043.2.1125.9.1");
+    dw_str(&b, e, 0x0008, 0x0060, "CS", "CT");
+    dw_str(&b, e, 0x0020, 0x000d, "UI", "1.2.826.0.1.3680043.2.1125.7");
+    dw_str(&b, e, 0x0020, 0x000e, "UI",
+           o->series_uid ? o->series_uid : "1.2.826.0.1.3680043.2.1125.7.5");
+    if (o->series_number) dw_is(&b, e, 0x0020, 0x0011, o->series_number);
+    dw_is(&b, e, 0x0020, 0x0013, 1);
+    dw_us(&b, e, 0x0028, 0x0002, 1);
+    dw_str(&b, e, 0x0028, 0x0004, "CS", o->photometric ? o->photometric : "MONOCHROME2");
+    dw_is(&b, e, 0x0028, 0x0008, o->frames_claimed ? o->frames_claimed : v->nz);
+    dw_us(&b, e, 0x0028, 0x0010, (unsigned)v->ny);
+    dw_us(&b, e, 0x0028, 0x0011, (unsigned)v->nx);
+    dw_us(&b, e, 0x0028, 0x0100, wide ? 16 : 8);
+    dw_us(&b, e, 0x0028, 0x0101, wide ? 16 : 8);
+    dw_us(&b, e, 0x0028, 0x0102, wide ? 15 : 7);
+    dw_us(&b, e, 0x0028, 0x0103, (unsigned)sgn);
+    double orient[6] = {row[0], row[1], row[2], col[0], col[1], col[2]};
+    double ps[2] = {v->sy, v->sx};
+    /* Shared functional groups: orientation (unless per frame), pixel measures, rescale. */
+    dw_seq_begin(&b, e, 0x5200, 0x9229);
+    dw_item_begin(&b, e);
+    if (!o->orient_per_frame) {
+        dw_seq_begin(&b, e, 0x0020, 0x9116);
+        dw_item_begin(&b, e);
+        dw_ds(&b, e, 0x0020, 0x0037, orient, 6);
+        dw_item_end(&b, e);
+        dw_seq_end(&b, e);
+    }
+    dw_seq_begin(&b, e, 0x0028, 0x9110);
+    dw_item_begin(&b, e);
+    dw_ds(&b, e, 0x0018, 0x0050, &v->sz, 1);
+    dw_ds(&b, e, 0x0028, 0x0030, ps, 2);
+    dw_item_end(&b, e);
+    dw_seq_end(&b, e);
+    if (o->slope) {
+        dw_seq_begin(&b, e, 0x0028, 0x9145);
+        dw_item_begin(&b, e);
+        dw_ds(&b, e, 0x0028, 0x1052, &inter, 1);
+        dw_ds(&b, e, 0x0028, 0x1053, &slope, 1);
+        dw_str(&b, e, 0x0028, 0x1054, "LO", "HU");
+        dw_item_end(&b, e);
+        dw_seq_end(&b, e);
+    }
+    dw_item_end(&b, e);
+    dw_seq_end(&b, e);
+    /* Per-frame functional groups: frame content and position (and orientation). Frame f holds
+     * z slice k where frame_of[k] = f. */
+    int items = o->per_frame_items ? o->per_frame_items : v->nz;
+    int *slice_of = (int *)malloc((size_t)v->nz * sizeof(int));
+    if (!slice_of) {
+        free(st), free(b.p);
+        snprintf(err, 256, "dicom_write: out of memory");
+        return -1;
+    }
+    for (int k = 0; k < v->nz; k++) slice_of[o->frame_of ? o->frame_of[k] : k] = k;
+    dw_seq_begin(&b, e, 0x5200, 0x9230);
+    for (int f = 0; f < items; f++) {
+        int k = slice_of[f % v->nz];
+        dw_item_begin(&b, e);
+        dw_seq_begin(&b, e, 0x0020, 0x9111);
+        dw_item_begin(&b, e);
+        dw_str(&b, e, 0x0020, 0x9056, "SH", "1");
+        dw_head(&b, e, 0x0020, 0x9057, "UL", 4);
+        dw_u32(&b, (uint32_t)(k + 1), e.big);
+        dw_item_end(&b, e);
+        dw_seq_end(&b, e);
+        if (!o->no_position) {
+            double p[3];
+            for (int c = 0; c < 3; c++)
+                p[c] = o->pos ? o->pos[k][c] : o->origin[c] + k * v->sz * n[c];
+            dw_seq_begin(&b, e, 0x0020, 0x9113);
+            dw_item_begin(&b, e);
+            dw_ds(&b, e, 0x0020, 0x0032, p, 3);
+            dw_item_end(&b, e);
+            dw_seq_end(&b, e);
+        }
+        if (o->orient_per_frame) {
+            dw_seq_begin(&b, e, 0x0020, 0x9116);
+            dw_item_begin(&b, e);
+            dw_ds(&b, e, 0x0020, 0x0037, orient, 6);
+            dw_item_end(&b, e);
+            dw_seq_end(&b, e);
+        }
+        dw_item_end(&b, e);
+    }
+    dw_seq_end(&b, e);
+    /* The frames, in frame order. */
+    size_t bytes = total * (wide ? 2 : 1);
+    dw_head(&b, e, 0x7fe0, 0x0010, wide ? "OW" : "OB", (uint32_t)(bytes + (bytes & 1)));
+    for (int f = 0; f < v->nz; f++) {
+        const int32_t *px = st + (size_t)slice_of[f] * plane;
+        for (size_t i = 0; i < plane; i++) {
+            if (wide)
+                dw_u16(&b, (uint32_t)px[i] & 0xffff, e.big);
+            else
+                dw_u8(&b, (uint32_t)px[i] & 0xff);
+        }
+    }
+    if (bytes & 1) dw_u8(&b, 0);
+    free(slice_of);
+    free(st);
+    if (b.oom) {
+        free(b.p);
+        snprintf(err, 256, "dicom_write: out of memory");
+        return -1;
+    }
+    int rc = dw_write_bytes(path, b.p, b.n, err);
+    free(b.p);
     return rc;
 }
 

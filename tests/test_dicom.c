@@ -7,6 +7,7 @@
  * the type it leads to; every refused series gives NULL and a message naming the file and the
  * problem; the probe; progress; and two loads at once. */
 #include "../core/dicom_load.h"
+#include "../core/load.h"
 #include "check.h"
 #include "dicom_write.h"
 
@@ -580,9 +581,6 @@ static void e_gap(dw_slice *s) {
 static void e_orient(dw_slice *s) {
     s->orientation[0] = 0.98, s->orientation[1] = 0.198997;
 }
-static void e_tilt(dw_slice *s) {
-    s->position[1] += 0.3;
-}
 static void e_frames(dw_slice *s) {
     s->frames = 2;
 }
@@ -628,7 +626,6 @@ static void test_errors(void) {
     bad_series("e-gap", 2, e_gap, "not evenly spaced", 0);
     bad_series("e-gap", 2, e_gap, "s01.dcm to s02.dcm is 3 apart", 0);
     bad_series("e-orient", 1, e_orient, "one orientation", 1);
-    bad_series("e-tilt", 2, e_tilt, "sideways", 0);
     bad_series("e-frames", 0, e_frames, "NumberOfFrames is 2", 1);
     bad_series("e-slope0", 1, e_slope0, "RescaleSlope is 0", 1);
     bad_series("e-spacing", 1, e_spacing, "PixelSpacing", 1);
@@ -770,6 +767,334 @@ static void test_threads(void) {
     vol_free(b);
 }
 
+/* ---- series as scanners write them ---- */
+
+/* The warning of w holding `part`, or NULL. */
+static const char *warning_with(const vol *w, const char *part) {
+    for (int i = 0; i < w->nwarn; i++)
+        if (strstr(w->warn[i], part)) return w->warn[i];
+    return NULL;
+}
+
+/* A 6 x 5 x nz u8 volume with values (i * 7 + j * 3 + k * 11) % 256. */
+static vol *small_vol(int nz, double sz) {
+    char err[256];
+    vol *v = vol_new(6, 5, nz, VOL_U8, 0.5, 0.75, sz, err);
+    CHECK(v != NULL, "%s", err);
+    if (!v) return NULL;
+    for (int k = 0; k < nz; k++)
+        for (int j = 0; j < 5; j++)
+            for (int i = 0; i < 6; i++)
+                vol_set(v, vol_index(v, i, j, k), (i * 7 + j * 3 + k * 11) % 256);
+    return v;
+}
+
+/* Slice positions with rounding jitter (the issue's MR series: four decimals, gaps
+ * alternating 7.07088 and 6.97178): loaded on the least-squares grid, with a warning. */
+static void test_jitter(void) {
+    enum { N = 20 };
+    vol *v = small_vol(N, 7.0);
+    if (!v) return;
+    double pos[N][3], z = -60.0;
+    for (int k = 0; k < N; k++) {
+        pos[k][0] = -10, pos[k][1] = 20;
+        pos[k][2] = floor(z * 1e4 + 0.5) / 1e4; /* four decimals, as written */
+        z += k % 2 ? 6.97178 : 7.07088;
+    }
+    /* The least-squares slope, computed here on its own. */
+    double kb = (N - 1) / 2.0, zb = 0, sxy = 0, sxx = 0;
+    for (int k = 0; k < N; k++) zb += pos[k][2] / N;
+    for (int k = 0; k < N; k++) sxy += (k - kb) * (pos[k][2] - zb), sxx += (k - kb) * (k - kb);
+    double slope = sxy / sxx;
+    const char *dir = series_dir("jitter");
+    dw_opts o;
+    memset(&o, 0, sizeof o);
+    o.pos = (const double(*)[3])pos;
+    char err[256] = "";
+    CHECK(dw_write_series(dir, v, &o, err) == 0, "%s", err);
+    vol *w = dicom_load(dir, NULL, err);
+    CHECK(w != NULL, "jitter: %s", err);
+    if (w) {
+        CHECK(fabs(w->sz - slope) < 1e-9, "jitter: spacing %.9g, fitted %.9g", w->sz, slope);
+        CHECK(w->bytes == v->bytes && memcmp(w->data, v->data, v->bytes) == 0, "jitter: samples");
+        const char *m = warning_with(w, "jitter");
+        CHECK(m != NULL, "jitter: no warning (%d warnings)", w->nwarn);
+        if (m) CHECK(strstr(m, "1.4%") != NULL, "jitter: warning lacks the 1.4%%: %s", m);
+        CHECK(w->orient.known && fabs(w->orient.m[2][2] - slope) < 1e-9 &&
+                  fabs(w->orient.origin[2] - (zb - slope * kb)) < 1e-9,
+              "jitter: placement z step %g origin %g", w->orient.m[2][2], w->orient.origin[2]);
+    }
+    vol_free(w);
+
+    /* The same with SpacingBetweenSlices 2 written: the positions win, and it says so. */
+    const char *dir2 = series_dir("jitter-between");
+    for (int k = 0; k < N; k++) {
+        int32_t st[30];
+        for (int i = 0; i < 30; i++) st[i] = ((uint8_t *)v->data)[k * 30 + i];
+        dw_slice sl;
+        memset(&sl, 0, sizeof sl);
+        sl.rows = 5, sl.cols = 6, sl.bits_allocated = 8, sl.stored = st;
+        sl.series_uid = "1.2.3.40";
+        sl.has_instance = 1, sl.instance = k + 1;
+        sl.has_position = sl.has_orientation = 1;
+        memcpy(sl.position, pos[k], sizeof pos[k]);
+        sl.orientation[0] = sl.orientation[4] = 1;
+        sl.has_spacing = 1, sl.spacing[0] = 0.75, sl.spacing[1] = 0.5;
+        sl.between = 2, sl.thickness = 5;
+        char p[512], f[32];
+        snprintf(f, sizeof f, "mr%02d.dcm", k);
+        file_in(p, dir2, f);
+        CHECK(dw_write_slice(p, &sl, err) == 0, "%s", err);
+    }
+    w = dicom_load(dir2, NULL, err);
+    CHECK(w != NULL, "jitter-between: %s", err);
+    if (w) {
+        CHECK(fabs(w->sz - slope) < 1e-9, "jitter-between: spacing %.9g", w->sz);
+        CHECK(warning_with(w, "SpacingBetweenSlices (2)") != NULL, "jitter-between: no warning");
+    }
+    vol_free(w);
+    vol_free(v);
+}
+
+/* A missing slice (a gap twice the others): refused naming both files, or resampled. */
+static void test_missing_slice(void) {
+    vol *v = small_vol(7, 1.25);
+    if (!v) return;
+    const char *dir = series_dir("missing");
+    char err[256] = "";
+    CHECK(dw_write_series(dir, v, NULL, err) == 0, "%s", err);
+    char gone[512];
+    file_in(gone, dir, "im0003.dcm");
+    CHECK(unlink(gone) == 0, "unlink %s", gone);
+    vol *w = dicom_load(dir, NULL, err);
+    CHECK(w == NULL, "missing slice: loaded");
+    vol_free(w);
+    CHECK(strstr(err, "im0002.dcm to im0004.dcm is 2.5 apart") &&
+              strstr(err, "usual gap is 1.25") && strstr(err, "resample"),
+          "missing slice: %s", err);
+    dicom_opts o = {NULL, 1};
+    w = dicom_load_opts(dir, &o, NULL, err);
+    CHECK(w != NULL, "missing slice, resampled: %s", err);
+    if (w) {
+        CHECK(w->nz == 7 && w->type == VOL_F32 && fabs(w->sz - 1.25) < 1e-12,
+              "resampled: %d slices, %s, %g apart", w->nz, vol_type_name(w->type), w->sz);
+        CHECK(warning_with(w, "resampled onto 7 slices") != NULL, "resampled: no warning");
+        /* Slices 0..2 and 4..6 as they were, slice 3 halfway between 2 and 4. */
+        size_t plane = 30, bad = 0;
+        for (int k = 0; k < 7 && w->nz == 7; k++)
+            for (size_t i = 0; i < plane; i++) {
+                double want = k == 3 ? 0.5 * (vol_at(v, 2 * plane + i) + vol_at(v, 4 * plane + i))
+                                     : vol_at(v, (size_t)k * plane + i);
+                if (fabs(vol_at(w, (size_t)k * plane + i) - want) > 1e-4) bad++;
+            }
+        CHECK(bad == 0, "resampled: %zu samples off", bad);
+    }
+    vol_free(w);
+    /* Through vol_load and the catalog's option. */
+    vol_load_opts lo = {NULL, NULL, {0, 0, 0}, 1};
+    w = vol_load(dir, &lo, err);
+    CHECK(w && w->nz == 7, "vol_load resample: %s", w ? "" : err);
+    vol_free(w);
+    vol_free(v);
+}
+
+/* MONOCHROME1: higher stored values are darker; inverted on load within the stored range. */
+static void test_monochrome1(void) {
+    vol *v = small_vol(3, 1);
+    if (!v) return;
+    const char *dir = series_dir("mono1");
+    dw_opts o;
+    memset(&o, 0, sizeof o);
+    o.photometric = "MONOCHROME1";
+    char err[256] = "";
+    CHECK(dw_write_series(dir, v, &o, err) == 0, "%s", err);
+    vol *w = dicom_load(dir, NULL, err);
+    CHECK(w != NULL, "mono1: %s", err);
+    if (w) {
+        size_t bad = 0;
+        for (size_t i = 0; i < 90; i++) bad += vol_at(w, i) != 255 - vol_at(v, i);
+        CHECK(bad == 0 && w->type == VOL_U8, "mono1 u8: %zu samples not 255 - v", bad);
+        CHECK(warning_with(w, "MONOCHROME1") != NULL, "mono1: no warning");
+    }
+    vol_free(w);
+    /* 12 bits stored in 16, with a rescale: 4095 - v, then slope and intercept. */
+    char e2[256];
+    vol *u = vol_new(6, 5, 3, VOL_I16, 1, 1, 1, e2);
+    for (size_t i = 0; u && i < 90; i++) vol_set(u, i, (double)((i * 97) % 4096) - 1024);
+    const char *d2 = series_dir("mono1-12");
+    memset(&o, 0, sizeof o);
+    o.photometric = "MONOCHROME1";
+    o.bits_stored = 12, o.slope = 1, o.intercept = -1024;
+    CHECK(u && dw_write_series(d2, u, &o, err) == 0, "%s", err);
+    w = dicom_load(d2, NULL, err);
+    CHECK(w != NULL, "mono1-12: %s", err);
+    size_t bad = 0;
+    for (size_t i = 0; w && u && i < 90; i++)
+        bad += vol_at(w, i) != 4095 - (vol_at(u, i) + 1024) - 1024;
+    CHECK(w && bad == 0, "mono1 12-bit: %zu samples off", bad);
+    vol_free(w);
+    vol_free(u);
+    /* Colour photometrics are refused by name. */
+    const char *d3 = series_dir("palette");
+    memset(&o, 0, sizeof o);
+    o.photometric = "PALETTE COLOR";
+    CHECK(dw_write_series(d3, v, &o, err) == 0, "%s", err);
+    w = dicom_load(d3, NULL, err);
+    CHECK(w == NULL && strstr(err, "PALETTE COLOR") && strstr(err, "im0000.dcm"), "palette: %s",
+          err);
+    vol_free(w);
+    vol_free(v);
+}
+
+/* Multi-frame (enhanced) files: per-frame positions, frames in any order, shared or per-frame
+ * orientation, an oblique grid, rescale in the functional groups; every syntax the writer has. */
+static void test_multiframe(void) {
+    char err[256] = "";
+    vol *v = vol_new(7, 6, 5, VOL_I16, 0.6, 0.8, 1.1, err);
+    CHECK(v != NULL, "%s", err);
+    if (!v) return;
+    for (size_t i = 0; i < 210; i++) vol_set(v, i, (double)((i * 37) % 3000) - 1024);
+    static const int frame_of[5] = {3, 0, 4, 1, 2};
+    const double c30 = cos(M_PI / 6), s30 = sin(M_PI / 6);
+    for (int c = 0; c < 3; c++) {
+        char name[32];
+        snprintf(name, sizeof name, "multiframe%d", c);
+        const char *dir = series_dir(name);
+        dw_mf_opts o;
+        memset(&o, 0, sizeof o);
+        o.syntax = c == 0 ? DW_EXPLICIT_LE : c == 1 ? DW_IMPLICIT_LE : DW_EXPLICIT_BE;
+        o.row[0] = c30, o.row[1] = s30, o.col[0] = -s30, o.col[1] = c30, o.col[2] = 0;
+        if (c == 2) o.row[0] = 1, o.row[1] = 0, o.col[0] = 0, o.col[1] = 0, o.col[2] = -1;
+        o.origin[0] = 5, o.origin[1] = -7, o.origin[2] = 100;
+        o.slope = 1, o.intercept = -1024;
+        o.frame_of = frame_of;
+        o.orient_per_frame = c == 1;
+        char p[512];
+        file_in(p, dir, "enhanced.dcm");
+        CHECK(dw_write_multiframe(p, v, &o, err) == 0, "%s: %s", name, err);
+        vol *w = dicom_load(dir, NULL, err);
+        CHECK(w != NULL, "%s: %s", name, err);
+        if (w) {
+            CHECK(w->nx == 7 && w->ny == 6 && w->nz == 5 && w->type == VOL_I16, "%s: shape", name);
+            CHECK(w->bytes == v->bytes && memcmp(w->data, v->data, v->bytes) == 0, "%s: samples",
+                  name);
+            CHECK(fabs(w->sx - 0.6) < 1e-12 && fabs(w->sy - 0.8) < 1e-12 &&
+                      fabs(w->sz - 1.1) < 1e-9,
+                  "%s: spacing %g %g %g", name, w->sx, w->sy, w->sz);
+            double r[3] = {o.row[0], o.row[1], o.row[2]}, cl[3] = {o.col[0], o.col[1], o.col[2]};
+            double n[3] = {r[1] * cl[2] - r[2] * cl[1], r[2] * cl[0] - r[0] * cl[2],
+                           r[0] * cl[1] - r[1] * cl[0]};
+            double worst = 0;
+            for (int q = 0; q < 3; q++) {
+                worst = fmax(worst, fabs(w->orient.m[q][0] - r[q] * 0.6));
+                worst = fmax(worst, fabs(w->orient.m[q][1] - cl[q] * 0.8));
+                worst = fmax(worst, fabs(w->orient.m[q][2] - n[q] * 1.1));
+                worst = fmax(worst, fabs(w->orient.origin[q] - o.origin[q]));
+            }
+            CHECK(w->orient.known && worst < 1e-9, "%s: placement off by %g", name, worst);
+            CHECK(w->nwarn == 0, "%s: warnings: %s", name, w->nwarn ? w->warn[0] : "");
+        }
+        vol_free(w);
+    }
+    /* Refused: frames without a per-frame item each, a frame without a position. */
+    const char *dir = series_dir("multiframe-bad");
+    dw_mf_opts o;
+    memset(&o, 0, sizeof o);
+    o.per_frame_items = 4;
+    char p[512];
+    file_in(p, dir, "mf.dcm");
+    CHECK(dw_write_multiframe(p, v, &o, err) == 0, "%s", err);
+    vol *w = dicom_load(dir, NULL, err);
+    CHECK(w == NULL && strstr(err, "mf.dcm") && strstr(err, "has 4 items"), "items: %s", err);
+    vol_free(w);
+    memset(&o, 0, sizeof o);
+    o.no_position = 1;
+    CHECK(dw_write_multiframe(p, v, &o, err) == 0, "%s", err);
+    w = dicom_load(dir, NULL, err);
+    CHECK(w == NULL && strstr(err, "frame 1 has no ImagePositionPatient"), "no position: %s", err);
+    vol_free(w);
+    vol_free(v);
+}
+
+/* Two series in one directory: refused without a choice (naming both), each loaded by its
+ * SeriesNumber or UID, listed by dicom_list_series. */
+static void test_two_series(void) {
+    vol *a = small_vol(4, 1.5), *b = small_vol(3, 2.0);
+    if (!a || !b) return;
+    for (size_t i = 0; i < b->bytes; i++) ((uint8_t *)b->data)[i] ^= 0x5a;
+    const char *dir = series_dir("two-series");
+    dw_opts o;
+    memset(&o, 0, sizeof o);
+    o.series_uid = "1.2.3.300", o.series_number = 3, o.series_description = "AX T1";
+    o.prefix = "a";
+    char err[256] = "";
+    CHECK(dw_write_series(dir, a, &o, err) == 0, "%s", err);
+    o.series_uid = "1.2.3.400", o.series_number = 4, o.series_description = "SAG T2";
+    o.prefix = "b";
+    CHECK(dw_write_series(dir, b, &o, err) == 0, "%s", err);
+    vol *w = dicom_load(dir, NULL, err);
+    CHECK(w == NULL && strstr(err, "holds 2 series") && strstr(err, "3 \"AX T1\" (4 images)") &&
+              strstr(err, "4 \"SAG T2\" (3 images)") && strstr(err, "#series="),
+          "two series: %s", err);
+    vol_free(w);
+    dicom_opts by_number = {"4", 0}, by_uid = {"1.2.3.300", 0}, none = {"7", 0};
+    w = dicom_load_opts(dir, &by_number, NULL, err);
+    CHECK(w && w->nz == 3 && memcmp(w->data, b->data, b->bytes) == 0, "series 4: %s",
+          w ? "wrong samples" : err);
+    vol_free(w);
+    w = dicom_load_opts(dir, &by_uid, NULL, err);
+    CHECK(w && w->nz == 4 && memcmp(w->data, a->data, a->bytes) == 0, "series uid: %s",
+          w ? "wrong samples" : err);
+    vol_free(w);
+    w = dicom_load_opts(dir, &none, NULL, err);
+    CHECK(w == NULL && strstr(err, "no image of series 7"), "series 7: %s", err);
+    vol_free(w);
+    char spec[600];
+    snprintf(spec, sizeof spec, "%s#series=3", dir);
+    CHECK(vol_load_supported(spec), "vol_load_supported(%s)", spec);
+    w = vol_load(spec, NULL, err);
+    CHECK(w && w->nz == 4, "vol_load %s: %s", spec, w ? "" : err);
+    vol_free(w);
+    dicom_series ls[4];
+    int n = dicom_list_series(dir, ls, 4, err);
+    CHECK(n == 2, "list: %d (%s)", n, err);
+    if (n == 2)
+        CHECK(ls[0].has_number && ls[0].number == 3 && !strcmp(ls[0].description, "AX T1") &&
+                  ls[0].files == 4 && !strcmp(ls[0].uid, "1.2.3.300") && ls[1].number == 4 &&
+                  ls[1].images == 3,
+              "list: %ld %s %d; %ld %ld", ls[0].number, ls[0].description, ls[0].files,
+              ls[1].number, ls[1].images);
+    vol_free(a);
+    vol_free(b);
+}
+
+/* A gantry tilt: every slice shifted sideways by the same amount: a sheared grid, placed as
+ * the positions say, with a warning. */
+static void test_tilt(void) {
+    vol *v = small_vol(5, 2.0);
+    if (!v) return;
+    double pos[5][3];
+    for (int k = 0; k < 5; k++) pos[k][0] = 0, pos[k][1] = 0.5 * k, pos[k][2] = 2.0 * k;
+    const char *dir = series_dir("tilt");
+    dw_opts o;
+    memset(&o, 0, sizeof o);
+    o.pos = (const double(*)[3])pos;
+    char err[256] = "";
+    CHECK(dw_write_series(dir, v, &o, err) == 0, "%s", err);
+    vol *w = dicom_load(dir, NULL, err);
+    CHECK(w != NULL, "tilt: %s", err);
+    if (w) {
+        CHECK(warning_with(w, "sideways") && warning_with(w, "14.04 degrees"), "tilt: warning %s",
+              w->nwarn ? w->warn[0] : "none");
+        CHECK(fabs(w->orient.m[1][2] - 0.5) < 1e-12 && fabs(w->orient.m[2][2] - 2) < 1e-12 &&
+                  fabs(w->sz - sqrt(4.25)) < 1e-12,
+              "tilt: step (%g %g %g), sz %g", w->orient.m[0][2], w->orient.m[1][2],
+              w->orient.m[2][2], w->sz);
+    }
+    vol_free(w);
+    vol_free(v);
+}
+
 int main(void) {
     snprintf(tmpdir, sizeof tmpdir, "/tmp/cohray-dicom-XXXXXX");
     if (!mkdtemp(tmpdir)) {
@@ -784,6 +1109,12 @@ int main(void) {
     test_directory();
     test_errors();
     test_threads();
+    test_jitter();
+    test_missing_slice();
+    test_monochrome1();
+    test_multiframe();
+    test_two_series();
+    test_tilt();
     /* FTW_PHYS: links are removed, never followed. */
     nftw(tmpdir, rm_one, 16, FTW_DEPTH | FTW_PHYS);
     return CHECK_DONE();

@@ -267,10 +267,17 @@ static double as_ds(double x) {
 /* The volume f's header can hold: NIfTI-1 pixdim is float32; DICOM's PixelSpacing and slice
  * positions are decimal strings, and z is the mean gap between the first and last positions
  * (dicom_write.h puts slice k at k * sz along z). */
+/* x rounded to float32. Through a volatile: GCC 12.2 -O2 vectorizes the round trip of two
+ * neighbouring struct fields into a copy that drops the rounding (seen on w.sx, w.sy below). */
+static double as_f32(double x) {
+    volatile float f = (float)x;
+    return f;
+}
+
 static vol as_stored(const fmt *f, const vol *v) {
     vol w = *v; /* shares v's samples: only read */
     if (f->kind == NIFTI && f->version == 1)
-        w.sx = (double)(float)v->sx, w.sy = (double)(float)v->sy, w.sz = (double)(float)v->sz;
+        w.sx = as_f32(v->sx), w.sy = as_f32(v->sy), w.sz = as_f32(v->sz);
     if (f->kind == DICOM) {
         w.sx = as_ds(v->sx), w.sy = as_ds(v->sy);
         w.sz = (as_ds((v->nz - 1) * v->sz) - as_ds(0)) / (v->nz - 1);
@@ -296,7 +303,7 @@ static void check_format(const vol *src, const fmt *f, int ci) {
     /* As written, watched. Raw files and stacks have no spacing: whoever lists them gives it. */
     vol_progress prog;
     vol_progress_reset(&prog);
-    vol_load_opts o = {&prog, raw, {0, 0, 0}};
+    vol_load_opts o = {&prog, raw, {0, 0, 0}, 0};
     if (no_spacing) memcpy(o.spacing, (double[3]){src->sx, src->sy, src->sz}, sizeof o.spacing);
     vol *v = vol_load(spec, &o, err);
     CHECK(v != NULL, "%s: %s", what, err);
@@ -312,7 +319,7 @@ static void check_format(const vol *src, const fmt *f, int ci) {
     vol_free(v);
 
     /* Spacing replaced: the samples stay, the spacing is exactly the one given. */
-    vol_load_opts r = {NULL, raw, {2.5, 0.125, 1e-3}};
+    vol_load_opts r = {NULL, raw, {2.5, 0.125, 1e-3}, 0};
     err[0] = '\0';
     v = vol_load(spec, &r, err);
     CHECK(v != NULL, "%s, spacing replaced: %s", what, err);
@@ -325,7 +332,7 @@ static void check_format(const vol *src, const fmt *f, int ci) {
     vol_free(v);
     /* Without a spacing a raw file or a stack is 1, 1, 1. */
     if (no_spacing) {
-        vol_load_opts u = {NULL, raw, {0, 0, 0}};
+        vol_load_opts u = {NULL, raw, {0, 0, 0}, 0};
         v = vol_load(spec, &u, err);
         CHECK(v && v->sx == 1 && v->sy == 1 && v->sz == 1, "%s: no spacing given: %s", what,
               v ? "not 1 1 1" : err);
@@ -339,7 +346,7 @@ static void check_format(const vol *src, const fmt *f, int ci) {
     for (size_t b = 0; b < sizeof bad / sizeof bad[0]; b++) {
         vol_progress bp;
         vol_progress_reset(&bp);
-        vol_load_opts q = {&bp, raw, {bad[b][0], bad[b][1], bad[b][2]}};
+        vol_load_opts q = {&bp, raw, {bad[b][0], bad[b][1], bad[b][2]}, 0};
         memset(err, 0, sizeof err);
         v = vol_load(spec, &q, err);
         CHECK(v == NULL && strstr(err, spec) && strstr(err, "spacing") &&

@@ -80,11 +80,12 @@ static const good_case goods[] = {
     {"skip_z.mhd", SIO_I16, 0, ZLIB_SIZED, SEPARATE, {5, 4, 3}, 11, 0, "", {1, 1, 1}, NULL},
     {"skipend_z.mha", SIO_I16, 0, ZLIB_SIZED, LOCAL, {5, 4, 3}, -1, 0, "", {1, 1, 1}, NULL},
     {"skip_local.mha", SIO_U8, 0, RAW, LOCAL, {5, 4, 3}, 600, 0, "", {1, 1, 1}, NULL},
-    /* NDims 4 with one time step; placement keys ignored; keys in any case. */
+    /* NDims 4 with one time step; placement keys (a synonym repeating a value is fine); keys
+     * in any case. */
     {"t1.mha", SIO_U16, 0, RAW, LOCAL, {5, 4, 3}, 0, 1,
      "ElementSpacing = 0.5 1 2 7\nOffset = 10 -20 30 0\n"
      "TransformMatrix = 0 1 0 0 1 0 0 0 0 0 1 0 0 0 0 1\nCenterOfRotation = 0 0 0 0\n"
-     "AnatomicalOrientation = RAI?\nPosition = 1 2 3 4\n", {0.5, 1, 2}, NULL},
+     "AnatomicalOrientation = RAI?\nPosition = 10 -20 30 0\n", {0.5, 1, 2}, NULL},
     {"lower.mhd", SIO_I16, 0, RAW, SEPARATE, {5, 4, 3}, 0, 0,
      "elementspacing = 3 2 1\nCOMMENT = any text = with equals\nName = x\n", {3, 2, 1}, NULL},
     /* Larger and odd-sized: inflate and byte swaps run over more than one buffer's worth. */

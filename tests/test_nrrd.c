@@ -43,7 +43,7 @@ static const good_case goods[] = {
      "space: right-anterior-superior\nspace directions: (0.5,0,0) (0,-2,0) (0,0,3)\n",
      {0.5, 2, 3}},
     {"f32_be.nhdr", SIO_F32, 1, 0, DETACHED_ABS, NULL, {5, 4, 3},
-     "space dimension: 3\nspace directions: (0.6,0.8,0) (0,0,-1.5) (3,4,12)\n", {1, 1.5, 13}},
+     "space dimension: 3\nspace directions: (0.6,0.8,0) (0,0,-1.5) (-4,3,12)\n", {1, 1.5, 13}},
     {"f32_le_gz.nhdr", SIO_F32, 0, 1, DETACHED, NULL, {5, 4, 3}, "spacings: 2 2 1\n", {2, 2, 1}},
     {"f32_be_gz.nhdr", SIO_F32, 1, 1, DETACHED, NULL, {5, 4, 3}, "", {1, 1, 1}},
     {"u8_gz.nhdr", SIO_U8, 0, 1, DETACHED, NULL, {5, 4, 3}, "spacings: 1 2 3\n", {1, 2, 3}},

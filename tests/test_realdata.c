@@ -220,7 +220,7 @@ static double to_f32(double x) {
 static vol *load_copy(const char *name, const double *spacing) {
     char p[256], err[256] = "";
     path_in(p, name);
-    vol_load_opts o = {NULL, NULL, {0, 0, 0}};
+    vol_load_opts o = {NULL, NULL, {0, 0, 0}, 0};
     if (spacing) memcpy(o.spacing, spacing, sizeof o.spacing);
     vol *v = vol_load(p, &o, err);
     CHECK(v != NULL, "%s: %s", name, err);
@@ -283,7 +283,7 @@ static void test_ct(void) {
 
     /* The raw file the header points to, through the raw loader. */
     vol_raw_desc rd = {{256, 256, 108}, SIO_I16, 0, 0};
-    vol_load_opts ro = {NULL, &rd, {ct->sx, ct->sy, ct->sz}};
+    vol_load_opts ro = {NULL, &rd, {ct->sx, ct->sy, ct->sz}, 0};
     vol *r = vol_load(raw, &ro, err);
     CHECK(r != NULL, "%s (raw): %s", raw, err);
     if (r) vf_check_same("CT raw vs NRRD", r, ct);
