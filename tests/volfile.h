@@ -427,6 +427,11 @@ typedef struct vf_nifti_hdr {
     double pixdim[8];
     int datatype, bitpix;
     double slope, inter; /* scl_slope, scl_inter: slope 0 means no scaling */
+    /* Orientation: xform 0 writes the fixed one below; 1 writes these (RAS, as NIfTI's). */
+    int xform;
+    int sform_code, qform_code;
+    double srow[3][4];          /* sform rows */
+    double quat[3], qoffset[3]; /* quatern_b, c, d and qoffset_x, y, z; qfac is pixdim[0] */
 } vf_nifti_hdr;
 
 /* The header of s as a 3-D image (pixdim = spacing, no scaling). */
@@ -452,8 +457,9 @@ static inline void vf_swap(void *p, size_t size, size_t count) {
 }
 
 /* The header bytes (348 or 540, plus the 4-byte extension flag of a single file) in the byte
- * order given; returns their count. An orientation is written too (qform for NIfTI-1, sform for
- * NIfTI-2): the loaders ignore orientation, and a file without one would not show that. */
+ * order given; returns their count. Without s->xform an orientation is written too (a qform
+ * for NIfTI-1, a degenerate sform for NIfTI-2, which the loader skips with a warning): what the
+ * loader makes of a file's orientation is tested in test_orient.c, and here the samples. */
 static inline size_t vf_nifti_header(const vf_nifti_hdr *s, int layout, int big, uint8_t out[548]) {
     int single = layout == VF_NII || layout == VF_NII_GZ;
     int swap = (big != 0) != vf_host_big();
@@ -468,12 +474,24 @@ static inline size_t vf_nifti_header(const vf_nifti_hdr *s, int layout, int big,
         h.scl_slope = (float)s->slope, h.scl_inter = (float)s->inter;
         h.xyzt_units = NIFTI_UNITS_MM;
         h.qform_code = 1, h.quatern_b = 0.5f;
+        if (s->xform) {
+            h.qform_code = (short)s->qform_code, h.sform_code = (short)s->sform_code;
+            h.quatern_b = (float)s->quat[0], h.quatern_c = (float)s->quat[1];
+            h.quatern_d = (float)s->quat[2];
+            h.qoffset_x = (float)s->qoffset[0], h.qoffset_y = (float)s->qoffset[1];
+            h.qoffset_z = (float)s->qoffset[2];
+            for (int c = 0; c < 4; c++)
+                h.srow_x[c] = (float)s->srow[0][c], h.srow_y[c] = (float)s->srow[1][c],
+                h.srow_z[c] = (float)s->srow[2][c];
+        }
         memcpy(h.magic, single ? "n+1" : "ni1", 4);
         if (swap) {
             vf_swap(&h.sizeof_hdr, 4, 1), vf_swap(h.dim, 2, 8), vf_swap(h.pixdim, 4, 8);
             vf_swap(&h.datatype, 2, 1), vf_swap(&h.bitpix, 2, 1), vf_swap(&h.vox_offset, 4, 1);
             vf_swap(&h.scl_slope, 4, 1), vf_swap(&h.scl_inter, 4, 1);
-            vf_swap(&h.qform_code, 2, 1), vf_swap(&h.quatern_b, 4, 1);
+            vf_swap(&h.qform_code, 2, 1), vf_swap(&h.sform_code, 2, 1);
+            vf_swap(&h.quatern_b, 4, 6), vf_swap(h.srow_x, 4, 4), vf_swap(h.srow_y, 4, 4);
+            vf_swap(h.srow_z, 4, 4);
         }
         memcpy(out, &h, 348);
         return single ? 352 : 348;
@@ -487,12 +505,21 @@ static inline size_t vf_nifti_header(const vf_nifti_hdr *s, int layout, int big,
     h.scl_slope = s->slope, h.scl_inter = s->inter;
     h.xyzt_units = NIFTI_UNITS_MM;
     h.sform_code = 1, h.srow_x[0] = 3;
+    if (s->xform) {
+        h.qform_code = s->qform_code, h.sform_code = s->sform_code;
+        h.quatern_b = s->quat[0], h.quatern_c = s->quat[1], h.quatern_d = s->quat[2];
+        h.qoffset_x = s->qoffset[0], h.qoffset_y = s->qoffset[1], h.qoffset_z = s->qoffset[2];
+        for (int c = 0; c < 4; c++)
+            h.srow_x[c] = s->srow[0][c], h.srow_y[c] = s->srow[1][c], h.srow_z[c] = s->srow[2][c];
+    }
     memcpy(h.magic, single ? "n+2\0\r\n\032\n" : "ni2\0\r\n\032\n", 8);
     if (swap) {
         vf_swap(&h.sizeof_hdr, 4, 1), vf_swap(h.dim, 8, 8), vf_swap(h.pixdim, 8, 8);
         vf_swap(&h.datatype, 2, 1), vf_swap(&h.bitpix, 2, 1), vf_swap(&h.vox_offset, 8, 1);
         vf_swap(&h.scl_slope, 8, 1), vf_swap(&h.scl_inter, 8, 1);
-        vf_swap(&h.sform_code, 4, 1), vf_swap(h.srow_x, 8, 1);
+        vf_swap(&h.qform_code, 4, 1), vf_swap(&h.sform_code, 4, 1);
+        vf_swap(&h.quatern_b, 8, 6), vf_swap(h.srow_x, 8, 4), vf_swap(h.srow_y, 8, 4);
+        vf_swap(h.srow_z, 8, 4);
     }
     memcpy(out, &h, 540);
     return single ? 544 : 540;
