@@ -127,8 +127,11 @@ int vol_orient_set(vol *v, const double m[3][3], const double origin[3], int kno
                  det);
         return -1;
     }
-    memcpy(v->orient.m, m, sizeof v->orient.m);
-    memcpy(v->orient.origin, origin, sizeof v->orient.origin);
+    /* + 0.0 turns a -0 (a flipped zero) into 0, so that the matrix reads as it should. */
+    for (int r = 0; r < 3; r++) {
+        for (int c = 0; c < 3; c++) v->orient.m[r][c] = m[r][c] + 0.0;
+        v->orient.origin[r] = origin[r] + 0.0;
+    }
     v->orient.known = known != 0;
     v->sx = len[0], v->sy = len[1], v->sz = len[2];
     int plain = origin[0] == 0 && origin[1] == 0 && origin[2] == 0;

@@ -208,23 +208,24 @@ static int get_triple(const char *path, const char *where, const cJSON *v, int w
 /* One "volumes" entry (index i) into *e. */
 static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entry *e,
                       char err[256]) {
-    static const char *const keys[] = {"id",   "path", "spacing", "format",
-                                       "dims", "type", "endian",  "offset"};
+    static const char *const keys[] = {"id",   "path",   "spacing", "format",   "dims",
+                                       "type", "endian", "offset",  "resample", "series"};
+    enum { NKEYS = (int)(sizeof keys / sizeof *keys) };
     char where[32];
     snprintf(where, sizeof where, "volumes[%d]", i);
     memset(e, 0, sizeof *e);
     if (!cJSON_IsObject(o)) return fail(err, "%s: %s must be an object", path, where);
-    const cJSON *val[8] = {0};
+    const cJSON *val[NKEYS] = {0};
     for (const cJSON *it = o->child; it; it = it->next) {
         int k = -1;
-        for (int j = 0; j < 8; j++)
+        for (int j = 0; j < NKEYS; j++)
             if (it->string && !strcmp(it->string, keys[j])) k = j;
         char name[48];
         proto_sanitize(name, it->string ? it->string : "");
         if (k < 0)
             return fail(err,
                         "%s: %s.%s: unknown key (known: id, path, spacing, format, dims, type, "
-                        "endian, offset)",
+                        "endian, offset, resample, series)",
                         path, where, name);
         if (val[k]) return fail(err, "%s: %s.%s: given twice", path, where, name);
         val[k] = it;
@@ -240,6 +241,32 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
         if (get_dir(path, &tmp, dst, cap, err)) return -1;
     }
     if (val[2] && get_triple(path, where, val[2], 0, e->spacing, err)) return -1;
+    if (val[8]) {
+        if (!cJSON_IsBool(val[8]))
+            return fail(err, "%s: %s.resample must be true or false", path, where);
+        e->resample = cJSON_IsTrue(val[8]);
+    }
+    if (val[9]) {
+        /* A SeriesNumber (a whole number) or a SeriesInstanceUID (a string): the entry's path
+         * then names "PATH#series=ID". */
+        char id[80] = "";
+        if (cJSON_IsNumber(val[9]) && val[9]->valuedouble >= 0 && val[9]->valuedouble < 1e9 &&
+            val[9]->valuedouble == floor(val[9]->valuedouble))
+            snprintf(id, sizeof id, "%.0f", val[9]->valuedouble);
+        else if (cJSON_IsString(val[9]) && strlen(val[9]->valuestring) <= 64 &&
+                 val[9]->valuestring[0] &&
+                 strspn(val[9]->valuestring, "0123456789.") == strlen(val[9]->valuestring))
+            snprintf(id, sizeof id, "%s", val[9]->valuestring);
+        else
+            return fail(err,
+                        "%s: %s.series must be a SeriesNumber (a whole number) or a "
+                        "SeriesInstanceUID (a string of digits and dots)",
+                        path, where);
+        size_t used = strlen(e->path);
+        if (used + strlen("#series=") + strlen(id) >= sizeof e->path)
+            return fail(err, "%s: %s.path is too long with the series", path, where);
+        snprintf(e->path + used, sizeof e->path - used, "#series=%s", id);
+    }
     if (val[3]) {
         if (!cJSON_IsString(val[3]) || strcmp(val[3]->valuestring, "raw") != 0) {
             char g[64];

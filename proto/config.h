@@ -21,6 +21,7 @@ typedef struct proto_volume_entry {
     int raw;        /* "format": "raw": desc holds what the file does not say */
     vol_raw_desc desc;
     double spacing[3]; /* all 0: the file's own */
+    int resample;      /* "resample": true: an irregular DICOM series is resampled */
 } proto_volume_entry;
 
 typedef struct proto_config {
@@ -57,7 +58,10 @@ void proto_config_default(proto_config *c);
  *     finite and > 0; replaces the file's), and for a headerless file "format": "raw" with
  *     "dims" ([nx, ny, nz], each 2..16384), "type" (u8 i8 u16 i16 u32 i32 u64 i64 f32 f64),
  *     "endian" ("little" or "big"; required for types wider than a byte) and "offset" (bytes
- *     before the first sample, default 0). Ids must differ.
+ *     before the first sample, default 0); for a DICOM directory "series" (its SeriesNumber, a
+ *     number, or its SeriesInstanceUID, a string: path becomes "PATH#series=ID") and
+ *     "resample" (true: a series too irregular for one grid is resampled, dicom_load.h). Ids
+ *     must differ.
  * Returns 0, or -1 with err = "PATH: KEY ..." (or "PATH: ..." / "PATH:LINE: ..." for the file as
  * a whole); *c is then unchanged. */
 int proto_config_load(const char *path, proto_config *c, char err[256]);

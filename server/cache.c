@@ -28,6 +28,7 @@
 #include <time.h>
 
 #include "../core/classes.h"
+#include "../core/dicom_load.h"
 #include "../core/load.h"
 #include "../core/sample_io.h"
 #include "../core/phantom.h"
@@ -55,6 +56,7 @@ typedef struct entry {
     vol_raw_desc raw;
     int has_raw;
     double spacing[3];
+    int resample;          /* an irregular DICOM series is resampled (the config's "resample") */
     vol_progress progress; /* of the load in flight, or of the last one */
     struct cache *cache;
     entry_state state;
@@ -173,6 +175,55 @@ static int cmp_names(const void *a, const void *b) {
     return strcmp(*(char *const *)a, *(char *const *)b);
 }
 
+/* A series' part of its id: "NUMBER-description" (lower case, runs of anything but [a-z0-9]
+ * as one '-'), or "series-K" when it has neither. */
+static void series_suffix(const dicom_series *d, int k, char *out, size_t cap) {
+    size_t n = 0;
+    if (d->has_number) n = (size_t)snprintf(out, cap, "%ld", d->number);
+    int dash = n > 0;
+    for (const char *p = d->description; *p && n + 2 < cap && n < 40; p++) {
+        char ch = *p >= 'A' && *p <= 'Z' ? (char)(*p - 'A' + 'a') : *p;
+        if ((ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9')) {
+            if (dash && n > 0) out[n++] = '-';
+            out[n++] = ch;
+            dash = 0;
+        } else {
+            dash = 1;
+        }
+    }
+    if (n == 0) n = (size_t)snprintf(out, cap, "series-%d", k + 1);
+    out[n < cap ? n : cap - 1] = '\0';
+}
+
+/* Under nothing (cache_new). A DICOM directory `real` holding more than one series becomes one
+ * entry per series, "ID-NUMBER-description", whose source names the series by its UID
+ * ("REAL#series=UID", core/load.h). Returns 1 when it added them, 0 when the directory holds
+ * one series (or none that can be listed: the directory is then one entry, as before, and its
+ * load says what is wrong), -1 when out of memory. */
+static int add_series(cache *c, const char *id, const char *real) {
+    enum { MAX_SERIES = 64 };
+    dicom_series *ls = calloc(MAX_SERIES, sizeof *ls);
+    if (!ls) return -1;
+    char err[256];
+    int n = dicom_list_series(real, ls, MAX_SERIES, err);
+    if (n > MAX_SERIES) n = MAX_SERIES;
+    int rc = 0;
+    for (int k = 0; n > 1 && k < n && rc == 0; k++) {
+        char suffix[64], sid[CACHE_ID_MAX], source[SOURCE_MAX];
+        series_suffix(&ls[k], k, suffix, sizeof suffix);
+        int w = snprintf(sid, sizeof sid, "%s-%s", id, suffix);
+        if (w < 0 || (size_t)w >= sizeof sid) continue;
+        for (int dup = 2; find_id(c, sid) && dup < 100; dup++)
+            snprintf(sid, sizeof sid, "%.*s-%d", (int)sizeof sid - 8, id, dup);
+        w = snprintf(source, sizeof source, "%s#series=%s", real, ls[k].uid);
+        if (w < 0 || (size_t)w >= sizeof source || find_id(c, sid)) continue;
+        entry *e = entry_new(c, sid, source);
+        if (!e || catalog_add(c, e) != 0) rc = -1;
+    }
+    free(ls);
+    return rc < 0 ? -1 : n > 1 ? 1 : 0;
+}
+
 /* Adds every supported file of dir (not recursive). Returns 0, or -1 with err. */
 static int scan_dir(cache *c, const char *data_dir, char err[256]) {
     char *root = realpath(data_dir, NULL);
@@ -244,8 +295,10 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
         /* The format check comes last: for a directory it reads the names inside. */
         if (sio_under(root, real) && strlen(real) < SOURCE_MAX && stat(real, &st) == 0 &&
             (S_ISREG(st.st_mode) || S_ISDIR(st.st_mode)) && vol_load_supported(real)) {
-            entry *e = entry_new(c, id, real);
-            if (!e || catalog_add(c, e) != 0) {
+            /* A DICOM directory of several series: an entry for each (add_series). */
+            int added = S_ISDIR(st.st_mode) && dicom_dir_probe(real) ? add_series(c, id, real) : 0;
+            entry *e = added ? NULL : entry_new(c, id, real);
+            if (added < 0 || (!added && (!e || catalog_add(c, e) != 0))) {
                 set_err(err, "cache: out of memory scanning %.200s", data_dir);
                 rc = -1;
             }
@@ -418,6 +471,7 @@ static void load_task(void *arg, int task, int worker) {
     vol_progress_reset(&e->progress);
     vol_load_opts o = {.progress = &e->progress, .raw = e->has_raw ? &e->raw : NULL};
     memcpy(o.spacing, e->spacing, sizeof o.spacing);
+    o.resample = e->resample;
     e->result = vol_load(e->source, &o, e->result_err);
     e->result_ms = now_ms() - t0;
     if (!e->result && !e->result_err[0])
@@ -768,9 +822,21 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
         set_err(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
         return -1;
     }
-    char full[PATH_MAX];
+    char full[PATH_MAX], dir[PATH_MAX];
     int pn = snprintf(full, sizeof full, "%s/%s", root, path);
+    /* "DIR#series=ID" (the config's "series"): the directory is what must lie inside. */
+    const char *series = NULL;
+    if (pn > 0 && (size_t)pn < sizeof full && vol_spec_series(full, dir, sizeof dir, &series))
+        memcpy(full, dir, strlen(dir) + 1);
     char *real = pn > 0 && (size_t)pn < sizeof full ? realpath(full, NULL) : NULL;
+    if (real && series) {
+        size_t rl = strlen(real), sl = strlen(series);
+        char *with = rl + sl + 9 < SOURCE_MAX ? malloc(rl + sl + 9) : NULL;
+        if (with) snprintf(with, rl + sl + 9, "%s#series=%s", real, series);
+        free(real);
+        real = with;
+        if (!real) errno = ENAMETOOLONG;
+    }
     int rc = -1;
     struct stat st;
     if (path[0] == '/')
@@ -782,9 +848,12 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
     else if (!sio_under(root, real))
         set_err(err, "volume entry '%.100s': %.100s lies outside the data directory %.100s", id,
                 path, data_dir);
-    else if (strlen(real) >= SOURCE_MAX || stat(real, &st) != 0 ||
+    else if (strlen(real) >= SOURCE_MAX || stat(series ? full : real, &st) != 0 ||
              !(S_ISREG(st.st_mode) || S_ISDIR(st.st_mode)))
         set_err(err, "volume entry '%.100s': %.100s is not a file or directory", id, path);
+    else if (series && !S_ISDIR(st.st_mode))
+        set_err(err, "volume entry '%.100s': %.100s: a series is named, but this is no directory",
+                id, path);
     else if (!raw && !vol_load_supported(real))
         set_err(err,
                 "volume entry '%.100s': %.100s: unknown format (give \"format\": \"raw\" "
@@ -817,6 +886,19 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
     free(real);
     free(root);
     return rc;
+}
+
+int cache_entry_resample(cache *c, const char *id, int on, char err[256]) {
+    if (!c || !id) {
+        set_err(err, "cache_entry_resample: bad arguments");
+        return -1;
+    }
+    pthread_mutex_lock(&c->mu);
+    entry *e = find_id(c, id);
+    if (e) e->resample = on != 0;
+    pthread_mutex_unlock(&c->mu);
+    if (!e) set_err(err, "volume entry '%.100s': no such entry", id);
+    return e ? 0 : -1;
 }
 
 int cache_list(cache *c, cache_info *out, int max) {

@@ -17,9 +17,12 @@
  * Ids: a file's id is its name without the last extension; names other than [A-Za-z0-9._-],
  * hidden files, non-regular files and files whose real path (symlinks resolved, at
  * cache_new) lies outside the data directory are not listed; when two files give one id the
- * first in strcmp order wins. Phantom specs are canonical: "phantom:ml:064" and "phantom:ml:64"
- * are one entry "phantom:ml:64", "phantom:ml:128" is "phantom:ml"; a size above
- * CACHE_PHANTOM_MAX_N is refused. The catalog of files is read once, at cache_new. */
+ * first in strcmp order wins. A directory of DICOM files holding several series is listed as
+ * one entry per series, "DIR-NUMBER-description" (lower case, [a-z0-9-]; "DIR-series-K"
+ * without number and description), each loading its series by UID ("DIR#series=UID"). Phantom specs
+ * are canonical: "phantom:ml:064" and "phantom:ml:64" are one entry "phantom:ml:64",
+ * "phantom:ml:128" is "phantom:ml"; a size above CACHE_PHANTOM_MAX_N is refused. The catalog of
+ * files is read once, at cache_new. */
 #ifndef COHRAY_CACHE_H
 #define COHRAY_CACHE_H
 
@@ -114,12 +117,16 @@ int cache_get(cache *c, const char *id, cache_info *out);
 
 /* Adds a catalog entry from the configuration (before serving, on the thread that made the
  * cache): `path` is relative to data_dir and must resolve (symlinks and ".." followed) to a
- * file or directory inside it. raw (may be NULL) describes a headerless file; spacing (may be
- * NULL; all three 0 = the source's own) replaces the source's spacing. An entry of the same id
- * found by the scan takes this description (it must not be loaded yet). Returns 0, or -1 with
- * err naming the entry. */
+ * file or directory inside it; "DIR#series=ID" names one series of a DICOM directory. raw (may be
+ * NULL) describes a headerless file; spacing (may be NULL; all three 0 = the source's own) replaces
+ * the source's spacing. An entry of the same id found by the scan takes this description (it must
+ * not be loaded yet). Returns 0, or -1 with err naming the entry. */
 int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *path,
                     const vol_raw_desc *raw, const double spacing[3], char err[256]);
+
+/* The entry's loads resample a DICOM series too irregular for one grid (on), or refuse it (off,
+ * the default). Before serving, like cache_add_entry. Returns 0, or -1 if id is unknown. */
+int cache_entry_resample(cache *c, const char *id, int on, char err[256]);
 
 typedef struct cache_stats {
     /* hits, misses, loads: see cache_acquire. bytes: of the volumes loaded now. */

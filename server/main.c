@@ -301,7 +301,8 @@ int main(int argc, char **argv) {
     for (int i = 0; i < cfg.nvolumes; i++) {
         const proto_volume_entry *ve = &cfg.volumes[i];
         if (cache_add_entry(c, data_dir, ve->id, ve->path, ve->raw ? &ve->desc : NULL, ve->spacing,
-                            err) != 0) {
+                            err) != 0 ||
+            (ve->resample && cache_entry_resample(c, ve->id, 1, err) != 0)) {
             fprintf(stderr, "cohray-server: config volumes[%d]: %s\n", i, err);
             goto done;
         }

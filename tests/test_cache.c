@@ -10,6 +10,9 @@
 
 #include "../core/phantom.h"
 #include "check.h"
+#include "dicom_write.h"
+
+#include <ftw.h>
 
 #include <errno.h>
 #include <pthread.h>
@@ -677,6 +680,83 @@ static void test_classes(pool *p) {
     cache_free(c);
 }
 
+/* A DICOM directory of two series is two catalog entries, each loading its own series; a
+ * config entry names a series ("DIR#series=N") and asks for resampling. */
+static int rm_tree(const char *p, const struct stat *st, int flag, struct FTW *ftw) {
+    (void)st, (void)flag, (void)ftw;
+    return remove(p);
+}
+
+static void test_series(pool *p) {
+    char root[64], study[128], gappy[128], err[256] = "";
+    snprintf(root, sizeof root, "/tmp/cohray-cache-dicom-XXXXXX");
+    CHECK(mkdtemp(root) != NULL, "mkdtemp");
+    snprintf(study, sizeof study, "%s/study", root);
+    snprintf(gappy, sizeof gappy, "%s/gappy", root);
+    CHECK(mkdir(study, 0700) == 0 && mkdir(gappy, 0700) == 0, "mkdir");
+    vol *a = vol_new(6, 5, 4, VOL_U8, 1, 1, 1.5, err), *b = vol_new(6, 5, 3, VOL_U8, 1, 1, 2, err);
+    for (size_t i = 0; a && i < 120; i++) vol_set(a, i, (double)(i % 200));
+    for (size_t i = 0; b && i < 90; i++) vol_set(b, i, (double)(199 - i % 200));
+    dw_opts o;
+    memset(&o, 0, sizeof o);
+    o.series_uid = "1.2.3.30", o.series_number = 3, o.series_description = "AX T1+C";
+    o.prefix = "a";
+    CHECK(a && dw_write_series(study, a, &o, err) == 0, "%s", err);
+    o.series_uid = "1.2.3.40", o.series_number = 4, o.series_description = "Sag T2";
+    o.prefix = "b";
+    CHECK(b && dw_write_series(study, b, &o, err) == 0, "%s", err);
+    /* gappy: series 5 with a slice missing; series 6 beside it. */
+    memset(&o, 0, sizeof o);
+    o.series_uid = "1.2.3.50", o.series_number = 5, o.prefix = "g";
+    CHECK(a && dw_write_series(gappy, a, &o, err) == 0, "%s", err);
+    char gone[160];
+    snprintf(gone, sizeof gone, "%s/g0002.dcm", gappy);
+    CHECK(unlink(gone) == 0, "unlink");
+    o.series_uid = "1.2.3.60", o.series_number = 6, o.prefix = "h";
+    CHECK(b && dw_write_series(gappy, b, &o, err) == 0, "%s", err);
+
+    cache *c = cache_new(p, root, SIZE_MAX, err);
+    CHECK(c != NULL, "cache_new: %s", err);
+    if (c) {
+        cache_info in[16];
+        int n = cache_list(c, in, 16);
+        int i3 = find_info(in, n, "study-3-ax-t1-c"), i4 = find_info(in, n, "study-4-sag-t2");
+        CHECK(i3 >= 0 && i4 >= 0 && find_info(in, n, "study") < 0,
+              "series entries missing (%d entries)", n);
+        if (i3 >= 0)
+            CHECK(ends_with(in[i3].source, "/study#series=1.2.3.30"), "source %s", in[i3].source);
+        const vol *v3 = acquire_wait(c, "study-3-ax-t1-c"), *v4 = acquire_wait(c, "study-4-sag-t2");
+        CHECK(v3 && v3->nz == 4 && memcmp(v3->data, a->data, a->bytes) == 0, "series 3 loads");
+        CHECK(v4 && v4->nz == 3 && memcmp(v4->data, b->data, b->bytes) == 0, "series 4 loads");
+        cache_release(c, v3);
+        cache_release(c, v4);
+        /* A config entry for series 5, refused as it is, resampled when asked. */
+        CHECK(cache_add_entry(c, root, "gap5", "gappy#series=5", NULL, NULL, err) == 0, "add: %s",
+              err);
+        const vol *g = acquire_wait(c, "gap5");
+        CHECK(g == NULL, "the gappy series loaded without resample");
+        cache_info gi;
+        CHECK(cache_get(c, "gap5", &gi) == 0 && strstr(gi.error, "not evenly spaced") &&
+                  strstr(gi.error, "g0001.dcm to g0003.dcm"),
+              "gap5 error: %s", gi.error);
+        CHECK(cache_entry_resample(c, "gap5", 1, err) == 0, "%s", err);
+        g = acquire_wait(c, "gap5");
+        CHECK(g && g->nz == 4 && g->nwarn >= 1, "gap5 resampled: %d slices", g ? g->nz : -1);
+        CHECK(cache_get(c, "gap5", &gi) == 0 && gi.place.nwarn >= 1 &&
+                  strstr(gi.place.warn[0], "resampled"),
+              "gap5 warnings in the entry: %d", gi.place.nwarn);
+        cache_release(c, g);
+        CHECK(cache_add_entry(c, root, "bad", "study#series=7", NULL, NULL, err) == 0, "%s", err);
+        CHECK(acquire_wait(c, "bad") == NULL, "series 7 loaded");
+        CHECK(cache_add_entry(c, root, "nodir", "nothing#series=7", NULL, NULL, err) != 0,
+              "a missing directory was accepted");
+        cache_free(c);
+    }
+    vol_free(a);
+    vol_free(b);
+    nftw(root, rm_tree, 16, FTW_DEPTH | FTW_PHYS);
+}
+
 int main(void) {
     if (make_files() != 0) {
         fprintf(stderr, "cannot set up %s: %s\n", dir, strerror(errno));
@@ -692,6 +772,7 @@ int main(void) {
         test_eviction(p);
         test_classes(p);
         test_free_in_flight(p);
+        test_series(p);
         pool_free(p);
     }
     test_pool_limits();

@@ -62,5 +62,20 @@ COHRAY_IMAGE_MODULE="$T/none.so" "$R" --quiet "$T/req.json" -o "$T/m.exr" > /dev
 ok test $? -eq 1
 ok has "$T/err3.txt" "cannot load the image module (run make, or set COHRAY_IMAGE_MODULE"
 ok has "$T/err3.txt" "$T/none.so: cannot open shared object file"
+# A volume placed in patient space (NRRD, RAS-stored axes): a named view renders, and the stats
+# carry its orientation; the same view of a volume without one is an error naming camera.view.
+{ printf 'NRRD0004\ntype: uint8\ndimension: 3\nsizes: 8 8 8\nspace: right-anterior-superior\n'
+  printf 'space directions: (1,0,0) (0,1,0) (0,0,2)\nspace origin: (0,0,0)\nencoding: raw\n\n'
+  head -c 512 /dev/urandom; } > "$T/placed.nrrd"
+printf '{"volume": "%s", "width": 16, "height": 16, "camera": {"view": "%s"},
+ "materials": [{"range": [100, 255], "color": [1, 1, 1], "extinction": 0.1}]}\n' \
+    "$T/placed.nrrd" superior > "$T/view.json"
+ok "$R" --quiet "$T/view.json" -o "$T/view.png" > "$T/view-stats.json"
+ok has "$T/view-stats.json" '"axes":"RAS"'
+ok grep -qF '"index_to_world":[[-1,0,0,0],[0,-1,0,0],[0,0,2,0],[0,0,0,1]]' "$T/view-stats.json"
+sed "s|$T/placed.nrrd|phantom:ml:16|" "$T/view.json" > "$T/view-plain.json"
+"$R" --quiet "$T/view-plain.json" -o "$T/view2.png" > /dev/null 2> "$T/view-err.txt"
+ok test $? -eq 1
+ok has "$T/view-err.txt" 'camera.view "superior" needs a volume with a patient orientation'
 echo "test_cli.sh: $pass passed, $fail failed"
 [ "$fail" -eq 0 ]

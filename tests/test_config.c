@@ -291,7 +291,9 @@ static void test_volumes(void) {
         "1.5]},\n"
         " {\"id\": \"stack\", \"path\": \"slices\", \"spacing\": [1, 1, 2.5]},\n"
         " {\"id\": \"bytes\", \"path\": \"b.raw\", \"format\": \"raw\", \"dims\": [2, 3, 4], "
-        "\"type\": \"u8\"}\n]}\n";
+        "\"type\": \"u8\"},\n"
+        " {\"id\": \"mr3\", \"path\": \"study\", \"series\": 3, \"resample\": true},\n"
+        " {\"id\": \"mruid\", \"path\": \"study\", \"series\": \"1.2.840.99.7\"}\n]}\n";
     write_file(text, strlen(text));
     proto_config c;
     char err[256];
@@ -302,7 +304,10 @@ static void test_volumes(void) {
     CHECK(rc == 0, "volumes config: %s", err);
     if (rc) return;
     CHECK(!strcmp(c.presets_dir, "/srv/presets"), "presets_dir %s", c.presets_dir);
-    CHECK(c.nvolumes == 3, "nvolumes %d", c.nvolumes);
+    CHECK(c.nvolumes == 5, "nvolumes %d", c.nvolumes);
+    CHECK(!strcmp(c.volumes[3].path, "study#series=3") && c.volumes[3].resample &&
+              !strcmp(c.volumes[4].path, "study#series=1.2.840.99.7") && !c.volumes[4].resample,
+          "series entries: %s %d, %s", c.volumes[3].path, c.volumes[3].resample, c.volumes[4].path);
     const proto_volume_entry *a = &c.volumes[0], *b = &c.volumes[1], *d = &c.volumes[2];
     CHECK(!strcmp(a->id, "ct-raw") && !strcmp(a->path, "sub/ct.raw") && a->raw &&
               a->desc.dims[0] == 256 && a->desc.dims[1] == 256 && a->desc.dims[2] == 108 &&
@@ -351,6 +356,12 @@ static void test_volumes(void) {
     BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"format\": \"raw\", \"dims\": [2, 2, "
          "2], \"type\": \"u8\", \"offset\": -1}]}",
          "volumes[0].offset", "whole");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"resample\": 1}]}",
+         "volumes[0].resample", "true or false");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"series\": 2.5}]}", "volumes[0].series",
+         "SeriesNumber");
+    BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"series\": \"T1\"}]}",
+         "volumes[0].series", "SeriesInstanceUID");
     BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"spacing\": [1, 0, 1]}]}",
          "volumes[0].spacing", "> 0");
     BADF("{\"volumes\": [{\"id\": \"x\", \"path\": \"p\", \"spacing\": [1, 1]}]}",

@@ -1106,6 +1106,45 @@ static void test_volume_routes(int port) {
     CHECK(js_numd(r.body, "range[0]") == 10 && js_numd(r.body, "range[1]") == 200,
           "small range: %.300s", r.body ? r.body : "");
     CHECK(js_numd(r.body, "bytes") >= 4096, "small bytes %g", js_numd(r.body, "bytes"));
+    CHECK(js_type(r.body, "orientation") == 'o' && js_bool(r.body, "orientation.known") == 0 &&
+              js_type(r.body, "orientation.axes") == 'z' &&
+              js_numd(r.body, "orientation.index_to_world[0][0]") == 1 &&
+              js_type(r.body, "warnings") == 'a',
+          "small orientation: %.600s", r.body ? r.body : "");
+    resp_free(&r);
+    /* A placed volume: its index -> patient matrix (in LPS), axis code and world box. */
+    http_ex(port, "POST", "/api/volumes/placed/load", NULL, NULL, 0, &r);
+    CHECK(r.status == 200 && js_bool(r.body, "orientation.known") == 1 &&
+              js_str_is(r.body, "orientation.axes", "RAS") &&
+              js_str_is(r.body, "orientation.space", "LPS") &&
+              js_numd(r.body, "orientation.index_to_world[0][0]") == -2 &&
+              js_numd(r.body, "orientation.index_to_world[1][3]") == 15 &&
+              js_numd(r.body, "orientation.index_to_world[2][2]") == 3 &&
+              js_numd(r.body, "orientation.index_to_world[3][3]") == 1 &&
+              js_numd(r.body, "orientation.world_box[0][0]") == -15 &&
+              js_numd(r.body, "orientation.world_box[1][2]") == 55 &&
+              js_numd(r.body, "spacing[2]") == 3,
+          "placed: %d %.700s", r.status, r.body ? r.body : r.err);
+    resp_free(&r);
+    /* Rendered from a named view; its stats carry the placement. A named view of a volume
+     * without patient axes is a 400 saying so. */
+    static const char vfmt[] = "{\"volume\": \"%s\", \"width\": 16, \"height\": 16, "
+                               "\"camera\": {\"view\": \"left\"}, \"materials\": [{\"range\": "
+                               "[50, 255], \"color\": [1, 1, 1], \"extinction\": 0.1}]}";
+    char vb[512];
+    snprintf(vb, sizeof vb, vfmt, "placed");
+    http_ex(port, "POST", "/api/render", "Content-Type: application/json\r\n", vb, strlen(vb), &r);
+    char stats[4096] = "";
+    CHECK(r.status == 200 && hdr(&r, "X-Cohray-Stats", stats, sizeof stats) &&
+              js_str_is(stats, "volume.orientation.axes", "RAS") &&
+              js_type(stats, "volume.warnings") == 'a',
+          "render placed, view left: %d %.300s", r.status, stats);
+    resp_free(&r);
+    snprintf(vb, sizeof vb, vfmt, "small");
+    http_ex(port, "POST", "/api/render", "Content-Type: application/json\r\n", vb, strlen(vb), &r);
+    CHECK(r.status == 400 && r.body && strstr(r.body, "camera.view") &&
+              strstr(r.body, "patient orientation"),
+          "view on an unplaced volume: %d %.300s", r.status, r.body ? r.body : r.err);
     resp_free(&r);
     http_get(port, "/api/volumes", &r);
     const char *e = js_find_id(r.body, "volumes", "small");
@@ -1904,6 +1943,20 @@ int main(void) {
         snprintf(p, sizeof p, "%s/small.nrrd", g_tmp);
         CHECK(write_file(p, b.p, b.n) == 0, "writing %s", p);
         free(b.p);
+        /* And the same placed in patient space (RAS-stored axes, an origin). */
+        const char *hp =
+            "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 16 16 16\n"
+            "space: right-anterior-superior\nspace directions: (2,0,0) (0,2,0) (0,0,3)\n"
+            "space origin: (-15,-15,10)\nencoding: raw\n\n";
+        buf c = {0};
+        buf_add(&c, hp, strlen(hp));
+        for (int i = 0; i < 4096; i++) {
+            unsigned char v = (unsigned char)(10 + i * 7 % 191);
+            buf_add(&c, &v, 1);
+        }
+        snprintf(p, sizeof p, "%s/placed.nrrd", g_tmp);
+        CHECK(write_file(p, c.p, c.n) == 0, "writing %s", p);
+        free(c.p);
     }
 
     server s;
