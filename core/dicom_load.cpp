@@ -66,7 +66,7 @@
 #include <dcmtk/dcmjpls/djdecode.h>
 #include <dcmtk/oflog/oflog.h>
 
-static_assert(sizeof(vol_progress) == 16 && alignof(vol_progress) == 8,
+static_assert(sizeof(vol_progress) == 32 && alignof(vol_progress) == 8,
               "vol_progress must have core/progress.h's C layout");
 
 namespace {
@@ -1251,7 +1251,8 @@ vol *load(const char *dir, const dicom_opts *o, vol_progress *prog, char err[256
         return nullptr;
     }
     for (const std::string &w : notes) vol_warn(v, "%s", w.c_str());
-    if (vol_finish(v, verr) != 0) {
+    vol_progress_expect_finish(prog, v->bytes);
+    if (vol_finish_watch(v, prog, verr) != 0) {
         sio_fail(err, dir, "%s", verr);
         vol_free(v);
         return nullptr;

@@ -697,6 +697,7 @@ vol *mhd_load(const char *path, vol_progress *prog, char err[256]) {
         goto fail_vol;
     }
     vol_progress_expect(prog, want);
+    vol_progress_expect_finish(prog, (uint64_t)count * vol_type_size(v->type));
     int rc = h.compressed ? read_zlib(df, h.csize, dst, want, prog, why)
                           : sio_read_exact(df, dst, want, prog, why);
     if (rc != 0) {
@@ -714,7 +715,7 @@ vol *mhd_load(const char *path, vol_progress *prog, char err[256]) {
         goto fail_vol;
     }
     if (h.note[0]) vol_warn(v, "%s", h.note);
-    if (vol_finish(v, verr) != 0) {
+    if (vol_finish_watch(v, prog, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         goto fail_vol;
     }

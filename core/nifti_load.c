@@ -529,6 +529,7 @@ static vol *load_samples(const char *path, const nii_header *hd, vol_progress *p
     }
     uint8_t *dst = same ? v->data : buf;
     vol_progress_expect(prog, want);
+    vol_progress_expect_finish(prog, (uint64_t)count * vol_type_size(hd->type));
     int rc = gz ? read_gz(hd->iname, hd->offset, dst, want, prog, why)
                 : sio_read_exact(f, dst, want, prog, why);
     if (f) fclose(f);
@@ -599,7 +600,7 @@ vol *nifti_load(const char *path, vol_progress *prog, char err[256]) {
         if (hd.snap[c]) *sp[c] = hd.s[c];
     for (int i = 0; i < 2; i++)
         if (hd.note[i][0]) vol_warn(v, "%s", hd.note[i]);
-    if (vol_finish(v, verr) != 0) {
+    if (vol_finish_watch(v, prog, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         vol_free(v);
         return NULL;

@@ -450,6 +450,7 @@ static vol *load_direct(const char *path, const nrrd_header *hd, vol_progress *p
     }
     size_t want = count * sh->nrrd_size; /* <= 2^32 * 8: fits */
     vol_progress_expect(prog, want);
+    vol_progress_expect_finish(prog, (uint64_t)count * vol_type_size(sh->type));
     int rc = hd->gzip ? read_gzip(hd->data, buf, want, hd->gzip_skip, prog, why)
                       : sio_read_exact(hd->data, buf, want, prog, why);
     if (rc != 0) {
@@ -634,7 +635,7 @@ vol *nrrd_load(const char *path, vol_progress *prog, char err[256]) {
     }
     if (!v) return NULL;
     char verr[256];
-    if (vol_finish(v, verr) != 0) {
+    if (vol_finish_watch(v, prog, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         vol_free(v);
         return NULL;

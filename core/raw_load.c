@@ -74,13 +74,14 @@ vol *raw_load(const char *path, const vol_raw_desc *d, vol_progress *prog, char 
         goto fail;
     }
     vol_progress_expect(prog, want);
+    vol_progress_expect_finish(prog, (uint64_t)count * vol_type_size(v->type));
     if (sio_read_exact(f, buf, want, prog, why) != 0) {
         sio_fail(err, path, "%s", why);
         goto fail;
     }
     if (size > 1 && (d->big_endian != 0) != sio_host_big_endian()) sio_swap(buf, count, size);
     if (sio_convert(buf, d->type, v, path, err) != 0) goto fail;
-    if (vol_finish(v, verr) != 0) {
+    if (vol_finish_watch(v, prog, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         goto fail;
     }

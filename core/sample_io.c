@@ -8,6 +8,9 @@
 #include <math.h>
 #include <stdarg.h>
 #include <string.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 static const size_t sizes[] = {1, 1, 2, 2, 4, 4, 8, 8, 4, 8};
 static const vol_type types[] = {VOL_U8,  VOL_I16, VOL_U16, VOL_I16, VOL_F32,
@@ -110,12 +113,38 @@ void sio_swap(uint8_t *p, size_t count, size_t size) {
 }
 
 int sio_read_exact(FILE *f, uint8_t *dst, size_t want, vol_progress *prog, char why[160]) {
-    enum { PIECE = 1 << 22 }; /* progress granularity: 4 MiB */
+    enum { PIECE = 1 << 24 }; /* 16 MiB: progress granularity, and few system calls */
     if (!f) {
         snprintf(why, 160, "no data file open");
         return -1;
     }
     size_t got = 0;
+    int fd = fileno(f);
+    off_t at = ftello(f);
+    struct stat st;
+    if (fd >= 0 && at >= 0 && fstat(fd, &st) == 0 && S_ISREG(st.st_mode)) {
+        /* A regular file: read(2) at the position stdio is at, straight into dst in large
+         * pieces (stdio would copy through its buffer when dst or the offset is not aligned),
+         * with the kernel told to read ahead; stdio is then moved past what was read. */
+        posix_fadvise(fd, at, (off_t)want, POSIX_FADV_SEQUENTIAL);
+        int err = 0;
+        while (got < want) {
+            size_t ask = want - got < PIECE ? want - got : PIECE;
+            ssize_t r = pread(fd, dst + got, ask, at + (off_t)got);
+            if (r < 0 && errno == EINTR) continue;
+            if (r < 0) err = errno;
+            if (r <= 0) break;
+            got += (size_t)r;
+            vol_progress_add(prog, (uint64_t)r);
+        }
+        fseeko(f, at + (off_t)got, SEEK_SET);
+        if (got == want) return 0;
+        if (err)
+            snprintf(why, 160, "read error: %s", strerror(err));
+        else
+            snprintf(why, 160, "truncated: it ends after %zu of %zu bytes", got, want);
+        return -1;
+    }
     while (got < want) {
         size_t ask = want - got < PIECE ? want - got : PIECE;
         size_t r = fread(dst + got, 1, ask, f);

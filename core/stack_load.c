@@ -436,6 +436,7 @@ vol *stack_load(const char *path, vol_progress *prog, char err[256]) {
         }
     }
     vol_progress_expect(prog, v->bytes);
+    vol_progress_expect_finish(prog, v->bytes);
 
     for (int k = 0; k < nz; k++) {
         const int page = multi ? k : 0;
@@ -486,7 +487,7 @@ vol *stack_load(const char *path, vol_progress *prog, char err[256]) {
     }
     rd->close(fh);
     fh = NULL;
-    if (vol_finish(v, verr) != 0) {
+    if (vol_finish_watch(v, prog, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         goto fail;
     }

@@ -7,6 +7,9 @@
 #include "volume.h"
 
 #include "histogram.h"
+#include "progress.h"
+
+#include <sys/mman.h>
 
 #include <math.h>
 #include <stdarg.h>
@@ -39,6 +42,22 @@ size_t vol_type_size(vol_type t) {
     default:
         return 4;
     }
+}
+
+/* A large sample buffer is asked to be backed by transparent huge pages: a loader then writes
+ * it at several times the speed (a 2 MiB page is one fault where 4 KiB pages are 512), and the
+ * renderers' random reads miss the TLB less. Only the 2 MiB-aligned interior of calloc's
+ * mapping; where THP is off (or "never") this does nothing. */
+static void advise_huge(void *p, size_t bytes) {
+#ifdef MADV_HUGEPAGE
+    const uintptr_t huge = (uintptr_t)2 << 20;
+    if (bytes < 4 * huge) return;
+    uintptr_t a = ((uintptr_t)p + huge - 1) & ~(huge - 1),
+              end = ((uintptr_t)p + bytes) & ~(huge - 1);
+    if (end > a) madvise((void *)a, end - a, MADV_HUGEPAGE);
+#else
+    (void)p, (void)bytes;
+#endif
 }
 
 vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double sz,
@@ -75,6 +94,7 @@ vol *vol_new(int nx, int ny, int nz, vol_type type, double sx, double sy, double
         free(v);
         goto oom;
     }
+    advise_huge(v->data, v->bytes);
     return v;
 oom:
     snprintf(err, 256, "out of memory for a %dx%dx%d %s volume", nx, ny, nz, vol_type_name(type));
@@ -237,9 +257,16 @@ void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]) {
     }
 }
 
-/* Min and max along x of each row of samples, per brick column, are folded into the brick
- * arrays; one pass over the samples in memory order. */
 int vol_finish(vol *v, char err[256]) {
+    return vol_finish_watch(v, NULL, err);
+}
+
+/* Min and max along x of each row of samples, per brick column, are folded into the brick
+ * arrays; one pass over the samples in memory order (then the histogram's, counted as the
+ * second half of the scan). */
+int vol_finish_watch(vol *v, vol_progress *prog, char err[256]) {
+    if (prog) atomic_store(&prog->fin_total, (uint64_t)v->bytes); /* what a loader guessed, exact */
+    uint64_t slab = (uint64_t)v->nx * (uint64_t)v->ny * vol_type_size(v->type), told = 0;
     int cx = v->nx - 1, cy = v->ny - 1, cz = v->nz - 1; /* cells per axis */
     vol_bricks *b = &v->bricks;
     b->bx = (cx + VOL_BRICK - 1) / VOL_BRICK;
@@ -288,6 +315,10 @@ int vol_finish(vol *v, char err[256]) {
             }
             idx += (size_t)v->nx;
         }
+        /* Half of each slice's bytes for this pass, half for the histogram's. */
+        uint64_t now = (uint64_t)(k + 1) * slab / 2;
+        vol_progress_finished(prog, now - told);
+        told = now;
     }
     v->vmin = vmin;
     v->vmax = vmax;
@@ -297,5 +328,6 @@ int vol_finish(vol *v, char err[256]) {
         return -1;
     }
     vol_histogram(v, v->hist, VOL_HIST_BINS);
+    vol_progress_finished(prog, v->bytes - told);
     return 0;
 }

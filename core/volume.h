@@ -86,6 +86,10 @@ void vol_free(vol *v);
  * written.
  * Returns 0, or -1 (err filled) when out of memory or a sample is NaN/infinite. */
 int vol_finish(vol *v, char err[256]);
+/* The same, counting the sample bytes scanned in prog's fin_done (and setting fin_total to the
+ * volume's bytes when it is not set yet); prog may be NULL. */
+struct vol_progress;
+int vol_finish_watch(vol *v, struct vol_progress *prog, char err[256]);
 
 const char *vol_type_name(vol_type t);            /* "u8", "u16", "i16", "f32" */
 int vol_type_parse(const char *s, vol_type *out); /* 0 on success, -1 if unknown */

@@ -73,7 +73,9 @@ char *proto_batch_result_json(long line, const char *output, int volume_cached,
     return finish(root, bad);
 }
 
-static void add_load_progress(cJSON *o, double done, double total, int *bad) {
+/* scan_total < 0: no scan figures (a render's in_flight entry): the fraction is of the read. */
+static void add_load_progress(cJSON *o, double done, double total, double scanned,
+                              double scan_total, int *bad) {
     cJSON *p = cJSON_AddObjectToObject(o, "load_progress");
     if (!p) {
         *bad = 1;
@@ -81,8 +83,20 @@ static void add_load_progress(cJSON *o, double done, double total, int *bad) {
     }
     add_num(p, "bytes_read", done, bad);
     add_num(p, "bytes_total", total, bad);
-    if (total > 0)
-        add_num(p, "fraction", done >= total ? 1.0 : (double)(long)(done / total * 1e4) / 1e4, bad);
+    double all = total, got = done;
+    if (scan_total >= 0) {
+        add_num(p, "bytes_scanned", scanned, bad);
+        add_num(p, "scan_total", scan_total, bad);
+        add_str(p, "stage",
+                scan_total > 0 && scanned >= scan_total ? "done"
+                : scan_total > 0 && done >= total       ? "scanning"
+                                                        : "reading",
+                bad);
+        /* The scan's share counts once it is known; before, the read is all there is. */
+        if (scan_total > 0) all += scan_total, got += scanned;
+    }
+    if (all > 0)
+        add_num(p, "fraction", got >= all ? 1.0 : (double)(long)(got / all * 1e4) / 1e4, bad);
     else
         add_null(p, "fraction", bad);
 }
@@ -112,7 +126,7 @@ static cJSON *volume_obj(const proto_volume_info *v, int *bad) {
         for (size_t i = 0; i < sizeof keys / sizeof keys[0]; i++) add_null(o, keys[i], bad);
         proto_place_json(o, NULL, bad);
     }
-    add_load_progress(o, v->load_done, v->load_total, bad);
+    add_load_progress(o, v->load_done, v->load_total, v->load_scanned, v->load_scan_total, bad);
     return o;
 }
 
@@ -188,7 +202,7 @@ char *proto_in_flight_json(const proto_render_progress *p, int n) {
         add_num(o, "progress",
                 p[i].tiles_total > 0 ? (double)p[i].tiles_done / p[i].tiles_total : 0, &bad);
         add_num(o, "elapsed_ms", (double)(long long)(p[i].elapsed_ms * 1000 + 0.5) / 1000, &bad);
-        if (p[i].loading) add_load_progress(o, p[i].load_done, p[i].load_total, &bad);
+        if (p[i].loading) add_load_progress(o, p[i].load_done, p[i].load_total, 0, -1, &bad);
     }
     return finish(root, bad);
 }

@@ -43,6 +43,8 @@ typedef struct proto_volume_info {
     double load_ms;
     /* Sample bytes the load in flight (or the last one) has read, of how many (0: unknown). */
     double load_done, load_total;
+    /* Sample bytes the finishing scan has covered, of how many (0: not begun). */
+    double load_scanned, load_scan_total;
     /* Loaded: its placement and warnings (place.h); NULL: written as null. */
     const proto_volume_place *place;
 } proto_volume_info;
@@ -50,7 +52,9 @@ typedef struct proto_volume_info {
 /* `{"id": .., "source": .., "loaded": bool, "loading": bool, "refs": n, "dims": [nx,ny,nz],
  * "spacing": [sx,sy,sz], "type": .., "range": [min,max], "bytes": n, "load_ms": ms,
  * "orientation": {...}, "warnings": [...] (place.h),
- * "load_progress": {"bytes_read": n, "bytes_total": n, "fraction": 0..1 or null}}`. */
+ * "load_progress": {"bytes_read": n, "bytes_total": n, "bytes_scanned": n, "scan_total": n,
+ * "stage": "reading" | "scanning" | "done", "fraction": 0..1 or null}}`: fraction is of the
+ * whole load, each sample byte counted once read and once scanned. */
 char *proto_volume_json(const proto_volume_info *v);
 /* `{"volumes": [entry, ...]}`. */
 char *proto_volumes_json(const proto_volume_info *v, int n);

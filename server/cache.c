@@ -104,10 +104,11 @@ static double now_ms(void) {
     return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
 }
 
-/* Samples plus the two brick arrays. Saturates at SIZE_MAX instead of wrapping, which only
- * makes the budget evict harder. */
+/* Samples, the two brick arrays, the histogram and the struct itself (its placement and
+ * warnings). Saturates at SIZE_MAX instead of wrapping, which only makes the budget evict
+ * harder. */
 size_t vol_footprint(const vol *v) {
-    size_t nb = 0, total = v->bytes;
+    size_t nb = 0, total = v->bytes + sizeof *v;
     if (v->bricks.bx > 0 && v->bricks.by > 0 && v->bricks.bz > 0) {
         size_t bx = (size_t)v->bricks.bx, by = (size_t)v->bricks.by, bz = (size_t)v->bricks.bz;
         if (bx > SIZE_MAX / by || bx * by > SIZE_MAX / bz) return SIZE_MAX;
@@ -796,6 +797,8 @@ static void fill_info(const entry *e, cache_info *out) {
     }
     out->load_done = atomic_load(&e->progress.done);
     out->load_total = atomic_load(&e->progress.total);
+    out->load_scanned = atomic_load(&e->progress.fin_done);
+    out->load_scan_total = atomic_load(&e->progress.fin_total);
 }
 
 /* Under nothing: only before serving. A path inside the data directory, as scan_dir checks. */

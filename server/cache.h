@@ -41,9 +41,10 @@
 
 typedef struct cache cache;
 
-/* The bytes a loaded volume holds (samples, the brick min/max grid, the histogram): what the
- * budget counts (cohray-render's batch bounds its kept volumes the same way). Saturates at
- * SIZE_MAX. Thread-safe (reads v only). */
+/* The bytes a loaded volume holds (samples, the brick min/max grid, the histogram, the struct
+ * with its placement and warnings; the cell classes frames build are counted as they come,
+ * cache_classes): what the budget counts (cohray-render's batch bounds its kept volumes the same
+ * way). Saturates at SIZE_MAX. Thread-safe (reads v only). */
 size_t vol_footprint(const vol *v);
 
 /* Called once per acquire that did not complete at once: v is the volume with a reference the
@@ -107,6 +108,8 @@ typedef struct cache_info {
     /* Bytes of sample data the load in flight (or the last one) has read, of how many (0:
      * not known yet; phantoms, generated rather than read, report none). */
     uint64_t load_done, load_total;
+    /* Sample bytes the finishing scan (range, bricks, histogram) has covered, of how many. */
+    uint64_t load_scanned, load_scan_total;
     proto_volume_place place; /* once loaded: its placement in the world and its warnings */
 } cache_info;
 

@@ -329,6 +329,7 @@ static void to_volume_info(const cache_info *ci, proto_volume_info *pi) {
     pi->load_done = (double)ci->load_done;
     pi->load_total = (double)ci->load_total;
     pi->place = ci->loaded ? &ci->place : NULL;
+    pi->load_scanned = (double)ci->load_scanned, pi->load_scan_total = (double)ci->load_scan_total;
 }
 
 /* 200 with one catalog entry, or 404. held: the caller holds a reference it is about to

@@ -142,10 +142,16 @@ static vol *load_with_progress(const char *spec, int quiet, char err[256]) {
         struct timespec ts = {0, 2 * 1000 * 1000};
         nanosleep(&ts, NULL);
         uint64_t d = atomic_load(&a->prog.done), n = atomic_load(&a->prog.total);
+        uint64_t sd = atomic_load(&a->prog.fin_done), sn = atomic_load(&a->prog.fin_total);
         if (!quiet && n > 0 && job_now() > next && !atomic_load(&a->done)) {
             next = job_now() + 0.2;
-            fprintf(stderr, "\rloading: %.1f of %.1f MiB (%.0f%%)", d / 1048576.0, n / 1048576.0,
-                    100.0 * (double)d / (double)n);
+            /* Then the scan for the value range, bricks and histogram (progress.h). */
+            if (d >= n && sn > 0)
+                fprintf(stderr, "\rloading: %.1f MiB read, scanning %.0f%%  ", n / 1048576.0,
+                        100.0 * (double)sd / (double)sn);
+            else
+                fprintf(stderr, "\rloading: %.1f of %.1f MiB (%.0f%%)", d / 1048576.0,
+                        n / 1048576.0, 100.0 * (double)d / (double)n);
             shown = 1;
         }
     }

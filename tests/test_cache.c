@@ -114,9 +114,9 @@ static int is_loaded(cache *c, const char *id) {
     return cache_get(c, id, &in) == 0 && in.loaded;
 }
 
-/* Samples, the two brick arrays and the histogram (volume.h). */
+/* Samples, the two brick arrays, the histogram and the struct (volume.h). */
 static size_t footprint(const vol *v) {
-    return v->bytes +
+    return v->bytes + sizeof *v +
            2 * (size_t)v->bricks.bx * (size_t)v->bricks.by * (size_t)v->bricks.bz * sizeof(float) +
            VOL_HIST_BINS * sizeof(uint64_t);
 }
@@ -256,7 +256,7 @@ static void test_catalog(pool *p) {
     CHECK(g.nx == 8 && g.type && strcmp(g.type, "u8") == 0, "info dims/type");
     CHECK(g.vmin == 0 && g.vmax == 255 && g.sx == 1, "info range %g..%g", g.vmin, g.vmax);
     CHECK(v && g.bytes == footprint(v) &&
-              g.bytes == 512 + 2 * 8 * sizeof(float) + VOL_HIST_BINS * 8,
+              g.bytes == 512 + 2 * 8 * sizeof(float) + VOL_HIST_BINS * 8 + sizeof(vol),
           "bytes %zu", g.bytes);
     CHECK(g.load_ms >= 0, "load_ms %g", g.load_ms);
     cache_stats st;

@@ -315,6 +315,11 @@ static void check_format(const vol *src, const fmt *f, int ci) {
         CHECK(done == total && total == expect, "%s: progress %llu of %llu, want %llu of %llu",
               what, (unsigned long long)done, (unsigned long long)total, (unsigned long long)expect,
               (unsigned long long)expect);
+        /* Then the scan (range, bricks, histogram) over every sample byte: the whole load. */
+        uint64_t sd = atomic_load(&prog.fin_done), sn = atomic_load(&prog.fin_total);
+        CHECK(sd == sn && sn == v->bytes && vol_progress_fraction(&prog) == 1,
+              "%s: scan progress %llu of %llu, want %zu", what, (unsigned long long)sd,
+              (unsigned long long)sn, v->bytes);
     }
     vol_free(v);
 
