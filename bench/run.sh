@@ -1,7 +1,9 @@
 #!/bin/sh
 # run.sh BUILD BIN - make bench: the accuracy/speed table (bench/accuracy.c) on the phantoms
-# and on every real volume prepared under data/ (make data), then cohray-server's latency and
-# throughput under load (bench/latency.c, which starts the server from BIN); JSON into bench/out/.
+# and on every real volume prepared under data/ (make data), then large volumes (bench/large.c:
+# load GB/s and render time from 128^3 to a 1 GiB 512x512x2048, made in bench/out/large/ and
+# removed after; served by cohray-server from BIN), then cohray-server's latency and throughput
+# under load (bench/latency.c, which starts the server from BIN); JSON into bench/out/.
 BUILD=${1:-build}
 BIN=${2:-bin}   # kept before `set --` below clears the arguments
 mkdir -p bench/out
@@ -12,6 +14,7 @@ for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz; do
     [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
 done
 "$BUILD"/bench/accuracy "$@"; rc=$?
-# Both run even if the first fails; either failing fails make bench.
+# Each runs even if one before failed; any failing fails make bench.
+COHRAY_BIN="$BIN" "$BUILD"/bench/large || rc=1
 COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1
 exit $rc

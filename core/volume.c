@@ -257,13 +257,53 @@ void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]) {
     }
 }
 
+/* Min and max of each brick column's samples in one row (samples i0..i1 inclusive of column
+ * a, i0 = 4a: a sample on a column boundary belongs to both), typed so that the loop is a
+ * plain compare per sample. Floats are also checked for NaN and infinities (integers cannot
+ * hold them): returns the first bad sample's x, or -1. */
+#define ROW_MINMAX(T, FLOAT)                                                                       \
+    do {                                                                                           \
+        const T *p = (const T *)v->data + idx;                                                     \
+        for (int a = 0; a < bx; a++) {                                                             \
+            int i0 = a * VOL_BRICK, i1 = i0 + VOL_BRICK;                                           \
+            if (i1 > cx) i1 = cx;                                                                  \
+            T mn = p[i0], mx = p[i0];                                                              \
+            for (int i = i0; i <= i1; i++) {                                                       \
+                T s = p[i];                                                                        \
+                if (FLOAT && !isfinite((float)s)) return i;                                        \
+                mn = s < mn ? s : mn;                                                              \
+                mx = s > mx ? s : mx;                                                              \
+            }                                                                                      \
+            rmn[a] = (float)mn, rmx[a] = (float)mx;                                                \
+        }                                                                                          \
+    } while (0)
+
+static int row_minmax(const vol *v, size_t idx, int bx, int cx, float *rmn, float *rmx) {
+    switch (v->type) {
+    case VOL_U8:
+        ROW_MINMAX(uint8_t, 0);
+        break;
+    case VOL_U16:
+        ROW_MINMAX(uint16_t, 0);
+        break;
+    case VOL_I16:
+        ROW_MINMAX(int16_t, 0);
+        break;
+    default:
+        ROW_MINMAX(float, 1);
+        break;
+    }
+    return -1;
+}
+
 int vol_finish(vol *v, char err[256]) {
     return vol_finish_watch(v, NULL, err);
 }
 
-/* Min and max along x of each row of samples, per brick column, are folded into the brick
- * arrays; one pass over the samples in memory order (then the histogram's, counted as the
- * second half of the scan). */
+/* One pass over the samples in memory order: each row's per-brick-column min and max (above)
+ * go into the brick rows of the slice it belongs to (one, or two on a brick boundary), and each
+ * slice's into the brick slabs it belongs to (likewise); then the histogram's pass, counted as
+ * the second half of the scan. */
 int vol_finish_watch(vol *v, vol_progress *prog, char err[256]) {
     if (prog) atomic_store(&prog->fin_total, (uint64_t)v->bytes); /* what a loader guessed, exact */
     uint64_t slab = (uint64_t)v->nx * (uint64_t)v->ny * vol_type_size(v->type), told = 0;
@@ -272,54 +312,66 @@ int vol_finish_watch(vol *v, vol_progress *prog, char err[256]) {
     b->bx = (cx + VOL_BRICK - 1) / VOL_BRICK;
     b->by = (cy + VOL_BRICK - 1) / VOL_BRICK;
     b->bz = (cz + VOL_BRICK - 1) / VOL_BRICK;
-    size_t nb = (size_t)b->bx * b->by * b->bz;
+    size_t nb = (size_t)b->bx * b->by * b->bz, plane = (size_t)b->bx * b->by;
     free(b->min);
     free(b->max);
     b->min = malloc(nb * sizeof(float));
     b->max = malloc(nb * sizeof(float));
-    if (!b->min || !b->max) {
+    /* Per row: the columns' min/max; per slice: its brick rows'. */
+    float *rmn = malloc((size_t)b->bx * 2 * sizeof(float)), *rmx = rmn ? rmn + b->bx : NULL;
+    float *smn = malloc(plane * 2 * sizeof(float)), *smx = smn ? smn + plane : NULL;
+    if (!b->min || !b->max || !rmn || !smn) {
+        free(rmn);
+        free(smn);
         snprintf(err, 256, "out of memory for %zu bricks", nb);
         return -1;
     }
     for (size_t i = 0; i < nb; i++) b->min[i] = INFINITY, b->max[i] = -INFINITY;
     float vmin = INFINITY, vmax = -INFINITY;
     size_t idx = 0;
-    for (int k = 0; k < v->nz; k++) {
-        /* A sample on a brick boundary plane belongs to the bricks on both sides. */
-        int bk0 = k / VOL_BRICK, bk1 = (k > 0 && k % VOL_BRICK == 0) ? bk0 - 1 : bk0;
-        if (bk0 >= b->bz) bk0 = b->bz - 1;
-        for (int j = 0; j < v->ny; j++) {
+    int bx = b->bx, rc = 0;
+    for (int k = 0; k < v->nz && rc == 0; k++) {
+        for (size_t i = 0; i < plane; i++) smn[i] = INFINITY, smx[i] = -INFINITY;
+        for (int j = 0; j < v->ny; j++, idx += (size_t)v->nx) {
+            int bad = row_minmax(v, idx, bx, cx, rmn, rmx);
+            if (bad >= 0) {
+                snprintf(err, 256, "sample (%d, %d, %d) is not a finite number", bad, j, k);
+                rc = -1;
+                break;
+            }
+            /* A sample on a brick boundary plane belongs to the bricks on both sides. */
             int bj0 = j / VOL_BRICK, bj1 = (j > 0 && j % VOL_BRICK == 0) ? bj0 - 1 : bj0;
             if (bj0 >= b->by) bj0 = b->by - 1;
-            for (int a = 0; a < b->bx; a++) {
-                int i0 = a * VOL_BRICK, i1 = i0 + VOL_BRICK; /* samples i0..i1 inclusive */
-                if (i1 > cx) i1 = cx;
-                float mn = INFINITY, mx = -INFINITY;
-                for (int i = i0; i <= i1; i++) {
-                    float s = vol_at(v, idx + (size_t)i);
-                    if (!isfinite(s)) {
-                        snprintf(err, 256, "sample (%d, %d, %d) is not a finite number", i, j, k);
-                        return -1;
-                    }
-                    if (s < mn) mn = s;
-                    if (s > mx) mx = s;
+            for (int bj = bj1; bj <= bj0; bj++) {
+                float *mn = smn + (size_t)bj * bx, *mx = smx + (size_t)bj * bx;
+                for (int a = 0; a < bx; a++) {
+                    mn[a] = rmn[a] < mn[a] ? rmn[a] : mn[a];
+                    mx[a] = rmx[a] > mx[a] ? rmx[a] : mx[a];
                 }
-                for (int bk = bk1; bk <= bk0; bk++)
-                    for (int bj = bj1; bj <= bj0; bj++) {
-                        size_t bi = ((size_t)bk * b->by + bj) * b->bx + a;
-                        if (mn < b->min[bi]) b->min[bi] = mn;
-                        if (mx > b->max[bi]) b->max[bi] = mx;
-                    }
-                if (mn < vmin) vmin = mn;
-                if (mx > vmax) vmax = mx;
             }
-            idx += (size_t)v->nx;
+        }
+        if (rc) break;
+        int bk0 = k / VOL_BRICK, bk1 = (k > 0 && k % VOL_BRICK == 0) ? bk0 - 1 : bk0;
+        if (bk0 >= b->bz) bk0 = b->bz - 1;
+        for (int bk = bk1; bk <= bk0; bk++) {
+            float *mn = b->min + (size_t)bk * plane, *mx = b->max + (size_t)bk * plane;
+            for (size_t i = 0; i < plane; i++) {
+                mn[i] = smn[i] < mn[i] ? smn[i] : mn[i];
+                mx[i] = smx[i] > mx[i] ? smx[i] : mx[i];
+            }
+        }
+        for (size_t i = 0; i < plane; i++) {
+            vmin = smn[i] < vmin ? smn[i] : vmin;
+            vmax = smx[i] > vmax ? smx[i] : vmax;
         }
         /* Half of each slice's bytes for this pass, half for the histogram's. */
         uint64_t now = (uint64_t)(k + 1) * slab / 2;
         vol_progress_finished(prog, now - told);
         told = now;
     }
+    free(rmn);
+    free(smn);
+    if (rc) return -1;
     v->vmin = vmin;
     v->vmax = vmax;
     free(v->hist);

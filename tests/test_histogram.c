@@ -3,6 +3,7 @@
  * plain loop (floats), on every sample type, constant volumes and the extremes of the range. */
 #include "../core/histogram.h"
 
+#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -37,7 +38,7 @@ static vol *random_vol(vol_type t, int nx, int ny, int nz, long long lo, long lo
     return v;
 }
 
-static void test_integer_types(void) {
+static void test_integer_types(int nx, int ny, int nz) {
     struct {
         vol_type t;
         long long lo, hi;
@@ -46,13 +47,13 @@ static void test_integer_types(void) {
                  {VOL_U8, 3, 4}};
     static uint64_t want[VOL_HIST_BINS], got[VOL_HIST_BINS];
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
-        vol *v = random_vol(cases[c].t, 13, 11, 7, cases[c].lo, cases[c].hi);
+        vol *v = random_vol(cases[c].t, nx, ny, nz, cases[c].lo, cases[c].hi);
         CHECK(v && v->hist, "case %zu: volume with a histogram", c);
         if (!v) continue;
         CHECK(v->vmin == cases[c].lo && v->vmax == cases[c].hi, "case %zu: range %g..%g", c,
               v->vmin, v->vmax);
-        size_t n = (size_t)13 * 11 * 7;
-        for (int bins = 1; bins <= VOL_HIST_BINS; bins *= 2) {
+        size_t n = (size_t)nx * ny * nz;
+        for (int bins = 1; bins <= VOL_HIST_BINS; bins *= (n > 100000 ? 8 : 2)) {
             memset(want, 0, sizeof want);
             for (size_t i = 0; i < n; i++)
                 want[exact_bin((long long)vol_at(v, i), cases[c].lo, cases[c].hi, bins)]++;
@@ -107,8 +108,55 @@ static void test_edges(void) {
     vol_free(v);
 }
 
+/* vol_finish's brick grid against the min and max over each brick's samples taken here, on
+ * odd sizes of every type (the last brick partial), and its value range. */
+static void test_bricks(void) {
+    static const int dims[][3] = {{13, 11, 7}, {5, 9, 6}, {64, 3, 17}, {2, 2, 2}};
+    for (int t = 0; t < 4; t++)
+        for (size_t d = 0; d < sizeof dims / sizeof *dims; d++) {
+            vol *v = random_vol((vol_type)t, dims[d][0], dims[d][1], dims[d][2],
+                                t == VOL_I16 ? -2000 : 0, t == VOL_U8 ? 255 : 3000);
+            CHECK(v != NULL, "volume");
+            if (!v) continue;
+            const vol_bricks *b = &v->bricks;
+            long bad = 0;
+            float lo = INFINITY, hi = -INFINITY;
+            for (int bk = 0; bk < b->bz; bk++)
+                for (int bj = 0; bj < b->by; bj++)
+                    for (int bi = 0; bi < b->bx; bi++) {
+                        float mn = INFINITY, mx = -INFINITY;
+                        for (int k = bk * VOL_BRICK; k <= (bk + 1) * VOL_BRICK && k < v->nz; k++)
+                            for (int j = bj * VOL_BRICK; j <= (bj + 1) * VOL_BRICK && j < v->ny;
+                                 j++)
+                                for (int i = bi * VOL_BRICK; i <= (bi + 1) * VOL_BRICK && i < v->nx;
+                                     i++) {
+                                    float x = vol_at(v, vol_index(v, i, j, k));
+                                    mn = x < mn ? x : mn, mx = x > mx ? x : mx;
+                                }
+                        size_t at = ((size_t)bk * b->by + bj) * b->bx + bi;
+                        bad += b->min[at] != mn || b->max[at] != mx;
+                        lo = mn < lo ? mn : lo, hi = mx > hi ? mx : hi;
+                    }
+            CHECK(bad == 0 && v->vmin == lo && v->vmax == hi,
+                  "%s %dx%dx%d: %ld bricks off, range %g..%g (want %g..%g)",
+                  vol_type_name((vol_type)t), v->nx, v->ny, v->nz, bad, v->vmin, v->vmax, lo, hi);
+            vol_free(v);
+        }
+    /* A NaN is refused, naming its sample. */
+    char err[256];
+    vol *v = vol_new(9, 5, 4, VOL_F32, 1, 1, 1, err);
+    if (v) {
+        ((float *)v->data)[vol_index(v, 7, 3, 2)] = NAN;
+        CHECK(vol_finish(v, err) != 0 && strstr(err, "(7, 3, 2)"), "NaN: %s", err);
+        vol_free(v);
+    }
+}
+
 int main(void) {
-    test_integer_types();
+    test_integer_types(13, 11, 7);
+    /* Over 2^20 samples: integer types are counted through a table of values. */
+    test_integer_types(128, 96, 90);
+    test_bricks();
     test_edges();
     return CHECK_DONE();
 }
