@@ -70,6 +70,7 @@ cat "$T/unit.out"
 count "$T/unit.out" $rc
 
 node tests/browser/make_volume.mjs "$T/data/ct-head.nrrd" || die "cannot write the test volume"
+node tests/browser/make_volume.mjs --patient "$T/data/patient.mha" || die "cannot write the patient volume"
 "$BIN/cohray-server" --listen 127.0.0.1:0 --threads 2 --web-dir web --data-dir "$T/data" \
     > "$T/server.out" 2> "$T/server.err" &
 SPID=$!

@@ -125,34 +125,65 @@ export function boxExtent(dims, spacing) {
   return [0, 1, 2].map((i) => Math.max(dims[i] - 1, 0) * spacing[i]);
 }
 
-// A preset's camera as angles. Explicit eye/center/up: the same view direction and up, and for
-// perspective the zoom that frames the plane through the centre the same way (the angle camera
-// sits at R / sin(fov/2) from the box centre, the preset's eye elsewhere). `extent` is the box
-// extent; without it (volume not loaded yet) a perspective zoom of 1 is used.
-export function fromPresetCamera(pc, extent) {
-  const cam = {
-    projection: pc.projection === 'perspective' ? 'perspective' : 'orthographic',
-    azimuth: 0, elevation: 0, roll: 0,
-    zoom: typeof pc.zoom === 'number' && pc.zoom > 0 ? pc.zoom : 1,
-    fov: typeof pc.fov === 'number' && pc.fov > 0 && pc.fov < 180 ? pc.fov : 30,
-  };
-  if (!(pc.eye && pc.center && pc.up)) {
-    for (const k of ['azimuth', 'elevation', 'roll'])
-      if (typeof pc[k] === 'number') cam[k] = roundAngle(pc[k]);
+// The extent of the box the camera frames: a placed volume's world box (/api/volumes
+// orientation.world_box), else its index box.
+export function worldExtent(entry) {
+    const b = entry && entry.orientation && entry.orientation.world_box;
+    if (Array.isArray(b) && b.length === 2) return [ 0, 1, 2 ].map((i) => b[1][i] - b[0][i]);
+    return entry && entry.dims ? boxExtent(entry.dims, entry.spacing) : null;
+}
+
+// Named views of a volume with patient axes (core/camera.h): azimuth and elevation in the
+// patient frame, where y is superior and A = E = 0 faces the patient.
+export const VIEWS = {
+    anterior : [ 0, 0 ],
+    posterior : [ 180, 0 ],
+    left : [ 90, 0 ],
+    right : [ -90, 0 ],
+    superior : [ 180, 90 ],
+    inferior : [ 0, -90 ],
+};
+
+// A world (LPS) direction in the patient frame of the angles: x left, y superior, z anterior.
+export function patientFrameOf(w) { return [ w[0], w[2], -w[1] ]; }
+
+// A preset's camera as angles. A named view: its angles plus any given. Explicit eye/center/up:
+// the same view direction and up, and for perspective the zoom that frames the plane through
+// the centre the same way (the angle camera sits at R / sin(fov/2) from the box centre, the
+// preset's eye elsewhere). `extent` is the box extent (worldExtent); without it (volume not
+// loaded yet) a perspective zoom of 1 is used. `patient`: the volume has patient axes, so eye,
+// center and up are patient (LPS) points and directions, up defaults to superior, and the
+// angles are the patient frame's.
+export function fromPresetCamera(pc, extent, patient = false) {
+    const cam = {
+        projection : pc.projection === 'perspective' ? 'perspective' : 'orthographic',
+        azimuth : 0,
+        elevation : 0,
+        roll : 0,
+        zoom : typeof pc.zoom === 'number' && pc.zoom > 0 ? pc.zoom : 1,
+        fov : typeof pc.fov === 'number' && pc.fov > 0 && pc.fov < 180 ? pc.fov : 30,
+    };
+    if (!(pc.eye && pc.center)) {
+        const v = VIEWS[pc.view] || [ 0, 0 ];
+        cam.azimuth = v[0], cam.elevation = v[1];
+        for (const k of ['azimuth', 'elevation', 'roll'])
+            if (typeof pc[k] === 'number') cam[k] += pc[k];
+        for (const k of ['azimuth', 'elevation', 'roll']) cam[k] = roundAngle(cam[k]);
+        cam.zoom = roundZoom(cam.zoom);
+        return cam;
+    }
+    const up = Array.isArray(pc.up) ? pc.up : patient ? [ 0, 0, 1 ] : [ 0, 1, 0 ];
+    const d = patient ? patientFrameOf(sub(pc.eye, pc.center)) : sub(pc.eye, pc.center);
+    const e = unit(d);
+    const r = unit(cross(scale(e, -1), patient ? patientFrameOf(up) : up));
+    const u = cross(r, scale(e, -1));
+    Object.assign(cam, anglesFromFrame(e, u, 0));
+    if (cam.projection === 'perspective' && extent) {
+        const R = len(extent) / 2;
+        const half = (cam.fov / 2) * DEG;
+        const t = (len(d) * Math.tan(half / cam.zoom)) / (R / Math.sin(half));
+        cam.zoom = (cam.fov / 2) * DEG / Math.atan(t);
+    }
     cam.zoom = roundZoom(cam.zoom);
     return cam;
-  }
-  const d = sub(pc.eye, pc.center);
-  const e = unit(d);
-  const r = unit(cross(scale(e, -1), pc.up));
-  const u = cross(r, scale(e, -1));
-  Object.assign(cam, anglesFromFrame(e, u, 0));
-  if (cam.projection === 'perspective' && extent) {
-    const R = len(extent) / 2;
-    const half = (cam.fov / 2) * DEG;
-    const t = (len(d) * Math.tan(half / cam.zoom)) / (R / Math.sin(half));
-    cam.zoom = (cam.fov / 2) * DEG / Math.atan(t);
-  }
-  cam.zoom = roundZoom(cam.zoom);
-  return cam;
 }

@@ -12,7 +12,16 @@
 // window.cohray is a read-only handle for tests and curious users: the state and the frame
 // counters.
 
-import { boxExtent, frame, fromPresetCamera, homeCamera, nearestAxis, vec } from './camera.js';
+import {
+    VIEWS,
+    frame,
+    fromPresetCamera,
+    homeCamera,
+    nearestAxis,
+    patientFrameOf,
+    vec,
+    worldExtent,
+} from './camera.js';
 import { ApiError, getVolume, histogram, listPresets, listVolumes, loadVolume, serverStats } from './api.js';
 import { MaterialsEditor, colorHex, fmtValue, hexColor } from './materials.js';
 import { Renderer } from './renderer.js';
@@ -249,6 +258,14 @@ $('axis').addEventListener('change', () => {
 });
 $('reset').addEventListener('click', () => resetCamera());
 
+// Named views (a volume with patient axes): the view's angles in the patient frame, level, and
+// superior up for orbiting.
+for (const b of document.querySelectorAll('#views button'))
+    b.addEventListener('click', () => {
+        const [azimuth, elevation] = VIEWS[b.dataset.view];
+        update({axis : 'y', camera : {...state.camera, azimuth, elevation, roll : 0}});
+    });
+
 // Typed numbers: sent after a pause, as typed (the server checks them and says what is wrong).
 function typedNumber(input, apply) {
   let t = 0;
@@ -287,9 +304,15 @@ function drawGizmo() {
   g.setTransform(dpr, 0, 0, dpr, 0, 0);
   g.clearRect(0, 0, S, S);
   const { e, u, r } = frame(state.camera.azimuth, state.camera.elevation, state.camera.roll);
-  const axes = [
-    ['X', [1, 0, 0], '#ff6b6b'], ['Y', [0, 1, 0], '#6bdc7b'], ['Z', [0, 0, 1], '#5aa8ff'],
-  ].map(([n, a, col]) => ({ n, col, x: vec.dot(a, r), y: vec.dot(a, u), z: vec.dot(a, e) }));
+  // A volume with patient axes: its world's L, P, S (LPS x, y, z) in the angles' patient frame
+  // (x left, y superior, z anterior).
+  const names = isPatient(volEntry) && volEntry.id === state.volume
+                    ? [ [ 'L', [ 1, 0, 0 ] ], [ 'P', [ 0, 0, -1 ] ], [ 'S', [ 0, 1, 0 ] ] ]
+                    : [ [ 'X', [ 1, 0, 0 ] ], [ 'Y', [ 0, 1, 0 ] ], [ 'Z', [ 0, 0, 1 ] ] ];
+  const cols = [ '#ff6b6b', '#6bdc7b', '#5aa8ff' ];
+  const axes =
+      names.map(([ n, a ], i) =>
+                    ({n, col : cols[i], x : vec.dot(a, r), y : vec.dot(a, u), z : vec.dot(a, e)}));
   axes.sort((a, b) => a.z - b.z);
   const o = S / 2, L = S * 0.36;
   g.lineWidth = 2;
@@ -395,6 +418,8 @@ function fmtBytes(n) {
   return n >= 1 << 20 ? `${(n / (1 << 20)).toFixed(1)} MiB` : `${(n / 1024).toFixed(1)} KiB`;
 }
 
+function isPatient(e) { return !!(e && e.orientation && e.orientation.known); }
+
 function showInfo(e, note = '') {
   const dl = $('vol-info');
   dl.textContent = '';
@@ -406,6 +431,8 @@ function showInfo(e, note = '') {
     dd.dataset.info = k;
     dl.append(dt, dd);
   };
+  showWarnings(e && e.loaded ? e.warnings : null);
+  $('views').hidden = !(e && e.loaded && isPatient(e));
   if (!e) {
     add('status', note || 'no volume');
     return;
@@ -419,8 +446,41 @@ function showInfo(e, note = '') {
   add('type', e.type);
   add('spacing', e.spacing.map((v) => fmtValue(v)).join(' × '));
   add('range', `${fmtValue(e.range[0])} … ${fmtValue(e.range[1])}`);
+  const o = e.orientation;
+  if (o) {
+      // The nearest patient axes of the index axes (LPS: x left, y posterior, z superior).
+      if (o.known)
+          add('axes', `${o.axes} (patient, LPS mm)`);
+      else
+          add('axes', Array.isArray(o.index_to_world) && isPlaced(o)
+                          ? 'placed, no patient axes'
+                          : 'index axes (no orientation)');
+      if (Array.isArray(o.index_to_world) && isPlaced(o))
+          add('origin', o.index_to_world.slice(0, 3).map((r) => fmtValue(r[3])).join(', '));
+  }
   add('memory', fmtBytes(e.bytes));
   if (note) add('note', note);
+}
+
+// Whether the index -> world matrix is more than the plain spacing.
+function isPlaced(o) {
+    const m = o.index_to_world;
+    for (let r = 0; r < 3; r++)
+        for (let c = 0; c < 4; c++)
+            if ((r !== c && m[r][c] !== 0) || (c === 3 && m[r][3] !== 0)) return true;
+    return false;
+}
+
+// The loader's warnings (a DICOM series' jitter, MONOCHROME1, ...), beside the volume's facts.
+function showWarnings(list) {
+    const ul = $('vol-warnings');
+    ul.textContent = '';
+    for (const w of Array.isArray(list) ? list : []) {
+        const li = document.createElement('li');
+        li.textContent = w;
+        ul.append(li);
+    }
+    ul.hidden = !ul.childElementCount;
 }
 
 // Loads the volume on the server if needed; returns its entry. A load can take seconds (a
@@ -508,10 +568,15 @@ function fillPresets() {
 function presetPatch(p, entry) {
   const pc = p.camera || {};
   const patch = {
-    volume: p.volume,
-    camera: { ...state.camera, ...fromPresetCamera(pc, entry && entry.loaded ? boxExtent(entry.dims, entry.spacing) : null) },
-    axis: Array.isArray(pc.up) ? nearestAxis(pc.up) : 'y',
-    materials: (p.materials || []).map(materialFromJSON),
+      volume : p.volume,
+      camera : {
+          ...state.camera,
+          ...fromPresetCamera(pc, entry && entry.loaded ? worldExtent(entry) : null,
+                              isPatient(entry))
+      },
+      axis : !Array.isArray(pc.up) ? 'y'
+                                   : nearestAxis(isPatient(entry) ? patientFrameOf(pc.up) : pc.up),
+      materials : (p.materials || []).map(materialFromJSON),
   };
   for (const k of ['width', 'height', 'algorithm', 'step', 'split', 'bisect_tol', 'reuse'])
     if (p[k] !== undefined) patch[k] = p[k];

@@ -3,6 +3,10 @@
 // an ellipsoid of soft tissue (40) inside a skull shell (1200), superior along +z like the real
 // head. Named ct-head in the test's data directory, it lets the presets of config/presets apply
 // without the real data (which is not in git).
+// make_volume.mjs --patient OUT.mha - the same samples as a MetaImage placed in patient space
+// (TransformMatrix: x toward the patient's right, y anterior, as a RAS-stored image; an
+// Offset), whose AnatomicalOrientation disagrees with its matrix: the viewer then shows the
+// patient axes, the named views and the loader's warning.
 import { writeFileSync } from 'node:fs';
 
 const [nx, ny, nz] = [48, 48, 24];
@@ -20,8 +24,14 @@ for (let k = 0; k < nz; k++)
       data.writeInt16LE(v, o);
       o += 2;
     }
-const head =
-  'NRRD0004\n# cohray browser test volume (tests/browser/make_volume.mjs)\n' +
-  `type: int16\ndimension: 3\nsizes: ${nx} ${ny} ${nz}\nspacings: ${sp.join(' ')}\n` +
-  'encoding: raw\nendian: little\n\n';
-writeFileSync(process.argv[2], Buffer.concat([Buffer.from(head, 'latin1'), data]));
+const patient = process.argv[2] === '--patient';
+const head = patient
+  ? 'ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n' +
+    'TransformMatrix = -1 0 0 0 -1 0 0 0 1\nOffset = 117.5 117.5 -75\n' +
+    'AnatomicalOrientation = RAI\n' +
+    `ElementSpacing = ${sp.join(' ')}\nDimSize = ${nx} ${ny} ${nz}\nElementType = MET_SHORT\n` +
+    'ElementDataFile = LOCAL\n'
+  : 'NRRD0004\n# cohray browser test volume (tests/browser/make_volume.mjs)\n' +
+    `type: int16\ndimension: 3\nsizes: ${nx} ${ny} ${nz}\nspacings: ${sp.join(' ')}\n` +
+    'encoding: raw\nendian: little\n\n';
+writeFileSync(process.argv[patient ? 3 : 2], Buffer.concat([Buffer.from(head, 'latin1'), data]));

@@ -114,6 +114,19 @@ const deg = Math.PI / 180;
   const got = (R / Math.sin(15 * deg)) * Math.tan((15 * deg) / pa.zoom);
   t.ok(Math.abs(got - want) / want < 1e-3, 'preset perspective framing kept by the zoom', `${got} vs ${want}, zoom ${pa.zoom}`);
   t.ok(C.nearestAxis([0.1, -0.2, 3]) === 'z' && C.nearestAxis([0, -1, 0.2]) === '-y', 'nearest axis of an up vector');
+  // Named views: their angles plus those given.
+  const vl = C.fromPresetCamera({ view: 'left', elevation: 10 }, null, true);
+  t.ok(vl.azimuth === 90 && vl.elevation === 10 && vl.roll === 0, 'a named view is its angles plus the given ones', JSON.stringify(vl));
+  const vs = C.fromPresetCamera({ view: 'superior' }, null, true);
+  t.ok(vs.azimuth === 180 && vs.elevation === 90, 'superior: from above', JSON.stringify(vs));
+  // A patient preset's explicit eye (LPS): from the patient's left (+x), up omitted = superior:
+  // the patient frame's azimuth 90, level.
+  const pl = C.fromPresetCamera({ eye: [300, 10, 5], center: [0, 10, 5] }, [200, 200, 200], true);
+  t.ok(close(pl.azimuth, 90, 1e-9) && close(pl.elevation, 0, 1e-9) && close(pl.roll, 0, 1e-9), 'patient eye/center without up: the left view', JSON.stringify(pl));
+  // From the front (anterior is -y in LPS): azimuth 0.
+  const pf2 = C.fromPresetCamera({ eye: [0, -300, 0], center: [0, 0, 0], up: [0, 0, 1] }, null, true);
+  t.ok(close(pf2.azimuth, 0, 1e-9) && close(pf2.elevation, 0, 1e-9), 'patient eye in front: azimuth 0', JSON.stringify(pf2));
+  t.ok(JSON.stringify(C.worldExtent({ orientation: { world_box: [[-1, -2, -3], [4, 5, 6]] } })) === '[5,7,9]', 'world extent from the world box');
   const home = C.homeCamera('z', cam);
   const hf = C.frame(home.azimuth, home.elevation, home.roll);
   t.ok(C.vec.dot(hf.u, [0, 0, 1]) > 0.99999 && close(C.vec.dot(hf.e, [0, 0, 1]), 0, 1e-6), 'home view for +z: level, z up', JSON.stringify(home));

@@ -512,6 +512,35 @@ try {
     await page.screenshot({ path: join(OUT, 'desktop.png') });
   });
 
+  await step('a volume in patient space: axes, warnings, named views', async () => {
+    await page.goto(BASE + '/');
+    await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(page, 'default page');
+    await page.selectOption('#volume', 'patient');
+    await page.waitForFunction(() => window.cohray.volume && window.cohray.volume.id === 'patient', null, { timeout: WAIT });
+    await settled(page, 'patient volume');
+    const info = await page.locator('#vol-info').innerText();
+    t.ok(/RAS \(patient/.test(info) && /origin/.test(info), 'volume panel: patient axes and origin', info.replace(/\n/g, ' '));
+    const warn = await page.locator('#vol-warnings').innerText().catch(() => '');
+    t.ok(await page.locator('#vol-warnings').isVisible() && /AnatomicalOrientation RAI disagrees/.test(warn), 'the loader\'s warning is shown beside the volume', warn);
+    t.ok(await page.locator('#views').isVisible(), 'named view buttons shown for a patient volume', '');
+    const n = (await counters(page)).full;
+    await page.click('#views button[data-view="left"]');
+    await page.waitForFunction((n) => window.cohray.counters.full > n, n, { timeout: WAIT });
+    await settled(page, 'left view');
+    const s = await state(page);
+    t.ok(s.camera.azimuth === 90 && s.camera.elevation === 0 && s.camera.roll === 0 && s.axis === 'y', 'L: the patient\'s left view (azimuth 90, level, superior up)', JSON.stringify(s.camera));
+    const e = lastOk(L);
+    t.ok(e && e.body.volume === 'patient' && e.body.camera.azimuth === 90, 'the left view is rendered', JSON.stringify(e && e.body.camera));
+    const c = content(await pixels(page));
+    t.ok(c.std > 4, 'the left view is not blank', JSON.stringify(c));
+    await page.screenshot({ path: join(OUT, 'desktop-patient-left.png') });
+    // Back on a volume without orientation, the buttons go.
+    await page.selectOption('#volume', 'ct-head');
+    await page.waitForFunction(() => window.cohray.volume && window.cohray.volume.id === 'ct-head', null, { timeout: WAIT });
+    t.ok(!(await page.locator('#views').isVisible()) && !(await page.locator('#vol-warnings').isVisible()), 'no named views or warnings for ct-head', '');
+  });
+
   await step('compare with reference', async () => {
     await settled(page, 'compare');
     const px = await pixels(page);
