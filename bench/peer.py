@@ -130,40 +130,85 @@ def norm(v):
     return v / np.linalg.norm(v)
 
 
-def view_of(camera, ext):
+# The patient frame of the angles for a volume with patient axes (core/camera.h): columns x =
+# left, y = superior, z = anterior, in LPS.
+PATIENT_FRAME = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+
+
+class Place:
+    """Where a volume sits in its world (cohray's stats: volume.orientation): the camera is set
+    up there, and VTK, which holds the samples at i * s like cohray's renderer space, gets it
+    mapped through the inverse of world <- renderer space."""
+
+    def __init__(self, orientation, spacing):
+        m = np.array(orientation["index_to_world"], float) if orientation else np.eye(4)
+        s = np.asarray(spacing, float)
+        self.patient = bool(orientation and orientation.get("known"))
+        self.d = m[:3, :3] / s              # world <- renderer space (columns per axis)
+        self.o = m[:3, 3]
+        self.inv = np.linalg.inv(self.d)
+        self.mirrored = np.linalg.det(self.d) < 0
+
+    def box(self, ext):
+        """The world box of the renderer box [0, ext]: its centre and half diagonal."""
+        corners = np.array([[i, j, k] for i in (0, ext[0]) for j in (0, ext[1])
+                            for k in (0, ext[2])], float)
+        w = corners @ self.d.T + self.o
+        lo, hi = w.min(axis=0), w.max(axis=0)
+        return (lo + hi) / 2, float(np.linalg.norm(hi - lo) / 2)
+
+    def point(self, p):
+        return self.inv @ (np.asarray(p, float) - self.o)
+
+    def vector(self, v):
+        return self.inv @ np.asarray(v, float)
+
+    def default_up(self):
+        return PATIENT_FRAME[:, 1] if self.patient else np.array([0.0, 1, 0])
+
+
+def view_of(camera, ext, place):
+    """The camera in the volume's world (core/camera.c), then mapped into renderer space."""
     ext = np.asarray(ext, float)
-    ctr = ext / 2
-    R = float(np.linalg.norm(ctr))  # half the box diagonal
+    ctr, R = place.box(ext)
     ortho = camera.get("projection", "orthographic") == "orthographic"
     zoom, fov = camera.get("zoom", 1.0), camera.get("fov", 30.0)
     if "eye" in camera:
         eye, center = np.array(camera["eye"], float), np.array(camera["center"], float)
         f = norm(center - eye)
-        r = norm(np.cross(f, np.array(camera["up"], float)))
+        r = norm(np.cross(f, np.array(camera.get("up", place.default_up()), float)))
         u = np.cross(r, f)
         if ortho:  # the image plane 2R in front of the box centre, as cohray places it
             eye = eye + (float(np.dot(ctr - eye, f)) - 2 * R) * f
     else:
-        A, E, Q = (math.radians(camera.get(k, 0.0)) for k in ("azimuth", "elevation", "roll"))
+        views = {"anterior": (0, 0), "posterior": (180, 0), "left": (90, 0), "right": (-90, 0),
+                 "superior": (180, 90), "inferior": (0, -90)}
+        a0, e0 = views.get(camera.get("view", ""), (0, 0))
+        A = math.radians(a0 + camera.get("azimuth", 0.0))
+        E = math.radians(e0 + camera.get("elevation", 0.0))
+        Q = math.radians(camera.get("roll", 0.0))
         e = np.array([math.cos(E) * math.sin(A), math.sin(E), math.cos(E) * math.cos(A)])
         u0 = np.array([-math.sin(E) * math.sin(A), math.cos(E), -math.sin(E) * math.cos(A)])
         f = -e
         r0 = np.cross(f, u0)
         u = math.cos(Q) * u0 + math.sin(Q) * r0
+        if place.patient:
+            e, f, u = PATIENT_FRAME @ e, PATIENT_FRAME @ f, PATIENT_FRAME @ u
         eye = ctr + e * (2 * R if ortho else R / math.sin(math.radians(fov) / 2))
-    return {"ortho": ortho, "eye": eye, "fwd": f, "up": u, "R": R,
+    return {"ortho": ortho, "eye": place.point(eye), "fwd": norm(place.vector(f)),
+            "up": norm(place.vector(u)), "R": R,
             "parallel_scale": R / zoom,  # half the view height
             "view_angle": fov / zoom}    # degrees, vertical
 
 
-def wiggle(camera, deg):
+def wiggle(camera, deg, default_up):
     """The camera turned by deg about the vertical: azimuth + deg, or for an explicit eye the
-    eye rotated about the centre around the up axis by deg."""
+    eye rotated about the centre around the up axis (given, else default_up) by deg."""
     c = dict(camera)
     if deg == 0:
         return c
     if "eye" in c:
-        k = norm(np.array(c["up"], float))
+        k = norm(np.array(c["up"] if "up" in c else default_up, float))
         ctr = np.array(c["center"], float)
         v = np.array(c["eye"], float) - ctr
         t = math.radians(deg)
@@ -218,6 +263,7 @@ class Cohray:
         if stats.get("threads") != self.threads:
             sys.exit(f"peer: cohray-render ran {stats.get('threads')} threads, "
                      f"not {self.threads}")
+        self.last_stats = stats
         return float(stats["time_ms"]["render"]), float(stats["cpu_ms"])
 
     def image(self, req, name):
@@ -276,7 +322,8 @@ def vtk_transfer(materials, data_range):
 
 
 class VtkPeer:
-    def __init__(self, img, materials, size, sample_distance, threads):
+    def __init__(self, img, materials, size, sample_distance, threads, place):
+        self.place = place
         import vtk
         self.vtk = vtk
         self.w, self.h = size
@@ -320,7 +367,7 @@ class VtkPeer:
         self.grab.ReadFrontBufferOff()
 
     def set_camera(self, camera):
-        v = view_of(camera, self.ext)
+        v = view_of(camera, self.ext, self.place)
         c = self.ren.GetActiveCamera()
         c.SetPosition(*v["eye"])
         c.SetFocalPoint(*(v["eye"] + v["fwd"] * 2 * v["R"]))
@@ -352,7 +399,10 @@ class VtkPeer:
         if dims[0] != self.w or dims[1] != self.h:
             sys.exit(f"peer: VTK's window is {dims[0]}x{dims[1]}, not {self.w}x{self.h}")
         a = numpy_support.vtk_to_numpy(out.GetPointData().GetScalars())
-        return a.reshape(self.h, self.w, -1)[::-1, :, :3].copy()
+        a = a.reshape(self.h, self.w, -1)[::-1, :, :3]
+        # A mirrored placement: VTK's right vector, f x up in its space, is the mirror of the
+        # world's (see Place), so its image is ours mirrored left to right.
+        return (a[:, ::-1] if self.place.mirrored else a).copy()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -461,7 +511,10 @@ def main():
                   f"(samples {samples.shape[::-1]} {samples.dtype}, spacing {spacing})",
                   flush=True)
             img = vtk_image_data(samples, spacing)
-            peers = [VtkPeer(img, req["materials"], (a.size, a.size), sd, a.threads)
+            # The volume's placement, as cohray loaded it (the reference render's stats).
+            vol_stats = co.last_stats.get("volume", {})
+            place = Place(vol_stats.get("orientation"), vol_stats.get("spacing", spacing))
+            peers = [VtkPeer(img, req["materials"], (a.size, a.size), sd, a.threads, place)
                      for sd in sds]
             base = req["camera"]
             # Warm-up: one untimed frame each (VTK builds its tables; cohray the page cache).
@@ -472,7 +525,7 @@ def main():
             vtk_ms, vtk_cpu, vtk_frame = ([[] for _ in peers] for _ in range(3))
             co_img, vtk_img = None, [None] * len(peers)
             for k in range(a.runs):
-                cam = wiggle(base, k * a.wiggle)
+                cam = wiggle(base, k * a.wiggle, place.default_up())
                 r = dict(req, camera=cam)
                 if k == 0:
                     ms, cpu, im = co.image(r, "frame0")

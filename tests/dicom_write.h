@@ -580,8 +580,8 @@ typedef struct dw_mf_opts {
  * as one Enhanced CT file with per-frame positions and shared (or per-frame) orientation,
  * pixel measures and rescale in the functional groups, so that dicom_load of its directory
  * gives v back. */
-static inline int dw_write_multiframe(const char *path, const vol *v, const dw_mf_opts *o,
-                                      char err[256]) {
+static inline int dw_multiframe_bytes(const vol *v, const dw_mf_opts *o, uint8_t **out,
+                                      size_t *out_len, char err[256]) {
     double row[3] = {1, 0, 0}, col[3] = {0, 1, 0};
     if (o->row[0] || o->row[1] || o->row[2] || o->col[0] || o->col[1] || o->col[2])
         memcpy(row, o->row, sizeof row), memcpy(col, o->col, sizeof col);
@@ -727,8 +727,18 @@ static inline int dw_write_multiframe(const char *path, const vol *v, const dw_m
         snprintf(err, 256, "dicom_write: out of memory");
         return -1;
     }
-    int rc = dw_write_bytes(path, b.p, b.n, err);
-    free(b.p);
+    *out = b.p;
+    *out_len = b.n;
+    return 0;
+}
+
+static inline int dw_write_multiframe(const char *path, const vol *v, const dw_mf_opts *o,
+                                      char err[256]) {
+    uint8_t *p;
+    size_t n;
+    if (dw_multiframe_bytes(v, o, &p, &n, err) != 0) return -1;
+    int rc = dw_write_bytes(path, p, n, err);
+    free(p);
     return rc;
 }
 

@@ -79,9 +79,13 @@ static void test_load(void) {
         CHECK(!strcmp(r.volume, "mri-head") && r.nmat == 3 && r.width == 64 && r.height == 64,
               "mri-head preset: volume %s, %d materials, %dx%d", r.volume, r.nmat, r.width,
               r.height);
-        CHECK(r.camera.explicit_eye && r.camera.eye[0] == -250 && r.camera.fov == 30,
-              "mri-head preset camera: eye %g fov %g", r.camera.eye[0], r.camera.fov);
+        /* In the patient frame (the MRI has patient axes): no eye, no up. */
+        CHECK(!r.camera.explicit_eye && r.camera.azimuth == 49.34 && r.camera.fov == 30,
+              "mri-head preset camera: azimuth %g fov %g", r.camera.azimuth, r.camera.fov);
     }
+    rc = proto_preset_load("config/presets/mri-brain.json", &r, err);
+    CHECK(rc == 0 && r.camera.view == CAM_VIEW_SUPERIOR && !r.camera.explicit_eye,
+          "mri-brain.json: a named view (%s)", err);
     CHECK(proto_preset_load("/nonexistent.json", &r, err) == -1 && strstr(err, "nonexistent"),
           "missing preset: %s", err);
 }

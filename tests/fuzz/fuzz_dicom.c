@@ -1,10 +1,10 @@
 /* fuzz_dicom.c - libFuzzer target for dicom_load (core/dicom_load.cpp): the input is one file of
- * a two-slice series. The other slice is a valid one (dw_fuzz_slice at z = 0, from
- * tests/dicom_write.h), so an input that is itself a compatible slice - the seeds are
- * dw_fuzz_slice at z = 1 in each syntax - goes all the way to a volume. An input that does not
- * start with the Part-10 preamble and magic gets them put in front: the magic check is trivial,
- * and without this most mutations would stop there. Both files live in a directory made once
- * per process (mkdtemp in $TMPDIR or /tmp), removed at exit. */
+ * a two-slice series (or a multi-frame file adding its frames; the seeds have both). The other
+ * slice is a valid one (dw_fuzz_slice at z = 0, from tests/dicom_write.h), so an input that is
+ * itself a compatible slice - the seeds are dw_fuzz_slice at z = 1 in each syntax - goes all the
+ * way to a volume. An input that does not start with the Part-10 preamble and magic gets them put
+ * in front: the magic check is trivial, and without this most mutations would stop there. Both
+ * files live in a directory made once per process (mkdtemp in $TMPDIR or /tmp), removed at exit. */
 #include "../../core/dicom_load.h"
 #include "../dicom_write.h"
 
@@ -53,8 +53,17 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     }
     if (size && fwrite(data, 1, size, f) != size) abort();
     if (fclose(f) != 0) abort();
+    /* The last byte picks the entry: a plain load, a load that resamples an irregular series
+     * (whatever positions the input holds), one series by UID, or the catalog's listing. */
     char err[256];
-    vol *v = dicom_load(fuzz_dir, NULL, err);
+    int mode = size ? data[size - 1] % 4 : 0;
+    if (mode == 3) {
+        dicom_series ls[4];
+        dicom_list_series(fuzz_dir, ls, 4, err);
+        return 0;
+    }
+    dicom_opts o = {mode == 2 ? "1.2.826.0.1.3680043.2.1125.7.9" : NULL, mode == 1};
+    vol *v = dicom_load_opts(fuzz_dir, &o, NULL, err);
     vol_free(v);
     return 0;
 }

@@ -159,6 +159,14 @@ int main(int argc, char **argv) {
          "encoding: gzip\n\n";
     size_t zn = deflate_to(u16be, sizeof u16be, z, sizeof z, 1);
     put("nrrd", "gzip_u16be.nrrd", nh, strlen(nh), z, zn);
+    /* Placements: an oblique grid in RAS with an origin; a left-handed space. */
+    nh = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 3 3 2\nspace: right-anterior-superior\n"
+         "space directions: (0.8,0.6,0) (-0.6,0.8,0) (0,0.1,2)\nspace origin: (-10,20.5,3)\n"
+         "encoding: raw\n\n";
+    put("nrrd", "oblique_ras.nrrd", nh, strlen(nh), u8, sizeof u8);
+    nh = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 3 3 2\nspace: 3D-left-handed\n"
+         "space directions: (1,0,0) (0,1,0) (0,0,1)\nencoding: raw\n\n";
+    put("nrrd", "lefthanded.nrrd", nh, strlen(nh), u8, sizeof u8);
     nh = "NRRD0004\ntype: float\ndimension: 4\nsizes: 1 3 3 2\nencoding: ascii\n\n";
     {
         char txt[512];
@@ -204,6 +212,13 @@ int main(int argc, char **argv) {
                  zn);
         put("mhd", "zlib_u16.mha", hdr, strlen(hdr), z, zn);
     }
+    /* A rotated, mirrored placement, its origin under both names, an orientation that
+     * disagrees. */
+    mh = "ObjectType = Image\nNDims = 3\nTransformMatrix = 0 1 0 1 0 0 0 0 -1\n"
+         "Offset = 1.5 -2 7\nPosition = 1.5 -2 7\nAnatomicalOrientation = LPS\n"
+         "ElementSpacing = 1 1 2\nDimSize = 3 3 2\nElementType = MET_UCHAR\n"
+         "ElementDataFile = LOCAL\n";
+    put("mhd", "placed_u8.mha", mh, strlen(mh), u8, sizeof u8);
     mh = "NDims = 4\nDimSize = 3 3 2 1\nElementByteOrderMSB = False\nElementType = MET_FLOAT\n"
          "HeaderSize = -1\nElementDataFile = LOCAL\n";
     put("mhd", "tail_f32.mha", mh, strlen(mh), f32, sizeof f32);
@@ -233,6 +248,17 @@ int main(int argc, char **argv) {
         memcpy(buf, &h, 348);
         memcpy(buf + 352, f32, sizeof f32);
         put("nifti", "f32.nii", buf, 352 + sizeof f32, NULL, 0);
+        /* An oblique sform beside a mirrored qform (qfac -1): the sform is used. */
+        h.datatype = DT_UINT8, h.bitpix = 8;
+        h.sform_code = 2;
+        float sx[4] = {0.8f, -0.6f, 0, -5}, sy[4] = {0.6f, 0.8f, 0, 7}, sz[4] = {0, 0.2f, 2, 1};
+        memcpy(h.srow_x, sx, sizeof sx), memcpy(h.srow_y, sy, sizeof sy);
+        memcpy(h.srow_z, sz, sizeof sz);
+        h.qform_code = 1, h.quatern_b = 0.2f, h.quatern_c = 0.1f, h.quatern_d = 0.3f;
+        h.pixdim[0] = -1;
+        memcpy(buf, &h, 348);
+        memcpy(buf + 352, u8, sizeof u8);
+        put("nifti", "sform_qform.nii", buf, 352 + sizeof u8, NULL, 0);
     }
 
     /* ---- requests ---- */
@@ -247,6 +273,14 @@ int main(int argc, char **argv) {
           " 0.02},\n {\"range\": [100, 255], \"color\": [1.0, 0.9, 0.6], \"opacity\": 0.18}],\n"
           " \"background\": [0, 0, 0, 1], \"algorithm\": \"coherent\", \"split\": \"exact\",\n"
           " \"step\": 0.5, \"tile_rows\": 8, \"format\": \"png\", \"quality\": 90}");
+    puts2("request", "view.json",
+          "{\"volume\": \"mri-head\", \"width\": 8, \"height\": 8, \"camera\": {\"view\":"
+          " \"superior\", \"azimuth\": 10, \"roll\": -5}, \"materials\": [{\"range\": [0, 1],"
+          " \"color\": [1, 1, 1], \"extinction\": 1}]}");
+    puts2("request", "eye_noup.json",
+          "{\"volume\": \"mri-head\", \"width\": 8, \"height\": 8, \"camera\": {\"eye\":"
+          " [300, 17, 1], \"center\": [0, 17, 1]}, \"materials\": [{\"range\": [0, 1],"
+          " \"color\": [1, 1, 1], \"extinction\": 1}]}");
     puts2("request", "eye.json",
           "{\"volume\": \"ct.nrrd\", \"width\": 32, \"height\": 16, \"camera\": {\"eye\": [1,2,3],"
           " \"center\": [0,0,0], \"up\": [0,0,1]}, \"split\": \"bisect\", \"bisect_tol\": 0.01,"
@@ -272,6 +306,44 @@ int main(int argc, char **argv) {
             put("dicom", name, b, n, NULL, 0);
             free(b);
         }
+        /* MONOCHROME1, another SeriesNumber and description, a slightly jittered position. */
+        int32_t px[64];
+        dw_slice s = dw_fuzz_slice(DW_EXPLICIT_LE, 1, px);
+        s.photometric = "MONOCHROME1", s.series_number = 7, s.has_series_number = 1;
+        s.series_description = "AX T1", s.position[2] = 1.003, s.position[1] = 0.1;
+        uint8_t *b = NULL;
+        size_t n = 0;
+        char err[256];
+        if (dw_slice_bytes(&s, &b, &n, err) != 0) {
+            fprintf(stderr, "seedgen: dicom seed: %s\n", err);
+            return 1;
+        }
+        put("dicom", "mono1.dcm", b, n, NULL, 0);
+        free(b);
+        /* An enhanced multi-frame file: frames at z = 1, 2, 3 of the fuzz slice's series (so
+         * with the target's slice at z = 0 it is a 4-slice volume), given in shuffled order. */
+        /* A vol by hand (seedgen links none of cohray's code; the writer reads it inline). */
+        static int16_t mf[192];
+        static vol mv;
+        vol *v = &mv;
+        v->nx = v->ny = 8, v->nz = 3, v->sx = v->sy = 0.5, v->sz = 1, v->type = VOL_I16;
+        v->data = mf, v->bytes = sizeof mf;
+        for (int i = 0; i < 192; i++) mf[i] = (int16_t)((i * 37) % 3000 - 1024);
+        static const int order[3] = {2, 0, 1};
+        dw_mf_opts o;
+        memset(&o, 0, sizeof o);
+        o.origin[2] = 1, o.slope = 1, o.intercept = -1024, o.frame_of = order;
+        o.series_uid = "1.2.826.0.1.3680043.2.1125.7.9";
+        if (dw_multiframe_bytes(v, &o, &b, &n, err) != 0) {
+            fprintf(stderr, "seedgen: multi-frame seed: %s\n", err);
+            return 1;
+        }
+        put("dicom", "multiframe.dcm", b, n, NULL, 0);
+        free(b);
+        o.orient_per_frame = 1, o.syntax = DW_EXPLICIT_BE;
+        if (dw_multiframe_bytes(v, &o, &b, &n, err) != 0) return 1;
+        put("dicom", "multiframe_be.dcm", b, n, NULL, 0);
+        free(b);
     }
 
     /* ---- image stacks ---- */
@@ -290,5 +362,10 @@ int main(int argc, char **argv) {
     puts2("config", "v6.json",
           "{\"listen\": \"[::1]:0\", \"threads\": 4, \"shutdown_timeout_s\": 0.5}");
     puts2("config", "empty.json", "{}");
+    puts2("config", "volumes.json",
+          "{\"volumes\": [{\"id\": \"mr\", \"path\": \"study\", \"series\": 3, \"resample\": true},"
+          " {\"id\": \"mr2\", \"path\": \"study\", \"series\": \"1.2.3.4\"},"
+          " {\"id\": \"r\", \"path\": \"a.raw\", \"format\": \"raw\", \"dims\": [2, 2, 2],"
+          " \"type\": \"u8\", \"spacing\": [1, 1, 2]}]}");
     return 0;
 }
