@@ -1035,10 +1035,13 @@ int order_slices(const char *dir, std::vector<slice> &sl, bool allow_resample, g
         notes.push_back(w);
     }
     /* The patient placement: columns along the row direction, rows along the column
-     * direction, slices along the fitted step (p = p0 + i r sx + j c sy + k step). */
+     * direction (both made unit: they are written to a few decimals), slices along the fitted
+     * step (p = p0 + i r sx + j c sy + k step). */
+    double lr = std::sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]);
+    double lc = std::sqrt(o[3] * o[3] + o[4] * o[4] + o[5] * o[5]);
     for (int i = 0; i < 3; i++) {
-        gr.m[i][0] = o[i] * gr.sp[0];
-        gr.m[i][1] = o[3 + i] * gr.sp[1];
+        gr.m[i][0] = o[i] / lr * gr.sp[0];
+        gr.m[i][1] = o[3 + i] / lc * gr.sp[1];
         gr.m[i][2] = step[i];
         gr.origin[i] = p0[i];
     }
@@ -1250,6 +1253,8 @@ vol *load(const char *dir, const dicom_opts *o, vol_progress *prog, char err[256
         vol_free(v);
         return nullptr;
     }
+    /* x and y spacing stay PixelSpacing's exactly (the unit directions' lengths may round). */
+    v->sx = gr.sp[0], v->sy = gr.sp[1];
     for (const std::string &w : notes) vol_warn(v, "%s", w.c_str());
     vol_progress_expect_finish(prog, v->bytes);
     if (vol_finish_watch(v, prog, verr) != 0) {

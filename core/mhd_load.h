@@ -7,10 +7,16 @@
  * ElementSpacing (else ElementSize, else 1), ElementType, BinaryData (True; absent counts as
  * True), BinaryDataByteOrderMSB / ElementByteOrderMSB (True: big endian), CompressedData (zlib
  * or gzip stream), CompressedDataSize, HeaderSize, ElementNumberOfChannels (1 only),
- * ElementDataFile. Offset, Position, Origin, TransformMatrix, Rotation, Orientation,
- * CenterOfRotation and AnatomicalOrientation are recognised and ignored (their values are not
- * checked): only spacing places samples (DESIGN.md "World space"). Other keys (Comment, Name,
- * ElementMin, ...) are ignored as MetaIO ignores them; a key given twice is an error.
+ * ElementDataFile. Placement (volume.h vol_orient, ITK's world, LPS): TransformMatrix (also
+ * Rotation, Orientation: each index axis' direction in turn, as ITK reads it; of NDims 4 the
+ * spatial 3 x 3), default identity, scaled by the spacing, and Offset (also Position, Origin),
+ * default 0; with TransformMatrix or AnatomicalOrientation the world is patient space (known).
+ * AnatomicalOrientation places nothing (ITK only records it): when it disagrees with the
+ * matrix (in MetaIO's letters, which name where each axis comes from: "RAI" is the identity)
+ * the volume carries a warning. One of them given twice with the same value (also under two
+ * names) is fine, with different values an error; CenterOfRotation is ignored, as ITK does.
+ * Other keys (Comment, Name, ElementMin, ...) are ignored as MetaIO ignores them; a key given
+ * twice is an error.
  * Data file: ElementDataFile = LOCAL means the data starts right after that line; otherwise it
  * names a regular file relative to the header's directory (no absolute path, no ".." component;
  * LIST and "%d" numbered-file patterns are refused). HeaderSize = N skips N bytes from the start

@@ -8,8 +8,13 @@
  * Shape: 3-D images; 4- to 7-D ones load when every axis past the third has size 1 (a single
  * time point). Each of x, y, z needs 2..VOL_MAX_DIM samples.
  * Spacing: |pixdim[1..3]|, as the header stores it; a zero or non-finite value is an error
- * (nifticlib would quietly make it 1). Orientation (qform, sform, qfac) and the origin are
- * ignored: the volume sits in its own index space scaled by the spacing (DESIGN.md).
+ * (nifticlib would quietly make it 1). Placement (volume.h vol_orient): the sform when
+ * sform_code > 0, else the qform (quaternion, qoffset and qfac with |pixdim|) when qform_code >
+ * 0, else none (method 1: the index axes scaled by the spacing); NIfTI's RAS world becomes LPS
+ * (x and y negated). A transform that is not finite or degenerate is skipped with a warning
+ * (the next one is tried). A transform whose voxel size differs from pixdim by more than 0.1 %
+ * is used, with a warning, and then gives the spacing; within 1e-5 (a float-stored transform)
+ * the spacing stays pixdim's exactly.
  * Values are in data units: when scl_slope is finite and nonzero (0 and NaN mean "no
  * scaling", as the NIfTI spec says) each sample becomes scl_slope * raw + scl_inter, computed in
  * double. Types:

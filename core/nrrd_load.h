@@ -4,9 +4,14 @@
  * both endians; `line skip`, `byte skip`; data in one file or split over several.
  * Shape: 3-D data; data with more axes loads when dropping its size-1 axes leaves three (a
  * leading one-component axis, a single time step). Each kept axis needs 2..VOL_MAX_DIM samples.
- * Spacing: the norm of the axis's `space directions` vector (orientation and `space origin` are
- * ignored: only lengths are used), else its `spacings` entry, else 1; NaN ("unknown") counts
- * as absent; a negative, zero or infinite spacing is an error.
+ * Spacing: the norm of the axis's `space directions` vector, else its `spacings` entry, else 1;
+ * NaN ("unknown") counts as absent; a negative, zero or infinite spacing is an error.
+ * Placement (volume.h vol_orient): with `space` (a 3-D space, or one with time whose time
+ * components are ignored) and a direction for each of the three axes: the directions as the
+ * index axes' steps and `space origin` (0 when absent); RAS, LAS and LPS (and their time
+ * variants) become LPS patient space, scanner-xyz and 3D-right-handed are placed as they are
+ * without patient axes, 3D-left-handed with x negated. Dependent directions are an error; some
+ * axes without a direction give no placement and a warning.
  * Types: u8, u16, i16 and f32 load as they are; i8 becomes i16; i32, u32, i64, u64 and f64
  * become f32 (range kept, precision may not be; a finite f64 beyond the f32 range is an error).
  * A NaN or infinite sample is an error.

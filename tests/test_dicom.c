@@ -1068,6 +1068,30 @@ static void test_two_series(void) {
     vol_free(b);
 }
 
+/* Direction cosines written to a few decimals (not quite unit): the placement's axes are made
+ * unit, so x and y spacing stay PixelSpacing's exactly. */
+static void test_rounded_cosines(void) {
+    vol *v = small_vol(3, 1.5);
+    if (!v) return;
+    const char *dir = series_dir("cosines");
+    dw_opts o;
+    memset(&o, 0, sizeof o);
+    o.row[0] = 0.99999, o.row[1] = 0.00447, o.col[0] = -0.00447, o.col[1] = 0.99999;
+    char err[256] = "";
+    CHECK(dw_write_series(dir, v, &o, err) == 0, "%s", err);
+    vol *w = dicom_load(dir, NULL, err);
+    CHECK(w && w->sx == 0.5 && w->sy == 0.75, "rounded cosines: spacing %g %g (%s)", w ? w->sx : 0,
+          w ? w->sy : 0, err);
+    if (w) {
+        double l =
+            sqrt(w->orient.m[0][0] * w->orient.m[0][0] + w->orient.m[1][0] * w->orient.m[1][0] +
+                 w->orient.m[2][0] * w->orient.m[2][0]);
+        CHECK(fabs(l - 0.5) < 1e-12, "rounded cosines: x step %.17g", l);
+    }
+    vol_free(w);
+    vol_free(v);
+}
+
 /* A gantry tilt: every slice shifted sideways by the same amount: a sheared grid, placed as
  * the positions say, with a warning. */
 static void test_tilt(void) {
@@ -1115,6 +1139,7 @@ int main(void) {
     test_multiframe();
     test_two_series();
     test_tilt();
+    test_rounded_cosines();
     /* FTW_PHYS: links are removed, never followed. */
     nftw(tmpdir, rm_one, 16, FTW_DEPTH | FTW_PHYS);
     return CHECK_DONE();
