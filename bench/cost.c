@@ -245,6 +245,8 @@ static int measure(const scene *s, pool *p1, pool *p2, rc_scratch **scratch, int
     double *scratch_cpu = calloc((size_t)ntiles, sizeof *scratch_cpu);
     rc_stats *tst = calloc((size_t)ntiles, sizeof *tst), *tmp = calloc((size_t)ntiles, sizeof *tmp);
     int rc = -1;
+    cam_params cp = r->camera;
+    cam_params_set_volume(&cp, s->v); /* the volume's world, as server/job.c */
     rc_options o = r->opt;
     o.algorithm = RC_COHERENT;
     rc_frame f;
@@ -252,7 +254,7 @@ static int measure(const scene *s, pool *p1, pool *p2, rc_scratch **scratch, int
         fprintf(stderr, "cost: out of memory\n");
         goto out;
     }
-    if (rc_frame_init(&f, s->v, &r->camera, &r->mats, &o, r->width, r->height, err)) {
+    if (rc_frame_init(&f, s->v, &cp, &r->mats, &o, r->width, r->height, err)) {
         fprintf(stderr, "cost: %s: %s\n", s->name, err);
         goto out;
     }
@@ -281,7 +283,7 @@ static int measure(const scene *s, pool *p1, pool *p2, rc_scratch **scratch, int
         o.algorithm = RC_FIXED;
         o.step = 0.5;
         rc_stats fs;
-        if (rc_frame_init(&f, s->v, &r->camera, &r->mats, &o, r->width, r->height, err) == 0) {
+        if (rc_frame_init(&f, s->v, &cp, &r->mats, &o, r->width, r->height, err) == 0) {
             int fr = runs < 3 ? runs : 3;
             for (int k = 0; k < fr; k++)
                 t1[k] = render_once(p2, &f, rgba, scratch, &fs, tmp, scratch_cpu);

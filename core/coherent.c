@@ -65,7 +65,7 @@ static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
 static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double s,
                        const double (*G)[3], float rgb[3], double *w) {
     const rc_frame *f = x->f;
-    double v = split_eval(q, s), g[3], gf = 1;
+    double v = split_eval(q, s), g[3], l[3], gf = 1;
     if (G) {
         const walk_ray *r = x->r;
         double p[3];
@@ -74,13 +74,12 @@ static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *
             p[a] = p[a] < 0 ? 0 : p[a] > 1 ? 1 : p[a];
         }
         optics_gradient(G, p, g);
-        if (f->mats.ngrad) gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
+        rc_shade_space(f, x->dir, g, l);
+        if (f->mats.ngrad)
+            gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
     }
     optics_at(&f->mats, k, v, gf, rgb, w, NULL, f->wtab);
-    if (f->opt.shading.on) {
-        double l[3] = {-x->dir[0], -x->dir[1], -x->dir[2]};
-        optics_shade(&f->opt.shading, g, l, rgb, rgb);
-    }
+    if (f->opt.shading.on) optics_shade(&f->opt.shading, g, l, rgb, rgb);
 }
 
 /* 3-point Gauss-Legendre on the part [a, a + h]: its optical depth and emitted light. */

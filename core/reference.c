@@ -25,7 +25,8 @@
 #define REF_STEPS     96 /* midpoint steps per world unit of a varying piece (at least 16) */
 
 typedef struct ref_ray {
-    double o[3], d[3]; /* world origin and unit direction */
+    double o[3], d[3];   /* the renderer's space: origin and direction (unit unless sheared) */
+    double wo[3], wd[3]; /* the world's: origin and unit direction (the same t) */
     double sp[3];
     const vol *v;
     const rc_frame *f;
@@ -57,14 +58,15 @@ static int ref_clip(const ref_ray *r, double *t0, double *t1) {
     return 1;
 }
 
-/* The clip planes (keep (x - p).n >= 0) and the crop box narrow [*t0, *t1]; 0 when empty. */
+/* The clip planes (keep (x - p).n >= 0) and the crop box, in the world, narrow [*t0, *t1]; 0
+ * when empty. The world ray and the renderer's are one ray with one parameter t. */
 static int ref_cut(const ref_ray *r, const rc_clip *cl, double *t0, double *t1) {
     double a = *t0, b = *t1;
     for (int i = 0; i < cl->nplanes; i++) {
         double num = 0, den = 0;
         for (int k = 0; k < 3; k++) {
-            num += (r->o[k] - cl->point[i][k]) * cl->normal[i][k];
-            den += r->d[k] * cl->normal[i][k];
+            num += (r->wo[k] - cl->point[i][k]) * cl->normal[i][k];
+            den += r->wd[k] * cl->normal[i][k];
         }
         /* num + t den >= 0 */
         if (den == 0) {
@@ -77,12 +79,12 @@ static int ref_cut(const ref_ray *r, const rc_clip *cl, double *t0, double *t1) 
     }
     if (cl->crop)
         for (int k = 0; k < 3; k++) {
-            if (r->d[k] == 0) {
-                if (r->o[k] < cl->crop_lo[k] || r->o[k] > cl->crop_hi[k]) return 0;
+            if (r->wd[k] == 0) {
+                if (r->wo[k] < cl->crop_lo[k] || r->wo[k] > cl->crop_hi[k]) return 0;
                 continue;
             }
-            double ta = (cl->crop_lo[k] - r->o[k]) / r->d[k];
-            double tb = (cl->crop_hi[k] - r->o[k]) / r->d[k];
+            double ta = (cl->crop_lo[k] - r->wo[k]) / r->wd[k];
+            double tb = (cl->crop_hi[k] - r->wo[k]) / r->wd[k];
             a = fmax(a, fmin(ta, tb));
             b = fmin(b, fmax(ta, tb));
         }
@@ -182,7 +184,16 @@ static void ref_model(const mat_set *ms, int k, double v, double rgb[3], double 
     }
 }
 
-/* Headlight Blinn-Phong (render.h rc_shading), not clamped. */
+/* The gradient g of the renderer's space in the world, in place: the chain rule through
+ * renderer <- world (the camera's inv), g_world = inv^T g. */
+static void ref_world_gradient(const rc_frame *f, double g[3]) {
+    const cam *c = &f->camera;
+    if (!c->mapped) return;
+    double h[3] = {g[0], g[1], g[2]};
+    for (int k = 0; k < 3; k++) g[k] = c->inv[0][k] * h[0] + c->inv[1][k] * h[1] + c->inv[2][k] * h[2];
+}
+
+/* Headlight Blinn-Phong (render.h rc_shading), not clamped; g and d in the world. */
 static void ref_shade(const rc_shading *sh, const double g[3], const double d[3], double rgb[3]) {
     double gn = sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
     double nl = gn > 0 ? fabs(g[0] * d[0] + g[1] * d[1] + g[2] * d[2]) / gn : 1;
@@ -198,10 +209,13 @@ static void ref_point(const ref_ray *r, const int c[3], int k, double val, doubl
     const mat_set *ms = &f->mats;
     double a, g[3] = {0, 0, 0};
     ref_model(ms, k, val, rgb, &a);
-    if (ms->ngrad || f->opt.shading.on) ref_gradient(r, c, t, g);
+    if (ms->ngrad || f->opt.shading.on) {
+        ref_gradient(r, c, t, g);
+        ref_world_gradient(f, g);
+    }
     if (ms->ngrad) a *= ref_gfactor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
     *w = -log(1 - fmin(a, MAT_OPACITY_MAX)) / (ms->from_tf ? ms->unit_distance : 1);
-    if (f->opt.shading.on) ref_shade(&f->opt.shading, g, r->d, rgb);
+    if (f->opt.shading.on) ref_shade(&f->opt.shading, g, r->wd, rgb);
 }
 
 /* ---- pieces of a cell ---- */
@@ -438,7 +452,8 @@ static void ref_iso_pixel(const ref_ray *r, double t, float *px) {
         double s[8], g[3];
         ref_cell_at(r, t, t, c, s);
         ref_gradient(r, c, t, g);
-        ref_shade(&f->opt.shading, g, r->d, rgb);
+        ref_world_gradient(f, g);
+        ref_shade(&f->opt.shading, g, r->wd, rgb);
     }
     for (int q = 0; q < 3; q++) px[q] = (float)rgb[q];
     px[3] = 1;
@@ -453,8 +468,9 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
     rc_mode mode = f->opt.mode;
     for (int j = y0; j < y1; j++)
         for (int i = 0; i < f->width; i++) {
-            ref_ray r = {{0}, {0}, {v->sx, v->sy, v->sz}, v, f};
+            ref_ray r = {{0}, {0}, {0}, {0}, {v->sx, v->sy, v->sz}, v, f};
             cam_ray(&f->camera, i, j, r.o, r.d);
+            cam_ray_world(&f->camera, i, j, r.wo, r.wd);
             ref_acc acc = {1, {0, 0, 0}};
             double t0, t1, best = mode == RC_MODE_MINIP ? INFINITY : -INFINITY, sum = 0;
             double hit = NAN;

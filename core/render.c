@@ -93,6 +93,57 @@ int rc_frame_init(rc_frame *f, const vol *v, const cam_params *cp, const mat_set
     return rc_frame_init_shared(f, v, cp, mats, opt, width, height, NULL, err);
 }
 
+/* The frame's clipping in the renderer's space and its gradient map (render.h), from the
+ * camera's placement. A world plane (x - P).n >= 0 holds at x = origin + D q exactly when
+ * (q - inv (P - origin)).(D^T n) >= 0. */
+static void map_plane(rc_frame *f, const double P[3], const double n[3]) {
+    const cam *c = &f->camera;
+    double *q = f->clip_point[f->nclip], *m = f->clip_normal[f->nclip];
+    f->nclip++;
+    if (!c->mapped) {
+        memcpy(q, P, 3 * sizeof *q);
+        memcpy(m, n, 3 * sizeof *m);
+        return;
+    }
+    double d[3] = {P[0] - c->origin[0], P[1] - c->origin[1], P[2] - c->origin[2]};
+    for (int k = 0; k < 3; k++) {
+        q[k] = c->inv[k][0] * d[0] + c->inv[k][1] * d[1] + c->inv[k][2] * d[2];
+        m[k] = c->d[0][k] * n[0] + c->d[1][k] * n[1] + c->d[2][k] * n[2];
+    }
+}
+
+static void frame_space(rc_frame *f, const rc_clip *cl) {
+    const cam *c = &f->camera;
+    f->nclip = 0;
+    for (int i = 0; i < cl->nplanes; i++) map_plane(f, cl->point[i], cl->normal[i]);
+    if (cl->crop && !c->mapped) {
+        f->crop = 1;
+        memcpy(f->crop_lo, cl->crop_lo, sizeof f->crop_lo);
+        memcpy(f->crop_hi, cl->crop_hi, sizeof f->crop_hi);
+    } else if (cl->crop) {
+        for (int k = 0; k < 3; k++) {
+            double n[3] = {0, 0, 0};
+            n[k] = 1;
+            map_plane(f, cl->crop_lo, n);
+            n[k] = -1;
+            map_plane(f, cl->crop_hi, n);
+        }
+    }
+    f->gmap = 0;
+    if (!c->mapped) return;
+    double e = 0; /* how far D^T D is from the identity */
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            double s = 0;
+            for (int k = 0; k < 3; k++) s += c->d[k][a] * c->d[k][b];
+            e = fmax(e, fabs(s - (a == b)));
+        }
+    if (e <= 1e-12) return;
+    f->gmap = 1;
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) f->gm[a][b] = c->inv[b][a], f->dm[a][b] = c->d[a][b];
+}
+
 int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                          const rc_options *opt, int width, int height, cls_table *cls,
                          char err[256]) {
@@ -164,6 +215,7 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
         return -1;
     }
     if (cam_setup(&f->camera, cp, ext, width, height, err) != 0) return -1;
+    frame_space(f, cl);
     f->v = v;
     f->mats = *mats;
     /* Composite: transparent slots side by side are one (the isosurface keeps them: it colours
@@ -246,15 +298,15 @@ void rc_scratch_free(rc_scratch *s) {
     free(s);
 }
 
-/* The clip planes (keep (x - point).normal >= 0) and the crop box narrow [*t0, *t1] of the ray
- * org + t dir. Returns 0 when nothing is left. */
-static int clip_cut(const rc_clip *c, const double org[3], const double dir[3], double *t0,
+/* The frame's clip planes (keep (x - point).normal >= 0) and crop box, in the renderer's space,
+ * narrow [*t0, *t1] of the ray org + t dir. Returns 0 when nothing is left. */
+static int clip_cut(const rc_frame *f, const double org[3], const double dir[3], double *t0,
                     double *t1) {
-    for (int i = 0; i < c->nplanes; i++) {
+    for (int i = 0; i < f->nclip; i++) {
         double num = 0, den = 0;
         for (int k = 0; k < 3; k++) {
-            num += (org[k] - c->point[i][k]) * c->normal[i][k];
-            den += dir[k] * c->normal[i][k];
+            num += (org[k] - f->clip_point[i][k]) * f->clip_normal[i][k];
+            den += dir[k] * f->clip_normal[i][k];
         }
         if (den == 0) {
             if (num < 0) return 0;
@@ -266,9 +318,9 @@ static int clip_cut(const rc_clip *c, const double org[3], const double dir[3], 
             if (t < *t1) *t1 = t;
         }
     }
-    if (c->crop) {
+    if (f->crop) {
         double a, b;
-        if (!clip_ray(org, dir, c->crop_lo, c->crop_hi, &a, &b)) return 0;
+        if (!clip_ray(org, dir, f->crop_lo, f->crop_hi, &a, &b)) return 0;
         if (a > *t0) *t0 = a;
         if (b < *t1) *t1 = b;
     }
@@ -279,7 +331,6 @@ static int clip_cut(const rc_clip *c, const double org[3], const double dir[3], 
 static void render_ray(const rc_frame *f, const double org[3], const double dir[3], float *px,
                        float *depth, rc_stats *st, rc_scratch *s) {
     const vol *v = f->v;
-    const rc_clip *cl = &f->opt.clip;
     double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3], t0 = 0, t1 = 0;
     double value = NAN;
     vol_extent(v, hi);
@@ -292,7 +343,7 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
     st->rays++;
     int in = clip_ray(org, dir, lo, hi, &t0, &t1);
     if (in) st->rays_hit++;
-    if (in && (cl->nplanes || cl->crop)) in = clip_cut(cl, org, dir, &t0, &t1);
+    if (in && (f->nclip || f->crop)) in = clip_cut(f, org, dir, &t0, &t1);
     if (in) {
         int stop = 0;
         if (f->opt.algorithm == RC_FIXED) {

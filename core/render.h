@@ -103,6 +103,18 @@ typedef struct rc_frame {
     double stop_depth; /* optical depth of early termination (integ_stop_depth) */
     rc_simd simd;      /* the widest this CPU runs (rc_simd_detect); a test may lower it */
     const double *wtab; /* optics_wtab(): -ln(1 - a) by table */
+    /* opt.clip is given in the world (the camera's space); rc_frame_init maps it into the
+     * renderer's: the planes, and the crop box as a box when the world is the renderer's space,
+     * else as six more planes (a placed volume's box need not be aligned with the world's). */
+    int nclip, crop;
+    double clip_point[RC_CLIP_MAX + 6][3], clip_normal[RC_CLIP_MAX + 6][3];
+    double crop_lo[3], crop_hi[3];
+    /* A placement that is not a rotation (sheared, scaled): shading and gradient opacity take
+     * the world's gradient gm g (gm = the transpose of renderer <- world) and the world's
+     * direction dm dir (dm = world <- renderer). A rotation keeps lengths and dot products, so
+     * gmap is 0 for it and for no placement. */
+    int gmap;
+    double gm[3][3], dm[3][3];
     /* Per slot: how it is integrated (render_internal.h KIND_*), and per brick class (a slot or
      * CLS_MIXED): 1 when a ray walks its cells. */
     unsigned char slot_kind[MAT_SLOTS];

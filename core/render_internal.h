@@ -54,6 +54,22 @@ void rc_value_pixel(const rc_frame *f, double v, float out[4]);
 void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], double t,
                   float out[4]);
 
+/* The gradient g (renderer space, in place) and the headlight l (toward the eye) that shading
+ * and gradient opacity take, from the ray's direction dir: in the world for a placement that
+ * is not a rotation (render.h gmap), else as they are (a rotation keeps n.l and |g|). */
+static inline void rc_shade_space(const rc_frame *f, const double dir[3], double g[3],
+                                  double l[3]) {
+    if (!f->gmap) {
+        l[0] = -dir[0], l[1] = -dir[1], l[2] = -dir[2];
+        return;
+    }
+    double h[3] = {g[0], g[1], g[2]};
+    for (int k = 0; k < 3; k++) {
+        g[k] = f->gm[k][0] * h[0] + f->gm[k][1] * h[1] + f->gm[k][2] * h[2];
+        l[k] = -(f->dm[k][0] * dir[0] + f->dm[k][1] * dir[1] + f->dm[k][2] * dir[2]);
+    }
+}
+
 /* The exact reference renderer for rows [y0, y1) (reference.c). */
 void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats *st);
 

@@ -12,6 +12,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "place.h"
+
 /* `{"error": msg, "field": field}`; field NULL or "" is written as "" (the request as a whole
  * is at fault, or the route). */
 char *proto_error_json(const char *msg, const char *field);
@@ -41,11 +43,18 @@ typedef struct proto_volume_info {
     double load_ms;
     /* Sample bytes the load in flight (or the last one) has read, of how many (0: unknown). */
     double load_done, load_total;
+    /* Sample bytes the finishing scan has covered, of how many (0: not begun). */
+    double load_scanned, load_scan_total;
+    /* Loaded: its placement and warnings (place.h); NULL: written as null. */
+    const proto_volume_place *place;
 } proto_volume_info;
 
 /* `{"id": .., "source": .., "loaded": bool, "loading": bool, "refs": n, "dims": [nx,ny,nz],
  * "spacing": [sx,sy,sz], "type": .., "range": [min,max], "bytes": n, "load_ms": ms,
- * "load_progress": {"bytes_read": n, "bytes_total": n, "fraction": 0..1 or null}}`. */
+ * "orientation": {...}, "warnings": [...] (place.h),
+ * "load_progress": {"bytes_read": n, "bytes_total": n, "bytes_scanned": n, "scan_total": n,
+ * "stage": "reading" | "scanning" | "done", "fraction": 0..1 or null}}`: fraction is of the
+ * whole load, each sample byte counted once read and once scanned. */
 char *proto_volume_json(const proto_volume_info *v);
 /* `{"volumes": [entry, ...]}`. */
 char *proto_volumes_json(const proto_volume_info *v, int n);

@@ -16,10 +16,12 @@
  *    "cells":{"blank":..,"voxel":..,"complex":..},
  *    "bricks":{"skipped":..,"uniform":..},
  *    "splits":{"computed":..,"reused":..},
- *    "samples":..,"segments":..}
- * "algorithm" and "split" are left out when NULL, "mode" to "crop" when mode is NULL; mode
- * "isosurface" adds "iso":value after "mode". optical_model is "materials", "transfer_function"
- * or "none" (an isosurface without either). Counters are JSON numbers, exact up to 2^53.
+ *    "samples":..,"segments":..,
+ *    "volume":{"dims":[..],"spacing":[..],"orientation":{..},"warnings":[..]}}
+ * "algorithm" and "split" are left out when NULL, "mode" to "crop" when mode is NULL, "volume"
+ * when t->volume is (its orientation and warnings as in place.h); mode "isosurface" adds
+ * "iso":value after "mode". optical_model is "materials", "transfer_function" or "none" (an
+ * isosurface without either). Counters are JSON numbers, exact up to 2^53.
  * A time that is not finite is written as null. Thread-safe; no globals.
  *
  * It also writes the server-wide stats of GET /api/stats (proto_server_stats_json, below). */
@@ -49,6 +51,7 @@ typedef struct proto_timing {
     int shading, clip_planes, crop; /* shading on; planes; a crop box */
     int width, height;
     const char *algorithm, *split; /* rc_algorithm_name() / rc_split_name(); NULL to omit */
+    const vol *volume; /* the volume rendered (read while the JSON is made); NULL to omit */
 } proto_timing;
 
 /* Sets t->tiles = n and t->tile_ms_min/median/max from the n tile times in ms (the median of an

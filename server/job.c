@@ -92,8 +92,11 @@ cr_code job_init(job *j, const vol *v, const proto_request *r, int default_tile_
     atomic_init(&j->scratch_failed, 0);
     atomic_init(&j->t_first_ns, 0);
     atomic_init(&j->t_last_ns, 0);
+    /* The camera is set up in the volume's world (its patient space, when it has one). */
+    cam_params cp = r->camera;
+    cam_params_set_volume(&cp, v);
     fault_begin(FAULT_JOB);
-    if (rc_frame_init_shared(&j->frame, v, &r->camera, &r->mats, &r->opt, r->width, r->height, cls,
+    if (rc_frame_init_shared(&j->frame, v, &cp, &r->mats, &r->opt, r->width, r->height, cls,
                              err)) {
         fault_end();
         /* The options and camera are checked before the coherent frame builds its cell
@@ -104,8 +107,8 @@ cr_code job_init(job *j, const vol *v, const proto_request *r, int default_tile_
         o.algorithm = RC_REFERENCE;
         char perr[256];
         if (r->opt.algorithm == RC_COHERENT &&
-            rc_frame_init_shared(&probe, v, &r->camera, &r->mats, &o, r->width, r->height, NULL,
-                                 perr) == 0) {
+            rc_frame_init_shared(&probe, v, &cp, &r->mats, &o, r->width, r->height, NULL, perr) ==
+                0) {
             rc_frame_destroy(&probe);
             return CR_ENOMEM;
         }
@@ -259,6 +262,7 @@ void job_summary(job *j, rc_stats *total, proto_timing *t) {
     t->height = j->frame.height;
     t->algorithm = rc_algorithm_name(j->frame.opt.algorithm);
     t->split = j->frame.opt.algorithm == RC_COHERENT ? rc_split_name(j->frame.opt.split) : NULL;
+    t->volume = j->frame.v; /* read while the stats are written, which the caller does first */
     /* Times of the tiles that were rendered (a skipped tile has no rays and no time). */
     int n = 0;
     for (int i = 0; i < j->ntiles; i++)
