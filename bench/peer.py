@@ -321,8 +321,52 @@ def vtk_transfer(materials, data_range):
     return otf, ctf
 
 
+def vtk_property(req, data_range):
+    """The request's optical model as a vtkVolumeProperty: materials as step functions (above),
+    a transfer function point by point (VTK's own model: colour and opacity piecewise linear,
+    opacity per ScalarOpacityUnitDistance), gradient opacity, and shading with VTK's Phong
+    coefficients (cohray's shading is VTK's headlight model)."""
+    import vtk
+    p = vtk.vtkVolumeProperty()
+    p.SetInterpolationTypeToLinear()
+    if "transfer_function" in req:
+        tf = req["transfer_function"]
+        otf, ctf = vtk.vtkPiecewiseFunction(), vtk.vtkColorTransferFunction()
+        for v, a in tf["opacity"]:
+            otf.AddPoint(v, min(a, 1.0))
+        for v, r, g, b in tf["color"]:
+            ctf.AddRGBPoint(v, r, g, b)
+        p.SetScalarOpacityUnitDistance(tf.get("unit_distance", 1.0))
+    else:
+        otf, ctf = vtk_transfer(req["materials"], data_range)
+        p.SetScalarOpacityUnitDistance(1.0)
+    p.SetScalarOpacity(otf)
+    p.SetColor(ctf)
+    if "gradient_opacity" in req:
+        gtf = vtk.vtkPiecewiseFunction()
+        for g, f in req["gradient_opacity"]:
+            gtf.AddPoint(g, f)
+        p.SetGradientOpacity(gtf)
+        p.DisableGradientOpacityOff()
+    sh = req.get("shading", False)
+    if sh:
+        sh = sh if isinstance(sh, dict) else {}
+        p.ShadeOn()
+        p.SetAmbient(sh.get("ambient", 0.1))
+        p.SetDiffuse(sh.get("diffuse", 0.7))
+        p.SetSpecular(sh.get("specular", 0.2))
+        p.SetSpecularPower(sh.get("specular_power", 10))
+    else:
+        p.ShadeOff()
+    return p
+
+
+BLEND = {"composite": "SetBlendModeToComposite", "mip": "SetBlendModeToMaximumIntensity",
+         "minip": "SetBlendModeToMinimumIntensity", "average": "SetBlendModeToAverageIntensity"}
+
+
 class VtkPeer:
-    def __init__(self, img, materials, size, sample_distance, threads, place):
+    def __init__(self, img, req, size, sample_distance, threads, place):
         self.place = place
         import vtk
         self.vtk = vtk
@@ -341,14 +385,12 @@ class VtkPeer:
         m.SetImageSampleDistance(1)
         m.LockSampleDistanceToInputSpacingOff()
         m.SetNumberOfThreads(threads)
+        mode = req.get("mode", "composite")
+        if mode not in BLEND:
+            sys.exit(f"peer: mode {mode}: VTK's CPU mapper has no such blend mode here")
+        getattr(m, BLEND[mode])()
         self.mapper = m
-        otf, ctf = vtk_transfer(materials, img.GetScalarRange())
-        p = vtk.vtkVolumeProperty()
-        p.SetInterpolationTypeToLinear()
-        p.ShadeOff()
-        p.SetScalarOpacityUnitDistance(1.0)
-        p.SetScalarOpacity(otf)
-        p.SetColor(ctf)
+        p = vtk_property(req, img.GetScalarRange())
         self.volume = vtk.vtkVolume()
         self.volume.SetMapper(m)
         self.volume.SetProperty(p)
@@ -514,7 +556,7 @@ def main():
             # The volume's placement, as cohray loaded it (the reference render's stats).
             vol_stats = co.last_stats.get("volume", {})
             place = Place(vol_stats.get("orientation"), vol_stats.get("spacing", spacing))
-            peers = [VtkPeer(img, req["materials"], (a.size, a.size), sd, a.threads, place)
+            peers = [VtkPeer(img, req, (a.size, a.size), sd, a.threads, place)
                      for sd in sds]
             base = req["camera"]
             # Warm-up: one untimed frame each (VTK builds its tables; cohray the page cache).
