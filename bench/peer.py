@@ -491,7 +491,7 @@ def scene_request(s, size):
         with open(s["preset"]) as f:
             req.update(json.load(f))
         req.pop("name", None)  # a preset's label, not a request field
-    req.update({k: v for k, v in s.items() if k not in ("name", "preset")})
+    req.update({k: v for k, v in s.items() if k not in ("name", "preset", "min_psnr")})
     req.update({"width": size, "height": size, "background": [0, 0, 0, 1],
                 "algorithm": "coherent"})
     req.setdefault("camera", {})
@@ -596,7 +596,7 @@ def main():
                              "median_frame_ms": statistics.median(vtk_frame[i]),
                              "ratio_cohray_over_vtk": co_res["median_ms"] / med,
                              "cpu_ratio_cohray_over_vtk": co_res["median_cpu_ms"] / cpu, **c})
-                if c["psnr_db"] < a.min_psnr:
+                if c["psnr_db"] < s.get("min_psnr", a.min_psnr):
                     bad.append(f"{s['name']} sd {sd:g}: VTK at {c['psnr_db']:.1f} dB")
             if a.images:
                 stem = os.path.join(a.images, s["name"].replace(" ", "_"))
