@@ -916,6 +916,28 @@ int proto_request_parse(const char *json, size_t len, proto_request *r, char err
     return rc;
 }
 
+/* The body of POST /api/volumes/{id}/render: the path's id supplies "volume" when the body has
+ * none, and must agree with it when it has one. */
+int proto_request_parse_for(const char *json, size_t len, const char *id, proto_request *r,
+                            char err[256], char field[64]) {
+    pctx c = {err, field};
+    err[0] = '\0';
+    field[0] = '\0';
+    proto_request_default(r);
+    cJSON *root = parse_text(&c, "request body", json, len);
+    if (!root) return -1;
+    int rc = 0;
+    if (cJSON_IsObject(root) && !item(root, "volume") &&
+        !cJSON_AddStringToObject(root, "volume", id ? id : ""))
+        rc = fail(&c, "", "out of memory");
+    if (!rc) rc = validate_request(&c, root, r);
+    cJSON_Delete(root);
+    if (!rc && strcmp(r->volume, id ? id : "") != 0)
+        rc = fail(&c, "volume", "volume \"%.100s\" in the body differs from the path's \"%.100s\"",
+                  r->volume, id ? id : "");
+    return rc;
+}
+
 /* ---- batch lines ----------------------------------------------------------------------------- */
 
 static const char *const batch_keys[] = {"output", "request"};

@@ -53,6 +53,12 @@ typedef struct proto_request {
 int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
                         char field[64]);
 
+/* The same for POST /api/volumes/{id}/render: a body without "volume" takes `id`; a body whose
+ * "volume" differs from `id` is an error naming "volume". Returns 0 or -1 like
+ * proto_request_parse(). Thread-safe. */
+int proto_request_parse_for(const char *json, size_t len, const char *id, proto_request *r,
+                            char err[256], char field[64]);
+
 /* One line of a cohray-render batch (README "Batch mode"): a JSON object
  *   {"output": "FILE", "request": {...}}
  * where "request" (required) is a request exactly as proto_request_parse() takes it and "output"

@@ -145,7 +145,9 @@ cr_code http_guard(req_ctx *c, char msg[256], char field[64]) {
     field[0] = '\0';
     if (has_control(c->url)) {
         snprintf(field, 64, "%s",
-                 c->rt == R_VOLUME || c->rt == R_VOLUME_LOAD || c->rt == R_VOLUME_HIST ? "volume"
+                 c->rt == R_VOLUME || c->rt == R_VOLUME_LOAD || c->rt == R_VOLUME_HIST ||
+                         c->rt == R_VOLUME_RENDER
+                     ? "volume"
                                                                                        : "path");
         snprintf(msg, 256,
                  "the path contains a NUL byte or another control character (%%00..%%1F, %%7F)");

@@ -52,6 +52,7 @@ typedef enum {
     R_VOLUME,
     R_VOLUME_LOAD,
     R_VOLUME_HIST,
+    R_VOLUME_RENDER, /* POST /api/volumes/{id}/render: a render whose volume is in the path */
     R_PRESETS,
     R_HEALTH,
     R_STATS,

@@ -1,4 +1,5 @@
-/* http_render.c - the render route: POST /api/render (JSON body) and GET /api/render (query),
+/* http_render.c - the render routes: POST /api/render (JSON body), GET /api/render (query) and
+ * POST /api/volumes/{id}/render (the body, its volume named by the path),
  * parsed and validated by proto/, admitted against the frame memory budget, rendered as a job of
  * tiles on the pool, encoded and answered by the worker that finishes the last tile.
  *
@@ -235,7 +236,9 @@ enum MHD_Result http_handle_render(req_ctx *c) {
     http_server *s = c->s;
     char err[256] = "", field[64] = "";
     int rc;
-    if (c->method == M_POST) {
+    if (c->rt == R_VOLUME_RENDER) {
+        rc = proto_request_parse_for(c->body ? c->body : "", c->len, c->id, &c->req, err, field);
+    } else if (c->method == M_POST) {
         rc = proto_request_parse(c->body ? c->body : "", c->len, &c->req, err, field);
     } else {
         query_args q;

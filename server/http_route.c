@@ -35,6 +35,9 @@ static route route_of(req_ctx *c, const char *url) {
         } else if (n >= 10 && !strcmp(id + n - 10, "/histogram")) {
             n -= 10;
             r = R_VOLUME_HIST;
+        } else if (n >= 7 && !strcmp(id + n - 7, "/render")) {
+            n -= 7;
+            r = R_VOLUME_RENDER;
         }
         /* An id too long for the catalog is unknown: leave it empty (answered 404). */
         if (n < CACHE_ID_MAX) {
@@ -57,6 +60,9 @@ static int route_methods(route r, const char **allow) {
         *allow = "GET, HEAD, DELETE, OPTIONS";
         return M_GET | M_HEAD | M_DELETE;
     case R_VOLUME_LOAD:
+        *allow = "POST, OPTIONS";
+        return M_POST;
+    case R_VOLUME_RENDER:
         *allow = "POST, OPTIONS";
         return M_POST;
     default:
@@ -95,6 +101,7 @@ static enum MHD_Result dispatch(req_ctx *c, const char *url) {
     if (!(route_methods(c->rt, &allow) & c->method)) return http_method_not_allowed(c, allow);
     switch (c->rt) {
     case R_RENDER:
+    case R_VOLUME_RENDER:
         return http_handle_render(c);
     case R_VOLUMES:
         return http_handle_volumes(c);
@@ -175,7 +182,7 @@ enum MHD_Result http_on_request(void *cls, struct MHD_Connection *conn, const ch
         c->ct = ci ? ci->socket_context : NULL;
         atomic_init(&c->cancel, 0);
         atomic_init(&c->why, CR_OK);
-        c->keep_body = c->rt == R_RENDER && c->method == M_POST;
+        c->keep_body = (c->rt == R_RENDER || c->rt == R_VOLUME_RENDER) && c->method == M_POST;
         *con_cls = c;
         atomic_fetch_add(&s->active, 1);
         const char *cl =

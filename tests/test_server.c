@@ -718,6 +718,39 @@ static void test_render_routes(int port) {
 }
 
 /* The volume routes, health, stats, metrics, CORS preflight. */
+/* POST /api/volumes/{id}/render (the route a balancer hashes on): the same image bytes as POST
+ * /api/render with the volume in the body; the path supplies the volume when the body has none;
+ * a body naming another volume is a 400 naming "volume"; other methods are 405. */
+static void test_id_route(int port) {
+    static const char body[] = "\"width\": 24, \"height\": 16, \"materials\": [{\"range\": "
+                               "[30, 255], \"color\": [1, 0.5, 0.2], \"extinction\": 0.05}]";
+    char with[512], without[512], other[512];
+    snprintf(with, sizeof with, "{\"volume\": \"phantom:ml:32\", %s}", body);
+    snprintf(without, sizeof without, "{%s}", body);
+    snprintf(other, sizeof other, "{\"volume\": \"phantom:tangent:32\", %s}", body);
+    resp a, b, c, d, e;
+    http_post(port, "/api/render", with, &a);
+    http_post(port, "/api/volumes/phantom:ml:32/render", without, &b);
+    http_post(port, "/api/volumes/phantom%3Aml%3A32/render", with, &c);
+    CHECK(a.status == 200 && b.status == 200 && c.status == 200 && a.len == b.len &&
+              a.len == c.len && memcmp(a.body, b.body, a.len) == 0 &&
+              memcmp(a.body, c.body, a.len) == 0,
+          "id route: %d %d %d, %zu %zu %zu bytes", a.status, b.status, c.status, a.len, b.len,
+          c.len);
+    char st[4096] = "";
+    CHECK(hc_header(&b, "X-Cohray-Stats", st, sizeof st), "id route: no X-Cohray-Stats header");
+    http_post(port, "/api/volumes/phantom:ml:32/render", other, &d);
+    CHECK(d.status == 400 && is_error_json(&d, "volume"), "id route, other volume: %d %.200s",
+          d.status, d.body ? d.body : d.err);
+    http_ex(port, "GET", "/api/volumes/phantom:ml:32/render", NULL, NULL, 0, &e);
+    CHECK(e.status == 405 && is_error_json(&e, NULL), "GET on the id route: %d", e.status);
+    hc_resp_free(&a);
+    hc_resp_free(&b);
+    hc_resp_free(&c);
+    hc_resp_free(&d);
+    hc_resp_free(&e);
+}
+
 static void test_volume_routes(int port) {
     resp r;
     http_get(port, "/api/volumes", &r);
@@ -2248,6 +2281,7 @@ int main(void) {
             const char *name;
             void (*fn)(int);
         } tests[] = {{"render routes", test_render_routes},
+                     {"id route", test_id_route},
                      {"volume routes", test_volume_routes},
                      {"errors", test_errors},
                      {"concurrent mix", test_concurrent_mix},

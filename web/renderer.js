@@ -1,4 +1,4 @@
-// renderer.js - progressive frames from POST /api/render: at most one request in flight, the
+// renderer.js - progressive frames from POST /api/volumes/{id}/render: at most one request in flight, the
 // newest wish wins, stale requests are aborted (the server then skips the job's remaining
 // tiles: it checks the connection before each tile).
 //
@@ -104,7 +104,8 @@ export class Renderer {
     this.sent++;
     this.onBusy(me);
     try {
-      const res = await request('/api/render', {
+      // The volume in the path: a balancer in front (make cluster) sends each volume to one node.
+      const res = await request(`/api/volumes/${encodeURIComponent(body.volume)}/render`, {
         method: 'POST',
         headers: { 'Content-Type': 'application/json' },
         body: JSON.stringify(body),

@@ -45,7 +45,7 @@ const SCENE =
 
 // ---- helpers -----------------------------------------------------------------------------------
 
-const isRender = (r) => r.url().endsWith('/api/render') && r.method() === 'POST';
+const isRender = (r) => /\/api\/(render|volumes\/[^/]+\/render)$/.test(r.url()) && r.method() === 'POST';
 
 // Every render request of a page, in event order: start/end sequence numbers, how it ended,
 // its JSON body, status, stats header and (for answers) the body bytes.
