@@ -40,7 +40,7 @@ MODULE      := $(BIN)/cohray-image.so
 MODULE_OBJ  := $(BUILD)/module/proto/encode_oiio.o
 MODULE_LIBS := -lOpenImageIO -lOpenImageIO_Util
 
-.PHONY: all deps data test asan tsan bench bench-peer soak run format lint clean
+.PHONY: all deps data test asan tsan bench bench-peer soak run cluster format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
 all: $(PROGS) $(MODULE) $(TEST_BIN) $(BENCH_BIN)
@@ -150,6 +150,13 @@ bench-peer: all data
 # and a curl command that renders a phantom. Ctrl-C stops it.
 run: $(PROGS) data
 	$(BIN)/cohray-server
+
+# N cohray-server nodes behind nginx on loopback (README "A pool of nodes behind nginx"), in the
+# foreground: nginx on CLUSTER_PORT, node i on CLUSTER_PORT+i; Ctrl-C stops them all.
+N ?= 3
+CLUSTER_PORT ?= 8080
+cluster: $(PROGS) data
+	@sh scripts/cluster.sh $(BIN) $(N) $(CLUSTER_PORT)
 
 format:
 	clang-format -i core/*.[ch] core/*.cpp proto/*.[ch] proto/*.cpp server/*.[ch] tests/*.[ch] \

@@ -7,8 +7,10 @@ set -eu
 # libdcmtk-dev reads DICOM series; chromium and nodejs run the viewer's browser tests
 # (tests/test_browser.sh installs playwright-core from npm with its lockfile). The last two are
 # data: the CT head (invesalius-examples) and the MRI head (mricron-data) that `make data`
-# prepares for the catalog and the real-data tests.
-PKGS="build-essential pkg-config libmicrohttpd-dev libcjson-dev libpng-dev libjpeg-dev
+# prepares for the catalog and the real-data tests. nginx balances `make cluster`'s nodes;
+# openmpi-bin and libopenmpi-dev build and run cohray-mpi.
+PKGS="build-essential pkg-config libmicrohttpd-dev libcjson-dev libpng-dev libjpeg-dev nginx
+openmpi-bin libopenmpi-dev
 libopenimageio-dev libteem-dev
 libnifti2-dev libdcmtk-dev zlib1g-dev curl clang libclang-rt-14-dev chromium nodejs
 invesalius-examples mricron-data"
