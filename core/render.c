@@ -144,9 +144,54 @@ static void frame_space(rc_frame *f, const rc_clip *cl) {
         for (int b = 0; b < 3; b++) f->gm[a][b] = c->inv[b][a], f->dm[a][b] = c->d[a][b];
 }
 
+static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_params *cp,
+                      const mat_set *mats, const rc_options *opt, int width, int height,
+                      cls_table *cls, char err[256]);
+
 int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const mat_set *mats,
                          const rc_options *opt, int width, int height, cls_table *cls,
                          char err[256]) {
+    return frame_init(f, v, NULL, cp, mats, opt, width, height, cls, err);
+}
+
+int rc_frame_init_part(rc_frame *f, const vol *v, const rc_part *part, const cam_params *cp,
+                       const mat_set *mats, const rc_options *opt, int width, int height,
+                       char err[256]) {
+    memset(f, 0, sizeof *f);
+    if (opt->algorithm != RC_COHERENT) {
+        snprintf(err, 256, "algorithm: a part of a volume renders with coherent only");
+        return -1;
+    }
+    if (opt->mode == RC_MODE_AVERAGE) {
+        snprintf(err, 256, "mode: average does not combine across parts");
+        return -1;
+    }
+    for (int k = 0; k < 3; k++)
+        if (!(isfinite(part->whole_ext[k]) && isfinite(part->offset[k]) && part->lo[k] <= part->hi[k])) {
+            snprintf(err, 256, "internal: a part's box must be finite, lo <= hi");
+            return -1;
+        }
+    return frame_init(f, v, part, cp, mats, opt, width, height, NULL, err);
+}
+
+/* A part's camera: the whole's rays, in v's renderer space (whole = offset + v's): the placement
+ * world <- whole is p = origin + d q, so world <- v has origin + d offset. Without a placement
+ * the map is the identity with that origin, which moves each ray's origin by -offset only. */
+static void part_space(cam *c, const double off[3]) {
+    if (!c->mapped) {
+        c->mapped = 1;
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++) c->d[a][b] = c->inv[a][b] = a == b;
+        memcpy(c->origin, off, sizeof c->origin);
+        return;
+    }
+    for (int k = 0; k < 3; k++)
+        c->origin[k] += c->d[k][0] * off[0] + c->d[k][1] * off[1] + c->d[k][2] * off[2];
+}
+
+static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_params *cp,
+                      const mat_set *mats, const rc_options *opt, int width, int height,
+                      cls_table *cls, char err[256]) {
     memset(f, 0, sizeof *f);
     if (opt->algorithm == RC_FIXED && !(isfinite(opt->step) && opt->step > 0)) {
         snprintf(err, 256, "step must be > 0 for the fixed algorithm");
@@ -214,7 +259,14 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
                  opt->step, RC_MAX_STEPS, diag / RC_MAX_STEPS);
         return -1;
     }
+    if (part) memcpy(ext, part->whole_ext, sizeof ext);
     if (cam_setup(&f->camera, cp, ext, width, height, err) != 0) return -1;
+    if (part) {
+        part_space(&f->camera, part->offset);
+        f->part = 1;
+        memcpy(f->part_lo, part->lo, sizeof f->part_lo);
+        memcpy(f->part_hi, part->hi, sizeof f->part_hi);
+    }
     frame_space(f, cl);
     f->v = v;
     f->mats = *mats;
@@ -329,7 +381,7 @@ static int clip_cut(const rc_frame *f, const double org[3], const double dir[3],
 
 /* One ray of a frame in its mode, into px (and its depth). */
 static void render_ray(const rc_frame *f, const double org[3], const double dir[3], float *px,
-                       float *depth, rc_stats *st, rc_scratch *s) {
+                       float *depth, double *vout, rc_stats *st, rc_scratch *s) {
     const vol *v = f->v;
     double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3], t0 = 0, t1 = 0;
     double value = NAN;
@@ -344,6 +396,13 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
     int in = clip_ray(org, dir, lo, hi, &t0, &t1);
     if (in) st->rays_hit++;
     if (in && (f->nclip || f->crop)) in = clip_cut(f, org, dir, &t0, &t1);
+    if (in && f->part) {
+        double a, b;
+        in = clip_ray(org, dir, f->part_lo, f->part_hi, &a, &b);
+        if (in && a > t0) t0 = a;
+        if (in && b < t1) t1 = b;
+        in = in && t0 < t1;
+    }
     if (in) {
         int stop = 0;
         if (f->opt.algorithm == RC_FIXED) {
@@ -379,7 +438,12 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
         if (depth) *depth = (float)value;
     } else {
         rc_value_pixel(f, value, px);
+        if (vout) *vout = value;
     }
+}
+
+void rc_value_color(const rc_frame *f, double v, float out[4]) {
+    rc_value_pixel(f, v, out);
 }
 
 /* Has the caller asked the tile to stop? One relaxed load per ray: nothing next to a ray. */
@@ -411,11 +475,15 @@ static int render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
     for (int j = y0; j < y1; j++) {
         float *row = rgba + (size_t)j * f->width * 4;
         float *drow = f->depth ? f->depth + (size_t)j * f->width : NULL;
+        double *vrow = f->value && (f->opt.mode == RC_MODE_MIP || f->opt.mode == RC_MODE_MINIP)
+                           ? f->value + (size_t)j * f->width
+                           : NULL;
         for (int i = 0; i < f->width; i++) {
             if (cancelled(f)) return j - y0;
             double org[3], dir[3];
             cam_ray(c, i, j, org, dir);
-            render_ray(f, org, dir, row + (size_t)i * 4, drow ? drow + i : NULL, st, s);
+            render_ray(f, org, dir, row + (size_t)i * 4, drow ? drow + i : NULL,
+                       vrow ? vrow + i : NULL, st, s);
         }
     }
     return y1 - y0;

@@ -129,6 +129,13 @@ typedef struct rc_frame {
      * thread while tiles run; rc_render_tile then stops at the next ray (coherent, fixed) or
      * row (reference) and reports how far it got. Borrowed; must outlive the frame's tiles. */
     const atomic_int *cancel;
+    /* Optional output (the caller's, may be NULL): RC_MODE_MIP / RC_MODE_MINIP write each
+     * pixel's extreme value, NaN where the ray meets none; width*height doubles, rows as rgba's.
+     * Sort-last rendering combines these across parts (core/sortlast.h). */
+    double *value;
+    /* A part of a larger volume (rc_frame_init_part): rays are cut to part_lo..part_hi. */
+    int part;
+    double part_lo[3], part_hi[3];
 } rc_frame;
 
 /* Counters of one tile (or, summed, of one frame). */
@@ -161,6 +168,27 @@ int rc_frame_init_shared(rc_frame *f, const vol *v, const cam_params *cp, const 
                          const rc_options *opt, int width, int height, cls_table *cls,
                          char err[256]);
 void rc_frame_destroy(rc_frame *f);
+
+/* A part of a larger volume, for sort-last rendering (core/sortlast.h, cohray-mpi): v holds
+ * some of the whole volume's samples, and the frame is the whole volume's frame restricted to
+ * the part's own box. The camera is set up for the whole (its extent and cp's placement, which
+ * the caller takes from the whole volume); rays are cast in the whole's renderer space shifted
+ * by `offset` and cut to [lo, hi] in v's renderer space. Samples of v outside [lo, hi] (ghosts)
+ * only feed gradients and the cells they close. */
+typedef struct rc_part {
+    double whole_ext[3]; /* the whole volume's extent, (n-1)*s per axis */
+    double offset[3];    /* where v's sample (0,0,0) sits in the whole's renderer space */
+    double lo[3], hi[3]; /* the part's own box, in v's renderer space */
+} rc_part;
+/* Like rc_frame_init for a part. Only the coherent algorithm (fixed steps would restart at each
+ * cut; the reference has its own traversal) and the modes that combine exactly across parts
+ * (composite, MIP, MinIP, isosurface); -1 with err naming "algorithm" or "mode" otherwise. */
+int rc_frame_init_part(rc_frame *f, const vol *v, const rc_part *part, const cam_params *cp,
+                       const mat_set *mats, const rc_options *opt, int width, int height,
+                       char err[256]);
+/* The pixel of value v (MIP / MinIP: the extreme, NaN for none) in frame f, as the frame's own
+ * rays colour theirs. Thread-safe (reads f). */
+void rc_value_color(const rc_frame *f, double v, float out[4]);
 
 /* 1 when a coherent frame of this mode reads cell classes. */
 int rc_uses_classes(rc_mode mode);
