@@ -18,7 +18,7 @@ CORE_SRC  := $(wildcard core/*.c)
 CORE_CXX  := $(wildcard core/*.cpp)
 PROTO_SRC := $(wildcard proto/*.c)
 PROTO_CXX := $(filter-out proto/encode_oiio.cpp,$(wildcard proto/*.cpp))
-SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c server/fault_wrap.c,$(wildcard server/*.c))
+SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c server/fault_wrap.c server/mpi_main.c server/mpi_comm.c,$(wildcard server/*.c))
 # The server's allocations pass through server/fault_wrap.c (fault.h: failure injection for the
 # fault tests, armed only by COHRAY_FAULT_ALLOC).
 FAULT_WRAP := -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc
@@ -31,7 +31,7 @@ TEST_SRC  := $(wildcard tests/test_*.c)
 TEST_BIN  := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
-PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server
+PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server $(BIN)/cohray-mpi
 # The image module: proto/encode_oiio.cpp and OpenImageIO as a shared object beside the programs,
 # opened by proto/encode.c on first use. Its objects are built position-independent with the
 # build's own flags (so build-asan/ gets a sanitized module), and every symbol but the module's
@@ -74,6 +74,15 @@ $(BIN)/cohray-render: $(BUILD)/server/render_main.o $(LIB)
 $(BIN)/cohray-server: $(BUILD)/server/main.o $(BUILD)/server/fault_wrap.o $(LIB)
 	@mkdir -p $(BIN)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(FAULT_WRAP) $(LDLIBS)
+
+# cohray-mpi: sort-last over MPI (OpenMPI's wrapper flags, read when the recipe runs, after
+# deps); server/mpi_comm.c is the only file that sees mpi.h.
+MPI_CFLAGS = $(shell mpicc --showme:compile)
+MPI_LIBS   = $(shell mpicc --showme:link)
+$(BUILD)/server/mpi_comm.o: CFLAGS += $(MPI_CFLAGS)
+$(BIN)/cohray-mpi: $(BUILD)/server/mpi_main.o $(BUILD)/server/mpi_comm.o $(LIB)
+	@mkdir -p $(BIN)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS) $(MPI_LIBS)
 
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIB)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)

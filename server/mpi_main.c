@@ -1,0 +1,281 @@
+/* mpi_main.c - cohray-mpi: sort-last rendering of one volume over MPI ranks (core/sortlast.h).
+ *
+ *   mpirun -np N cohray-mpi [--threads T] [--repeat K] REQUEST.json -o OUT
+ *
+ * Rank 0 reads the request (the JSON cohray-render and the server take; "-" for stdin) and
+ * broadcasts it. Rank r of N renders slab r of N of the volume along z (its own cells, the
+ * shared sample plane at each cut and one ghost plane for gradients) over a transparent
+ * background, the whole image. Compositing is direct send: the image is cut into N bands of
+ * rows, rank b receives every rank's pixels of band b (one MPI_Alltoallv), combines them in each
+ * pixel's visibility order with the emission-absorption operator (or the extreme, or the
+ * nearest isosurface hit), applies the background once, and rank 0 gathers the bands, encodes
+ * the image (the request's format, or the output's extension) and prints one JSON line: ranks,
+ * the slowest rank's render time, the wait for the slowest part (the slabs cost differently),
+ * the compositing time after it (exchange, combine, gather) and its share of the frame, each the
+ * slowest rank's, medians over --repeat K frames.
+ *
+ * Not yet: each rank loads the whole volume and keeps only its slab (the loaders read whole
+ * files), and rank 0 does not serve HTTP. Errors on any rank stop all ranks together, with exit
+ * status 1. Memory: everything is freed before exit; MPI is behind server/mpi_comm.h. */
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../core/load.h"
+#include "../core/sortlast.h"
+#include "../proto/encode.h"
+#include "../proto/request.h"
+#include "clock.h"
+#include "mpi_comm.h"
+
+#define MAX_REPEAT 100
+
+typedef struct tile_run {
+    const rc_frame *f;
+    float *rgba;
+    atomic_int next;
+} tile_run;
+
+static void *tile_thread(void *p) {
+    tile_run *t = p;
+    rc_scratch *s = rc_scratch_new();
+    rc_stats st = {0};
+    for (int y; s && (y = atomic_fetch_add(&t->next, 8)) < t->f->height;)
+        rc_render_tile(t->f, y, y + 8, t->rgba, &st, s);
+    rc_scratch_free(s);
+    return NULL;
+}
+
+/* The frame's whole image on `threads` threads, bands of 8 rows. */
+static void render_all(const rc_frame *f, float *rgba, int threads) {
+    tile_run t = {f, rgba, 0};
+    pthread_t th[64];
+    int started = 0;
+    for (int i = 1; i < threads && i < 64; i++)
+        if (pthread_create(&th[started], NULL, tile_thread, &t) == 0) started++;
+    tile_thread(&t);
+    for (int i = 0; i < started; i++) pthread_join(th[i], NULL);
+}
+
+static char *read_file(const char *path, size_t *len, char err[256]) {
+    FILE *f = strcmp(path, "-") ? fopen(path, "rb") : stdin;
+    if (!f) return snprintf(err, 256, "%s: cannot open", path), NULL;
+    size_t cap = 4096, n = 0;
+    char *b = malloc(cap);
+    while (b) {
+        n += fread(b + n, 1, cap - n - 1, f);
+        if (n < cap - 1) break;
+        char *nb = cap < ((size_t)1 << 24) ? realloc(b, cap *= 2) : NULL;
+        if (!nb) free(b);
+        b = nb;
+    }
+    if (f != stdin) fclose(f);
+    if (!b) return snprintf(err, 256, "%s: out of memory or over 16 MiB", path), NULL;
+    b[n] = '\0';
+    *len = n;
+    return b;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+typedef struct bufs {
+    float *rgba, *depth, *rrgba, *rdepth, *acc, *img;
+    double *value, *rvalue;
+} bufs;
+
+/* One frame: render the part, exchange the bands, combine, gather on rank 0 (into b->img).
+ * Times in *render_s and *comp_s (this rank's). */
+static int frame(const rc_frame *f, const proto_request *req, int threads, bufs *b,
+                 double *render_s, double *wait_s, double *comp_s, char err[256]) {
+    int n = mc_size(), me = mc_rank(), W = req->width, H = req->height;
+    double t0 = clk_now();
+    render_all(f, b->rgba, threads);
+    double tr = clk_now();
+    /* Waiting for the slowest part (the slabs' costs differ) is not compositing. */
+    if (!mc_all_ok(1)) return snprintf(err, 256, "another rank failed"), -1;
+    double t1 = clk_now();
+    *wait_s = t1 - tr;
+    int sc[3][256], sd[3][256], rc_[3][256], rd[3][256];
+    size_t el[3] = {4 * sizeof(float), sizeof(float), sizeof(double)};
+    int y_me = (int)((long)me * H / n), rows_me = (int)((long)(me + 1) * H / n) - y_me;
+    for (int p = 0; p < n; p++) {
+        int y0 = (int)((long)p * H / n), rows = (int)((long)(p + 1) * H / n) - y0;
+        for (int k = 0; k < 3; k++) {
+            sc[k][p] = (int)(el[k] * (size_t)rows * W);
+            sd[k][p] = (int)(el[k] * (size_t)y0 * W);
+            rc_[k][p] = (int)(el[k] * (size_t)rows_me * W);
+            rd[k][p] = (int)(el[k] * (size_t)p * rows_me * W);
+        }
+    }
+    if (mc_alltoallv(b->rgba, sc[0], sd[0], b->rrgba, rc_[0], rd[0], err)) return -1;
+    if (req->opt.mode == RC_MODE_ISO &&
+        mc_alltoallv(b->depth, sc[1], sd[1], b->rdepth, rc_[1], rd[1], err))
+        return -1;
+    if ((req->opt.mode == RC_MODE_MIP || req->opt.mode == RC_MODE_MINIP) &&
+        mc_alltoallv(b->value, sc[2], sd[2], b->rvalue, rc_[2], rd[2], err))
+        return -1;
+    const float *prgba[256], *pdepth[256];
+    const double *pvalue[256];
+    long np = (long)rows_me * W;
+    for (int p = 0; p < n; p++) {
+        prgba[p] = b->rrgba + (size_t)p * np * 4;
+        pdepth[p] = b->rdepth + (size_t)p * np;
+        pvalue[p] = b->rvalue + (size_t)p * np;
+    }
+    sl_combine(f, n, prgba, pdepth, pvalue, (long)y_me * W, np, b->acc);
+    sl_background(b->acc, np, req->opt.background);
+    int gc[256], gd[256];
+    for (int p = 0; p < n; p++) {
+        int y0 = (int)((long)p * H / n), rows = (int)((long)(p + 1) * H / n) - y0;
+        gc[p] = (int)(4 * sizeof(float) * (size_t)rows * W);
+        gd[p] = (int)(4 * sizeof(float) * (size_t)y0 * W);
+    }
+    if (mc_gatherv(b->acc, (int)(np * 4 * sizeof(float)), b->img, gc, gd, 0, err)) return -1;
+    *render_s = tr - t0;
+    *comp_s = clk_now() - t1;
+    return 0;
+}
+
+static void usage(FILE *f) {
+    fprintf(f, "usage: mpirun -np N cohray-mpi [--threads T] [--repeat K] REQUEST.json -o OUT\n"
+               "Renders the request (cohray-render's JSON; - for stdin) sort-last over the MPI\n"
+               "ranks: rank r renders slab r of the volume along z, the parts are composited\n"
+               "exactly by direct send, rank 0 writes OUT and prints the timing JSON.\n");
+}
+
+int main(int argc, char **argv) {
+    char err[256] = "", field[64] = "";
+    if (mc_init(&argc, &argv, err)) {
+        fprintf(stderr, "cohray-mpi: %s\n", err);
+        return 1;
+    }
+    int me = mc_rank(), n = mc_size(), threads = 1, repeat = 1;
+    const char *in = NULL, *out = NULL;
+    int ok = 1;
+    for (int i = 1; i < argc && ok; i++) {
+        if (!strcmp(argv[i], "-o") && i + 1 < argc) out = argv[++i];
+        else if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
+            if (me == 0) usage(stdout);
+            mc_finalize();
+            return 0;
+        } else if (!in) in = argv[i];
+        else ok = 0;
+    }
+    if (!ok || !in || !out || threads < 1 || threads > 64 || repeat < 1 || repeat > MAX_REPEAT ||
+        n > 256) {
+        if (me == 0) usage(stderr);
+        mc_finalize();
+        return 2;
+    }
+    /* The request: read on rank 0, its length then its bytes to every rank. */
+    size_t len = 0;
+    char *body = NULL;
+    if (me == 0 && !(body = read_file(in, &len, err))) ok = 0;
+    unsigned long long l64 = ok ? len : 0;
+    if (!mc_all_ok(ok) || mc_bcast(&l64, sizeof l64, 0, err)) goto fail_early;
+    if (me != 0 && !(body = malloc(l64 + 1))) ok = 0;
+    if (!mc_all_ok(ok) || mc_bcast(body, l64, 0, err)) goto fail_early;
+    body[l64] = '\0';
+    proto_request req;
+    ok = proto_request_parse(body, l64, &req, err, field) == 0;
+    free(body);
+    body = NULL;
+    if (!mc_all_ok(ok)) goto fail_early;
+
+    /* This rank's slab (loaded whole, cut, the whole freed: see the file comment). */
+    double t_load = clk_now();
+    vol *whole = vol_load(req.volume, NULL, err), *sv = NULL;
+    cam_params cp = req.camera;
+    sl_slab sl;
+    if (whole) {
+        cam_params_set_volume(&cp, whole);
+        double ext[3], sp[3] = {whole->sx, whole->sy, whole->sz};
+        vol_extent(whole, ext);
+        if (sl_slab_of(whole->nz, sp, ext, me, n, &sl, err) == 0)
+            sv = sl_slab_volume(whole, sl.k0, sl.k1, err);
+        vol_free(whole);
+    }
+    t_load = clk_now() - t_load;
+    rc_options po = req.opt;
+    memset(po.background, 0, sizeof po.background);
+    rc_frame f;
+    int have_frame = sv && rc_frame_init_part(&f, sv, &sl.part, &cp, &req.mats, &po, req.width,
+                                              req.height, err) == 0;
+    size_t npix = (size_t)req.width * req.height;
+    bufs b = {0};
+    if (have_frame) {
+        b.rgba = calloc(npix * 4, sizeof(float));
+        b.depth = calloc(npix, sizeof(float));
+        b.value = calloc(npix, sizeof(double));
+        size_t band = ((size_t)req.height / n + 1) * req.width;
+        b.rrgba = calloc(band * 4 * n, sizeof(float));
+        b.rdepth = calloc(band * n, sizeof(float));
+        b.rvalue = calloc(band * n, sizeof(double));
+        b.acc = calloc(band * 4, sizeof(float));
+        if (me == 0) b.img = calloc(npix * 4, sizeof(float));
+        f.depth = b.depth;
+        f.value = b.value;
+    }
+    ok = have_frame && b.rgba && b.depth && b.value && b.rrgba && b.rdepth && b.rvalue && b.acc &&
+         (me != 0 || b.img);
+    if (have_frame && !ok) snprintf(err, sizeof err, "out of memory for a %dx%d frame", req.width,
+                                    req.height);
+    int status = 1;
+    if (mc_all_ok(ok)) {
+        double rs[MAX_REPEAT], cs[MAX_REPEAT], ts[MAX_REPEAT], ws[MAX_REPEAT];
+        for (int k = 0; k < repeat && ok; k++) {
+            double r = 0, w = 0, c = 0, t = clk_now();
+            ok = frame(&f, &req, threads, &b, &r, &w, &c, err) == 0;
+            rs[k] = mc_max(r);
+            ws[k] = mc_max(w);
+            cs[k] = mc_max(c);
+            ts[k] = mc_max(clk_now() - t);
+        }
+        ok = mc_all_ok(ok);
+        if (ok && me == 0) {
+            req_format fmt = req.format;
+            const char *dot = strrchr(out, '.');
+            if (!req.format_given && dot && proto_format_parse(dot + 1, &fmt) != 0) fmt = REQ_FMT_PNG;
+            unsigned char *img = NULL;
+            size_t img_len = 0;
+            ok = enc_encode((enc_format)fmt, b.img, req.width, req.height, req.quality, &img,
+                            &img_len, err) == 0 &&
+                 enc_write_file(out, img, img_len, err) == 0;
+            free(img);
+            qsort(rs, repeat, sizeof *rs, cmp_double);
+            qsort(cs, repeat, sizeof *cs, cmp_double);
+            qsort(ts, repeat, sizeof *ts, cmp_double);
+            qsort(ws, repeat, sizeof *ws, cmp_double);
+            double r = rs[repeat / 2], c = cs[repeat / 2], t = ts[repeat / 2], w = ws[repeat / 2];
+            if (ok)
+                printf("{\"ranks\": %d, \"threads\": %d, \"frames\": %d, \"load_ms\": %.1f, "
+                       "\"frame_ms\": %.2f, \"render_ms\": %.2f, \"wait_ms\": %.2f, "
+                       "\"composite_ms\": %.2f, \"composite_share\": %.3f}\n",
+                       n, threads, repeat, t_load * 1e3, t * 1e3, r * 1e3, w * 1e3, c * 1e3,
+                       t > 0 ? c / t : 0);
+        }
+        status = ok ? 0 : 1;
+        if (!ok) fprintf(stderr, "cohray-mpi: rank %d: %s\n", me, err);
+    } else if (!ok) {
+        fprintf(stderr, "cohray-mpi: rank %d: %s\n", me, err[0] ? err : "another rank failed");
+    }
+    if (have_frame) rc_frame_destroy(&f);
+    free(b.rgba), free(b.depth), free(b.value), free(b.rrgba), free(b.rdepth), free(b.rvalue);
+    free(b.acc), free(b.img);
+    vol_free(sv);
+    mc_finalize();
+    return status;
+fail_early:
+    if (err[0]) fprintf(stderr, "cohray-mpi: rank %d: %s%s%s\n", me, field[0] ? field : "",
+                        field[0] ? ": " : "", err);
+    free(body);
+    mc_finalize();
+    return 1;
+}
