@@ -14,8 +14,9 @@
  * the compositing time after it (exchange, combine, gather) and its share of the frame, each the
  * slowest rank's, medians over --repeat K frames.
  *
- * Not yet: each rank loads the whole volume and keeps only its slab (the loaders read whole
- * files), and rank 0 does not serve HTTP. Errors on any rank stop all ranks together, with exit
+ * --batch FILE: one {"output", "request"} per line as cohray-render's batch, each rank keeping
+ * its slab of the last volume for the next line. Not yet: each rank loads the whole volume and
+ * keeps only its slab (the loaders read whole files), and rank 0 does not serve HTTP. Errors on any rank stop all ranks together, with exit
  * status 1. Memory: everything is freed before exit; MPI is behind server/mpi_comm.h. */
 #include <pthread.h>
 #include <stdatomic.h>
@@ -26,6 +27,7 @@
 #include "../core/load.h"
 #include "../core/sortlast.h"
 #include "../proto/encode.h"
+#include "../proto/reply.h"
 #include "../proto/request.h"
 #include "clock.h"
 #include "mpi_comm.h"
@@ -141,80 +143,69 @@ static int frame(const rc_frame *f, const proto_request *req, int threads, bufs 
     return 0;
 }
 
-static void usage(FILE *f) {
-    fprintf(f, "usage: mpirun -np N cohray-mpi [--threads T] [--repeat K] REQUEST.json -o OUT\n"
-               "Renders the request (cohray-render's JSON; - for stdin) sort-last over the MPI\n"
-               "ranks: rank r renders slab r of the volume along z, the parts are composited\n"
-               "exactly by direct send, rank 0 writes OUT and prints the timing JSON.\n");
+/* The slab a rank keeps, of the volume last asked for (a batch renders one volume many times). */
+typedef struct slab_state {
+    char spec[REQ_MAX_VOLUME];
+    vol *sv;
+    sl_slab sl;
+    cam_space space; /* the whole volume's placement */
+    double load_ms;
+} slab_state;
+
+/* This rank's slab of spec (loaded whole, cut, the whole freed: see the file comment). */
+static int slab_get(slab_state *st, const char *spec, char err[256]) {
+    if (st->sv && !strcmp(st->spec, spec)) {
+        st->load_ms = 0;
+        return 0;
+    }
+    vol_free(st->sv);
+    st->sv = NULL;
+    double t = clk_now();
+    vol *whole = vol_load(spec, NULL, err);
+    if (!whole) return -1;
+    cam_params cp;
+    cam_params_default(&cp);
+    cam_params_set_volume(&cp, whole);
+    st->space = cp.space;
+    double ext[3], sp[3] = {whole->sx, whole->sy, whole->sz};
+    vol_extent(whole, ext);
+    if (sl_slab_of(whole->nz, sp, ext, mc_rank(), mc_size(), &st->sl, err) == 0)
+        st->sv = sl_slab_volume(whole, st->sl.k0, st->sl.k1, err);
+    vol_free(whole);
+    if (!st->sv) return -1;
+    snprintf(st->spec, sizeof st->spec, "%s", spec);
+    st->load_ms = (clk_now() - t) * 1e3;
+    return 0;
 }
 
-int main(int argc, char **argv) {
-    char err[256] = "", field[64] = "";
-    if (mc_init(&argc, &argv, err)) {
-        fprintf(stderr, "cohray-mpi: %s\n", err);
-        return 1;
-    }
-    int me = mc_rank(), n = mc_size(), threads = 1, repeat = 1;
-    const char *in = NULL, *out = NULL;
-    int ok = 1;
-    for (int i = 1; i < argc && ok; i++) {
-        if (!strcmp(argv[i], "-o") && i + 1 < argc) out = argv[++i];
-        else if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
-            if (me == 0) usage(stdout);
-            mc_finalize();
-            return 0;
-        } else if (!in) in = argv[i];
-        else ok = 0;
-    }
-    if (!ok || !in || !out || threads < 1 || threads > 64 || repeat < 1 || repeat > MAX_REPEAT ||
-        n > 256) {
-        if (me == 0) usage(stderr);
-        mc_finalize();
-        return 2;
-    }
-    /* The request: read on rank 0, its length then its bytes to every rank. */
-    size_t len = 0;
-    char *body = NULL;
-    if (me == 0 && !(body = read_file(in, &len, err))) ok = 0;
-    unsigned long long l64 = ok ? len : 0;
-    if (!mc_all_ok(ok) || mc_bcast(&l64, sizeof l64, 0, err)) goto fail_early;
-    if (me != 0 && !(body = malloc(l64 + 1))) ok = 0;
-    if (!mc_all_ok(ok) || mc_bcast(body, l64, 0, err)) goto fail_early;
-    body[l64] = '\0';
-    proto_request req;
-    ok = proto_request_parse(body, l64, &req, err, field) == 0;
-    free(body);
-    body = NULL;
-    if (!mc_all_ok(ok)) goto fail_early;
+static void bufs_free(bufs *b) {
+    free(b->rgba), free(b->depth), free(b->value), free(b->rrgba), free(b->rdepth);
+    free(b->rvalue), free(b->acc), free(b->img);
+    memset(b, 0, sizeof *b);
+}
 
-    /* This rank's slab (loaded whole, cut, the whole freed: see the file comment). */
-    double t_load = clk_now();
-    vol *whole = vol_load(req.volume, NULL, err), *sv = NULL;
-    cam_params cp = req.camera;
-    sl_slab sl;
-    if (whole) {
-        cam_params_set_volume(&cp, whole);
-        double ext[3], sp[3] = {whole->sx, whole->sy, whole->sz};
-        vol_extent(whole, ext);
-        if (sl_slab_of(whole->nz, sp, ext, me, n, &sl, err) == 0)
-            sv = sl_slab_volume(whole, sl.k0, sl.k1, err);
-        vol_free(whole);
-    }
-    t_load = clk_now() - t_load;
-    rc_options po = req.opt;
+/* One request on every rank: slab, frame, `repeat` frames, then rank 0 writes `out` and prints
+ * the timing JSON line. Returns 0 when every rank succeeded; err is this rank's message. */
+static int run_request(slab_state *st, const proto_request *req, const char *out, int threads,
+                       int repeat, char err[256]) {
+    int me = mc_rank(), n = mc_size();
+    err[0] = '\0';
+    int ok = slab_get(st, req->volume, err) == 0;
+    if (!mc_all_ok(ok)) return -1;
+    rc_options po = req->opt;
     memset(po.background, 0, sizeof po.background);
+    cam_params cp = req->camera;
+    cp.space = st->space;
     rc_frame f;
-    int have_frame = sv && rc_frame_init_part(&f, sv, &sl.part, &cp, &req.mats, &po, req.width,
-                                              req.height, err) == 0;
-    size_t npix = (size_t)req.width * req.height;
+    int have_frame = rc_frame_init_part(&f, st->sv, &st->sl.part, &cp, &req->mats, &po,
+                                        req->width, req->height, err) == 0;
+    size_t npix = (size_t)req->width * req->height;
+    size_t band = ((size_t)req->height / n + 1) * req->width;
     bufs b = {0};
     if (have_frame) {
         b.rgba = calloc(npix * 4, sizeof(float));
         b.depth = calloc(npix, sizeof(float));
         b.value = calloc(npix, sizeof(double));
-        size_t band = ((size_t)req.height / n + 1) * req.width;
         b.rrgba = calloc(band * 4 * n, sizeof(float));
         b.rdepth = calloc(band * n, sizeof(float));
         b.rvalue = calloc(band * n, sizeof(double));
@@ -225,57 +216,168 @@ int main(int argc, char **argv) {
     }
     ok = have_frame && b.rgba && b.depth && b.value && b.rrgba && b.rdepth && b.rvalue && b.acc &&
          (me != 0 || b.img);
-    if (have_frame && !ok) snprintf(err, sizeof err, "out of memory for a %dx%d frame", req.width,
-                                    req.height);
-    int status = 1;
+    if (have_frame && !ok)
+        snprintf(err, 256, "out of memory for a %dx%d frame", req->width, req->height);
+    double rs[MAX_REPEAT], cs[MAX_REPEAT], ts[MAX_REPEAT], ws[MAX_REPEAT];
     if (mc_all_ok(ok)) {
-        double rs[MAX_REPEAT], cs[MAX_REPEAT], ts[MAX_REPEAT], ws[MAX_REPEAT];
         for (int k = 0; k < repeat && ok; k++) {
             double r = 0, w = 0, c = 0, t = clk_now();
-            ok = frame(&f, &req, threads, &b, &r, &w, &c, err) == 0;
+            ok = frame(&f, req, threads, &b, &r, &w, &c, err) == 0;
             rs[k] = mc_max(r);
             ws[k] = mc_max(w);
             cs[k] = mc_max(c);
             ts[k] = mc_max(clk_now() - t);
         }
-        ok = mc_all_ok(ok);
         if (ok && me == 0) {
-            req_format fmt = req.format;
+            req_format fmt = req->format;
             const char *dot = strrchr(out, '.');
-            if (!req.format_given && dot && proto_format_parse(dot + 1, &fmt) != 0) fmt = REQ_FMT_PNG;
+            if (!req->format_given && (!dot || proto_format_parse(dot + 1, &fmt) != 0))
+                fmt = REQ_FMT_PNG;
             unsigned char *img = NULL;
             size_t img_len = 0;
-            ok = enc_encode((enc_format)fmt, b.img, req.width, req.height, req.quality, &img,
+            ok = enc_encode((enc_format)fmt, b.img, req->width, req->height, req->quality, &img,
                             &img_len, err) == 0 &&
                  enc_write_file(out, img, img_len, err) == 0;
             free(img);
-            qsort(rs, repeat, sizeof *rs, cmp_double);
-            qsort(cs, repeat, sizeof *cs, cmp_double);
-            qsort(ts, repeat, sizeof *ts, cmp_double);
-            qsort(ws, repeat, sizeof *ws, cmp_double);
-            double r = rs[repeat / 2], c = cs[repeat / 2], t = ts[repeat / 2], w = ws[repeat / 2];
-            if (ok)
-                printf("{\"ranks\": %d, \"threads\": %d, \"frames\": %d, \"load_ms\": %.1f, "
-                       "\"frame_ms\": %.2f, \"render_ms\": %.2f, \"wait_ms\": %.2f, "
-                       "\"composite_ms\": %.2f, \"composite_share\": %.3f}\n",
-                       n, threads, repeat, t_load * 1e3, t * 1e3, r * 1e3, w * 1e3, c * 1e3,
-                       t > 0 ? c / t : 0);
         }
-        status = ok ? 0 : 1;
-        if (!ok) fprintf(stderr, "cohray-mpi: rank %d: %s\n", me, err);
-    } else if (!ok) {
-        fprintf(stderr, "cohray-mpi: rank %d: %s\n", me, err[0] ? err : "another rank failed");
+    }
+    ok = mc_all_ok(ok);
+    if (ok && me == 0) {
+        qsort(rs, repeat, sizeof *rs, cmp_double);
+        qsort(ws, repeat, sizeof *ws, cmp_double);
+        qsort(cs, repeat, sizeof *cs, cmp_double);
+        qsort(ts, repeat, sizeof *ts, cmp_double);
+        double r = rs[repeat / 2], w = ws[repeat / 2], c = cs[repeat / 2], t = ts[repeat / 2];
+        printf("{\"output\": \"%s\", \"ranks\": %d, \"threads\": %d, \"frames\": %d, "
+               "\"load_ms\": %.1f, \"frame_ms\": %.2f, \"render_ms\": %.2f, \"wait_ms\": %.2f, "
+               "\"composite_ms\": %.2f, \"composite_share\": %.3f}\n",
+               out, n, threads, repeat, st->load_ms, t * 1e3, r * 1e3, w * 1e3, c * 1e3,
+               t > 0 ? c / t : 0);
+        fflush(stdout);
     }
     if (have_frame) rc_frame_destroy(&f);
-    free(b.rgba), free(b.depth), free(b.value), free(b.rrgba), free(b.rdepth), free(b.rvalue);
-    free(b.acc), free(b.img);
-    vol_free(sv);
+    bufs_free(&b);
+    return ok ? 0 : -1;
+}
+
+/* Rank 0's text (a request, or a batch line) to every rank: its length, then its bytes.
+ * *text is malloc'd on every rank; a length of ~0 from rank 0 means "no more". */
+static int share_text(char **text, size_t *len, char err[256]) {
+    unsigned long long l = mc_rank() == 0 ? (unsigned long long)*len : 0;
+    if (mc_bcast(&l, sizeof l, 0, err)) return -1;
+    if (l == ~0ull) return 1;
+    int ok = 1;
+    if (mc_rank() != 0) ok = (*text = malloc(l + 1)) != NULL;
+    if (!mc_all_ok(ok)) return snprintf(err, 256, "out of memory"), -1;
+    if (mc_bcast(*text, l, 0, err)) return -1;
+    (*text)[l] = '\0';
+    *len = l;
+    return 0;
+}
+
+static void usage(FILE *f) {
+    fprintf(f, "usage: mpirun -np N cohray-mpi [--threads T] [--repeat K] REQUEST.json -o OUT\n"
+               "       mpirun -np N cohray-mpi [--threads T] --batch FILE\n"
+               "Renders requests (cohray-render's JSON; - for stdin; a batch: one\n"
+               "{\"output\": FILE, \"request\": {...}} per line) sort-last over the MPI ranks:\n"
+               "rank r renders slab r of the volume along z, the parts are composited exactly by\n"
+               "direct send, rank 0 writes each image and prints one timing JSON line for it.\n");
+}
+
+int main(int argc, char **argv) {
+    char err[256] = "", field[64] = "";
+    if (mc_init(&argc, &argv, err)) {
+        fprintf(stderr, "cohray-mpi: %s\n", err);
+        return 1;
+    }
+    int me = mc_rank(), threads = 1, repeat = 1;
+    const char *in = NULL, *out = NULL, *batch = NULL;
+    int ok = 1;
+    for (int i = 1; i < argc && ok; i++) {
+        if (!strcmp(argv[i], "-o") && i + 1 < argc) out = argv[++i];
+        else if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--batch") && i + 1 < argc) batch = argv[++i];
+        else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
+            if (me == 0) usage(stdout);
+            mc_finalize();
+            return 0;
+        } else if (!in) in = argv[i];
+        else ok = 0;
+    }
+    if (!ok || !(batch ? !in && !out : in && out) || threads < 1 || threads > 64 || repeat < 1 ||
+        repeat > MAX_REPEAT || mc_size() > 256) {
+        if (me == 0) usage(stderr);
+        mc_finalize();
+        return 2;
+    }
+    slab_state st = {.spec = ""};
+    int status = 0;
+    if (!batch) {
+        size_t len = 0;
+        char *body = NULL;
+        ok = me != 0 || (body = read_file(in, &len, err)) != NULL;
+        proto_request req;
+        if (mc_all_ok(ok) && share_text(&body, &len, err) == 0) {
+            ok = proto_request_parse(body, len, &req, err, field) == 0;
+            if (mc_all_ok(ok))
+                status = run_request(&st, &req, out, threads, repeat, err) ? 1 : 0;
+            else
+                status = 1;
+        } else {
+            status = 1;
+        }
+        if (status && err[0])
+            fprintf(stderr, "cohray-mpi: rank %d: %s%s%s\n", me, field, field[0] ? ": " : "", err);
+        free(body);
+    } else {
+        /* Rank 0 reads the lines; a bad line is reported and skipped by all ranks alike. */
+        FILE *f = me == 0 ? (strcmp(batch, "-") ? fopen(batch, "r") : stdin) : NULL;
+        ok = me != 0 || f;
+        if (!mc_all_ok(ok)) {
+            if (me == 0) fprintf(stderr, "cohray-mpi: %s: cannot open\n", batch);
+            status = 1;
+        }
+        char *line = NULL;
+        size_t cap = 0;
+        long lineno = 0;
+        while (!status) {
+            size_t len = ~(size_t)0;
+            char *text = NULL;
+            if (me == 0) {
+                ssize_t got;
+                do {
+                    got = getline(&line, &cap, f);
+                    lineno++;
+                } while (got > 0 && strspn(line, " \t\r\n") == (size_t)got);
+                if (got > 0) text = line, len = (size_t)got;
+            }
+            int r = share_text(&text, &len, err);
+            if (r) {
+                status = r < 0;
+                break;
+            }
+            char output[PROTO_PATH_MAX];
+            proto_request req;
+            int good = proto_batch_line_parse(text, len, output, &req, err, field) == 0 && output[0];
+            if (good) good = run_request(&st, &req, output, threads, repeat, err) == 0;
+            else if (!err[0]) snprintf(err, sizeof err, "output is required"), snprintf(field, sizeof field, "output");
+            if (!good && !field[0] && (!strncmp(err, "mode:", 5) || !strncmp(err, "algorithm:", 10)))
+                snprintf(field, sizeof field, "request.%.*s", (int)strcspn(err, ":"), err);
+            if (!good && me == 0) {
+                /* A failed line fails the run; the others still render. */
+                char *j = proto_error_json(err, field);
+                printf("{\"line\": %ld, \"result\": %s}\n", lineno, j ? j : "null");
+                free(j);
+            }
+            if (!good) ok = 0;
+            if (me != 0) free(text);
+        }
+        free(line);
+        if (f && f != stdin) fclose(f);
+        if (!ok) status = 1;
+    }
+    vol_free(st.sv);
     mc_finalize();
     return status;
-fail_early:
-    if (err[0]) fprintf(stderr, "cohray-mpi: rank %d: %s%s%s\n", me, field[0] ? field : "",
-                        field[0] ? ": " : "", err);
-    free(body);
-    mc_finalize();
-    return 1;
 }

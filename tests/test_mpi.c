@@ -6,7 +6,7 @@
  * Tolerance 1/255 per channel (the issue's bound; an 8-bit image then differs by at most one
  * step): the parts stop at min_transmittance each (1/512, never less exact than the whole ray),
  * and float rounding of the parts' pixels adds ~1e-6. test_sortlast.c checks the combination
- * itself to 2e-5. The worst difference of each case is printed. As root (CI) mpirun needs
+ * itself to 2e-5. A batch (--batch) gives the single runs' bytes and reports a bad line. The worst difference of each case is printed. As root (CI) mpirun needs
  * --allow-run-as-root; it is given when the uid is 0. */
 #include <errno.h>
 #include <math.h>
@@ -109,6 +109,40 @@ int main(void) {
             free(m);
         }
         free(whole);
+    }
+    /* A batch (rank 0 reads the lines): scenes 0 and 5 again, one bad line between them, on 2
+     * ranks; the images must be the single runs' bytes (the same ranks render the same way). */
+    {
+        char path[300], cmd[1400];
+        snprintf(path, sizeof path, "%s/batch.jsonl", dir);
+        FILE *f = fopen(path, "w");
+        if (f) {
+            fprintf(f, "{\"output\": \"%s/b0.raw\", \"request\": {%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}}\n", dir, sc[0], W, H);
+            fprintf(f, "{\"output\": \"%s/bx.raw\", \"request\": {%s, \"mode\": \"average\", \"width\": %d, \"height\": %d}}\n", dir, sc[0], W, H);
+            fprintf(f, "{\"output\": \"%s/b5.raw\", \"request\": {%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}}\n", dir, sc[5], W, H);
+            fclose(f);
+        }
+        snprintf(cmd, sizeof cmd,
+                 "timeout 120 mpirun %s--oversubscribe --mca mpi_yield_when_idle 1 -np 2 "
+                 "%s/cohray-mpi --batch %s >%s/batch.out 2>%s/batch.log",
+                 root, g_bin, path, dir, dir);
+        int rc = system(cmd);
+        CHECK(rc != 0, "a batch with a bad line exited 0");
+        for (int k = 0; k < 2; k++) {
+            char a[300], b[300];
+            snprintf(a, sizeof a, "%s/b%d.raw", dir, k ? 5 : 0);
+            snprintf(b, sizeof b, "%s/mpi%d_2.raw", dir, k ? 5 : 0);
+            float *x = read_raw(a, (size_t)W * H * 4), *y = read_raw(b, (size_t)W * H * 4);
+            CHECK(x && y && memcmp(x, y, (size_t)W * H * 4 * sizeof(float)) == 0,
+                  "batch line %d: not the single run's image", k ? 3 : 1);
+            free(x), free(y);
+        }
+        char out[300], text[4096] = "";
+        snprintf(out, sizeof out, "%s/batch.out", dir);
+        f = fopen(out, "r");
+        if (f) text[fread(text, 1, sizeof text - 1, f)] = '\0', fclose(f);
+        CHECK(strstr(text, "\"line\": 2") && strstr(text, "\"field\":\"request.mode\""),
+              "batch: the bad line is not reported naming request.mode: %s", text);
     }
     char rm[400];
     snprintf(rm, sizeof rm, "rm -rf %s", dir);
