@@ -40,7 +40,7 @@ MODULE      := $(BIN)/cohray-image.so
 MODULE_OBJ  := $(BUILD)/module/proto/encode_oiio.o
 MODULE_LIBS := -lOpenImageIO -lOpenImageIO_Util
 
-.PHONY: all deps data test asan tsan bench bench-cluster bench-peer soak run cluster format lint clean
+.PHONY: all deps data test asan tsan bench bench-cluster bench-mpi bench-peer soak run cluster format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
 all: $(PROGS) $(MODULE) $(TEST_BIN) $(BENCH_BIN)
@@ -147,6 +147,11 @@ bench: all data
 # with it too).
 bench-cluster: $(PROGS) | deps
 	@sh bench/cluster.sh $(BIN)
+
+# cohray-mpi's time per frame against the rank count, and the compositing's share
+# (bench/mpi.sh; make bench runs it too).
+bench-mpi: $(PROGS) data
+	@sh bench/mpi.sh $(BIN)
 
 # cohray-server under a minute of mixed load (wrk), a disconnect storm and valgrind memcheck over
 # a short mixed run (bench/soak.sh; installs wrk and valgrind). A benchmark: make test does not
