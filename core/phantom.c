@@ -84,13 +84,13 @@ static double ball_occupancy(const ph_ball *b, double d2) {
 
 /* The cube first, then each sphere over what is there (a "paint over" with the occupancy as
  * coverage), so a sphere's interior holds its own value exactly. */
-static void fill_spheres(vol *v, int n, const ph_sphere sph[2]) {
+static void fill_spheres(vol *v, int n, int k0, const ph_sphere sph[2]) {
     const double inv = 1.0 / (n - 1), scale = (n - 1) / PH_RAMP;
     const double half = 0.5 * (PH_CUBE_HI - PH_CUBE_LO), mid = 0.5 * (PH_CUBE_HI + PH_CUBE_LO);
     const ph_ball b0 = ball_of(sph[0].r, n), b1 = ball_of(sph[1].r, n);
     uint8_t *out = v->data;
     size_t idx = 0;
-    for (int k = 0; k < n; k++) {
+    for (int k = k0; k < k0 + v->nz; k++) {
         double z = k * inv, qz = fabs(z - mid) - half;
         double dz0 = z - sph[0].c[2], dz1 = z - sph[1].c[2];
         for (int j = 0; j < n; j++) {
@@ -112,7 +112,7 @@ static void fill_spheres(vol *v, int n, const ph_sphere sph[2]) {
 /* rho(x,y,z) = (1 - sin(pi z / 2) + alpha (1 + cos(2 pi fM cos(pi r / 2)))) / (2 (1 + alpha)),
  * r = sqrt(x^2 + y^2), over [-1,1]^3. The z term and the radial term are separable, so each is
  * computed once per slice / per column instead of per sample. */
-static int fill_ml(vol *v, int n, char err[256]) {
+static int fill_ml(vol *v, int n, int k0, char err[256]) {
     const double inv = 1.0 / (n - 1), norm = 1.0 / (2.0 * (1.0 + ML_ALPHA));
     double *radial = malloc((size_t)n * (size_t)n * sizeof *radial);
     if (!radial) {
@@ -129,9 +129,9 @@ static int fill_ml(vol *v, int n, char err[256]) {
     }
     float *out = v->data;
     size_t plane = (size_t)n * (size_t)n;
-    for (int k = 0; k < n; k++) {
+    for (int k = k0; k < k0 + v->nz; k++) {
         double z = 2.0 * k * inv - 1.0, zt = 1.0 - sin(M_PI * z / 2.0);
-        float *o = out + (size_t)k * plane;
+        float *o = out + (size_t)(k - k0) * plane;
         for (size_t p = 0; p < plane; p++) o[p] = (float)((zt + radial[p]) * norm);
     }
     free(radial);
@@ -139,6 +139,10 @@ static int fill_ml(vol *v, int n, char err[256]) {
 }
 
 vol *ph_new(ph_kind kind, int n, char err[256]) {
+    return ph_new_slab(kind, n, 0, n - 1, err);
+}
+
+vol *ph_new_slab(ph_kind kind, int n, int k0, int k1, char err[256]) {
     if (n < PH_MIN_N || n > PH_MAX_N) {
         snprintf(err, 256, "phantom size %d: need %d..%d samples per axis", n, PH_MIN_N, PH_MAX_N);
         return NULL;
@@ -147,15 +151,19 @@ vol *ph_new(ph_kind kind, int n, char err[256]) {
         snprintf(err, 256, "unknown phantom kind %d", (int)kind);
         return NULL;
     }
-    vol *v = vol_new(n, n, n, kind == PH_ML ? VOL_F32 : VOL_U8, 1.0, 1.0, 1.0, err);
+    if (k0 < 0 || k1 > n - 1 || k1 - k0 < 1) {
+        snprintf(err, 256, "phantom slab [%d, %d]: need 0 <= k0 < k1 <= %d", k0, k1, n - 1);
+        return NULL;
+    }
+    vol *v = vol_new(n, n, k1 - k0 + 1, kind == PH_ML ? VOL_F32 : VOL_U8, 1.0, 1.0, 1.0, err);
     if (!v) return NULL;
     if (kind == PH_ML) {
-        if (fill_ml(v, n, err) != 0) {
+        if (fill_ml(v, n, k0, err) != 0) {
             vol_free(v);
             return NULL;
         }
     } else {
-        fill_spheres(v, n, kind == PH_TANGENT ? tangent_spheres : nested_spheres);
+        fill_spheres(v, n, k0, kind == PH_TANGENT ? tangent_spheres : nested_spheres);
     }
     if (vol_finish(v, err) != 0) {
         vol_free(v);

@@ -23,6 +23,10 @@
 typedef enum { PH_TANGENT = 0, PH_NESTED, PH_ML } ph_kind;
 
 vol *ph_new(ph_kind kind, int n, char err[256]);
+/* Only the slices k0..k1 (0 <= k0 < k1 <= n-1) of the same n^3 phantom, as an n x n x
+ * (k1-k0+1) volume whose samples are exactly those slices of ph_new's (a slab for sort-last
+ * rendering, core/sortlast.h, generated without the rest). */
+vol *ph_new_slab(ph_kind kind, int n, int k0, int k1, char err[256]);
 
 /* Parses "phantom:NAME[:N]" (NAME tangent, nested, ml; N default 128, 2..1024).
  * Returns 1 if s names a phantom (and fills kind, n), 0 if s is not a phantom spec, -1 (err

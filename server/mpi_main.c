@@ -15,8 +15,9 @@
  * slowest rank's, medians over --repeat K frames.
  *
  * --batch FILE: one {"output", "request"} per line as cohray-render's batch, each rank keeping
- * its slab of the last volume for the next line. Not yet: each rank loads the whole volume and
- * keeps only its slab (the loaders read whole files), and rank 0 does not serve HTTP. Errors on any rank stop all ranks together, with exit
+ * its slab of the last volume for the next line. A phantom's slab is generated alone
+ * (ph_new_slab). Not yet: a file is loaded whole on each rank, cut to its slab and the whole
+ * freed (the loaders read whole files), and rank 0 does not serve HTTP. Errors on any rank stop all ranks together, with exit
  * status 1. Memory: everything is freed before exit; MPI is behind server/mpi_comm.h. */
 #include <pthread.h>
 #include <stdatomic.h>
@@ -25,6 +26,7 @@
 #include <string.h>
 
 #include "../core/load.h"
+#include "../core/phantom.h"
 #include "../core/sortlast.h"
 #include "../proto/encode.h"
 #include "../proto/reply.h"
@@ -152,7 +154,8 @@ typedef struct slab_state {
     double load_ms;
 } slab_state;
 
-/* This rank's slab of spec (loaded whole, cut, the whole freed: see the file comment). */
+/* This rank's slab of spec: a phantom's slices are generated alone; a file is loaded whole, cut,
+ * and the whole freed (see the file comment). */
 static int slab_get(slab_state *st, const char *spec, char err[256]) {
     if (st->sv && !strcmp(st->spec, spec)) {
         st->load_ms = 0;
@@ -161,18 +164,28 @@ static int slab_get(slab_state *st, const char *spec, char err[256]) {
     vol_free(st->sv);
     st->sv = NULL;
     double t = clk_now();
-    vol *whole = vol_load(spec, NULL, err);
-    if (!whole) return -1;
+    ph_kind kind;
+    int pn = 0, ph = ph_parse(spec, &kind, &pn, err);
+    if (ph < 0) return -1;
     cam_params cp;
     cam_params_default(&cp);
-    cam_params_set_volume(&cp, whole);
-    st->space = cp.space;
-    double ext[3], sp[3] = {whole->sx, whole->sy, whole->sz};
-    vol_extent(whole, ext);
-    if (sl_slab_of(whole->nz, sp, ext, mc_rank(), mc_size(), &st->sl, err) == 0)
-        st->sv = sl_slab_volume(whole, st->sl.k0, st->sl.k1, err);
-    vol_free(whole);
+    if (ph == 1) {
+        /* Spacing 1, no placement (phantom.h): the camera space stays zero. */
+        double ext[3] = {pn - 1, pn - 1, pn - 1}, sp[3] = {1, 1, 1};
+        if (sl_slab_of(pn, sp, ext, mc_rank(), mc_size(), &st->sl, err) == 0)
+            st->sv = ph_new_slab(kind, pn, st->sl.k0, st->sl.k1, err);
+    } else {
+        vol *whole = vol_load(spec, NULL, err);
+        if (!whole) return -1;
+        cam_params_set_volume(&cp, whole);
+        double ext[3], sp[3] = {whole->sx, whole->sy, whole->sz};
+        vol_extent(whole, ext);
+        if (sl_slab_of(whole->nz, sp, ext, mc_rank(), mc_size(), &st->sl, err) == 0)
+            st->sv = sl_slab_volume(whole, st->sl.k0, st->sl.k1, err);
+        vol_free(whole);
+    }
     if (!st->sv) return -1;
+    st->space = cp.space;
     snprintf(st->spec, sizeof st->spec, "%s", spec);
     st->load_ms = (clk_now() - t) * 1e3;
     return 0;

@@ -320,6 +320,15 @@ static void test_slabs(void) {
     CHECK(sv && rc_frame_init_part(&f, sv, &sl.part, &cp, &ms, &o, 8, 8, err) == -1 &&
               strstr(err, "mode"),
           "an average part accepted");
+    /* A phantom's slab generated alone holds exactly the slices of the whole. */
+    for (int kind = 0; kind < 3; kind++) {
+        vol *w = ph_new((ph_kind)kind, 21, err), *a = ph_new_slab((ph_kind)kind, 21, 6, 13, err);
+        vol *b = w ? sl_slab_volume(w, 6, 13, err) : NULL;
+        CHECK(a && b && a->nz == 8 && a->bytes == b->bytes && !memcmp(a->data, b->data, a->bytes),
+              "phantom %d: ph_new_slab differs from the whole's slices", kind);
+        vol_free(w), vol_free(a), vol_free(b);
+    }
+    CHECK(ph_new_slab(PH_ML, 21, 5, 5, err) == NULL, "a slab of one slice accepted");
     vol_free(sv);
     vol_free(v);
 }
