@@ -46,7 +46,11 @@ int main(void) {
         CHECK(0, "mkdtemp: %s", strerror(errno));
         return CHECK_DONE();
     }
+    /* As root (CI) mpirun refuses to start without --allow-run-as-root. Under make asan,
+     * OpenMPI's own allocations kept until exit would fail every rank in LeakSanitizer: the
+     * ranks run without leak checks there (test_sortlast.c covers the core's memory). */
     const char *root = getuid() == 0 ? "--allow-run-as-root " : "";
+    if (getenv("COHRAY_SANITIZED")) setenv("ASAN_OPTIONS", "detect_leaks=0", 1);
     static const char mats[] = "\"materials\": [{\"range\": [0.2, 0.6], \"color\": [1, 0.5, 0.2], "
                                "\"opacity\": 0.15}, {\"range\": [0.6, 1], \"color\": [0.3, 0.6, "
                                "1], \"opacity\": 0.5}]";
