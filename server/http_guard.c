@@ -148,7 +148,7 @@ cr_code http_guard(req_ctx *c, char msg[256], char field[64]) {
                  c->rt == R_VOLUME || c->rt == R_VOLUME_LOAD || c->rt == R_VOLUME_HIST ||
                          c->rt == R_VOLUME_RENDER
                      ? "volume"
-                                                                                       : "path");
+                     : "path");
         snprintf(msg, 256,
                  "the path contains a NUL byte or another control character (%%00..%%1F, %%7F)");
         return CR_EINVAL;

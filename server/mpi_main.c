@@ -17,8 +17,9 @@
  * --batch FILE: one {"output", "request"} per line as cohray-render's batch, each rank keeping
  * its slab of the last volume for the next line. A phantom's slab is generated alone
  * (ph_new_slab). Not yet: a file is loaded whole on each rank, cut to its slab and the whole
- * freed (the loaders read whole files), and rank 0 does not serve HTTP. Errors on any rank stop all ranks together, with exit
- * status 1. Memory: everything is freed before exit; MPI is behind server/mpi_comm.h. */
+ * freed (the loaders read whole files), and rank 0 does not serve HTTP. Errors on any rank stop all
+ * ranks together, with exit status 1. Memory: everything is freed before exit; MPI is behind
+ * server/mpi_comm.h. */
 #include <pthread.h>
 #include <stdatomic.h>
 #include <stdio.h>
@@ -210,8 +211,8 @@ static int run_request(slab_state *st, const proto_request *req, const char *out
     cam_params cp = req->camera;
     cp.space = st->space;
     rc_frame f;
-    int have_frame = rc_frame_init_part(&f, st->sv, &st->sl.part, &cp, &req->mats, &po,
-                                        req->width, req->height, err) == 0;
+    int have_frame = rc_frame_init_part(&f, st->sv, &st->sl.part, &cp, &req->mats, &po, req->width,
+                                        req->height, err) == 0;
     size_t npix = (size_t)req->width * req->height;
     size_t band = ((size_t)req->height / n + 1) * req->width;
     bufs b = {0};
@@ -307,16 +308,22 @@ int main(int argc, char **argv) {
     const char *in = NULL, *out = NULL, *batch = NULL;
     int ok = 1;
     for (int i = 1; i < argc && ok; i++) {
-        if (!strcmp(argv[i], "-o") && i + 1 < argc) out = argv[++i];
-        else if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--repeat") && i + 1 < argc) repeat = atoi(argv[++i]);
-        else if (!strcmp(argv[i], "--batch") && i + 1 < argc) batch = argv[++i];
+        if (!strcmp(argv[i], "-o") && i + 1 < argc)
+            out = argv[++i];
+        else if (!strcmp(argv[i], "--threads") && i + 1 < argc)
+            threads = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--repeat") && i + 1 < argc)
+            repeat = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--batch") && i + 1 < argc)
+            batch = argv[++i];
         else if (!strcmp(argv[i], "-h") || !strcmp(argv[i], "--help")) {
             if (me == 0) usage(stdout);
             mc_finalize();
             return 0;
-        } else if (!in) in = argv[i];
-        else ok = 0;
+        } else if (!in)
+            in = argv[i];
+        else
+            ok = 0;
     }
     if (!ok || !(batch ? !in && !out : in && out) || threads < 1 || threads > 64 || repeat < 1 ||
         repeat > MAX_REPEAT || mc_size() > 256) {
@@ -372,10 +379,15 @@ int main(int argc, char **argv) {
             }
             char output[PROTO_PATH_MAX];
             proto_request req;
-            int good = proto_batch_line_parse(text, len, output, &req, err, field) == 0 && output[0];
-            if (good) good = run_request(&st, &req, output, threads, repeat, err) == 0;
-            else if (!err[0]) snprintf(err, sizeof err, "output is required"), snprintf(field, sizeof field, "output");
-            if (!good && !field[0] && (!strncmp(err, "mode:", 5) || !strncmp(err, "algorithm:", 10)))
+            int good =
+                proto_batch_line_parse(text, len, output, &req, err, field) == 0 && output[0];
+            if (good)
+                good = run_request(&st, &req, output, threads, repeat, err) == 0;
+            else if (!err[0])
+                snprintf(err, sizeof err, "output is required"),
+                    snprintf(field, sizeof field, "output");
+            if (!good && !field[0] &&
+                (!strncmp(err, "mode:", 5) || !strncmp(err, "algorithm:", 10)))
                 snprintf(field, sizeof field, "request.%.*s", (int)strcspn(err, ":"), err);
             if (!good && me == 0) {
                 /* A failed line fails the run; the others still render. */

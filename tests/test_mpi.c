@@ -6,7 +6,8 @@
  * Tolerance 1/255 per channel (the issue's bound; an 8-bit image then differs by at most one
  * step): the parts stop at min_transmittance each (1/512, never less exact than the whole ray),
  * and float rounding of the parts' pixels adds ~1e-6. test_sortlast.c checks the combination
- * itself to 2e-5. A batch (--batch) gives the single runs' bytes and reports a bad line. The worst difference of each case is printed. As root (CI) mpirun needs
+ * itself to 2e-5. A batch (--batch) gives the single runs' bytes and reports a bad line. The worst
+ * difference of each case is printed. As root (CI) mpirun needs
  * --allow-run-as-root; it is given when the uid is 0. */
 #include <errno.h>
 #include <math.h>
@@ -60,20 +61,41 @@ int main(void) {
     const char *names[8] = {"composite ortho",  "composite persp", "shaded tf persp",
                             "mip ortho",        "minip persp",     "isosurface ortho",
                             "isosurface persp", "composite side"};
-    snprintf(sc[0], 1024, "\"volume\": \"phantom:ml:40\", \"camera\": {\"azimuth\": 30, \"elevation\": 25}, %s", mats);
-    snprintf(sc[1], 1024, "\"volume\": \"phantom:ml:40\", \"camera\": {\"projection\": \"perspective\", \"azimuth\": 80, \"elevation\": -10, \"zoom\": 1.3}, %s", mats);
-    snprintf(sc[2], 1024, "\"volume\": \"phantom:tangent:40\", \"camera\": {\"projection\": \"perspective\", \"azimuth\": 200, \"elevation\": 40}, \"shading\": true, %s", tf);
-    snprintf(sc[3], 1024, "\"volume\": \"phantom:ml:40\", \"mode\": \"mip\", \"camera\": {\"azimuth\": 10, \"elevation\": 60}, %s", tf);
-    snprintf(sc[4], 1024, "\"volume\": \"phantom:nested:40\", \"mode\": \"minip\", \"camera\": {\"projection\": \"perspective\", \"azimuth\": -40}, %s", tf);
-    snprintf(sc[5], 1024, "\"volume\": \"phantom:ml:40\", \"mode\": \"isosurface\", \"iso\": 0.5, \"shading\": true, \"camera\": {\"azimuth\": 45, \"elevation\": 30}");
-    snprintf(sc[6], 1024, "\"volume\": \"phantom:tangent:40\", \"mode\": \"isosurface\", \"iso\": 0.4, \"shading\": true, \"camera\": {\"projection\": \"perspective\", \"azimuth\": 90, \"elevation\": 5}, %s", mats);
+    snprintf(sc[0], 1024,
+             "\"volume\": \"phantom:ml:40\", \"camera\": {\"azimuth\": 30, \"elevation\": 25}, %s",
+             mats);
+    snprintf(sc[1], 1024,
+             "\"volume\": \"phantom:ml:40\", \"camera\": {\"projection\": \"perspective\", "
+             "\"azimuth\": 80, \"elevation\": -10, \"zoom\": 1.3}, %s",
+             mats);
+    snprintf(sc[2], 1024,
+             "\"volume\": \"phantom:tangent:40\", \"camera\": {\"projection\": \"perspective\", "
+             "\"azimuth\": 200, \"elevation\": 40}, \"shading\": true, %s",
+             tf);
+    snprintf(sc[3], 1024,
+             "\"volume\": \"phantom:ml:40\", \"mode\": \"mip\", \"camera\": {\"azimuth\": 10, "
+             "\"elevation\": 60}, %s",
+             tf);
+    snprintf(sc[4], 1024,
+             "\"volume\": \"phantom:nested:40\", \"mode\": \"minip\", \"camera\": {\"projection\": "
+             "\"perspective\", \"azimuth\": -40}, %s",
+             tf);
+    snprintf(sc[5], 1024,
+             "\"volume\": \"phantom:ml:40\", \"mode\": \"isosurface\", \"iso\": 0.5, \"shading\": "
+             "true, \"camera\": {\"azimuth\": 45, \"elevation\": 30}");
+    snprintf(sc[6], 1024,
+             "\"volume\": \"phantom:tangent:40\", \"mode\": \"isosurface\", \"iso\": 0.4, "
+             "\"shading\": true, \"camera\": {\"projection\": \"perspective\", \"azimuth\": 90, "
+             "\"elevation\": 5}, %s",
+             mats);
     /* Looking along the cut planes (rays in the planes z = const of the cuts). */
     snprintf(sc[7], 1024, "\"volume\": \"phantom:ml:40\", \"camera\": {\"azimuth\": 90}, %s", mats);
     const int W = 72, H = 56;
     const int nps[2] = {2, 4};
     for (int s = 0; s < 8; s++) {
         char req[1400], path[300], cmd[1400];
-        snprintf(req, sizeof req, "{%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}", sc[s], W, H);
+        snprintf(req, sizeof req, "{%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}", sc[s],
+                 W, H);
         snprintf(path, sizeof path, "%s/req%d.json", dir, s);
         FILE *f = fopen(path, "w");
         if (f) fputs(req, f), fclose(f);
@@ -93,8 +115,8 @@ int main(void) {
             char mpath[300];
             snprintf(mpath, sizeof mpath, "%s/mpi%d_%d.raw", dir, s, nps[k]);
             float *m = rc == 0 ? read_raw(mpath, (size_t)W * H * 4) : NULL;
-            CHECK(m, "%s, %d ranks: cohray-mpi failed (%d); see %s/mpi%d_%d.log", names[s],
-                  nps[k], rc, dir, s, nps[k]);
+            CHECK(m, "%s, %d ranks: cohray-mpi failed (%d); see %s/mpi%d_%d.log", names[s], nps[k],
+                  rc, dir, s, nps[k]);
             if (!m) continue;
             double worst = 0;
             long over = 0, lit = 0;
@@ -121,9 +143,18 @@ int main(void) {
         snprintf(path, sizeof path, "%s/batch.jsonl", dir);
         FILE *f = fopen(path, "w");
         if (f) {
-            fprintf(f, "{\"output\": \"%s/b0.raw\", \"request\": {%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}}\n", dir, sc[0], W, H);
-            fprintf(f, "{\"output\": \"%s/bx.raw\", \"request\": {%s, \"mode\": \"average\", \"width\": %d, \"height\": %d}}\n", dir, sc[0], W, H);
-            fprintf(f, "{\"output\": \"%s/b5.raw\", \"request\": {%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}}\n", dir, sc[5], W, H);
+            fprintf(f,
+                    "{\"output\": \"%s/b0.raw\", \"request\": {%s, \"width\": %d, \"height\": %d, "
+                    "\"format\": \"raw\"}}\n",
+                    dir, sc[0], W, H);
+            fprintf(f,
+                    "{\"output\": \"%s/bx.raw\", \"request\": {%s, \"mode\": \"average\", "
+                    "\"width\": %d, \"height\": %d}}\n",
+                    dir, sc[0], W, H);
+            fprintf(f,
+                    "{\"output\": \"%s/b5.raw\", \"request\": {%s, \"width\": %d, \"height\": %d, "
+                    "\"format\": \"raw\"}}\n",
+                    dir, sc[5], W, H);
             fclose(f);
         }
         snprintf(cmd, sizeof cmd,

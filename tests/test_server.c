@@ -732,11 +732,10 @@ static void test_id_route(int port) {
     http_post(port, "/api/render", with, &a);
     http_post(port, "/api/volumes/phantom:ml:32/render", without, &b);
     http_post(port, "/api/volumes/phantom%3Aml%3A32/render", with, &c);
-    CHECK(a.status == 200 && b.status == 200 && c.status == 200 && a.len == b.len &&
-              a.len == c.len && memcmp(a.body, b.body, a.len) == 0 &&
-              memcmp(a.body, c.body, a.len) == 0,
-          "id route: %d %d %d, %zu %zu %zu bytes", a.status, b.status, c.status, a.len, b.len,
-          c.len);
+    CHECK(
+        a.status == 200 && b.status == 200 && c.status == 200 && a.len == b.len && a.len == c.len &&
+            memcmp(a.body, b.body, a.len) == 0 && memcmp(a.body, c.body, a.len) == 0,
+        "id route: %d %d %d, %zu %zu %zu bytes", a.status, b.status, c.status, a.len, b.len, c.len);
     char st[4096] = "";
     CHECK(hc_header(&b, "X-Cohray-Stats", st, sizeof st), "id route: no X-Cohray-Stats header");
     http_post(port, "/api/volumes/phantom:ml:32/render", other, &d);
@@ -2280,12 +2279,9 @@ int main(void) {
         struct {
             const char *name;
             void (*fn)(int);
-        } tests[] = {{"render routes", test_render_routes},
-                     {"id route", test_id_route},
-                     {"volume routes", test_volume_routes},
-                     {"errors", test_errors},
-                     {"concurrent mix", test_concurrent_mix},
-                     {"single load", test_single_load},
+        } tests[] = {{"render routes", test_render_routes},   {"id route", test_id_route},
+                     {"volume routes", test_volume_routes},   {"errors", test_errors},
+                     {"concurrent mix", test_concurrent_mix}, {"single load", test_single_load},
                      {"disconnect", test_disconnect}};
         for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++) {
             double t0 = hc_now_ms();

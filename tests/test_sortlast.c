@@ -60,8 +60,8 @@ static int render_frame(rc_frame *f, out *o) {
 }
 
 /* The whole volume in one frame. */
-static int render_whole(const vol *v, const cam_params *cp, const mat_set *ms,
-                        const rc_options *o, out *res) {
+static int render_whole(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
+                        out *res) {
     char err[256];
     rc_frame f;
     if (rc_frame_init(&f, v, cp, ms, o, W, H, err)) {
@@ -74,8 +74,8 @@ static int render_whole(const vol *v, const cam_params *cp, const mat_set *ms,
 }
 
 /* The same in n slabs, combined; res->depth is the nearest part's for the isosurface. */
-static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms,
-                        const rc_options *o, int n, out *res) {
+static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
+                        int n, out *res) {
     char err[256];
     double ext[3], sp[3] = {v->sx, v->sy, v->sz};
     vol_extent(v, ext);
@@ -97,8 +97,10 @@ static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms,
              render_frame(&f, &parts[r]);
         if (rc) fprintf(stderr, "part %d of %d: %s\n", r, n, err);
         rgba[r] = parts[r].rgba, depth[r] = parts[r].depth, value[r] = parts[r].value;
-        if (!rc && r == 0) f0 = f;
-        else if (!rc) rc_frame_destroy(&f);
+        if (!rc && r == 0)
+            f0 = f;
+        else if (!rc)
+            rc_frame_destroy(&f);
         vol_free(sv);
     }
     if (!rc) {
@@ -120,8 +122,7 @@ static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms,
 
 static vol *random_vol(vol_type t, int n, int placed) {
     char err[256];
-    vol *v = vol_new(n, n - 2, n + 3, t, urange(0.7, 1.3), urange(0.7, 1.3), urange(0.7, 1.3),
-                     err);
+    vol *v = vol_new(n, n - 2, n + 3, t, urange(0.7, 1.3), urange(0.7, 1.3), urange(0.7, 1.3), err);
     size_t idx = 0;
     double cx = urange(0.3, 0.7), cy = urange(0.3, 0.7), cz = urange(0.3, 0.7);
     for (int k = 0; k < v->nz; k++)
@@ -207,14 +208,16 @@ static void test_composite(void) {
         for (int term = 0; term < 2; term++) {
             o.min_transmittance = term ? RC_DEFAULT_MIN_TRANSMITTANCE : 0;
             out a = {0}, b = {0};
-            int ok = render_whole(v, &cp, &ms, &o, &a) == 0 &&
-                     render_parts(v, &cp, &ms, &o, n, &b) == 0;
+            int ok =
+                render_whole(v, &cp, &ms, &o, &a) == 0 && render_parts(v, &cp, &ms, &o, n, &b) == 0;
             double e = ok ? maxdiff(a.rgba, b.rgba, NPIX * 4) : INFINITY;
             double tol = term ? 1.0 / 255 : o.shading.on || ms.ngrad > 0 ? 5e-4 : 2e-5;
-            CHECK(e <= tol, "composite scene %d, %d parts, %s: %.3g", it,
-                  n, term ? "early termination" : "exact", e);
-            if (term) worst_term = fmax(worst_term, e);
-            else worst_exact = fmax(worst_exact, e);
+            CHECK(e <= tol, "composite scene %d, %d parts, %s: %.3g", it, n,
+                  term ? "early termination" : "exact", e);
+            if (term)
+                worst_term = fmax(worst_term, e);
+            else
+                worst_exact = fmax(worst_exact, e);
             out_free(&a), out_free(&b);
             cases++;
         }
@@ -237,7 +240,8 @@ static void test_extremes(void) {
         o.mode = it % 2 ? RC_MODE_MINIP : RC_MODE_MIP;
         int n = 2 + it % 5;
         out a = {0}, b = {0};
-        int ok = render_whole(v, &cp, &ms, &o, &a) == 0 && render_parts(v, &cp, &ms, &o, n, &b) == 0;
+        int ok =
+            render_whole(v, &cp, &ms, &o, &a) == 0 && render_parts(v, &cp, &ms, &o, n, &b) == 0;
         double e = ok ? maxdiff(a.rgba, b.rgba, NPIX * 4) : INFINITY;
         CHECK(e <= 1e-5, "%s scene %d, %d parts: %.3g", rc_mode_name(o.mode), it, n, e);
         worst = fmax(worst, e);
@@ -263,7 +267,8 @@ static void test_iso(void) {
         vol_extent(v, ext);
         double size = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
         out a = {0}, b = {0};
-        int ok = render_whole(v, &cp, &ms, &o, &a) == 0 && render_parts(v, &cp, &ms, &o, n, &b) == 0;
+        int ok =
+            render_whole(v, &cp, &ms, &o, &a) == 0 && render_parts(v, &cp, &ms, &o, n, &b) == 0;
         long bad = ok ? 0 : NPIX, hits = 0;
         for (long q = 0; ok && q < NPIX; q++) {
             int ha = !isnan(a.depth[q]), hb = !isnan(b.depth[q]);
