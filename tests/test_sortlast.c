@@ -85,6 +85,7 @@ static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms, c
     const float *rgba[8], *depth[8];
     const double *value[8];
     rc_frame f0;
+    memset(&f0, 0, sizeof f0);
     int rc = 0;
     memset(parts, 0, sizeof parts);
     for (int r = 0; r < n && !rc; r++) {
