@@ -429,16 +429,25 @@ static int convert_samples(const void *src, int nrrd_type, vol *v, const char *p
 
 /* Raw or gzip samples from hd->data into a new volume. Same-type samples go straight into
  * the volume's buffer; converted types pass through one temporary buffer. */
-static vol *load_direct(const char *path, const nrrd_header *hd, vol_progress *prog,
-                        char err[256]) {
+static vol *load_direct(const char *path, const nrrd_header *hd, int k0, int k1,
+                        vol_progress *prog, char err[256]) {
     const nrrd_shape *sh = &hd->sh;
     char verr[256], why[160];
-    vol *v = vol_new(sh->n[0], sh->n[1], sh->n[2], sh->type, sh->s[0], sh->s[1], sh->s[2], verr);
+    vol *v = vol_new(sh->n[0], sh->n[1], k1 - k0 + 1, sh->type, sh->s[0], sh->s[1], sh->s[2],
+                     verr);
     if (!v) {
         sio_fail(err, path, "%s", verr);
         return NULL;
     }
-    size_t count = (size_t)sh->n[0] * (size_t)sh->n[1] * (size_t)sh->n[2];
+    size_t count = (size_t)sh->n[0] * (size_t)sh->n[1] * (size_t)v->nz;
+    /* Slices k0..k1 only (nrrd_load_slab): the bytes before them are skipped, sought past in a
+     * raw file and decompressed into nothing in a gzip stream. */
+    size_t before = (size_t)sh->n[0] * (size_t)sh->n[1] * (size_t)k0 * sh->nrrd_size;
+    if (before && !hd->gzip && fseeko(hd->data, (off_t)before, SEEK_CUR) != 0) {
+        sio_fail(err, path, "cannot seek to slice %d: %s", k0, strerror(errno));
+        vol_free(v);
+        return NULL;
+    }
     int same = sh->nrrd_type == nrrdTypeUChar || sh->nrrd_type == nrrdTypeUShort ||
                sh->nrrd_type == nrrdTypeShort || sh->nrrd_type == nrrdTypeFloat;
     uint8_t *buf = same ? v->data : malloc(count * sh->nrrd_size);
@@ -451,7 +460,7 @@ static vol *load_direct(const char *path, const nrrd_header *hd, vol_progress *p
     size_t want = count * sh->nrrd_size; /* <= 2^32 * 8: fits */
     vol_progress_expect(prog, want);
     vol_progress_expect_finish(prog, (uint64_t)count * vol_type_size(sh->type));
-    int rc = hd->gzip ? read_gzip(hd->data, buf, want, hd->gzip_skip, prog, why)
+    int rc = hd->gzip ? read_gzip(hd->data, buf, want, hd->gzip_skip + (long)before, prog, why)
                       : sio_read_exact(hd->data, buf, want, prog, why);
     if (rc != 0) {
         if (hd->dname[0])
@@ -628,7 +637,7 @@ vol *nrrd_load(const char *path, vol_progress *prog, char err[256]) {
     if (read_header(path, &hd, err) != 0) return NULL;
     vol *v;
     if (hd.data) {
-        v = load_direct(path, &hd, prog, err);
+        v = load_direct(path, &hd, 0, hd.sh.n[2] - 1, prog, err);
         fclose(hd.data);
     } else {
         v = load_teem(path, err);
@@ -636,6 +645,40 @@ vol *nrrd_load(const char *path, vol_progress *prog, char err[256]) {
     if (!v) return NULL;
     char verr[256];
     if (vol_finish_watch(v, prog, verr) != 0) {
+        sio_fail(err, path, "%s", verr);
+        vol_free(v);
+        return NULL;
+    }
+    return v;
+}
+
+int nrrd_probe(const char *path, int dims[3], char err[256]) {
+    if (!path || !*path) return snprintf(err, 256, "nrrd_probe: no file name"), -1;
+    if (check_header_text(path, err) != 0) return -1;
+    nrrd_header hd;
+    if (read_header(path, &hd, err) != 0) return -1;
+    if (hd.data) fclose(hd.data);
+    for (int k = 0; k < 3; k++) dims[k] = hd.sh.n[k];
+    return 0;
+}
+
+vol *nrrd_load_slab(const char *path, int k0, int k1, vol_progress *prog, char err[256]) {
+    if (!path || !*path) return snprintf(err, 256, "nrrd_load_slab: no file name"), NULL;
+    if (check_header_text(path, err) != 0) return NULL;
+    nrrd_header hd;
+    if (read_header(path, &hd, err) != 0) return NULL;
+    if (!hd.data) {
+        sio_fail(err, path, "a slab needs raw or gzip data in one file");
+        return NULL;
+    }
+    vol *v = NULL;
+    if (k0 < 0 || k1 >= hd.sh.n[2] || k1 - k0 < 1)
+        sio_fail(err, path, "slab [%d, %d] outside its %d slices", k0, k1, hd.sh.n[2]);
+    else
+        v = load_direct(path, &hd, k0, k1, prog, err);
+    fclose(hd.data);
+    char verr[256];
+    if (v && vol_finish_watch(v, prog, verr) != 0) {
         sio_fail(err, path, "%s", verr);
         vol_free(v);
         return NULL;

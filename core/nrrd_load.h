@@ -30,4 +30,13 @@
 
 vol *nrrd_load(const char *path, vol_progress *prog, char err[256]);
 
+/* The samples per axis of a NRRD, from its header alone. 0, or -1 with err. */
+int nrrd_probe(const char *path, int dims[3], char err[256]);
+/* Only slices k0..k1 (0 <= k0 < k1 < nz) of a NRRD whose samples are raw or gzip in one file (an
+ * attached or a detached header): a raw file is read from slice k0 on and no further than k1, a
+ * gzip stream is decompressed up to k1. The volume's samples are exactly those slices of
+ * nrrd_load's; its placement is the whole volume's as it is (origin at the whole's sample 0: a
+ * part's frame takes the whole's camera space, core/sortlast.h). Other encodings: NULL, err. */
+vol *nrrd_load_slab(const char *path, int k0, int k1, vol_progress *prog, char err[256]);
+
 #endif

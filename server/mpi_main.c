@@ -16,8 +16,9 @@
  *
  * --batch FILE: one {"output", "request"} per line as cohray-render's batch, each rank keeping
  * its slab of the last volume for the next line. A phantom's slab is generated alone
- * (ph_new_slab). Not yet: a file is loaded whole on each rank, cut to its slab and the whole
- * freed (the loaders read whole files), and rank 0 does not serve HTTP. Errors on any rank stop all
+ * (ph_new_slab), a NRRD's (raw or gzip) read alone (nrrd_load_slab). Not yet: any other file is
+ * loaded whole on each rank, cut to its slab and the whole freed, and rank 0 does not serve
+ * HTTP. Errors on any rank stop all
  * ranks together, with exit status 1. Memory: everything is freed before exit; MPI is behind
  * server/mpi_comm.h. */
 #include <pthread.h>
@@ -27,6 +28,7 @@
 #include <string.h>
 
 #include "../core/load.h"
+#include "../core/nrrd_load.h"
 #include "../core/phantom.h"
 #include "../core/sortlast.h"
 #include "../proto/encode.h"
@@ -155,8 +157,13 @@ typedef struct slab_state {
     double load_ms;
 } slab_state;
 
-/* This rank's slab of spec: a phantom's slices are generated alone; a file is loaded whole, cut,
- * and the whole freed (see the file comment). */
+static int is_nrrd(const char *spec) {
+    size_t n = strlen(spec);
+    return (n > 5 && !strcmp(spec + n - 5, ".nrrd")) || (n > 5 && !strcmp(spec + n - 5, ".nhdr"));
+}
+
+/* This rank's slab of spec: a phantom's slices are generated alone, a NRRD's read alone; any
+ * other file is loaded whole, cut, and the whole freed (see the file comment). */
 static int slab_get(slab_state *st, const char *spec, char err[256]) {
     if (st->sv && !strcmp(st->spec, spec)) {
         st->load_ms = 0;
@@ -175,6 +182,21 @@ static int slab_get(slab_state *st, const char *spec, char err[256]) {
         double ext[3] = {pn - 1, pn - 1, pn - 1}, sp[3] = {1, 1, 1};
         if (sl_slab_of(pn, sp, ext, mc_rank(), mc_size(), &st->sl, err) == 0)
             st->sv = ph_new_slab(kind, pn, st->sl.k0, st->sl.k1, err);
+    } else if (is_nrrd(spec)) {
+        /* The header for the slices, then those slices alone; the slab carries the whole's
+         * placement (nrrd_load.h), its spacing the whole's. */
+        int dims[3];
+        double one[3] = {1, 1, 1}, unit_ext[3] = {1, 1, 1};
+        if (nrrd_probe(spec, dims, err) == 0 &&
+            sl_slab_of(dims[2], one, unit_ext, mc_rank(), mc_size(), &st->sl, err) == 0)
+            st->sv = nrrd_load_slab(spec, st->sl.k0, st->sl.k1, NULL, err);
+        if (st->sv) {
+            vol *sv = st->sv;
+            double sp[3] = {sv->sx, sv->sy, sv->sz};
+            double ext[3] = {(dims[0] - 1) * sp[0], (dims[1] - 1) * sp[1], (dims[2] - 1) * sp[2]};
+            sl_slab_of(dims[2], sp, ext, mc_rank(), mc_size(), &st->sl, err);
+            cam_params_set_volume(&cp, sv);
+        }
     } else {
         vol *whole = vol_load(spec, NULL, err);
         if (!whole) return -1;

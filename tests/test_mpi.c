@@ -1,7 +1,8 @@
 /* test_mpi.c - cohray-mpi against cohray-render: the same requests rendered by one process and
  * sort-last over `mpirun -np 2` and `mpirun -np 4 --oversubscribe` (the machine has 2 cores),
  * both projections, composite (materials; a shaded transfer function), MIP, MinIP and the
- * isosurface, compared as raw linear floats (format "raw": W*H*4 float32).
+ * isosurface, and a NRRD placed in patient space (each rank reads its slab alone), compared as raw
+ * linear floats (format "raw": W*H*4 float32).
  *
  * Tolerance 1/255 per channel (the issue's bound; an 8-bit image then differs by at most one
  * step): the parts stop at min_transmittance each (1/512, never less exact than the whole ray),
@@ -57,10 +58,10 @@ int main(void) {
                                "1], \"opacity\": 0.5}]";
     static const char tf[] = "\"transfer_function\": {\"color\": [[0, 0.1, 0.2, 1], [1, 1, 0.8, "
                              "0.3]], \"opacity\": [[0.1, 0], [1, 0.4]]}";
-    char sc[8][1024];
-    const char *names[8] = {"composite ortho",  "composite persp", "shaded tf persp",
+    char sc[9][1024];
+    const char *names[9] = {"composite ortho",  "composite persp", "shaded tf persp",
                             "mip ortho",        "minip persp",     "isosurface ortho",
-                            "isosurface persp", "composite side"};
+                            "isosurface persp", "composite side",  "placed nrrd persp"};
     snprintf(sc[0], 1024,
              "\"volume\": \"phantom:ml:40\", \"camera\": {\"azimuth\": 30, \"elevation\": 25}, %s",
              mats);
@@ -88,11 +89,36 @@ int main(void) {
              "\"shading\": true, \"camera\": {\"projection\": \"perspective\", \"azimuth\": 90, "
              "\"elevation\": 5}, %s",
              mats);
+    /* A NRRD placed in patient space (sheared), read by each rank as its slab alone. */
+    {
+        char np[300];
+        snprintf(np, sizeof np, "%s/placed.nrrd", dir);
+        FILE *f = fopen(np, "wb");
+        if (f) {
+            fprintf(f, "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 24 22 26\nencoding: raw\n"
+                       "space: right-anterior-superior\nspace directions: (1.2,0,0) (0,1,0.3) "
+                       "(0.2,0,1.5)\nspace origin: (-10,5,20)\n\n");
+            for (int k = 0; k < 26; k++)
+                for (int j = 0; j < 22; j++)
+                    for (int i = 0; i < 24; i++) {
+                        double r = sqrt((i - 11.5) * (i - 11.5) + (j - 10.5) * (j - 10.5) +
+                                        (k - 12.5) * (k - 12.5));
+                        fputc(r < 10 ? (int)(200 - 15 * r + (i * 7 + j * 3 + k) % 20) : 0, f);
+                    }
+            fclose(f);
+        }
+        snprintf(sc[8], 1024,
+                 "\"volume\": \"%s\", \"camera\": {\"projection\": \"perspective\", "
+                 "\"azimuth\": 50, \"elevation\": 30}, \"shading\": true, \"materials\": "
+                 "[{\"range\": [40, 120], \"color\": [1, 0.6, 0.3], \"opacity\": 0.1}, "
+                 "{\"range\": [120, 255], \"color\": [0.9, 0.9, 1], \"opacity\": 0.6}]",
+                 np);
+    }
     /* Looking along the cut planes (rays in the planes z = const of the cuts). */
     snprintf(sc[7], 1024, "\"volume\": \"phantom:ml:40\", \"camera\": {\"azimuth\": 90}, %s", mats);
     const int W = 72, H = 56;
     const int nps[2] = {2, 4};
-    for (int s = 0; s < 8; s++) {
+    for (int s = 0; s < 9; s++) {
         char req[1400], path[300], cmd[1400];
         snprintf(req, sizeof req, "{%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}", sc[s],
                  W, H);

@@ -3,7 +3,8 @@
  * combined with sl_combine and the background applied once, against the whole volume rendered
  * in one frame. Random volumes of every sample type, random cameras in both projections, placed
  * (rotated, sheared) and unplaced, transfer functions with and without shading and gradient
- * opacity, MIP, MinIP and isosurfaces.
+ * opacity, MIP, MinIP and isosurfaces. Slabs of phantoms and NRRDs read alone hold exactly the
+ * whole's slices.
  *
  * Tolerances, and why:
  * - Composite without early termination: 2e-5 for plain transfer functions. The parts integrate
@@ -21,9 +22,13 @@
  *   pixels: a ray grazing the surface (a double root), or a root on a cut plane, may be a hit
  *   in one rendering and a miss in the other by rounding (test_modes.c allows the same). */
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
+#include <zlib.h>
 
+#include "../core/nrrd_load.h"
 #include "../core/phantom.h"
 #include "../core/render.h"
 #include "../core/sortlast.h"
@@ -339,8 +344,57 @@ static void test_slabs(void) {
     vol_free(v);
 }
 
+/* nrrd_load_slab reads exactly the slices nrrd_load has, from raw and gzip data, attached and
+ * detached, and keeps the whole's placement. */
+static void test_nrrd_slab(void) {
+    char dir[] = "/tmp/cohray-test-sortlast-XXXXXX", err[256];
+    if (!mkdtemp(dir)) {
+        CHECK(0, "mkdtemp");
+        return;
+    }
+    enum { NX = 9, NY = 7, NZ = 12 };
+    uint16_t data[NX * NY * NZ];
+    for (int i = 0; i < NX * NY * NZ; i++) data[i] = (uint16_t)(i * 37 % 1000);
+    const char *hdr = "NRRD0004\ntype: uint16\ndimension: 3\nsizes: 9 7 12\nendian: little\n"
+                      "space: right-anterior-superior\nspace directions: (1.5,0,0) (0,1,0) "
+                      "(0,0.5,2)\nspace origin: (3,4,5)\n";
+    char p[3][400];
+    snprintf(p[0], sizeof p[0], "%s/att.nrrd", dir);
+    snprintf(p[1], sizeof p[1], "%s/det.nhdr", dir);
+    snprintf(p[2], sizeof p[2], "%s/gz.nhdr", dir);
+    char raw[400], gzp[400];
+    snprintf(raw, sizeof raw, "%s/det.raw", dir);
+    snprintf(gzp, sizeof gzp, "%s/gz.raw.gz", dir);
+    FILE *f = fopen(p[0], "wb");
+    if (f) fprintf(f, "%sencoding: raw\n\n", hdr), fwrite(data, sizeof data, 1, f), fclose(f);
+    f = fopen(p[1], "wb");
+    if (f) fprintf(f, "%sencoding: raw\ndata file: det.raw\n", hdr), fclose(f);
+    f = fopen(raw, "wb");
+    if (f) fwrite(data, sizeof data, 1, f), fclose(f);
+    f = fopen(p[2], "wb");
+    if (f) fprintf(f, "%sencoding: gzip\ndata file: gz.raw.gz\n", hdr), fclose(f);
+    gzFile g = gzopen(gzp, "wb");
+    if (g) gzwrite(g, data, sizeof data), gzclose(g);
+    for (int k = 0; k < 3; k++) {
+        int dims[3] = {0, 0, 0};
+        CHECK(nrrd_probe(p[k], dims, err) == 0 && dims[0] == NX && dims[1] == NY && dims[2] == NZ,
+              "nrrd_probe %s: %s", p[k], err);
+        vol *w = nrrd_load(p[k], NULL, err), *a = nrrd_load_slab(p[k], 4, 9, NULL, err);
+        vol *b = w ? sl_slab_volume(w, 4, 9, err) : NULL;
+        CHECK(a && b && a->nz == 6 && a->bytes == b->bytes && !memcmp(a->data, b->data, a->bytes),
+              "%s: slab differs from the whole's slices (%s)", p[k], err);
+        CHECK(a && w && !memcmp(&a->orient, &w->orient, sizeof a->orient),
+              "%s: slab placed unlike the whole", p[k]);
+        CHECK(nrrd_load_slab(p[k], 8, 12, NULL, err) == NULL, "%s: slab past the end accepted",
+              p[k]);
+        vol_free(w), vol_free(a), vol_free(b);
+    }
+    unlink(p[0]), unlink(p[1]), unlink(p[2]), unlink(raw), unlink(gzp), rmdir(dir);
+}
+
 int main(void) {
     test_slabs();
+    test_nrrd_slab();
     test_composite();
     test_extremes();
     test_iso();
