@@ -429,12 +429,11 @@ static int convert_samples(const void *src, int nrrd_type, vol *v, const char *p
 
 /* Raw or gzip samples from hd->data into a new volume. Same-type samples go straight into
  * the volume's buffer; converted types pass through one temporary buffer. */
-static vol *load_direct(const char *path, const nrrd_header *hd, int k0, int k1,
-                        vol_progress *prog, char err[256]) {
+static vol *load_direct(const char *path, const nrrd_header *hd, int k0, int k1, vol_progress *prog,
+                        char err[256]) {
     const nrrd_shape *sh = &hd->sh;
     char verr[256], why[160];
-    vol *v = vol_new(sh->n[0], sh->n[1], k1 - k0 + 1, sh->type, sh->s[0], sh->s[1], sh->s[2],
-                     verr);
+    vol *v = vol_new(sh->n[0], sh->n[1], k1 - k0 + 1, sh->type, sh->s[0], sh->s[1], sh->s[2], verr);
     if (!v) {
         sio_fail(err, path, "%s", verr);
         return NULL;
