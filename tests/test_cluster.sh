@@ -104,11 +104,14 @@ retried=$(grep -c 'upstream=[^ ]*, ' "$CL_RUN/logs/access.log")
 echo "cluster: node $victim killed with renders in flight; $retried requests retried on another node"
 check "no request was retried: the kill hit none in flight" [ "$retried" -ge 1 ]
 
-# 4. Restarted, the node rejoins: within nginx's fail_timeout (3 s) it gets its volumes back.
-cl_node_start "$victim"
+# 4. Restarted, the node rejoins: once nginx's fail_timeout (3 s) has passed it gets its volumes
+# back (waited for up to 20 s: a loaded machine starts the node slowly).
+check "node $victim did not restart" cl_node_start "$victim"
 vport=$((CL_PORT + victim))
 back=0
-for t in 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20; do
+t=0
+while [ "$t" -lt 40 ]; do
+    t=$((t + 1))
     for v in $(cat "$CL_RUN/loaded$victim"); do
         post "$CL_PORT" "/api/volumes/$v/render" "$(body 16 16)" "$D/rejoin" >/dev/null
         grep -qi "^X-Cohray-Upstream: 127.0.0.1:$vport" "$D/rejoin.h" && back=1
@@ -116,7 +119,12 @@ for t in 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20; do
     [ "$back" = 1 ] && break
     sleep 0.5
 done
-check "restarted node $victim answered none of its volumes within 10 s" [ "$back" = 1 ]
+check "restarted node $victim answered none of its volumes within 20 s" [ "$back" = 1 ]
+# Back in the ring: every one of its volumes now goes to it.
+for v in $(cat "$CL_RUN/loaded$victim"); do
+    post "$CL_PORT" "/api/volumes/$v/render" "$(body 16 16)" "$D/rejoin" >/dev/null
+    grep -qi "^X-Cohray-Upstream: 127.0.0.1:$vport" "$D/rejoin.h" || bad "$v not answered by node $victim after it rejoined"
+done
 for v in $(cat "$CL_RUN/loaded$victim"); do
     # It may also still sit on the node that stood in for it (that one keeps it cached).
     cl_loaded "$vport" | grep -qx "$v" || bad "$v is not back on node $victim"
