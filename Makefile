@@ -18,7 +18,7 @@ CORE_SRC  := $(wildcard core/*.c)
 CORE_CXX  := $(wildcard core/*.cpp)
 PROTO_SRC := $(wildcard proto/*.c)
 PROTO_CXX := $(filter-out proto/encode_oiio.cpp,$(wildcard proto/*.cpp))
-SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c server/fault_wrap.c,$(wildcard server/*.c))
+SERVER_LIB_SRC := $(filter-out server/main.c server/render_main.c server/fault_wrap.c server/mpi_main.c server/mpi_comm.c,$(wildcard server/*.c))
 # The server's allocations pass through server/fault_wrap.c (fault.h: failure injection for the
 # fault tests, armed only by COHRAY_FAULT_ALLOC).
 FAULT_WRAP := -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc
@@ -31,7 +31,7 @@ TEST_SRC  := $(wildcard tests/test_*.c)
 TEST_BIN  := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(BUILD)/bench/%)
-PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server
+PROGS     := $(BIN)/cohray-render $(BIN)/cohray-server $(BIN)/cohray-mpi
 # The image module: proto/encode_oiio.cpp and OpenImageIO as a shared object beside the programs,
 # opened by proto/encode.c on first use. Its objects are built position-independent with the
 # build's own flags (so build-asan/ gets a sanitized module), and every symbol but the module's
@@ -40,7 +40,7 @@ MODULE      := $(BIN)/cohray-image.so
 MODULE_OBJ  := $(BUILD)/module/proto/encode_oiio.o
 MODULE_LIBS := -lOpenImageIO -lOpenImageIO_Util
 
-.PHONY: all deps data test asan tsan bench bench-peer soak run format lint clean
+.PHONY: all deps data test asan tsan bench bench-cluster bench-mpi bench-peer soak run cluster format lint clean
 # Keep the objects of tests and benchmarks (intermediate files make would delete).
 .SECONDARY:
 all: $(PROGS) $(MODULE) $(TEST_BIN) $(BENCH_BIN)
@@ -74,6 +74,15 @@ $(BIN)/cohray-render: $(BUILD)/server/render_main.o $(LIB)
 $(BIN)/cohray-server: $(BUILD)/server/main.o $(BUILD)/server/fault_wrap.o $(LIB)
 	@mkdir -p $(BIN)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(FAULT_WRAP) $(LDLIBS)
+
+# cohray-mpi: sort-last over MPI (OpenMPI's wrapper flags, read when the recipe runs, after
+# deps); server/mpi_comm.c is the only file that sees mpi.h.
+MPI_CFLAGS = $(shell mpicc --showme:compile)
+MPI_LIBS   = $(shell mpicc --showme:link)
+$(BUILD)/server/mpi_comm.o: CFLAGS += $(MPI_CFLAGS)
+$(BIN)/cohray-mpi: $(BUILD)/server/mpi_main.o $(BUILD)/server/mpi_comm.o $(LIB)
+	@mkdir -p $(BIN)
+	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS) $(MPI_LIBS)
 
 $(BUILD)/tests/%: $(BUILD)/tests/%.o $(LIB)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
@@ -134,6 +143,16 @@ data:
 bench: all data
 	@sh bench/run.sh $(BUILD) $(BIN)
 
+# Volume-id hashing against round robin in front of 3 nodes (bench/cluster.sh; make bench ends
+# with it too).
+bench-cluster: $(PROGS) | deps
+	@sh bench/cluster.sh $(BIN)
+
+# cohray-mpi's time per frame against the rank count, and the compositing's share
+# (bench/mpi.sh; make bench runs it too).
+bench-mpi: $(PROGS) data
+	@sh bench/mpi.sh $(BIN)
+
 # cohray-server under a minute of mixed load (wrk), a disconnect storm and valgrind memcheck over
 # a short mixed run (bench/soak.sh; installs wrk and valgrind). A benchmark: make test does not
 # run it.
@@ -150,6 +169,13 @@ bench-peer: all data
 # and a curl command that renders a phantom. Ctrl-C stops it.
 run: $(PROGS) data
 	$(BIN)/cohray-server
+
+# N cohray-server nodes behind nginx on loopback (README "A pool of nodes behind nginx"), in the
+# foreground: nginx on CLUSTER_PORT, node i on CLUSTER_PORT+i; Ctrl-C stops them all.
+N ?= 3
+CLUSTER_PORT ?= 8080
+cluster: $(PROGS) data
+	@sh scripts/cluster.sh $(BIN) $(N) $(CLUSTER_PORT)
 
 format:
 	clang-format -i core/*.[ch] core/*.cpp proto/*.[ch] proto/*.cpp server/*.[ch] tests/*.[ch] \
