@@ -171,6 +171,26 @@ void enc_f32_to_le(unsigned char *dst, const float *src, size_t n) {
     copy_f32_le(dst, (const unsigned char *)src, n);
 }
 
+int enc_encode_grey_png(const unsigned char *grey, int width, int height, unsigned char **out,
+                        size_t *out_len, char err[256]) {
+    if (err) err[0] = '\0';
+    if (!out || !out_len || !grey) {
+        set_err(err, "encode png: NULL buffer");
+        return -1;
+    }
+    *out = NULL;
+    *out_len = 0;
+    if (width < 1 || height < 1 || width > ENC_MAX_DIM || height > ENC_MAX_DIM) {
+        set_err(err, "encode png: image size %dx%d out of range (1..%d per side)", width, height,
+                ENC_MAX_DIM);
+        return -1;
+    }
+    char e[256] = "";
+    int rc = enc_png_write(grey, width, height, 1, 8, out, out_len, e);
+    if (rc) set_err(err, "%s", e);
+    return rc;
+}
+
 int enc_encode(enc_format fmt, const float *rgba, int width, int height, int quality,
                unsigned char **out, size_t *out_len, char err[256]) {
     return enc_encode_depth(fmt, rgba, NULL, width, height, quality, out, out_len, err);

@@ -46,6 +46,11 @@ int enc_encode(enc_format fmt, const float *rgba, int width, int height, int qua
 int enc_encode_depth(enc_format fmt, const float *rgba, const float *depth, int width, int height,
                      int quality, unsigned char **out, size_t *out_len, char err[256]);
 
+/* 8-bit grey rows (width*height bytes, rows from the top) into a PNG of one grey channel (the
+ * slice route). Returns 0 and sets *out and *out_len, or -1 with err filled. */
+int enc_encode_grey_png(const unsigned char *grey, int width, int height, unsigned char **out,
+                        size_t *out_len, char err[256]);
+
 /* n floats into 4n little-endian bytes (IEEE 754 binary32, NaN payloads kept): raw output and
  * the depth buffer of JSON replies. */
 void enc_f32_to_le(unsigned char *dst, const float *src, size_t n);

@@ -1046,23 +1046,12 @@ static void qparam_path(char out[64], int i) {
     path_key(out, qgroups[qparams[i].group], qparam_json(i));
 }
 
-/* Whether s is a number and nothing else: only sign, digits, '.' and exponent characters (strtod
- * alone would also take leading spaces, hex, "inf" and "nan"), all of it consumed, finite. */
-static int q_number_text(const char *s, double *out) {
-    if (!s[0] || strspn(s, "0123456789+-.eE") != strlen(s)) return -1;
-    char *end = NULL;
-    double d = strtod(s, &end);
-    if (end == s || *end || !isfinite(d)) return -1;
-    *out = d;
-    return 0;
-}
-
 /* A number if the text is one, else the text as a string: the validation then rejects it by the
  * field's own rule, naming the field and showing what was sent ("width must be a whole number
  * in 1..8192 (got \"12px\")"). NULL only when out of memory. */
 static cJSON *q_number(const char *s) {
     double d;
-    return q_number_text(s, &d) == 0 ? cJSON_CreateNumber(d) : cJSON_CreateString(s);
+    return proto_number_text(s, &d) == 0 ? cJSON_CreateNumber(d) : cJSON_CreateString(s);
 }
 
 /* Cuts s (modified) at each `sep` into at most max pieces; returns how many pieces there are
@@ -1146,7 +1135,7 @@ static int q_material(pctx *c, char *s, int idx, cJSON *arr) {
     int ext = piece[5][0] == 'w';
     double d = 0;
     cJSON *x = !ext                              ? q_number(piece[5])
-               : q_number_text(piece[5] + 1, &d) ? cJSON_CreateString(piece[5])
+               : proto_number_text(piece[5] + 1, &d) ? cJSON_CreateString(piece[5])
                                                  : cJSON_CreateNumber(d);
     cJSON *m = cJSON_CreateObject();
     if (!m) {

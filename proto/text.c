@@ -2,6 +2,7 @@
 #include "text.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -46,4 +47,13 @@ char *proto_read_file(const char *path, size_t max, const char *what, size_t *le
     buf[n] = '\0';
     if (len) *len = n;
     return buf;
+}
+
+int proto_number_text(const char *s, double *out) {
+    if (!s[0] || strspn(s, "0123456789+-.eE") != strlen(s)) return -1;
+    char *end = NULL;
+    double d = strtod(s, &end);
+    if (end == s || *end || !isfinite(d)) return -1;
+    *out = d;
+    return 0;
 }

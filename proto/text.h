@@ -14,4 +14,9 @@ void proto_sanitize(char out[48], const char *s);
  * max bytes ("larger than MAX bytes: not WHAT"). Thread-safe. */
 char *proto_read_file(const char *path, size_t max, const char *what, size_t *len, char err[256]);
 
+/* Whether s is a number and nothing else (a query parameter's value): only sign, digits, '.' and
+ * exponent characters (strtod alone would also take leading spaces, hex, "inf" and "nan"), all
+ * of it consumed, finite. Returns 0 with *out set, or -1. Thread-safe. */
+int proto_number_text(const char *s, double *out);
+
 #endif

@@ -9,6 +9,7 @@
  *   http_reply.c    responses: JSON bodies, errors, the status a code maps to, queueing
  *   http_ctx.c      request contexts: references, suspend and resume, the pending list
  *   http_volume.c   the volume routes (list, entry, load, histogram, evict) and acquiring volumes
+ *   http_slice.c    GET /api/volumes/{id}/slice: a 2D slice, resampled and windowed
  *   http_render.c   the render route: parse, job, encode, answer
  *   http_status.c   health, stats, metrics, presets
  *   http_static.c   the viewer's static files
@@ -30,6 +31,7 @@
 #include <stddef.h>
 
 #include "../proto/request.h"
+#include "../proto/slice.h"
 #include "budget.h"
 #include "clock.h"
 #include "errcode.h"
@@ -52,6 +54,7 @@ typedef enum {
     R_VOLUME,
     R_VOLUME_LOAD,
     R_VOLUME_HIST,
+    R_VOLUME_SLICE,
     R_PRESETS,
     R_HEALTH,
     R_STATS,
@@ -61,7 +64,7 @@ typedef enum {
 
 enum { M_GET = 1, M_HEAD = 2, M_POST = 4, M_DELETE = 8, M_OPTIONS = 16, M_OTHER = 32 };
 
-typedef enum { A_NONE = 0, A_RENDER, A_LOAD, A_HIST } async_kind;
+typedef enum { A_NONE = 0, A_RENDER, A_LOAD, A_HIST, A_SLICE } async_kind;
 
 /* Where the connection is, as far as suspend/resume goes (guarded by the server mutex).
  * Transitions: ACTIVE -> SUSPENDED (http_go_async) -> RESUMED (the asynchronous side's answer,
@@ -149,6 +152,7 @@ struct req_ctx {
     char *url;             /* the decoded path */
     char id[CACHE_ID_MAX]; /* R_VOLUME*: the id from the path ("" if too long) */
     int bins;              /* R_VOLUME_HIST: histogram bins asked for */
+    proto_slice_query slice; /* R_VOLUME_SLICE: the parameters */
     double t_accept;       /* monotonic seconds when the headers were in */
     double deadline;       /* A_RENDER: monotonic seconds after which it answers 504 */
     size_t reserved;       /* A_RENDER: bytes of s->frames this request holds */
@@ -227,6 +231,15 @@ enum MHD_Result http_handle_load(req_ctx *c);
 enum MHD_Result http_handle_histogram(req_ctx *c);
 enum MHD_Result http_handle_evict(req_ctx *c);
 
+/* Starts the asynchronous side of a route that needs c->id's volume loaded (kind A_LOAD, A_HIST,
+ * A_SLICE): 404 for an id too long for the catalog. */
+enum MHD_Result http_with_volume_async(req_ctx *c, async_kind kind);
+
+/* ---- http_slice.c ---- */
+enum MHD_Result http_handle_slice(req_ctx *c);
+/* Answers the slice c asked for from v, which c holds; releases v. Any thread. */
+void http_slice_finish(req_ctx *c, const vol *v);
+
 /* ---- http_render.c ---- */
 void http_render_start(req_ctx *c);
 enum MHD_Result http_handle_render(req_ctx *c);
@@ -262,6 +275,15 @@ int http_watch_start(http_server *s, char err[256]);
 void http_watch_stop(http_server *s);
 
 /* ---- http_route.c ---- */
+/* The query parameters of c's request, in order (pointers into libmicrohttpd's copy, valid for
+ * the request). */
+typedef struct http_query {
+    const char *keys[MAX_QUERY_ARGS];
+    const char *values[MAX_QUERY_ARGS];
+    int n;
+} http_query;
+/* Fills q. Returns 0, or -1 when there are more than MAX_QUERY_ARGS. */
+int http_query_collect(req_ctx *c, http_query *q);
 enum MHD_Result http_on_request(void *cls, struct MHD_Connection *conn, const char *url,
                                 const char *method, const char *version, const char *upload_data,
                                 size_t *upload_data_size, void **con_cls);

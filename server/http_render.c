@@ -211,26 +211,6 @@ void http_render_start(req_ctx *c) {
     /* Started: render_done answers, and c may already be gone. */
 }
 
-typedef struct query_args {
-    const char *keys[MAX_QUERY_ARGS];
-    const char *values[MAX_QUERY_ARGS];
-    int n, overflow;
-} query_args;
-
-static enum MHD_Result collect_arg(void *cls, enum MHD_ValueKind kind, const char *key,
-                                   const char *value) {
-    (void)kind;
-    query_args *q = cls;
-    if (q->n == MAX_QUERY_ARGS) {
-        q->overflow = 1;
-        return MHD_NO;
-    }
-    q->keys[q->n] = key;
-    q->values[q->n] = value ? value : ""; /* "?reuse" without "=": an empty value */
-    q->n++;
-    return MHD_YES;
-}
-
 enum MHD_Result http_handle_render(req_ctx *c) {
     http_server *s = c->s;
     char err[256] = "", field[64] = "";
@@ -238,10 +218,8 @@ enum MHD_Result http_handle_render(req_ctx *c) {
     if (c->method == M_POST) {
         rc = proto_request_parse(c->body ? c->body : "", c->len, &c->req, err, field);
     } else {
-        query_args q;
-        memset(&q, 0, sizeof q);
-        MHD_get_connection_values(c->conn, MHD_GET_ARGUMENT_KIND, collect_arg, &q);
-        if (q.overflow) {
+        http_query q;
+        if (http_query_collect(c, &q)) {
             snprintf(err, sizeof err, "query: more than %d parameters", MAX_QUERY_ARGS);
             rc = -1;
         } else {

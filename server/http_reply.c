@@ -12,7 +12,7 @@ static const char OOM_JSON[] = "{\"error\":\"out of memory\",\"field\":\"\"}";
 /* Every response carries the CORS headers (README "HTTP API"). */
 void http_add_common(struct MHD_Response *r) {
     MHD_add_response_header(r, "Access-Control-Allow-Origin", "*");
-    MHD_add_response_header(r, "Access-Control-Expose-Headers", "X-Cohray-Stats");
+    MHD_add_response_header(r, "Access-Control-Expose-Headers", "X-Cohray-Stats, X-Cohray-Slice");
 }
 
 /* Takes a malloc'd body; NULL (out of memory upstream) gives a fixed error body instead. */

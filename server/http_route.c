@@ -35,6 +35,9 @@ static route route_of(req_ctx *c, const char *url) {
         } else if (n >= 10 && !strcmp(id + n - 10, "/histogram")) {
             n -= 10;
             r = R_VOLUME_HIST;
+        } else if (n >= 6 && !strcmp(id + n - 6, "/slice")) {
+            n -= 6;
+            r = R_VOLUME_SLICE;
         }
         /* An id too long for the catalog is unknown: leave it empty (answered 404). */
         if (n < CACHE_ID_MAX) {
@@ -109,6 +112,8 @@ static enum MHD_Result dispatch(req_ctx *c, const char *url) {
         return http_handle_load(c);
     case R_VOLUME_HIST:
         return http_handle_histogram(c);
+    case R_VOLUME_SLICE:
+        return http_handle_slice(c);
     case R_PRESETS:
         return http_handle_presets(c);
     case R_HEALTH:
@@ -120,6 +125,32 @@ static enum MHD_Result dispatch(req_ctx *c, const char *url) {
     default:
         return http_not_found(c, url);
     }
+}
+
+typedef struct query_fill {
+    http_query *q;
+    int overflow;
+} query_fill;
+
+static enum MHD_Result collect_arg(void *cls, enum MHD_ValueKind kind, const char *key,
+                                   const char *value) {
+    (void)kind;
+    query_fill *f = cls;
+    if (f->q->n == MAX_QUERY_ARGS) {
+        f->overflow = 1;
+        return MHD_NO;
+    }
+    f->q->keys[f->q->n] = key;
+    f->q->values[f->q->n] = value ? value : ""; /* "?reuse" without "=": an empty value */
+    f->q->n++;
+    return MHD_YES;
+}
+
+int http_query_collect(req_ctx *c, http_query *q) {
+    query_fill f = {q, 0};
+    q->n = 0;
+    MHD_get_connection_values(c->conn, MHD_GET_ARGUMENT_KIND, collect_arg, &f);
+    return f.overflow ? -1 : 0;
 }
 
 /* A body part: kept for POST /api/render, counted and dropped for everything else. Returns 0,

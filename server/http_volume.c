@@ -1,5 +1,6 @@
 /* http_volume.c - the volume routes: GET /api/volumes[/{id}], POST .../load, GET .../histogram,
- * DELETE /api/volumes/{id}; and acquiring a volume for any asynchronous route (a load runs on
+ * DELETE /api/volumes/{id}; and acquiring a volume for any asynchronous route (the slice's own
+ * answer is in http_slice.c) (a load runs on
  * the pool while the connection is suspended). */
 #include "http_internal.h"
 
@@ -115,6 +116,8 @@ static void with_volume(req_ctx *c, const vol *v, double load_ms) {
         http_async_finish(c, st, r);
     } else if (c->kind == A_HIST) {
         histogram_finish(c, v);
+    } else if (c->kind == A_SLICE) {
+        http_slice_finish(c, v);
     } else if (http_is_detached(c)) {
         cache_release(s->cache, v);
         http_async_finish(c, 0, NULL);
@@ -165,9 +168,7 @@ void http_acquire(req_ctx *c, const char *id) {
     }
 }
 
-/* The routes that need c->id's volume loaded (POST .../load, GET .../histogram): 404 for an
- * id too long for the catalog, else the asynchronous side of `kind`. */
-static enum MHD_Result with_volume_async(req_ctx *c, async_kind kind) {
+enum MHD_Result http_with_volume_async(req_ctx *c, async_kind kind) {
     if (!c->id[0]) {
         unsigned int st;
         struct MHD_Response *r = http_volume_entry(c->s, "", 0, &st);
@@ -180,7 +181,7 @@ static enum MHD_Result with_volume_async(req_ctx *c, async_kind kind) {
 }
 
 enum MHD_Result http_handle_load(req_ctx *c) {
-    return with_volume_async(c, A_LOAD);
+    return http_with_volume_async(c, A_LOAD);
 }
 
 /* GET /api/volumes/{id}/histogram[?bins=N]: loads the volume like a render would. */
@@ -196,7 +197,7 @@ enum MHD_Result http_handle_histogram(req_ctx *c) {
                                     "bins must be a power of two in 1..4096 (default 256)", "bins");
         c->bins = (int)n;
     }
-    return with_volume_async(c, A_HIST);
+    return http_with_volume_async(c, A_HIST);
 }
 
 enum MHD_Result http_handle_evict(req_ctx *c) {

@@ -847,6 +847,105 @@ static void test_volume_routes(int port) {
 }
 
 /* Every malformed request: its 4xx and the field named; the server keeps serving. */
+/* GET /api/volumes/{id}/slice on small.nrrd (16³ u8, sample n = 10 + 7n mod 191): raw values
+ * against a trilinear evaluation made here, the PNG's header, and 4xx errors naming the field. */
+static double small_sample(int i, int j, int k) {
+    int n = (k * 16 + j) * 16 + i;
+    return 10 + n * 7 % 191;
+}
+
+static double small_trilinear(double x, double y, double z) {
+    double p[3] = {x, y, z}, f[3];
+    int c[3];
+    for (int a = 0; a < 3; a++) {
+        c[a] = p[a] >= 15 ? 14 : (int)p[a];
+        f[a] = p[a] - c[a];
+    }
+    double s = 0;
+    for (int d = 0; d < 8; d++) {
+        int dx = d & 1, dy = d >> 1 & 1, dz = d >> 2;
+        s += (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]) *
+             small_sample(c[0] + dx, c[1] + dy, c[2] + dz);
+    }
+    return s;
+}
+
+static uint32_t be32(const unsigned char *p) {
+    return (uint32_t)p[0] << 24 | (uint32_t)p[1] << 16 | (uint32_t)p[2] << 8 | p[3];
+}
+
+static void test_slice_route(int port) {
+    resp r;
+    char v[512];
+    /* axis y at 3.25: columns along x (16 samples on 21 pixels), rows along z (on 11). */
+    http_get(port, "/api/volumes/small/slice?axis=y&index=3.25&width=21&height=11&format=raw", &r);
+    int ok = r.status == 200 && r.len == 21 * 11 * 4;
+    CHECK(ok, "raw slice: %d, %zu bytes (want 924) %.200s", r.status, r.len,
+          r.body ? r.body : r.err);
+    double worst = 0;
+    if (ok) {
+        for (int row = 0; row < 11; row++)
+            for (int col = 0; col < 21; col++) {
+                const unsigned char *b = (const unsigned char *)r.body + 4 * (row * 21 + col);
+                uint32_t u = (uint32_t)b[0] | (uint32_t)b[1] << 8 | (uint32_t)b[2] << 16 |
+                             (uint32_t)b[3] << 24;
+                float f;
+                memcpy(&f, &u, 4);
+                double want = small_trilinear(col * 15.0 / 20, 3.25, row * 15.0 / 10);
+                if (fabs(f - want) > worst) worst = fabs(f - want);
+            }
+    }
+    /* Tolerance 1e-4: float32 output of values below 256 (an ulp is 2^-16 there). */
+    CHECK(ok && worst <= 1e-4, "raw slice vs trilinear here: worst error %g (tol 1e-4)", worst);
+    CHECK(hc_header(&r, "X-Cohray-Slice", v, sizeof v) && js_valid(v) &&
+              js_str_is(v, "axis", "y") && js_numd(v, "index") == 3.25 &&
+              js_numd(v, "width") == 21 && js_numd(v, "height") == 11 && js_str_is(v, "u", "x") &&
+              js_str_is(v, "v", "z"),
+          "X-Cohray-Slice: %s", v);
+    CHECK(hc_header(&r, "Access-Control-Expose-Headers", v, sizeof v) &&
+              strcasestr(v, "X-Cohray-Slice"),
+          "X-Cohray-Slice exposed to pages: %s", v);
+    hc_resp_free(&r);
+
+    /* PNG, defaults: 16x16 (unit spacing), the middle slice, one grey channel, 8 bits. */
+    http_get(port, "/api/volumes/small/slice?axis=z&window=100&level=60", &r);
+    const unsigned char *p = (const unsigned char *)r.body;
+    CHECK(r.status == 200 && r.len > 33 && !memcmp(p, "\x89PNG\r\n\x1a\n", 8) &&
+              !memcmp(p + 12, "IHDR", 4) && be32(p + 16) == 16 && be32(p + 20) == 16 &&
+              p[24] == 8 && p[25] == 0,
+          "PNG slice: %d, %zu bytes, a 16x16 8-bit grey PNG", r.status, r.len);
+    CHECK(hc_header(&r, "Content-Type", v, sizeof v) && !strcmp(v, "image/png"),
+          "PNG slice type %s", v);
+    CHECK(hc_header(&r, "X-Cohray-Slice", v, sizeof v) && js_numd(v, "index") == 7.5 &&
+              js_numd(v, "window") == 100 && js_numd(v, "level") == 60,
+          "PNG slice header (middle index 7.5, window 100, level 60): %s", v);
+    hc_resp_free(&r);
+
+    static const struct {
+        const char *q;
+        int status;
+        const char *field;
+    } bad[] = {{"small/slice?axis=z&index=15.5", 400, "index"},
+               {"small/slice?axis=x&index=-1", 400, "index"},
+               {"small/slice?index=3", 400, "axis"},
+               {"small/slice?axis=q", 400, "axis"},
+               {"small/slice?axis=z&width=abc", 400, "width"},
+               {"small/slice?axis=z&height=5000", 400, "height"},
+               {"small/slice?axis=z&window=0", 400, "window"},
+               {"small/slice?axis=z&format=exr", 400, "format"},
+               {"small/slice?axis=z&bogus=1", 400, "bogus"},
+               {"nosuch/slice?axis=z", 404, "volume"}};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        char path[200];
+        snprintf(path, sizeof path, "/api/volumes/%s", bad[i].q);
+        http_get(port, path, &r);
+        CHECK(r.status == bad[i].status && is_error_json(&r, bad[i].field),
+              "%s: want %d naming %s, got %d %.200s", path, bad[i].status, bad[i].field, r.status,
+              r.body ? r.body : r.err);
+        hc_resp_free(&r);
+    }
+}
+
 static void test_errors(int port) {
     char ok[2048], b[4096];
     rq q = {"phantom:tangent:64", 32, 32, NULL, 0, 0, 0, 1, MAT_SPHERES, NULL, NULL, 0, 0};
@@ -2250,6 +2349,7 @@ int main(void) {
         } tests[] = {{"render routes", test_render_routes},
                      {"volume routes", test_volume_routes},
                      {"errors", test_errors},
+                     {"slice route", test_slice_route},
                      {"concurrent mix", test_concurrent_mix},
                      {"single load", test_single_load},
                      {"disconnect", test_disconnect}};
