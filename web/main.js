@@ -1,6 +1,9 @@
 // main.js - the viewer's wiring: the state (state.js) in the URL, the controls, the volume and
 // preset lists, and the frames (renderer.js) shown in the view (view.js) with their stats
-// (stats.js) and the materials editor (materials.js).
+// (stats.js), the materials editor (materials.js) or the transfer-function editor (tf.js, with
+// the preset library of tfpresets.js), the rendering mode and shading, and clipping (clip.js).
+// The algorithm, frame-stats and curl panels are behind the "Advanced" toggle (remembered in
+// localStorage).
 //
 // One state object describes the whole view; every control changes it through update(), which
 // writes the URL fragment, refreshes the controls and asks the renderer for a frame (a preview
@@ -24,9 +27,13 @@ import {
 } from './camera.js';
 import { ApiError, getVolume, histogram, listPresets, listVolumes, loadVolume, serverStats } from './api.js';
 import { MaterialsEditor, colorHex, fmtValue, hexColor } from './materials.js';
+import { ClipPanel } from './clip.js';
+import { TfEditor } from './tf.js';
+import { TF_PRESETS, defaultTF, presetTF } from './tfpresets.js';
 import { Renderer } from './renderer.js';
 import {
-  SIZES, cloneState, curlCommand, defaultMaterials, defaultState, fromHash, materialFromJSON, renderBody, toHash,
+  SHADING_DEFAULT, SIZES, cloneState, curlCommand, defaultMaterials, defaultState, fromHash, materialFromJSON, renderBody,
+  tfFromJSON, toHash,
 } from './state.js';
 import { StatsPanel } from './stats.js';
 import { View } from './view.js';
@@ -54,8 +61,15 @@ const view = new View($('view'), {
   onReset: () => resetCamera(),
 });
 const editor = new MaterialsEditor($('materials-editor'), {
-  onChange: (materials, interactive) => update({ materials }, interactive, { fromEditor: true }),
+  onChange: (materials, interactive) => update({ materials, preset: '' }, interactive, { fromEditor: true }),
 });
+const tfEditor = new TfEditor($('tf-editor'), {
+  onChange: (tf, interactive) => update({ tf, preset: '' }, interactive, { fromEditor: true }),
+});
+const clip = new ClipPanel(
+  { grid: $('crop-grid'), planes: $('clip-planes'), on: $('crop-on'), reset: $('crop-reset') },
+  { onChange: (c, interactive) => update(c, interactive), getCamera: () => state.camera },
+);
 const stats = new StatsPanel($('stats-panel'));
 const renderer = new Renderer({ onFrame, onError: onRenderError, onBusy });
 
@@ -130,6 +144,9 @@ function onBusy(job) {
 const FIELD_INPUT = {
   step: 'step', bisect_tol: 'bisect-tol', 'camera.fov': 'fov', width: 'size', height: 'size',
   background: 'bg', volume: 'volume', algorithm: 'algorithm', split: 'split', 'camera.zoom': 'view',
+  mode: 'mode', iso: 'iso', 'shading.ambient': 'sh-ambient', 'shading.diffuse': 'sh-diffuse',
+  'shading.specular': 'sh-specular', 'shading.specular_power': 'sh-specular_power', crop: 'crop-grid',
+  transfer_function: 'tf-editor', 'transfer_function.unit_distance': 'tf-unit',
 };
 
 function showError(err, note = '') {
@@ -140,7 +157,7 @@ function showError(err, note = '') {
   $('error').hidden = false;
   for (const x of document.querySelectorAll('.view-pane .invalid, .panel .invalid')) x.classList.remove('invalid');
   editor.markField(e.field);
-  const id = FIELD_INPUT[e.field];
+  const id = FIELD_INPUT[e.field] || (/^transfer_function/.test(e.field || '') ? 'tf-editor' : /^clip_planes/.test(e.field || '') ? 'clip-planes' : '');
   if (id) $(id).classList.add('invalid');
 }
 
@@ -162,6 +179,7 @@ $('error-close').addEventListener('click', () => clearError());
 function update(patch, interactive = false, { fromEditor = false } = {}) {
   state = { ...state, ...patch };
   if (patch.materials && !fromEditor) editor.set(state.materials);
+  if ('tf' in patch && !fromEditor) tfEditor.set(state.tf);
   syncControls();
   writeUrl(interactive);
   if (state.volume) renderer.want(state, interactive ? 'preview' : 'full');
@@ -182,6 +200,7 @@ window.addEventListener('hashchange', () => {
   const { state: s, ignored } = fromHash(location.hash, state);
   const volumeChanged = s.volume !== state.volume;
   update(s);
+  if (!volumeChanged && volEntry) clip.set(volEntry, state.crop, state.clip_planes);
   if (volumeChanged) showVolume(state.volume);
   if (ignored.length) showNote(`ignored URL parameters: ${ignored.join(', ')}`);
 });
@@ -229,6 +248,7 @@ function syncControls() {
     (c.projection === 'perspective' ? ` · fov ${c.fov}°` : '');
   $('curl').value = state.volume ? curlCommand(location.origin, renderBody(state)) : '';
   $('compare').disabled = state.algorithm === 'reference';
+  syncModel();
   drawGizmo();
   // A new size takes its shape at once (the old picture stretched) rather than when it arrives.
   const canvas = $('view');
@@ -292,6 +312,135 @@ $('bg-clear').addEventListener('change', () => {
 $('algorithm').addEventListener('change', () => update({ algorithm: $('algorithm').value }));
 $('split').addEventListener('change', () => update({ split: $('split').value }));
 $('reuse').addEventListener('change', () => update({ reuse: $('reuse').checked }));
+
+// ---- optical model, mode, shading --------------------------------------------------------------
+
+const SHADE_KEYS = ['ambient', 'diffuse', 'specular', 'specular_power'];
+const ISO_STEPS = 1000;
+
+function range() {
+  return volEntry && volEntry.id === state.volume && volEntry.range ? volEntry.range : [0, 1];
+}
+
+// The controls of the optical model, mode and shading from the state.
+function syncModel() {
+  const tf = !!state.tf;
+  $('model-tf').setAttribute('aria-pressed', String(tf));
+  $('model-mat').setAttribute('aria-pressed', String(!tf));
+  $('tf-editor').hidden = !tf;
+  $('materials-editor').hidden = tf;
+  $('mode').value = state.mode;
+  const iso = state.mode === 'isosurface';
+  $('iso-field').hidden = !iso;
+  const [lo, hi] = range();
+  if (iso && Number.isFinite(state.iso)) {
+    setValue($('iso'), String(Math.round(((state.iso - lo) / (hi - lo || 1)) * ISO_STEPS)));
+    $('iso-out').textContent = fmtValue(state.iso);
+  }
+  tfEditor.setIso(iso ? state.iso : null);
+  $('shading').checked = !!state.shading;
+  for (const k of SHADE_KEYS) {
+    const inp = $('sh-' + k);
+    inp.disabled = !state.shading;
+    setValue(inp, fmtValue((state.shading || SHADING_DEFAULT)[k]));
+  }
+  // The current preset stays shown until something is edited.
+  const sel = $('tf-preset');
+  const has = [...sel.options].some((o) => o.value === state.preset);
+  sel.value = has ? state.preset : '';
+  const top = $('preset');
+  top.value = presets.some((p) => p.id === state.preset) ? state.preset : '';
+}
+
+$('model-tf').addEventListener('click', () => {
+  if (state.tf) return;
+  const [lo, hi] = range();
+  update({ tf: defaultTF(lo, hi), preset: '' });
+});
+$('model-mat').addEventListener('click', () => {
+  if (!state.tf) return;
+  const [lo, hi] = range();
+  update({ tf: null, preset: '', materials: state.materials.length ? state.materials : defaultMaterials(state.volume, lo, hi) });
+});
+
+// The preset box of the editor: the library (colour and opacity, and shading; the camera stays)
+// and the volume's own presets (everything they say).
+function fillTfPresets() {
+  const sel = $('tf-preset');
+  sel.textContent = '';
+  const none = document.createElement('option');
+  none.value = '';
+  none.textContent = '— custom —';
+  sel.append(none);
+  const lib = document.createElement('optgroup');
+  lib.label = 'library';
+  for (const p of TF_PRESETS) {
+    const o = document.createElement('option');
+    o.value = 'lib:' + p.id;
+    o.textContent = p.name;
+    lib.append(o);
+  }
+  sel.append(lib);
+  const own = presets.filter((p) => p.volume === state.volume);
+  if (own.length) {
+    const g = document.createElement('optgroup');
+    g.label = `${state.volume}'s presets`;
+    for (const p of own) {
+      const o = document.createElement('option');
+      o.value = p.id;
+      o.textContent = p.name || p.id;
+      g.append(o);
+    }
+    sel.append(g);
+  }
+  syncModel();
+}
+
+$('tf-preset').addEventListener('change', () => {
+  const v = $('tf-preset').value;
+  if (v.startsWith('lib:')) {
+    const p = TF_PRESETS.find((x) => 'lib:' + x.id === v);
+    const [lo, hi] = range();
+    const { tf, shading } = presetTF(p, lo, hi);
+    update({ tf, shading, preset: v, mode: state.mode === 'isosurface' ? 'composite' : state.mode });
+  } else {
+    const p = presets.find((x) => x.id === v);
+    if (p) applyPreset(p);
+  }
+});
+
+$('mode').addEventListener('change', () => {
+  const mode = $('mode').value;
+  const [lo, hi] = range();
+  const iso = mode === 'isosurface' && !Number.isFinite(state.iso) ? Number((lo + 0.5 * (hi - lo)).toPrecision(4)) : state.iso;
+  update({ mode, iso });
+});
+function isoFromSlider() {
+  const [lo, hi] = range();
+  return Number((lo + (Number($('iso').value) / ISO_STEPS) * (hi - lo)).toPrecision(5));
+}
+$('iso').addEventListener('input', () => update({ iso: isoFromSlider() }, true));
+$('iso').addEventListener('change', () => update({ iso: isoFromSlider() }));
+$('iso').max = String(ISO_STEPS);
+
+let lastShading = { ...SHADING_DEFAULT };
+$('shading').addEventListener('change', () => {
+  if (state.shading) lastShading = { ...state.shading };
+  update({ shading: $('shading').checked ? { ...lastShading } : null });
+});
+for (const k of SHADE_KEYS)
+  typedNumber($('sh-' + k), (v) => { if (state.shading) update({ shading: { ...state.shading, [k]: v } }); });
+
+// ---- the Advanced toggle -----------------------------------------------------------------------
+
+function showAdvanced(on) {
+  for (const p of document.querySelectorAll('.panel.advanced')) p.hidden = !on;
+  $('advanced').setAttribute('aria-expanded', String(on));
+  $('advanced').textContent = on ? 'Advanced ▾' : 'Advanced ▸';
+  try { localStorage.setItem('cohray.advanced', on ? '1' : '0'); } catch { /* private mode */ }
+}
+$('advanced').addEventListener('click', () => showAdvanced($('advanced').getAttribute('aria-expanded') !== 'true'));
+try { showAdvanced(localStorage.getItem('cohray.advanced') === '1'); } catch { showAdvanced(false); }
 
 // The world axes from the camera: each axis a as (a . right, a . up) on the screen, those
 // pointing away from the viewer drawn dim and first.
@@ -532,8 +681,16 @@ async function showVolume(id) {
   volEntry = e;
   showInfo(e);
   editor.setVolume(null, e.range, meanSpacing(e));
+  tfEditor.setVolume(null, e.range);
+  clip.set(e, state.volume === id ? state.crop : null, state.volume === id ? state.clip_planes : []);
+  const [lo, hi] = e.range;
+  $('iso').step = '1';
   histogram(id, 256)
-    .then((h) => { if (seq === volSeq) editor.setVolume(h, e.range, meanSpacing(e)); })
+    .then((h) => {
+      if (seq !== volSeq) return;
+      editor.setVolume(h, e.range, meanSpacing(e));
+      tfEditor.setVolume(h, e.range);
+    })
     .catch((err) => { if (seq === volSeq) showInfo(e, `no histogram: ${err.message}`); });
   return e;
 }
@@ -567,8 +724,16 @@ function fillPresets() {
 // The preset's fields over the state (its camera converted to angles for the loaded box).
 function presetPatch(p, entry) {
   const pc = p.camera || {};
+  const tf = tfFromJSON(p.transfer_function);
   const patch = {
       volume : p.volume,
+      preset : p.id,
+      tf,
+      mode : typeof p.mode === 'string' ? p.mode : 'composite',
+      iso : typeof p.iso === 'number' ? p.iso : null,
+      shading : p.shading === true ? { ...SHADING_DEFAULT } : p.shading && typeof p.shading === 'object' ? { ...SHADING_DEFAULT, ...p.shading } : null,
+      clip_planes : Array.isArray(p.clip_planes) ? p.clip_planes : [],
+      crop : Array.isArray(p.crop) ? p.crop : null,
       camera : {
           ...state.camera,
           ...fromPresetCamera(pc, entry && entry.loaded ? worldExtent(entry) : null,
@@ -589,6 +754,8 @@ async function applyPreset(p) {
   const e = await showVolume(p.volume);
   if (!e) return;
   update(presetPatch(p, e));
+  clip.set(e, state.crop, state.clip_planes);
+  fillTfPresets();
 }
 
 // A volume chosen by hand: its first preset if it has one, else default materials and the
@@ -605,13 +772,15 @@ async function chooseVolume(id) {
     axis: 'y',
     camera: { ...state.camera, azimuth: 30, elevation: 20, roll: 0, zoom: 1 },
     materials: defaultMaterials(id, e.range[0], e.range[1]),
+    tf: null, mode: 'composite', iso: null, shading: null, clip_planes: [], crop: null, preset: '',
   });
+  clip.set(e, null, []);
+  fillTfPresets();
 }
 
 $('volume').addEventListener('change', () => chooseVolume($('volume').value));
 $('preset').addEventListener('change', () => {
   const p = presets.find((x) => x.id === $('preset').value);
-  $('preset').value = '';
   if (p) applyPreset(p);
 });
 
@@ -626,13 +795,16 @@ async function start() {
   volumes = vs;
   presets = ps;
   fillPresets();
+  fillTfPresets();
 
   if (given.has('volume')) {
     state = fromUrl;
     fillVolumes();
     editor.set(state.materials);
+    tfEditor.set(state.tf);
+    fillTfPresets();
     syncControls();
-    if (given.has('materials')) {
+    if (given.has('materials') || given.has('tf_color')) {
       update({});
       showVolume(state.volume);
     } else {

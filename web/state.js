@@ -17,6 +17,9 @@ export const SIZES = [
 export const ALGORITHMS = ['coherent', 'fixed', 'reference'];
 export const SPLITS = ['exact', 'bisect'];
 export const AXIS_NAMES = ['y', 'z', 'x', '-y', '-z', '-x'];
+export const MODES = ['composite', 'mip', 'minip', 'average', 'isosurface'];
+// VTK's lighting defaults (README "The request": shading).
+export const SHADING_DEFAULT = { ambient: 0.1, diffuse: 0.7, specular: 0.2, specular_power: 10 };
 
 export function defaultState() {
   return {
@@ -32,6 +35,15 @@ export function defaultState() {
     split: 'exact',
     bisect_tol: 0.01,
     reuse: false,
+    // The optical model: materials, or a transfer function when tf is set ({color: [[v, r, g,
+    // b], ...], opacity: [[v, a], ...], unit_distance}).
+    tf: null,
+    mode: 'composite',
+    iso: null, // the isosurface's value (mode isosurface)
+    shading: null, // null: off; else {ambient, diffuse, specular, specular_power}
+    clip_planes: [], // [{point: [x, y, z], normal: [x, y, z]}], world coordinates
+    crop: null, // [x0, x1, y0, y1, z0, z1], world coordinates
+    preset: '', // the preset applied and not edited since ('' none; 'lib:ID' a library one)
   };
 }
 
@@ -71,10 +83,16 @@ export function renderBody(s, { width, height, format = 'png', quality = 80 } = 
     width: width ?? s.width,
     height: height ?? s.height,
     camera,
-    materials: s.materials.map(materialToJSON),
-    background: [...s.background],
-    algorithm: s.algorithm,
   };
+  if (s.tf) b.transfer_function = tfToJSON(s.tf);
+  else if (s.materials.length || s.mode !== 'isosurface') b.materials = s.materials.map(materialToJSON);
+  b.background = [...s.background];
+  b.algorithm = s.algorithm;
+  if (s.mode !== 'composite') b.mode = s.mode;
+  if (s.mode === 'isosurface') b.iso = s.iso;
+  if (s.shading) b.shading = { ...s.shading };
+  if (s.clip_planes.length) b.clip_planes = s.clip_planes.map((p) => ({ point: [...p.point], normal: [...p.normal] }));
+  if (s.crop) b.crop = [...s.crop];
   if (s.algorithm === 'fixed') b.step = s.step;
   if (s.algorithm === 'coherent') {
     b.split = s.split;
@@ -84,6 +102,25 @@ export function renderBody(s, { width, height, format = 'png', quality = 80 } = 
   b.format = format;
   if (format === 'jpeg') b.quality = quality;
   return b;
+}
+
+// A transfer function as the request has it (copies).
+export function tfToJSON(tf) {
+  return {
+    color: tf.color.map((p) => [...p]),
+    opacity: tf.opacity.map((p) => [...p]),
+    unit_distance: tf.unit_distance,
+  };
+}
+
+// A request's or preset's transfer_function as the state keeps it (null when unusable).
+export function tfFromJSON(j) {
+  if (!j || !Array.isArray(j.color) || !Array.isArray(j.opacity)) return null;
+  return {
+    color: j.color.map((p) => [...p]),
+    opacity: j.opacity.map((p) => [...p]),
+    unit_distance: typeof j.unit_distance === 'number' ? j.unit_distance : 1,
+  };
 }
 
 // Single quotes for the shell: the text as it is, each ' written as '\''.
@@ -134,6 +171,15 @@ export function toHash(s) {
     ['split', s.split],
     ['bisect_tol', num(s.bisect_tol)],
     ['reuse', s.reuse ? 'true' : 'false'],
+    ['tf_color', s.tf ? s.tf.color.map(numList).join(';') : ''],
+    ['tf_opacity', s.tf ? s.tf.opacity.map(numList).join(';') : ''],
+    ['tf_unit_distance', s.tf ? num(s.tf.unit_distance) : ''],
+    ['mode', s.mode],
+    ['iso', s.iso === null ? '' : num(s.iso)],
+    ['shading', s.shading ? numList(SHADING_KEYS.map((k) => s.shading[k])) : 'false'],
+    ['clip_planes', s.clip_planes.map((p) => numList([...p.point, ...p.normal])).join(';')],
+    ['crop', s.crop ? numList(s.crop) : ''],
+    ['preset', s.preset],
   ];
   return '#' + p.map(([k, v]) => k + '=' + enc(v)).join('&');
 }
@@ -147,6 +193,20 @@ function parseNum(t) {
 function parseNums(t, n) {
   const a = String(t).split(',').map(parseNum);
   return a.length === n && a.every(Number.isFinite) ? a : null;
+}
+
+const SHADING_KEYS = ['ambient', 'diffuse', 'specular', 'specular_power'];
+
+// "a,b;c,d;..." with n numbers an item; null when unreadable ("" is no items).
+function parseItems(t, n) {
+  if (!t) return [];
+  const out = [];
+  for (const part of t.split(';')) {
+    const v = parseNums(part, n);
+    if (!v) return null;
+    out.push(v);
+  }
+  return out;
 }
 
 function parseMaterials(t) {
@@ -217,6 +277,41 @@ export function fromHash(hash, base = defaultState()) {
     s.reuse = t === 'true';
     return true;
   });
+  // The transfer function: its three keys together ("" for none).
+  if (q.has('tf_color') || q.has('tf_opacity')) {
+    const c = parseItems(q.get('tf_color') || '', 4), o = parseItems(q.get('tf_opacity') || '', 2);
+    const d = q.has('tf_unit_distance') && q.get('tf_unit_distance') !== '' ? parseNum(q.get('tf_unit_distance')) : 1;
+    if (c && o && !c.length && !o.length) s.tf = null;
+    else if (c && o && c.length && o.length && Number.isFinite(d)) s.tf = { color: c, opacity: o, unit_distance: d };
+    else ignored.push('tf_color');
+  }
+  take('mode', setChoice(s, 'mode', MODES));
+  take('iso', (t) => {
+    if (t === '') { s.iso = null; return true; }
+    return setNum(s, 'iso')(t);
+  });
+  take('shading', (t) => {
+    if (t === 'false') { s.shading = null; return true; }
+    if (t === 'true') { s.shading = { ...SHADING_DEFAULT }; return true; }
+    const v = parseNums(t, 4);
+    if (!v) return false;
+    s.shading = Object.fromEntries(SHADING_KEYS.map((k, i) => [k, v[i]]));
+    return true;
+  });
+  take('clip_planes', (t) => {
+    const v = parseItems(t, 6);
+    if (!v) return false;
+    s.clip_planes = v.map((p) => ({ point: p.slice(0, 3), normal: p.slice(3) }));
+    return true;
+  });
+  take('crop', (t) => {
+    if (t === '') { s.crop = null; return true; }
+    const v = parseNums(t, 6);
+    if (!v) return false;
+    s.crop = v;
+    return true;
+  });
+  take('preset', (t) => { s.preset = t; return true; });
   for (const k of q.keys()) if (!HASH_KEYS.has(k) && !ignored.includes(k)) ignored.push(k);
   return { state: s, ignored, given: new Set(q.keys()) };
 }
@@ -224,6 +319,7 @@ export function fromHash(hash, base = defaultState()) {
 const HASH_KEYS = new Set([
   'volume', 'width', 'height', 'projection', 'azimuth', 'elevation', 'roll', 'zoom', 'fov',
   'axis', 'materials', 'background', 'algorithm', 'step', 'split', 'bisect_tol', 'reuse',
+  'tf_color', 'tf_opacity', 'tf_unit_distance', 'mode', 'iso', 'shading', 'clip_planes', 'crop', 'preset',
 ]);
 
 // ---- defaults per volume ---------------------------------------------------------------------
