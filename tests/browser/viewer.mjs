@@ -16,6 +16,10 @@
 //   - "copy as curl", run by sh, writes the very bytes the page got, whose pixels (decoded here,
 //     not by the browser) equal the canvas's exactly
 //   - reload and a shared link restore the same state and the same pixels
+//   - the transfer-function editor: a library preset in one click (shown until edited), a
+//     point dragged, added and removed, a colour point added and coloured; shading and each
+//     mode (the isosurface's value by its slider); the crop box takes the test CT's head-rest
+//     away (those pixels go to the background) and the axis and view clip planes
 //   - a phone (390 x 844, touch): no horizontal overflow, the image on screen, pinch zooms and a
 //     finger drag orbits
 // Screenshots go to OUT_DIR.
@@ -27,6 +31,7 @@ import { join } from 'node:path';
 import { chromium } from 'playwright-core';
 import { checker } from './check.mjs';
 import { decodePNG } from './png.mjs';
+import { TF_PRESETS, presetTF } from '../../web/tfpresets.js';
 
 const [BASE, CHROMIUM = '/usr/bin/chromium', OUT = 'tests/out/browser'] = process.argv.slice(2);
 if (!BASE) {
@@ -197,6 +202,10 @@ try {
     const ro = await page.locator('#hist-readout').innerText();
     t.ok(/voxels/.test(ro), 'histogram shown (the readout counts voxels)', ro);
     await page.screenshot({ path: join(OUT, 'desktop-preset.png') });
+    // The algorithm, stats and curl panels are behind "Advanced" (remembered by the page).
+    t.ok(await page.locator('#panel-algorithm').isHidden() && await page.locator('#panel-stats').isHidden(), 'algorithm and stats panels start behind Advanced', '');
+    await page.click('#advanced');
+    t.ok(await page.locator('#panel-algorithm').isVisible() && await page.locator('#panel-share').isVisible(), 'Advanced shows them', '');
   });
 
   await step('image arrives and is not blank', async () => {
@@ -340,6 +349,7 @@ try {
     // Drag material 1's lower edge (value 30) on the histogram up to about 66, past the cube's
     // value (60): the cube leaves material 1.
     const s0 = await state(page);
+    await page.locator('#histogram').scrollIntoViewIfNeeded();
     const hb = await page.locator('#histogram').boundingBox();
     const dom = await page.evaluate(() => window.cohray.histogramDomain);
     const x = (v) => hb.x + ((v - dom[0]) / (dom[1] - dom[0])) * hb.width;
@@ -559,6 +569,194 @@ try {
     t.ok(m && Number(m[1]) === max, 'compare reports the max difference to the reference', `${text} / measured ${max}`);
     t.ok(await settled(page, 'after compare').then(() => true), 'the view is unchanged by the comparison', '');
     t.ok(diff(px, await pixels(page)).max === 0, 'and shows the same pixels', '');
+  });
+
+  // Mouse helpers for range sliders: a click on the track at fraction f of its width.
+  const clickSlider = async (sel, f) => {
+    await page.locator(sel).scrollIntoViewIfNeeded();
+    const b = await page.locator(sel).boundingBox();
+    await page.mouse.click(b.x + 8 + f * (b.width - 16), b.y + b.height / 2);
+  };
+  const defaultPage = async (what) => {
+    await page.goto(BASE + '/');
+    await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(page, what);
+  };
+
+  await step('transfer-function editor and presets', async () => {
+    await defaultPage('tf: default page');
+    const range = (await page.evaluate(() => window.cohray.volume.range));
+    let n = (await counters(page)).full;
+    await page.selectOption('#tf-preset', 'lib:ct-bone');
+    await nextFull(page, n, 'ct-bone preset');
+    let s = await state(page);
+    let e = lastOk(L);
+    const want = presetTF(TF_PRESETS.find((p) => p.id === 'ct-bone'), range[0], range[1]);
+    t.ok(JSON.stringify(e.body.transfer_function) === JSON.stringify(want.tf) && !('materials' in e.body) && JSON.stringify(e.body.shading) === JSON.stringify(want.shading),
+      'library preset "CT bone" in one click: its transfer function and shading are sent', JSON.stringify(e.body).slice(0, 300));
+    const shown = async () => page.$eval('#tf-preset', (x) => x.options[x.selectedIndex].textContent);
+    t.ok(s.preset === 'lib:ct-bone' && (await shown()) === 'CT bone', 'and it is shown as the current preset', `${s.preset} / ${await shown()}`);
+    t.ok(await page.locator('#tf-canvas').isVisible() && await page.locator('#materials').isHidden(), 'the transfer-function editor replaces the materials list', '');
+    const px0 = await pixels(page);
+
+    // Drag the point (641, 0.72) down to opacity 0.1 (the curve's y is sqrt(opacity)).
+    await page.locator('#tf-canvas').scrollIntoViewIfNeeded();
+    const cb = await page.locator('#tf-canvas').boundingBox();
+    const dom = await page.evaluate(() => window.cohray.histogramDomain);
+    const X = (v) => cb.x + ((v - dom[0]) / (dom[1] - dom[0])) * cb.width;
+    const Y = (a) => cb.y + 6 + (cb.height - 22) * (1 - Math.sqrt(a));
+    n = (await counters(page)).full;
+    await page.mouse.move(X(641), Y(0.72));
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) {
+      await page.mouse.move(X(641), Y(0.72 + (0.1 - 0.72) * (i / 6)));
+      await page.waitForTimeout(20);
+    }
+    await page.mouse.up();
+    await nextFull(page, n, 'tf point drag');
+    s = await state(page);
+    const p2 = s.tf.opacity[2];
+    const vtol = (dom[1] - dom[0]) / 100;
+    t.ok(Math.abs(p2[1] - 0.1) < 0.03 && Math.abs(p2[0] - 641) < vtol, 'dragging an opacity point moves it (opacity 0.72 -> 0.1)', JSON.stringify(s.tf.opacity));
+    t.ok(JSON.stringify(lastOk(L).body.transfer_function.opacity) === JSON.stringify(s.tf.opacity), 'the request has the edited curve', '');
+    t.ok(s.preset === '' && (await shown()) === '— custom —', 'an edit ends "current preset"', `${s.preset} / ${await shown()}`);
+    const px1 = await pixels(page);
+    t.ok(diff(px0, px1).mean > 1, 'the edited curve changes the image', JSON.stringify(diff(px0, px1)));
+    await page.screenshot({ path: join(OUT, 'desktop-tf.png') });
+
+    // Press on empty space: a point there, in value order; double-click it: gone.
+    n = (await counters(page)).full;
+    const vAdd = Number((dom[0] + 0.85 * (dom[1] - dom[0])).toPrecision(4));
+    await page.mouse.click(X(vAdd), Y(0.5));
+    await nextFull(page, n, 'tf add point');
+    s = await state(page);
+    const vs = s.tf.opacity.map((q) => q[0]);
+    const added = s.tf.opacity.find((q) => Math.abs(q[0] - vAdd) < vtol && Math.abs(q[1] - 0.5) < 0.05);
+    t.ok(s.tf.opacity.length === 5 && added && vs.every((v, i) => i === 0 || v >= vs[i - 1]), 'pressing on empty space adds a point there, in value order', JSON.stringify(s.tf.opacity));
+    n = (await counters(page)).full;
+    await page.mouse.dblclick(X(vAdd), Y(0.5));
+    await nextFull(page, n, 'tf delete point');
+    s = await state(page);
+    t.ok(s.tf.opacity.length === 4 && !s.tf.opacity.some((q) => Math.abs(q[0] - vAdd) < vtol), 'double-clicking a point removes it', JSON.stringify(s.tf.opacity));
+
+    // The colour bar: a press adds a colour point; the colour input colours it.
+    const bb = await page.locator('#tf-bar').boundingBox();
+    n = (await counters(page)).full;
+    await page.mouse.click(bb.x + 0.9 * bb.width, bb.y + bb.height / 2);
+    const vCol = dom[0] + 0.9 * (dom[1] - dom[0]);
+    await nextFull(page, n, 'tf colour point');
+    s = await state(page);
+    t.ok(s.tf.color.length === 5, 'a press on the colour bar adds a colour point', JSON.stringify(s.tf.color));
+    n = (await counters(page)).full;
+    await page.locator('#tf-color').fill('#00ff00');
+    await nextFull(page, n, 'tf colour');
+    e = lastOk(L);
+    const cp = e.body.transfer_function.color.find((q) => Math.abs(q[0] - vCol) < vtol);
+    t.ok(cp && cp[1] === 0 && cp[2] === 1 && cp[3] === 0, 'the colour input sets the picked point\'s colour in the request', JSON.stringify(e.body.transfer_function.color));
+  });
+
+  await step('shading and modes', async () => {
+    await settled(page, 'modes');
+    const px0 = await pixels(page);
+    let n = (await counters(page)).full;
+    await page.click('#shading');
+    await nextFull(page, n, 'shading off');
+    t.ok(!('shading' in lastOk(L).body) && diff(px0, await pixels(page)).mean > 0.5, 'shading off: not sent, and the image changes', JSON.stringify(diff(px0, await pixels(page))));
+    n = (await counters(page)).full;
+    await page.click('#shading');
+    await nextFull(page, n, 'shading on');
+    t.ok(lastOk(L).body.shading && diff(px0, await pixels(page)).max === 0, 'shading on again: the same image as before', '');
+    n = (await counters(page)).full;
+    await page.locator('#sh-specular').fill('0.9');
+    await nextFull(page, n, 'specular');
+    t.ok(lastOk(L).body.shading.specular === 0.9 && diff(px0, await pixels(page)).mean > 0.2, 'a shading coefficient is sent and changes the image', JSON.stringify(lastOk(L).body.shading));
+    for (const m of ['mip', 'minip', 'average', 'isosurface']) {
+      n = (await counters(page)).full;
+      await page.selectOption('#mode', m);
+      await nextFull(page, n, m);
+      const b = lastOk(L).body;
+      const d = diff(px0, await pixels(page));
+      t.ok(b.mode === m && d.mean > 1 && (m !== 'isosurface' || Number.isFinite(b.iso)), `mode ${m}: sent, and the image differs from composite`, `${JSON.stringify({ mode: b.mode, iso: b.iso })} ${JSON.stringify(d)}`);
+      if (m === 'isosurface') {
+        await page.screenshot({ path: join(OUT, 'desktop-iso.png') });
+        const pi = await pixels(page);
+        const iso0 = b.iso;
+        n = (await counters(page)).full;
+        await clickSlider('#iso', 0.3);
+        await nextFull(page, n, 'iso slider');
+        const b2 = lastOk(L).body;
+        t.ok(b2.iso !== iso0 && Math.abs((await state(page)).iso - b2.iso) < 1e-9 && diff(pi, await pixels(page)).mean > 0.5, 'the iso slider moves the surface', `${iso0} -> ${b2.iso}`);
+      }
+    }
+    n = (await counters(page)).full;
+    await page.selectOption('#mode', 'composite');
+    await nextFull(page, n, 'composite');
+    t.ok(!('mode' in lastOk(L).body) && !('iso' in lastOk(L).body), 'composite: mode and iso left out', '');
+  });
+
+  await step('crop box and clip planes', async () => {
+    await defaultPage('crop: default page');
+    // Strips left and right of the head, rows in the middle: there the test CT's head-rest
+    // (wider than the head, behind it) is all there is (desktop-preset.png).
+    const side = (px) => {
+      let lit = 0, all = 0;
+      for (let y = Math.floor(px.h * 0.35); y < px.h * 0.65; y++)
+        for (const [f0, f1] of [[0.16, 0.22], [0.79, 0.84]])
+          for (let x = Math.floor(px.w * f0); x < px.w * f1; x++) {
+            const i = (y * px.w + x) * 4;
+            all++;
+            if (px.data[i] + px.data[i + 1] + px.data[i + 2] > 24) lit++;
+          }
+      return lit / all;
+    };
+    const px0 = await pixels(page);
+    const before = side(px0);
+    let n = (await counters(page)).full;
+    await clickSlider('#crop-jlo', 0.15);
+    await nextFull(page, n, 'crop');
+    const e = lastOk(L);
+    const after = side(await pixels(page));
+    t.ok(Array.isArray(e.body.crop) && e.body.crop[2] > 12 && e.body.crop[3] === 235, 'the crop slider sends a crop box (y from the slider, in world mm)', JSON.stringify(e.body.crop));
+    t.ok(before > 0.9 && after < 0.002, 'cropping takes the head-rest away: its pixels go to the background', `lit share of the side strips ${before.toFixed(3)} -> ${after.toFixed(4)}`);
+    await page.screenshot({ path: join(OUT, 'desktop-crop.png') });
+    n = (await counters(page)).full;
+    await page.click('#crop-on');
+    await nextFull(page, n, 'crop off');
+    t.ok(!('crop' in lastOk(L).body) && diff(px0, await pixels(page)).max === 0, 'crop off: the picture as before', '');
+
+    const pxa = await pixels(page);
+    n = (await counters(page)).full;
+    await page.click('#clip-k-on');
+    await nextFull(page, n, 'k plane');
+    let b = lastOk(L).body;
+    t.ok(b.clip_planes && b.clip_planes.length === 1 && JSON.stringify(b.clip_planes[0].normal) === '[0,0,1]' && b.clip_planes[0].point[2] === 74.75,
+      'the k plane: an index plane at the middle, keeping the upper side', JSON.stringify(b.clip_planes));
+    t.ok(diff(pxa, await pixels(page)).mean > 1, 'and it cuts the image', '');
+    n = (await counters(page)).full;
+    await page.click('#clip-k-flip');
+    await nextFull(page, n, 'k flip');
+    b = lastOk(L).body;
+    t.ok(JSON.stringify(b.clip_planes[0].normal) === '[0,0,-1]', 'flip keeps the other side', JSON.stringify(b.clip_planes));
+    n = (await counters(page)).full;
+    await page.click('#clip-k-on');
+    await nextFull(page, n, 'k off');
+    n = (await counters(page)).full;
+    await clickSlider('#clip-view', 0.65);
+    await nextFull(page, n, 'view plane');
+    b = lastOk(L).body;
+    // The preset looks from +y: the plane's normal points away from the eye, -y.
+    t.ok(b.clip_planes && b.clip_planes.length === 1 && b.clip_planes[0].normal[1] < -0.999, 'the view plane: across the view direction, keeping the far side', JSON.stringify(b.clip_planes));
+    t.ok(diff(pxa, await pixels(page)).mean > 1, 'and it cuts the image', '');
+    const s = await state(page);
+    await page.reload();
+    await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(page, 'reload with planes');
+    // Looking along -j, the view plane is an index plane of j: the panel shows it as that.
+    t.ok(JSON.stringify((await state(page)).clip_planes) === JSON.stringify(s.clip_planes) && await page.locator('#clip-j-on').isChecked() &&
+      !(await page.locator('#clip-view-on').isChecked()), 'planes survive a reload (URL) and the panel shows them (this one as the j plane)', '');
+    n = (await counters(page)).full;
+    await page.click('#clip-j-on');
+    await nextFull(page, n, 'view plane off');
   });
 
   const bad = overlaps(L);
