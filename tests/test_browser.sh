@@ -1,7 +1,8 @@
 #!/bin/sh
 # test_browser.sh BUILD BIN - the viewer (web/) in a real browser: starts BIN/cohray-server on a
 # free port with a data directory of its own (one small generated CT-like volume named ct-head,
-# so the presets apply, plus the built-in phantoms), drives the system Chromium through
+# so the presets apply, the same placed in patient space, plus the built-in phantoms) and the
+# presets of config/presets plus one of its own, drives the system Chromium through
 # playwright-core (tests/browser/viewer.mjs), and runs the viewer's pure modules under Node
 # (tests/browser/unit.mjs). Ends with "test_browser.sh: N passed, N failed"; exit 1 on any
 # failure. Nothing is skipped: a missing Chromium or Node is installed (scripts/deps.sh) or the
@@ -71,7 +72,16 @@ count "$T/unit.out" $rc
 
 node tests/browser/make_volume.mjs "$T/data/ct-head.nrrd" || die "cannot write the test volume"
 node tests/browser/make_volume.mjs --patient "$T/data/patient.mha" || die "cannot write the patient volume"
-"$BIN/cohray-server" --listen 127.0.0.1:0 --threads 2 --web-dir web --data-dir "$T/data" \
+# The presets: the repository's, plus one whose centre is off the box centre (bug: the viewer
+# dropped a preset's center) on the patient volume.
+mkdir -p "$T/presets"
+cp config/presets/*.json "$T/presets/" || die "cannot copy config/presets"
+cat > "$T/presets/patient-offset.json" << 'EOF_PRESET'
+{"name": "Patient, off centre", "volume": "patient",
+ "camera": {"projection": "perspective", "eye": [40, -500, 10], "center": [40, 0, 10], "up": [0, 0, 1], "fov": 30},
+ "materials": [{"range": [250, 3100], "color": [1, 0.97, 0.9], "extinction": 0.08}]}
+EOF_PRESET
+"$BIN/cohray-server" --listen 127.0.0.1:0 --threads 2 --web-dir web --data-dir "$T/data" --presets-dir "$T/presets" \
     > "$T/server.out" 2> "$T/server.err" &
 SPID=$!
 # The first stdout line names the port bound (README "HTTP API").

@@ -378,11 +378,12 @@ try {
     await page.click('#mat-add');
     await nextFull(page, n, 'add');
     const s2 = await state(page);
-    const added = s2.materials[2];
+    const ai = s2.materials.findIndex((m) => !s1.materials.some((o) => o.lo === m.lo && o.hi === m.hi));
+    const added = s2.materials[ai];
     t.ok(s2.materials.length === 3 && lastOk(L).body.materials.length === 3 && added && added.lo >= dom[0] && added.hi <= s1.materials[0].lo,
       '"Add material" adds a range in the free stretch below the others', JSON.stringify(s2.materials.map((m) => [m.lo, m.hi])));
     n = (await counters(page)).full;
-    await page.click('#materials .mat[data-index="2"] .mat-del');
+    await page.click(`#materials .mat[data-index="${ai}"] .mat-del`);
     await nextFull(page, n, 'remove');
     t.ok((await state(page)).materials.length === 2 && diff(px2, await pixels(page)).max === 0, 'removing it gives back the same picture', '');
     // Drag on empty histogram space: a new range there.
@@ -396,10 +397,11 @@ try {
     await page.mouse.up();
     await nextFull(page, n, 'drag-create');
     const s3 = await state(page);
-    const m2 = s3.materials[2];
+    const ci = s3.materials.findIndex((m) => Math.abs(m.lo - 10) < 3);
+    const m2 = s3.materials[ci];
     t.ok(s3.materials.length === 3 && m2 && Math.abs(m2.lo - 10) < 3 && Math.abs(m2.hi - 50) < 3, 'dragging on empty histogram space adds that range', JSON.stringify(s3.materials.map((m) => [m.lo, m.hi])));
     n = (await counters(page)).full;
-    await page.click('#materials .mat[data-index="2"] .mat-del');
+    await page.click(`#materials .mat[data-index="${ci}"] .mat-del`);
     await nextFull(page, n, 'remove 2');
   });
 
@@ -759,6 +761,135 @@ try {
     await nextFull(page, n, 'view plane off');
   });
 
+  // ---- issue 11's bugs, each with the check that failed before its fix ----
+  // Centroid (x, y) of the pixels away from black.
+  const centroid = (px) => {
+    let sx = 0, sy = 0, n = 0;
+    for (let y = 0; y < px.h; y++)
+      for (let x = 0; x < px.w; x++) {
+        const i = (y * px.w + x) * 4;
+        if (px.data[i] + px.data[i + 1] + px.data[i + 2] > 30) { sx += x; sy += y; n++; }
+      }
+    return n ? [sx / n, sy / n, n] : [NaN, NaN, 0];
+  };
+
+  await step('bug 1: a preset\'s center is kept', async () => {
+    await defaultPage('bug 1');
+    const presets = (await fetch(BASE + '/api/presets').then((r) => r.json())).presets;
+    const p = presets.find((x) => x.id === 'patient-offset');
+    const n = (await counters(page)).full;
+    await page.selectOption('#preset', 'patient-offset');
+    await nextFull(page, n, 'patient-offset preset');
+    const s = await state(page);
+    const body = { ...p, width: s.width, height: s.height, format: 'png' };
+    delete body.name;
+    delete body.id;
+    const api = decodePNG(Buffer.from(await (await fetch(BASE + '/api/render', { method: 'POST', body: JSON.stringify(body) })).arrayBuffer()));
+    const a = centroid({ w: api.width, h: api.height, data: api.data }), v = centroid(await pixels(page));
+    // Tolerance 1.5 px: the viewer keeps angles to 0.01 degree (its eye is recomputed from them).
+    t.ok(a[2] > 1000 && Math.hypot(a[0] - v[0], a[1] - v[1]) < 1.5, 'bug 1: the off-centre preset is where the API renders it (centroids within 1.5 px)',
+      `API ${a.map((x) => x.toFixed(1))} viewer ${v.map((x) => x.toFixed(1))}`);
+    const d = diff({ w: api.width, h: api.height, data: api.data }, await pixels(page));
+    t.ok(d.mean < 1, 'bug 1: and the pictures agree (mean difference < 1 of 255)', JSON.stringify(d));
+  });
+
+  await step('bug 2: the preset box shows the preset applied', async () => {
+    await defaultPage('bug 2');
+    const txt = () => page.$eval('#preset', (x) => x.options[x.selectedIndex].textContent);
+    t.ok((await txt()) === 'CT head: bone', 'bug 2: after the default preset the box reads its name', await txt());
+    const n = (await counters(page)).full;
+    await page.selectOption('#preset', 'ct-head-skin');
+    await nextFull(page, n, 'skin preset');
+    t.ok((await txt()) === 'CT head: skin' && (await state(page)).preset === 'ct-head-skin', 'bug 2: a preset chosen in the box stays shown', await txt());
+  });
+
+  await step('bug 3: camera angles relative to the volume\'s up axis', async () => {
+    await defaultPage('bug 3');
+    const line = () => page.locator('#camera-line').innerText();
+    t.ok(/azimuth 0\.00° · elevation 0\.00° · roll 0\.00°/.test(await line()), 'bug 3: the frontal view of the z-up head reads azimuth 0, elevation 0, roll 0', await line());
+    const bb = await page.locator('#view').boundingBox();
+    const n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width / 2, bb.y + bb.height / 2);
+    await page.mouse.down();
+    for (let i = 1; i <= 8; i++) { await page.mouse.move(bb.x + bb.width / 2 + 12 * i, bb.y + bb.height / 2); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'bug 3 drag');
+    const m = /azimuth (-?[\d.]+)° · elevation (-?[\d.]+)° · roll (-?[\d.]+)°/.exec(await line());
+    t.ok(m && Math.abs(Number(m[1])) > 10 && Math.abs(Number(m[2])) < 0.02 && Math.abs(Number(m[3])) < 0.02, 'bug 3: a sideways drag turns only the azimuth (elevation and roll stay 0)', await line());
+  });
+
+  await step('bug 4, 5, 8: material bands', async () => {
+    await defaultPage('bugs 4 5 8');
+    const range = await page.evaluate(() => window.cohray.volume.range);
+    await page.locator('#histogram').scrollIntoViewIfNeeded();
+    const hb = await page.locator('#histogram').boundingBox();
+    const dom = await page.evaluate(() => window.cohray.histogramDomain);
+    const x = (v) => hb.x + ((v - dom[0]) / (dom[1] - dom[0])) * hb.width;
+    // Drag material 1's lower edge (-500) far left, past the canvas: it stops at the minimum.
+    let n = (await counters(page)).full;
+    await page.mouse.move(x(-500), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) { await page.mouse.move(x(-500) - 40 * i, hb.y + hb.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'edge past the range');
+    let s = await state(page);
+    t.ok(s.materials[0].lo >= range[0] && s.materials[0].lo < -900, 'bug 4: an edge dragged past the data range stops at its end', `lo ${s.materials[0].lo}, range ${range}`);
+    // Drag material 2's band (250 .. 3100, past the maximum already) to the right: it must not grow further out.
+    const hi0 = s.materials[1].hi;
+    n = (await counters(page)).full;
+    await page.mouse.move(x(700), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) { await page.mouse.move(x(700) + 30 * i, hb.y + hb.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await page.waitForTimeout(400);
+    await settled(page, 'band right');
+    s = await state(page);
+    t.ok(s.materials[1].hi <= Math.max(range[1], hi0) && s.materials[1].lo <= range[1], 'bug 4: a band dragged right does not leave the data range', `${s.materials[1].lo}..${s.materials[1].hi}, range ${range}`);
+    // Drag-create a band over the soft tissue (0..100): listed in value order, not fog.
+    n = (await counters(page)).full;
+    await page.mouse.move(x(0), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 5; i++) { await page.mouse.move(x(20 * i), hb.y + hb.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'soft tissue band');
+    s = await state(page);
+    const los = s.materials.map((m) => m.lo);
+    const nb = s.materials.find((m) => m.lo > -100 && m.lo < 50);
+    t.ok(s.materials.length === 3 && los.every((v, i) => i === 0 || v >= los[i - 1]), 'bug 5: a new material is listed in value order', JSON.stringify(s.materials.map((m) => [m.lo, m.hi])));
+    const rows = await page.$$eval('#materials .mat .mat-lo', (els) => els.map((e) => Number(e.value)));
+    t.ok(JSON.stringify(rows) === JSON.stringify(los), 'bug 5: and so are the rows', JSON.stringify(rows));
+    // Optical depth along half the box diagonal through the new band: below 2 (not fog).
+    const vol = await page.evaluate(() => window.cohray.volume);
+    const ext = vol.dims.map((d, i) => (d - 1) * vol.spacing[i]);
+    const half = Math.hypot(...ext) / 2;
+    const w = nb && (nb.kind === 'extinction' ? nb.value : -Math.log(1 - nb.value));
+    t.ok(nb && w * half < 2, 'bug 8: a new soft-tissue band\'s default density is the volume\'s, not fog (optical depth over half the diagonal < 2)', `${JSON.stringify(nb)} depth ${(w * half).toFixed(2)}`);
+    const c = content(await pixels(page));
+    await page.screenshot({ path: join(OUT, 'desktop-soft-band.png') });
+    t.ok(c.std > 20, 'bug 8: the picture keeps its contrast (luminance std > 20)', JSON.stringify(c));
+  });
+
+  await step('bug 7: no focus outline after a drag', async () => {
+    await settled(page, 'bug 7');
+    await page.locator('#view').scrollIntoViewIfNeeded();
+    await page.locator('#view').focus();
+    await page.keyboard.press('ArrowLeft'); // a keyboard user: the outline is theirs
+    await settled(page, 'key');
+    const bb = await page.locator('#view').boundingBox();
+    const n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width / 2, bb.y + bb.height / 2);
+    await page.mouse.down();
+    for (let i = 1; i <= 5; i++) { await page.mouse.move(bb.x + bb.width / 2 + 10 * i, bb.y + bb.height / 2); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'bug 7 drag');
+    const o = await page.$eval('#view', (c) => ({ style: getComputedStyle(c).outlineStyle, width: getComputedStyle(c).outlineWidth, focused: document.activeElement === c }));
+    t.ok(o.focused && (o.style === 'none' || o.width === '0px'), 'bug 7: after a drag the image shows no focus outline', JSON.stringify(o));
+    await page.keyboard.press('ArrowRight');
+    await settled(page, 'key again');
+    const k = await page.$eval('#view', (c) => getComputedStyle(c).outlineStyle);
+    t.ok(k !== 'none', 'bug 7: a key press shows it again (keyboard users keep it)', k);
+  });
+
   const bad = overlaps(L);
   t.ok(bad.length === 0, `at most one render request in flight (${L.renders.length} sent, ${L.renders.filter((e) => e.ok === false).length} aborted)`, bad.slice(0, 5).join('; '));
   t.ok(L.pageErrors.length === 0, 'no uncaught errors in the page', L.pageErrors.join(' | '));
@@ -795,6 +926,38 @@ try {
     t.ok(st.scrollY > 200 && st.view[0] >= 0 && st.view[1] <= st.row[0] + 1 && st.row[1] <= st.H,
       'phone: scrolled to the materials, the image is still on screen above them', JSON.stringify(st));
     await p.screenshot({ path: join(OUT, 'phone-materials.png') });
+    // Bug 6: a script scroll to the histogram must not leave it under the sticky image, and a
+    // touch there edits (a new range) instead of orbiting.
+    await p.evaluate(() => scrollTo(0, 0));
+    await p.evaluate(() => document.getElementById('histogram').scrollIntoView());
+    await p.waitForTimeout(200);
+    const hv = await p.evaluate(() => {
+      const h = document.getElementById('histogram').getBoundingClientRect();
+      const v = document.getElementById('viewport').getBoundingClientRect();
+      return { hist: [h.top, h.bottom], view: [v.top, v.bottom], H: innerHeight };
+    });
+    t.ok(hv.hist[0] >= hv.view[1] - 0.5 && hv.hist[1] <= hv.H, 'bug 6: scrolled to by script, the histogram is below the sticky image, on screen', JSON.stringify(hv));
+    {
+      const cdp6 = await phone.newCDPSession(p);
+      const hb = await p.locator('#histogram').boundingBox();
+      const s0 = await state(p);
+      const n = (await counters(p)).full;
+      const y = hb.y + hb.height * 0.5;
+      await cdp6.send('Input.dispatchTouchEvent', { type: 'touchStart', touchPoints: [{ x: hb.x + hb.width * 0.03, y, id: 1 }] });
+      for (let i = 1; i <= 5; i++) {
+        await cdp6.send('Input.dispatchTouchEvent', { type: 'touchMove', touchPoints: [{ x: hb.x + hb.width * (0.03 + 0.015 * i), y, id: 1 }] });
+        await p.waitForTimeout(20);
+      }
+      await cdp6.send('Input.dispatchTouchEvent', { type: 'touchEnd', touchPoints: [] });
+      await nextFull(p, n, 'bug 6 touch');
+      const s1 = await state(p);
+      t.ok(s1.materials.length === s0.materials.length + 1 && s1.camera.azimuth === s0.camera.azimuth, 'bug 6: a touch-drag on the histogram adds a range and does not orbit',
+        `${s0.materials.length} -> ${s1.materials.length} materials, azimuth ${s0.camera.azimuth} -> ${s1.camera.azimuth}`);
+      const n2 = (await counters(p)).full;
+      const last = s1.materials.findIndex((m) => !s0.materials.some((o) => o.lo === m.lo && o.hi === m.hi));
+      await p.locator(`#materials .mat[data-index="${last}"] .mat-del`).click();
+      await nextFull(p, n2, 'bug 6 remove');
+    }
     await p.evaluate(() => scrollTo(0, 0));
 
     // Touch, as the browser reports real fingers (CDP touch events become pointer events).
