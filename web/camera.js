@@ -117,7 +117,7 @@ export function zoomBy(cam, factor) {
 export function homeCamera(axis, cam) {
   const k = axisVector(axis);
   const e = Math.abs(k[1]) > 0.5 ? [0, 0, 1] : [0, 1, 0];
-  return { ...cam, ...anglesFromFrame(e, k, 0), zoom: 1 };
+  return { ...cam, ...anglesFromFrame(e, k, 0), zoom: 1, center: null, dist: null, frame: 'world' };
 }
 
 // The box extent [(nx-1)sx, (ny-1)sy, (nz-1)sz] of a volume entry (README "World space").
@@ -148,10 +148,10 @@ export const VIEWS = {
 export function patientFrameOf(w) { return [ w[0], w[2], -w[1] ]; }
 
 // A preset's camera as angles. A named view: its angles plus any given. Explicit eye/center/up:
-// the same view direction and up, and for perspective the zoom that frames the plane through
-// the centre the same way (the angle camera sits at R / sin(fov/2) from the box centre, the
-// preset's eye elsewhere). `extent` is the box extent (worldExtent); without it (volume not
-// loaded yet) a perspective zoom of 1 is used. `patient`: the volume has patient axes, so eye,
+// the same view direction and up, with
+// its centre and eye distance kept (center, dist, frame: see explicitCamera below), so the
+// picture is the preset's. `extent` is the box extent (worldExtent; unused now, kept for
+// callers). `patient`: the volume has patient axes, so eye,
 // center and up are patient (LPS) points and directions, up defaults to superior, and the
 // angles are the patient frame's.
 export function fromPresetCamera(pc, extent, patient = false) {
@@ -162,6 +162,9 @@ export function fromPresetCamera(pc, extent, patient = false) {
         roll : 0,
         zoom : typeof pc.zoom === 'number' && pc.zoom > 0 ? pc.zoom : 1,
         fov : typeof pc.fov === 'number' && pc.fov > 0 && pc.fov < 180 ? pc.fov : 30,
+        center : null,
+        dist : null,
+        frame : 'world',
     };
     if (!(pc.eye && pc.center)) {
         const v = VIEWS[pc.view] || [ 0, 0 ];
@@ -178,12 +181,109 @@ export function fromPresetCamera(pc, extent, patient = false) {
     const r = unit(cross(scale(e, -1), patient ? patientFrameOf(up) : up));
     const u = cross(r, scale(e, -1));
     Object.assign(cam, anglesFromFrame(e, u, 0));
-    if (cam.projection === 'perspective' && extent) {
-        const R = len(extent) / 2;
-        const half = (cam.fov / 2) * DEG;
-        const t = (len(d) * Math.tan(half / cam.zoom)) / (R / Math.sin(half));
-        cam.zoom = (cam.fov / 2) * DEG / Math.atan(t);
-    }
+    // The preset's own centre and eye distance (an orbit then turns about its centre).
+    cam.center = pc.center.map(Number);
+    cam.dist = Number(len(d).toPrecision(9));
+    cam.frame = patient ? 'lps' : 'world';
     cam.zoom = roundZoom(cam.zoom);
     return cam;
+}
+
+// ---- a camera with its own centre (a preset's center, panning) --------------------------------
+//
+// The angle camera looks at the box centre. A camera with `center` (a world point) and `dist`
+// (the eye's distance from it) is sent as an explicit eye / center / up (README "Conventions"):
+// the eye at center + e·dist, e and up from the angles. `frame` says whose the angles are: 'lps'
+// for a volume with patient axes (the patient frame x left, y superior, z anterior), 'world'
+// otherwise. With center at the box centre and dist as the angle camera's (R / sin(F/2) in
+// perspective; any eye outside the box orthographic) it is the same picture.
+
+const r9 = (x) => Number(x.toPrecision(9)) + 0;
+
+// The world direction of a vector of the angles' frame.
+export function worldOfFrame(v, lps) {
+  return lps ? [v[0], -v[2], v[1]] : [...v];
+}
+
+// {eye, center, up} of a camera with a centre, or null for the angle camera.
+export function explicitCamera(cam) {
+  if (!Array.isArray(cam.center) || !(cam.dist > 0)) return null;
+  const { e, u } = frame(cam.azimuth, cam.elevation, cam.roll);
+  const lps = cam.frame === 'lps';
+  const ew = worldOfFrame(e, lps), uw = worldOfFrame(u, lps);
+  return { eye: cam.center.map((c, i) => r9(c + ew[i] * cam.dist)), center: [...cam.center], up: uw.map(r9) };
+}
+
+// Half the view's height at the centre plane, world units. world: {c, R, patient} of the volume.
+export function viewHalfHeight(cam, world) {
+  if (cam.projection !== 'perspective') return world.R / cam.zoom;
+  const F = cam.fov * DEG;
+  const dist = Array.isArray(cam.center) && cam.dist > 0 ? cam.dist : world.R / Math.sin(F / 2);
+  return dist * Math.tan(F / (2 * cam.zoom));
+}
+
+// The camera with its centre moved by the world vector d (made explicit if it was not).
+function shifted(cam, world, d) {
+  const persp = cam.projection === 'perspective';
+  const c0 = Array.isArray(cam.center) ? cam.center : world.c;
+  const dist = Array.isArray(cam.center) && cam.dist > 0 ? cam.dist : persp ? world.R / Math.sin((cam.fov * DEG) / 2) : 2 * world.R;
+  return {
+    ...cam,
+    center: c0.map((x, i) => Number((x + d[i]).toPrecision(7)) + 0),
+    dist: Number(dist.toPrecision(7)),
+    frame: Array.isArray(cam.center) ? cam.frame : world.patient ? 'lps' : 'world',
+  };
+}
+
+// The screen's right and up in the world, per CSS pixel of a view cssH pixels high.
+function screenAxes(cam, world, cssH) {
+  const { u, r } = frame(cam.azimuth, cam.elevation, cam.roll);
+  const lps = Array.isArray(cam.center) ? cam.frame === 'lps' : world.patient;
+  const s = (2 * viewHalfHeight(cam, world)) / cssH;
+  return { rw: worldOfFrame(r, lps), uw: worldOfFrame(u, lps), s };
+}
+
+// Pan: the picture follows a drag of (dx, dy) CSS pixels (y down) on a view cssH pixels high.
+export function pan(cam, dx, dy, cssH, world) {
+  const { rw, uw, s } = screenAxes(cam, world, cssH);
+  return shifted(cam, world, add(scale(rw, -dx * s), scale(uw, dy * s)));
+}
+
+// Zoom by factor k keeping the world point under the cursor (dx, dy CSS pixels from the view's
+// centre, y down) where it is on the screen. Near the centre (under a pixel) it is plain zoomBy.
+export function zoomAt(cam, k, dx, dy, cssH, world) {
+  const z = zoomBy(cam, k);
+  if (!world || Math.hypot(dx, dy) < 1) return z;
+  const a0 = screenAxes(cam, world, cssH), s1 = (2 * viewHalfHeight(z, world)) / cssH;
+  const q = add(scale(a0.rw, dx), scale(a0.uw, -dy));
+  return shifted(z, world, scale(q, a0.s - s1));
+}
+
+// The camera's angles as seen about the orbit axis: the axis taken as +y and the home view's
+// eye direction (homeCamera) as +z, so a frontal view of a z-up head reads 0, 0, 0 and a turn
+// about the axis changes only the azimuth. For axis y these are the angles themselves.
+export function anglesAbout(cam, axis) {
+  if (axis === 'y' || !AXES[axis]) return { azimuth: cam.azimuth, elevation: cam.elevation, roll: cam.roll };
+  const k = axisVector(axis);
+  const front = Math.abs(k[1]) > 0.5 ? [0, 0, 1] : [0, 1, 0];
+  const right = cross(k, front);
+  const { e, u } = frame(cam.azimuth, cam.elevation, cam.roll);
+  const to = (w) => [dot(w, right), dot(w, k), dot(w, front)];
+  return anglesFromFrame(to(e), to(u), 0);
+}
+
+// Patient letters (LPS: +x L, +y P, +z S) of the screen's right and up directions, for the
+// labels at the image's edges: {right, left, top, bottom}, each "" when the direction is oblique
+// (no patient axis within 30 degrees of it).
+export function edgeLabels(cam) {
+  const { u, r } = frame(cam.azimuth, cam.elevation, cam.roll);
+  const letter = (w) => {
+    const a = [0, 1, 2].reduce((b, i) => (Math.abs(w[i]) > Math.abs(w[b]) ? i : b), 0);
+    if (Math.abs(w[a]) < Math.cos(30 * DEG)) return ['', ''];
+    const pos = ['L', 'P', 'S'][a], neg = ['R', 'A', 'I'][a];
+    return w[a] > 0 ? [pos, neg] : [neg, pos];
+  };
+  const [right, left] = letter(worldOfFrame(r, true));
+  const [top, bottom] = letter(worldOfFrame(u, true));
+  return { right, left, top, bottom };
 }

@@ -17,6 +17,8 @@
 
 import {
     VIEWS,
+    anglesAbout,
+    edgeLabels,
     frame,
     fromPresetCamera,
     homeCamera,
@@ -55,8 +57,20 @@ let lastError = null;
 
 // ---- frames ------------------------------------------------------------------------------------
 
+// The volume's world box centre and half diagonal, and whether it has patient axes (for pan and
+// zoom toward the cursor); null until its entry is known.
+function worldInfo() {
+  const e = volEntry;
+  if (!e || e.id !== state.volume || !e.loaded) return null;
+  const b = e.orientation && e.orientation.world_box;
+  const ext = worldExtent(e);
+  if (!ext) return null;
+  const lo = Array.isArray(b) ? b[0] : [0, 0, 0];
+  return { c: lo.map((x, i) => x + ext[i] / 2), R: Math.hypot(...ext) / 2, patient: isPatient(e) };
+}
+
 const view = new View($('view'), {
-  getCamera: () => ({ camera: state.camera, axis: state.axis }),
+  getCamera: () => ({ camera: state.camera, axis: state.axis, world: worldInfo() }),
   onCamera: (camera, interactive) => update({ camera }, interactive),
   onReset: () => resetCamera(),
 });
@@ -197,15 +211,25 @@ function writeUrl(later) {
 
 window.addEventListener('hashchange', () => {
   if (location.hash === writtenHash) return;
-  const { state: s, ignored } = fromHash(location.hash, state);
+  let { state: s, ignored } = fromHash(location.hash, state);
   const volumeChanged = s.volume !== state.volume;
+  // Another volume: what the fragment does not say is not carried over from this one (a camera
+  // centre, clip planes, a transfer function belong to their volume).
+  if (volumeChanged) ({ state: s, ignored } = fromHash(location.hash, { ...defaultState(), width: state.width, height: state.height }));
   update(s);
   if (!volumeChanged && volEntry) clip.set(volEntry, state.crop, state.clip_planes);
   if (volumeChanged) showVolume(state.volume);
   if (ignored.length) showNote(`ignored URL parameters: ${ignored.join(', ')}`);
 });
 
+// Reset: the framing of the preset shown (its camera as applied), else the home view.
 function resetCamera() {
+  const p = presets.find((x) => x.id === state.preset && x.volume === state.volume);
+  if (p && volEntry && volEntry.id === state.volume) {
+    const { camera, axis } = presetPatch(p, volEntry);
+    update({ camera, axis });
+    return;
+  }
   update({ camera: homeCamera(state.axis, state.camera) });
 }
 
@@ -243,9 +267,14 @@ function syncControls() {
   $('split-field').hidden = state.algorithm !== 'coherent';
   $('tol-field').hidden = state.algorithm !== 'coherent' || state.split !== 'bisect';
   $('reuse-field').hidden = state.algorithm !== 'coherent';
+  // The angles about the orbit axis (a frontal view of a z-up head reads 0, 0, 0).
+  const a = anglesAbout(c, state.axis);
+  const f2 = (x) => (Math.abs(x) < 0.005 ? 0 : x).toFixed(2);
   $('camera-line').textContent =
-    `azimuth ${c.azimuth.toFixed(2)}° · elevation ${c.elevation.toFixed(2)}° · roll ${c.roll.toFixed(2)}° · zoom ${c.zoom}` +
-    (c.projection === 'perspective' ? ` · fov ${c.fov}°` : '');
+    `azimuth ${f2(a.azimuth)}° · elevation ${f2(a.elevation)}° · roll ${f2(a.roll)}° · zoom ${c.zoom}` +
+    (c.projection === 'perspective' ? ` · fov ${c.fov}°` : '') + (state.axis !== 'y' ? ` · about ${state.axis.replace('-', '−').toUpperCase()}` : '') +
+    (Array.isArray(c.center) ? ` · centre ${c.center.map((x) => fmtValue(Number(x.toPrecision(4)))).join(', ')}` : '');
+  drawLabels();
   $('curl').value = state.volume ? curlCommand(location.origin, renderBody(state)) : '';
   $('compare').disabled = state.algorithm === 'reference';
   syncModel();
@@ -312,6 +341,12 @@ $('bg-clear').addEventListener('change', () => {
 $('algorithm').addEventListener('change', () => update({ algorithm: $('algorithm').value }));
 $('split').addEventListener('change', () => update({ split: $('split').value }));
 $('reuse').addEventListener('change', () => update({ reuse: $('reuse').checked }));
+
+// The sticky image's height on a narrow screen, for the scroll margin of what lies under it
+// (style.css --sticky-h).
+new ResizeObserver(() => {
+  document.documentElement.style.setProperty('--sticky-h', `${Math.ceil($('viewport').getBoundingClientRect().height)}px`);
+}).observe($('viewport'));
 
 // ---- optical model, mode, shading --------------------------------------------------------------
 
@@ -478,6 +513,18 @@ function drawGizmo() {
     g.fillText(a.n, o + a.x * (L + 7), o - a.y * (L + 7));
   }
   g.globalAlpha = 1;
+}
+
+// Patient letters at the image's edges (a volume with patient axes): what lies toward the
+// screen's right, left, top and bottom.
+function drawLabels() {
+  const on = isPatient(volEntry) && volEntry.id === state.volume;
+  const l = on ? edgeLabels(state.camera) : { right: '', left: '', top: '', bottom: '' };
+  for (const k of ['right', 'left', 'top', 'bottom']) {
+    const x = $('ori-' + k);
+    x.textContent = l[k];
+    x.hidden = !l[k];
+  }
 }
 
 // ---- comparing with the reference --------------------------------------------------------------
@@ -680,7 +727,7 @@ async function showVolume(id) {
   if (seq !== volSeq) return null;
   volEntry = e;
   showInfo(e);
-  editor.setVolume(null, e.range, meanSpacing(e));
+  editor.setVolume(null, e.range, meanSpacing(e), worldExtent(e));
   tfEditor.setVolume(null, e.range);
   clip.set(e, state.volume === id ? state.crop : null, state.volume === id ? state.clip_planes : []);
   const [lo, hi] = e.range;
@@ -688,7 +735,7 @@ async function showVolume(id) {
   histogram(id, 256)
     .then((h) => {
       if (seq !== volSeq) return;
-      editor.setVolume(h, e.range, meanSpacing(e));
+      editor.setVolume(h, e.range, meanSpacing(e), worldExtent(e));
       tfEditor.setVolume(h, e.range);
     })
     .catch((err) => { if (seq === volSeq) showInfo(e, `no histogram: ${err.message}`); });
@@ -770,7 +817,7 @@ async function chooseVolume(id) {
   update({
     volume: id,
     axis: 'y',
-    camera: { ...state.camera, azimuth: 30, elevation: 20, roll: 0, zoom: 1 },
+    camera: { ...state.camera, azimuth: 30, elevation: 20, roll: 0, zoom: 1, center: null, dist: null, frame: 'world' },
     materials: defaultMaterials(id, e.range[0], e.range[1]),
     tf: null, mode: 'composite', iso: null, shading: null, clip_planes: [], crop: null, preset: '',
   });

@@ -6,7 +6,9 @@
 // most voxels and would flatten everything else. Each range is a band in its colour whose
 // height shows how dense it is (the opacity of a slab ten voxels thick). On the histogram:
 // drag an edge to move it, the inside to move the range, the empty space to add a range.
-// Ranges stay (lo, hi] without overlap while dragged: an edge stops at its neighbour. Typed
+// Ranges stay (lo, hi] without overlap while dragged: an edge stops at its neighbour, and at the
+// ends of the data range (an edge already beyond one is not pushed further out). The list is
+// kept in value order. A new range's density comes from the volume (newExtinction). Typed
 // numbers are sent as typed: if they are wrong (lo > hi, overlap) the server says so.
 //
 // Colours: the picker's #rrggbb / 255 is the request's colour, because 8-bit output is
@@ -82,6 +84,7 @@ export class MaterialsEditor {
     this.hist = null; // {lo, hi, counts}
     this.domain = [0, 1];
     this.spacing = 1;
+    this.boxVolume = 0; // the volume's box, cubic world units
     this.drag = null;
     this.typingTimer = 0;
 
@@ -104,8 +107,10 @@ export class MaterialsEditor {
   }
 
   // The volume's histogram (or null) and value range; spacing: mean voxel size, for the bands'
-  // heights.
-  setVolume(hist, range, spacing) {
+  // heights; extent: its box's extent [x, y, z] in world units, for new ranges' density.
+  setVolume(hist, range, spacing, extent = null) {
+    const bv = Array.isArray(extent) ? extent[0] * extent[1] * extent[2] : 0;
+    this.boxVolume = bv > 0 ? bv : 0;
     this.hist = hist && Array.isArray(hist.counts) && hist.counts.length ? hist : null;
     const lo = this.hist ? this.hist.lo : range ? range[0] : 0;
     const hi = this.hist ? this.hist.hi : range ? range[1] : 1;
@@ -214,6 +219,36 @@ export class MaterialsEditor {
     return [...(PALETTE.find((c) => !used.has(colorHex(c))) || PALETTE[this.materials.length % PALETTE.length])];
   }
 
+  // The extinction of a new range (lo, hi]: a ray through the middle of what the range holds
+  // should lose about e^-1 of its light, whatever its share: that region, taken as a ball of
+  // its volume f V (f the share of voxels in the range, from the histogram, 0.1 without; V the
+  // box's volume), is L = 1.24 (f V)^(1/3) across, and w = 1 / L; at most what makes 4 voxels
+  // 90% opaque (a thin band of few voxels still shows), at least 1e-4.
+  newExtinction(lo, hi) {
+    let f = 0.1;
+    if (this.hist) {
+      const n = this.hist.counts.length, w = (this.hist.hi - this.hist.lo) / n;
+      let inside = 0, total = 0;
+      this.hist.counts.forEach((k, b) => {
+        const v = this.hist.lo + (b + 0.5) * w;
+        total += k;
+        if (v > lo && v <= hi) inside += k;
+      });
+      if (total > 0) f = Math.max(inside / total, 1e-3);
+    }
+    const V = this.boxVolume > 0 ? this.boxVolume : (100 * this.spacing) ** 3;
+    const L = 1.24 * Math.cbrt(f * V);
+    const wmax = Math.log(10) / (4 * this.spacing);
+    const w = Math.min(wmax, Math.max(1e-4, 1 / L));
+    return Number(w.toPrecision(2));
+  }
+
+  // Keeps the list in value order (by lo); returns the new index of material m.
+  sortMaterials(m) {
+    this.materials.sort((a, b) => a.lo - b.lo);
+    return this.materials.indexOf(m);
+  }
+
   // A new material in the widest stretch of the value range no material covers.
   addInGap() {
     const [dlo, dhi] = this.domain;
@@ -230,7 +265,9 @@ export class MaterialsEditor {
     const w = best[1] - best[0];
     const lo = this.snap(best[0] + w / 3), hi = this.snap(best[0] + (2 * w) / 3);
     if (!(hi > lo)) return;
-    this.materials.push(material(lo, hi, this.nextColor(), 'extinction', 0.05));
+    const m = material(lo, hi, this.nextColor(), 'extinction', this.newExtinction(lo, hi));
+    this.materials.push(m);
+    this.sortMaterials(m);
     this.renderRows();
     this.emit(false);
   }
@@ -310,14 +347,16 @@ export class MaterialsEditor {
     const d = this.drag;
     if (!d.moved && Math.abs(x - d.x0) < 3) return;
     d.moved = true;
-    const v = this.snap(this.x2v(x));
+    const [dlo, dhi] = this.domain;
+    const v = Math.min(dhi, Math.max(dlo, this.snap(this.x2v(x))));
     const eps = (this.domain[1] - this.domain[0]) / 2000;
     if (d.part === 'new') {
       let lo = Math.min(d.v0, v), hi = Math.max(d.v0, v);
       if (d.i < 0) {
         if (this.materials.length >= 32 || !(hi > lo)) return;
-        this.materials.push(material(lo, hi, this.nextColor(), 'extinction', 0.05));
-        d.i = this.materials.length - 1;
+        d.m = material(lo, hi, this.nextColor(), 'extinction', 0.05);
+        this.materials.push(d.m);
+        d.i = this.sortMaterials(d.m);
         this.renderRows();
       }
       // Not over a neighbour: the room around the press point.
@@ -327,16 +366,20 @@ export class MaterialsEditor {
       m.lo = Math.max(lo, below);
       m.hi = Math.min(hi, above);
       if (!(m.hi > m.lo)) m.hi = m.lo + eps;
+      m.value = this.newExtinction(m.lo, m.hi);
     } else {
       const m = this.materials[d.i];
       const [below, above] = d.room;
-      if (d.part === 'lo') m.lo = Math.min(Math.max(v, below), m.hi - eps);
-      else if (d.part === 'hi') m.hi = Math.max(Math.min(v, above), m.lo + eps);
+      // The data range bounds what a drag moves (an end already outside it may stay there).
+      const floor = Math.max(below, Math.min(dlo, d.lo0)), ceil = Math.min(above, Math.max(dhi, d.hi0));
+      if (d.part === 'lo') m.lo = Math.min(Math.max(v, floor), m.hi - eps);
+      else if (d.part === 'hi') m.hi = Math.max(Math.min(v, ceil), m.lo + eps);
       else {
         const dv = this.x2v(x) - this.x2v(d.x0);
         const w = d.hi0 - d.lo0;
         let lo = this.snap(d.lo0 + dv);
-        lo = Math.min(Math.max(lo, below), above - w);
+        lo = Math.max(Math.min(lo, ceil - w), floor);
+        if (lo + w > ceil) lo = d.lo0; // no room to move it
         m.lo = lo;
         m.hi = Number((lo + w).toPrecision(12));
       }
@@ -361,6 +404,8 @@ export class MaterialsEditor {
     const m = this.materials[i];
     row.querySelector('.mat-lo').value = fmtValue(m.lo);
     row.querySelector('.mat-hi').value = fmtValue(m.hi);
+    row.querySelector('.mat-value').value = fmtValue(m.value);
+    row.querySelector('.mat-slider').value = String(toSlider(m.kind, m.value));
   }
 
   showReadout(x) {

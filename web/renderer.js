@@ -23,6 +23,7 @@ import { renderBody } from './state.js';
 const PREVIEW_TARGET_MS = 100;
 const PREVIEW_MIN_SCALE = 1 / 8;
 const PREVIEW_QUALITY = 80;
+const PREVIEW_MIN_LONG = 192;
 
 export class Renderer {
   // onFrame({bitmap, body, stats, kind, clientMs, bytes, blob}), onError(ApiError, body, kind),
@@ -41,7 +42,8 @@ export class Renderer {
 
   bodyFor(state, kind) {
     if (kind !== 'preview') return renderBody(state);
-    const k = this.previewScale;
+    // At least PREVIEW_MIN_LONG pixels on the long side (a smaller picture says too little).
+    const k = Math.max(this.previewScale, PREVIEW_MIN_LONG / Math.max(state.width, state.height));
     const w = Math.max(16, Math.round(state.width * k));
     const h = Math.max(16, Math.round(state.height * k));
     // A preview at (nearly) full size is no preview: then it might as well be the exact frame.

@@ -9,6 +9,8 @@
 // reads back exactly: a reload asks for the very same image. Pure functions, no DOM: Node's
 // tests import this file too.
 
+import { explicitCamera } from './camera.js';
+
 export const SIZES = [
   [256, 256], [384, 384], [512, 512], [768, 768], [1024, 1024],
   [640, 480], [960, 540], [1280, 720],
@@ -27,7 +29,9 @@ export function defaultState() {
     width: 512,
     height: 512,
     axis: 'y',
-    camera: { projection: 'orthographic', azimuth: 30, elevation: 20, roll: 0, zoom: 1, fov: 30 },
+    // center / dist / frame: a camera with its own centre (camera.js explicitCamera); center
+    // null is the angle camera, looking at the box centre.
+    camera: { projection: 'orthographic', azimuth: 30, elevation: 20, roll: 0, zoom: 1, fov: 30, center: null, dist: null, frame: 'world' },
     materials: [],
     background: [0, 0, 0, 1],
     algorithm: 'coherent',
@@ -76,7 +80,10 @@ export function materialToJSON(m) {
 // (and the curl command) says only what matters.
 export function renderBody(s, { width, height, format = 'png', quality = 80 } = {}) {
   const c = s.camera;
-  const camera = { projection: c.projection, azimuth: c.azimuth, elevation: c.elevation, roll: c.roll, zoom: c.zoom };
+  const x = explicitCamera(c);
+  const camera = x
+    ? { projection: c.projection, eye: x.eye, center: x.center, up: x.up, zoom: c.zoom }
+    : { projection: c.projection, azimuth: c.azimuth, elevation: c.elevation, roll: c.roll, zoom: c.zoom };
   if (c.projection === 'perspective') camera.fov = c.fov;
   const b = {
     volume: s.volume,
@@ -163,6 +170,9 @@ export function toHash(s) {
     ['roll', num(c.roll)],
     ['zoom', num(c.zoom)],
     ['fov', num(c.fov)],
+    ['center', Array.isArray(c.center) ? numList(c.center) : ''],
+    ['dist', c.dist > 0 ? num(c.dist) : ''],
+    ['cframe', c.frame === 'lps' ? 'lps' : 'world'],
     ['axis', s.axis],
     ['materials', s.materials.map(materialText).join(';')],
     ['background', numList(s.background)],
@@ -255,6 +265,18 @@ export function fromHash(hash, base = defaultState()) {
   take('height', setNum(s, 'height'));
   take('projection', setChoice(s.camera, 'projection', ['orthographic', 'perspective']));
   for (const k of ['azimuth', 'elevation', 'roll', 'zoom', 'fov']) take(k, setNum(s.camera, k));
+  take('center', (t) => {
+    if (t === '') { s.camera.center = null; return true; }
+    const v = parseNums(t, 3);
+    if (!v) return false;
+    s.camera.center = v;
+    return true;
+  });
+  take('dist', (t) => {
+    if (t === '') { s.camera.dist = null; return true; }
+    return setNum(s.camera, 'dist')(t);
+  });
+  take('cframe', setChoice(s.camera, 'frame', ['lps', 'world']));
   take('axis', setChoice(s, 'axis', AXIS_NAMES));
   take('materials', (t) => {
     const m = parseMaterials(t);
@@ -317,7 +339,7 @@ export function fromHash(hash, base = defaultState()) {
 }
 
 const HASH_KEYS = new Set([
-  'volume', 'width', 'height', 'projection', 'azimuth', 'elevation', 'roll', 'zoom', 'fov',
+  'volume', 'width', 'height', 'projection', 'azimuth', 'elevation', 'roll', 'zoom', 'fov', 'center', 'dist', 'cframe',
   'axis', 'materials', 'background', 'algorithm', 'step', 'split', 'bisect_tol', 'reuse',
   'tf_color', 'tf_opacity', 'tf_unit_distance', 'mode', 'iso', 'shading', 'clip_planes', 'crop', 'preset',
 ]);

@@ -2,9 +2,11 @@
 // camera moves (camera.js), and frames drawn onto the canvas.
 //
 // Drag orbits (turntable about the up axis, then tilt), shift-drag rolls (the angle swept
-// around the image's centre, like turning a dial), the wheel or a two-finger pinch zooms, a
+// around the image's centre, like turning a dial), right- or middle-drag (or a two-finger drag
+// on touch) pans, the wheel or a two-finger pinch zooms toward the cursor (the fingers), a
 // two-finger twist rolls, double-click or double-tap resets, and with the image (or nothing)
-// focused the arrow keys orbit (shift: roll), + and - zoom, 0 resets. Every move is reported as interactive (a preview will
+// focused the arrow keys orbit (shift: roll), + and - zoom, 0 resets. The focus outline shows
+// only after a key press: a pointer press hides it (data-pointer, style.css). Every move is reported as interactive (a preview will
 // do) and the end of a gesture as final (render exactly). Pointer events cover mouse, pen and
 // touch alike; touch-action: none (style.css) keeps the browser from scrolling instead.
 //
@@ -13,14 +15,15 @@
 // aspect kept (fit(): CSS alone cannot both fill the width and cap the height of a canvas
 // without stretching it).
 
-import { orbit, rollBy, zoomBy } from './camera.js';
+import { orbit, pan, rollBy, zoomAt, zoomBy } from './camera.js';
 
 const KEY_DEG = 5;
 const WHEEL_SETTLE_MS = 250;
 const DOUBLE_TAP_MS = 300;
 
 export class View {
-  // canvas; getCamera() -> {camera, axis}; onCamera(camera, interactive); onReset().
+  // canvas; getCamera() -> {camera, axis, world} (world: {c, R, patient} of the volume, or null
+  // before it is known: no pan then); onCamera(camera, interactive); onReset().
   constructor(canvas, { getCamera, onCamera, onReset }) {
     this.canvas = canvas;
     this.getCamera = getCamera;
@@ -81,7 +84,13 @@ export class View {
     return (Math.atan2(y - cy, x - cx) * 180) / Math.PI;
   }
 
-  startGesture(e) {
+  // A point's offset from the picture's centre and the picture's height, CSS pixels.
+  offset(x, y) {
+    const r = this.canvas.getBoundingClientRect();
+    return { dx: x - (r.left + r.width / 2), dy: y - (r.top + r.height / 2), h: r.height || 1 };
+  }
+
+  startGesture(e, button = 0) {
     const { camera } = this.getCamera();
     const pts = [...this.pointers.values()];
     if (pts.length >= 2) {
@@ -90,18 +99,20 @@ export class View {
         type: 'pinch', camera,
         dist: Math.hypot(b.x - a.x, b.y - a.y) || 1,
         angle: (Math.atan2(b.y - a.y, b.x - a.x) * 180) / Math.PI,
+        mx: (a.x + b.x) / 2, my: (a.y + b.y) / 2,
       };
     } else {
       const p = pts[0];
       this.gesture = {
-        type: e && e.shiftKey ? 'roll' : 'orbit', camera,
+        type: button === 1 || button === 2 ? 'pan' : e && e.shiftKey ? 'roll' : 'orbit', camera,
         x: p.x, y: p.y, dial: this.dialAngle(p.x, p.y), moved: false,
       };
     }
   }
 
   down(e) {
-    if (e.pointerType === 'mouse' && e.button !== 0) return;
+    if (e.pointerType === 'mouse' && e.button !== 0 && e.button !== 1 && e.button !== 2) return;
+    this.canvas.dataset.pointer = '1';
     this.canvas.focus({ preventScroll: true });
     // A double tap resets, as a double click does (not every browser sends dblclick for touch).
     if (e.pointerType === 'touch' && this.pointers.size === 0) {
@@ -116,7 +127,7 @@ export class View {
     this.downAt = performance.now();
     this.canvas.setPointerCapture(e.pointerId);
     this.pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
-    this.startGesture(e);
+    this.startGesture(e, e.pointerType === 'mouse' ? e.button : 0);
     e.preventDefault();
   }
 
@@ -134,12 +145,26 @@ export class View {
       let twist = angle - g.angle;
       if (twist > 180) twist -= 360;
       if (twist < -180) twist += 360;
-      cam = rollBy(zoomBy(g.camera, dist / g.dist), twist);
+      // Zoom toward the fingers, then follow their midpoint (a two-finger drag pans).
+      const { world } = this.getCamera();
+      const o = this.offset(g.mx, g.my);
+      const mx = (a.x + b.x) / 2, my = (a.y + b.y) / 2;
+      if (world) {
+        cam = zoomAt(g.camera, dist / g.dist, o.dx, o.dy, o.h, world);
+        if (Math.hypot(mx - g.mx, my - g.my) >= 1) cam = pan(cam, mx - g.mx, my - g.my, o.h, world);
+        cam = rollBy(cam, twist);
+      } else {
+        cam = rollBy(zoomBy(g.camera, dist / g.dist), twist);
+      }
     } else {
       const dx = e.clientX - g.x, dy = e.clientY - g.y;
       if (!g.moved && Math.hypot(dx, dy) < 2) return;
       g.moved = true;
-      if (g.type === 'roll') {
+      const { world } = this.getCamera();
+      if (g.type === 'pan') {
+        if (!world) return;
+        cam = pan(g.camera, dx, dy, this.offset(0, 0).h, world);
+      } else if (g.type === 'roll') {
         let d = this.dialAngle(e.clientX, e.clientY) - g.dial;
         if (d > 180) d -= 360;
         if (d < -180) d += 360;
@@ -178,13 +203,15 @@ export class View {
     let px = e.deltaMode === 1 ? e.deltaY * 33 : e.deltaMode === 2 ? e.deltaY * 400 : e.deltaY;
     // A trackpad pinch comes as a wheel with ctrlKey and small deltas.
     if (e.ctrlKey) px *= 8;
-    const { camera } = this.getCamera();
-    this.onCamera(zoomBy(camera, Math.exp(-px * 0.0015)), true);
+    const { camera, world } = this.getCamera();
+    const o = this.offset(e.clientX, e.clientY);
+    this.onCamera(world ? zoomAt(camera, Math.exp(-px * 0.0015), o.dx, o.dy, o.h, world) : zoomBy(camera, Math.exp(-px * 0.0015)), true);
     clearTimeout(this.wheelTimer);
     this.wheelTimer = setTimeout(() => this.onCamera(this.getCamera().camera, false), WHEEL_SETTLE_MS);
   }
 
   key(e) {
+    delete this.canvas.dataset.pointer; // a keyboard user: the focus outline is theirs
     const { camera, axis } = this.getCamera();
     let cam = null;
     const k = e.altKey ? 1 : KEY_DEG;

@@ -19,7 +19,13 @@ const deg = Math.PI / 180;
     volume: 'phantom:ml:64', width: 320, height: 200, axis: '-z',
     background: [0.1, 0.2, 0.3, 0], algorithm: 'fixed', step: 0.125, split: 'bisect', bisect_tol: 0.002, reuse: true,
   });
-  s.camera = { projection: 'perspective', azimuth: -123.45, elevation: 89.99, roll: 179.5, zoom: 2.375, fov: 42 };
+  s.camera = { projection: 'perspective', azimuth: -123.45, elevation: 89.99, roll: 179.5, zoom: 2.375, fov: 42, center: [1.5, -2, 3e-3], dist: 412.5, frame: 'lps' };
+  Object.assign(s, {
+    tf: { color: [[-1000, 0, 0, 0], [641, 0.91, 0.82, 0.55]], opacity: [[-1000, 0], [641, 0.72], [3071, 0.71]], unit_distance: 2.5 },
+    mode: 'isosurface', iso: 312.5, shading: { ambient: 0.1, diffuse: 0.9, specular: 0.25, specular_power: 12 },
+    clip_planes: [{ point: [1, 2, 3], normal: [0, 0, -1] }, { point: [0, 0.5, 0], normal: [0.6, 0.8, 0] }],
+    crop: [-10, 10, -20.5, 20, 0, 149.5], preset: 'lib:ct-bone',
+  });
   s.materials = [S.material(-0.5, 0.25, [0.1, 0.2, 1], 'opacity', 0.3), S.material(0.25, 1e-3 + 1, [1, 0.5, 0], 'extinction', 12.5)];
   const h = S.toHash(s);
   const back = S.fromHash(h);
@@ -109,10 +115,32 @@ const deg = Math.PI / 180;
   const pa = C.fromPresetCamera(pc, ext);
   const pf = C.frame(pa.azimuth, pa.elevation, pa.roll);
   t.ok(C.vec.dot(pf.e, [0, 1, 0]) > 0.99999 && C.vec.dot(pf.u, [0, 0, 1]) > 0.99999, 'preset eye/center/up -> the same direction and up', JSON.stringify(pa));
-  const R = C.vec.len(ext) / 2;
-  const want = 528 * Math.tan(15 * deg); // half the view height at the centre, preset camera
-  const got = (R / Math.sin(15 * deg)) * Math.tan((15 * deg) / pa.zoom);
-  t.ok(Math.abs(got - want) / want < 1e-3, 'preset perspective framing kept by the zoom', `${got} vs ${want}, zoom ${pa.zoom}`);
+  // Its centre and eye distance are kept: the explicit camera sent is the preset's own.
+  t.ok(JSON.stringify(pa.center) === '[122,122,80]' && pa.dist === 528 && pa.zoom === 1 && pa.frame === 'world', 'preset centre and eye distance kept', JSON.stringify(pa));
+  const x = C.explicitCamera(pa);
+  t.ok(x && x.eye.every((v, i) => close(v, pc.eye[i], 1e-6)) && x.up.every((v, i) => close(v, pc.up[i], 1e-6)), 'and sent back as the preset\'s eye, center and up', JSON.stringify(x));
+  // Pan and zoom toward the cursor, on a world box of centre c and half diagonal R.
+  const world = { c: [10, 20, 30], R: 50, patient: false };
+  const o0 = { projection: 'orthographic', azimuth: 0, elevation: 0, roll: 0, zoom: 2, fov: 30, center: null, dist: null, frame: 'world' };
+  const pn = C.pan(o0, 40, -20, 200, world); // view height 2R/zoom = 50 on 200 px: 0.25 per px
+  t.ok(close(pn.center[0], 10 - 10, 1e-9) && close(pn.center[1], 20 - 5, 1e-9) && close(pn.center[2], 30, 1e-9) && pn.dist === 100,
+    'pan: a drag right and up moves the centre left and down by the drag in world units', JSON.stringify(pn));
+  const za = C.zoomAt(o0, 2, 40, 0, 200, world); // the point 10 right of the centre stays 40 px right
+  t.ok(za.zoom === 4 && close(za.center[0], 15, 1e-9) && close(za.center[1], 20, 1e-9), 'zoom toward the cursor keeps the point under it', JSON.stringify(za));
+  t.ok(C.zoomAt(o0, 2, 0, 0, 200, world).center === null, 'zoom at the centre stays the angle camera', '');
+  const pp = { ...o0, projection: 'perspective', zoom: 1 };
+  const pe = C.explicitCamera(C.pan(pp, 0, 0.0, 200, world));
+  t.ok(close(C.vec.len(C.vec.sub(pe.eye, world.c)), 50 / Math.sin(15 * deg), 1e-4), 'perspective: the explicit eye sits where the angle camera\'s does (R / sin(fov/2))', JSON.stringify(pe));
+  // Angles about the up axis: the frontal view of a z-up head (eye on +y, up +z) is 0, 0, 0.
+  const fz = C.fromPresetCamera({ eye: [0, 100, 0], center: [0, 0, 0], up: [0, 0, 1] }, null, false);
+  const az = C.anglesAbout(fz, 'z');
+  t.ok(close(az.azimuth, 0, 0.006) && close(az.elevation, 0, 0.006) && close(az.roll, 0, 0.006), 'frontal view of a z-up volume reads 0, 0, 0 about +z', JSON.stringify(az));
+  const oz2 = C.anglesAbout(C.orbit(fz, 'z', 30, 0), 'z');
+  t.ok(close(Math.abs(oz2.azimuth), 30, 0.02) && close(oz2.elevation, 0, 0.02) && close(oz2.roll, 0, 0.02), 'an orbit about +z turns only that azimuth', JSON.stringify(oz2));
+  // Edge letters: facing the patient (anterior view) the patient's left is on the right, superior up.
+  const ant = C.edgeLabels({ azimuth: 0, elevation: 0, roll: 0 });
+  const lft = C.edgeLabels({ azimuth: 90, elevation: 0, roll: 0 });
+  t.ok(ant.right === 'L' && ant.left === 'R' && ant.top === 'S' && ant.bottom === 'I' && lft.right === 'P' && lft.left === 'A', 'edge letters of the anterior and left views', JSON.stringify([ant, lft]));
   t.ok(C.nearestAxis([0.1, -0.2, 3]) === 'z' && C.nearestAxis([0, -1, 0.2]) === '-y', 'nearest axis of an up vector');
   // Named views: their angles plus those given.
   const vl = C.fromPresetCamera({ view: 'left', elevation: 10 }, null, true);

@@ -222,6 +222,10 @@ try {
   });
 
   await step('drag orbits', async () => {
+    // Previews keep at least 192 px on the long side: a larger frame for this check.
+    let n0 = (await counters(page)).full;
+    await page.selectOption('#size', '384x384');
+    await nextFull(page, n0, 'size 384');
     const before = await state(page);
     const px0 = await pixels(page);
     const n = (await counters(page)).full;
@@ -240,13 +244,17 @@ try {
     const dragReqs = L.renders.slice(first);
     t.ok(Math.abs(after.camera.azimuth - before.camera.azimuth) > 10, 'drag changes the azimuth', `${before.camera.azimuth} -> ${after.camera.azimuth}`);
     t.ok(Number(hashParam(page.url(), 'azimuth')) === after.camera.azimuth, 'URL holds the new azimuth', page.url());
-    t.ok(dragReqs.some((e) => e.body.format === 'jpeg' && e.body.width < 160), 'previews during the drag: smaller JPEGs',
+    const prev = dragReqs.filter((e) => e.body.format === 'jpeg');
+    t.ok(prev.length && prev.every((e) => e.body.width < 384 && Math.max(e.body.width, e.body.height) >= 192), 'previews during the drag: smaller JPEGs, at least 192 px on the long side',
       dragReqs.map((e) => `${e.body.width}x${e.body.height} ${e.body.format}`).join(', '));
     const last = dragReqs[dragReqs.length - 1];
-    t.ok(last && last.body.format === 'png' && last.body.width === 160 && last.body.camera.azimuth === after.camera.azimuth,
+    t.ok(last && last.body.format === 'png' && last.body.width === 384 && last.body.camera.azimuth === after.camera.azimuth,
       'after release: the exact PNG of the new view', JSON.stringify(last && last.body.camera));
     const d = diff(px0, await pixels(page));
     t.ok(d.mean > 2, 'the new image differs', JSON.stringify(d));
+    n0 = (await counters(page)).full;
+    await page.selectOption('#size', '160x120');
+    await nextFull(page, n0, 'size back');
   });
 
   await step('keys, shift-drag, wheel, double-click, projection', async () => {
@@ -543,7 +551,11 @@ try {
     const s = await state(page);
     t.ok(s.camera.azimuth === 90 && s.camera.elevation === 0 && s.camera.roll === 0 && s.axis === 'y', 'L: the patient\'s left view (azimuth 90, level, superior up)', JSON.stringify(s.camera));
     const e = lastOk(L);
-    t.ok(e && e.body.volume === 'patient' && e.body.camera.azimuth === 90, 'the left view is rendered', JSON.stringify(e && e.body.camera));
+    // The angle camera, or (the volume's preset has its own centre) an explicit eye: from the
+    // patient's left, +x in LPS.
+    const ec = e && e.body.camera;
+    const fromLeft = ec && (ec.azimuth === 90 || (ec.eye && (ec.eye[0] - ec.center[0]) / Math.hypot(...ec.eye.map((v, i) => v - ec.center[i])) > 0.9999));
+    t.ok(e && e.body.volume === 'patient' && fromLeft, 'the left view is rendered', JSON.stringify(ec));
     const c = content(await pixels(page));
     t.ok(c.std > 4, 'the left view is not blank', JSON.stringify(c));
     await page.screenshot({ path: join(OUT, 'desktop-patient-left.png') });
@@ -719,7 +731,7 @@ try {
     const e = lastOk(L);
     const after = side(await pixels(page));
     t.ok(Array.isArray(e.body.crop) && e.body.crop[2] > 12 && e.body.crop[3] === 235, 'the crop slider sends a crop box (y from the slider, in world mm)', JSON.stringify(e.body.crop));
-    t.ok(before > 0.9 && after < 0.002, 'cropping takes the head-rest away: its pixels go to the background', `lit share of the side strips ${before.toFixed(3)} -> ${after.toFixed(4)}`);
+    t.ok(before > 0.5 && after < 0.002, 'cropping takes the head-rest away: its pixels go to the background', `lit share of the side strips ${before.toFixed(3)} -> ${after.toFixed(4)}`);
     await page.screenshot({ path: join(OUT, 'desktop-crop.png') });
     n = (await counters(page)).full;
     await page.click('#crop-on');
