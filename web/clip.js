@@ -231,6 +231,17 @@ export class ClipPanel {
     this.emit(interactive);
   }
 
+  // Turns the clip plane of index axis a on at fraction t (null: off), as the slice views ask
+  // (-1: all three off).
+  setAxisPlane(a, t) {
+    if (!this.G) return;
+    this.ui.axes.forEach((u, b) => {
+      if (a < 0 || b === a) u.on = false;
+    });
+    if (a >= 0 && t !== null) Object.assign(this.ui.axes[a], { on: true, t: Number(t.toFixed(4)) });
+    this.emit(false);
+  }
+
   // The state's crop and planes from the panel.
   value() {
     if (!this.G) return { crop: null, clip_planes: [] };

@@ -30,6 +30,7 @@ import {
 import { ApiError, getVolume, histogram, listPresets, listVolumes, loadVolume, serverStats } from './api.js';
 import { MaterialsEditor, colorHex, fmtValue, hexColor } from './materials.js';
 import { ClipPanel } from './clip.js';
+import { SliceViews, WL_PRESETS } from './slices.js';
 import { TfEditor } from './tf.js';
 import { TF_PRESETS, defaultTF, presetTF } from './tfpresets.js';
 import { Renderer } from './renderer.js';
@@ -341,6 +342,41 @@ $('bg-clear').addEventListener('change', () => {
 $('algorithm').addEventListener('change', () => update({ algorithm: $('algorithm').value }));
 $('split').addEventListener('change', () => update({ split: $('split').value }));
 $('reuse').addEventListener('change', () => update({ reuse: $('reuse').checked }));
+
+// ---- slice views -------------------------------------------------------------------------------
+
+const slices = new SliceViews($('slices'), {
+  getVolume: () => volEntry,
+  onClip: (axis, t) => clip.setAxisPlane(axis, t),
+});
+for (const p of WL_PRESETS) {
+  const o = document.createElement('option');
+  o.value = p.id;
+  o.textContent = p.window ? `${p.name} (${p.window} / ${p.level})` : p.name;
+  $('wl-preset').append(o);
+}
+function showWL() {
+  setValue($('wl-window'), fmtValue(slices.window));
+  setValue($('wl-level'), fmtValue(slices.level));
+}
+slices.onWL = () => { $('wl-preset').value = ''; showWL(); };
+$('wl-preset').addEventListener('change', () => {
+  const p = WL_PRESETS.find((x) => x.id === $('wl-preset').value);
+  if (!p || !volEntry) return;
+  const [lo, hi] = volEntry.range;
+  if (p.window) slices.setWL(p.window, p.level);
+  else slices.setWL(hi > lo ? hi - lo : 1, (lo + hi) / 2);
+  showWL();
+});
+typedNumber($('wl-window'), (v) => { $('wl-preset').value = ''; slices.setWL(v, slices.level); });
+typedNumber($('wl-level'), (v) => { $('wl-preset').value = ''; slices.setWL(slices.window, v); });
+$('slices-on').addEventListener('change', () => {
+  const on = $('slices-on').checked;
+  $('slices').hidden = !on;
+  document.querySelector('.view-pane').classList.toggle('with-slices', on);
+  if (on) slices.refresh();
+});
+$('slice-clip').addEventListener('change', () => slices.setClipPlane($('slice-clip').value));
 
 // The sticky image's height on a narrow screen, for the scroll margin of what lies under it
 // (style.css --sticky-h).
@@ -729,6 +765,11 @@ async function showVolume(id) {
   showInfo(e);
   editor.setVolume(null, e.range, meanSpacing(e), worldExtent(e));
   tfEditor.setVolume(null, e.range);
+  slices.setVolume(e);
+  $('wl-preset').value = 'full';
+  $('slice-clip').value = '';
+  slices.clipPlane = '';
+  showWL();
   clip.set(e, state.volume === id ? state.crop : null, state.volume === id ? state.clip_planes : []);
   const [lo, hi] = e.range;
   $('iso').step = '1';

@@ -20,6 +20,11 @@
 //     point dragged, added and removed, a colour point added and coloured; shading and each
 //     mode (the isosurface's value by its slider); the crop box takes the test CT's head-rest
 //     away (those pixels go to the background) and the axis and view clip planes
+//   - slice views: each shows exactly the slice endpoint's image (through its orientation
+//     map), a press in one moves the crosshair and the other two views' slices, window / level
+//     presets and right-drag, the wheel steps, the 3D view clipped at a slice
+//   - navigation: right-drag pans, the wheel zooms toward the cursor, reset returns to the
+//     preset's framing; patient letters at the image's edges match the volume's orientation
 //   - a phone (390 x 844, touch): no horizontal overflow, the image on screen, pinch zooms and a
 //     finger drag orbits
 // Screenshots go to OUT_DIR.
@@ -148,6 +153,17 @@ function diff(a, b) {
     if (d > max) max = d;
   }
   return { mean: s / ((a.data.length / 4) * 3), max };
+}
+
+// Centroid (x, y) of the pixels away from black, and their count.
+function centroid(px) {
+  let sx = 0, sy = 0, n = 0;
+  for (let y = 0; y < px.h; y++)
+    for (let x = 0; x < px.w; x++) {
+      const i = (y * px.w + x) * 4;
+      if (px.data[i] + px.data[i + 1] + px.data[i + 2] > 30) { sx += x; sy += y; n++; }
+    }
+  return n ? [sx / n, sy / n, n] : [NaN, NaN, 0];
 }
 
 const lastOk = (L) => [...L.renders].reverse().find((e) => e.ok && e.status === 200);
@@ -773,17 +789,148 @@ try {
     await nextFull(page, n, 'view plane off');
   });
 
+  await step('slice views', async () => {
+    await defaultPage('slices');
+    await page.check('#slices-on');
+    await page.waitForFunction(() => ['axial', 'coronal', 'sagittal'].every((n) => Number(document.getElementById('slice-' + n).dataset.loaded || 0) >= 1), null, { timeout: WAIT });
+    // Each view's canvas against the endpoint's PNG, decoded here and mapped the same way.
+    const viewPx = (name) => page.evaluate((name) => {
+      const c = document.getElementById('slice-' + name);
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      return { w: c.width, h: c.height, src: c.dataset.src, map: JSON.parse(c.dataset.map), index: Number(c.dataset.index), data: Array.from(d) };
+    }, name);
+    const matches = async (name) => {
+      const v = await viewPx(name);
+      const png = decodePNG(Buffer.from(await (await fetch(BASE + v.src)).arrayBuffer()));
+      const [sx, sy, tr] = v.map;
+      let bad = 0;
+      for (let y = 0; y < png.height; y++)
+        for (let x = 0; x < png.width; x++) {
+          const a = sx > 0 ? x : png.width - 1 - x, b = sy > 0 ? y : png.height - 1 - y;
+          const [X, Y] = tr ? [b, a] : [a, b];
+          if (v.data[(Y * v.w + X) * 4] !== png.data[(y * png.width + x) * 4]) bad++;
+        }
+      return { v, png, bad };
+    };
+    for (const name of ['axial', 'coronal', 'sagittal']) {
+      const { v, png, bad } = await matches(name);
+      t.ok(bad === 0 && png.width * png.height > 100, `slice view ${name}: the endpoint's slice exactly (${png.width}x${png.height}, ${v.src.split('?')[1]})`, `${bad} pixels differ`);
+    }
+    await page.screenshot({ path: join(OUT, 'desktop-slices.png') });
+    // A press in the axial view at (25%, 70%) of it: the coronal and sagittal views go there.
+    const before = await Promise.all(['axial', 'coronal', 'sagittal'].map(viewPx));
+    const ab = await page.locator('#slice-axial').boundingBox();
+    const loads = await page.evaluate(() => [Number(document.getElementById('slice-coronal').dataset.loaded), Number(document.getElementById('slice-sagittal').dataset.loaded)]);
+    await page.mouse.click(ab.x + ab.width * 0.25, ab.y + ab.height * 0.7);
+    await page.waitForFunction((n) => Number(document.getElementById('slice-coronal').dataset.loaded) > n[0] && Number(document.getElementById('slice-sagittal').dataset.loaded) > n[1], loads, { timeout: WAIT });
+    const after = await Promise.all(['axial', 'coronal', 'sagittal'].map(viewPx));
+    // The axial view of the test CT (no patient axes) shows i to the right and j down, 48 x 48.
+    const wantI = 0.25 * 48 - 0.5, wantJ = 0.7 * 48 - 0.5;
+    t.ok(Math.abs(after[2].index - wantI) < 0.6 && Math.abs(after[1].index - wantJ) < 0.6 && after[0].index === before[0].index,
+      'a press in the axial view moves the sagittal (i) and coronal (j) slices to it, the axial stays', `i ${before[2].index} -> ${after[2].index} (want ${wantI}), j ${before[1].index} -> ${after[1].index} (want ${wantJ})`);
+    for (const name of ['coronal', 'sagittal']) {
+      const { bad } = await matches(name);
+      t.ok(bad === 0, `and the ${name} view shows its new slice`, `${bad} pixels differ`);
+    }
+    const cross = await page.evaluate(() => {
+      const o = document.querySelector('#slice-axial + .slice-over');
+      const d = o.getContext('2d').getImageData(0, 0, o.width, o.height).data;
+      let n = 0;
+      for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++;
+      return n;
+    });
+    t.ok(cross > 50, 'the crosshair is drawn', String(cross));
+    // Window / level: a preset, then a right-drag.
+    await page.selectOption('#wl-preset', 'brain');
+    await page.waitForFunction(() => /window=80&level=40/.test(document.getElementById('slice-axial').dataset.src || ''), null, { timeout: WAIT });
+    t.ok(await page.locator('#wl-window').inputValue() === '80' && await page.locator('#wl-level').inputValue() === '40', 'window preset CT brain: 80 / 40', '');
+    const w0 = Number(await page.locator('#wl-window').inputValue());
+    await page.mouse.move(ab.x + ab.width * 0.5, ab.y + ab.height * 0.5);
+    await page.mouse.down({ button: 'right' });
+    for (let i = 1; i <= 5; i++) { await page.mouse.move(ab.x + ab.width * 0.5 + 12 * i, ab.y + ab.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up({ button: 'right' });
+    const w1 = Number(await page.locator('#wl-window').inputValue());
+    t.ok(w1 > w0 + 100, 'right-drag to the right widens the window', `${w0} -> ${w1}`);
+    // The wheel steps the axial slice.
+    const k0 = (await viewPx('axial')).index;
+    await page.mouse.move(ab.x + ab.width * 0.5, ab.y + ab.height * 0.5);
+    await page.mouse.wheel(0, -100);
+    await page.waitForFunction((k0) => Number(document.getElementById('slice-axial').dataset.index) !== k0, k0, { timeout: WAIT });
+    const k1 = (await viewPx('axial')).index;
+    t.ok(Math.abs(k1 - Math.round(k0) - 1) < 1e-9, 'the wheel steps the axial slice by one', `${k0} -> ${k1}`);
+    // The 3D view clipped at the axial slice: a k plane through the point.
+    const n = (await counters(page)).full;
+    await page.selectOption('#slice-clip', 'axial');
+    await nextFull(page, n, 'clip at slice');
+    const b = lastOk(L).body;
+    t.ok(b.clip_planes && b.clip_planes.length === 1 && JSON.stringify(b.clip_planes[0].normal) === '[0,0,1]' && Math.abs(b.clip_planes[0].point[2] - k1 * 6.5) < 0.01,
+      '"clip 3D at axial": a k plane at the axial slice', JSON.stringify(b.clip_planes));
+    await page.screenshot({ path: join(OUT, 'desktop-slices-clip.png') });
+    await page.selectOption('#slice-clip', '');
+    await page.uncheck('#slices-on');
+  });
+
+  await step('pan, zoom toward the cursor, reset to the preset, orientation letters', async () => {
+    await defaultPage('navigation');
+    const sp = await state(page);
+    // Orthographic: a pan moves every depth alike, so the centroid follows exactly.
+    let n = (await counters(page)).full;
+    await page.click('#proj-ortho');
+    await nextFull(page, n, 'ortho');
+    const bb = await page.locator('#view').boundingBox();
+    const k = 512 / bb.width; // canvas pixels per CSS pixel
+    // Zoom out with the cursor on the picture's centroid, off the image's centre: everything
+    // stays in the picture, scaled about the cursor, so the centroid stays under it.
+    const z0 = await state(page);
+    const cz = centroid(await pixels(page));
+    n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width * 0.3, bb.y + bb.height * 0.3);
+    await page.mouse.move(bb.x + (cz[0] + 0.5) / k, bb.y + (cz[1] + 0.5) / k);
+    await page.mouse.wheel(0, 100);
+    await page.waitForTimeout(30);
+    await page.mouse.wheel(0, 100);
+    await nextFull(page, n, 'zoom at cursor');
+    const z1 = await state(page);
+    const cz1 = centroid(await pixels(page));
+    t.ok(z1.camera.zoom < z0.camera.zoom / 1.2 && Math.hypot(cz1[0] - cz[0], cz1[1] - cz[1]) < 1.5 && Array.isArray(z1.camera.center), 'the wheel zooms toward the cursor (the point under it stays)',
+      `zoom ${z0.camera.zoom} -> ${z1.camera.zoom}, centroid ${cz.slice(0, 2).map((x) => x.toFixed(1))} -> ${cz1.slice(0, 2).map((x) => x.toFixed(1))}`);
+    const s0 = await state(page);
+    const c0 = centroid(await pixels(page));
+    n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width / 2, bb.y + bb.height / 2);
+    await page.mouse.down({ button: 'right' });
+    for (let i = 1; i <= 6; i++) { await page.mouse.move(bb.x + bb.width / 2 + 10 * i, bb.y + bb.height / 2 + 5 * i); await page.waitForTimeout(20); }
+    await page.mouse.up({ button: 'right' });
+    await nextFull(page, n, 'pan');
+    const s1 = await state(page);
+    const c1 = centroid(await pixels(page));
+    t.ok(s1.camera.azimuth === s0.camera.azimuth && Math.abs(c1[0] - c0[0] - 60 * k) < 3 && Math.abs(c1[1] - c0[1] - 30 * k) < 3,
+      'right-drag pans: the picture follows the pointer (60, 30 CSS px), the view direction stays', `centroid ${c0.slice(0, 2).map((x) => x.toFixed(1))} -> ${c1.slice(0, 2).map((x) => x.toFixed(1))}, want +${(60 * k).toFixed(1)}, +${(30 * k).toFixed(1)}`);
+    n = (await counters(page)).full;
+    await page.locator('#view').dblclick();
+    await nextFull(page, n, 'reset');
+    const s3 = await state(page);
+    t.ok(JSON.stringify(s3.camera) === JSON.stringify(sp.camera), 'double-click resets to the preset\'s framing (not zoom 1 at the box centre)', `${JSON.stringify(s3.camera)} vs ${JSON.stringify(sp.camera)}`);
+    // Patient letters: the patient volume from the front and from its left.
+    await page.selectOption('#volume', 'patient');
+    await page.waitForFunction(() => window.cohray.volume && window.cohray.volume.id === 'patient', null, { timeout: WAIT });
+    await settled(page, 'patient');
+    const letters = () => page.evaluate(() => ['left', 'right', 'top', 'bottom'].map((k) => document.getElementById('ori-' + k).textContent).join(''));
+    n = (await counters(page)).full;
+    await page.click('#views button[data-view="left"]');
+    await nextFull(page, n, 'left');
+    t.ok((await letters()) === 'APSI', 'left view: A left, P right, S top, I bottom', await letters());
+    await page.screenshot({ path: join(OUT, 'desktop-patient-letters.png') });
+    n = (await counters(page)).full;
+    await page.click('#views button[data-view="anterior"]');
+    await nextFull(page, n, 'anterior');
+    t.ok((await letters()) === 'RLSI', 'anterior view: R left, L right, S top, I bottom (the patient faces us)', await letters());
+    await page.selectOption('#volume', 'ct-head');
+    await page.waitForFunction(() => window.cohray.volume && window.cohray.volume.id === 'ct-head', null, { timeout: WAIT });
+    t.ok((await letters()) === '', 'no letters for a volume without patient axes', await letters());
+  });
+
   // ---- issue 11's bugs, each with the check that failed before its fix ----
-  // Centroid (x, y) of the pixels away from black.
-  const centroid = (px) => {
-    let sx = 0, sy = 0, n = 0;
-    for (let y = 0; y < px.h; y++)
-      for (let x = 0; x < px.w; x++) {
-        const i = (y * px.w + x) * 4;
-        if (px.data[i] + px.data[i + 1] + px.data[i + 2] > 30) { sx += x; sy += y; n++; }
-      }
-    return n ? [sx / n, sy / n, n] : [NaN, NaN, 0];
-  };
 
   await step('bug 1: a preset\'s center is kept', async () => {
     await defaultPage('bug 1');
