@@ -254,7 +254,8 @@ function syncControls() {
   setValue($('fov'), fmtValue(c.fov));
   const size = `${state.width}x${state.height}`;
   ensureOption($('size'), size, `${state.width} × ${state.height}`);
-  $('size').value = size;
+  $('size').value = state.fit ? 'fit' : size;
+  $('size-fit').textContent = `fit the view (${state.fit ? `${state.width} × ${state.height}` : `× ${fmtValue(window.devicePixelRatio || 1)}`})`;
   $('axis').value = state.axis;
   setValue($('bg'), colorHex(state.background));
   $('bg-clear').checked = state.background[3] === 0;
@@ -295,10 +296,52 @@ function ensureOption(select, value, label) {
 }
 
 for (const [w, h] of SIZES) ensureOption($('size'), `${w}x${h}`, `${w} × ${h}`);
+{
+  const o = document.createElement('option');
+  o.value = 'fit';
+  o.id = 'size-fit';
+  o.textContent = 'fit the view';
+  $('size').prepend(o);
+}
+
+// "Fit": the frame is the view's size in device pixels (CSS size times devicePixelRatio), so
+// the picture is drawn 1:1 on the screen; its long side capped at FIT_MAX (the server takes up
+// to 8192, but a 2-core server renders 2048² in about a second). On a narrow screen, where the
+// view's height follows the image, the view is taken as wide as the pane and at most half the
+// window high.
+const FIT_MAX = 2048;
+function fitSize() {
+  const box = $('viewport');
+  const narrow = window.matchMedia('(max-width: 900px)').matches;
+  const cw = box.clientWidth, ch = narrow ? Math.min(cw, Math.floor(window.innerHeight * 0.5)) : box.clientHeight;
+  if (!cw || !ch) return null;
+  const dpr = window.devicePixelRatio || 1;
+  let w = Math.round(cw * dpr), h = Math.round(ch * dpr);
+  const k = Math.min(1, FIT_MAX / Math.max(w, h));
+  w = Math.max(16, Math.round(w * k));
+  h = Math.max(16, Math.round(h * k));
+  return [w, h];
+}
+function refit(interactive = false) {
+  if (!state.fit) return;
+  const f = fitSize();
+  if (f && (f[0] !== state.width || f[1] !== state.height)) update({ width: f[0], height: f[1] }, interactive);
+}
+let fitTimer = 0;
+new ResizeObserver(() => {
+  clearTimeout(fitTimer);
+  fitTimer = setTimeout(() => refit(), 150);
+}).observe($('viewport'));
+window.matchMedia(`(resolution: ${window.devicePixelRatio || 1}dppx)`).addEventListener?.('change', () => refit());
 
 $('size').addEventListener('change', () => {
+  if ($('size').value === 'fit') {
+    const f = fitSize();
+    if (f) update({ fit: true, width: f[0], height: f[1] });
+    return;
+  }
   const [w, h] = $('size').value.split('x').map(Number);
-  update({ width: w, height: h });
+  update({ width: w, height: h, fit: false });
 });
 for (const b of [$('proj-ortho'), $('proj-persp')])
   b.addEventListener('click', () => update({ camera: { ...state.camera, projection: b.dataset.proj } }));
@@ -909,6 +952,7 @@ async function start() {
     else showInfo(null, 'the server lists no volumes');
   }
   fillVolumes();
+  refit();
   if (ignored.length) showNote(`ignored URL parameters: ${ignored.join(', ')}`);
 }
 

@@ -48,6 +48,7 @@ export function defaultState() {
     clip_planes: [], // [{point: [x, y, z], normal: [x, y, z]}], world coordinates
     crop: null, // [x0, x1, y0, y1, z0, z1], world coordinates
     preset: '', // the preset applied and not edited since ('' none; 'lib:ID' a library one)
+    fit: false, // the size follows the view's size times the screen's devicePixelRatio
   };
 }
 
@@ -190,6 +191,7 @@ export function toHash(s) {
     ['clip_planes', s.clip_planes.map((p) => numList([...p.point, ...p.normal])).join(';')],
     ['crop', s.crop ? numList(s.crop) : ''],
     ['preset', s.preset],
+    ['fit', s.fit ? '1' : '0'],
   ];
   return '#' + p.map(([k, v]) => k + '=' + enc(v)).join('&');
 }
@@ -334,6 +336,11 @@ export function fromHash(hash, base = defaultState()) {
     return true;
   });
   take('preset', (t) => { s.preset = t; return true; });
+  take('fit', (t) => {
+    if (t !== '1' && t !== '0') return false;
+    s.fit = t === '1';
+    return true;
+  });
   for (const k of q.keys()) if (!HASH_KEYS.has(k) && !ignored.includes(k)) ignored.push(k);
   return { state: s, ignored, given: new Set(q.keys()) };
 }
@@ -341,7 +348,7 @@ export function fromHash(hash, base = defaultState()) {
 const HASH_KEYS = new Set([
   'volume', 'width', 'height', 'projection', 'azimuth', 'elevation', 'roll', 'zoom', 'fov', 'center', 'dist', 'cframe',
   'axis', 'materials', 'background', 'algorithm', 'step', 'split', 'bisect_tol', 'reuse',
-  'tf_color', 'tf_opacity', 'tf_unit_distance', 'mode', 'iso', 'shading', 'clip_planes', 'crop', 'preset',
+  'tf_color', 'tf_opacity', 'tf_unit_distance', 'mode', 'iso', 'shading', 'clip_planes', 'crop', 'preset', 'fit',
 ]);
 
 // ---- defaults per volume ---------------------------------------------------------------------

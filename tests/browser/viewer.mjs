@@ -25,6 +25,8 @@
 //     presets and right-drag, the wheel steps, the 3D view clipped at a slice
 //   - navigation: right-drag pans, the wheel zooms toward the cursor, reset returns to the
 //     preset's framing; patient letters at the image's edges match the volume's orientation
+//   - "fit the view": the frame is the view's size times devicePixelRatio, drawn 1:1 (desktop
+//     at 1, the phone at 2)
 //   - a phone (390 x 844, touch): no horizontal overflow, the image on screen, pinch zooms and a
 //     finger drag orbits
 // Screenshots go to OUT_DIR.
@@ -68,10 +70,23 @@ function watch(page) {
     try { body = JSON.parse(r.postData() || 'null'); } catch { body = null; }
     L.renders.push({ req: r, body, start: ++L.seq, end: 0, ok: null, t: Date.now() });
   });
-  page.on('requestfinished', (r) => { const e = find(r); if (e) { e.end = ++L.seq; e.ok = true; } });
+  page.on('requestfinished', (r) => {
+    const e = find(r);
+    if (!e) return;
+    e.end = ++L.seq;
+    e.ok = true;
+    // On the wire: when it was sent and when its last byte came (epoch ms, the browser's clock).
+    const tm = r.timing();
+    if (tm && tm.startTime > 0 && tm.responseEnd >= 0) e.wire = [tm.startTime, tm.startTime + tm.responseEnd];
+  });
   page.on('requestfailed', (r) => {
     const e = find(r);
-    if (e) { e.end = ++L.seq; e.ok = false; e.failure = r.failure() ? r.failure().errorText : '?'; }
+    if (!e) return;
+    e.end = ++L.seq;
+    e.ok = false;
+    e.failure = r.failure() ? r.failure().errorText : '?';
+    const tm = r.timing();
+    if (tm && tm.startTime > 0) e.wire = [tm.startTime, Infinity];
   });
   page.on('response', (res) => {
     const e = find(res.request());
@@ -85,13 +100,17 @@ function watch(page) {
 }
 
 // Pairs of render requests that were in flight together: the older one completed (was not
-// aborted) after the newer one was sent. (A request whose end the browser never reported is
-// judged by the other checks: the view would not settle.)
+// aborted) after the newer one was sent, on the wire (the browser's timings: its last byte came
+// after the newer one went out; the order of the browser's events when it has no timings: an
+// aborted frame whose bytes had all come, not yet decoded, is reported finished after the next
+// one is sent). (A request whose end the browser never reported is judged by the other checks:
+// the view would not settle.)
 function overlaps(L) {
   const bad = [];
+  const late = (a, b) => (a.wire && b.wire ? a.wire[1] > b.wire[0] : a.end > b.start);
   for (const a of L.renders)
     for (const b of L.renders)
-      if (a !== b && a.start < b.start && a.ok === true && a.end > b.start)
+      if (a !== b && a.start < b.start && a.ok === true && late(a, b))
         bad.push(`#${a.start}(${a.body && a.body.width}x${a.body && a.body.height}) still open at #${b.start}`);
   const unended = L.renders.filter((e) => e.ok === null).length;
   if (unended > 0) bad.push(`${unended} requests never ended`);
@@ -930,6 +949,27 @@ try {
     t.ok((await letters()) === '', 'no letters for a volume without patient axes', await letters());
   });
 
+  // The frame fits the view in device pixels: the request's size is the canvas's CSS size
+  // times devicePixelRatio (within a pixel of rounding), the long side at most 2048.
+  const fitCheck = async (p, what) => {
+    const n = (await counters(p)).full;
+    await p.selectOption('#size', 'fit');
+    await nextFull(p, n, what + ' fit');
+    const s = await state(p);
+    const r = await p.evaluate(() => {
+      const c = document.getElementById('view').getBoundingClientRect();
+      return { w: c.width, h: c.height, dpr: devicePixelRatio, box: document.getElementById('viewport').clientWidth };
+    });
+    t.ok(s.fit && Math.abs(s.width - r.w * r.dpr) <= 1.5 && Math.abs(s.height - r.h * r.dpr) <= 1.5 && Math.abs(r.w - r.box) <= 2,
+      `${what}: "fit the view" renders at the view's size times devicePixelRatio ${r.dpr} (drawn 1:1)`, `${s.width}x${s.height} for ${r.w.toFixed(1)}x${r.h.toFixed(1)} CSS px`);
+    return s;
+  };
+  await step('fit the view (devicePixelRatio 1)', async () => {
+    await defaultPage('fit');
+    await fitCheck(page, 'desktop');
+    await page.screenshot({ path: join(OUT, 'desktop-fit.png') });
+  });
+
   // ---- issue 11's bugs, each with the check that failed before its fix ----
 
   await step('bug 1: a preset\'s center is kept', async () => {
@@ -1157,6 +1197,8 @@ try {
     t.ok(PL.pageErrors.length === 0, 'phone: no page errors', PL.pageErrors.join(' | '));
     t.ok(overlaps(PL).length === 0, 'phone: one render request at a time', overlaps(PL).join('; '));
     await p.screenshot({ path: join(OUT, 'phone-after-touch.png') });
+    await fitCheck(p, 'phone');
+    await p.screenshot({ path: join(OUT, 'phone-fit.png') });
     await phone.close();
   });
 } finally {
