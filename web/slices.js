@@ -40,8 +40,9 @@ const PAIR = { L: 'x', R: 'x', A: 'y', P: 'y', S: 'z', I: 'z' };
 export const planeAxes = (axis) => (axis === 0 ? [1, 2] : axis === 1 ? [0, 2] : [0, 1]);
 
 // For an axis code ("LPS", or null without patient axes): {axial, coronal, sagittal} -> {axis,
-// map}, map = [sx, sy, transpose]: the image's u axis runs to the screen's right (sx = 1) or
-// left (-1) and v down (sy = 1) or up (-1); transpose: u runs vertically and v horizontally.
+// map}, map = [su, sv, transpose]: without transpose the image's u axis runs across the screen
+// (su = 1: to the right, -1: to the left) and v down it (sv = 1: down, -1: up); with transpose
+// u runs down (su) and v across (sv).
 export function viewLayout(code) {
   const out = {};
   const ok = typeof code === 'string' && code.length === 3;
@@ -58,7 +59,7 @@ export function viewLayout(code) {
     const [right, down] = WANT[name];
     const cu = code[ua], cv = code[va];
     if (PAIR[cu] === PAIR[right]) out[name] = { axis, map: [cu === right ? 1 : -1, cv === down ? 1 : -1, false] };
-    else out[name] = { axis, map: [cv === right ? 1 : -1, cu === down ? 1 : -1, true] };
+    else out[name] = { axis, map: [cu === down ? 1 : -1, cv === right ? 1 : -1, true] };
   }
   return out;
 }
@@ -73,11 +74,11 @@ export function imageToView(map, w, h, x, y) {
 
 // The canvas transform (ctx.setTransform arguments) that draws the image through the map.
 function transformOf(map, w, h) {
-  const [sx, sy, tr] = map;
-  // Without transposition: X = sx x (+ (w) when flipped), Y = sy y.
-  if (!tr) return [sx, 0, 0, sy, sx > 0 ? 0 : w, sy > 0 ? 0 : h];
-  // Transposed: X = sy y', Y = sx x' (u down, v right).
-  return [0, sx, sy, 0, sy > 0 ? 0 : h, sx > 0 ? 0 : w];
+  const [su, sv, tr] = map;
+  // Without transposition: X = su x (+ w when flipped), Y = sv y (+ h when flipped).
+  if (!tr) return [su, 0, 0, sv, su > 0 ? 0 : w, sv > 0 ? 0 : h];
+  // Transposed: X = sv y (+ h), Y = su x (+ w).
+  return [0, su, sv, 0, sv > 0 ? 0 : h, su > 0 ? 0 : w];
 }
 
 export class SliceViews {

@@ -12,7 +12,7 @@ await page.goto(BASE + '/' + hash);
 await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: 60000 }).catch(() => errs.push('no frame'));
 await page.waitForFunction(() => window.cohray && window.cohray.settled, null, { timeout: 60000 }).catch(() => errs.push('not settled'));
 if (script) { await eval(script); await page.waitForTimeout(300); await page.waitForFunction(() => window.cohray.settled, null, { timeout: 60000 }).catch(() => errs.push('not settled after script')); }
-await page.screenshot({ path: `${OUT}/${name}.png`, fullPage: true });
+await page.screenshot({ path: `${OUT}/${name}.png`, fullPage: !name.endsWith('-v') });
 console.log(JSON.stringify(await page.evaluate(() => ({ s: window.cohray.state, c: window.cohray.counters }))).slice(0, 1500));
 console.log('errors:', errs.join(' | '));
 await browser.close();

@@ -160,6 +160,23 @@ const deg = Math.PI / 180;
   t.ok(C.vec.dot(hf.u, [0, 0, 1]) > 0.99999 && close(C.vec.dot(hf.e, [0, 0, 1]), 0, 1e-6), 'home view for +z: level, z up', JSON.stringify(home));
 }
 
+// ---- slice views: which index axis each plane is, and how its image is turned ----
+{
+  const SL = await import('../../web/slices.js');
+  const lps = SL.viewLayout('LPS'), ras = SL.viewLayout('RAS'), asl = SL.viewLayout('ASL');
+  t.ok(JSON.stringify(lps) === JSON.stringify({ axial: { axis: 2, map: [1, 1, false] }, coronal: { axis: 1, map: [1, -1, false] }, sagittal: { axis: 0, map: [1, -1, false] } }),
+    'LPS (DICOM axial): axial as stored (L right, P down), coronal and sagittal with S up', JSON.stringify(lps));
+  t.ok(ras.axial.axis === 2 && JSON.stringify(ras.axial.map) === '[-1,-1,false]' && JSON.stringify(ras.sagittal.map) === '[-1,-1,false]',
+    'RAS (NIfTI): axial flipped both ways (its i runs to R, j to A)', JSON.stringify(ras));
+  // i -> A, j -> S, k -> L: the axial plane is j's; its image (u = i along A, v = k along L) is
+  // transposed so that L runs right and A up.
+  t.ok(asl.axial.axis === 1 && JSON.stringify(asl.axial.map) === '[-1,1,true]', 'a permuted code: the axial plane found and its image transposed', JSON.stringify(asl.axial));
+  // imageToView: the image's corners land on the canvas's, as the map says.
+  const m = asl.axial.map, w = 5, h = 3;
+  t.ok(JSON.stringify(SL.imageToView(m, w, h, 0, 0)) === '[0,4]' && JSON.stringify(SL.imageToView(m, w, h, 4, 2)) === '[2,0]',
+    'imageToView: u (A) up the canvas, v (L) to the right', '');
+}
+
 // ---- colours: every 8-bit level survives picker -> request -> picker ----
 {
   // materials.js touches the DOM only in its class; its helpers are plain.
