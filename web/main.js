@@ -452,6 +452,7 @@ function syncModel() {
     $('iso-out').textContent = fmtValue(state.iso);
   }
   tfEditor.setIso(iso ? state.iso : null);
+  editor.setIso(iso ? state.iso : null);
   $('shading').checked = !!state.shading;
   for (const k of SHADE_KEYS) {
     const inp = $('sh-' + k);
@@ -527,7 +528,7 @@ $('mode').addEventListener('change', () => {
   const mode = $('mode').value;
   const [lo, hi] = range();
   const iso = mode === 'isosurface' && !Number.isFinite(state.iso) ? Number((lo + 0.5 * (hi - lo)).toPrecision(4)) : state.iso;
-  update({ mode, iso });
+  update({ mode, iso, preset: '' });
 });
 function isoFromSlider() {
   const [lo, hi] = range();
@@ -540,10 +541,10 @@ $('iso').max = String(ISO_STEPS);
 let lastShading = { ...SHADING_DEFAULT };
 $('shading').addEventListener('change', () => {
   if (state.shading) lastShading = { ...state.shading };
-  update({ shading: $('shading').checked ? { ...lastShading } : null });
+  update({ shading: $('shading').checked ? { ...lastShading } : null, preset: '' });
 });
 for (const k of SHADE_KEYS)
-  typedNumber($('sh-' + k), (v) => { if (state.shading) update({ shading: { ...state.shading, [k]: v } }); });
+  typedNumber($('sh-' + k), (v) => { if (state.shading) update({ shading: { ...state.shading, [k]: v }, preset: '' }); });
 
 // ---- the Advanced toggle -----------------------------------------------------------------------
 

@@ -85,6 +85,7 @@ export class MaterialsEditor {
     this.domain = [0, 1];
     this.spacing = 1;
     this.boxVolume = 0; // the volume's box, cubic world units
+    this.iso = null; // an isosurface's value, drawn as a dashed line
     this.drag = null;
     this.typingTimer = 0;
 
@@ -116,6 +117,11 @@ export class MaterialsEditor {
     const hi = this.hist ? this.hist.hi : range ? range[1] : 1;
     this.domain = hi > lo ? [lo, hi] : [lo, lo + 1];
     this.spacing = spacing > 0 ? spacing : 1;
+    this.draw();
+  }
+
+  setIso(iso) {
+    this.iso = Number.isFinite(iso) ? iso : null;
     this.draw();
   }
 
@@ -482,6 +488,15 @@ export class MaterialsEditor {
       g.font = 'bold 11px system-ui, sans-serif';
       if (x1 - x0 > 12) g.fillText(String(i + 1), x0 + 3, top + 12);
     });
+
+    if (this.iso !== null) {
+      const x = Math.round(this.v2x(this.iso)) + 0.5;
+      g.setLineDash([4, 3]);
+      g.strokeStyle = '#f2c14e';
+      g.lineWidth = 1.5;
+      g.beginPath(); g.moveTo(x, top); g.lineTo(x, top + plotH); g.stroke();
+      g.setLineDash([]);
+    }
 
     // Value axis.
     g.fillStyle = '#9aa4b0';
