@@ -1,6 +1,9 @@
 // main.js - the viewer's wiring: the state (state.js) in the URL, the controls, the volume and
 // preset lists, and the frames (renderer.js) shown in the view (view.js) with their stats
-// (stats.js) and the materials editor (materials.js).
+// (stats.js), the materials editor (materials.js) or the transfer-function editor (tf.js, with
+// the preset library of tfpresets.js), the rendering mode and shading, and clipping (clip.js).
+// The algorithm, frame-stats and curl panels are behind the "Advanced" toggle (remembered in
+// localStorage).
 //
 // One state object describes the whole view; every control changes it through update(), which
 // writes the URL fragment, refreshes the controls and asks the renderer for a frame (a preview
@@ -14,6 +17,8 @@
 
 import {
     VIEWS,
+    anglesAbout,
+    edgeLabels,
     frame,
     fromPresetCamera,
     homeCamera,
@@ -24,9 +29,14 @@ import {
 } from './camera.js';
 import { ApiError, getVolume, histogram, listPresets, listVolumes, loadVolume, serverStats } from './api.js';
 import { MaterialsEditor, colorHex, fmtValue, hexColor } from './materials.js';
+import { ClipPanel } from './clip.js';
+import { SliceViews, WL_PRESETS } from './slices.js';
+import { TfEditor } from './tf.js';
+import { TF_PRESETS, defaultTF, presetTF } from './tfpresets.js';
 import { Renderer } from './renderer.js';
 import {
-  SIZES, cloneState, curlCommand, defaultMaterials, defaultState, fromHash, materialFromJSON, renderBody, toHash,
+  SHADING_DEFAULT, SIZES, cloneState, curlCommand, defaultMaterials, defaultState, fromHash, materialFromJSON, renderBody,
+  tfFromJSON, toHash,
 } from './state.js';
 import { StatsPanel } from './stats.js';
 import { View } from './view.js';
@@ -48,14 +58,33 @@ let lastError = null;
 
 // ---- frames ------------------------------------------------------------------------------------
 
+// The volume's world box centre and half diagonal, and whether it has patient axes (for pan and
+// zoom toward the cursor); null until its entry is known.
+function worldInfo() {
+  const e = volEntry;
+  if (!e || e.id !== state.volume || !e.loaded) return null;
+  const b = e.orientation && e.orientation.world_box;
+  const ext = worldExtent(e);
+  if (!ext) return null;
+  const lo = Array.isArray(b) ? b[0] : [0, 0, 0];
+  return { c: lo.map((x, i) => x + ext[i] / 2), R: Math.hypot(...ext) / 2, patient: isPatient(e) };
+}
+
 const view = new View($('view'), {
-  getCamera: () => ({ camera: state.camera, axis: state.axis }),
+  getCamera: () => ({ camera: state.camera, axis: state.axis, world: worldInfo() }),
   onCamera: (camera, interactive) => update({ camera }, interactive),
   onReset: () => resetCamera(),
 });
 const editor = new MaterialsEditor($('materials-editor'), {
-  onChange: (materials, interactive) => update({ materials }, interactive, { fromEditor: true }),
+  onChange: (materials, interactive) => update({ materials, preset: '' }, interactive, { fromEditor: true }),
 });
+const tfEditor = new TfEditor($('tf-editor'), {
+  onChange: (tf, interactive) => update({ tf, preset: '' }, interactive, { fromEditor: true }),
+});
+const clip = new ClipPanel(
+  { grid: $('crop-grid'), planes: $('clip-planes'), on: $('crop-on'), reset: $('crop-reset') },
+  { onChange: (c, interactive) => update(c, interactive), getCamera: () => state.camera },
+);
 const stats = new StatsPanel($('stats-panel'));
 const renderer = new Renderer({ onFrame, onError: onRenderError, onBusy });
 
@@ -130,6 +159,9 @@ function onBusy(job) {
 const FIELD_INPUT = {
   step: 'step', bisect_tol: 'bisect-tol', 'camera.fov': 'fov', width: 'size', height: 'size',
   background: 'bg', volume: 'volume', algorithm: 'algorithm', split: 'split', 'camera.zoom': 'view',
+  mode: 'mode', iso: 'iso', 'shading.ambient': 'sh-ambient', 'shading.diffuse': 'sh-diffuse',
+  'shading.specular': 'sh-specular', 'shading.specular_power': 'sh-specular_power', crop: 'crop-grid',
+  transfer_function: 'tf-editor', 'transfer_function.unit_distance': 'tf-unit',
 };
 
 function showError(err, note = '') {
@@ -140,7 +172,7 @@ function showError(err, note = '') {
   $('error').hidden = false;
   for (const x of document.querySelectorAll('.view-pane .invalid, .panel .invalid')) x.classList.remove('invalid');
   editor.markField(e.field);
-  const id = FIELD_INPUT[e.field];
+  const id = FIELD_INPUT[e.field] || (/^transfer_function/.test(e.field || '') ? 'tf-editor' : /^clip_planes/.test(e.field || '') ? 'clip-planes' : '');
   if (id) $(id).classList.add('invalid');
 }
 
@@ -162,6 +194,7 @@ $('error-close').addEventListener('click', () => clearError());
 function update(patch, interactive = false, { fromEditor = false } = {}) {
   state = { ...state, ...patch };
   if (patch.materials && !fromEditor) editor.set(state.materials);
+  if ('tf' in patch && !fromEditor) tfEditor.set(state.tf);
   syncControls();
   writeUrl(interactive);
   if (state.volume) renderer.want(state, interactive ? 'preview' : 'full');
@@ -179,14 +212,25 @@ function writeUrl(later) {
 
 window.addEventListener('hashchange', () => {
   if (location.hash === writtenHash) return;
-  const { state: s, ignored } = fromHash(location.hash, state);
+  let { state: s, ignored } = fromHash(location.hash, state);
   const volumeChanged = s.volume !== state.volume;
+  // Another volume: what the fragment does not say is not carried over from this one (a camera
+  // centre, clip planes, a transfer function belong to their volume).
+  if (volumeChanged) ({ state: s, ignored } = fromHash(location.hash, { ...defaultState(), width: state.width, height: state.height }));
   update(s);
+  if (!volumeChanged && volEntry) clip.set(volEntry, state.crop, state.clip_planes);
   if (volumeChanged) showVolume(state.volume);
   if (ignored.length) showNote(`ignored URL parameters: ${ignored.join(', ')}`);
 });
 
+// Reset: the framing of the preset shown (its camera as applied), else the home view.
 function resetCamera() {
+  const p = presets.find((x) => x.id === state.preset && x.volume === state.volume);
+  if (p && volEntry && volEntry.id === state.volume) {
+    const { camera, axis } = presetPatch(p, volEntry);
+    update({ camera, axis });
+    return;
+  }
   update({ camera: homeCamera(state.axis, state.camera) });
 }
 
@@ -210,7 +254,8 @@ function syncControls() {
   setValue($('fov'), fmtValue(c.fov));
   const size = `${state.width}x${state.height}`;
   ensureOption($('size'), size, `${state.width} × ${state.height}`);
-  $('size').value = size;
+  $('size').value = state.fit ? 'fit' : size;
+  $('size-fit').textContent = `fit the view (${state.fit ? `${state.width} × ${state.height}` : `× ${fmtValue(window.devicePixelRatio || 1)}`})`;
   $('axis').value = state.axis;
   setValue($('bg'), colorHex(state.background));
   $('bg-clear').checked = state.background[3] === 0;
@@ -224,11 +269,17 @@ function syncControls() {
   $('split-field').hidden = state.algorithm !== 'coherent';
   $('tol-field').hidden = state.algorithm !== 'coherent' || state.split !== 'bisect';
   $('reuse-field').hidden = state.algorithm !== 'coherent';
+  // The angles about the orbit axis (a frontal view of a z-up head reads 0, 0, 0).
+  const a = anglesAbout(c, state.axis);
+  const f2 = (x) => (Math.abs(x) < 0.005 ? 0 : x).toFixed(2);
   $('camera-line').textContent =
-    `azimuth ${c.azimuth.toFixed(2)}° · elevation ${c.elevation.toFixed(2)}° · roll ${c.roll.toFixed(2)}° · zoom ${c.zoom}` +
-    (c.projection === 'perspective' ? ` · fov ${c.fov}°` : '');
+    `azimuth ${f2(a.azimuth)}° · elevation ${f2(a.elevation)}° · roll ${f2(a.roll)}° · zoom ${c.zoom}` +
+    (c.projection === 'perspective' ? ` · fov ${c.fov}°` : '') + (state.axis !== 'y' ? ` · about ${state.axis.replace('-', '−').toUpperCase()}` : '') +
+    (Array.isArray(c.center) ? ` · centre ${c.center.map((x) => fmtValue(Number(x.toPrecision(4)))).join(', ')}` : '');
+  drawLabels();
   $('curl').value = state.volume ? curlCommand(location.origin, renderBody(state)) : '';
   $('compare').disabled = state.algorithm === 'reference';
+  syncModel();
   drawGizmo();
   // A new size takes its shape at once (the old picture stretched) rather than when it arrives.
   const canvas = $('view');
@@ -245,10 +296,52 @@ function ensureOption(select, value, label) {
 }
 
 for (const [w, h] of SIZES) ensureOption($('size'), `${w}x${h}`, `${w} × ${h}`);
+{
+  const o = document.createElement('option');
+  o.value = 'fit';
+  o.id = 'size-fit';
+  o.textContent = 'fit the view';
+  $('size').prepend(o);
+}
+
+// "Fit": the frame is the view's size in device pixels (CSS size times devicePixelRatio), so
+// the picture is drawn 1:1 on the screen; its long side capped at FIT_MAX (the server takes up
+// to 8192, but a 2-core server renders 2048² in about a second). On a narrow screen, where the
+// view's height follows the image, the view is taken as wide as the pane and at most half the
+// window high.
+const FIT_MAX = 2048;
+function fitSize() {
+  const box = $('viewport');
+  const narrow = window.matchMedia('(max-width: 900px)').matches;
+  const cw = box.clientWidth, ch = narrow ? Math.min(cw, Math.floor(window.innerHeight * 0.5)) : box.clientHeight;
+  if (!cw || !ch) return null;
+  const dpr = window.devicePixelRatio || 1;
+  let w = Math.round(cw * dpr), h = Math.round(ch * dpr);
+  const k = Math.min(1, FIT_MAX / Math.max(w, h));
+  w = Math.max(16, Math.round(w * k));
+  h = Math.max(16, Math.round(h * k));
+  return [w, h];
+}
+function refit(interactive = false) {
+  if (!state.fit) return;
+  const f = fitSize();
+  if (f && (f[0] !== state.width || f[1] !== state.height)) update({ width: f[0], height: f[1] }, interactive);
+}
+let fitTimer = 0;
+new ResizeObserver(() => {
+  clearTimeout(fitTimer);
+  fitTimer = setTimeout(() => refit(), 150);
+}).observe($('viewport'));
+window.matchMedia(`(resolution: ${window.devicePixelRatio || 1}dppx)`).addEventListener?.('change', () => refit());
 
 $('size').addEventListener('change', () => {
+  if ($('size').value === 'fit') {
+    const f = fitSize();
+    if (f) update({ fit: true, width: f[0], height: f[1] });
+    return;
+  }
   const [w, h] = $('size').value.split('x').map(Number);
-  update({ width: w, height: h });
+  update({ width: w, height: h, fit: false });
 });
 for (const b of [$('proj-ortho'), $('proj-persp')])
   b.addEventListener('click', () => update({ camera: { ...state.camera, projection: b.dataset.proj } }));
@@ -293,6 +386,177 @@ $('algorithm').addEventListener('change', () => update({ algorithm: $('algorithm
 $('split').addEventListener('change', () => update({ split: $('split').value }));
 $('reuse').addEventListener('change', () => update({ reuse: $('reuse').checked }));
 
+// ---- slice views -------------------------------------------------------------------------------
+
+const slices = new SliceViews($('slices'), {
+  getVolume: () => volEntry,
+  onClip: (axis, t) => clip.setAxisPlane(axis, t),
+});
+for (const p of WL_PRESETS) {
+  const o = document.createElement('option');
+  o.value = p.id;
+  o.textContent = p.window ? `${p.name} (${p.window} / ${p.level})` : p.name;
+  $('wl-preset').append(o);
+}
+function showWL() {
+  setValue($('wl-window'), fmtValue(slices.window));
+  setValue($('wl-level'), fmtValue(slices.level));
+}
+slices.onWL = () => { $('wl-preset').value = ''; showWL(); };
+$('wl-preset').addEventListener('change', () => {
+  const p = WL_PRESETS.find((x) => x.id === $('wl-preset').value);
+  if (!p || !volEntry) return;
+  const [lo, hi] = volEntry.range;
+  if (p.window) slices.setWL(p.window, p.level);
+  else slices.setWL(hi > lo ? hi - lo : 1, (lo + hi) / 2);
+  showWL();
+});
+typedNumber($('wl-window'), (v) => { $('wl-preset').value = ''; slices.setWL(v, slices.level); });
+typedNumber($('wl-level'), (v) => { $('wl-preset').value = ''; slices.setWL(slices.window, v); });
+$('slices-on').addEventListener('change', () => {
+  const on = $('slices-on').checked;
+  $('slices').hidden = !on;
+  document.querySelector('.view-pane').classList.toggle('with-slices', on);
+  if (on) slices.refresh();
+});
+$('slice-clip').addEventListener('change', () => slices.setClipPlane($('slice-clip').value));
+
+// The sticky image's height on a narrow screen, for the scroll margin of what lies under it
+// (style.css --sticky-h).
+new ResizeObserver(() => {
+  document.documentElement.style.setProperty('--sticky-h', `${Math.ceil($('viewport').getBoundingClientRect().height)}px`);
+}).observe($('viewport'));
+
+// ---- optical model, mode, shading --------------------------------------------------------------
+
+const SHADE_KEYS = ['ambient', 'diffuse', 'specular', 'specular_power'];
+const ISO_STEPS = 1000;
+
+function range() {
+  return volEntry && volEntry.id === state.volume && volEntry.range ? volEntry.range : [0, 1];
+}
+
+// The controls of the optical model, mode and shading from the state.
+function syncModel() {
+  const tf = !!state.tf;
+  $('model-tf').setAttribute('aria-pressed', String(tf));
+  $('model-mat').setAttribute('aria-pressed', String(!tf));
+  $('tf-editor').hidden = !tf;
+  $('materials-editor').hidden = tf;
+  $('mode').value = state.mode;
+  const iso = state.mode === 'isosurface';
+  $('iso-field').hidden = !iso;
+  const [lo, hi] = range();
+  if (iso && Number.isFinite(state.iso)) {
+    setValue($('iso'), String(Math.round(((state.iso - lo) / (hi - lo || 1)) * ISO_STEPS)));
+    $('iso-out').textContent = fmtValue(state.iso);
+  }
+  tfEditor.setIso(iso ? state.iso : null);
+  editor.setIso(iso ? state.iso : null);
+  $('shading').checked = !!state.shading;
+  for (const k of SHADE_KEYS) {
+    const inp = $('sh-' + k);
+    inp.disabled = !state.shading;
+    setValue(inp, fmtValue((state.shading || SHADING_DEFAULT)[k]));
+  }
+  // The current preset stays shown until something is edited.
+  const sel = $('tf-preset');
+  const has = [...sel.options].some((o) => o.value === state.preset);
+  sel.value = has ? state.preset : '';
+  const top = $('preset');
+  top.value = presets.some((p) => p.id === state.preset) ? state.preset : '';
+}
+
+$('model-tf').addEventListener('click', () => {
+  if (state.tf) return;
+  const [lo, hi] = range();
+  update({ tf: defaultTF(lo, hi), preset: '' });
+});
+$('model-mat').addEventListener('click', () => {
+  if (!state.tf) return;
+  const [lo, hi] = range();
+  update({ tf: null, preset: '', materials: state.materials.length ? state.materials : defaultMaterials(state.volume, lo, hi) });
+});
+
+// The preset box of the editor: the library (colour and opacity, and shading; the camera stays)
+// and the volume's own presets (everything they say).
+function fillTfPresets() {
+  const sel = $('tf-preset');
+  sel.textContent = '';
+  const none = document.createElement('option');
+  none.value = '';
+  none.textContent = '— custom —';
+  sel.append(none);
+  const lib = document.createElement('optgroup');
+  lib.label = 'library';
+  for (const p of TF_PRESETS) {
+    const o = document.createElement('option');
+    o.value = 'lib:' + p.id;
+    o.textContent = p.name;
+    lib.append(o);
+  }
+  sel.append(lib);
+  const own = presets.filter((p) => p.volume === state.volume);
+  if (own.length) {
+    const g = document.createElement('optgroup');
+    g.label = `${state.volume}'s presets`;
+    for (const p of own) {
+      const o = document.createElement('option');
+      o.value = p.id;
+      o.textContent = p.name || p.id;
+      g.append(o);
+    }
+    sel.append(g);
+  }
+  syncModel();
+}
+
+$('tf-preset').addEventListener('change', () => {
+  const v = $('tf-preset').value;
+  if (v.startsWith('lib:')) {
+    const p = TF_PRESETS.find((x) => 'lib:' + x.id === v);
+    const [lo, hi] = range();
+    const { tf, shading } = presetTF(p, lo, hi);
+    update({ tf, shading, preset: v, mode: state.mode === 'isosurface' ? 'composite' : state.mode });
+  } else {
+    const p = presets.find((x) => x.id === v);
+    if (p) applyPreset(p);
+  }
+});
+
+$('mode').addEventListener('change', () => {
+  const mode = $('mode').value;
+  const [lo, hi] = range();
+  const iso = mode === 'isosurface' && !Number.isFinite(state.iso) ? Number((lo + 0.5 * (hi - lo)).toPrecision(4)) : state.iso;
+  update({ mode, iso, preset: '' });
+});
+function isoFromSlider() {
+  const [lo, hi] = range();
+  return Number((lo + (Number($('iso').value) / ISO_STEPS) * (hi - lo)).toPrecision(5));
+}
+$('iso').addEventListener('input', () => update({ iso: isoFromSlider() }, true));
+$('iso').addEventListener('change', () => update({ iso: isoFromSlider() }));
+$('iso').max = String(ISO_STEPS);
+
+let lastShading = { ...SHADING_DEFAULT };
+$('shading').addEventListener('change', () => {
+  if (state.shading) lastShading = { ...state.shading };
+  update({ shading: $('shading').checked ? { ...lastShading } : null, preset: '' });
+});
+for (const k of SHADE_KEYS)
+  typedNumber($('sh-' + k), (v) => { if (state.shading) update({ shading: { ...state.shading, [k]: v }, preset: '' }); });
+
+// ---- the Advanced toggle -----------------------------------------------------------------------
+
+function showAdvanced(on) {
+  for (const p of document.querySelectorAll('.panel.advanced')) p.hidden = !on;
+  $('advanced').setAttribute('aria-expanded', String(on));
+  $('advanced').textContent = on ? 'Advanced ▾' : 'Advanced ▸';
+  try { localStorage.setItem('cohray.advanced', on ? '1' : '0'); } catch { /* private mode */ }
+}
+$('advanced').addEventListener('click', () => showAdvanced($('advanced').getAttribute('aria-expanded') !== 'true'));
+try { showAdvanced(localStorage.getItem('cohray.advanced') === '1'); } catch { showAdvanced(false); }
+
 // The world axes from the camera: each axis a as (a . right, a . up) on the screen, those
 // pointing away from the viewer drawn dim and first.
 function drawGizmo() {
@@ -329,6 +593,18 @@ function drawGizmo() {
     g.fillText(a.n, o + a.x * (L + 7), o - a.y * (L + 7));
   }
   g.globalAlpha = 1;
+}
+
+// Patient letters at the image's edges (a volume with patient axes): what lies toward the
+// screen's right, left, top and bottom.
+function drawLabels() {
+  const on = isPatient(volEntry) && volEntry.id === state.volume;
+  const l = on ? edgeLabels(state.camera) : { right: '', left: '', top: '', bottom: '' };
+  for (const k of ['right', 'left', 'top', 'bottom']) {
+    const x = $('ori-' + k);
+    x.textContent = l[k];
+    x.hidden = !l[k];
+  }
 }
 
 // ---- comparing with the reference --------------------------------------------------------------
@@ -531,9 +807,22 @@ async function showVolume(id) {
   if (seq !== volSeq) return null;
   volEntry = e;
   showInfo(e);
-  editor.setVolume(null, e.range, meanSpacing(e));
+  editor.setVolume(null, e.range, meanSpacing(e), worldExtent(e));
+  tfEditor.setVolume(null, e.range);
+  slices.setVolume(e);
+  $('wl-preset').value = 'full';
+  $('slice-clip').value = '';
+  slices.clipPlane = '';
+  showWL();
+  clip.set(e, state.volume === id ? state.crop : null, state.volume === id ? state.clip_planes : []);
+  const [lo, hi] = e.range;
+  $('iso').step = '1';
   histogram(id, 256)
-    .then((h) => { if (seq === volSeq) editor.setVolume(h, e.range, meanSpacing(e)); })
+    .then((h) => {
+      if (seq !== volSeq) return;
+      editor.setVolume(h, e.range, meanSpacing(e), worldExtent(e));
+      tfEditor.setVolume(h, e.range);
+    })
     .catch((err) => { if (seq === volSeq) showInfo(e, `no histogram: ${err.message}`); });
   return e;
 }
@@ -567,8 +856,16 @@ function fillPresets() {
 // The preset's fields over the state (its camera converted to angles for the loaded box).
 function presetPatch(p, entry) {
   const pc = p.camera || {};
+  const tf = tfFromJSON(p.transfer_function);
   const patch = {
       volume : p.volume,
+      preset : p.id,
+      tf,
+      mode : typeof p.mode === 'string' ? p.mode : 'composite',
+      iso : typeof p.iso === 'number' ? p.iso : null,
+      shading : p.shading === true ? { ...SHADING_DEFAULT } : p.shading && typeof p.shading === 'object' ? { ...SHADING_DEFAULT, ...p.shading } : null,
+      clip_planes : Array.isArray(p.clip_planes) ? p.clip_planes : [],
+      crop : Array.isArray(p.crop) ? p.crop : null,
       camera : {
           ...state.camera,
           ...fromPresetCamera(pc, entry && entry.loaded ? worldExtent(entry) : null,
@@ -589,6 +886,8 @@ async function applyPreset(p) {
   const e = await showVolume(p.volume);
   if (!e) return;
   update(presetPatch(p, e));
+  clip.set(e, state.crop, state.clip_planes);
+  fillTfPresets();
 }
 
 // A volume chosen by hand: its first preset if it has one, else default materials and the
@@ -603,15 +902,17 @@ async function chooseVolume(id) {
   update({
     volume: id,
     axis: 'y',
-    camera: { ...state.camera, azimuth: 30, elevation: 20, roll: 0, zoom: 1 },
+    camera: { ...state.camera, azimuth: 30, elevation: 20, roll: 0, zoom: 1, center: null, dist: null, frame: 'world' },
     materials: defaultMaterials(id, e.range[0], e.range[1]),
+    tf: null, mode: 'composite', iso: null, shading: null, clip_planes: [], crop: null, preset: '',
   });
+  clip.set(e, null, []);
+  fillTfPresets();
 }
 
 $('volume').addEventListener('change', () => chooseVolume($('volume').value));
 $('preset').addEventListener('change', () => {
   const p = presets.find((x) => x.id === $('preset').value);
-  $('preset').value = '';
   if (p) applyPreset(p);
 });
 
@@ -626,13 +927,16 @@ async function start() {
   volumes = vs;
   presets = ps;
   fillPresets();
+  fillTfPresets();
 
   if (given.has('volume')) {
     state = fromUrl;
     fillVolumes();
     editor.set(state.materials);
+    tfEditor.set(state.tf);
+    fillTfPresets();
     syncControls();
-    if (given.has('materials')) {
+    if (given.has('materials') || given.has('tf_color')) {
       update({});
       showVolume(state.volume);
     } else {
@@ -649,6 +953,7 @@ async function start() {
     else showInfo(null, 'the server lists no volumes');
   }
   fillVolumes();
+  refit();
   if (ignored.length) showNote(`ignored URL parameters: ${ignored.join(', ')}`);
 }
 

@@ -9,6 +9,8 @@
 // reads back exactly: a reload asks for the very same image. Pure functions, no DOM: Node's
 // tests import this file too.
 
+import { explicitCamera } from './camera.js';
+
 export const SIZES = [
   [256, 256], [384, 384], [512, 512], [768, 768], [1024, 1024],
   [640, 480], [960, 540], [1280, 720],
@@ -17,6 +19,9 @@ export const SIZES = [
 export const ALGORITHMS = ['coherent', 'fixed', 'reference'];
 export const SPLITS = ['exact', 'bisect'];
 export const AXIS_NAMES = ['y', 'z', 'x', '-y', '-z', '-x'];
+export const MODES = ['composite', 'mip', 'minip', 'average', 'isosurface'];
+// VTK's lighting defaults (README "The request": shading).
+export const SHADING_DEFAULT = { ambient: 0.1, diffuse: 0.7, specular: 0.2, specular_power: 10 };
 
 export function defaultState() {
   return {
@@ -24,7 +29,9 @@ export function defaultState() {
     width: 512,
     height: 512,
     axis: 'y',
-    camera: { projection: 'orthographic', azimuth: 30, elevation: 20, roll: 0, zoom: 1, fov: 30 },
+    // center / dist / frame: a camera with its own centre (camera.js explicitCamera); center
+    // null is the angle camera, looking at the box centre.
+    camera: { projection: 'orthographic', azimuth: 30, elevation: 20, roll: 0, zoom: 1, fov: 30, center: null, dist: null, frame: 'world' },
     materials: [],
     background: [0, 0, 0, 1],
     algorithm: 'coherent',
@@ -32,6 +39,16 @@ export function defaultState() {
     split: 'exact',
     bisect_tol: 0.01,
     reuse: false,
+    // The optical model: materials, or a transfer function when tf is set ({color: [[v, r, g,
+    // b], ...], opacity: [[v, a], ...], unit_distance}).
+    tf: null,
+    mode: 'composite',
+    iso: null, // the isosurface's value (mode isosurface)
+    shading: null, // null: off; else {ambient, diffuse, specular, specular_power}
+    clip_planes: [], // [{point: [x, y, z], normal: [x, y, z]}], world coordinates
+    crop: null, // [x0, x1, y0, y1, z0, z1], world coordinates
+    preset: '', // the preset applied and not edited since ('' none; 'lib:ID' a library one)
+    fit: false, // the size follows the view's size times the screen's devicePixelRatio
   };
 }
 
@@ -64,17 +81,26 @@ export function materialToJSON(m) {
 // (and the curl command) says only what matters.
 export function renderBody(s, { width, height, format = 'png', quality = 80 } = {}) {
   const c = s.camera;
-  const camera = { projection: c.projection, azimuth: c.azimuth, elevation: c.elevation, roll: c.roll, zoom: c.zoom };
+  const x = explicitCamera(c);
+  const camera = x
+    ? { projection: c.projection, eye: x.eye, center: x.center, up: x.up, zoom: c.zoom }
+    : { projection: c.projection, azimuth: c.azimuth, elevation: c.elevation, roll: c.roll, zoom: c.zoom };
   if (c.projection === 'perspective') camera.fov = c.fov;
   const b = {
     volume: s.volume,
     width: width ?? s.width,
     height: height ?? s.height,
     camera,
-    materials: s.materials.map(materialToJSON),
-    background: [...s.background],
-    algorithm: s.algorithm,
   };
+  if (s.tf) b.transfer_function = tfToJSON(s.tf);
+  else if (s.materials.length || s.mode !== 'isosurface') b.materials = s.materials.map(materialToJSON);
+  b.background = [...s.background];
+  b.algorithm = s.algorithm;
+  if (s.mode !== 'composite') b.mode = s.mode;
+  if (s.mode === 'isosurface') b.iso = s.iso;
+  if (s.shading) b.shading = { ...s.shading };
+  if (s.clip_planes.length) b.clip_planes = s.clip_planes.map((p) => ({ point: [...p.point], normal: [...p.normal] }));
+  if (s.crop) b.crop = [...s.crop];
   if (s.algorithm === 'fixed') b.step = s.step;
   if (s.algorithm === 'coherent') {
     b.split = s.split;
@@ -84,6 +110,25 @@ export function renderBody(s, { width, height, format = 'png', quality = 80 } = 
   b.format = format;
   if (format === 'jpeg') b.quality = quality;
   return b;
+}
+
+// A transfer function as the request has it (copies).
+export function tfToJSON(tf) {
+  return {
+    color: tf.color.map((p) => [...p]),
+    opacity: tf.opacity.map((p) => [...p]),
+    unit_distance: tf.unit_distance,
+  };
+}
+
+// A request's or preset's transfer_function as the state keeps it (null when unusable).
+export function tfFromJSON(j) {
+  if (!j || !Array.isArray(j.color) || !Array.isArray(j.opacity)) return null;
+  return {
+    color: j.color.map((p) => [...p]),
+    opacity: j.opacity.map((p) => [...p]),
+    unit_distance: typeof j.unit_distance === 'number' ? j.unit_distance : 1,
+  };
 }
 
 // Single quotes for the shell: the text as it is, each ' written as '\''.
@@ -126,6 +171,9 @@ export function toHash(s) {
     ['roll', num(c.roll)],
     ['zoom', num(c.zoom)],
     ['fov', num(c.fov)],
+    ['center', Array.isArray(c.center) ? numList(c.center) : ''],
+    ['dist', c.dist > 0 ? num(c.dist) : ''],
+    ['cframe', c.frame === 'lps' ? 'lps' : 'world'],
     ['axis', s.axis],
     ['materials', s.materials.map(materialText).join(';')],
     ['background', numList(s.background)],
@@ -134,6 +182,16 @@ export function toHash(s) {
     ['split', s.split],
     ['bisect_tol', num(s.bisect_tol)],
     ['reuse', s.reuse ? 'true' : 'false'],
+    ['tf_color', s.tf ? s.tf.color.map(numList).join(';') : ''],
+    ['tf_opacity', s.tf ? s.tf.opacity.map(numList).join(';') : ''],
+    ['tf_unit_distance', s.tf ? num(s.tf.unit_distance) : ''],
+    ['mode', s.mode],
+    ['iso', s.iso === null ? '' : num(s.iso)],
+    ['shading', s.shading ? numList(SHADING_KEYS.map((k) => s.shading[k])) : 'false'],
+    ['clip_planes', s.clip_planes.map((p) => numList([...p.point, ...p.normal])).join(';')],
+    ['crop', s.crop ? numList(s.crop) : ''],
+    ['preset', s.preset],
+    ['fit', s.fit ? '1' : '0'],
   ];
   return '#' + p.map(([k, v]) => k + '=' + enc(v)).join('&');
 }
@@ -147,6 +205,20 @@ function parseNum(t) {
 function parseNums(t, n) {
   const a = String(t).split(',').map(parseNum);
   return a.length === n && a.every(Number.isFinite) ? a : null;
+}
+
+const SHADING_KEYS = ['ambient', 'diffuse', 'specular', 'specular_power'];
+
+// "a,b;c,d;..." with n numbers an item; null when unreadable ("" is no items).
+function parseItems(t, n) {
+  if (!t) return [];
+  const out = [];
+  for (const part of t.split(';')) {
+    const v = parseNums(part, n);
+    if (!v) return null;
+    out.push(v);
+  }
+  return out;
 }
 
 function parseMaterials(t) {
@@ -195,6 +267,18 @@ export function fromHash(hash, base = defaultState()) {
   take('height', setNum(s, 'height'));
   take('projection', setChoice(s.camera, 'projection', ['orthographic', 'perspective']));
   for (const k of ['azimuth', 'elevation', 'roll', 'zoom', 'fov']) take(k, setNum(s.camera, k));
+  take('center', (t) => {
+    if (t === '') { s.camera.center = null; return true; }
+    const v = parseNums(t, 3);
+    if (!v) return false;
+    s.camera.center = v;
+    return true;
+  });
+  take('dist', (t) => {
+    if (t === '') { s.camera.dist = null; return true; }
+    return setNum(s.camera, 'dist')(t);
+  });
+  take('cframe', setChoice(s.camera, 'frame', ['lps', 'world']));
   take('axis', setChoice(s, 'axis', AXIS_NAMES));
   take('materials', (t) => {
     const m = parseMaterials(t);
@@ -217,13 +301,54 @@ export function fromHash(hash, base = defaultState()) {
     s.reuse = t === 'true';
     return true;
   });
+  // The transfer function: its three keys together ("" for none).
+  if (q.has('tf_color') || q.has('tf_opacity')) {
+    const c = parseItems(q.get('tf_color') || '', 4), o = parseItems(q.get('tf_opacity') || '', 2);
+    const d = q.has('tf_unit_distance') && q.get('tf_unit_distance') !== '' ? parseNum(q.get('tf_unit_distance')) : 1;
+    if (c && o && !c.length && !o.length) s.tf = null;
+    else if (c && o && c.length && o.length && Number.isFinite(d)) s.tf = { color: c, opacity: o, unit_distance: d };
+    else ignored.push('tf_color');
+  }
+  take('mode', setChoice(s, 'mode', MODES));
+  take('iso', (t) => {
+    if (t === '') { s.iso = null; return true; }
+    return setNum(s, 'iso')(t);
+  });
+  take('shading', (t) => {
+    if (t === 'false') { s.shading = null; return true; }
+    if (t === 'true') { s.shading = { ...SHADING_DEFAULT }; return true; }
+    const v = parseNums(t, 4);
+    if (!v) return false;
+    s.shading = Object.fromEntries(SHADING_KEYS.map((k, i) => [k, v[i]]));
+    return true;
+  });
+  take('clip_planes', (t) => {
+    const v = parseItems(t, 6);
+    if (!v) return false;
+    s.clip_planes = v.map((p) => ({ point: p.slice(0, 3), normal: p.slice(3) }));
+    return true;
+  });
+  take('crop', (t) => {
+    if (t === '') { s.crop = null; return true; }
+    const v = parseNums(t, 6);
+    if (!v) return false;
+    s.crop = v;
+    return true;
+  });
+  take('preset', (t) => { s.preset = t; return true; });
+  take('fit', (t) => {
+    if (t !== '1' && t !== '0') return false;
+    s.fit = t === '1';
+    return true;
+  });
   for (const k of q.keys()) if (!HASH_KEYS.has(k) && !ignored.includes(k)) ignored.push(k);
   return { state: s, ignored, given: new Set(q.keys()) };
 }
 
 const HASH_KEYS = new Set([
-  'volume', 'width', 'height', 'projection', 'azimuth', 'elevation', 'roll', 'zoom', 'fov',
+  'volume', 'width', 'height', 'projection', 'azimuth', 'elevation', 'roll', 'zoom', 'fov', 'center', 'dist', 'cframe',
   'axis', 'materials', 'background', 'algorithm', 'step', 'split', 'bisect_tol', 'reuse',
+  'tf_color', 'tf_opacity', 'tf_unit_distance', 'mode', 'iso', 'shading', 'clip_planes', 'crop', 'preset', 'fit',
 ]);
 
 // ---- defaults per volume ---------------------------------------------------------------------

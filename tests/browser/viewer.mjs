@@ -16,6 +16,17 @@
 //   - "copy as curl", run by sh, writes the very bytes the page got, whose pixels (decoded here,
 //     not by the browser) equal the canvas's exactly
 //   - reload and a shared link restore the same state and the same pixels
+//   - the transfer-function editor: a library preset in one click (shown until edited), a
+//     point dragged, added and removed, a colour point added and coloured; shading and each
+//     mode (the isosurface's value by its slider); the crop box takes the test CT's head-rest
+//     away (those pixels go to the background) and the axis and view clip planes
+//   - slice views: each shows exactly the slice endpoint's image (through its orientation
+//     map), a press in one moves the crosshair and the other two views' slices, window / level
+//     presets and right-drag, the wheel steps, the 3D view clipped at a slice
+//   - navigation: right-drag pans, the wheel zooms toward the cursor, reset returns to the
+//     preset's framing; patient letters at the image's edges match the volume's orientation
+//   - "fit the view": the frame is the view's size times devicePixelRatio, drawn 1:1 (desktop
+//     at 1, the phone at 2)
 //   - a phone (390 x 844, touch): no horizontal overflow, the image on screen, pinch zooms and a
 //     finger drag orbits
 // Screenshots go to OUT_DIR.
@@ -27,6 +38,7 @@ import { join } from 'node:path';
 import { chromium } from 'playwright-core';
 import { checker } from './check.mjs';
 import { decodePNG } from './png.mjs';
+import { TF_PRESETS, presetTF } from '../../web/tfpresets.js';
 
 const [BASE, CHROMIUM = '/usr/bin/chromium', OUT = 'tests/out/browser'] = process.argv.slice(2);
 if (!BASE) {
@@ -58,10 +70,23 @@ function watch(page) {
     try { body = JSON.parse(r.postData() || 'null'); } catch { body = null; }
     L.renders.push({ req: r, body, start: ++L.seq, end: 0, ok: null, t: Date.now() });
   });
-  page.on('requestfinished', (r) => { const e = find(r); if (e) { e.end = ++L.seq; e.ok = true; } });
+  page.on('requestfinished', (r) => {
+    const e = find(r);
+    if (!e) return;
+    e.end = ++L.seq;
+    e.ok = true;
+    // On the wire: when it was sent and when its last byte came (epoch ms, the browser's clock).
+    const tm = r.timing();
+    if (tm && tm.startTime > 0 && tm.responseEnd >= 0) e.wire = [tm.startTime, tm.startTime + tm.responseEnd];
+  });
   page.on('requestfailed', (r) => {
     const e = find(r);
-    if (e) { e.end = ++L.seq; e.ok = false; e.failure = r.failure() ? r.failure().errorText : '?'; }
+    if (!e) return;
+    e.end = ++L.seq;
+    e.ok = false;
+    e.failure = r.failure() ? r.failure().errorText : '?';
+    const tm = r.timing();
+    if (tm && tm.startTime > 0) e.wire = [tm.startTime, Infinity];
   });
   page.on('response', (res) => {
     const e = find(res.request());
@@ -75,13 +100,17 @@ function watch(page) {
 }
 
 // Pairs of render requests that were in flight together: the older one completed (was not
-// aborted) after the newer one was sent. (A request whose end the browser never reported is
-// judged by the other checks: the view would not settle.)
+// aborted) after the newer one was sent, on the wire (the browser's timings: its last byte came
+// after the newer one went out; the order of the browser's events when it has no timings: an
+// aborted frame whose bytes had all come, not yet decoded, is reported finished after the next
+// one is sent). (A request whose end the browser never reported is judged by the other checks:
+// the view would not settle.)
 function overlaps(L) {
   const bad = [];
+  const late = (a, b) => (a.wire && b.wire ? a.wire[1] > b.wire[0] : a.end > b.start);
   for (const a of L.renders)
     for (const b of L.renders)
-      if (a !== b && a.start < b.start && a.ok === true && a.end > b.start)
+      if (a !== b && a.start < b.start && a.ok === true && late(a, b))
         bad.push(`#${a.start}(${a.body && a.body.width}x${a.body && a.body.height}) still open at #${b.start}`);
   const unended = L.renders.filter((e) => e.ok === null).length;
   if (unended > 0) bad.push(`${unended} requests never ended`);
@@ -145,6 +174,17 @@ function diff(a, b) {
   return { mean: s / ((a.data.length / 4) * 3), max };
 }
 
+// Centroid (x, y) of the pixels away from black, and their count.
+function centroid(px) {
+  let sx = 0, sy = 0, n = 0;
+  for (let y = 0; y < px.h; y++)
+    for (let x = 0; x < px.w; x++) {
+      const i = (y * px.w + x) * 4;
+      if (px.data[i] + px.data[i + 1] + px.data[i + 2] > 30) { sx += x; sy += y; n++; }
+    }
+  return n ? [sx / n, sy / n, n] : [NaN, NaN, 0];
+}
+
 const lastOk = (L) => [...L.renders].reverse().find((e) => e.ok && e.status === 200);
 const hashParam = (url, k) => new URLSearchParams(new URL(url).hash.slice(1)).get(k);
 
@@ -197,6 +237,10 @@ try {
     const ro = await page.locator('#hist-readout').innerText();
     t.ok(/voxels/.test(ro), 'histogram shown (the readout counts voxels)', ro);
     await page.screenshot({ path: join(OUT, 'desktop-preset.png') });
+    // The algorithm, stats and curl panels are behind "Advanced" (remembered by the page).
+    t.ok(await page.locator('#panel-algorithm').isHidden() && await page.locator('#panel-stats').isHidden(), 'algorithm and stats panels start behind Advanced', '');
+    await page.click('#advanced');
+    t.ok(await page.locator('#panel-algorithm').isVisible() && await page.locator('#panel-share').isVisible(), 'Advanced shows them', '');
   });
 
   await step('image arrives and is not blank', async () => {
@@ -213,6 +257,10 @@ try {
   });
 
   await step('drag orbits', async () => {
+    // Previews keep at least 192 px on the long side: a larger frame for this check.
+    let n0 = (await counters(page)).full;
+    await page.selectOption('#size', '384x384');
+    await nextFull(page, n0, 'size 384');
     const before = await state(page);
     const px0 = await pixels(page);
     const n = (await counters(page)).full;
@@ -231,13 +279,17 @@ try {
     const dragReqs = L.renders.slice(first);
     t.ok(Math.abs(after.camera.azimuth - before.camera.azimuth) > 10, 'drag changes the azimuth', `${before.camera.azimuth} -> ${after.camera.azimuth}`);
     t.ok(Number(hashParam(page.url(), 'azimuth')) === after.camera.azimuth, 'URL holds the new azimuth', page.url());
-    t.ok(dragReqs.some((e) => e.body.format === 'jpeg' && e.body.width < 160), 'previews during the drag: smaller JPEGs',
+    const prev = dragReqs.filter((e) => e.body.format === 'jpeg');
+    t.ok(prev.length && prev.every((e) => e.body.width < 384 && Math.max(e.body.width, e.body.height) >= 192), 'previews during the drag: smaller JPEGs, at least 192 px on the long side',
       dragReqs.map((e) => `${e.body.width}x${e.body.height} ${e.body.format}`).join(', '));
     const last = dragReqs[dragReqs.length - 1];
-    t.ok(last && last.body.format === 'png' && last.body.width === 160 && last.body.camera.azimuth === after.camera.azimuth,
+    t.ok(last && last.body.format === 'png' && last.body.width === 384 && last.body.camera.azimuth === after.camera.azimuth,
       'after release: the exact PNG of the new view', JSON.stringify(last && last.body.camera));
     const d = diff(px0, await pixels(page));
     t.ok(d.mean > 2, 'the new image differs', JSON.stringify(d));
+    n0 = (await counters(page)).full;
+    await page.selectOption('#size', '160x120');
+    await nextFull(page, n0, 'size back');
   });
 
   await step('keys, shift-drag, wheel, double-click, projection', async () => {
@@ -340,6 +392,7 @@ try {
     // Drag material 1's lower edge (value 30) on the histogram up to about 66, past the cube's
     // value (60): the cube leaves material 1.
     const s0 = await state(page);
+    await page.locator('#histogram').scrollIntoViewIfNeeded();
     const hb = await page.locator('#histogram').boundingBox();
     const dom = await page.evaluate(() => window.cohray.histogramDomain);
     const x = (v) => hb.x + ((v - dom[0]) / (dom[1] - dom[0])) * hb.width;
@@ -368,11 +421,12 @@ try {
     await page.click('#mat-add');
     await nextFull(page, n, 'add');
     const s2 = await state(page);
-    const added = s2.materials[2];
+    const ai = s2.materials.findIndex((m) => !s1.materials.some((o) => o.lo === m.lo && o.hi === m.hi));
+    const added = s2.materials[ai];
     t.ok(s2.materials.length === 3 && lastOk(L).body.materials.length === 3 && added && added.lo >= dom[0] && added.hi <= s1.materials[0].lo,
       '"Add material" adds a range in the free stretch below the others', JSON.stringify(s2.materials.map((m) => [m.lo, m.hi])));
     n = (await counters(page)).full;
-    await page.click('#materials .mat[data-index="2"] .mat-del');
+    await page.click(`#materials .mat[data-index="${ai}"] .mat-del`);
     await nextFull(page, n, 'remove');
     t.ok((await state(page)).materials.length === 2 && diff(px2, await pixels(page)).max === 0, 'removing it gives back the same picture', '');
     // Drag on empty histogram space: a new range there.
@@ -386,10 +440,11 @@ try {
     await page.mouse.up();
     await nextFull(page, n, 'drag-create');
     const s3 = await state(page);
-    const m2 = s3.materials[2];
+    const ci = s3.materials.findIndex((m) => Math.abs(m.lo - 10) < 3);
+    const m2 = s3.materials[ci];
     t.ok(s3.materials.length === 3 && m2 && Math.abs(m2.lo - 10) < 3 && Math.abs(m2.hi - 50) < 3, 'dragging on empty histogram space adds that range', JSON.stringify(s3.materials.map((m) => [m.lo, m.hi])));
     n = (await counters(page)).full;
-    await page.click('#materials .mat[data-index="2"] .mat-del');
+    await page.click(`#materials .mat[data-index="${ci}"] .mat-del`);
     await nextFull(page, n, 'remove 2');
   });
 
@@ -531,7 +586,11 @@ try {
     const s = await state(page);
     t.ok(s.camera.azimuth === 90 && s.camera.elevation === 0 && s.camera.roll === 0 && s.axis === 'y', 'L: the patient\'s left view (azimuth 90, level, superior up)', JSON.stringify(s.camera));
     const e = lastOk(L);
-    t.ok(e && e.body.volume === 'patient' && e.body.camera.azimuth === 90, 'the left view is rendered', JSON.stringify(e && e.body.camera));
+    // The angle camera, or (the volume's preset has its own centre) an explicit eye: from the
+    // patient's left, +x in LPS.
+    const ec = e && e.body.camera;
+    const fromLeft = ec && (ec.azimuth === 90 || (ec.eye && (ec.eye[0] - ec.center[0]) / Math.hypot(...ec.eye.map((v, i) => v - ec.center[i])) > 0.9999));
+    t.ok(e && e.body.volume === 'patient' && fromLeft, 'the left view is rendered', JSON.stringify(ec));
     const c = content(await pixels(page));
     t.ok(c.std > 4, 'the left view is not blank', JSON.stringify(c));
     await page.screenshot({ path: join(OUT, 'desktop-patient-left.png') });
@@ -559,6 +618,475 @@ try {
     t.ok(m && Number(m[1]) === max, 'compare reports the max difference to the reference', `${text} / measured ${max}`);
     t.ok(await settled(page, 'after compare').then(() => true), 'the view is unchanged by the comparison', '');
     t.ok(diff(px, await pixels(page)).max === 0, 'and shows the same pixels', '');
+  });
+
+  // Mouse helpers for range sliders: a click on the track at fraction f of its width.
+  const clickSlider = async (sel, f) => {
+    await page.locator(sel).scrollIntoViewIfNeeded();
+    const b = await page.locator(sel).boundingBox();
+    await page.mouse.click(b.x + 8 + f * (b.width - 16), b.y + b.height / 2);
+  };
+  const defaultPage = async (what) => {
+    await page.goto(BASE + '/');
+    await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(page, what);
+  };
+
+  await step('transfer-function editor and presets', async () => {
+    await defaultPage('tf: default page');
+    const range = (await page.evaluate(() => window.cohray.volume.range));
+    let n = (await counters(page)).full;
+    await page.selectOption('#tf-preset', 'lib:ct-bone');
+    await nextFull(page, n, 'ct-bone preset');
+    let s = await state(page);
+    let e = lastOk(L);
+    const want = presetTF(TF_PRESETS.find((p) => p.id === 'ct-bone'), range[0], range[1]);
+    t.ok(JSON.stringify(e.body.transfer_function) === JSON.stringify(want.tf) && !('materials' in e.body) && JSON.stringify(e.body.shading) === JSON.stringify(want.shading),
+      'library preset "CT bone" in one click: its transfer function and shading are sent', JSON.stringify(e.body).slice(0, 300));
+    const shown = async () => page.$eval('#tf-preset', (x) => x.options[x.selectedIndex].textContent);
+    t.ok(s.preset === 'lib:ct-bone' && (await shown()) === 'CT bone', 'and it is shown as the current preset', `${s.preset} / ${await shown()}`);
+    t.ok(await page.locator('#tf-canvas').isVisible() && await page.locator('#materials').isHidden(), 'the transfer-function editor replaces the materials list', '');
+    const px0 = await pixels(page);
+
+    // Drag the point (641, 0.72) down to opacity 0.1 (the curve's y is sqrt(opacity)).
+    await page.locator('#tf-canvas').scrollIntoViewIfNeeded();
+    const cb = await page.locator('#tf-canvas').boundingBox();
+    const dom = await page.evaluate(() => window.cohray.histogramDomain);
+    const X = (v) => cb.x + ((v - dom[0]) / (dom[1] - dom[0])) * cb.width;
+    const Y = (a) => cb.y + 6 + (cb.height - 22) * (1 - Math.sqrt(a));
+    n = (await counters(page)).full;
+    await page.mouse.move(X(641), Y(0.72));
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) {
+      await page.mouse.move(X(641), Y(0.72 + (0.1 - 0.72) * (i / 6)));
+      await page.waitForTimeout(20);
+    }
+    await page.mouse.up();
+    await nextFull(page, n, 'tf point drag');
+    s = await state(page);
+    const p2 = s.tf.opacity[2];
+    const vtol = (dom[1] - dom[0]) / 100;
+    t.ok(Math.abs(p2[1] - 0.1) < 0.03 && Math.abs(p2[0] - 641) < vtol, 'dragging an opacity point moves it (opacity 0.72 -> 0.1)', JSON.stringify(s.tf.opacity));
+    t.ok(JSON.stringify(lastOk(L).body.transfer_function.opacity) === JSON.stringify(s.tf.opacity), 'the request has the edited curve', '');
+    t.ok(s.preset === '' && (await shown()) === '— custom —', 'an edit ends "current preset"', `${s.preset} / ${await shown()}`);
+    const px1 = await pixels(page);
+    t.ok(diff(px0, px1).mean > 1, 'the edited curve changes the image', JSON.stringify(diff(px0, px1)));
+    await page.screenshot({ path: join(OUT, 'desktop-tf.png') });
+
+    // Press on empty space: a point there, in value order; double-click it: gone.
+    n = (await counters(page)).full;
+    const vAdd = Number((dom[0] + 0.85 * (dom[1] - dom[0])).toPrecision(4));
+    await page.mouse.click(X(vAdd), Y(0.5));
+    await nextFull(page, n, 'tf add point');
+    s = await state(page);
+    const vs = s.tf.opacity.map((q) => q[0]);
+    const added = s.tf.opacity.find((q) => Math.abs(q[0] - vAdd) < vtol && Math.abs(q[1] - 0.5) < 0.05);
+    t.ok(s.tf.opacity.length === 5 && added && vs.every((v, i) => i === 0 || v >= vs[i - 1]), 'pressing on empty space adds a point there, in value order', JSON.stringify(s.tf.opacity));
+    n = (await counters(page)).full;
+    await page.mouse.dblclick(X(vAdd), Y(0.5));
+    await nextFull(page, n, 'tf delete point');
+    s = await state(page);
+    t.ok(s.tf.opacity.length === 4 && !s.tf.opacity.some((q) => Math.abs(q[0] - vAdd) < vtol), 'double-clicking a point removes it', JSON.stringify(s.tf.opacity));
+
+    // The colour bar: a press adds a colour point; the colour input colours it.
+    const bb = await page.locator('#tf-bar').boundingBox();
+    n = (await counters(page)).full;
+    await page.mouse.click(bb.x + 0.9 * bb.width, bb.y + bb.height / 2);
+    const vCol = dom[0] + 0.9 * (dom[1] - dom[0]);
+    await nextFull(page, n, 'tf colour point');
+    s = await state(page);
+    t.ok(s.tf.color.length === 5, 'a press on the colour bar adds a colour point', JSON.stringify(s.tf.color));
+    n = (await counters(page)).full;
+    await page.locator('#tf-color').fill('#00ff00');
+    await nextFull(page, n, 'tf colour');
+    e = lastOk(L);
+    const cp = e.body.transfer_function.color.find((q) => Math.abs(q[0] - vCol) < vtol);
+    t.ok(cp && cp[1] === 0 && cp[2] === 1 && cp[3] === 0, 'the colour input sets the picked point\'s colour in the request', JSON.stringify(e.body.transfer_function.color));
+  });
+
+  await step('shading and modes', async () => {
+    await settled(page, 'modes');
+    const px0 = await pixels(page);
+    let n = (await counters(page)).full;
+    await page.click('#shading');
+    await nextFull(page, n, 'shading off');
+    t.ok(!('shading' in lastOk(L).body) && diff(px0, await pixels(page)).mean > 0.5, 'shading off: not sent, and the image changes', JSON.stringify(diff(px0, await pixels(page))));
+    n = (await counters(page)).full;
+    await page.click('#shading');
+    await nextFull(page, n, 'shading on');
+    t.ok(lastOk(L).body.shading && diff(px0, await pixels(page)).max === 0, 'shading on again: the same image as before', '');
+    n = (await counters(page)).full;
+    await page.locator('#sh-specular').fill('0.9');
+    await nextFull(page, n, 'specular');
+    t.ok(lastOk(L).body.shading.specular === 0.9 && diff(px0, await pixels(page)).mean > 0.2, 'a shading coefficient is sent and changes the image', JSON.stringify(lastOk(L).body.shading));
+    for (const m of ['mip', 'minip', 'average', 'isosurface']) {
+      n = (await counters(page)).full;
+      await page.selectOption('#mode', m);
+      await nextFull(page, n, m);
+      const b = lastOk(L).body;
+      const d = diff(px0, await pixels(page));
+      t.ok(b.mode === m && d.mean > 1 && (m !== 'isosurface' || Number.isFinite(b.iso)), `mode ${m}: sent, and the image differs from composite`, `${JSON.stringify({ mode: b.mode, iso: b.iso })} ${JSON.stringify(d)}`);
+      if (m === 'isosurface') {
+        await page.screenshot({ path: join(OUT, 'desktop-iso.png') });
+        const pi = await pixels(page);
+        const iso0 = b.iso;
+        n = (await counters(page)).full;
+        await clickSlider('#iso', 0.3);
+        await nextFull(page, n, 'iso slider');
+        const b2 = lastOk(L).body;
+        t.ok(b2.iso !== iso0 && Math.abs((await state(page)).iso - b2.iso) < 1e-9 && diff(pi, await pixels(page)).mean > 0.5, 'the iso slider moves the surface', `${iso0} -> ${b2.iso}`);
+      }
+    }
+    n = (await counters(page)).full;
+    await page.selectOption('#mode', 'composite');
+    await nextFull(page, n, 'composite');
+    t.ok(!('mode' in lastOk(L).body) && !('iso' in lastOk(L).body), 'composite: mode and iso left out', '');
+  });
+
+  await step('crop box and clip planes', async () => {
+    await defaultPage('crop: default page');
+    // Strips left and right of the head, rows in the middle: there the test CT's head-rest
+    // (wider than the head, behind it) is all there is (desktop-preset.png).
+    const side = (px) => {
+      let lit = 0, all = 0;
+      for (let y = Math.floor(px.h * 0.35); y < px.h * 0.65; y++)
+        for (const [f0, f1] of [[0.16, 0.22], [0.79, 0.84]])
+          for (let x = Math.floor(px.w * f0); x < px.w * f1; x++) {
+            const i = (y * px.w + x) * 4;
+            all++;
+            if (px.data[i] + px.data[i + 1] + px.data[i + 2] > 24) lit++;
+          }
+      return lit / all;
+    };
+    const px0 = await pixels(page);
+    const before = side(px0);
+    let n = (await counters(page)).full;
+    await clickSlider('#crop-jlo', 0.15);
+    await nextFull(page, n, 'crop');
+    const e = lastOk(L);
+    const after = side(await pixels(page));
+    t.ok(Array.isArray(e.body.crop) && e.body.crop[2] > 12 && e.body.crop[3] === 235, 'the crop slider sends a crop box (y from the slider, in world mm)', JSON.stringify(e.body.crop));
+    t.ok(before > 0.5 && after < 0.002, 'cropping takes the head-rest away: its pixels go to the background', `lit share of the side strips ${before.toFixed(3)} -> ${after.toFixed(4)}`);
+    await page.screenshot({ path: join(OUT, 'desktop-crop.png') });
+    n = (await counters(page)).full;
+    await page.click('#crop-on');
+    await nextFull(page, n, 'crop off');
+    t.ok(!('crop' in lastOk(L).body) && diff(px0, await pixels(page)).max === 0, 'crop off: the picture as before', '');
+
+    const pxa = await pixels(page);
+    n = (await counters(page)).full;
+    await page.click('#clip-k-on');
+    await nextFull(page, n, 'k plane');
+    let b = lastOk(L).body;
+    t.ok(b.clip_planes && b.clip_planes.length === 1 && JSON.stringify(b.clip_planes[0].normal) === '[0,0,1]' && b.clip_planes[0].point[2] === 74.75,
+      'the k plane: an index plane at the middle, keeping the upper side', JSON.stringify(b.clip_planes));
+    t.ok(diff(pxa, await pixels(page)).mean > 1, 'and it cuts the image', '');
+    n = (await counters(page)).full;
+    await page.click('#clip-k-flip');
+    await nextFull(page, n, 'k flip');
+    b = lastOk(L).body;
+    t.ok(JSON.stringify(b.clip_planes[0].normal) === '[0,0,-1]', 'flip keeps the other side', JSON.stringify(b.clip_planes));
+    n = (await counters(page)).full;
+    await page.click('#clip-k-on');
+    await nextFull(page, n, 'k off');
+    n = (await counters(page)).full;
+    await clickSlider('#clip-view', 0.65);
+    await nextFull(page, n, 'view plane');
+    b = lastOk(L).body;
+    // The preset looks from +y: the plane's normal points away from the eye, -y.
+    t.ok(b.clip_planes && b.clip_planes.length === 1 && b.clip_planes[0].normal[1] < -0.999, 'the view plane: across the view direction, keeping the far side', JSON.stringify(b.clip_planes));
+    t.ok(diff(pxa, await pixels(page)).mean > 1, 'and it cuts the image', '');
+    const s = await state(page);
+    await page.reload();
+    await page.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
+    await settled(page, 'reload with planes');
+    // Looking along -j, the view plane is an index plane of j: the panel shows it as that.
+    t.ok(JSON.stringify((await state(page)).clip_planes) === JSON.stringify(s.clip_planes) && await page.locator('#clip-j-on').isChecked() &&
+      !(await page.locator('#clip-view-on').isChecked()), 'planes survive a reload (URL) and the panel shows them (this one as the j plane)', '');
+    n = (await counters(page)).full;
+    await page.click('#clip-j-on');
+    await nextFull(page, n, 'view plane off');
+  });
+
+  await step('slice views', async () => {
+    await defaultPage('slices');
+    await page.check('#slices-on');
+    await page.waitForFunction(() => ['axial', 'coronal', 'sagittal'].every((n) => Number(document.getElementById('slice-' + n).dataset.loaded || 0) >= 1), null, { timeout: WAIT });
+    // Each view's canvas against the endpoint's PNG, decoded here and mapped the same way.
+    const viewPx = (name) => page.evaluate((name) => {
+      const c = document.getElementById('slice-' + name);
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      return { w: c.width, h: c.height, src: c.dataset.src, map: JSON.parse(c.dataset.map), index: Number(c.dataset.index), data: Array.from(d) };
+    }, name);
+    const matches = async (name) => {
+      const v = await viewPx(name);
+      const png = decodePNG(Buffer.from(await (await fetch(BASE + v.src)).arrayBuffer()));
+      const [sx, sy, tr] = v.map;
+      let bad = 0;
+      for (let y = 0; y < png.height; y++)
+        for (let x = 0; x < png.width; x++) {
+          const a = sx > 0 ? x : png.width - 1 - x, b = sy > 0 ? y : png.height - 1 - y;
+          const [X, Y] = tr ? [b, a] : [a, b];
+          if (v.data[(Y * v.w + X) * 4] !== png.data[(y * png.width + x) * 4]) bad++;
+        }
+      return { v, png, bad };
+    };
+    for (const name of ['axial', 'coronal', 'sagittal']) {
+      const { v, png, bad } = await matches(name);
+      t.ok(bad === 0 && png.width * png.height > 100, `slice view ${name}: the endpoint's slice exactly (${png.width}x${png.height}, ${v.src.split('?')[1]})`, `${bad} pixels differ`);
+    }
+    await page.screenshot({ path: join(OUT, 'desktop-slices.png') });
+    // A press in the axial view at (25%, 70%) of it: the coronal and sagittal views go there.
+    const before = await Promise.all(['axial', 'coronal', 'sagittal'].map(viewPx));
+    const ab = await page.locator('#slice-axial').boundingBox();
+    const loads = await page.evaluate(() => [Number(document.getElementById('slice-coronal').dataset.loaded), Number(document.getElementById('slice-sagittal').dataset.loaded)]);
+    await page.mouse.click(ab.x + ab.width * 0.25, ab.y + ab.height * 0.7);
+    await page.waitForFunction((n) => Number(document.getElementById('slice-coronal').dataset.loaded) > n[0] && Number(document.getElementById('slice-sagittal').dataset.loaded) > n[1], loads, { timeout: WAIT });
+    const after = await Promise.all(['axial', 'coronal', 'sagittal'].map(viewPx));
+    // The axial view of the test CT (no patient axes) shows i to the right and j down, 48 x 48.
+    const wantI = 0.25 * 48 - 0.5, wantJ = 0.7 * 48 - 0.5;
+    t.ok(Math.abs(after[2].index - wantI) < 0.6 && Math.abs(after[1].index - wantJ) < 0.6 && after[0].index === before[0].index,
+      'a press in the axial view moves the sagittal (i) and coronal (j) slices to it, the axial stays', `i ${before[2].index} -> ${after[2].index} (want ${wantI}), j ${before[1].index} -> ${after[1].index} (want ${wantJ})`);
+    for (const name of ['coronal', 'sagittal']) {
+      const { bad } = await matches(name);
+      t.ok(bad === 0, `and the ${name} view shows its new slice`, `${bad} pixels differ`);
+    }
+    const cross = await page.evaluate(() => {
+      const o = document.querySelector('#slice-axial + .slice-over');
+      const d = o.getContext('2d').getImageData(0, 0, o.width, o.height).data;
+      let n = 0;
+      for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++;
+      return n;
+    });
+    t.ok(cross > 50, 'the crosshair is drawn', String(cross));
+    // Window / level: a preset, then a right-drag.
+    await page.selectOption('#wl-preset', 'brain');
+    await page.waitForFunction(() => /window=80&level=40/.test(document.getElementById('slice-axial').dataset.src || ''), null, { timeout: WAIT });
+    t.ok(await page.locator('#wl-window').inputValue() === '80' && await page.locator('#wl-level').inputValue() === '40', 'window preset CT brain: 80 / 40', '');
+    const w0 = Number(await page.locator('#wl-window').inputValue());
+    await page.mouse.move(ab.x + ab.width * 0.5, ab.y + ab.height * 0.5);
+    await page.mouse.down({ button: 'right' });
+    for (let i = 1; i <= 5; i++) { await page.mouse.move(ab.x + ab.width * 0.5 + 12 * i, ab.y + ab.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up({ button: 'right' });
+    const w1 = Number(await page.locator('#wl-window').inputValue());
+    t.ok(w1 > w0 + 100, 'right-drag to the right widens the window', `${w0} -> ${w1}`);
+    // The wheel steps the axial slice.
+    const k0 = (await viewPx('axial')).index;
+    await page.mouse.move(ab.x + ab.width * 0.5, ab.y + ab.height * 0.5);
+    await page.mouse.wheel(0, -100);
+    await page.waitForFunction((k0) => Number(document.getElementById('slice-axial').dataset.index) !== k0, k0, { timeout: WAIT });
+    const k1 = (await viewPx('axial')).index;
+    t.ok(Math.abs(k1 - Math.round(k0) - 1) < 1e-9, 'the wheel steps the axial slice by one', `${k0} -> ${k1}`);
+    // The 3D view clipped at the axial slice: a k plane through the point.
+    const n = (await counters(page)).full;
+    await page.selectOption('#slice-clip', 'axial');
+    await nextFull(page, n, 'clip at slice');
+    const b = lastOk(L).body;
+    t.ok(b.clip_planes && b.clip_planes.length === 1 && JSON.stringify(b.clip_planes[0].normal) === '[0,0,1]' && Math.abs(b.clip_planes[0].point[2] - k1 * 6.5) < 0.01,
+      '"clip 3D at axial": a k plane at the axial slice', JSON.stringify(b.clip_planes));
+    await page.screenshot({ path: join(OUT, 'desktop-slices-clip.png') });
+    await page.selectOption('#slice-clip', '');
+    await page.uncheck('#slices-on');
+  });
+
+  await step('pan, zoom toward the cursor, reset to the preset, orientation letters', async () => {
+    await defaultPage('navigation');
+    const sp = await state(page);
+    // Orthographic: a pan moves every depth alike, so the centroid follows exactly.
+    let n = (await counters(page)).full;
+    await page.click('#proj-ortho');
+    await nextFull(page, n, 'ortho');
+    const bb = await page.locator('#view').boundingBox();
+    const k = 512 / bb.width; // canvas pixels per CSS pixel
+    // Zoom out with the cursor on the picture's centroid, off the image's centre: everything
+    // stays in the picture, scaled about the cursor, so the centroid stays under it.
+    const z0 = await state(page);
+    const cz = centroid(await pixels(page));
+    n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width * 0.3, bb.y + bb.height * 0.3);
+    await page.mouse.move(bb.x + (cz[0] + 0.5) / k, bb.y + (cz[1] + 0.5) / k);
+    await page.mouse.wheel(0, 100);
+    await page.waitForTimeout(30);
+    await page.mouse.wheel(0, 100);
+    await nextFull(page, n, 'zoom at cursor');
+    const z1 = await state(page);
+    const cz1 = centroid(await pixels(page));
+    t.ok(z1.camera.zoom < z0.camera.zoom / 1.2 && Math.hypot(cz1[0] - cz[0], cz1[1] - cz[1]) < 1.5 && Array.isArray(z1.camera.center), 'the wheel zooms toward the cursor (the point under it stays)',
+      `zoom ${z0.camera.zoom} -> ${z1.camera.zoom}, centroid ${cz.slice(0, 2).map((x) => x.toFixed(1))} -> ${cz1.slice(0, 2).map((x) => x.toFixed(1))}`);
+    const s0 = await state(page);
+    const c0 = centroid(await pixels(page));
+    n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width / 2, bb.y + bb.height / 2);
+    await page.mouse.down({ button: 'right' });
+    for (let i = 1; i <= 6; i++) { await page.mouse.move(bb.x + bb.width / 2 + 10 * i, bb.y + bb.height / 2 + 5 * i); await page.waitForTimeout(20); }
+    await page.mouse.up({ button: 'right' });
+    await nextFull(page, n, 'pan');
+    const s1 = await state(page);
+    const c1 = centroid(await pixels(page));
+    t.ok(s1.camera.azimuth === s0.camera.azimuth && Math.abs(c1[0] - c0[0] - 60 * k) < 3 && Math.abs(c1[1] - c0[1] - 30 * k) < 3,
+      'right-drag pans: the picture follows the pointer (60, 30 CSS px), the view direction stays', `centroid ${c0.slice(0, 2).map((x) => x.toFixed(1))} -> ${c1.slice(0, 2).map((x) => x.toFixed(1))}, want +${(60 * k).toFixed(1)}, +${(30 * k).toFixed(1)}`);
+    n = (await counters(page)).full;
+    await page.locator('#view').dblclick();
+    await nextFull(page, n, 'reset');
+    const s3 = await state(page);
+    t.ok(JSON.stringify(s3.camera) === JSON.stringify(sp.camera), 'double-click resets to the preset\'s framing (not zoom 1 at the box centre)', `${JSON.stringify(s3.camera)} vs ${JSON.stringify(sp.camera)}`);
+    // Patient letters: the patient volume from the front and from its left.
+    await page.selectOption('#volume', 'patient');
+    await page.waitForFunction(() => window.cohray.volume && window.cohray.volume.id === 'patient', null, { timeout: WAIT });
+    await settled(page, 'patient');
+    const letters = () => page.evaluate(() => ['left', 'right', 'top', 'bottom'].map((k) => document.getElementById('ori-' + k).textContent).join(''));
+    n = (await counters(page)).full;
+    await page.click('#views button[data-view="left"]');
+    await nextFull(page, n, 'left');
+    t.ok((await letters()) === 'APSI', 'left view: A left, P right, S top, I bottom', await letters());
+    await page.screenshot({ path: join(OUT, 'desktop-patient-letters.png') });
+    n = (await counters(page)).full;
+    await page.click('#views button[data-view="anterior"]');
+    await nextFull(page, n, 'anterior');
+    t.ok((await letters()) === 'RLSI', 'anterior view: R left, L right, S top, I bottom (the patient faces us)', await letters());
+    await page.selectOption('#volume', 'ct-head');
+    await page.waitForFunction(() => window.cohray.volume && window.cohray.volume.id === 'ct-head', null, { timeout: WAIT });
+    t.ok((await letters()) === '', 'no letters for a volume without patient axes', await letters());
+  });
+
+  // The frame fits the view in device pixels: the request's size is the canvas's CSS size
+  // times devicePixelRatio (within a pixel of rounding), the long side at most 2048.
+  const fitCheck = async (p, what) => {
+    const n = (await counters(p)).full;
+    await p.selectOption('#size', 'fit');
+    await nextFull(p, n, what + ' fit');
+    const s = await state(p);
+    const r = await p.evaluate(() => {
+      const c = document.getElementById('view').getBoundingClientRect();
+      return { w: c.width, h: c.height, dpr: devicePixelRatio, box: document.getElementById('viewport').clientWidth };
+    });
+    t.ok(s.fit && Math.abs(s.width - r.w * r.dpr) <= 1.5 && Math.abs(s.height - r.h * r.dpr) <= 1.5 && Math.abs(r.w - r.box) <= 2,
+      `${what}: "fit the view" renders at the view's size times devicePixelRatio ${r.dpr} (drawn 1:1)`, `${s.width}x${s.height} for ${r.w.toFixed(1)}x${r.h.toFixed(1)} CSS px`);
+    return s;
+  };
+  await step('fit the view (devicePixelRatio 1)', async () => {
+    await defaultPage('fit');
+    await fitCheck(page, 'desktop');
+    await page.screenshot({ path: join(OUT, 'desktop-fit.png') });
+  });
+
+  // ---- issue 11's bugs, each with the check that failed before its fix ----
+
+  await step('bug 1: a preset\'s center is kept', async () => {
+    await defaultPage('bug 1');
+    const presets = (await fetch(BASE + '/api/presets').then((r) => r.json())).presets;
+    const p = presets.find((x) => x.id === 'patient-offset');
+    const n = (await counters(page)).full;
+    await page.selectOption('#preset', 'patient-offset');
+    await nextFull(page, n, 'patient-offset preset');
+    const s = await state(page);
+    const body = { ...p, width: s.width, height: s.height, format: 'png' };
+    delete body.name;
+    delete body.id;
+    const api = decodePNG(Buffer.from(await (await fetch(BASE + '/api/render', { method: 'POST', body: JSON.stringify(body) })).arrayBuffer()));
+    const a = centroid({ w: api.width, h: api.height, data: api.data }), v = centroid(await pixels(page));
+    // Tolerance 1.5 px: the viewer keeps angles to 0.01 degree (its eye is recomputed from them).
+    t.ok(a[2] > 1000 && Math.hypot(a[0] - v[0], a[1] - v[1]) < 1.5, 'bug 1: the off-centre preset is where the API renders it (centroids within 1.5 px)',
+      `API ${a.map((x) => x.toFixed(1))} viewer ${v.map((x) => x.toFixed(1))}`);
+    const d = diff({ w: api.width, h: api.height, data: api.data }, await pixels(page));
+    t.ok(d.mean < 1, 'bug 1: and the pictures agree (mean difference < 1 of 255)', JSON.stringify(d));
+  });
+
+  await step('bug 2: the preset box shows the preset applied', async () => {
+    await defaultPage('bug 2');
+    const txt = () => page.$eval('#preset', (x) => x.options[x.selectedIndex].textContent);
+    t.ok((await txt()) === 'CT head: bone', 'bug 2: after the default preset the box reads its name', await txt());
+    const n = (await counters(page)).full;
+    await page.selectOption('#preset', 'ct-head-skin');
+    await nextFull(page, n, 'skin preset');
+    t.ok((await txt()) === 'CT head: skin' && (await state(page)).preset === 'ct-head-skin', 'bug 2: a preset chosen in the box stays shown', await txt());
+  });
+
+  await step('bug 3: camera angles relative to the volume\'s up axis', async () => {
+    await defaultPage('bug 3');
+    const line = () => page.locator('#camera-line').innerText();
+    t.ok(/azimuth 0\.00° · elevation 0\.00° · roll 0\.00°/.test(await line()), 'bug 3: the frontal view of the z-up head reads azimuth 0, elevation 0, roll 0', await line());
+    const bb = await page.locator('#view').boundingBox();
+    const n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width / 2, bb.y + bb.height / 2);
+    await page.mouse.down();
+    for (let i = 1; i <= 8; i++) { await page.mouse.move(bb.x + bb.width / 2 + 12 * i, bb.y + bb.height / 2); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'bug 3 drag');
+    const m = /azimuth (-?[\d.]+)° · elevation (-?[\d.]+)° · roll (-?[\d.]+)°/.exec(await line());
+    t.ok(m && Math.abs(Number(m[1])) > 10 && Math.abs(Number(m[2])) < 0.02 && Math.abs(Number(m[3])) < 0.02, 'bug 3: a sideways drag turns only the azimuth (elevation and roll stay 0)', await line());
+  });
+
+  await step('bug 4, 5, 8: material bands', async () => {
+    await defaultPage('bugs 4 5 8');
+    const range = await page.evaluate(() => window.cohray.volume.range);
+    await page.locator('#histogram').scrollIntoViewIfNeeded();
+    const hb = await page.locator('#histogram').boundingBox();
+    const dom = await page.evaluate(() => window.cohray.histogramDomain);
+    const x = (v) => hb.x + ((v - dom[0]) / (dom[1] - dom[0])) * hb.width;
+    // Drag material 1's lower edge (-500) far left, past the canvas: it stops at the minimum.
+    let n = (await counters(page)).full;
+    await page.mouse.move(x(-500), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) { await page.mouse.move(x(-500) - 40 * i, hb.y + hb.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'edge past the range');
+    let s = await state(page);
+    t.ok(s.materials[0].lo >= range[0] && s.materials[0].lo < -900, 'bug 4: an edge dragged past the data range stops at its end', `lo ${s.materials[0].lo}, range ${range}`);
+    // Drag material 2's band (250 .. 3100, past the maximum already) to the right: it must not grow further out.
+    const hi0 = s.materials[1].hi;
+    n = (await counters(page)).full;
+    await page.mouse.move(x(700), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 6; i++) { await page.mouse.move(x(700) + 30 * i, hb.y + hb.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await page.waitForTimeout(400);
+    await settled(page, 'band right');
+    s = await state(page);
+    t.ok(s.materials[1].hi <= Math.max(range[1], hi0) && s.materials[1].lo <= range[1], 'bug 4: a band dragged right does not leave the data range', `${s.materials[1].lo}..${s.materials[1].hi}, range ${range}`);
+    // Drag-create a band over the soft tissue (0..100): listed in value order, not fog.
+    n = (await counters(page)).full;
+    await page.mouse.move(x(0), hb.y + hb.height * 0.5);
+    await page.mouse.down();
+    for (let i = 1; i <= 5; i++) { await page.mouse.move(x(20 * i), hb.y + hb.height * 0.5); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'soft tissue band');
+    s = await state(page);
+    const los = s.materials.map((m) => m.lo);
+    const nb = s.materials.find((m) => m.lo > -100 && m.lo < 50);
+    t.ok(s.materials.length === 3 && los.every((v, i) => i === 0 || v >= los[i - 1]), 'bug 5: a new material is listed in value order', JSON.stringify(s.materials.map((m) => [m.lo, m.hi])));
+    const rows = await page.$$eval('#materials .mat .mat-lo', (els) => els.map((e) => Number(e.value)));
+    t.ok(JSON.stringify(rows) === JSON.stringify(los), 'bug 5: and so are the rows', JSON.stringify(rows));
+    // Optical depth along half the box diagonal through the new band: below 2 (not fog).
+    const vol = await page.evaluate(() => window.cohray.volume);
+    const ext = vol.dims.map((d, i) => (d - 1) * vol.spacing[i]);
+    const half = Math.hypot(...ext) / 2;
+    const w = nb && (nb.kind === 'extinction' ? nb.value : -Math.log(1 - nb.value));
+    t.ok(nb && w * half < 2, 'bug 8: a new soft-tissue band\'s default density is the volume\'s, not fog (optical depth over half the diagonal < 2)', `${JSON.stringify(nb)} depth ${(w * half).toFixed(2)}`);
+    const c = content(await pixels(page));
+    await page.screenshot({ path: join(OUT, 'desktop-soft-band.png') });
+    t.ok(c.std > 20, 'bug 8: the picture keeps its contrast (luminance std > 20)', JSON.stringify(c));
+  });
+
+  await step('bug 7: no focus outline after a drag', async () => {
+    await settled(page, 'bug 7');
+    await page.locator('#view').scrollIntoViewIfNeeded();
+    await page.locator('#view').focus();
+    await page.keyboard.press('ArrowLeft'); // a keyboard user: the outline is theirs
+    await settled(page, 'key');
+    const bb = await page.locator('#view').boundingBox();
+    const n = (await counters(page)).full;
+    await page.mouse.move(bb.x + bb.width / 2, bb.y + bb.height / 2);
+    await page.mouse.down();
+    for (let i = 1; i <= 5; i++) { await page.mouse.move(bb.x + bb.width / 2 + 10 * i, bb.y + bb.height / 2); await page.waitForTimeout(20); }
+    await page.mouse.up();
+    await nextFull(page, n, 'bug 7 drag');
+    const o = await page.$eval('#view', (c) => ({ style: getComputedStyle(c).outlineStyle, width: getComputedStyle(c).outlineWidth, focused: document.activeElement === c }));
+    t.ok(o.focused && (o.style === 'none' || o.width === '0px'), 'bug 7: after a drag the image shows no focus outline', JSON.stringify(o));
+    await page.keyboard.press('ArrowRight');
+    await settled(page, 'key again');
+    const k = await page.$eval('#view', (c) => getComputedStyle(c).outlineStyle);
+    t.ok(k !== 'none', 'bug 7: a key press shows it again (keyboard users keep it)', k);
   });
 
   const bad = overlaps(L);
@@ -597,6 +1125,38 @@ try {
     t.ok(st.scrollY > 200 && st.view[0] >= 0 && st.view[1] <= st.row[0] + 1 && st.row[1] <= st.H,
       'phone: scrolled to the materials, the image is still on screen above them', JSON.stringify(st));
     await p.screenshot({ path: join(OUT, 'phone-materials.png') });
+    // Bug 6: a script scroll to the histogram must not leave it under the sticky image, and a
+    // touch there edits (a new range) instead of orbiting.
+    await p.evaluate(() => scrollTo(0, 0));
+    await p.evaluate(() => document.getElementById('histogram').scrollIntoView());
+    await p.waitForTimeout(200);
+    const hv = await p.evaluate(() => {
+      const h = document.getElementById('histogram').getBoundingClientRect();
+      const v = document.getElementById('viewport').getBoundingClientRect();
+      return { hist: [h.top, h.bottom], view: [v.top, v.bottom], H: innerHeight };
+    });
+    t.ok(hv.hist[0] >= hv.view[1] - 0.5 && hv.hist[1] <= hv.H, 'bug 6: scrolled to by script, the histogram is below the sticky image, on screen', JSON.stringify(hv));
+    {
+      const cdp6 = await phone.newCDPSession(p);
+      const hb = await p.locator('#histogram').boundingBox();
+      const s0 = await state(p);
+      const n = (await counters(p)).full;
+      const y = hb.y + hb.height * 0.5;
+      await cdp6.send('Input.dispatchTouchEvent', { type: 'touchStart', touchPoints: [{ x: hb.x + hb.width * 0.03, y, id: 1 }] });
+      for (let i = 1; i <= 5; i++) {
+        await cdp6.send('Input.dispatchTouchEvent', { type: 'touchMove', touchPoints: [{ x: hb.x + hb.width * (0.03 + 0.015 * i), y, id: 1 }] });
+        await p.waitForTimeout(20);
+      }
+      await cdp6.send('Input.dispatchTouchEvent', { type: 'touchEnd', touchPoints: [] });
+      await nextFull(p, n, 'bug 6 touch');
+      const s1 = await state(p);
+      t.ok(s1.materials.length === s0.materials.length + 1 && s1.camera.azimuth === s0.camera.azimuth, 'bug 6: a touch-drag on the histogram adds a range and does not orbit',
+        `${s0.materials.length} -> ${s1.materials.length} materials, azimuth ${s0.camera.azimuth} -> ${s1.camera.azimuth}`);
+      const n2 = (await counters(p)).full;
+      const last = s1.materials.findIndex((m) => !s0.materials.some((o) => o.lo === m.lo && o.hi === m.hi));
+      await p.locator(`#materials .mat[data-index="${last}"] .mat-del`).click();
+      await nextFull(p, n2, 'bug 6 remove');
+    }
     await p.evaluate(() => scrollTo(0, 0));
 
     // Touch, as the browser reports real fingers (CDP touch events become pointer events).
@@ -637,6 +1197,8 @@ try {
     t.ok(PL.pageErrors.length === 0, 'phone: no page errors', PL.pageErrors.join(' | '));
     t.ok(overlaps(PL).length === 0, 'phone: one render request at a time', overlaps(PL).join('; '));
     await p.screenshot({ path: join(OUT, 'phone-after-touch.png') });
+    await fitCheck(p, 'phone');
+    await p.screenshot({ path: join(OUT, 'phone-fit.png') });
     await phone.close();
   });
 } finally {
