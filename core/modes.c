@@ -51,57 +51,106 @@ static void cells_of_brick(const vol *v, const int bc[3], int lo[3], int hi[3]) 
 
 /* ---- MIP and MinIP ---- */
 
+/* A brick the ray crosses along [t, te] that may beat the extreme: its bound (sign * its max)
+ * and where. */
+typedef struct ext_brick {
+    double bound, t, te;
+    int c[3];
+} ext_brick;
+
+/* Bricks gathered before their cells are walked: a ray through a 512^3 volume crosses at most
+ * 3 * 128 of them; a longer ray is taken in runs of this many. */
+#define EXT_RUN 512
+
+/* The cells of brick e: the extreme of the cubic of every cell whose corners can beat *best. */
+static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best) {
+    const vol *v = x->f->v;
+    int clo[3], chi[3];
+    cells_of_brick(v, e->c, clo, chi);
+    x->st->bricks_complex++;
+    walk w;
+    walk_begin(&w, x->r, e->t, 1.0, clo, chi);
+    for (;;) {
+        int cx = walk_axis(&w);
+        double ce = w.tn[cx] < e->te ? w.tn[cx] : e->te;
+        double L = ce - w.t;
+        if (L > 0) {
+            float c[8];
+            vol_cell_corners(v, w.c[0], w.c[1], w.c[2], c);
+            float cm = sign * c[0];
+            for (int k = 1; k < 8; k++) cm = sign * c[k] > cm ? sign * c[k] : cm;
+            if (cm > sign * *best) { /* the cell's corners bound it: it may beat best */
+                split_cubic q;
+                cell_cubic_of(x, &w, c, &q);
+                x->st->cells_complex++;
+                double r[2], s[4] = {0, L};
+                int n = 2 + split_quadratic_roots(q.c1, 2 * q.c2, 3 * q.c3, 0, L, r);
+                if (n > 2) s[2] = r[0];
+                if (n > 3) s[3] = r[1];
+                for (int i = 0; i < n; i++) {
+                    double val = split_eval(&q, s[i]);
+                    if (sign * val > sign * *best) *best = val;
+                }
+            } else {
+                x->st->cells_blank++;
+            }
+        }
+        if (ce >= e->te || !walk_next(&w, cx)) break;
+    }
+}
+
+/* The bricks of a run, highest bound first (insertion sort: a run is short and often nearly
+ * ordered), until none left can beat *best. Returns 1 when nothing can beat it any more. */
+static int extreme_run(ray_ctx *x, ext_brick *run, int n, int sign, double *best, double top) {
+    for (int i = 1; i < n; i++) {
+        ext_brick e = run[i];
+        int j = i;
+        for (; j > 0 && run[j - 1].bound < e.bound; j--) run[j] = run[j - 1];
+        run[j] = e;
+    }
+    for (int i = 0; i < n; i++) {
+        if (!(run[i].bound > sign * *best)) {
+            x->st->bricks_skipped += (uint64_t)(n - i);
+            break;
+        }
+        extreme_brick(x, &run[i], sign, best);
+        if (sign * *best >= top) return 1; /* the rest cannot change it */
+    }
+    return 0;
+}
+
+/* The extreme does not depend on the order the ray's cells are looked at, only on which cells
+ * may hold it: the bricks are gathered first and walked from the highest max down, so the
+ * extreme found early rules out the bricks (and cells) that cannot beat it, wherever they lie
+ * along the ray. */
 int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
     const vol *v = x->f->v;
     const vol_bricks *B = &v->bricks;
     double top = sign > 0 ? v->vmax : -v->vmin; /* nothing beats the volume's own extreme */
     int lo[3] = {0, 0, 0}, hi[3] = {B->bx - 1, B->by - 1, B->bz - 1};
+    ext_brick run[EXT_RUN];
+    int n = 0;
     walk wb;
     walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
     for (;;) {
         int ax = walk_axis(&wb);
         double te = wb.tn[ax] < t1 ? wb.tn[ax] : t1;
         size_t bi = brick_index(B, wb.c);
-        double bmax = sign > 0 ? B->max[bi] : -B->min[bi];
-        if (te > wb.t && bmax > sign * *best) {
-            x->st->bricks_complex++;
-            int clo[3], chi[3];
-            cells_of_brick(v, wb.c, clo, chi);
-            walk w;
-            walk_begin(&w, x->r, wb.t, 1.0, clo, chi);
-            for (;;) {
-                int cx = walk_axis(&w);
-                double ce = w.tn[cx] < te ? w.tn[cx] : te;
-                double L = ce - w.t;
-                if (L > 0) {
-                    float c[8];
-                    vol_cell_corners(v, w.c[0], w.c[1], w.c[2], c);
-                    float cm = sign * c[0];
-                    for (int k = 1; k < 8; k++) cm = sign * c[k] > cm ? sign * c[k] : cm;
-                    if (cm > sign * *best) { /* the cell's corners bound it: it may beat best */
-                        split_cubic q;
-                        cell_cubic_of(x, &w, c, &q);
-                        x->st->cells_complex++;
-                        double r[2], s[4] = {0, L};
-                        int n = 2 + split_quadratic_roots(q.c1, 2 * q.c2, 3 * q.c3, 0, L, r);
-                        if (n > 2) s[2] = r[0];
-                        if (n > 3) s[3] = r[1];
-                        for (int i = 0; i < n; i++) {
-                            double val = split_eval(&q, s[i]);
-                            if (sign * val > sign * *best) *best = val;
-                        }
-                    } else {
-                        x->st->cells_blank++;
-                    }
-                }
-                if (ce >= te || !walk_next(&w, cx)) break;
+        double bound = sign > 0 ? B->max[bi] : -B->min[bi];
+        if (te > wb.t && bound > sign * *best) {
+            ext_brick *e = &run[n++];
+            e->bound = bound, e->t = wb.t, e->te = te;
+            memcpy(e->c, wb.c, sizeof e->c);
+            if (n == EXT_RUN) {
+                if (extreme_run(x, run, n, sign, best, top)) return 1;
+                n = 0;
             }
-            if (sign * *best >= top) return 1; /* the rest cannot change it */
         } else if (te > wb.t) {
             x->st->bricks_skipped++;
         }
-        if (te >= t1 || !walk_next(&wb, ax)) return 0;
+        if (te >= t1 || !walk_next(&wb, ax)) break;
     }
+    return extreme_run(x, run, n, sign, best, top);
 }
 
 /* ---- average ---- */
