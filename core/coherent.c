@@ -49,37 +49,58 @@ static const double GL_M[3][3] = {{0.13888888888888887, -0.03597666752493888, 0.
                                   {0.3002631949808645, 0.22222222222222227, -0.022485417203086805},
                                   {0.26798833376246933, 0.4804211119693833, 0.13888888888888906}};
 
-/* The cell's corner gradients, from the scratch when the last piece was in the same cell. */
+/* A varying piece in the making: what every node of its quadrature needs besides its parameter
+ * s along the cell segment. */
+typedef struct piece_ctx {
+    ray_ctx *x;
+    const split_cubic *q; /* the value along the cell segment */
+    int k;                /* its slot */
+    const double (*G)[3]; /* the cell's corner gradients in shading space, or NULL */
+    double l[3];          /* the headlight in shading space (per ray; taken once per piece) */
+    double p0[3];         /* the cell-local entry point: the node at s is at p0 + s v */
+} piece_ctx;
+
+/* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
+ * transformed gradients is transforming the interpolated one, the map being linear), from the
+ * scratch's table when a ray of this tile has already shaded in that cell. */
 static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
     rc_scratch *s = x->scratch;
-    if (s->gvol != x->f->v || s->gc[0] != ca->c[0] || s->gc[1] != ca->c[1] ||
-        s->gc[2] != ca->c[2]) {
-        optics_cell_gradients(x->f->v, ca->c, s->G);
-        s->gvol = x->f->v;
-        memcpy(s->gc, ca->c, sizeof s->gc);
+    const rc_frame *f = x->f;
+    uint32_t epoch = s->coh.epoch;
+    if (epoch < s->gepoch) memset(s->grad, 0, sizeof s->grad); /* the epoch wrapped */
+    s->gepoch = epoch;
+    uint64_t cell = vol_index(f->v, ca->c[0], ca->c[1], ca->c[2]);
+    struct rc_grad *e = &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) &
+                                 (RC_GRAD_SIZE - 1)];
+    if (e->epoch != epoch || e->cell != cell) {
+        optics_cell_gradients(f->v, ca->c, e->G);
+        if (f->gmap) {
+            double l[3];
+            for (int c = 0; c < 8; c++) rc_shade_space(f, x->dir, e->G[c], l);
+        }
+        e->cell = cell;
+        e->epoch = epoch;
     }
-    return (const double(*)[3])s->G;
+    return (const double(*)[3])e->G;
 }
 
 /* Colour (shaded) and extinction at parameter s of the cell segment. */
-static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double s,
-                       const double (*G)[3], float rgb[3], double *w) {
-    const rc_frame *f = x->f;
-    double v = split_eval(q, s), g[3], l[3], gf = 1;
-    if (G) {
-        const walk_ray *r = x->r;
+static void piece_node(const piece_ctx *pc, double s, float rgb[3], double *w) {
+    const rc_frame *f = pc->x->f;
+    double v = split_eval(pc->q, s), g[3], gf = 1;
+    if (pc->G) {
+        const double *u = pc->x->r->v;
         double p[3];
         for (int a = 0; a < 3; a++) {
-            p[a] = r->p0[a] + (ca->t + s) * r->v[a] - ca->c[a];
+            p[a] = pc->p0[a] + s * u[a];
             p[a] = p[a] < 0 ? 0 : p[a] > 1 ? 1 : p[a];
         }
-        optics_gradient(G, p, g);
-        rc_shade_space(f, x->dir, g, l);
+        optics_gradient(pc->G, p, g);
         if (f->mats.ngrad)
             gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
     }
-    optics_at(&f->mats, k, v, gf, rgb, w, NULL, f->wtab);
-    if (f->opt.shading.on) optics_shade(&f->opt.shading, g, l, rgb, rgb);
+    optics_at(&f->mats, pc->k, v, gf, rgb, w, NULL, f->wtab);
+    if (f->opt.shading.on) optics_shade(&f->opt.shading, g, pc->l, rgb, rgb);
 }
 
 /* 3-point Gauss-Legendre on the part [a, a + h]: its optical depth and emitted light. */
@@ -87,11 +108,10 @@ typedef struct part_sum {
     double tau, e[3];
 } part_sum;
 
-static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
-                    const double (*G)[3]) {
+static part_sum gl3(const piece_ctx *pc, double a, double h) {
     float c[3][3];
     double w[3];
-    for (int j = 0; j < 3; j++) piece_node(x, ca, k, q, a + GL_U[j] * h, G, c[j], &w[j]);
+    for (int j = 0; j < 3; j++) piece_node(pc, a + GL_U[j] * h, c[j], &w[j]);
     part_sum p = {h * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]), {0, 0, 0}};
     for (int j = 0; j < 3; j++) {
         double tj = h * (GL_M[j][0] * w[0] + GL_M[j][1] * w[1] + GL_M[j][2] * w[2]);
@@ -111,21 +131,19 @@ static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, 
 #define PIECE_ADAPT_TOL 2e-4
 #define PIECE_DEPTH     8
 #define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
-#define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule */
+#define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */
 
-static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
-                 const double (*G)[3], part_sum whole, int depth) {
-    part_sum l = gl3(x, ca, k, q, a, h / 2, G), r = gl3(x, ca, k, q, a + h / 2, h / 2, G);
-    double tl = exp(-l.tau), de = 0, T = x->I->T > 1.0 / 64 ? x->I->T : 1.0 / 64;
+static int adapt(const piece_ctx *pc, double a, double h, part_sum whole, int depth) {
+    integ *I = pc->x->I;
+    part_sum l = gl3(pc, a, h / 2), r = gl3(pc, a + h / 2, h / 2);
+    double tl = exp(-l.tau), de = 0, T = I->T > 1.0 / 64 ? I->T : 1.0 / 64;
     for (int c = 0; c < 3; c++) {
         double d = fabs(l.e[c] + tl * r.e[c] - whole.e[c]);
         de = d > de ? d : de;
     }
     int ok = fabs(l.tau + r.tau - whole.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
-    if (depth >= PIECE_DEPTH || ok)
-        return integ_part(x->I, l.tau, l.e) || integ_part(x->I, r.tau, r.e);
-    return adapt(x, ca, k, q, a, h / 2, G, l, depth + 1) ||
-           adapt(x, ca, k, q, a + h / 2, h / 2, G, r, depth + 1);
+    if (depth >= PIECE_DEPTH || ok) return integ_part(I, l.tau, l.e) || integ_part(I, r.tau, r.e);
+    return adapt(pc, a, h / 2, l, depth + 1) || adapt(pc, a + h / 2, h / 2, r, depth + 1);
 }
 
 /* 1 when n.l keeps one sign, clear of zero, on [a, a + h] of the cell segment: gl is the cubic
@@ -145,26 +163,34 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const rc_frame *f = x->f;
     double L = sb - sa;
     if (!(L > 0)) return 0;
-    const double(*G)[3] = f->opt.shading.on || f->mats.ngrad ? cell_gradients(x, ca) : NULL;
+    const walk_ray *r = x->r;
+    piece_ctx pc = {x, q, k, NULL, {-x->dir[0], -x->dir[1], -x->dir[2]}, {0, 0, 0}};
+    for (int a = 0; a < 3; a++) pc.p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
+    if (f->opt.shading.on || f->mats.ngrad) {
+        pc.G = cell_gradients(x, ca);
+        if (f->gmap) {
+            double g[3] = {0, 0, 0};
+            rc_shade_space(f, x->dir, g, pc.l);
+        }
+    }
+    const double(*G)[3] = pc.G;
     /* Shading alone (no gradient opacity, whose factor has kinks of its own): where n.l keeps
      * its sign the parts need no checking. */
     split_cubic gl = {0, 0, 0, 0};
     double margin = 0;
     int smooth_test = G && f->opt.shading.on && !f->mats.ngrad;
     if (smooth_test) {
-        const walk_ray *r = x->r;
         float dq[8];
-        double gmax = 0, p[3];
+        double gmax = 0;
         for (int c = 0; c < 8; c++) {
-            dq[c] = (float)-(G[c][0] * x->dir[0] + G[c][1] * x->dir[1] + G[c][2] * x->dir[2]);
+            dq[c] = (float)(G[c][0] * pc.l[0] + G[c][1] * pc.l[1] + G[c][2] * pc.l[2]);
             double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
             gmax = g2 > gmax ? g2 : gmax;
         }
-        for (int a = 0; a < 3; a++) p[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
-        split_cubic_from_cell(dq, p, r->v, &gl);
+        split_cubic_from_cell(dq, pc.p0, r->v, &gl);
         margin = SHADE_MARGIN * sqrt(gmax);
     }
-    part_sum p = gl3(x, ca, k, q, sa, L, G);
+    part_sum p = gl3(&pc, sa, L);
     int n = 1;
     /* Adaptive parts (G) start larger: adapt() splits them where the halves disagree. */
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
@@ -175,17 +201,16 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     double h = L / n;
     for (int part = 0; part < n; part++) {
         double a = sa + part * h;
-        if (n > 1) p = gl3(x, ca, k, q, a, h, G);
+        if (n > 1) p = gl3(&pc, a, h);
         if (!G) {
             if (integ_part(x->I, p.tau, p.e)) return 1;
-        } else if (smooth_test && shade_smooth(&gl, a, h, margin)) {
-            /* Smooth, but the highlight's power varies fast: sub-parts of SMOOTH_LEN. */
-            int m = h > SMOOTH_LEN ? (int)ceil(h / SMOOTH_LEN) : 1;
-            for (int j = 0; j < m; j++) {
-                part_sum sp = m == 1 ? p : gl3(x, ca, k, q, a + j * h / m, h / m, G);
-                if (integ_part(x->I, sp.tau, sp.e)) return 1;
-            }
-        } else if (adapt(x, ca, k, q, a, h, G, p, 0)) {
+        } else if (h <= SMOOTH_LEN && smooth_test && shade_smooth(&gl, a, h, margin)) {
+            /* Smooth and short: one rule, unchecked. */
+            if (integ_part(x->I, p.tau, p.e)) return 1;
+        } else if (adapt(&pc, a, h, p, 0)) {
+            /* A longer part is checked even where smooth (the highlight's power can vary
+             * fast): its halves usually pass at once, 9 nodes, where fixed sub-parts of
+             * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
             return 1;
         }
     }

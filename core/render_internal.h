@@ -8,15 +8,24 @@
 #include "render.h"
 #include "walk.h"
 
+#define RC_GRAD_SIZE 4096 /* a power of two */
+
 /* A worker's scratch (rc_scratch_new): the tile's coherence table, and a brick's cell classes
  * when another thread is filling the shared ones. */
 struct rc_scratch {
     coh_table coh;
     unsigned char cells[CLS_CELLS];
-    /* The corner gradients of the last cell a varying piece was shaded in (coherent.c). */
-    const vol *gvol;
-    int gc[3];
-    double G[8][3];
+    /* Corner gradients of the cells varying pieces were shaded in, in shading space
+     * (coherent.c): a direct-mapped table keyed by cell, valid for the tile's coh epoch, so
+     * the next ray through a cell (the left neighbour, the row above) reuses its gradients
+     * instead of gathering the 4x4x4 samples again. gepoch: the epoch last seen (a wrap of the
+     * counter clears the table). */
+    uint32_t gepoch;
+    struct rc_grad {
+        uint64_t cell;
+        uint32_t epoch;
+        double G[8][3];
+    } grad[RC_GRAD_SIZE];
 };
 
 /* One ray of a tile: what its algorithm reads and writes. */
