@@ -13,15 +13,19 @@
  * algorithm at step 0.5 and its ratio to coherent, the figure "coherent beats simple ray
  * casting" rests on.
  *
- * usage: cost [--runs R] [--size N] [--json FILE] [--fixed 0|1] REQUEST.json...
- *             [--preset P.json VOLUME]...
+ * usage: cost [--runs R] [--size N] [--json FILE] [--fixed 0|1] [--baseline FILE]
+ *             REQUEST.json... [--preset P.json VOLUME]...
  * Volumes in a request are paths (the CLI's convention); every scene is rendered at N x N
- * (default 512; --size applies to the scenes after it). */
+ * (default 512; --size applies to the scenes after it). --baseline: the JSON of an earlier run
+ * (another build, say the commit before a change): each scene found in it by name gets the
+ * ratio of its one-thread CPU time there to here (> 1: faster now). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+
+#include <cjson/cJSON.h>
 
 #include "../core/load.h"
 #include "../core/render.h"
@@ -323,9 +327,28 @@ static void print_scene(const scene *s, const result *r, int do_fixed) {
            (unsigned long long)st->splits_reused, (unsigned long long)st->segments);
 }
 
+/* The one-thread CPU ms of scene `name` in the cost JSON at path, or 0 when absent. */
+static double baseline_cpu(const char *path, const char *name) {
+    FILE *fp = path ? fopen(path, "rb") : NULL;
+    if (!fp) return 0;
+    static char buf[1 << 20];
+    size_t n = fread(buf, 1, sizeof buf - 1, fp);
+    fclose(fp);
+    buf[n] = 0;
+    cJSON *root = cJSON_Parse(buf), *sc;
+    double ms = 0;
+    cJSON_ArrayForEach(sc, cJSON_GetObjectItem(root, "scenes")) {
+        const cJSON *nm = cJSON_GetObjectItem(sc, "scene"), *c = cJSON_GetObjectItem(sc, "cpu_ms_1");
+        if (cJSON_IsString(nm) && !strcmp(nm->valuestring, name) && cJSON_IsNumber(c))
+            ms = c->valuedouble;
+    }
+    cJSON_Delete(root);
+    return ms;
+}
+
 int main(int argc, char **argv) {
     int runs = 7, do_fixed = 1, ns = 0, size = 512;
-    const char *json_path = "bench/out/cost.json";
+    const char *json_path = "bench/out/cost.json", *base_path = NULL;
     scene sc[MAX_SCENES];
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--runs") && i + 1 < argc)
@@ -334,6 +357,8 @@ int main(int argc, char **argv) {
             size = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--json") && i + 1 < argc)
             json_path = argv[++i];
+        else if (!strcmp(argv[i], "--baseline") && i + 1 < argc)
+            base_path = argv[++i];
         else if (!strcmp(argv[i], "--fixed") && i + 1 < argc)
             do_fixed = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--preset") && i + 2 < argc) {
@@ -341,7 +366,7 @@ int main(int argc, char **argv) {
             i += 2;
         } else if (argv[i][0] == '-') {
             fprintf(stderr, "usage: cost [--runs R] [--size N] [--json FILE] [--fixed 0|1] "
-                            "REQUEST.json... [--preset P.json VOLUME]...\n");
+                            "[--baseline FILE] REQUEST.json... [--preset P.json VOLUME]...\n");
             return 2;
         } else if (ns < MAX_SCENES && load_scene(&sc[ns], argv[i], NULL, size) == 0) {
             ns++;
@@ -421,6 +446,17 @@ int main(int argc, char **argv) {
     fprintf(j, "], \"min_scaling\": %.3f, \"min_fixed_half_over_coherent\": %.3f}\n",
             worst_scaling, do_fixed ? worst_fixed : 0);
     fclose(j);
+    if (base_path) {
+        printf("\nagainst the baseline %s (its one-thread CPU ms / this run's):\n", base_path);
+        for (int s = 0; s < ns; s++) {
+            double b = baseline_cpu(base_path, sc[s].name);
+            if (b > 0)
+                printf("  %-24s %7.1f ms -> %7.1f ms: %.2fx\n", sc[s].name, b, res[s].cpu1,
+                       b / res[s].cpu1);
+            else
+                printf("  %-24s not in the baseline\n", sc[s].name);
+        }
+    }
     printf("\nover all scenes: 2-thread scaling >= %.2f (target 1.85)", worst_scaling);
     if (do_fixed) printf("; fixed 0.5 / coherent >= %.2f (target 2)", worst_fixed);
     printf("\n  JSON: %s\n", json_path);

@@ -24,9 +24,12 @@ for f in bench/scenes/*.json; do
     [ -f "$v" ] && set -- "$@" "$f"
 done
 for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz \
-         ct-head-shaded-bone:data/ct-head.nhdr mri-head-shaded:data/mri-head.nii.gz; do
+         ct-head-shaded-bone:data/ct-head.nhdr ct-head-shaded-skin:data/ct-head.nhdr \
+         mri-head-shaded:data/mri-head.nii.gz; do
     [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
 done
+# COST_BASELINE=FILE: a cost JSON of another build; each scene's speed-up against it is printed.
+[ -n "$COST_BASELINE" ] && set -- --baseline "$COST_BASELINE" "$@"
 [ $# -gt 0 ] && { "$BUILD"/bench/cost "$@" || rc=1; }
 COHRAY_BIN="$BIN" "$BUILD"/bench/large || rc=1
 COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1
