@@ -48,6 +48,18 @@ static const double GL_W[3] = {5.0 / 18, 8.0 / 18, 5.0 / 18};
 static const double GL_M[3][3] = {{0.13888888888888887, -0.03597666752493888, 0.009789444015308322},
                                   {0.3002631949808645, 0.22222222222222227, -0.022485417203086805},
                                   {0.26798833376246933, 0.4804211119693833, 0.13888888888888906}};
+/* The 7-point Gauss-Kronrod extension of that rule (its nodes 1, 3, 5 are GL_U), and GK_M[j][i]
+ * likewise for its nodes: what a checked part (adapt()) adds to the 3 nodes it already has. */
+static const double GK_U[7] = {0.019754365645989924, 0.1127016653792583, 0.28287812532659873, 0.5, 0.7171218746734013, 0.8872983346207417, 0.98024563435401};
+static const double GK_W[7] = {0.0523281130132336, 0.1342440449341667, 0.2006987073879811, 0.22545826932923704, 0.2006987073879811, 0.1342440449341667, 0.0523281130132336};
+static const double GK_M[7][7] = {
+    {0.02407482278432497, -0.006518045402827215, 0.0035028854846705674, -0.002141159443946803, 0.0013629822970230418, -0.0007864884128557555, 0.00025936833960101506},
+    {0.058904120091671945, 0.06218065573888508, -0.012527431788942526, 0.006628190713364677, -0.004005308577993667, 0.002260345060078846, -0.0007389058578058326},
+    {0.04838101817402541, 0.14983586468668367, 0.09672661772586501, -0.01780024380308901, 0.008944586692471154, -0.004709766983403954, 0.0015000488340457066},
+    {0.05485432833823764, 0.125808551238688, 0.22006288963143006, 0.11272913466461787, -0.019364182243443162, 0.00843549369547486, -0.0025262153250050767},
+    {0.0508280641791905, 0.13895381191754286, 0.19175412069552333, 0.2432585131323144, 0.10397208966213789, -0.015591819752537539, 0.003947094839208631},
+    {0.053067018871033156, 0.1319836998740378, 0.20470401596597299, 0.21883007861590187, 0.21322613917696032, 0.07206338919527511, -0.006576007078438195},
+    {0.0520687446736261, 0.13503053334693504, 0.1993357250909611, 0.2275994287732459, 0.19719582190337803, 0.1407620903369491, 0.028253290228910544},};
 
 /* A varying piece in the making: what every node of its quadrature needs besides its parameter
  * s along the cell segment. */
@@ -103,47 +115,82 @@ static void piece_node(const piece_ctx *pc, double s, float rgb[3], double *w) {
     if (f->opt.shading.on) optics_shade(&f->opt.shading, g, pc->l, rgb, rgb);
 }
 
-/* 3-point Gauss-Legendre on the part [a, a + h]: its optical depth and emitted light. */
+/* A part's optical depth and emitted light. */
 typedef struct part_sum {
     double tau, e[3];
 } part_sum;
 
-static part_sum gl3(const piece_ctx *pc, double a, double h) {
-    float c[3][3];
-    double w[3];
-    for (int j = 0; j < 3; j++) piece_node(pc, a + GL_U[j] * h, c[j], &w[j]);
-    part_sum p = {h * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]), {0, 0, 0}};
-    for (int j = 0; j < 3; j++) {
-        double tj = h * (GL_M[j][0] * w[0] + GL_M[j][1] * w[1] + GL_M[j][2] * w[2]);
-        double kj = h * GL_W[j] * w[j] * exp(-tj);
-        p.e[0] += kj * c[j][0], p.e[1] += kj * c[j][1], p.e[2] += kj * c[j][2];
+/* The values at a rule's nodes: colour and extinction. */
+typedef struct rule_nodes {
+    float c[7][3];
+    double w[7];
+} rule_nodes;
+
+/* The n-point rule (nodes u, weights W, cumulative weights M, n x n) on [a, a + h] from its
+ * node values: the part's optical depth from the nodes' extinctions, the attenuation up to
+ * each node from the polynomial through them, the emitted light sum_j W_j c_j w_j e^(-tau_j). */
+static inline part_sum rule_sum(int n, const double *W, const double *M, double h,
+                                const rule_nodes *nd) {
+    part_sum p = {0, {0, 0, 0}};
+    for (int j = 0; j < n; j++) p.tau += W[j] * nd->w[j];
+    p.tau *= h;
+    for (int j = 0; j < n; j++) {
+        double tj = 0;
+        for (int i = 0; i < n; i++) tj += M[j * n + i] * nd->w[i];
+        double kj = h * W[j] * nd->w[j] * exp(-h * tj);
+        p.e[0] += kj * nd->c[j][0], p.e[1] += kj * nd->c[j][1], p.e[2] += kj * nd->c[j][2];
     }
     return p;
 }
 
+/* 3-point Gauss-Legendre on the part [a, a + h]; its node values in *nd (nodes 0..2). */
+static part_sum gl3(const piece_ctx *pc, double a, double h, rule_nodes *nd) {
+    for (int j = 0; j < 3; j++) piece_node(pc, a + GL_U[j] * h, nd->c[j], &nd->w[j]);
+    return rule_sum(3, GL_W, &GL_M[0][0], h, nd);
+}
+
+/* 7-point Gauss-Kronrod on [a, a + h], given the part's gl3() nodes: 4 nodes more. */
+static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g) {
+    rule_nodes k;
+    for (int j = 0; j < 7; j++) {
+        if (j & 1) {
+            memcpy(k.c[j], g->c[j / 2], sizeof k.c[j]);
+            k.w[j] = g->w[j / 2];
+        } else {
+            piece_node(pc, a + GK_U[j] * h, k.c[j], &k.w[j]);
+        }
+    }
+    return rule_sum(7, GK_W, &GK_M[0][0], h, &k);
+}
+
 /* Shaded or gradient-weighted parts: the shaded colour and the gradient factor are not smooth
  * everywhere (|n.l| at silhouettes, the clamp at 1, the factor's kinks, the normal where the
- * gradient vanishes), so a part is checked against its two halves and split while they
- * disagree by more than PIECE_ADAPT_TOL (in optical depth and in light; the halves' sum, the
- * more accurate, is what is kept), to PIECE_DEPTH levels. The light's tolerance is divided by
- * the transmittance in front of the part (at least 1/64 of it): what the part adds reaches the
- * pixel times that. */
+ * gradient vanishes), so a part's 3-point rule is checked against its 7-point Gauss-Kronrod
+ * extension (4 nodes more) and the part halved while they disagree by more than
+ * PIECE_ADAPT_TOL (in optical depth and in light; the 7-point sum, far the more accurate, is
+ * what is kept), to PIECE_DEPTH levels. The light's tolerance is divided by the transmittance
+ * in front of the part (at least 1/64 of it): what the part adds reaches the pixel times that.
+ * (Checking against the two halves' 3-point rules instead costs 6 nodes, not 4, for an
+ * estimate of the same error.) */
 #define PIECE_ADAPT_TOL 2e-4
 #define PIECE_DEPTH     8
 #define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
 #define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */
 
-static int adapt(const piece_ctx *pc, double a, double h, part_sum whole, int depth) {
+static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
+                 int depth) {
     integ *I = pc->x->I;
-    part_sum l = gl3(pc, a, h / 2), r = gl3(pc, a + h / 2, h / 2);
-    double tl = exp(-l.tau), de = 0, T = I->T > 1.0 / 64 ? I->T : 1.0 / 64;
+    part_sum k = gk7(pc, a, h, gn);
+    double de = 0, T = I->T > 1.0 / 64 ? I->T : 1.0 / 64;
     for (int c = 0; c < 3; c++) {
-        double d = fabs(l.e[c] + tl * r.e[c] - whole.e[c]);
+        double d = fabs(k.e[c] - g.e[c]);
         de = d > de ? d : de;
     }
-    int ok = fabs(l.tau + r.tau - whole.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
-    if (depth >= PIECE_DEPTH || ok) return integ_part(I, l.tau, l.e) || integ_part(I, r.tau, r.e);
-    return adapt(pc, a, h / 2, l, depth + 1) || adapt(pc, a + h / 2, h / 2, r, depth + 1);
+    int ok = fabs(k.tau - g.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
+    if (depth >= PIECE_DEPTH || ok) return integ_part(I, k.tau, k.e);
+    rule_nodes ln, rn;
+    part_sum l = gl3(pc, a, h / 2, &ln), r = gl3(pc, a + h / 2, h / 2, &rn);
+    return adapt(pc, a, h / 2, l, &ln, depth + 1) || adapt(pc, a + h / 2, h / 2, r, &rn, depth + 1);
 }
 
 /* 1 when n.l keeps one sign, clear of zero, on [a, a + h] of the cell segment: gl is the cubic
@@ -190,7 +237,8 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
         split_cubic_from_cell(dq, pc.p0, r->v, &gl);
         margin = SHADE_MARGIN * sqrt(gmax);
     }
-    part_sum p = gl3(&pc, sa, L);
+    rule_nodes nd;
+    part_sum p = gl3(&pc, sa, L, &nd);
     int n = 1;
     /* Adaptive parts (G) start larger: adapt() splits them where the halves disagree. */
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
@@ -201,15 +249,15 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     double h = L / n;
     for (int part = 0; part < n; part++) {
         double a = sa + part * h;
-        if (n > 1) p = gl3(&pc, a, h);
+        if (n > 1) p = gl3(&pc, a, h, &nd);
         if (!G) {
             if (integ_part(x->I, p.tau, p.e)) return 1;
         } else if (h <= SMOOTH_LEN && smooth_test && shade_smooth(&gl, a, h, margin)) {
             /* Smooth and short: one rule, unchecked. */
             if (integ_part(x->I, p.tau, p.e)) return 1;
-        } else if (adapt(&pc, a, h, p, 0)) {
+        } else if (adapt(&pc, a, h, p, &nd, 0)) {
             /* A longer part is checked even where smooth (the highlight's power can vary
-             * fast): its halves usually pass at once, 9 nodes, where fixed sub-parts of
+             * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
              * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
             return 1;
         }
