@@ -68,8 +68,8 @@ typedef struct piece_ctx {
     const split_cubic *q; /* the value along the cell segment */
     int k;                /* its slot */
     const double (*G)[3]; /* the cell's corner gradients in shading space, or NULL */
+    split_cubic g[3];     /* with G: the gradient's components along the cell segment */
     double l[3];          /* the headlight in shading space (per ray; taken once per piece) */
-    double p0[3];         /* the cell-local entry point: the node at s is at p0 + s v */
 } piece_ctx;
 
 /* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
@@ -101,13 +101,7 @@ static void piece_node(const piece_ctx *pc, double s, float rgb[3], double *w) {
     const rc_frame *f = pc->x->f;
     double v = split_eval(pc->q, s), g[3], gf = 1;
     if (pc->G) {
-        const double *u = pc->x->r->v;
-        double p[3];
-        for (int a = 0; a < 3; a++) {
-            p[a] = pc->p0[a] + s * u[a];
-            p[a] = p[a] < 0 ? 0 : p[a] > 1 ? 1 : p[a];
-        }
-        optics_gradient(pc->G, p, g);
+        for (int a = 0; a < 3; a++) g[a] = split_eval(&pc->g[a], s);
         if (f->mats.ngrad)
             gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
     }
@@ -211,30 +205,42 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     double L = sb - sa;
     if (!(L > 0)) return 0;
     const walk_ray *r = x->r;
-    piece_ctx pc = {x, q, k, NULL, {-x->dir[0], -x->dir[1], -x->dir[2]}, {0, 0, 0}};
-    for (int a = 0; a < 3; a++) pc.p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
+    piece_ctx pc = {x, q, k, NULL, {{0, 0, 0, 0}}, {-x->dir[0], -x->dir[1], -x->dir[2]}};
+    double p0[3]; /* the cell-local entry point */
+    for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
     if (f->opt.shading.on || f->mats.ngrad) {
         pc.G = cell_gradients(x, ca);
         if (f->gmap) {
             double g[3] = {0, 0, 0};
             rc_shade_space(f, x->dir, g, pc.l);
         }
+        /* The trilinear gradient along the ray is a cubic per component, like the value: built
+         * once per piece, each node then takes 3 Horner steps instead of 21 lerps. */
+        for (int a = 0; a < 3; a++) {
+            double gc[8];
+            for (int c = 0; c < 8; c++) gc[c] = pc.G[c][a];
+            split_cubic_from_cell_d(gc, p0, r->v, &pc.g[a]);
+        }
     }
     const double(*G)[3] = pc.G;
     /* Shading alone (no gradient opacity, whose factor has kinks of its own): where n.l keeps
-     * its sign the parts need no checking. */
+     * its sign the parts need no checking. g.l along the ray is the same combination of the
+     * components' cubics. */
     split_cubic gl = {0, 0, 0, 0};
     double margin = 0;
     int smooth_test = G && f->opt.shading.on && !f->mats.ngrad;
     if (smooth_test) {
-        float dq[8];
         double gmax = 0;
         for (int c = 0; c < 8; c++) {
-            dq[c] = (float)(G[c][0] * pc.l[0] + G[c][1] * pc.l[1] + G[c][2] * pc.l[2]);
             double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
             gmax = g2 > gmax ? g2 : gmax;
         }
-        split_cubic_from_cell(dq, pc.p0, r->v, &gl);
+        const split_cubic *g = pc.g;
+        const double *l = pc.l;
+        gl.c0 = g[0].c0 * l[0] + g[1].c0 * l[1] + g[2].c0 * l[2];
+        gl.c1 = g[0].c1 * l[0] + g[1].c1 * l[1] + g[2].c1 * l[2];
+        gl.c2 = g[0].c2 * l[0] + g[1].c2 * l[1] + g[2].c2 * l[2];
+        gl.c3 = g[0].c3 * l[0] + g[1].c3 * l[1] + g[2].c3 * l[2];
         margin = SHADE_MARGIN * sqrt(gmax);
     }
     rule_nodes nd;

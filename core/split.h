@@ -34,20 +34,21 @@ static inline double split_deriv(const split_cubic *q, double s) {
 }
 
 /* The cubic along x(s) = p[0] + u[0] s (likewise y, z) through the cell with corners
- * c[x + 2y + 4z]; p in cell-local coordinates, u per unit s. It is built the way the trilinear value is evaluated, by lerps - along x, then y, then
+ * c[x + 2y + 4z] (any trilinear field: samples, a gradient component); p in cell-local
+ * coordinates, u per unit s. It is built the way the trilinear value is evaluated, by lerps - along x, then y, then
  * z - with polynomials in s in place of numbers, not by expanding A + Bx + ... + Hxyz. Its
  * constant term is then exactly the nested-lerp value at the entry point, and a lerp between
  * equal samples stays exactly constant: a ray in a face or along an edge whose samples sit on a
  * material boundary sees exactly the boundary value, not a rounding hair above or below it
  * (which would flip the material of the whole segment). */
 __attribute__((always_inline)) static inline void
-split_cubic_from_cell(const float c[8], const double p[3], const double u[3], split_cubic *q) {
+split_cubic_from_cell_d(const double c[8], const double p[3], const double u[3], split_cubic *q) {
     double X0 = p[0], X1 = u[0], Y0 = p[1], Y1 = u[1], Z0 = p[2], Z1 = u[2];
     double h[2][3]; /* per z face: the quadratic after the x and y lerps */
     for (int z = 0; z < 2; z++) {
         double g[2][2]; /* per y edge: the linear poly after the x lerp */
         for (int y = 0; y < 2; y++) {
-            double lo = c[2 * y + 4 * z], d = (double)c[1 + 2 * y + 4 * z] - lo;
+            double lo = c[2 * y + 4 * z], d = c[1 + 2 * y + 4 * z] - lo;
             g[y][0] = lo + d * X0;
             g[y][1] = d * X1;
         }
@@ -61,6 +62,14 @@ split_cubic_from_cell(const float c[8], const double p[3], const double u[3], sp
     q->c1 = h[0][1] + D0 * Z1 + D1 * Z0;
     q->c2 = h[0][2] + D1 * Z1 + D2 * Z0;
     q->c3 = D2 * Z1;
+}
+
+/* The same for float corners (the samples; widening to double is exact). */
+__attribute__((always_inline)) static inline void
+split_cubic_from_cell(const float c[8], const double p[3], const double u[3], split_cubic *q) {
+    double d[8];
+    for (int k = 0; k < 8; k++) d[k] = c[k];
+    split_cubic_from_cell_d(d, p, u, q);
 }
 
 typedef struct split_crossing {
