@@ -59,7 +59,11 @@ static inline void optics_at(const mat_set *ms, int k, double v, double gf, floa
         const mat_ramp *r = &ms->ramp[k];
         double u = r->v1 > r->v0 ? (v - r->v0) / (r->v1 - r->v0) : 0;
         u = u < 0 ? 0 : u > 1 ? 1 : u;
-        for (int c = 0; c < 3; c++) rgb[c] = (float)(r->c0[c] + (r->c1[c] - r->c0[c]) * u);
+        /* In float, the colours' own precision, and into locals first (a store through rgb
+         * might alias the ramp's colours and force them to be reloaded). */
+        float uf = (float)u, c0 = r->c0[0] + (r->c1[0] - r->c0[0]) * uf;
+        float c1 = r->c0[1] + (r->c1[1] - r->c0[1]) * uf, c2 = r->c0[2] + (r->c1[2] - r->c0[2]) * uf;
+        rgb[0] = c0, rgb[1] = c1, rgb[2] = c2;
         a = r->a0 + (r->a1 - r->a0) * u;
     }
     a *= gf;
@@ -110,9 +114,9 @@ static inline void optics_shade(const rc_shading *sh, const double g[3], const d
     /* The headlight's half vector is the light itself: n.h = n.l. */
     double spec = sh->specular > 0 ? sh->specular * optics_pow(nl, sh->power) : 0;
     double lit = sh->ambient + sh->diffuse * nl;
-    for (int k = 0; k < 3; k++) {
-        out[k] = (float)(c[k] * lit + spec);
-    }
+    float r = (float)(c[0] * lit + spec), g1 = (float)(c[1] * lit + spec);
+    float b = (float)(c[2] * lit + spec);
+    out[0] = r, out[1] = g1, out[2] = b;
 }
 
 #endif
