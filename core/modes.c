@@ -99,22 +99,34 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
     }
 }
 
-/* The bricks of a run, highest bound first (insertion sort: a run is short and often nearly
- * ordered), until none left can beat *best. Returns 1 when nothing can beat it any more. */
-static int extreme_run(ray_ctx *x, ext_brick *run, int n, int sign, double *best, double top) {
-    for (int i = 1; i < n; i++) {
-        ext_brick e = run[i];
-        int j = i;
-        for (; j > 0 && run[j - 1].bound < e.bound; j--) run[j] = run[j - 1];
-        run[j] = e;
+/* Restores the max-heap of the run's bricks by bound below position i. */
+static void heap_down(ext_brick *h, int n, int i) {
+    ext_brick e = h[i];
+    for (;;) {
+        int c = 2 * i + 1;
+        if (c >= n) break;
+        if (c + 1 < n && h[c + 1].bound > h[c].bound) c++;
+        if (!(h[c].bound > e.bound)) break;
+        h[i] = h[c];
+        i = c;
     }
-    for (int i = 0; i < n; i++) {
-        if (!(run[i].bound > sign * *best)) {
-            x->st->bricks_skipped += (uint64_t)(n - i);
+    h[i] = e;
+}
+
+/* The bricks of a run, highest bound first (a heap: a run holds every brick along the ray, of
+ * which usually only the first few taken can beat the extreme), until none left can beat
+ * *best. Returns 1 when nothing can beat it any more. */
+static int extreme_run(ray_ctx *x, ext_brick *run, int n, int sign, double *best, double top) {
+    for (int i = n / 2 - 1; i >= 0; i--) heap_down(run, n, i);
+    while (n > 0) {
+        if (!(run[0].bound > sign * *best)) {
+            x->st->bricks_skipped += (uint64_t)n;
             break;
         }
-        extreme_brick(x, &run[i], sign, best);
+        extreme_brick(x, &run[0], sign, best);
         if (sign * *best >= top) return 1; /* the rest cannot change it */
+        run[0] = run[--n];
+        heap_down(run, n, 0);
     }
     return 0;
 }
