@@ -1,10 +1,10 @@
 /* modes.c - the single-value modes of the coherent algorithm: MIP, MinIP, average, isosurface.
  *
  * MIP / MinIP: the exact extreme of the trilinear value along the ray, per cell the cubic's
- * value at the segment's ends and at its derivative's roots. Bricks are walked with the
- * volume's brick min/max (walk.h at scale VOL_BRICK): a brick that cannot beat the extreme so
- * far is passed whole, and a cell likewise by its corners; the ray stops once the extreme is the
- * volume's own.
+ * value at the segment's ends and at its derivative's roots. The bricks the ray crosses
+ * (walk.h at scale VOL_BRICK) are gathered with the volume's brick min/max and taken best bound
+ * first: a brick that cannot beat the extreme so far is passed whole, and a cell likewise by
+ * its corners; the ray stops once the extreme is the volume's own.
  * Average: the exact integral of the cubic over every cell the ray crosses (closed form), a
  * brick of one value throughout taken whole, divided by the length of the ray's path.
  * Isosurface: the first root of v(s) - iso, exact: the frame's cell classes are those of the

@@ -4,10 +4,11 @@
  * Gradients are those of render.h's rc_shading: central differences of the samples (one-sided
  * at the volume's faces), per world unit, interpolated trilinearly inside a cell from its 8
  * corners. optics_cell_gradients() computes a cell's 8 corner gradients from the samples around
- * it (the 4x4x4 neighbourhood) once per cell visit; optics_gradient() interpolates them at a
- * point of the cell. Computed on the fly, not kept: a gradient volume would cost 6 to 12 bytes
- * per sample (a 512^3 volume: 0.8 to 1.6 GB), and a cell visit reads the neighbourhood once for
- * all the points it evaluates.
+ * it (the 4x4x4 neighbourhood) once per cell visit (the coherent path keeps a tile's recent
+ * cells' in its scratch, for the next ray through them); optics_gradient() interpolates them
+ * at a point of the cell. Computed on the fly, not kept in a gradient volume, which would cost
+ * 6 to 12 bytes per sample (a 512^3 volume: 0.8 to 1.6 GB); a cell visit reads the
+ * neighbourhood once for all the points it evaluates.
  *
  * The reference renderer (reference.c) has its own versions of all of this, by design.
  * Pure functions; thread-safe. */
