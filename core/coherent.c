@@ -243,29 +243,35 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
         gl.c3 = g[0].c3 * l[0] + g[1].c3 * l[1] + g[2].c3 * l[2];
         margin = SHADE_MARGIN * sqrt(gmax);
     }
-    rule_nodes nd;
-    part_sum p = gl3(&pc, sa, L, &nd);
-    int n = 1;
-    /* Adaptive parts (G) start larger: adapt() splits them where the halves disagree. */
-    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
-    if (p.tau > tau_max) n = (int)ceil(p.tau / tau_max);
-    if (G && L > PIECE_LEN * n) n = (int)ceil(L / PIECE_LEN);
-    if (n > 4096) n = 4096; /* a bound on the work; tau per part is then tau / 4096 */
     x->st->pieces++;
+    /* Parts: with G at most PIECE_LEN long (known before any node), then each of optical depth
+     * at most tau_max by its own rule's estimate (adaptive parts, G, start larger: adapt()
+     * splits them where the check fails). A part cut again loses its 3 nodes; a piece longer
+     * than PIECE_LEN does not first pay for a rule over its whole length. */
+    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
+    int n = G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
     double h = L / n;
     for (int part = 0; part < n; part++) {
-        double a = sa + part * h;
-        if (n > 1) p = gl3(&pc, a, h, &nd);
-        if (!G) {
-            if (integ_part(x->I, p.tau, p.e)) return 1;
-        } else if (h <= SMOOTH_LEN && smooth_test && shade_smooth(&gl, a, h, margin)) {
-            /* Smooth and short: one rule, unchecked. */
-            if (integ_part(x->I, p.tau, p.e)) return 1;
-        } else if (adapt(&pc, a, h, p, &nd, 0)) {
-            /* A longer part is checked even where smooth (the highlight's power can vary
-             * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
-             * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
-            return 1;
+        rule_nodes nd;
+        double a0 = sa + part * h;
+        part_sum p = gl3(&pc, a0, h, &nd);
+        int m = p.tau > tau_max ? (int)ceil(p.tau / tau_max) : 1;
+        if (m > 4096) m = 4096; /* a bound on the work; tau per part is then tau / 4096 */
+        double hm = h / m;
+        for (int j = 0; j < m; j++) {
+            double a = a0 + j * hm;
+            if (m > 1) p = gl3(&pc, a, hm, &nd);
+            if (!G) {
+                if (integ_part(x->I, p.tau, p.e)) return 1;
+            } else if (hm <= SMOOTH_LEN && smooth_test && shade_smooth(&gl, a, hm, margin)) {
+                /* Smooth and short: one rule, unchecked. */
+                if (integ_part(x->I, p.tau, p.e)) return 1;
+            } else if (adapt(&pc, a, hm, p, &nd, 0)) {
+                /* A longer part is checked even where smooth (the highlight's power can vary
+                 * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
+                 * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
+                return 1;
+            }
         }
     }
     return 0;
