@@ -159,32 +159,46 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
 
 /* Shaded or gradient-weighted parts: the shaded colour and the gradient factor are not smooth
  * everywhere (|n.l| at silhouettes, the clamp at 1, the factor's kinks, the normal where the
- * gradient vanishes), so a part's 3-point rule is checked against its 7-point Gauss-Kronrod
- * extension (4 nodes more) and the part halved while they disagree by more than
- * PIECE_ADAPT_TOL (in optical depth and in light; the 7-point sum, far the more accurate, is
- * what is kept), to PIECE_DEPTH levels. The light's tolerance is divided by the transmittance
- * in front of the part (at least 1/64 of it): what the part adds reaches the pixel times that.
- * (Checking against the two halves' 3-point rules instead costs 6 nodes, not 4, for an
- * estimate of the same error.) */
+ * gradient vanishes), so a part's 3-point rule is checked and the part halved while the check
+ * disagrees by more than PIECE_ADAPT_TOL (in optical depth and in light; the more accurate sum
+ * is what is kept), to PIECE_DEPTH levels. Where shade_smooth() holds, the check is the rule's
+ * 7-point Gauss-Kronrod extension (4 nodes more; the 7-point sum kept); elsewhere it is the
+ * two halves' 3-point rules (6 nodes more; their sum kept): across a kink the Kronrod nodes
+ * can agree with the rule by chance where the halves' do not (the CT bone preset at 80^2:
+ * 3/255 off the reference at one pixel, against 1.2/255 with the halves). The light's
+ * tolerance is divided by the transmittance in front of the part (at least 1/64 of it): what
+ * the part adds reaches the pixel times that. */
 #define PIECE_ADAPT_TOL 2e-4
 #define PIECE_DEPTH     8
 #define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
 #define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
-                 int depth) {
+                 int smooth, int depth) {
     integ *I = pc->x->I;
-    part_sum k = gk7(pc, a, h, gn);
+    part_sum k, l, r;
+    rule_nodes ln, rn;
+    if (smooth) {
+        k = gk7(pc, a, h, gn);
+    } else {
+        l = gl3(pc, a, h / 2, &ln), r = gl3(pc, a + h / 2, h / 2, &rn);
+        double tl = exp(-l.tau);
+        k.tau = l.tau + r.tau;
+        for (int c = 0; c < 3; c++) k.e[c] = l.e[c] + tl * r.e[c];
+    }
     double de = 0, T = I->T > 1.0 / 64 ? I->T : 1.0 / 64;
     for (int c = 0; c < 3; c++) {
         double d = fabs(k.e[c] - g.e[c]);
         de = d > de ? d : de;
     }
     int ok = fabs(k.tau - g.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
-    if (depth >= PIECE_DEPTH || ok) return integ_part(I, k.tau, k.e);
-    rule_nodes ln, rn;
-    part_sum l = gl3(pc, a, h / 2, &ln), r = gl3(pc, a + h / 2, h / 2, &rn);
-    return adapt(pc, a, h / 2, l, &ln, depth + 1) || adapt(pc, a + h / 2, h / 2, r, &rn, depth + 1);
+    if (depth >= PIECE_DEPTH || ok) {
+        if (smooth) return integ_part(I, k.tau, k.e);
+        return integ_part(I, l.tau, l.e) || integ_part(I, r.tau, r.e);
+    }
+    if (smooth) l = gl3(pc, a, h / 2, &ln), r = gl3(pc, a + h / 2, h / 2, &rn);
+    return adapt(pc, a, h / 2, l, &ln, smooth, depth + 1) ||
+           adapt(pc, a + h / 2, h / 2, r, &rn, smooth, depth + 1);
 }
 
 /* 1 when n.l keeps one sign, clear of zero, on [a, a + h] of the cell segment: gl is the cubic
@@ -263,10 +277,13 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
             if (m > 1) p = gl3(&pc, a, hm, &nd);
             if (!G) {
                 if (integ_part(x->I, p.tau, p.e)) return 1;
-            } else if (hm <= SMOOTH_LEN && smooth_test && shade_smooth(&gl, a, hm, margin)) {
+                continue;
+            }
+            int smooth = smooth_test && shade_smooth(&gl, a, hm, margin);
+            if (smooth && hm <= SMOOTH_LEN) {
                 /* Smooth and short: one rule, unchecked. */
                 if (integ_part(x->I, p.tau, p.e)) return 1;
-            } else if (adapt(&pc, a, hm, p, &nd, 0)) {
+            } else if (adapt(&pc, a, hm, p, &nd, smooth, 0)) {
                 /* A longer part is checked even where smooth (the highlight's power can vary
                  * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
                  * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
