@@ -338,7 +338,8 @@ static double baseline_cpu(const char *path, const char *name) {
     cJSON *root = cJSON_Parse(buf), *sc;
     double ms = 0;
     cJSON_ArrayForEach(sc, cJSON_GetObjectItem(root, "scenes")) {
-        const cJSON *nm = cJSON_GetObjectItem(sc, "scene"), *c = cJSON_GetObjectItem(sc, "cpu_ms_1");
+        const cJSON *nm = cJSON_GetObjectItem(sc, "scene");
+        const cJSON *c = cJSON_GetObjectItem(sc, "cpu_ms_1");
         if (cJSON_IsString(nm) && !strcmp(nm->valuestring, name) && cJSON_IsNumber(c))
             ms = c->valuedouble;
     }

@@ -34,11 +34,12 @@ typedef struct cell_at {
  * of the value (a transfer function is linear in it there), but they vary along the ray: with
  * the value (a ramp), the gradient (shading, gradient opacity), or both. It is integrated by
  * 3-point Gauss-Legendre on parts of optical depth at most PIECE_TAU (and, with shading or
- * gradient opacity, at most PIECE_LEN world units long and refined adaptively, see adapt()): the part's optical depth from the nodes' extinctions, the
- * attenuation up to each node from the quadratic through them, and the emitted light
- * sum_j W_j c_j w_j e^(-tau_j). The integrand is smooth, so the error falls as the part's size
- * to the sixth power; the bounds below keep a pixel's error far below 1/255 (tests/test_modes.c
- * holds it against the reference's fine quadrature). */
+ * gradient opacity, at most PIECE_LEN world units long and refined adaptively, see adapt()): the
+ * part's optical depth from the nodes' extinctions, the attenuation up to each node from the
+ * quadratic through them, and the emitted light sum_j W_j c_j w_j e^(-tau_j). The integrand is
+ * smooth, so the error falls as the part's size to the sixth power; the bounds below keep a
+ * pixel's error far below 1/255 (tests/test_modes.c holds it against the reference's fine
+ * quadrature). */
 #define PIECE_TAU 0.25
 #define PIECE_LEN 1.0
 
@@ -50,16 +51,27 @@ static const double GL_M[3][3] = {{0.13888888888888887, -0.03597666752493888, 0.
                                   {0.26798833376246933, 0.4804211119693833, 0.13888888888888906}};
 /* The 7-point Gauss-Kronrod extension of that rule (its nodes 1, 3, 5 are GL_U), and GK_M[j][i]
  * likewise for its nodes: what a checked part (adapt()) adds to the 3 nodes it already has. */
-static const double GK_U[7] = {0.019754365645989924, 0.1127016653792583, 0.28287812532659873, 0.5, 0.7171218746734013, 0.8872983346207417, 0.98024563435401};
-static const double GK_W[7] = {0.0523281130132336, 0.1342440449341667, 0.2006987073879811, 0.22545826932923704, 0.2006987073879811, 0.1342440449341667, 0.0523281130132336};
+static const double GK_U[7] = {0.019754365645989924, 0.1127016653792583, 0.28287812532659873, 0.5,
+                               0.7171218746734013,   0.8872983346207417, 0.98024563435401};
+static const double GK_W[7] = {0.0523281130132336,  0.1342440449341667, 0.2006987073879811,
+                               0.22545826932923704, 0.2006987073879811, 0.1342440449341667,
+                               0.0523281130132336};
 static const double GK_M[7][7] = {
-    {0.02407482278432497, -0.006518045402827215, 0.0035028854846705674, -0.002141159443946803, 0.0013629822970230418, -0.0007864884128557555, 0.00025936833960101506},
-    {0.058904120091671945, 0.06218065573888508, -0.012527431788942526, 0.006628190713364677, -0.004005308577993667, 0.002260345060078846, -0.0007389058578058326},
-    {0.04838101817402541, 0.14983586468668367, 0.09672661772586501, -0.01780024380308901, 0.008944586692471154, -0.004709766983403954, 0.0015000488340457066},
-    {0.05485432833823764, 0.125808551238688, 0.22006288963143006, 0.11272913466461787, -0.019364182243443162, 0.00843549369547486, -0.0025262153250050767},
-    {0.0508280641791905, 0.13895381191754286, 0.19175412069552333, 0.2432585131323144, 0.10397208966213789, -0.015591819752537539, 0.003947094839208631},
-    {0.053067018871033156, 0.1319836998740378, 0.20470401596597299, 0.21883007861590187, 0.21322613917696032, 0.07206338919527511, -0.006576007078438195},
-    {0.0520687446736261, 0.13503053334693504, 0.1993357250909611, 0.2275994287732459, 0.19719582190337803, 0.1407620903369491, 0.028253290228910544},};
+    {0.02407482278432497, -0.006518045402827215, 0.0035028854846705674, -0.002141159443946803,
+     0.0013629822970230418, -0.0007864884128557555, 0.00025936833960101506},
+    {0.058904120091671945, 0.06218065573888508, -0.012527431788942526, 0.006628190713364677,
+     -0.004005308577993667, 0.002260345060078846, -0.0007389058578058326},
+    {0.04838101817402541, 0.14983586468668367, 0.09672661772586501, -0.01780024380308901,
+     0.008944586692471154, -0.004709766983403954, 0.0015000488340457066},
+    {0.05485432833823764, 0.125808551238688, 0.22006288963143006, 0.11272913466461787,
+     -0.019364182243443162, 0.00843549369547486, -0.0025262153250050767},
+    {0.0508280641791905, 0.13895381191754286, 0.19175412069552333, 0.2432585131323144,
+     0.10397208966213789, -0.015591819752537539, 0.003947094839208631},
+    {0.053067018871033156, 0.1319836998740378, 0.20470401596597299, 0.21883007861590187,
+     0.21322613917696032, 0.07206338919527511, -0.006576007078438195},
+    {0.0520687446736261, 0.13503053334693504, 0.1993357250909611, 0.2275994287732459,
+     0.19719582190337803, 0.1407620903369491, 0.028253290228910544},
+};
 
 /* A varying piece in the making: what every node of its quadrature needs besides its parameter
  * s along the cell segment. */
@@ -82,8 +94,8 @@ static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
     if (epoch < s->gepoch) memset(s->grad, 0, sizeof s->grad); /* the epoch wrapped */
     s->gepoch = epoch;
     uint64_t cell = vol_index(f->v, ca->c[0], ca->c[1], ca->c[2]);
-    struct rc_grad *e = &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) &
-                                 (RC_GRAD_SIZE - 1)];
+    struct rc_grad *e =
+        &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) & (RC_GRAD_SIZE - 1)];
     if (e->epoch != epoch || e->cell != cell) {
         optics_cell_gradients(f->v, ca->c, e->G);
         if (f->gmap) {

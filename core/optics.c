@@ -13,13 +13,16 @@
         const T *d = (const T *)v->data;                                                           \
         _Pragma("GCC unroll 8") for (int q = 0; q < 8; q++) {                                      \
             int i = 1 + (q & 1), j = 1 + (q >> 1 & 1), k = 1 + (q >> 2 & 1);                       \
-            size_t at = o[2][k] + o[1][j] + o[0][i];                                                \
-            g[q][0] = ((double)d[at - o[0][i] + o[0][i + 1]] -                                     \
-                       (double)d[at - o[0][i] + o[0][i - 1]]) * inv[0][q & 1];                      \
-            g[q][1] = ((double)d[at - o[1][j] + o[1][j + 1]] -                                     \
-                       (double)d[at - o[1][j] + o[1][j - 1]]) * inv[1][q >> 1 & 1];                 \
-            g[q][2] = ((double)d[at - o[2][k] + o[2][k + 1]] -                                     \
-                       (double)d[at - o[2][k] + o[2][k - 1]]) * inv[2][q >> 2 & 1];                 \
+            size_t at = o[2][k] + o[1][j] + o[0][i];                                               \
+            g[q][0] =                                                                              \
+                ((double)d[at - o[0][i] + o[0][i + 1]] - (double)d[at - o[0][i] + o[0][i - 1]]) *  \
+                inv[0][q & 1];                                                                     \
+            g[q][1] =                                                                              \
+                ((double)d[at - o[1][j] + o[1][j + 1]] - (double)d[at - o[1][j] + o[1][j - 1]]) *  \
+                inv[1][q >> 1 & 1];                                                                \
+            g[q][2] =                                                                              \
+                ((double)d[at - o[2][k] + o[2][k + 1]] - (double)d[at - o[2][k] + o[2][k - 1]]) *  \
+                inv[2][q >> 2 & 1];                                                                \
         }                                                                                          \
     } while (0)
 

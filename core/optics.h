@@ -63,7 +63,8 @@ static inline void optics_at(const mat_set *ms, int k, double v, double gf, floa
         /* In float, the colours' own precision, and into locals first (a store through rgb
          * might alias the ramp's colours and force them to be reloaded). */
         float uf = (float)u, c0 = r->c0[0] + (r->c1[0] - r->c0[0]) * uf;
-        float c1 = r->c0[1] + (r->c1[1] - r->c0[1]) * uf, c2 = r->c0[2] + (r->c1[2] - r->c0[2]) * uf;
+        float c1 = r->c0[1] + (r->c1[1] - r->c0[1]) * uf;
+        float c2 = r->c0[2] + (r->c1[2] - r->c0[2]) * uf;
         rgb[0] = c0, rgb[1] = c1, rgb[2] = c2;
         a = r->a0 + (r->a1 - r->a0) * u;
     }
