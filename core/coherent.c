@@ -34,11 +34,12 @@ typedef struct cell_at {
  * of the value (a transfer function is linear in it there), but they vary along the ray: with
  * the value (a ramp), the gradient (shading, gradient opacity), or both. It is integrated by
  * 3-point Gauss-Legendre on parts of optical depth at most PIECE_TAU (and, with shading or
- * gradient opacity, at most PIECE_LEN world units long and refined adaptively, see adapt()): the part's optical depth from the nodes' extinctions, the
- * attenuation up to each node from the quadratic through them, and the emitted light
- * sum_j W_j c_j w_j e^(-tau_j). The integrand is smooth, so the error falls as the part's size
- * to the sixth power; the bounds below keep a pixel's error far below 1/255 (tests/test_modes.c
- * holds it against the reference's fine quadrature). */
+ * gradient opacity, at most PIECE_LEN world units long and refined adaptively, see adapt()): the
+ * part's optical depth from the nodes' extinctions, the attenuation up to each node from the
+ * quadratic through them, and the emitted light sum_j W_j c_j w_j e^(-tau_j). The integrand is
+ * smooth, so the error falls as the part's size to the sixth power; the bounds below keep a
+ * pixel's error far below 1/255 (tests/test_modes.c holds it against the reference's fine
+ * quadrature). */
 #define PIECE_TAU 0.25
 #define PIECE_LEN 1.0
 
@@ -48,84 +49,168 @@ static const double GL_W[3] = {5.0 / 18, 8.0 / 18, 5.0 / 18};
 static const double GL_M[3][3] = {{0.13888888888888887, -0.03597666752493888, 0.009789444015308322},
                                   {0.3002631949808645, 0.22222222222222227, -0.022485417203086805},
                                   {0.26798833376246933, 0.4804211119693833, 0.13888888888888906}};
+/* The 7-point Gauss-Kronrod extension of that rule (its nodes 1, 3, 5 are GL_U), and GK_M[j][i]
+ * likewise for its nodes: what a checked part (adapt()) adds to the 3 nodes it already has. */
+static const double GK_U[7] = {0.019754365645989924, 0.1127016653792583, 0.28287812532659873, 0.5,
+                               0.7171218746734013,   0.8872983346207417, 0.98024563435401};
+static const double GK_W[7] = {0.0523281130132336,  0.1342440449341667, 0.2006987073879811,
+                               0.22545826932923704, 0.2006987073879811, 0.1342440449341667,
+                               0.0523281130132336};
+static const double GK_M[7][7] = {
+    {0.02407482278432497, -0.006518045402827215, 0.0035028854846705674, -0.002141159443946803,
+     0.0013629822970230418, -0.0007864884128557555, 0.00025936833960101506},
+    {0.058904120091671945, 0.06218065573888508, -0.012527431788942526, 0.006628190713364677,
+     -0.004005308577993667, 0.002260345060078846, -0.0007389058578058326},
+    {0.04838101817402541, 0.14983586468668367, 0.09672661772586501, -0.01780024380308901,
+     0.008944586692471154, -0.004709766983403954, 0.0015000488340457066},
+    {0.05485432833823764, 0.125808551238688, 0.22006288963143006, 0.11272913466461787,
+     -0.019364182243443162, 0.00843549369547486, -0.0025262153250050767},
+    {0.0508280641791905, 0.13895381191754286, 0.19175412069552333, 0.2432585131323144,
+     0.10397208966213789, -0.015591819752537539, 0.003947094839208631},
+    {0.053067018871033156, 0.1319836998740378, 0.20470401596597299, 0.21883007861590187,
+     0.21322613917696032, 0.07206338919527511, -0.006576007078438195},
+    {0.0520687446736261, 0.13503053334693504, 0.1993357250909611, 0.2275994287732459,
+     0.19719582190337803, 0.1407620903369491, 0.028253290228910544},
+};
 
-/* The cell's corner gradients, from the scratch when the last piece was in the same cell. */
+/* A varying piece in the making: what every node of its quadrature needs besides its parameter
+ * s along the cell segment. */
+typedef struct piece_ctx {
+    ray_ctx *x;
+    const split_cubic *q; /* the value along the cell segment */
+    int k;                /* its slot */
+    const double (*G)[3]; /* the cell's corner gradients in shading space, or NULL */
+    split_cubic g[3];     /* with G: the gradient's components along the cell segment */
+    double l[3];          /* the headlight in shading space (per ray; taken once per piece) */
+} piece_ctx;
+
+/* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
+ * transformed gradients is transforming the interpolated one, the map being linear), from the
+ * scratch's table when a ray of this tile has already shaded in that cell. */
 static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
     rc_scratch *s = x->scratch;
-    if (s->gvol != x->f->v || s->gc[0] != ca->c[0] || s->gc[1] != ca->c[1] ||
-        s->gc[2] != ca->c[2]) {
-        optics_cell_gradients(x->f->v, ca->c, s->G);
-        s->gvol = x->f->v;
-        memcpy(s->gc, ca->c, sizeof s->gc);
+    const rc_frame *f = x->f;
+    uint32_t epoch = s->coh.epoch;
+    if (epoch < s->gepoch) memset(s->grad, 0, sizeof s->grad); /* the epoch wrapped */
+    s->gepoch = epoch;
+    uint64_t cell = vol_index(f->v, ca->c[0], ca->c[1], ca->c[2]);
+    struct rc_grad *e =
+        &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) & (RC_GRAD_SIZE - 1)];
+    if (e->epoch != epoch || e->cell != cell) {
+        optics_cell_gradients(f->v, ca->c, e->G);
+        if (f->gmap) {
+            double l[3];
+            for (int c = 0; c < 8; c++) rc_shade_space(f, x->dir, e->G[c], l);
+        }
+        e->cell = cell;
+        e->epoch = epoch;
     }
-    return (const double(*)[3])s->G;
+    return (const double(*)[3])e->G;
 }
 
 /* Colour (shaded) and extinction at parameter s of the cell segment. */
-static void piece_node(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double s,
-                       const double (*G)[3], float rgb[3], double *w) {
-    const rc_frame *f = x->f;
-    double v = split_eval(q, s), g[3], l[3], gf = 1;
-    if (G) {
-        const walk_ray *r = x->r;
-        double p[3];
-        for (int a = 0; a < 3; a++) {
-            p[a] = r->p0[a] + (ca->t + s) * r->v[a] - ca->c[a];
-            p[a] = p[a] < 0 ? 0 : p[a] > 1 ? 1 : p[a];
-        }
-        optics_gradient(G, p, g);
-        rc_shade_space(f, x->dir, g, l);
+static void piece_node(const piece_ctx *pc, double s, float rgb[3], double *w) {
+    const rc_frame *f = pc->x->f;
+    double v = split_eval(pc->q, s), g[3], gf = 1;
+    if (pc->G) {
+        for (int a = 0; a < 3; a++) g[a] = split_eval(&pc->g[a], s);
         if (f->mats.ngrad)
             gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
     }
-    optics_at(&f->mats, k, v, gf, rgb, w, NULL, f->wtab);
-    if (f->opt.shading.on) optics_shade(&f->opt.shading, g, l, rgb, rgb);
+    optics_at(&f->mats, pc->k, v, gf, rgb, w, NULL, f->wtab);
+    if (f->opt.shading.on) optics_shade(&f->opt.shading, g, pc->l, rgb, rgb);
 }
 
-/* 3-point Gauss-Legendre on the part [a, a + h]: its optical depth and emitted light. */
+/* A part's optical depth and emitted light. */
 typedef struct part_sum {
     double tau, e[3];
 } part_sum;
 
-static part_sum gl3(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
-                    const double (*G)[3]) {
-    float c[3][3];
-    double w[3];
-    for (int j = 0; j < 3; j++) piece_node(x, ca, k, q, a + GL_U[j] * h, G, c[j], &w[j]);
-    part_sum p = {h * (GL_W[0] * w[0] + GL_W[1] * w[1] + GL_W[2] * w[2]), {0, 0, 0}};
-    for (int j = 0; j < 3; j++) {
-        double tj = h * (GL_M[j][0] * w[0] + GL_M[j][1] * w[1] + GL_M[j][2] * w[2]);
-        double kj = h * GL_W[j] * w[j] * exp(-tj);
-        p.e[0] += kj * c[j][0], p.e[1] += kj * c[j][1], p.e[2] += kj * c[j][2];
+/* The values at a rule's nodes: colour and extinction. */
+typedef struct rule_nodes {
+    float c[7][3];
+    double w[7];
+} rule_nodes;
+
+/* The n-point rule (nodes u, weights W, cumulative weights M, n x n) on [a, a + h] from its
+ * node values: the part's optical depth from the nodes' extinctions, the attenuation up to
+ * each node from the polynomial through them, the emitted light sum_j W_j c_j w_j e^(-tau_j). */
+static inline part_sum rule_sum(int n, const double *W, const double *M, double h,
+                                const rule_nodes *nd) {
+    part_sum p = {0, {0, 0, 0}};
+    for (int j = 0; j < n; j++) p.tau += W[j] * nd->w[j];
+    p.tau *= h;
+    for (int j = 0; j < n; j++) {
+        double tj = 0;
+        for (int i = 0; i < n; i++) tj += M[j * n + i] * nd->w[i];
+        double kj = h * W[j] * nd->w[j] * exp(-h * tj);
+        p.e[0] += kj * nd->c[j][0], p.e[1] += kj * nd->c[j][1], p.e[2] += kj * nd->c[j][2];
     }
     return p;
 }
 
+/* 3-point Gauss-Legendre on the part [a, a + h]; its node values in *nd (nodes 0..2). */
+static part_sum gl3(const piece_ctx *pc, double a, double h, rule_nodes *nd) {
+    for (int j = 0; j < 3; j++) piece_node(pc, a + GL_U[j] * h, nd->c[j], &nd->w[j]);
+    return rule_sum(3, GL_W, &GL_M[0][0], h, nd);
+}
+
+/* 7-point Gauss-Kronrod on [a, a + h], given the part's gl3() nodes: 4 nodes more. */
+static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g) {
+    rule_nodes k;
+    for (int j = 0; j < 7; j++) {
+        if (j & 1) {
+            memcpy(k.c[j], g->c[j / 2], sizeof k.c[j]);
+            k.w[j] = g->w[j / 2];
+        } else {
+            piece_node(pc, a + GK_U[j] * h, k.c[j], &k.w[j]);
+        }
+    }
+    return rule_sum(7, GK_W, &GK_M[0][0], h, &k);
+}
+
 /* Shaded or gradient-weighted parts: the shaded colour and the gradient factor are not smooth
  * everywhere (|n.l| at silhouettes, the clamp at 1, the factor's kinks, the normal where the
- * gradient vanishes), so a part is checked against its two halves and split while they
- * disagree by more than PIECE_ADAPT_TOL (in optical depth and in light; the halves' sum, the
- * more accurate, is what is kept), to PIECE_DEPTH levels. The light's tolerance is divided by
- * the transmittance in front of the part (at least 1/64 of it): what the part adds reaches the
- * pixel times that. */
+ * gradient vanishes), so a part's 3-point rule is checked and the part halved while the check
+ * disagrees by more than PIECE_ADAPT_TOL (in optical depth and in light; the more accurate sum
+ * is what is kept), to PIECE_DEPTH levels. Where shade_smooth() holds, the check is the rule's
+ * 7-point Gauss-Kronrod extension (4 nodes more; the 7-point sum kept); elsewhere it is the
+ * two halves' 3-point rules (6 nodes more; their sum kept): across a kink the Kronrod nodes
+ * can agree with the rule by chance where the halves' do not (the CT bone preset at 80^2:
+ * 3/255 off the reference at one pixel, against 1.2/255 with the halves). The light's
+ * tolerance is divided by the transmittance in front of the part (at least 1/64 of it): what
+ * the part adds reaches the pixel times that. */
 #define PIECE_ADAPT_TOL 2e-4
 #define PIECE_DEPTH     8
 #define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
-#define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule */
+#define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */
 
-static int adapt(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double a, double h,
-                 const double (*G)[3], part_sum whole, int depth) {
-    part_sum l = gl3(x, ca, k, q, a, h / 2, G), r = gl3(x, ca, k, q, a + h / 2, h / 2, G);
-    double tl = exp(-l.tau), de = 0, T = x->I->T > 1.0 / 64 ? x->I->T : 1.0 / 64;
+static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
+                 int smooth, int depth) {
+    integ *I = pc->x->I;
+    part_sum k, l, r;
+    rule_nodes ln, rn;
+    if (smooth) {
+        k = gk7(pc, a, h, gn);
+    } else {
+        l = gl3(pc, a, h / 2, &ln), r = gl3(pc, a + h / 2, h / 2, &rn);
+        double tl = exp(-l.tau);
+        k.tau = l.tau + r.tau;
+        for (int c = 0; c < 3; c++) k.e[c] = l.e[c] + tl * r.e[c];
+    }
+    double de = 0, T = I->T > 1.0 / 64 ? I->T : 1.0 / 64;
     for (int c = 0; c < 3; c++) {
-        double d = fabs(l.e[c] + tl * r.e[c] - whole.e[c]);
+        double d = fabs(k.e[c] - g.e[c]);
         de = d > de ? d : de;
     }
-    int ok = fabs(l.tau + r.tau - whole.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
-    if (depth >= PIECE_DEPTH || ok)
-        return integ_part(x->I, l.tau, l.e) || integ_part(x->I, r.tau, r.e);
-    return adapt(x, ca, k, q, a, h / 2, G, l, depth + 1) ||
-           adapt(x, ca, k, q, a + h / 2, h / 2, G, r, depth + 1);
+    int ok = fabs(k.tau - g.tau) <= PIECE_ADAPT_TOL && de * T <= PIECE_ADAPT_TOL;
+    if (depth >= PIECE_DEPTH || ok) {
+        if (smooth) return integ_part(I, k.tau, k.e);
+        return integ_part(I, l.tau, l.e) || integ_part(I, r.tau, r.e);
+    }
+    if (smooth) l = gl3(pc, a, h / 2, &ln), r = gl3(pc, a + h / 2, h / 2, &rn);
+    return adapt(pc, a, h / 2, l, &ln, smooth, depth + 1) ||
+           adapt(pc, a + h / 2, h / 2, r, &rn, smooth, depth + 1);
 }
 
 /* 1 when n.l keeps one sign, clear of zero, on [a, a + h] of the cell segment: gl is the cubic
@@ -145,48 +230,77 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const rc_frame *f = x->f;
     double L = sb - sa;
     if (!(L > 0)) return 0;
-    const double(*G)[3] = f->opt.shading.on || f->mats.ngrad ? cell_gradients(x, ca) : NULL;
+    const walk_ray *r = x->r;
+    piece_ctx pc = {x, q, k, NULL, {{0, 0, 0, 0}}, {-x->dir[0], -x->dir[1], -x->dir[2]}};
+    double p0[3]; /* the cell-local entry point */
+    for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
+    if (f->opt.shading.on || f->mats.ngrad) {
+        pc.G = cell_gradients(x, ca);
+        if (f->gmap) {
+            double g[3] = {0, 0, 0};
+            rc_shade_space(f, x->dir, g, pc.l);
+        }
+        /* The trilinear gradient along the ray is a cubic per component, like the value: built
+         * once per piece, each node then takes 3 Horner steps instead of 21 lerps. */
+        for (int a = 0; a < 3; a++) {
+            double gc[8];
+            for (int c = 0; c < 8; c++) gc[c] = pc.G[c][a];
+            split_cubic_from_cell_d(gc, p0, r->v, &pc.g[a]);
+        }
+    }
+    const double(*G)[3] = pc.G;
     /* Shading alone (no gradient opacity, whose factor has kinks of its own): where n.l keeps
-     * its sign the parts need no checking. */
+     * its sign the parts need no checking. g.l along the ray is the same combination of the
+     * components' cubics. */
     split_cubic gl = {0, 0, 0, 0};
     double margin = 0;
     int smooth_test = G && f->opt.shading.on && !f->mats.ngrad;
     if (smooth_test) {
-        const walk_ray *r = x->r;
-        float dq[8];
-        double gmax = 0, p[3];
+        double gmax = 0;
         for (int c = 0; c < 8; c++) {
-            dq[c] = (float)-(G[c][0] * x->dir[0] + G[c][1] * x->dir[1] + G[c][2] * x->dir[2]);
             double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
             gmax = g2 > gmax ? g2 : gmax;
         }
-        for (int a = 0; a < 3; a++) p[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
-        split_cubic_from_cell(dq, p, r->v, &gl);
+        const split_cubic *g = pc.g;
+        const double *l = pc.l;
+        gl.c0 = g[0].c0 * l[0] + g[1].c0 * l[1] + g[2].c0 * l[2];
+        gl.c1 = g[0].c1 * l[0] + g[1].c1 * l[1] + g[2].c1 * l[2];
+        gl.c2 = g[0].c2 * l[0] + g[1].c2 * l[1] + g[2].c2 * l[2];
+        gl.c3 = g[0].c3 * l[0] + g[1].c3 * l[1] + g[2].c3 * l[2];
         margin = SHADE_MARGIN * sqrt(gmax);
     }
-    part_sum p = gl3(x, ca, k, q, sa, L, G);
-    int n = 1;
-    /* Adaptive parts (G) start larger: adapt() splits them where the halves disagree. */
-    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
-    if (p.tau > tau_max) n = (int)ceil(p.tau / tau_max);
-    if (G && L > PIECE_LEN * n) n = (int)ceil(L / PIECE_LEN);
-    if (n > 4096) n = 4096; /* a bound on the work; tau per part is then tau / 4096 */
     x->st->pieces++;
+    /* Parts: with G at most PIECE_LEN long (known before any node), then each of optical depth
+     * at most tau_max by its own rule's estimate (adaptive parts, G, start larger: adapt()
+     * splits them where the check fails). A part cut again loses its 3 nodes; a piece longer
+     * than PIECE_LEN does not first pay for a rule over its whole length. */
+    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
+    int n = G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
     double h = L / n;
     for (int part = 0; part < n; part++) {
-        double a = sa + part * h;
-        if (n > 1) p = gl3(x, ca, k, q, a, h, G);
-        if (!G) {
-            if (integ_part(x->I, p.tau, p.e)) return 1;
-        } else if (smooth_test && shade_smooth(&gl, a, h, margin)) {
-            /* Smooth, but the highlight's power varies fast: sub-parts of SMOOTH_LEN. */
-            int m = h > SMOOTH_LEN ? (int)ceil(h / SMOOTH_LEN) : 1;
-            for (int j = 0; j < m; j++) {
-                part_sum sp = m == 1 ? p : gl3(x, ca, k, q, a + j * h / m, h / m, G);
-                if (integ_part(x->I, sp.tau, sp.e)) return 1;
+        rule_nodes nd;
+        double a0 = sa + part * h;
+        part_sum p = gl3(&pc, a0, h, &nd);
+        int m = p.tau > tau_max ? (int)ceil(p.tau / tau_max) : 1;
+        if (m > 4096) m = 4096; /* a bound on the work; tau per part is then tau / 4096 */
+        double hm = h / m;
+        for (int j = 0; j < m; j++) {
+            double a = a0 + j * hm;
+            if (m > 1) p = gl3(&pc, a, hm, &nd);
+            if (!G) {
+                if (integ_part(x->I, p.tau, p.e)) return 1;
+                continue;
             }
-        } else if (adapt(x, ca, k, q, a, h, G, p, 0)) {
-            return 1;
+            int smooth = smooth_test && shade_smooth(&gl, a, hm, margin);
+            if (smooth && hm <= SMOOTH_LEN) {
+                /* Smooth and short: one rule, unchecked. */
+                if (integ_part(x->I, p.tau, p.e)) return 1;
+            } else if (adapt(&pc, a, hm, p, &nd, smooth, 0)) {
+                /* A longer part is checked even where smooth (the highlight's power can vary
+                 * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
+                 * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
+                return 1;
+            }
         }
     }
     return 0;
