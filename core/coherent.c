@@ -179,8 +179,11 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
  * can agree with the rule by chance where the halves' do not (the CT bone preset at 80^2:
  * 3/255 off the reference at one pixel, against 1.2/255 with the halves). The light's
  * tolerance is divided by the transmittance in front of the part (at least 1/64 of it): what
- * the part adds reaches the pixel times that. */
-#define PIECE_ADAPT_TOL 2e-4
+ * the part adds reaches the pixel times that. 1e-5: at 2e-4 the estimates let one pixel of the
+ * shaded CT bone preset at 80^2 through 1.2/255 off the reference (without early termination),
+ * at 5e-5 one at 112^2 0.99/255; at 1e-5 the worst seen on the three shaded presets is 0.7/255,
+ * for 10-20 % more time on them. */
+#define PIECE_ADAPT_TOL 1e-5
 #define PIECE_DEPTH     8
 #define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
 #define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */

@@ -8,7 +8,7 @@
  * - Composite with ramps, shading or gradient opacity: max error <= 0.25/255. The coherent path
  *   integrates such pieces by 3-point Gauss-Legendre on parts of optical depth <= 0.25 (ramps)
  *   or adaptively (shading, gradient opacity: a part's rule against its halves', or where the
- *   shading is smooth against its 7-point Gauss-Kronrod extension, to 2e-4 over the
+ *   shading is smooth against its 7-point Gauss-Kronrod extension, to 1e-5 over the
  *   transmittance in front); the reference by Richardson-extrapolated midpoint steps (96 per
  *   unit length), error ~1e-6. Over 60 random scenes per kind the worst seen was 0.03/255
  *   (ramps), 0.17/255 (shaded), 0.06/255 (gradient opacity).
