@@ -19,6 +19,7 @@
 #include "../core/image.h"
 #include "../core/load.h"
 #include "../core/render.h"
+#include "../core/tf.h"
 #include "check.h"
 
 #include <stdlib.h>
@@ -207,6 +208,62 @@ static void check_same_render(const char *what, const float *want, const vol *v,
     free(img);
 }
 
+/* The shaded bone preset (config/presets/ct-head-shaded-bone.json: its camera, transfer
+ * function and shading) on the real CT at 80x80, coherent without early termination against
+ * the reference: max 1/255 over every channel, unclamped. Real data holds what random volumes
+ * did not show: with the shaded parts checked to 2e-4 one pixel here was 1.22/255 off (the
+ * reference itself converged: 8x its steps changed it by 2e-6); checked to 1e-5 it is 0.43. */
+static void check_shaded_ct(const vol *ct) {
+    enum { S = 80 };
+    char err[256];
+    tf_desc t;
+    memset(&t, 0, sizeof t);
+    static const double cv[4] = {-1000, -16, 641, 3071};
+    static const float cc[4][3] = {
+        {0, 0, 0}, {0.73f, 0.25f, 0.3f}, {0.91f, 0.82f, 0.55f}, {1, 1, 1}};
+    static const double ov[4] = {-1000, -16, 641, 3071}, oa[4] = {0, 0, 0.72, 0.71};
+    t.ncolor = t.nopacity = 4, t.unit_distance = 1;
+    memcpy(t.color_v, cv, sizeof cv), memcpy(t.color, cc, sizeof cc);
+    memcpy(t.opacity_v, ov, sizeof ov), memcpy(t.opacity, oa, sizeof oa);
+    mat_set ms;
+    CHECK(tf_build(&ms, &t, err) == 0, "tf_build: %s", err);
+    cam_params cp;
+    cam_params_default(&cp);
+    cp.projection = CAM_PERSPECTIVE, cp.fov = 30, cp.explicit_eye = 1;
+    memcpy(cp.eye, (double[3]){122, 650, 80}, sizeof cp.eye);
+    memcpy(cp.center, (double[3]){122, 122, 80}, sizeof cp.center);
+    memcpy(cp.up, (double[3]){0, 0, 1}, sizeof cp.up);
+    float *img[2] = {calloc((size_t)S * S * 4, sizeof(float)),
+                     calloc((size_t)S * S * 4, sizeof(float))};
+    rc_scratch *s = rc_scratch_new();
+    for (int a = 0; a < 2 && img[0] && img[1] && s; a++) {
+        rc_options o;
+        rc_options_default(&o);
+        o.algorithm = a == 0 ? RC_COHERENT : RC_REFERENCE;
+        o.min_transmittance = 0;
+        o.shading = (rc_shading){1, 0.1, 0.9, 0.2, 10};
+        rc_frame f;
+        if (rc_frame_init(&f, ct, &cp, &ms, &o, S, S, err) != 0) {
+            CHECK(0, "shaded CT: %s", err);
+            break;
+        }
+        rc_stats st = {0};
+        rc_render_tile(&f, 0, S, img[a], &st, s);
+        rc_frame_destroy(&f);
+    }
+    img_diff d;
+    if (img[0] && img[1]) {
+        img_compare(img[0], img[1], (size_t)S * S, &d);
+        CHECK(d.max_abs <= 1.0 / 255, "shaded CT bone preset: coherent %.3f/255 off the reference",
+              d.max_abs * 255);
+        printf("shaded CT bone preset %dx%d: coherent vs reference max %.3f/255, PSNR %.1f dB\n", S,
+               S, d.max_abs * 255, d.psnr);
+    }
+    rc_scratch_free(s);
+    free(img[0]);
+    free(img[1]);
+}
+
 /* ---- a copy in another format ---- */
 
 /* Loads tmpdir/name with the spacing given (NULL: the file's own). */
@@ -321,6 +378,7 @@ static void test_ct(void) {
     }
     vol_free(m);
     free(want);
+    check_shaded_ct(ct);
     vol_free(ct);
 }
 
