@@ -35,7 +35,7 @@ typedef struct scene {
     char name[96];
     vol *v;
     mat_set ms;
-    int has_cam; /* a preset's camera, rendered instead of the two standard views */
+    int has_cam;    /* a preset's camera, rendered instead of the two standard views */
     rc_options opt; /* the preset's options (mode, shading, clipping...); defaults otherwise */
     cam_params cam;
 } scene;

@@ -236,8 +236,8 @@ typedef struct result {
 } result;
 
 /* Renders scene s runs times on one thread and on two, alternately; its tiles join S. */
-static int measure(const scene *s, pool *p1, pool *p2, rc_scratch **scratch, int runs,
-                   int do_fixed, samples *S, result *res) {
+static int measure(const scene *s, pool *p1, pool *p2, rc_scratch **scratch, int runs, int do_fixed,
+                   samples *S, result *res) {
     char err[256];
     const proto_request *r = s->req;
     int ntiles = (r->height + ROWS - 1) / ROWS;
@@ -306,8 +306,8 @@ out:
 static void print_scene(const scene *s, const result *r, int do_fixed) {
     const rc_stats *st = &r->st;
     printf("\n%s (%s %dx%d)\n", s->name,
-           s->req->camera.projection == CAM_ORTHO ? "orthographic" : "perspective",
-           s->req->width, s->req->height);
+           s->req->camera.projection == CAM_ORTHO ? "orthographic" : "perspective", s->req->width,
+           s->req->height);
     printf("  time: 1 thread %.1f ms (CPU %.1f ms), 2 threads %.1f ms, scaling %.2f", r->ms1,
            r->cpu1, r->ms2, r->scaling);
     if (do_fixed)
@@ -444,8 +444,8 @@ int main(int argc, char **argv) {
                 (unsigned long long)st->splits_reused, (unsigned long long)st->segments,
                 s == ns - 1 ? "" : ",");
     }
-    fprintf(j, "], \"min_scaling\": %.3f, \"min_fixed_half_over_coherent\": %.3f}\n",
-            worst_scaling, do_fixed ? worst_fixed : 0);
+    fprintf(j, "], \"min_scaling\": %.3f, \"min_fixed_half_over_coherent\": %.3f}\n", worst_scaling,
+            do_fixed ? worst_fixed : 0);
     fclose(j);
     if (base_path) {
         printf("\nagainst the baseline %s (its one-thread CPU ms / this run's):\n", base_path);

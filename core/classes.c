@@ -225,8 +225,6 @@ const unsigned char *cls_fill_brick(cls_table *c, size_t bi, unsigned char tmp[C
 
 /* ---- cls_set ---- */
 
-
-
 typedef struct set_item {
     cls_table *t;
     int refs;

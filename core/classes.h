@@ -38,7 +38,7 @@ typedef struct cls_table {
     /* The key: the boundaries and which slots hold a material. */
     int nb;
     double bd[2 * MAT_MAX];
-    float b[2 * MAT_MAX]; /* bd rounded down to float, as mat_set keeps them */
+    float b[2 * MAT_MAX];              /* bd rounded down to float, as mat_set keeps them */
     unsigned long long material_slots; /* bit k: slot k holds a material */
     int bx, by, bz;                    /* the volume's brick grid */
     unsigned char *brick;              /* per brick: its slot, or CLS_MIXED */

@@ -429,15 +429,15 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const sp
  * A complex cell's cubic and Bernstein hull are pure arithmetic on its corners and entry point:
  * the walk collects up to BATCH of them (with the segments between them, in ray order) and the
  * cubics are computed together, a vector loop that runs on the CPU's widest double lanes
- * (chosen at run time, rc_frame.simd); then the segments are integrated in order. The arithmetic is the
- * scalar path's, operation for operation (no fused multiply-add), so the images do not depend
+ * (chosen at run time, rc_frame.simd); then the segments are integrated in order. The arithmetic is
+ * the scalar path's, operation for operation (no fused multiply-add), so the images do not depend
  * on the CPU. A ray that terminates inside a batch has computed a few cubics for nothing. */
 #define BATCH   16 /* complex cells whose cubics are computed together */
 #define PENDING 64 /* segments held back behind them */
 
 typedef struct batch {
     int nv, nc;
-    double depth; /* optical depth of the queued material segments (complex cells add >= 0) */
+    double depth;      /* optical depth of the queued material segments (complex cells add >= 0) */
     int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
     double len[PENDING];
     /* Complex cells, by lane: */
@@ -448,17 +448,16 @@ typedef struct batch {
      * converted in the vector loop (a scalar int-to-double conversion per corner costs three
      * instructions, one of them only there to break a false dependency). */
     int32_t c[8][BATCH];
-    double q[4][BATCH];          /* the cubic's coefficients */
-    double lo[BATCH], hi[BATCH]; /* its Bernstein hull, widened by the rounding margin */
+    double q[4][BATCH];             /* the cubic's coefficients */
+    double lo[BATCH], hi[BATCH];    /* its Bernstein hull, widened by the rounding margin */
     int32_t klo[BATCH], khi[BATCH]; /* boundaries below lo and below hi: one slot if equal */
 } batch;
 
 /* The cubics (split_cubic_from_cell), hulls and slots (split_one_slot) of lanes [0, BATCH) for
  * the ray P(t) = p0 + t u (grid units); lanes past b->nc hold stale numbers, computed and
  * ignored. */
-__attribute__((always_inline)) static inline void batch_lanes(batch *b, const walk_ray *r,
-                                                              const double *bd, int nb,
-                                                              int corners_are_float) {
+__attribute__((always_inline)) static inline void
+batch_lanes(batch *b, const walk_ray *r, const double *bd, int nb, int corners_are_float) {
     double X1 = r->v[0], Y1 = r->v[1], Z1 = r->v[2];
     double P0 = r->p0[0], P1 = r->p0[1], P2 = r->p0[2];
     for (int i = 0; i < BATCH; i++) {
@@ -520,8 +519,8 @@ __attribute__((always_inline)) static inline void batch_lanes(batch *b, const wa
 #define KERNEL_ATTRS(...) __attribute__((__VA_ARGS__ optimize("O3"), noinline))
 #endif
 #define BATCH_KERNEL(name, is_float, ...)                                                          \
-    KERNEL_ATTRS(__VA_ARGS__) static void name(batch *b, const walk_ray *r, const double *bd,    \
-                                               int nb) {                                           \
+    KERNEL_ATTRS(__VA_ARGS__)                                                                      \
+    static void name(batch *b, const walk_ray *r, const double *bd, int nb) {                      \
         batch_lanes(b, r, bd, nb, is_float);                                                       \
     }
 BATCH_KERNEL(batch_int_avx512, 0, target("avx512f"), )

@@ -407,7 +407,8 @@ int rc_fixed_ray(ray_ctx *x, double t0, double t1, double *value) {
             float rgb[3];
             double w, gf = 1, l[3];
             if (vary) rc_shade_space(f, x->dir, g, l);
-            if (ms->ngrad) gf = tf_gradient_factor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
+            if (ms->ngrad)
+                gf = tf_gradient_factor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
             optics_at(ms, slot, val, gf, rgb, &w, NULL, f->wtab);
             if (f->opt.shading.on) optics_shade(&f->opt.shading, g, l, rgb, rgb);
             double tau = w * (tb - ta), a = -expm1(-tau);

@@ -38,8 +38,8 @@ static inline double optics_w(const double *tab, double a) {
  * given by the caller who usually knows it), with the gradient-opacity factor gf (1: none).
  * Opacity a (per unit distance; materials: per world unit) in *opacity if not NULL. wtab: the
  * table of optics_wtab() for speed, or NULL for log1p itself. */
-static inline void optics_at(const mat_set *ms, int k, double v, double gf, float rgb[3],
-                             double *w, double *opacity, const double *wtab) {
+static inline void optics_at(const mat_set *ms, int k, double v, double gf, float rgb[3], double *w,
+                             double *opacity, const double *wtab) {
     int m = ms->slot_mat[k];
     double a;
     if (m == MAT_GAP) {

@@ -106,7 +106,8 @@ static void ref_cell_at(const ref_ray *r, double ta, double tb, int c[3], double
         c[k] = p < 0 ? 0 : p > n[k] - 2 ? n[k] - 2 : (int)p;
     }
     for (int i = 0; i < 8; i++)
-        s[i] = vol_at(v, vol_index(v, c[0] + (i & 1), c[1] + ((i >> 1) & 1), c[2] + ((i >> 2) & 1)));
+        s[i] =
+            vol_at(v, vol_index(v, c[0] + (i & 1), c[1] + ((i >> 1) & 1), c[2] + ((i >> 2) & 1)));
 }
 
 /* Nested lerps at local point (x, y, z), not the sum of eight weighted corners: a lerp between
@@ -190,7 +191,8 @@ static void ref_world_gradient(const rc_frame *f, double g[3]) {
     const cam *c = &f->camera;
     if (!c->mapped) return;
     double h[3] = {g[0], g[1], g[2]};
-    for (int k = 0; k < 3; k++) g[k] = c->inv[0][k] * h[0] + c->inv[1][k] * h[1] + c->inv[2][k] * h[2];
+    for (int k = 0; k < 3; k++)
+        g[k] = c->inv[0][k] * h[0] + c->inv[1][k] * h[1] + c->inv[2][k] * h[2];
 }
 
 /* Headlight Blinn-Phong (render.h rc_shading), not clamped; g and d in the world. */
@@ -443,7 +445,8 @@ static void ref_iso_pixel(const ref_ray *r, double t, float *px) {
             memcpy(rgb, c0, sizeof rgb);
         } else if (ms->from_tf) { /* the colour of a clear part of a transfer function */
             const mat_ramp *rp = &ms->ramp[k];
-            double u = rp->v1 > rp->v0 ? fmin(fmax((f->opt.iso - rp->v0) / (rp->v1 - rp->v0), 0), 1) : 0;
+            double u =
+                rp->v1 > rp->v0 ? fmin(fmax((f->opt.iso - rp->v0) / (rp->v1 - rp->v0), 0), 1) : 0;
             for (int q = 0; q < 3; q++) rgb[q] = rp->c0[q] * (1 - u) + rp->c1[q] * u;
         }
     }

@@ -167,7 +167,8 @@ int rc_frame_init_part(rc_frame *f, const vol *v, const rc_part *part, const cam
         return -1;
     }
     for (int k = 0; k < 3; k++)
-        if (!(isfinite(part->whole_ext[k]) && isfinite(part->offset[k]) && part->lo[k] <= part->hi[k])) {
+        if (!(isfinite(part->whole_ext[k]) && isfinite(part->offset[k]) &&
+              part->lo[k] <= part->hi[k])) {
             snprintf(err, 256, "internal: a part's box must be finite, lo <= hi");
             return -1;
         }
@@ -222,8 +223,9 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
     if (sh->on && !(sh->ambient >= 0 && sh->diffuse >= 0 && sh->specular >= 0 &&
                     isfinite(sh->ambient + sh->diffuse + sh->specular) && sh->power > 0 &&
                     isfinite(sh->power))) {
-        snprintf(err, 256, "shading: ambient, diffuse and specular must be >= 0, "
-                           "specular_power > 0, all finite");
+        snprintf(err, 256,
+                 "shading: ambient, diffuse and specular must be >= 0, "
+                 "specular_power > 0, all finite");
         return -1;
     }
     const rc_clip *cl = &opt->clip;
@@ -238,8 +240,10 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
             n2 += cl->normal[i][k] * cl->normal[i][k];
         }
         if (!(n2 > 0)) {
-            snprintf(err, 256, "clip_planes[%d]: point and normal must be finite, the normal "
-                               "nonzero", i);
+            snprintf(err, 256,
+                     "clip_planes[%d]: point and normal must be finite, the normal "
+                     "nonzero",
+                     i);
             return -1;
         }
     }

@@ -15,8 +15,9 @@
  *   RC_REFERENCE the exact answer the slow safe way: double precision, every cell, no coherence,
  *                no skipping, no early termination.
  *
- * Memory: rc_frame_init() allocates (the cell classes, coherent only); rc_frame_destroy() frees. rc_scratch_new()
- * returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one per thread. */
+ * Memory: rc_frame_init() allocates (the cell classes, coherent only); rc_frame_destroy() frees.
+ * rc_scratch_new() returns memory the caller frees with rc_scratch_free() (NULL safe); reuse one
+ * per thread. */
 #ifndef COHRAY_RENDER_H
 #define COHRAY_RENDER_H
 
@@ -47,8 +48,13 @@ typedef enum { RC_SPLIT_EXACT = 0, RC_SPLIT_BISECT } rc_split;
  * that value (colour c, alpha its opacity a: the pixel is c a + (1 - a) background). Average:
  * the mean value over the ray's path in the volume (clipped), coloured the same way.
  * Isosurface: the first point where the value crosses `iso`, shaded, opaque. */
-typedef enum { RC_MODE_COMPOSITE = 0, RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE, RC_MODE_ISO }
-rc_mode;
+typedef enum {
+    RC_MODE_COMPOSITE = 0,
+    RC_MODE_MIP,
+    RC_MODE_MINIP,
+    RC_MODE_AVERAGE,
+    RC_MODE_ISO
+} rc_mode;
 
 /* Blinn-Phong with a headlight (a directional light from the eye, both sides of a surface lit),
  * VTK's meaning: colour c becomes c (ambient + diffuse |n.l|) + specular |n.h|^power, n the
@@ -100,8 +106,8 @@ typedef struct rc_frame {
      * ray (world units from the ray's origin: the eye, or the orthographic image plane), NaN
      * where the ray meets no surface; width*height floats, rows as rgba's. */
     float *depth;
-    double stop_depth; /* optical depth of early termination (integ_stop_depth) */
-    rc_simd simd;      /* the widest this CPU runs (rc_simd_detect); a test may lower it */
+    double stop_depth;  /* optical depth of early termination (integ_stop_depth) */
+    rc_simd simd;       /* the widest this CPU runs (rc_simd_detect); a test may lower it */
     const double *wtab; /* optics_wtab(): -ln(1 - a) by table */
     /* opt.clip is given in the world (the camera's space); rc_frame_init maps it into the
      * renderer's: the planes, and the crop box as a box when the world is the renderer's space,

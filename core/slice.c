@@ -72,8 +72,8 @@ int slice_resample(const vol *v, int axis, double index, int width, int height, 
         return SLICE_EINDEX;
     }
     if (width < 1 || width > SLICE_MAX_DIM || height < 1 || height > SLICE_MAX_DIM) {
-        snprintf(err, 256, "width and height must be in 1..%d (got %d x %d)", SLICE_MAX_DIM,
-                 width, height);
+        snprintf(err, 256, "width and height must be in 1..%d (got %d x %d)", SLICE_MAX_DIM, width,
+                 height);
         return SLICE_ESIZE;
     }
     int ua, va;

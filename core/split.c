@@ -91,8 +91,8 @@ static double solve_one(const split_cubic *q, double v, const split_crossing *c,
         double da = split_deriv(q, a), db = split_deriv(q, b);
         if (da * h > 0 && db * h > 0) {
             double t2 = t * t, t3 = t2 * t;
-            x = (2 * t3 - 3 * t2 + 1) * a + (t3 - 2 * t2 + t) * (h / da) +
-                (3 * t2 - 2 * t3) * b + (t3 - t2) * (h / db);
+            x = (2 * t3 - 3 * t2 + 1) * a + (t3 - 2 * t2 + t) * (h / da) + (3 * t2 - 2 * t3) * b +
+                (t3 - t2) * (h / db);
         } else {
             x = a + t * (b - a);
         }

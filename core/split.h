@@ -35,11 +35,11 @@ static inline double split_deriv(const split_cubic *q, double s) {
 
 /* The cubic along x(s) = p[0] + u[0] s (likewise y, z) through the cell with corners
  * c[x + 2y + 4z] (any trilinear field: samples, a gradient component); p in cell-local
- * coordinates, u per unit s. It is built the way the trilinear value is evaluated, by lerps - along x, then y, then
- * z - with polynomials in s in place of numbers, not by expanding A + Bx + ... + Hxyz. Its
- * constant term is then exactly the nested-lerp value at the entry point, and a lerp between
- * equal samples stays exactly constant: a ray in a face or along an edge whose samples sit on a
- * material boundary sees exactly the boundary value, not a rounding hair above or below it
+ * coordinates, u per unit s. It is built the way the trilinear value is evaluated, by lerps - along
+ * x, then y, then z - with polynomials in s in place of numbers, not by expanding A + Bx + ... +
+ * Hxyz. Its constant term is then exactly the nested-lerp value at the entry point, and a lerp
+ * between equal samples stays exactly constant: a ray in a face or along an edge whose samples sit
+ * on a material boundary sees exactly the boundary value, not a rounding hair above or below it
  * (which would flip the material of the whole segment). */
 __attribute__((always_inline)) static inline void
 split_cubic_from_cell_d(const double c[8], const double p[3], const double u[3], split_cubic *q) {

@@ -19,9 +19,8 @@ static int check_points(const double *v, int n, const char *what, char err[256])
             return -1;
         }
         if (i > 0 && v[i] < v[i - 1]) {
-            snprintf(err, 256,
-                     "transfer_function.%s[%d]: values must not decrease (%g after %g)", what, i,
-                     v[i], v[i - 1]);
+            snprintf(err, 256, "transfer_function.%s[%d]: values must not decrease (%g after %g)",
+                     what, i, v[i], v[i - 1]);
             return -1;
         }
         /* Three points at one value would make a step with no meaning for the middle one. */
@@ -150,8 +149,7 @@ int tf_build(mat_set *ms, const tf_desc *t, char err[256]) {
             r.c0[c] = outer ? color_at(t, c, lo, k == 0 ? -1 : 1) : color_at(t, c, lo, 1);
             r.c1[c] = outer ? r.c0[c] : color_at(t, c, hi, -1);
         }
-        int flat = r.a0 == r.a1 && r.c0[0] == r.c1[0] && r.c0[1] == r.c1[1] &&
-                   r.c0[2] == r.c1[2];
+        int flat = r.a0 == r.a1 && r.c0[0] == r.c1[0] && r.c0[1] == r.c1[1] && r.c0[2] == r.c1[2];
         /* Opacity 0 throughout is a gap whatever the colour does there (materials.h): nothing
          * is emitted or absorbed, and empty-space skipping must see it as blank. */
         if (r.a0 == 0 && r.a1 == 0) {
@@ -163,8 +161,9 @@ int tf_build(mat_set *ms, const tf_desc *t, char err[256]) {
             m->lo = k == 0 ? -DBL_MAX : lo;
             m->hi = k == ms->nb ? DBL_MAX : hi;
             memcpy(m->color, r.c0, sizeof m->color);
-            m->extinction = mat_extinction_from_opacity(r.a0 < MAT_OPACITY_MAX ? r.a0 : MAT_OPACITY_MAX) /
-                            t->unit_distance;
+            m->extinction =
+                mat_extinction_from_opacity(r.a0 < MAT_OPACITY_MAX ? r.a0 : MAT_OPACITY_MAX) /
+                t->unit_distance;
             ms->slot_mat[k] = (signed char)ms->n++;
         } else {
             ms->slot_mat[k] = MAT_RAMP;

@@ -1156,9 +1156,9 @@ static int q_material(pctx *c, char *s, int idx, cJSON *arr) {
     /* The 'w' prefix: the paper's extinction w, not an opacity. A bad value is shown whole. */
     int ext = piece[5][0] == 'w';
     double d = 0;
-    cJSON *x = !ext                              ? q_number(piece[5])
+    cJSON *x = !ext                                  ? q_number(piece[5])
                : proto_number_text(piece[5] + 1, &d) ? cJSON_CreateString(piece[5])
-                                                 : cJSON_CreateNumber(d);
+                                                     : cJSON_CreateNumber(d);
     cJSON *m = cJSON_CreateObject();
     if (!m) {
         cJSON_Delete(x);

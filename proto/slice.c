@@ -7,12 +7,11 @@
 
 #include "text.h"
 
-static const char *const names[] = {"axis", "index", "width", "height", "window", "level",
-                                    "format"};
+static const char *const names[] = {"axis",   "index", "width", "height",
+                                    "window", "level", "format"};
 #define NPARAM ((int)(sizeof names / sizeof names[0]))
 
-static int fail(char err[256], char field[64], const char *name, const char *why,
-                const char *got) {
+static int fail(char err[256], char field[64], const char *name, const char *why, const char *got) {
     char g[48];
     proto_sanitize(g, got);
     snprintf(err, 256, "%s %s (got \"%s\")", name, why, g);
@@ -20,8 +19,8 @@ static int fail(char err[256], char field[64], const char *name, const char *why
     return -1;
 }
 
-int proto_slice_parse_query(const char *const *keys, const char *const *values, int n,
-                            int max_dim, proto_slice_query *q, char err[256], char field[64]) {
+int proto_slice_parse_query(const char *const *keys, const char *const *values, int n, int max_dim,
+                            proto_slice_query *q, char err[256], char field[64]) {
     memset(q, 0, sizeof *q);
     q->axis = -1;
     int seen[NPARAM] = {0};
@@ -93,8 +92,8 @@ int proto_slice_parse_query(const char *const *keys, const char *const *values, 
     return 0;
 }
 
-void proto_slice_header(char out[256], int axis, double index, int width, int height,
-                        double window, double level) {
+void proto_slice_header(char out[256], int axis, double index, int width, int height, double window,
+                        double level) {
     static const char *const uv[3] = {"yz", "xz", "xy"};
     int a = axis < 0 || axis > 2 ? 2 : axis;
     snprintf(out, 256,

@@ -149,14 +149,14 @@ struct req_ctx {
     conn_track *ct; /* its connection's track (NULL if none) */
     route rt;
     int method;
-    int http10;            /* an HTTP/1.0 request (no interim responses) */
-    char *url;             /* the decoded path */
-    char id[CACHE_ID_MAX]; /* R_VOLUME*: the id from the path ("" if too long) */
-    int bins;              /* R_VOLUME_HIST: histogram bins asked for */
+    int http10;              /* an HTTP/1.0 request (no interim responses) */
+    char *url;               /* the decoded path */
+    char id[CACHE_ID_MAX];   /* R_VOLUME*: the id from the path ("" if too long) */
+    int bins;                /* R_VOLUME_HIST: histogram bins asked for */
     proto_slice_query slice; /* R_VOLUME_SLICE: the parameters */
-    double t_accept;       /* monotonic seconds when the headers were in */
-    double deadline;       /* A_RENDER: monotonic seconds after which it answers 504 */
-    size_t reserved;       /* A_RENDER: bytes of s->frames this request holds */
+    double t_accept;         /* monotonic seconds when the headers were in */
+    double deadline;         /* A_RENDER: monotonic seconds after which it answers 504 */
+    size_t reserved;         /* A_RENDER: bytes of s->frames this request holds */
 
     /* Body (HTTP thread only). */
     char *body;

@@ -96,8 +96,7 @@ cr_code job_init(job *j, const vol *v, const proto_request *r, int default_tile_
     cam_params cp = r->camera;
     cam_params_set_volume(&cp, v);
     fault_begin(FAULT_JOB);
-    if (rc_frame_init_shared(&j->frame, v, &cp, &r->mats, &r->opt, r->width, r->height, cls,
-                             err)) {
+    if (rc_frame_init_shared(&j->frame, v, &cp, &r->mats, &r->opt, r->width, r->height, cls, err)) {
         fault_end();
         /* The options and camera are checked before the coherent frame builds its cell
          * classes, and building those fails only for memory: the same frame as reference (no

@@ -66,11 +66,11 @@ typedef struct dw_slice {
     int has_rescale;
     double thickness, between; /* SliceThickness, SpacingBetweenSlices; 0: none */
     int no_pixel_data;
-    size_t pixel_bytes_cut; /* PixelData value this many bytes shorter than it should be
-                               (uncompressed syntaxes; length field matches) */
-    const char *xfer_uid;   /* NULL: the syntax's; else this TransferSyntaxUID is
-                               written over data encoded as `syntax` (error cases) */
-    const char *photometric;              /* NULL: MONOCHROME2 */
+    size_t pixel_bytes_cut;  /* PixelData value this many bytes shorter than it should be
+                                (uncompressed syntaxes; length field matches) */
+    const char *xfer_uid;    /* NULL: the syntax's; else this TransferSyntaxUID is
+                                written over data encoded as `syntax` (error cases) */
+    const char *photometric; /* NULL: MONOCHROME2 */
     int series_number, has_series_number; /* SeriesNumber */
     const char *series_description;       /* NULL: none */
 } dw_slice;

@@ -228,7 +228,8 @@ static void test_shared_frames(void) {
         /* Boundaries 20, 60, 90.5, 250 both times; (60, 90.5] a gap in one, a material in the
          * other: blank bricks differ, so the tables must too. */
         mat a[2] = {{20, 60, {1, 0, 0}, 0.1}, {90.5, 250, {1, 1, 1}, 0.2}};
-        mat b[3] = {{20, 60, {1, 0, 0}, 0.1}, {60, 90.5, {0, 1, 0}, 0.1}, {90.5, 250, {1, 1, 1}, 0.2}};
+        mat b[3] = {
+            {20, 60, {1, 0, 0}, 0.1}, {60, 90.5, {0, 1, 0}, 0.1}, {90.5, 250, {1, 1, 1}, 0.2}};
         mat_set ga, gb;
         mat_set_init(&ga, a, 2, err);
         mat_set_init(&gb, b, 3, err);
@@ -306,8 +307,7 @@ static void test_concurrent_sets(void) {
     for (int i = 0; i < 2; i++) pthread_create(&th[i], NULL, race_thread, &a[i]);
     for (int i = 0; i < 2; i++) pthread_join(th[i], NULL);
     CHECK(a[0].bad == 0 && a[1].bad == 0,
-          "concurrent frames with two material sets: %d and %d images differ", a[0].bad,
-          a[1].bad);
+          "concurrent frames with two material sets: %d and %d images differ", a[0].bad, a[1].bad);
     for (int i = 0; i < 2; i++)
         for (int view = 0; view < 4; view++) free((void *)a[i].want[view]);
     cls_set_free(set);

@@ -55,8 +55,7 @@ static float *render(const vol *v, const cam_params *cp, const mat_set *ms, cons
 
 static vol *random_vol(vol_type t, int n) {
     char err[256];
-    vol *v = vol_new(n, n - 2, n + 1, t, urange(0.7, 1.3), urange(0.7, 1.3), urange(0.7, 1.3),
-                     err);
+    vol *v = vol_new(n, n - 2, n + 1, t, urange(0.7, 1.3), urange(0.7, 1.3), urange(0.7, 1.3), err);
     size_t idx = 0;
     double cx = urange(0.3, 0.7), cy = urange(0.3, 0.7), cz = urange(0.3, 0.7);
     for (int k = 0; k < v->nz; k++)
@@ -160,8 +159,9 @@ static void test_tf_composite(void) {
           shaded.worst, shaded.worst * 255);
     CHECK(grad.worst <= 0.25 / 255, "gradient opacity: worst error %g (%.2f/255)", grad.worst,
           grad.worst * 255);
-    fprintf(stderr, "  composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
-                    "opacity %.3f/255 (%d cases each)\n",
+    fprintf(stderr,
+            "  composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
+            "opacity %.3f/255 (%d cases each)\n",
             plain.worst * 255, shaded.worst * 255, grad.worst * 255, plain.cases);
 }
 
@@ -169,7 +169,8 @@ static void test_tf_composite(void) {
 static void test_shaded_materials(void) {
     char err[256];
     vol *v = ph_new(PH_NESTED, 20, err);
-    mat m[3] = {{30, 100, {0.2f, 0.4f, 1.0f}, 0.05}, {100, 180, {1.0f, 0.85f, 0.5f}, 0.2},
+    mat m[3] = {{30, 100, {0.2f, 0.4f, 1.0f}, 0.05},
+                {100, 180, {1.0f, 0.85f, 0.5f}, 0.2},
                 {180, 255, {1.0f, 0.3f, 0.25f}, 0.6}};
     mat_set ms;
     mat_set_init(&ms, m, 3, err);
@@ -192,7 +193,8 @@ static void test_shaded_materials(void) {
 static void test_tf_steps_equal_materials(void) {
     char err[256];
     vol *v = ph_new(PH_TANGENT, 24, err);
-    mat m[2] = {{30, 100, {0.2f, 0.4f, 1.0f}, -log1p(-0.2)}, {100, 255, {1, 0.9f, 0.6f}, -log1p(-0.5)}};
+    mat m[2] = {{30, 100, {0.2f, 0.4f, 1.0f}, -log1p(-0.2)},
+                {100, 255, {1, 0.9f, 0.6f}, -log1p(-0.5)}};
     mat_set mm, mt;
     mat_set_init(&mm, m, 2, err);
     tf_desc t;
@@ -275,7 +277,8 @@ static void test_isosurface(void) {
                 continue;
             }
             if (!isnan(da[p])) worst_depth = fmax(worst_depth, fabs(da[p] - db[p]) / size);
-            for (int c = 0; c < 4; c++) worst_col = fmax(worst_col, fabs(a[p * 4 + c] - b[p * 4 + c]));
+            for (int c = 0; c < 4; c++)
+                worst_col = fmax(worst_col, fabs(a[p * 4 + c] - b[p * 4 + c]));
         }
         free(a), free(b);
         vol_free(v);
@@ -309,7 +312,8 @@ static void test_clipping(void) {
             }
         o.clip.crop = 1;
         for (int k = 0; k < 3; k++)
-            o.clip.crop_lo[k] = urange(0, 0.2) * ext[k], o.clip.crop_hi[k] = urange(0.7, 1) * ext[k];
+            o.clip.crop_lo[k] = urange(0, 0.2) * ext[k],
+            o.clip.crop_hi[k] = urange(0.7, 1) * ext[k];
         for (int m = 0; m < 5; m++) {
             o.mode = modes[m];
             o.iso = 120;

@@ -602,8 +602,8 @@ static void test_world_cuts_and_shading(void) {
             worst_co = fmax(worst_co, d.max);
             int n_cut = showing(want, ro.background), n_all = showing(uncut, ro.background);
             CHECK(n_cut > n_all / 5 && n_cut < n_all,
-                  "%s, %s: the cuts keep %d of %d pixels showing: a cut that keeps part",
-                  p->name, CAMS[c].name, n_cut, n_all);
+                  "%s, %s: the cuts keep %d of %d pixels showing: a cut that keeps part", p->name,
+                  CAMS[c].name, n_cut, n_all);
             diff u = compare(uncut, want);
             CHECK(u.max > 0.1, "%s, %s: the world plane and crop cut nothing (max %.3g)", p->name,
                   CAMS[c].name, u.max);
@@ -648,7 +648,8 @@ static void test_world_cuts_and_shading(void) {
             rc_scratch_free(sc);
             rc_frame_destroy(&f);
             diff d = compare(img, want);
-            CHECK(d.max > 4.0 / 255, "sheared: the renderer-space gradient is only %.3g off", d.max);
+            CHECK(d.max > 4.0 / 255, "sheared: the renderer-space gradient is only %.3g off",
+                  d.max);
             printf("sheared   shading without the world gradient: max %.2g (the check's teeth)\n",
                    d.max);
             free(img);

@@ -344,7 +344,8 @@ static void test_simd_levels(void) {
     int compared = 0, differ = 0;
     for (int t = 0; t < 4; t++) {
         vol *v = random_vol(types[t], 17, 15, 13, 0, 200, 1);
-        mat m[3] = {{20, 70, {0.3f, 0.9f, 0.2f}, 0.2}, {70, 120, {0.9f, 0.3f, 0.2f}, 0.5},
+        mat m[3] = {{20, 70, {0.3f, 0.9f, 0.2f}, 0.2},
+                    {70, 120, {0.9f, 0.3f, 0.2f}, 0.5},
                     {120, 200, {1, 1, 1}, 1.5}};
         mat_set ms;
         char err[256];

@@ -2378,14 +2378,10 @@ int main(void) {
         struct {
             const char *name;
             void (*fn)(int);
-        } tests[] = {{"render routes", test_render_routes},
-                     {"id route", test_id_route},
-                     {"volume routes", test_volume_routes},
-                     {"errors", test_errors},
-                     {"slice route", test_slice_route},
-                     {"concurrent mix", test_concurrent_mix},
-                     {"single load", test_single_load},
-                     {"disconnect", test_disconnect}};
+        } tests[] = {{"render routes", test_render_routes}, {"id route", test_id_route},
+                     {"volume routes", test_volume_routes}, {"errors", test_errors},
+                     {"slice route", test_slice_route},     {"concurrent mix", test_concurrent_mix},
+                     {"single load", test_single_load},     {"disconnect", test_disconnect}};
         for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++) {
             double t0 = hc_now_ms();
             int f0 = check_fail;

@@ -97,8 +97,10 @@ static void test_multilinear(void) {
         free(out);
     }
     CHECK(fails == 0, "%d slices refused", fails);
-    CHECK(worst <= 1.2e-7, "multilinear function: worst relative error %.3g (tol 1.2e-7: float32 "
-                           "rounding)", worst);
+    CHECK(worst <= 1.2e-7,
+          "multilinear function: worst relative error %.3g (tol 1.2e-7: float32 "
+          "rounding)",
+          worst);
     vol_free(v);
 }
 
@@ -141,8 +143,8 @@ static void test_random_u16(void) {
                 ijk[axis] = idx, ijk[ua] = c, ijk[va] = r;
                 if (out[r * w + c] != vol_at(v, vol_index(v, ijk[0], ijk[1], ijk[2]))) bad++;
             }
-        CHECK(bad == 0, "axis %d index %d at its own size: %d pixels differ from the samples",
-              axis, idx, bad);
+        CHECK(bad == 0, "axis %d index %d at its own size: %d pixels differ from the samples", axis,
+              idx, bad);
         free(out);
     }
     vol_free(v);
@@ -200,12 +202,11 @@ static void test_window(void) {
     uint8_t want[] = {0, 0, 64, 128, 255, 255, 127};
     int bad = 0;
     for (int i = 0; i < 7; i++) bad += g[i] != want[i];
-    CHECK(bad == 0, "window 100 level 50: %d %d %d %d %d %d %d", g[0], g[1], g[2], g[3], g[4],
-          g[5], g[6]);
+    CHECK(bad == 0, "window 100 level 50: %d %d %d %d %d %d %d", g[0], g[1], g[2], g[3], g[4], g[5],
+          g[6]);
     float y[] = {39, 40, 41};
     slice_window(y, 3, 2, 40, g); /* CT brain-like narrow window: [39, 41] */
-    CHECK(g[0] == 0 && g[1] == 128 && g[2] == 255, "window 2 level 40: %d %d %d", g[0], g[1],
-          g[2]);
+    CHECK(g[0] == 0 && g[1] == 128 && g[2] == 255, "window 2 level 40: %d %d %d", g[0], g[1], g[2]);
 }
 
 /* One query through the parser: expect_ok, or the field it must name. */
