@@ -151,6 +151,8 @@ static inline part_sum rule_sum(int n, const double *W, const double *M, double 
 
 /* 3-point Gauss-Legendre on the part [a, a + h]; its node values in *nd (nodes 0..2). */
 static part_sum gl3(const piece_ctx *pc, double a, double h, rule_nodes *nd) {
+    /* nd is written here, not read: cppcheck takes passing nd->c[j] for a read. */
+    // cppcheck-suppress uninitvar
     for (int j = 0; j < 3; j++) piece_node(pc, a + GL_U[j] * h, nd->c[j], &nd->w[j]);
     return rule_sum(3, GL_W, &GL_M[0][0], h, nd);
 }
@@ -281,7 +283,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     int n = G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
     double h = L / n;
     for (int part = 0; part < n; part++) {
-        rule_nodes nd;
+        rule_nodes nd; /* gl3 fills it */
         double a0 = sa + part * h;
         part_sum p = gl3(&pc, a0, h, &nd);
         int m = p.tau > tau_max ? (int)ceil(p.tau / tau_max) : 1;

@@ -221,7 +221,7 @@ enum MHD_Result http_handle_render(req_ctx *c) {
     } else if (c->method == M_POST) {
         rc = proto_request_parse(c->body ? c->body : "", c->len, &c->req, err, field);
     } else {
-        http_query q;
+        http_query q = {0};
         if (http_query_collect(c, &q)) {
             snprintf(err, sizeof err, "query: more than %d parameters", MAX_QUERY_ARGS);
             rc = -1;

@@ -13,7 +13,7 @@
 #include "../proto/encode.h"
 
 enum MHD_Result http_handle_slice(req_ctx *c) {
-    http_query q;
+    http_query q = {0};
     char err[256] = "", field[64] = "";
     if (http_query_collect(c, &q)) {
         snprintf(err, sizeof err, "query: more than %d parameters", MAX_QUERY_ARGS);
