@@ -32,6 +32,7 @@
 
 #define RNG_SEED 0x7a11ed5eedull
 #include "rng.h"
+#include "random_tf.h"
 
 enum { W = 28, H = 22 };
 
@@ -79,32 +80,6 @@ static void random_camera(cam_params *cp) {
     cp->roll = urange(0, 360);
     cp->zoom = urange(0.8, 1.6);
     cp->fov = urange(20, 50);
-}
-
-/* A random piecewise-linear transfer function over [0, 250]. */
-static void random_tf(mat_set *ms, int gradient) {
-    tf_desc t;
-    memset(&t, 0, sizeof t);
-    t.ncolor = irange(2, 5);
-    t.nopacity = irange(2, 6);
-    double v = urange(0, 40);
-    for (int i = 0; i < t.ncolor; i++, v += urange(10, 80)) {
-        t.color_v[i] = v;
-        for (int c = 0; c < 3; c++) t.color[i][c] = (float)urand();
-    }
-    v = urange(10, 60);
-    for (int i = 0; i < t.nopacity; i++, v += urange(8, 60)) {
-        t.opacity_v[i] = v;
-        t.opacity[i] = i == 0 ? 0 : urange(0, 0.35);
-    }
-    t.unit_distance = urange(0.7, 3);
-    if (gradient) {
-        t.ngrad = 2;
-        t.grad_g[0] = urange(0, 10), t.grad_g[1] = t.grad_g[0] + urange(5, 40);
-        t.grad_f[0] = urange(0, 0.5), t.grad_f[1] = urange(0.5, 1);
-    }
-    char err[256];
-    if (tf_build(ms, &t, err)) fprintf(stderr, "tf: %s\n", err);
 }
 
 static double maxdiff(const float *a, const float *b) {

@@ -37,6 +37,7 @@
 
 #define RNG_SEED 0x50f7a57ull
 #include "rng.h"
+#include "random_tf.h"
 
 enum { W = 30, H = 24 };
 #define NPIX ((long)W * H)
@@ -150,31 +151,6 @@ static vol *random_vol(vol_type t, int n, int placed) {
         if (vol_orient_set(v, m, o, placed == 2, err)) fprintf(stderr, "orient: %s\n", err);
     }
     return v;
-}
-
-static void random_tf(mat_set *ms, int gradient) {
-    tf_desc t;
-    memset(&t, 0, sizeof t);
-    t.ncolor = irange(2, 5);
-    t.nopacity = irange(2, 6);
-    double v = urange(0, 40);
-    for (int i = 0; i < t.ncolor; i++, v += urange(10, 80)) {
-        t.color_v[i] = v;
-        for (int c = 0; c < 3; c++) t.color[i][c] = (float)urand();
-    }
-    v = urange(10, 60);
-    for (int i = 0; i < t.nopacity; i++, v += urange(8, 60)) {
-        t.opacity_v[i] = v;
-        t.opacity[i] = i == 0 ? 0 : urange(0, 0.35);
-    }
-    t.unit_distance = urange(0.7, 3);
-    if (gradient) {
-        t.ngrad = 2;
-        t.grad_g[0] = urange(0, 10), t.grad_g[1] = t.grad_g[0] + urange(5, 40);
-        t.grad_f[0] = urange(0, 0.5), t.grad_f[1] = urange(0.5, 1);
-    }
-    char err[256];
-    if (tf_build(ms, &t, err)) fprintf(stderr, "tf: %s\n", err);
 }
 
 static void scene(vol **v, cam_params *cp, mat_set *ms, rc_options *o, int it) {

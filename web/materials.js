@@ -27,7 +27,8 @@ export const colorHex = (c) => '#' + hex2(c[0]) + hex2(c[1]) + hex2(c[2]);
 // Four decimals hold any 8-bit level exactly: round(255 * round4(k / 255)) == k.
 export const hexColor = (h) => [1, 3, 5].map((i) => Math.round((parseInt(h.slice(i, i + 2), 16) / 255) * 1e4) / 1e4);
 
-function el(tag, attrs = {}, ...kids) {
+// An element with attributes (class, text, on<event> handlers) and children; tf.js uses it too.
+export function el(tag, attrs = {}, ...kids) {
   const e = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) {
     if (k === 'class') e.className = v;

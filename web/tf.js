@@ -12,23 +12,11 @@
 // as a dashed line. Values are the volume's data units, opacities per unit_distance world units
 // (README "What the fields mean").
 
-import { fmtValue, colorHex, hexColor } from './materials.js';
+import { fmtValue, colorHex, hexColor, el } from './materials.js';
 import { evalPoints } from './tfpresets.js';
 
 const HIT_PX = 9;
 const MAX_POINTS = 32; // the API's limit per list
-
-function el(tag, attrs = {}, ...kids) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (k === 'class') e.className = v;
-    else if (k === 'text') e.textContent = v;
-    else if (k.startsWith('on')) e.addEventListener(k.slice(2), v);
-    else e.setAttribute(k, v);
-  }
-  for (const k of kids) e.append(k);
-  return e;
-}
 
 const r6 = (x) => Number(x.toPrecision(6));
 const clamp = (x, lo, hi) => (x < lo ? lo : x > hi ? hi : x);
