@@ -172,10 +172,13 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
 }
 
 /* Shaded or gradient-weighted parts: the shaded colour and the gradient factor are not smooth
- * everywhere (|n.l| at silhouettes, the clamp at 1, the factor's kinks, the normal where the
- * gradient vanishes), so a part's 3-point rule is checked and the part halved while the check
+ * everywhere (|n.l| at silhouettes, the factor's kinks, the normal where the gradient
+ * vanishes), so a part's 3-point rule is checked and the part halved while the check
  * disagrees by more than PIECE_ADAPT_TOL (in optical depth and in light; the more accurate sum
- * is what is kept), to PIECE_DEPTH levels. Where shade_smooth() holds, the check is the rule's
+ * is what is kept), to PIECE_DEPTH levels. Shading alone is first cut exactly where g.l changes
+ * sign (piece()), which removes the silhouettes' kinks: on the three shaded presets the worst
+ * error over twelve views at 96^2 fell from 0.81/255 to 0.45/255, and the nodes taken by 15 %.
+ * Where shade_smooth() holds, the check is the rule's
  * 7-point Gauss-Kronrod extension (4 nodes more; the 7-point sum kept); elsewhere it is the
  * two halves' 3-point rules (6 nodes more; their sum kept): across a kink the Kronrod nodes
  * can agree with the rule by chance where the halves' do not (the CT bone preset at 80^2:
@@ -187,7 +190,7 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
  * for 10-20 % more time on them. */
 #define PIECE_ADAPT_TOL 1e-5
 #define PIECE_DEPTH     8
-#define SHADE_MARGIN    0.05 /* of the cell's largest gradient: n.l kept clear of zero */
+#define SHADE_MARGIN    0.05 /* of the cell's largest gradient: |g| kept clear of zero */
 #define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
@@ -218,11 +221,9 @@ static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule
            adapt(pc, a + h / 2, h / 2, r, &rn, smooth, depth + 1);
 }
 
-/* 1 when n.l keeps one sign, clear of zero, on [a, a + h] of the cell segment: gl is the cubic
- * of g(s).l along it (the trilinear interpolant of the corners' g.l), shifted to the part and
- * bounded by its Bernstein hull. The shaded colour is then smooth on the part (|n.l| has no
- * kink, the normal no blow-up), and one Gauss-Legendre rule integrates it. */
-static int shade_smooth(const split_cubic *gl, double a, double h, double margin) {
+/* 1 when the cubic gl keeps clear of zero by `margin` on [a, a + h] of the cell segment,
+ * by its Bernstein hull there. */
+static int cubic_clear(const split_cubic *gl, double a, double h, double margin) {
     double d0 = split_eval(gl, a), d1 = split_deriv(gl, a) * h;
     double d2 = (gl->c2 + 3 * gl->c3 * a) * h * h, d3 = gl->c3 * h * h * h;
     double b0 = d0, b1 = d0 + d1 / 3, b2 = d0 + (2 * d1 + d2) / 3, b3 = d0 + d1 + d2 + d3;
@@ -230,11 +231,72 @@ static int shade_smooth(const split_cubic *gl, double a, double h, double margin
     return lo > margin || hi < -margin;
 }
 
+/* 1 when the shaded colour is smooth on the part [a, a + h] of a span where n.l keeps its sign
+ * (piece() cuts the piece where g.l changes sign, so |n.l| has no kink inside): the gradient
+ * must then only keep clear of zero, where the normal has no direction. Shown along one
+ * direction e, that of the gradient at the part's middle: |g| >= g.e, and g.e is a cubic
+ * whose hull must stay above the margin. */
+static int shade_smooth(const piece_ctx *pc, double a, double h, double margin) {
+    double m = a + 0.5 * h, g[3], n2 = 0;
+    for (int k = 0; k < 3; k++) g[k] = split_eval(&pc->g[k], m), n2 += g[k] * g[k];
+    if (!(n2 > margin * margin)) return 0;
+    double r = 1 / sqrt(n2);
+    split_cubic ge = {0, 0, 0, 0};
+    for (int k = 0; k < 3; k++) {
+        double e = g[k] * r;
+        ge.c0 += e * pc->g[k].c0, ge.c1 += e * pc->g[k].c1;
+        ge.c2 += e * pc->g[k].c2, ge.c3 += e * pc->g[k].c3;
+    }
+    return cubic_clear(&ge, a, h, margin);
+}
+
+/* The parts of [sa, sb] within a varying piece (see piece()). smooth_test: shading alone, and
+ * n.l keeps its sign on [sa, sb]. */
+static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, double margin) {
+    ray_ctx *x = pc->x;
+    const double(*G)[3] = pc->G;
+    double L = sb - sa;
+    if (!(L > 0)) return 0;
+    /* Parts: with G at most PIECE_LEN long (known before any node), then each of optical depth
+     * at most tau_max by its own rule's estimate (adaptive parts, G, start larger: adapt()
+     * splits them where the check fails). A part cut again loses its 3 nodes; a piece longer
+     * than PIECE_LEN does not first pay for a rule over its whole length. */
+    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
+    int n = G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
+    double h = L / n;
+    for (int part = 0; part < n; part++) {
+        rule_nodes nd; /* gl3 fills it */
+        double a0 = sa + part * h;
+        part_sum p = gl3(pc, a0, h, &nd);
+        int m = p.tau > tau_max ? (int)ceil(p.tau / tau_max) : 1;
+        if (m > 4096) m = 4096; /* a bound on the work; tau per part is then tau / 4096 */
+        double hm = h / m;
+        for (int j = 0; j < m; j++) {
+            double a = a0 + j * hm;
+            if (m > 1) p = gl3(pc, a, hm, &nd);
+            if (!G) {
+                if (integ_part(x->I, p.tau, p.e)) return 1;
+                continue;
+            }
+            int smooth = smooth_test && shade_smooth(pc, a, hm, margin);
+            if (smooth && hm <= SMOOTH_LEN) {
+                /* Smooth and short: one rule, unchecked. */
+                if (integ_part(x->I, p.tau, p.e)) return 1;
+            } else if (adapt(pc, a, hm, p, &nd, smooth, 0)) {
+                /* A longer part is checked even where smooth (the highlight's power can vary
+                 * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
+                 * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
+                return 1;
+            }
+        }
+    }
+    return 0;
+}
+
 /* The varying piece [sa, sb] of a cell segment in slot k. Returns 1 when the ray terminated. */
 static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa, double sb) {
     const rc_frame *f = x->f;
-    double L = sb - sa;
-    if (!(L > 0)) return 0;
+    if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
     piece_ctx pc = {x, q, k, NULL, {{0, 0, 0, 0}}, {-x->dir[0], -x->dir[1], -x->dir[2]}};
     double p0[3]; /* the cell-local entry point */
@@ -253,62 +315,34 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
             split_cubic_from_cell_d(gc, p0, r->v, &pc.g[a]);
         }
     }
-    const double(*G)[3] = pc.G;
-    /* Shading alone (no gradient opacity, whose factor has kinks of its own): where n.l keeps
-     * its sign the parts need no checking. g.l along the ray is the same combination of the
-     * components' cubics. */
-    split_cubic gl = {0, 0, 0, 0};
-    double margin = 0;
-    int smooth_test = G && f->opt.shading.on && !f->mats.ngrad;
-    if (smooth_test) {
-        double gmax = 0;
-        for (int c = 0; c < 8; c++) {
-            double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
-            gmax = g2 > gmax ? g2 : gmax;
-        }
-        const split_cubic *g = pc.g;
-        const double *l = pc.l;
-        gl.c0 = g[0].c0 * l[0] + g[1].c0 * l[1] + g[2].c0 * l[2];
-        gl.c1 = g[0].c1 * l[0] + g[1].c1 * l[1] + g[2].c1 * l[2];
-        gl.c2 = g[0].c2 * l[0] + g[1].c2 * l[1] + g[2].c2 * l[2];
-        gl.c3 = g[0].c3 * l[0] + g[1].c3 * l[1] + g[2].c3 * l[2];
-        margin = SHADE_MARGIN * sqrt(gmax);
-    }
     x->st->pieces++;
-    /* Parts: with G at most PIECE_LEN long (known before any node), then each of optical depth
-     * at most tau_max by its own rule's estimate (adaptive parts, G, start larger: adapt()
-     * splits them where the check fails). A part cut again loses its 3 nodes; a piece longer
-     * than PIECE_LEN does not first pay for a rule over its whole length. */
-    double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
-    int n = G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
-    double h = L / n;
-    for (int part = 0; part < n; part++) {
-        rule_nodes nd; /* gl3 fills it */
-        double a0 = sa + part * h;
-        part_sum p = gl3(&pc, a0, h, &nd);
-        int m = p.tau > tau_max ? (int)ceil(p.tau / tau_max) : 1;
-        if (m > 4096) m = 4096; /* a bound on the work; tau per part is then tau / 4096 */
-        double hm = h / m;
-        for (int j = 0; j < m; j++) {
-            double a = a0 + j * hm;
-            if (m > 1) p = gl3(&pc, a, hm, &nd);
-            if (!G) {
-                if (integ_part(x->I, p.tau, p.e)) return 1;
-                continue;
-            }
-            int smooth = smooth_test && shade_smooth(&gl, a, hm, margin);
-            if (smooth && hm <= SMOOTH_LEN) {
-                /* Smooth and short: one rule, unchecked. */
-                if (integ_part(x->I, p.tau, p.e)) return 1;
-            } else if (adapt(&pc, a, hm, p, &nd, smooth, 0)) {
-                /* A longer part is checked even where smooth (the highlight's power can vary
-                 * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
-                 * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
-                return 1;
-            }
-        }
+    /* Shading alone (no gradient opacity, whose factor has kinks of its own): |n.l| has a kink
+     * where g.l changes sign (a silhouette), which no rule of a few nodes integrates well and
+     * the checks found only by halving (most of a shaded frame's nodes went there). g.l along
+     * the ray is the same combination of the components' cubics: the piece is cut at its sign
+     * changes, exactly, and each span is smooth but where the gradient nears zero
+     * (shade_smooth). */
+    if (!(pc.G && f->opt.shading.on && !f->mats.ngrad)) return piece_span(&pc, sa, sb, 0, 0);
+    const split_cubic *g = pc.g;
+    const double *l = pc.l;
+    split_cubic gl;
+    gl.c0 = g[0].c0 * l[0] + g[1].c0 * l[1] + g[2].c0 * l[2];
+    gl.c1 = g[0].c1 * l[0] + g[1].c1 * l[1] + g[2].c1 * l[2];
+    gl.c2 = g[0].c2 * l[0] + g[1].c2 * l[1] + g[2].c2 * l[2];
+    gl.c3 = g[0].c3 * l[0] + g[1].c3 * l[1] + g[2].c3 * l[2];
+    double gmax = 0;
+    for (int c = 0; c < 8; c++) {
+        double g2 = pc.G[c][0] * pc.G[c][0] + pc.G[c][1] * pc.G[c][1] + pc.G[c][2] * pc.G[c][2];
+        gmax = g2 > gmax ? g2 : gmax;
     }
-    return 0;
+    double margin = SHADE_MARGIN * sqrt(gmax), cut[3];
+    int nc = split_sign_changes(&gl, sa, sb, cut);
+    double from = sa;
+    for (int i = 0; i < nc; i++) {
+        if (piece_span(&pc, from, cut[i], 1, margin)) return 1;
+        from = cut[i];
+    }
+    return piece_span(&pc, from, sb, 1, margin);
 }
 
 /* The segment [sa, sb] of a cell segment in slot k, however its slot is integrated. */

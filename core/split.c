@@ -119,6 +119,24 @@ static double solve_one(const split_cubic *q, double v, const split_crossing *c,
     return x;
 }
 
+int split_sign_changes(const split_cubic *q, double a, double b, double r[3]) {
+    double p[4], f[4], t[2];
+    int np = 0, n = 0, iters = 0;
+    p[np++] = a;
+    int nt = split_quadratic_roots(q->c1, 2 * q->c2, 3 * q->c3, a, b, t);
+    for (int i = 0; i < nt; i++) p[np++] = t[i];
+    p[np++] = b;
+    for (int i = 0; i < np; i++) f[i] = split_eval(q, p[i]);
+    for (int i = 0; i + 1 < np; i++) {
+        /* As solve_one's sides: "below" is f <= 0. */
+        int below0 = f[i] <= 0, below1 = f[i + 1] <= 0;
+        if (below0 == below1) continue;
+        split_crossing c = {p[i], p[i + 1], f[i], f[i + 1], 0, (signed char)below0};
+        r[n++] = solve_one(q, 0, &c, NAN, &iters);
+    }
+    return n;
+}
+
 int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
                 const double *seeds, double *s) {
     int iters = 0;

@@ -131,6 +131,12 @@ int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
 int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s, int *to,
                  int max, int *slot_in);
 
+/* Where cubic q changes sign in (a, b), ascending: the roots of its monotone pieces whose ends
+ * lie on different sides of 0 ("below" is <= 0, as in split_solve). A touching (double) root
+ * whose minimum rounds to the other side shows as two roots at one point. Returns how many
+ * (0..3). */
+int split_sign_changes(const split_cubic *q, double a, double b, double r[3]);
+
 /* Roots of a + b s + c s^2 in the open interval (lo, hi), ascending. Returns how many (0..2). */
 int split_quadratic_roots(double a, double b, double c, double lo, double hi, double r[2]);
 

@@ -732,8 +732,76 @@ static void test_bisect_tiny_tolerance(void) {
           how);
 }
 
+/* split_sign_changes (the shaded pieces' cuts where g.l changes sign): on random cubics with
+ * one to three real roots placed in [0, L] (and some outside, some double), against a scan of
+ * 1e5 steps. Every sign change the scan sees is reported, in order, inside the scan step that
+ * holds it (widened by a step: a root within rounding of a step's end can fall either side),
+ * with |q(r)| below 1e-9 of the scale; none is reported where the scan sees none, except within
+ * 3 steps of the other root of a pair: a touching (double) root whose minimum rounds to <= 0
+ * shows as two sign changes at one point, a cut that changes nothing where it is used. */
+static void test_sign_changes(void) {
+    int bad = 0, cases = 0, roots = 0;
+    enum { NS = 100000 };
+    for (int it = 0; it < 3000; it++) {
+        double L = urange(0.2, 2.5), r[3];
+        int nr = irange(1, 3);
+        for (int i = 0; i < nr; i++) r[i] = urange(-0.3 * L, 1.3 * L);
+        int dbl = nr == 2 && irange(0, 3) == 0; /* a touching root: (s - r0)^2 */
+        if (dbl) r[1] = r[0];
+        double k = urange(0.1, 50) * (irange(0, 1) ? 1 : -1);
+        /* q = k (s - r0)(s - r1)(s - r2), or a positive constant for a missing root */
+        split_cubic q = {k, 0, 0, 0};
+        for (int i = 0; i < nr; i++) {
+            split_cubic m = {-r[i] * q.c0, q.c0 - r[i] * q.c1, q.c1 - r[i] * q.c2,
+                             q.c2 - r[i] * q.c3};
+            q = m;
+        }
+        double got[3];
+        int n = split_sign_changes(&q, 0, L, got);
+        double h = L / NS, scale = fabs(k) * 10 + 1;
+        int want = 0, ok = 1;
+        double prev = split_eval(&q, 0);
+        double seen[8];
+        for (int j = 1; j <= NS && want < 8; j++) {
+            double f = split_eval(&q, j * h);
+            if ((prev <= 0) != (f <= 0)) seen[want++] = j * h;
+            prev = f;
+        }
+        if (n != want && !(want == 0 && n == 2 && fabs(got[1] - got[0]) < 3 * h)) ok = 0;
+        for (int i = 0; ok && i < n && i < want; i++) {
+            if (!(fabs(got[i] - seen[i]) <= 2 * h) || fabs(split_eval(&q, got[i])) > 1e-9 * scale ||
+                (i > 0 && got[i] < got[i - 1]))
+                ok = 0;
+        }
+        if (!ok && bad < 3)
+            printf("  sign changes: case %d L %g roots %g %g %g (dbl %d): got %d (%.12g %.12g), "
+                   "scan %d\n",
+                   it, L, r[0], nr > 1 ? r[1] : 0, nr > 2 ? r[2] : 0, dbl, n, got[0],
+                   n > 1 ? got[1] : 0, want);
+        bad += !ok;
+        cases++;
+        roots += n;
+    }
+    printf("  sign changes: %d cubics, %d roots reported\n", cases, roots);
+    CHECK(bad == 0, "split_sign_changes disagrees with the scan on %d of %d cubics", bad, cases);
+    /* Fixed cases: a touching root alone, roots at the ends, and a constant. */
+    double got[3];
+    split_cubic touch = {0.25, -1, 1, 0}; /* (s - 0.5)^2: nothing, or one point twice */
+    int nt = split_sign_changes(&touch, 0, 1, got);
+    CHECK(nt == 0 || (nt == 2 && fabs(got[0] - 0.5) < 1e-6 && fabs(got[1] - 0.5) < 1e-6),
+          "a touching root: %d", nt);
+    split_cubic above = {0.25 + 1e-3, -1, 1, 0}; /* clear of zero */
+    CHECK(split_sign_changes(&above, 0, 1, got) == 0, "a minimum above zero is no sign change");
+    split_cubic lin = {-0.5, 1, 0, 0};
+    CHECK(split_sign_changes(&lin, 0, 1, got) == 1 && fabs(got[0] - 0.5) < 1e-12, "linear: %g",
+          got[0]);
+    split_cubic cst = {2, 0, 0, 0};
+    CHECK(split_sign_changes(&cst, 0, 1, got) == 0, "a constant has no sign change");
+}
+
 int main(void) {
     setup_materials();
+    test_sign_changes();
     test_cubic_from_cell();
     test_quadratic();
     test_plan_solve_random();
