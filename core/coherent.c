@@ -468,7 +468,7 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const sp
  * (chosen at run time, rc_frame.simd); then the segments are integrated in order. The arithmetic is
  * the scalar path's, operation for operation (no fused multiply-add), so the images do not depend
  * on the CPU. A ray that terminates inside a batch has computed a few cubics for nothing. */
-#define BATCH   16 /* complex cells whose cubics are computed together */
+#define BATCH   32 /* complex cells whose cubics are computed together */
 #define PENDING 64 /* segments held back behind them */
 
 typedef struct batch {
