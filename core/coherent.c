@@ -192,6 +192,12 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
 #define PIECE_DEPTH     8
 #define SHADE_MARGIN    0.05 /* of the cell's largest gradient: |g| kept clear of zero */
 #define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */
+/* A part whose normal stays within a cone of tan(angle) SHADE_GENTLE / sqrt(power) (the
+ * highlight's lobe is about 1 / sqrt(power) wide) is taken by one rule unchecked up to
+ * PIECE_LEN: its 3-point rule's error is then far below the check's tolerance. 0.8: 0.25 at
+ * VTK's default power 10, where the three shaded presets' worst error over twelve views did
+ * not move and the nodes fell by a third. */
+#define SHADE_GENTLE 0.8
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
                  int smooth, int depth) {
@@ -223,36 +229,62 @@ static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule
 
 /* 1 when the cubic gl keeps clear of zero by `margin` on [a, a + h] of the cell segment,
  * by its Bernstein hull there. */
-static int cubic_clear(const split_cubic *gl, double a, double h, double margin) {
+static void cubic_hull(const split_cubic *gl, double a, double h, double *lo, double *hi) {
     double d0 = split_eval(gl, a), d1 = split_deriv(gl, a) * h;
     double d2 = (gl->c2 + 3 * gl->c3 * a) * h * h, d3 = gl->c3 * h * h * h;
     double b0 = d0, b1 = d0 + d1 / 3, b2 = d0 + (2 * d1 + d2) / 3, b3 = d0 + d1 + d2 + d3;
-    double lo = fmin(fmin(b0, b1), fmin(b2, b3)), hi = fmax(fmax(b0, b1), fmax(b2, b3));
-    return lo > margin || hi < -margin;
+    *lo = fmin(fmin(b0, b1), fmin(b2, b3)), *hi = fmax(fmax(b0, b1), fmax(b2, b3));
 }
 
-/* 1 when the shaded colour is smooth on the part [a, a + h] of a span where n.l keeps its sign
- * (piece() cuts the piece where g.l changes sign, so |n.l| has no kink inside): the gradient
- * must then only keep clear of zero, where the normal has no direction. Shown along one
- * direction e, that of the gradient at the part's middle: |g| >= g.e, and g.e is a cubic
- * whose hull must stay above the margin. */
-static int shade_smooth(const piece_ctx *pc, double a, double h, double margin) {
-    double m = a + 0.5 * h, g[3], n2 = 0;
-    for (int k = 0; k < 3; k++) g[k] = split_eval(&pc->g[k], m), n2 += g[k] * g[k];
-    if (!(n2 > margin * margin)) return 0;
-    double r = 1 / sqrt(n2);
-    split_cubic ge = {0, 0, 0, 0};
+/* The cubic sum_k e[k] g[k] of the gradient's component cubics. */
+static split_cubic grad_along(const split_cubic g[3], const double e[3]) {
+    split_cubic c = {0, 0, 0, 0};
     for (int k = 0; k < 3; k++) {
-        double e = g[k] * r;
-        ge.c0 += e * pc->g[k].c0, ge.c1 += e * pc->g[k].c1;
-        ge.c2 += e * pc->g[k].c2, ge.c3 += e * pc->g[k].c3;
+        c.c0 += e[k] * g[k].c0, c.c1 += e[k] * g[k].c1;
+        c.c2 += e[k] * g[k].c2, c.c3 += e[k] * g[k].c3;
     }
-    return cubic_clear(&ge, a, h, margin);
+    return c;
+}
+
+/* How smooth the shaded colour is on the part [a, a + h] of a span where n.l keeps its sign
+ * (piece() cuts the piece where g.l changes sign, so |n.l| has no kink inside): 0 when the
+ * gradient may come near zero, where the normal has no direction; 1 when it keeps clear of
+ * zero; 2 when, moreover, the normal stays within the cone of tan(angle) `cone` (SHADE_GENTLE).
+ * Shown along e, the direction of the gradient at the part's middle, and two directions across it:
+ * |g| >= g.e, and the normal's angle to e is at most atan(|g across e| / g.e); each component is a
+ * cubic bounded by its Bernstein hull on the part. */
+static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, double cone) {
+    double m = a + 0.5 * h, e[3], n2 = 0;
+    for (int k = 0; k < 3; k++) e[k] = split_eval(&pc->g[k], m), n2 += e[k] * e[k];
+    if (!(n2 > margin * margin)) return 0;
+    double r = 1 / sqrt(n2), lo, hi;
+    for (int k = 0; k < 3; k++) e[k] *= r;
+    split_cubic ge = grad_along(pc->g, e);
+    cubic_hull(&ge, a, h, &lo, &hi);
+    if (!(lo > margin)) return 0;
+    /* Two unit vectors across e: e x (the axis least along e), and e x that. */
+    int k0 = fabs(e[0]) <= fabs(e[1]) ? (fabs(e[0]) <= fabs(e[2]) ? 0 : 2)
+                                      : (fabs(e[1]) <= fabs(e[2]) ? 1 : 2);
+    double ax[3] = {0, 0, 0}, u[3], v[3];
+    ax[k0] = 1;
+    u[0] = e[1] * ax[2] - e[2] * ax[1], u[1] = e[2] * ax[0] - e[0] * ax[2];
+    u[2] = e[0] * ax[1] - e[1] * ax[0];
+    double ru = 1 / sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    for (int k = 0; k < 3; k++) u[k] *= ru;
+    v[0] = e[1] * u[2] - e[2] * u[1], v[1] = e[2] * u[0] - e[0] * u[2];
+    v[2] = e[0] * u[1] - e[1] * u[0];
+    double ulo, uhi, vlo, vhi;
+    split_cubic gu = grad_along(pc->g, u), gv = grad_along(pc->g, v);
+    cubic_hull(&gu, a, h, &ulo, &uhi);
+    cubic_hull(&gv, a, h, &vlo, &vhi);
+    double mu = fmax(fabs(ulo), fabs(uhi)), mv = fmax(fabs(vlo), fabs(vhi));
+    return mu * mu + mv * mv <= cone * cone * lo * lo ? 2 : 1;
 }
 
 /* The parts of [sa, sb] within a varying piece (see piece()). smooth_test: shading alone, and
  * n.l keeps its sign on [sa, sb]. */
-static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, double margin) {
+static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, double margin,
+                      double cone) {
     ray_ctx *x = pc->x;
     const double(*G)[3] = pc->G;
     double L = sb - sa;
@@ -278,8 +310,8 @@ static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, doub
                 if (integ_part(x->I, p.tau, p.e)) return 1;
                 continue;
             }
-            int smooth = smooth_test && shade_smooth(pc, a, hm, margin);
-            if (smooth && hm <= SMOOTH_LEN) {
+            int smooth = smooth_test ? shade_smooth(pc, a, hm, margin, cone) : 0;
+            if (smooth == 2 || (smooth && hm <= SMOOTH_LEN)) {
                 /* Smooth and short: one rule, unchecked. */
                 if (integ_part(x->I, p.tau, p.e)) return 1;
             } else if (adapt(pc, a, hm, p, &nd, smooth, 0)) {
@@ -322,7 +354,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
      * the ray is the same combination of the components' cubics: the piece is cut at its sign
      * changes, exactly, and each span is smooth but where the gradient nears zero
      * (shade_smooth). */
-    if (!(pc.G && f->opt.shading.on && !f->mats.ngrad)) return piece_span(&pc, sa, sb, 0, 0);
+    if (!(pc.G && f->opt.shading.on && !f->mats.ngrad)) return piece_span(&pc, sa, sb, 0, 0, 0);
     const split_cubic *g = pc.g;
     const double *l = pc.l;
     split_cubic gl;
@@ -336,13 +368,15 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
         gmax = g2 > gmax ? g2 : gmax;
     }
     double margin = SHADE_MARGIN * sqrt(gmax), cut[3];
+    const rc_shading *sh = &f->opt.shading;
+    double cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
     int nc = split_sign_changes(&gl, sa, sb, cut);
     double from = sa;
     for (int i = 0; i < nc; i++) {
-        if (piece_span(&pc, from, cut[i], 1, margin)) return 1;
+        if (piece_span(&pc, from, cut[i], 1, margin, cone)) return 1;
         from = cut[i];
     }
-    return piece_span(&pc, from, sb, 1, margin);
+    return piece_span(&pc, from, sb, 1, margin, cone);
 }
 
 /* The segment [sa, sb] of a cell segment in slot k, however its slot is integrated. */

@@ -119,10 +119,16 @@ static void test_tf_composite(void) {
         random_tf(&ms, 0);
         double e = vs_reference(v, &cp, &ms, o);
         plain.cases++, plain.worst = fmax(plain.worst, e);
+        /* Shading with VTK's defaults and with other coefficients: a power of 1 to 128 (the
+         * highlight's lobe narrows as 1 / sqrt(power), and the rule's checks with it). */
+        static const double power[4] = {10, 1, 40, 128};
         o.shading.on = 1;
+        o.shading.power = power[it % 4];
+        o.shading.specular = it < 4 ? 0.2 : 0.3 + 0.1 * (it % 5);
+        o.shading.diffuse = it < 4 ? 0.7 : 0.5 + 0.05 * (it % 7);
         e = vs_reference(v, &cp, &ms, o);
         shaded.cases++, shaded.worst = fmax(shaded.worst, e);
-        o.shading.on = 0;
+        rc_options_default(&o);
         random_tf(&ms, 1);
         e = vs_reference(v, &cp, &ms, o);
         grad.cases++, grad.worst = fmax(grad.worst, e);
