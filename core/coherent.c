@@ -196,7 +196,7 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
  * highlight's lobe is about 1 / sqrt(power) wide) is taken by one rule unchecked up to
  * PIECE_LEN: its 3-point rule's error is then far below the check's tolerance. 0.8: 0.25 at
  * VTK's default power 10, where the three shaded presets' worst error over twelve views did
- * not move and the nodes fell by a third. */
+ * not move and the instructions fell by 8-12 %. */
 #define SHADE_GENTLE 0.8
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
@@ -502,7 +502,8 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const sp
  * (chosen at run time, rc_frame.simd); then the segments are integrated in order. The arithmetic is
  * the scalar path's, operation for operation (no fused multiply-add), so the images do not depend
  * on the CPU. A ray that terminates inside a batch has computed a few cubics for nothing. */
-#define BATCH   32 /* complex cells whose cubics are computed together */
+#define BATCH       32 /* complex cells whose cubics are computed together */
+#define BATCH_ROUND 8  /* the widest vector's doubles; BATCH is a multiple */
 #define PENDING 64 /* segments held back behind them */
 
 typedef struct batch {
@@ -523,14 +524,17 @@ typedef struct batch {
     int32_t klo[BATCH], khi[BATCH]; /* boundaries below lo and below hi: one slot if equal */
 } batch;
 
-/* The cubics (split_cubic_from_cell), hulls and slots (split_one_slot) of lanes [0, BATCH) for
- * the ray P(t) = p0 + t u (grid units); lanes past b->nc hold stale numbers, computed and
- * ignored. */
+/* The cubics (split_cubic_from_cell), hulls and slots (split_one_slot) of the lanes in use, for
+ * the ray P(t) = p0 + t u (grid units); lanes past b->nc up to a whole vector hold stale
+ * numbers, computed and ignored. */
 __attribute__((always_inline)) static inline void
 batch_lanes(batch *b, const walk_ray *r, const double *bd, int nb, int corners_are_float) {
+    /* The lanes in use, rounded up to whole vectors of the widest kind (a batch flushed at a
+     * ray's end or termination is a third empty on the CT, on average). */
+    int n = (b->nc + BATCH_ROUND - 1) / BATCH_ROUND * BATCH_ROUND;
     double X1 = r->v[0], Y1 = r->v[1], Z1 = r->v[2];
     double P0 = r->p0[0], P1 = r->p0[1], P2 = r->p0[2];
-    for (int i = 0; i < BATCH; i++) {
+    for (int i = 0; i < n; i++) {
         double c[8];
         for (int k = 0; k < 8; k++) {
             float f;
@@ -572,7 +576,7 @@ batch_lanes(batch *b, const walk_ray *r, const double *bd, int nb, int corners_a
     }
     /* Boundaries below each end of the hull: boundary by boundary, lanes in the inner loop. */
     for (int k = 0; k < nb; k++)
-        for (int i = 0; i < BATCH; i++) {
+        for (int i = 0; i < n; i++) {
             b->klo[i] += bd[k] < b->lo[i];
             b->khi[i] += bd[k] < b->hi[i];
         }
@@ -654,7 +658,21 @@ static void load_corners(const vol *v, batch *b) {
 static int complex_done(ray_ctx *x, batch *b, int i, double len) {
     split_cubic q = {b->q[0][i], b->q[1][i], b->q[2][i], b->q[3][i]};
     cell_at ca = {{b->cell[0][i], b->cell[1][i], b->cell[2][i]}, b->t[i]};
-    if (b->klo[i] == b->khi[i]) return slot_segment(x, &ca, b->klo[i], &q, 0, len);
+    int k = b->klo[i];
+    if (b->khi[i] == k) return slot_segment(x, &ca, k, &q, 0, len);
+    if (b->khi[i] == k + 1 && !x->f->opt.reuse && split_monotone(&q, len)) {
+        /* The common split cell: one boundary within the hull, the cubic monotone. It crosses
+         * the boundary once or not at all, found from the ends; what split_plan_make and
+         * split_solve would find, without their generality (a third of a split cell's cost). */
+        double bd = x->f->mats.bd[k], fl = split_eval(&q, len);
+        int s0 = k + (bd < q.c0), s1 = k + (bd < fl);
+        if (s0 == s1) return slot_segment(x, &ca, s0, &q, 0, len);
+        split_crossing c = {0, len, q.c0, fl, (short)k, (signed char)(s1 > s0)};
+        double r = split_root(&q, bd, &c);
+        r = r < 0 ? 0 : r; /* as split_solve */
+        x->st->splits_computed++;
+        return slot_segment(x, &ca, s0, &q, 0, r) || slot_segment(x, &ca, s1, &q, r, len);
+    }
     return complex_exact(x, b->id[i], &ca, &q, len);
 }
 

@@ -34,19 +34,11 @@ int split_quadratic_roots(double a, double b, double c, double lo, double hi, do
     return m;
 }
 
-/* The derivative's roots in (0, L), with the common case - no turning point, the derivative
- * keeps its sign at both ends and at the parabola's vertex - decided without a square root. */
+/* The derivative's roots in (0, L), with the common case (split_monotone) decided without a
+ * square root. */
 static int turning_points(const split_cubic *q, double L, double r[2]) {
-    double a = q->c1, b = 2 * q->c2, c = 3 * q->c3;
-    double d0 = a, d1 = a + L * (b + L * c);
-    if ((d0 > 0 && d1 > 0) || (d0 < 0 && d1 < 0)) {
-        if (c == 0) return 0; /* linear derivative: monotone between same-sign ends */
-        double v = -b / (2 * c);
-        if (!(v > 0 && v < L)) return 0;
-        double dv = a + v * (b + v * c);
-        if ((dv > 0) == (d0 > 0) && dv != 0) return 0;
-    }
-    return split_quadratic_roots(a, b, c, 0, L, r);
+    if (split_monotone(q, L)) return 0;
+    return split_quadratic_roots(q->c1, 2 * q->c2, 3 * q->c3, 0, L, r);
 }
 
 int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan) {
@@ -117,6 +109,11 @@ static double solve_one(const split_cubic *q, double v, const split_crossing *c,
         x = xn;
     }
     return x;
+}
+
+double split_root(const split_cubic *q, double v, const split_crossing *c) {
+    int iters = 0;
+    return solve_one(q, v, c, NAN, &iters);
 }
 
 int split_sign_changes(const split_cubic *q, double a, double b, double r[3]) {

@@ -108,6 +108,20 @@ static inline int split_one_slot(const split_cubic *q, double L, const mat_set *
     return 1;
 }
 
+/* 1 when the cubic is monotone on [0, L] by the cheap test: its derivative has one strict sign
+ * at both ends and at the parabola's vertex (when that lies inside). 0 says nothing: the
+ * derivative's roots then decide (split_plan_make). */
+static inline int split_monotone(const split_cubic *q, double L) {
+    double a = q->c1, b = 2 * q->c2, c = 3 * q->c3;
+    double d0 = a, d1 = a + L * (b + L * c);
+    if (!((d0 > 0 && d1 > 0) || (d0 < 0 && d1 < 0))) return 0;
+    if (c == 0) return 1; /* linear derivative: monotone between same-sign ends */
+    double v = -b / (2 * c);
+    if (!(v > 0 && v < L)) return 1;
+    double dv = a + v * (b + v * c);
+    return (dv > 0) == (d0 > 0) && dv != 0;
+}
+
 /* Plans the segment s in [0, L]. Returns the number of crossings (plan->n). */
 int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan);
 
@@ -117,6 +131,9 @@ int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_pla
  * a cell changes a pixel by less than 1e-6 of the extinction: far below 1/255, and a ray holds
  * far fewer than a thousand such roots. */
 #define SPLIT_TOL 1e-6
+
+/* The root of q = v in crossing c's bracket, unseeded: what split_solve finds for it. */
+double split_root(const split_cubic *q, double v, const split_crossing *c);
 
 /* Solves every crossing of `plan`: s[i] is the root of crossing i, ascending. seeds (NULL: none)
  * holds one starting guess per crossing. Returns the Newton iterations spent. */
