@@ -147,67 +147,77 @@ void cls_free(cls_table *c) {
     free(c);
 }
 
-/* The class of every cell of brick (bx0, by0, bz0) into out[cls_cell_index]. Integer samples
- * are compared as integers and their slots looked up; floats through the float boundaries. */
-#define FILL_INT(T)                                                                                \
+/* The class of every cell of brick bi into out[cls_cell_index]: the slots of each cell's min and
+ * max corner. Separably, as min and max filters of width 2 along x, then y, then z over the
+ * brick's (VOL_BRICK + 1)^3 samples (an edge brick's missing samples repeat the last): about a
+ * third of the comparisons of taking each cell's 8 corners, and no index arithmetic per corner.
+ * Integer samples are compared as integers and their slots looked up; floats go through the
+ * float boundaries. */
+#define NS (VOL_BRICK + 1)
+#define FILL(T, SLOT)                                                                              \
     do {                                                                                           \
         const T *base = (const T *)v->data;                                                        \
-        for (int k = k0; k < k1; k++)                                                              \
-            for (int j = j0; j < j1; j++)                                                          \
-                for (int i = i0; i < i1; i++) {                                                    \
-                    const T *p = base + vol_index(v, i, j, k);                                     \
-                    T a[8] = {p[0],  p[1],      p[sy],      p[sy + 1],                             \
-                              p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]};                       \
-                    T mn = a[0], mx = a[0];                                                        \
-                    for (int q = 1; q < 8; q++) {                                                  \
-                        mn = a[q] < mn ? a[q] : mn;                                                \
-                        mx = a[q] > mx ? a[q] : mx;                                                \
-                    }                                                                              \
-                    int s0 = c->slot_of[(int)mn - c->slot_lo];                                     \
-                    int s1 = c->slot_of[(int)mx - c->slot_lo];                                     \
-                    out[cls_cell_index(i, j, k)] = s0 == s1 ? (unsigned char)s0 : CLS_MIXED;       \
+        T s[NS][NS][NS], lx[NS][NS][VOL_BRICK], hx[NS][NS][VOL_BRICK];                             \
+        T ly[NS][VOL_BRICK][VOL_BRICK], hy[NS][VOL_BRICK][VOL_BRICK];                              \
+        for (int k = 0; k < NS; k++)                                                               \
+            for (int j = 0; j < NS; j++) {                                                         \
+                int kk = k0 + k <= v->nz - 1 ? k0 + k : v->nz - 1;                                 \
+                int jj = j0 + j <= v->ny - 1 ? j0 + j : v->ny - 1;                                 \
+                const T *row = base + vol_index(v, i0, jj, kk);                                    \
+                if (i0 + VOL_BRICK <= v->nx - 1)                                                   \
+                    for (int i = 0; i < NS; i++) s[k][j][i] = row[i];                              \
+                else                                                                               \
+                    for (int i = 0; i < NS; i++) s[k][j][i] = row[i < in ? i : in];                \
+            }                                                                                      \
+        for (int k = 0; k < NS; k++)                                                               \
+            for (int j = 0; j < NS; j++)                                                           \
+                for (int i = 0; i < VOL_BRICK; i++) {                                              \
+                    T a = s[k][j][i], b = s[k][j][i + 1];                                          \
+                    lx[k][j][i] = a < b ? a : b, hx[k][j][i] = a < b ? b : a;                      \
+                }                                                                                  \
+        for (int k = 0; k < NS; k++)                                                               \
+            for (int j = 0; j < VOL_BRICK; j++)                                                    \
+                for (int i = 0; i < VOL_BRICK; i++) {                                              \
+                    T a = lx[k][j][i], b = lx[k][j + 1][i], c2 = hx[k][j][i], d = hx[k][j + 1][i]; \
+                    ly[k][j][i] = a < b ? a : b, hy[k][j][i] = c2 < d ? d : c2;                    \
+                }                                                                                  \
+        for (int k = 0; k < kn; k++)                                                               \
+            for (int j = 0; j < jn; j++)                                                           \
+                for (int i = 0; i < in; i++) {                                                     \
+                    T a = ly[k][j][i], b = ly[k + 1][j][i], c2 = hy[k][j][i], d = hy[k + 1][j][i]; \
+                    T mn = a < b ? a : b, mx = c2 < d ? d : c2;                                    \
+                    int s0 = SLOT(mn), s1 = SLOT(mx);                                              \
+                    out[(k * VOL_BRICK + j) * VOL_BRICK + i] =                                     \
+                        s0 == s1 ? (unsigned char)s0 : CLS_MIXED;                                  \
                 }                                                                                  \
     } while (0)
+#define SLOT_INT(x) c->slot_of[(int)(x)-c->slot_lo]
+#define SLOT_F32(x) slot_f(c, (x))
 
 static void classify(const cls_table *c, size_t bi, unsigned char *out) {
     const vol *v = c->v;
-    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
     int bxi = (int)(bi % (size_t)c->bx), byi = (int)(bi / (size_t)c->bx % (size_t)c->by);
     int bzi = (int)(bi / ((size_t)c->bx * c->by));
     int i0 = bxi * VOL_BRICK, j0 = byi * VOL_BRICK, k0 = bzi * VOL_BRICK;
-    int i1 = i0 + VOL_BRICK, j1 = j0 + VOL_BRICK, k1 = k0 + VOL_BRICK;
-    if (i1 > v->nx - 1) i1 = v->nx - 1;
-    if (j1 > v->ny - 1) j1 = v->ny - 1;
-    if (k1 > v->nz - 1) k1 = v->nz - 1;
+    /* The cells of this brick that exist (an edge brick has fewer). */
+    int in = v->nx - 1 - i0 < VOL_BRICK ? v->nx - 1 - i0 : VOL_BRICK;
+    int jn = v->ny - 1 - j0 < VOL_BRICK ? v->ny - 1 - j0 : VOL_BRICK;
+    int kn = v->nz - 1 - k0 < VOL_BRICK ? v->nz - 1 - k0 : VOL_BRICK;
     memset(out, CLS_MIXED, CLS_CELLS);
     switch (v->type) {
     case VOL_U8:
-        FILL_INT(uint8_t);
+        FILL(uint8_t, SLOT_INT);
         return;
     case VOL_U16:
-        FILL_INT(uint16_t);
+        FILL(uint16_t, SLOT_INT);
         return;
     case VOL_I16:
-        FILL_INT(int16_t);
+        FILL(int16_t, SLOT_INT);
         return;
     default:
-        break;
+        FILL(float, SLOT_F32);
+        return;
     }
-    const float *base = (const float *)v->data;
-    for (int k = k0; k < k1; k++)
-        for (int j = j0; j < j1; j++)
-            for (int i = i0; i < i1; i++) {
-                const float *p = base + vol_index(v, i, j, k);
-                float a[8] = {p[0],  p[1],      p[sy],      p[sy + 1],
-                              p[sz], p[sz + 1], p[sz + sy], p[sz + sy + 1]};
-                float mn = a[0], mx = a[0];
-                for (int q = 1; q < 8; q++) {
-                    mn = a[q] < mn ? a[q] : mn;
-                    mx = a[q] > mx ? a[q] : mx;
-                }
-                int s0 = slot_f(c, mn), s1 = slot_f(c, mx);
-                out[cls_cell_index(i, j, k)] = s0 == s1 ? (unsigned char)s0 : CLS_MIXED;
-            }
 }
 
 const unsigned char *cls_fill_brick(cls_table *c, size_t bi, unsigned char tmp[CLS_CELLS]) {

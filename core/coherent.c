@@ -504,7 +504,7 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const sp
  * on the CPU. A ray that terminates inside a batch has computed a few cubics for nothing. */
 #define BATCH       32 /* complex cells whose cubics are computed together */
 #define BATCH_ROUND 8  /* the widest vector's doubles; BATCH is a multiple */
-#define PENDING 64 /* segments held back behind them */
+#define PENDING     64 /* segments held back behind them */
 
 typedef struct batch {
     int nv, nc;
