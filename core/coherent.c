@@ -229,13 +229,6 @@ static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule
 
 /* 1 when the cubic gl keeps clear of zero by `margin` on [a, a + h] of the cell segment,
  * by its Bernstein hull there. */
-static void cubic_hull(const split_cubic *gl, double a, double h, double *lo, double *hi) {
-    double d0 = split_eval(gl, a), d1 = split_deriv(gl, a) * h;
-    double d2 = (gl->c2 + 3 * gl->c3 * a) * h * h, d3 = gl->c3 * h * h * h;
-    double b0 = d0, b1 = d0 + d1 / 3, b2 = d0 + (2 * d1 + d2) / 3, b3 = d0 + d1 + d2 + d3;
-    *lo = fmin(fmin(b0, b1), fmin(b2, b3)), *hi = fmax(fmax(b0, b1), fmax(b2, b3));
-}
-
 /* The cubic sum_k e[k] g[k] of the gradient's component cubics. */
 static split_cubic grad_along(const split_cubic g[3], const double e[3]) {
     split_cubic c = {0, 0, 0, 0};
@@ -260,7 +253,7 @@ static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, 
     double r = 1 / sqrt(n2), lo, hi;
     for (int k = 0; k < 3; k++) e[k] *= r;
     split_cubic ge = grad_along(pc->g, e);
-    cubic_hull(&ge, a, h, &lo, &hi);
+    split_hull(&ge, a, h, &lo, &hi);
     if (!(lo > margin)) return 0;
     /* Two unit vectors across e: e x (the axis least along e), and e x that. */
     int k0 = fabs(e[0]) <= fabs(e[1]) ? (fabs(e[0]) <= fabs(e[2]) ? 0 : 2)
@@ -275,9 +268,9 @@ static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, 
     v[2] = e[0] * u[1] - e[1] * u[0];
     double ulo, uhi, vlo, vhi;
     split_cubic gu = grad_along(pc->g, u), gv = grad_along(pc->g, v);
-    cubic_hull(&gu, a, h, &ulo, &uhi);
-    cubic_hull(&gv, a, h, &vlo, &vhi);
-    double mu = fmax(fabs(ulo), fabs(uhi)), mv = fmax(fabs(vlo), fabs(vhi));
+    split_hull(&gu, a, h, &ulo, &uhi);
+    split_hull(&gv, a, h, &vlo, &vhi);
+    double mu = -ulo > uhi ? -ulo : uhi, mv = -vlo > vhi ? -vlo : vhi; /* max |.| */
     return mu * mu + mv * mv <= cone * cone * lo * lo ? 2 : 1;
 }
 

@@ -117,7 +117,9 @@ double split_root(const split_cubic *q, double v, const split_crossing *c) {
 }
 
 int split_sign_changes(const split_cubic *q, double a, double b, double r[3]) {
-    double p[4], f[4], t[2];
+    double p[4], f[4], t[2], lo, hi;
+    split_hull(q, a, b - a, &lo, &hi);
+    if (lo > 0 || hi <= 0) return 0;
     int np = 0, n = 0, iters = 0;
     p[np++] = a;
     int nt = split_quadratic_roots(q->c1, 2 * q->c2, 3 * q->c3, a, b, t);

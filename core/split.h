@@ -148,10 +148,21 @@ int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
 int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s, int *to,
                  int max, int *slot_in);
 
+/* The Bernstein hull of cubic q on [a, a + h]: the curve lies in [*lo, *hi] there (up to
+ * rounding). */
+static inline void split_hull(const split_cubic *q, double a, double h, double *lo, double *hi) {
+    double d0 = split_eval(q, a), d1 = split_deriv(q, a) * h;
+    double d2 = (q->c2 + 3 * q->c3 * a) * h * h, d3 = q->c3 * h * h * h;
+    double b0 = d0, b1 = d0 + d1 / 3, b2 = d0 + (2 * d1 + d2) / 3, b3 = d0 + d1 + d2 + d3;
+    double l01 = b0 < b1 ? b0 : b1, l23 = b2 < b3 ? b2 : b3;
+    double h01 = b0 < b1 ? b1 : b0, h23 = b2 < b3 ? b3 : b2;
+    *lo = l01 < l23 ? l01 : l23, *hi = h01 < h23 ? h23 : h01;
+}
+
 /* Where cubic q changes sign in (a, b), ascending: the roots of its monotone pieces whose ends
- * lie on different sides of 0 ("below" is <= 0, as in split_solve). A touching (double) root
- * whose minimum rounds to the other side shows as two roots at one point. Returns how many
- * (0..3). */
+ * lie on different sides of 0 ("below" is <= 0, as in split_solve), none at once when the hull
+ * on [a, b] keeps to one side. A touching (double) root whose minimum rounds to the other side
+ * shows as two roots at one point. Returns how many (0..3). */
 int split_sign_changes(const split_cubic *q, double a, double b, double r[3]);
 
 /* Roots of a + b s + c s^2 in the open interval (lo, hi), ascending. Returns how many (0..2). */
