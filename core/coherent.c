@@ -649,9 +649,13 @@ static void load_corners(const vol *v, batch *b) {
 
 /* Lane i of a computed batch: one segment when its hull lies in one slot, else the plan. */
 static int complex_done(ray_ctx *x, batch *b, int i, double len) {
+    int k = b->klo[i];
+    const unsigned char *kind = x->f->slot_kind;
+    /* One slot without a varying colour (most complex cells): the segment alone. */
+    if (b->khi[i] == k && kind[k] != KIND_VARY)
+        return kind[k] == KIND_GAP ? 0 : integ_add(x->I, x->f->mats.slot_mat[k], len);
     split_cubic q = {b->q[0][i], b->q[1][i], b->q[2][i], b->q[3][i]};
     cell_at ca = {{b->cell[0][i], b->cell[1][i], b->cell[2][i]}, b->t[i]};
-    int k = b->klo[i];
     if (b->khi[i] == k) return slot_segment(x, &ca, k, &q, 0, len);
     if (b->khi[i] == k + 1 && !x->f->opt.reuse && split_monotone(&q, len)) {
         /* The common split cell: one boundary within the hull, the cubic monotone. It crosses
