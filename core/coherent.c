@@ -227,8 +227,6 @@ static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule
            adapt(pc, a + h / 2, h / 2, r, &rn, smooth, depth + 1);
 }
 
-/* 1 when the cubic gl keeps clear of zero by `margin` on [a, a + h] of the cell segment,
- * by its Bernstein hull there. */
 /* The cubic sum_k e[k] g[k] of the gradient's component cubics. */
 static split_cubic grad_along(const split_cubic g[3], const double e[3]) {
     split_cubic c = {0, 0, 0, 0};
