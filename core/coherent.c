@@ -240,36 +240,38 @@ static split_cubic grad_along(const split_cubic g[3], const double e[3]) {
 /* How smooth the shaded colour is on the part [a, a + h] of a span where n.l keeps its sign
  * (piece() cuts the piece where g.l changes sign, so |n.l| has no kink inside): 0 when the
  * gradient may come near zero, where the normal has no direction; 1 when it keeps clear of
- * zero; 2 when, moreover, the normal stays within the cone of tan(angle) `cone` (SHADE_GENTLE).
- * Shown along e, the direction of the gradient at the part's middle, and two directions across it:
- * |g| >= g.e, and the normal's angle to e is at most atan(|g across e| / g.e); each component is a
- * cubic bounded by its Bernstein hull on the part. */
+ * zero; 2 when, moreover, the normal stays within the cone of tan(angle) `cone` (SHADE_GENTLE;
+ * cone 0: not tested).
+ * Shown along m, the gradient at the part's middle, and two directions u, v across it: |g| >=
+ * g.m / |m|, and the normal's angle to m is at most atan(|g across m| / (g.m / |m|)); each
+ * component is a cubic bounded by its Bernstein hull on the part. In squares and without
+ * normalising (v = m x u, so |v|^2 = |m|^2 |u|^2): no square root or division, which sat on the
+ * critical path of every part. */
 static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, double cone) {
-    double m = a + 0.5 * h, e[3], n2 = 0;
-    for (int k = 0; k < 3; k++) e[k] = split_eval(&pc->g[k], m), n2 += e[k] * e[k];
-    if (!(n2 > margin * margin)) return 0;
-    double r = 1 / sqrt(n2), lo, hi;
-    for (int k = 0; k < 3; k++) e[k] *= r;
-    split_cubic ge = grad_along(pc->g, e);
-    split_hull(&ge, a, h, &lo, &hi);
-    if (!(lo > margin)) return 0;
-    /* Two unit vectors across e: e x (the axis least along e), and e x that. */
-    int k0 = fabs(e[0]) <= fabs(e[1]) ? (fabs(e[0]) <= fabs(e[2]) ? 0 : 2)
-                                      : (fabs(e[1]) <= fabs(e[2]) ? 1 : 2);
+    double m[3], A = 0, lo, hi;
+    for (int k = 0; k < 3; k++) m[k] = split_eval(&pc->g[k], a + 0.5 * h), A += m[k] * m[k];
+    double mg2 = margin * margin;
+    if (!(A > mg2)) return 0;
+    split_cubic gm = grad_along(pc->g, m);
+    split_hull(&gm, a, h, &lo, &hi);
+    if (!(lo > 0 && lo * lo > mg2 * A)) return 0;
+    if (!(cone > 0)) return 1; /* the cone not asked for */
+    /* u = m x (the axis least along m), v = m x u. */
+    int k0 = fabs(m[0]) <= fabs(m[1]) ? (fabs(m[0]) <= fabs(m[2]) ? 0 : 2)
+                                      : (fabs(m[1]) <= fabs(m[2]) ? 1 : 2);
     double ax[3] = {0, 0, 0}, u[3], v[3];
     ax[k0] = 1;
-    u[0] = e[1] * ax[2] - e[2] * ax[1], u[1] = e[2] * ax[0] - e[0] * ax[2];
-    u[2] = e[0] * ax[1] - e[1] * ax[0];
-    double ru = 1 / sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
-    for (int k = 0; k < 3; k++) u[k] *= ru;
-    v[0] = e[1] * u[2] - e[2] * u[1], v[1] = e[2] * u[0] - e[0] * u[2];
-    v[2] = e[0] * u[1] - e[1] * u[0];
-    double ulo, uhi, vlo, vhi;
+    u[0] = m[1] * ax[2] - m[2] * ax[1], u[1] = m[2] * ax[0] - m[0] * ax[2];
+    u[2] = m[0] * ax[1] - m[1] * ax[0];
+    v[0] = m[1] * u[2] - m[2] * u[1], v[1] = m[2] * u[0] - m[0] * u[2];
+    v[2] = m[0] * u[1] - m[1] * u[0];
+    double U = u[0] * u[0] + u[1] * u[1] + u[2] * u[2], ulo, uhi, vlo, vhi;
     split_cubic gu = grad_along(pc->g, u), gv = grad_along(pc->g, v);
     split_hull(&gu, a, h, &ulo, &uhi);
     split_hull(&gv, a, h, &vlo, &vhi);
     double mu = -ulo > uhi ? -ulo : uhi, mv = -vlo > vhi ? -vlo : vhi; /* max |.| */
-    return mu * mu + mv * mv <= cone * cone * lo * lo ? 2 : 1;
+    /* (mu / |u|)^2 + (mv / |v|)^2 <= cone^2 (lo / |m|)^2, times |m|^2 |u|^2 */
+    return A * mu * mu + mv * mv <= cone * cone * lo * lo * U ? 2 : 1;
 }
 
 /* The parts of [sa, sb] within a varying piece (see piece()). smooth_test: shading alone, and
@@ -301,7 +303,9 @@ static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, doub
                 if (integ_part(x->I, p.tau, p.e)) return 1;
                 continue;
             }
-            int smooth = smooth_test ? shade_smooth(pc, a, hm, margin, cone) : 0;
+            /* A short part needs only the gradient clear of zero to go unchecked. */
+            int smooth =
+                smooth_test ? shade_smooth(pc, a, hm, margin, hm <= SMOOTH_LEN ? 0 : cone) : 0;
             if (smooth == 2 || (smooth && hm <= SMOOTH_LEN)) {
                 /* Smooth and short: one rule, unchecked. */
                 if (integ_part(x->I, p.tau, p.e)) return 1;
