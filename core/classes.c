@@ -219,6 +219,10 @@ static void classify(const cls_table *c, size_t bi, unsigned char *out) {
         return;
     }
 }
+#undef FILL
+#undef SLOT_INT
+#undef SLOT_F32
+#undef NS
 
 const unsigned char *cls_fill_brick(cls_table *c, size_t bi, unsigned char tmp[CLS_CELLS]) {
     unsigned char expect = ST_EMPTY;
