@@ -350,13 +350,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
      * changes, exactly, and each span is smooth but where the gradient nears zero
      * (shade_smooth). */
     if (!(pc.G && f->opt.shading.on && !f->mats.ngrad)) return piece_span(&pc, sa, sb, 0, 0, 0);
-    const split_cubic *g = pc.g;
-    const double *l = pc.l;
-    split_cubic gl;
-    gl.c0 = g[0].c0 * l[0] + g[1].c0 * l[1] + g[2].c0 * l[2];
-    gl.c1 = g[0].c1 * l[0] + g[1].c1 * l[1] + g[2].c1 * l[2];
-    gl.c2 = g[0].c2 * l[0] + g[1].c2 * l[1] + g[2].c2 * l[2];
-    gl.c3 = g[0].c3 * l[0] + g[1].c3 * l[1] + g[2].c3 * l[2];
+    split_cubic gl = grad_along(pc.g, pc.l);
     double gmax = 0;
     for (int c = 0; c < 8; c++) {
         double g2 = pc.G[c][0] * pc.G[c][0] + pc.G[c][1] * pc.G[c][1] + pc.G[c][2] * pc.G[c][2];

@@ -749,7 +749,7 @@ static void test_sign_changes(void) {
         int dbl = nr == 2 && irange(0, 3) == 0; /* a touching root: (s - r0)^2 */
         if (dbl) r[1] = r[0];
         double k = urange(0.1, 50) * (irange(0, 1) ? 1 : -1);
-        /* q = k (s - r0)(s - r1)(s - r2), or a positive constant for a missing root */
+        /* q = k (s - r0) ... (s - r[nr - 1]), of degree nr */
         split_cubic q = {k, 0, 0, 0};
         for (int i = 0; i < nr; i++) {
             split_cubic m = {-r[i] * q.c0, q.c0 - r[i] * q.c1, q.c1 - r[i] * q.c2,
@@ -784,7 +784,7 @@ static void test_sign_changes(void) {
     }
     printf("  sign changes: %d cubics, %d roots reported\n", cases, roots);
     CHECK(bad == 0, "split_sign_changes disagrees with the scan on %d of %d cubics", bad, cases);
-    /* Fixed cases: a touching root alone, roots at the ends, and a constant. */
+    /* Fixed cases: a touching root alone, a minimum just above zero, a line, a constant. */
     double got[3];
     split_cubic touch = {0.25, -1, 1, 0}; /* (s - 0.5)^2: nothing, or one point twice */
     int nt = split_sign_changes(&touch, 0, 1, got);
