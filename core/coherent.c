@@ -191,13 +191,17 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
 #define PIECE_ADAPT_TOL 1e-5
 #define PIECE_DEPTH     8
 #define SHADE_MARGIN    0.05 /* of the cell's largest gradient: |g| kept clear of zero */
-#define SMOOTH_LEN      0.25 /* longest smooth shaded part taken by one rule unchecked */
 /* A part whose normal stays within a cone of tan(angle) SHADE_GENTLE / sqrt(power) (the
- * highlight's lobe is about 1 / sqrt(power) wide) is taken by one rule unchecked up to
- * PIECE_LEN: its 3-point rule's error is then far below the check's tolerance. 0.8: 0.25 at
- * VTK's default power 10, where the three shaded presets' worst error over twelve views did
- * not move and the instructions fell by 8-12 %. */
+ * highlight's lobe is about 1 / sqrt(power) wide), and whose extinction does not bend
+ * (ramp_bends), is taken by one rule unchecked: its 3-point rule's error is then far below the
+ * check's tolerance. 0.8: 0.25 at VTK's default power 10, where the three shaded presets' worst
+ * error over twelve views did not move and the instructions fell by 8-12 %. Short parts once
+ * went unchecked on a gradient clear of zero alone; at a power of 100 that let a pixel 5.9/255
+ * off the reference (a random volume and transfer function), so every part passes the cone. */
 #define SHADE_GENTLE 0.8
+/* Gradient opacity: a part is halved at most this many times while |g| may cross a kink of
+ * the factor in it (piece_part). */
+#define GRAD_KINK_DEPTH 6
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
                  int smooth, int depth) {
@@ -240,8 +244,7 @@ static split_cubic grad_along(const split_cubic g[3], const double e[3]) {
 /* How smooth the shaded colour is on the part [a, a + h] of a span where n.l keeps its sign
  * (piece() cuts the piece where g.l changes sign, so |n.l| has no kink inside): 0 when the
  * gradient may come near zero, where the normal has no direction; 1 when it keeps clear of
- * zero; 2 when, moreover, the normal stays within the cone of tan(angle) `cone` (SHADE_GENTLE;
- * cone 0: not tested).
+ * zero; 2 when, moreover, the normal stays within the cone of tan(angle) `cone` (SHADE_GENTLE).
  * Shown along m, the gradient at the part's middle, and two directions u, v across it: |g| >=
  * g.m / |m|, and the normal's angle to m is at most atan(|g across m| / (g.m / |m|)); each
  * component is a cubic bounded by its Bernstein hull on the part. In squares and without
@@ -255,7 +258,6 @@ static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, 
     split_cubic gm = grad_along(pc->g, m);
     split_hull(&gm, a, h, &lo, &hi);
     if (!(lo > 0 && lo * lo > mg2 * A)) return 0;
-    if (!(cone > 0)) return 1; /* the cone not asked for */
     /* u = m x (the axis least along m), v = m x u. */
     int k0 = fabs(m[0]) <= fabs(m[1]) ? (fabs(m[0]) <= fabs(m[2]) ? 0 : 2)
                                       : (fabs(m[1]) <= fabs(m[2]) ? 1 : 2);
@@ -274,49 +276,99 @@ static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, 
     return A * mu * mu + mv * mv <= cone * cone * lo * lo * U ? 2 : 1;
 }
 
-/* The parts of [sa, sb] within a varying piece (see piece()). smooth_test: shading alone, and
- * n.l keeps its sign on [sa, sb]. */
-static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, double margin,
-                      double cone) {
+/* 1 when the gradient-opacity factor may have a kink on the part [a, a + h]: one of its points
+ * lies strictly inside the range that |g| may take there. |g| is bounded above by the
+ * components' Bernstein hulls and below, as in shade_smooth, by its component along the
+ * gradient at the part's middle. */
+static int factor_kinked(const piece_ctx *pc, double a, double h) {
+    const mat_set *ms = &pc->x->f->mats;
+    double hi2 = 0, A = 0, m[3], lo, hi;
+    for (int k = 0; k < 3; k++) {
+        split_hull(&pc->g[k], a, h, &lo, &hi);
+        double M = -lo > hi ? -lo : hi;
+        hi2 += M * M;
+        m[k] = split_eval(&pc->g[k], a + 0.5 * h);
+        A += m[k] * m[k];
+    }
+    double lo2 = 0;
+    if (A > 0) {
+        split_cubic gm = grad_along(pc->g, m);
+        split_hull(&gm, a, h, &lo, &hi);
+        if (lo > 0) lo2 = lo * lo / A;
+    }
+    for (int i = 0; i < ms->ngrad; i++) {
+        double g2 = ms->grad_g[i] * ms->grad_g[i];
+        if (g2 > lo2 && g2 < hi2) return 1;
+    }
+    return 0;
+}
+
+/* 1 when the extinctions at a part's three nodes (width h) bend by more than RAMP_BEND in
+ * optical depth (their second difference times h): a rule of three nodes is exact for an
+ * extinction linear along the part, and a ramp toward an opacity of 1, where w = -ln(1 - a)
+ * grows like a logarithm's pole, bends most. Random transfer functions reaching an opacity of
+ * 1 put single pixels 1.1-1.8/255 off the reference with the rule alone. */
+#define RAMP_BEND 0.01
+static int ramp_bends(const rule_nodes *nd, double h) {
+    return fabs(nd->w[0] - 2 * nd->w[1] + nd->w[2]) * h > RAMP_BEND;
+}
+
+/* One part [a0, a0 + h] of a varying piece (see piece_span). */
+static int piece_part(piece_ctx *pc, double a0, double h, int smooth_test, double margin,
+                      double cone, int depth) {
     ray_ctx *x = pc->x;
     const double(*G)[3] = pc->G;
-    double L = sb - sa;
-    if (!(L > 0)) return 0;
-    /* Parts: with G at most PIECE_LEN long (known before any node), then each of optical depth
-     * at most tau_max by its own rule's estimate (adaptive parts, G, start larger: adapt()
-     * splits them where the check fails). A part cut again loses its 3 nodes; a piece longer
-     * than PIECE_LEN does not first pay for a rule over its whole length. */
+    /* Gradient opacity: the factor of |g| has kinks, and |g| can dip past one and back inside
+     * a part, a narrow bump in the opacity that a part's nodes and its check's can all miss
+     * (a random volume and factor: 8.6/255 off the reference). The part is halved, to
+     * GRAD_KINK_DEPTH levels, while |g| may cross a kink in it, which leaves the bump to parts
+     * a 64th as long as this one. */
+    if (G && x->f->mats.ngrad && depth < GRAD_KINK_DEPTH && factor_kinked(pc, a0, h))
+        return piece_part(pc, a0, h / 2, smooth_test, margin, cone, depth + 1) ||
+               piece_part(pc, a0 + h / 2, h / 2, smooth_test, margin, cone, depth + 1);
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
-    int n = G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
-    double h = L / n;
-    for (int part = 0; part < n; part++) {
-        rule_nodes nd; /* gl3 fills it */
-        double a0 = sa + part * h;
-        part_sum p = gl3(pc, a0, h, &nd);
-        int m = p.tau > tau_max ? (int)ceil(p.tau / tau_max) : 1;
-        if (m > 4096) m = 4096; /* a bound on the work; tau per part is then tau / 4096 */
-        double hm = h / m;
-        for (int j = 0; j < m; j++) {
-            double a = a0 + j * hm;
-            if (m > 1) p = gl3(pc, a, hm, &nd);
-            if (!G) {
-                if (integ_part(x->I, p.tau, p.e)) return 1;
-                continue;
-            }
-            /* A short part needs only the gradient clear of zero to go unchecked. */
-            int smooth =
-                smooth_test ? shade_smooth(pc, a, hm, margin, hm <= SMOOTH_LEN ? 0 : cone) : 0;
-            if (smooth == 2 || (smooth && hm <= SMOOTH_LEN)) {
-                /* Smooth and short: one rule, unchecked. */
-                if (integ_part(x->I, p.tau, p.e)) return 1;
-            } else if (adapt(pc, a, hm, p, &nd, smooth, 0)) {
-                /* A longer part is checked even where smooth (the highlight's power can vary
-                 * fast): its check usually passes at once, 7 nodes, where fixed sub-parts of
-                 * SMOOTH_LEN took 3 + 3 ceil(h / SMOOTH_LEN) (15 for a part of length 1). */
+    rule_nodes nd; /* gl3 fills it */
+    part_sum p = gl3(pc, a0, h, &nd);
+    int m = p.tau > tau_max ? (int)ceil(p.tau / tau_max) : 1;
+    if (m > 4096) m = 4096; /* a bound on the work; tau per part is then tau / 4096 */
+    double hm = h / m;
+    for (int j = 0; j < m; j++) {
+        double a = a0 + j * hm;
+        if (m > 1) p = gl3(pc, a, hm, &nd);
+        if (!G) {
+            /* A part whose extinction bends is checked as a smooth shaded part is; elsewhere
+             * the rule alone is far inside the bound. */
+            if (ramp_bends(&nd, hm) ? adapt(pc, a, hm, p, &nd, 1, 0) : integ_part(x->I, p.tau, p.e))
                 return 1;
-            }
+            continue;
+        }
+        int smooth = smooth_test ? shade_smooth(pc, a, hm, margin, cone) : 0;
+        if (smooth == 2 && !ramp_bends(&nd, hm)) {
+            /* The normal within the cone: one rule, unchecked. */
+            if (integ_part(x->I, p.tau, p.e)) return 1;
+        } else if (adapt(pc, a, hm, p, &nd, smooth, 0)) {
+            /* Checked, even where smooth (the highlight's power can vary fast): the check
+             * usually passes at once, 7 nodes. */
+            return 1;
         }
     }
+    return 0;
+}
+
+/* The parts of [sa, sb] within a varying piece (see piece()). smooth_test: shading alone, and
+ * n.l keeps its sign on [sa, sb]. Parts: with G at most PIECE_LEN long (known before any
+ * node), then each of optical depth at most tau_max by its own rule's estimate (adaptive
+ * parts, G, start larger: adapt() splits them where the check fails). A part cut again loses
+ * its 3 nodes; a piece longer than PIECE_LEN does not first pay for a rule over its whole
+ * length. */
+static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, double margin,
+                      double cone) {
+    double L = sb - sa;
+    if (!(L > 0)) return 0;
+    int n = pc->G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
+    double h = L / n;
+    for (int part = 0; part < n; part++)
+        if (piece_part(pc, sa + part * h, h, smooth_test, margin, cone, 0)) return 1;
     return 0;
 }
 

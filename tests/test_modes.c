@@ -12,6 +12,11 @@
  *   transmittance in front); the reference by Richardson-extrapolated midpoint steps (96 per
  *   unit length), error ~1e-6. Over 60 random scenes per kind the worst seen was 0.03/255
  *   (ramps), 0.17/255 (shaded), 0.06/255 (gradient opacity).
+ * - The same on harsher scenes (test_tf_harsh: plateaus, ramps up to an opacity of 1, a
+ *   gradient-opacity factor that falls and rises, specular powers to 100): 0.5/255 shaded or
+ *   with gradient opacity, 0.1/255 for ramps alone. Here the worst is 0.19, 0.08 and 0.02/255;
+ *   before the checks they exercise (ramp_bends, the factor's kink splits, the cone on every
+ *   unchecked part) it was 0.74, 1.08 and 0.13/255.
  * - MIP, MinIP, average: both are exact (the extreme at the cubic's ends and turning points; the
  *   integral of the cubic), so they agree to rounding: 1e-5.
  * - Isosurface: both find the first root exactly; a ray grazing the surface (a double root) may
@@ -142,6 +147,83 @@ static void test_tf_composite(void) {
           grad.worst * 255);
     fprintf(stderr,
             "  composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
+            "opacity %.3f/255 (%d cases each)\n",
+            plain.worst * 255, shaded.worst * 255, grad.worst * 255, plain.cases);
+}
+
+/* Harsher scenes than random_tf's, of the kinds a random sweep over small volumes once found
+ * the coherent path off the reference by 1-10/255: a ramp up to an opacity of 1 (where
+ * w = -ln(1 - a) bends like a logarithm's pole: the ramp check, ramp_bends), a gradient-opacity
+ * factor that falls and rises again (a narrow bump in the opacity where |g| dips: the kink
+ * splits), shading up to a power of 100 (the unchecked parts' cone), on a volume of plateaus
+ * (zero gradient inside them). */
+static vol *plateau_vol(vol_type t, int n) {
+    char err[256];
+    vol *v = random_vol(t, n);
+    size_t count = (size_t)v->nx * v->ny * v->nz;
+    for (size_t i = 0; i < count; i++) vol_set(v, i, 40 * floor(vol_at(v, i) / 40));
+    vol_finish(v, err);
+    return v;
+}
+
+static void harsh_tf(mat_set *ms, int gradient) {
+    tf_desc t;
+    memset(&t, 0, sizeof t);
+    t.ncolor = irange(2, 5);
+    t.nopacity = irange(3, 6);
+    double v = urange(0, 40);
+    for (int i = 0; i < t.ncolor; i++, v += urange(10, 80)) {
+        t.color_v[i] = v;
+        for (int c = 0; c < 3; c++) t.color[i][c] = (float)urand();
+    }
+    v = urange(10, 60);
+    int opaque = irange(1, t.nopacity - 1); /* one point opaque, the ramps to it steep */
+    for (int i = 0; i < t.nopacity; i++, v += urange(8, 60))
+        t.opacity_v[i] = v, t.opacity[i] = i == opaque ? MAT_OPACITY_MAX : urange(0, 0.6);
+    t.unit_distance = urange(0.3, 3);
+    if (gradient) {
+        t.ngrad = 3;
+        t.grad_g[0] = 0, t.grad_f[0] = 1;
+        t.grad_g[1] = urange(0.3, 3), t.grad_f[1] = 0;
+        t.grad_g[2] = urange(10, 30), t.grad_f[2] = urange(0, 0.5);
+    }
+    char err[256];
+    if (tf_build(ms, &t, err)) fprintf(stderr, "tf: %s\n", err);
+}
+
+static void test_tf_harsh(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    static const double power[4] = {100, 10, 40, 1};
+    tally plain = {0, 0}, shaded = {0, 0}, grad = {0, 0};
+    for (int it = 0; it < 12; it++) {
+        vol *v = plateau_vol(types[it % 4], 14 + it % 5);
+        mat_set ms;
+        cam_params cp;
+        rc_options o;
+        rc_options_default(&o);
+        random_camera(&cp);
+        harsh_tf(&ms, 0);
+        double e = vs_reference(v, &cp, &ms, o);
+        plain.cases++, plain.worst = fmax(plain.worst, e);
+        o.shading.on = 1;
+        o.shading.power = power[it % 4];
+        o.shading.specular = 0.2 + 0.15 * (it % 5);
+        e = vs_reference(v, &cp, &ms, o);
+        shaded.cases++, shaded.worst = fmax(shaded.worst, e);
+        rc_options_default(&o);
+        harsh_tf(&ms, 1);
+        e = vs_reference(v, &cp, &ms, o);
+        grad.cases++, grad.worst = fmax(grad.worst, e);
+        vol_free(v);
+    }
+    CHECK(plain.worst <= 0.1 / 255, "steep transfer functions: worst error %g (%.2f/255)",
+          plain.worst, plain.worst * 255);
+    CHECK(shaded.worst <= 0.5 / 255, "steep shaded transfer functions: worst error %g (%.2f/255)",
+          shaded.worst, shaded.worst * 255);
+    CHECK(grad.worst <= 0.5 / 255, "falling gradient opacity: worst error %g (%.2f/255)",
+          grad.worst, grad.worst * 255);
+    fprintf(stderr,
+            "  harsher composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
             "opacity %.3f/255 (%d cases each)\n",
             plain.worst * 255, shaded.worst * 255, grad.worst * 255, plain.cases);
 }
@@ -374,6 +456,7 @@ static void test_fixed_modes(void) {
 int main(void) {
     test_tf_steps_equal_materials();
     test_tf_composite();
+    test_tf_harsh();
     test_shaded_materials();
     test_value_modes();
     test_isosurface();
