@@ -88,8 +88,12 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
                 if (n > 2) s[2] = r[0];
                 if (n > 3) s[3] = r[1];
                 for (int i = 0; i < n; i++) {
-                    double val = split_eval(&q, s[i]);
-                    if (sign * val > sign * *best) *best = val;
+                    /* Within the corners' range, where the trilinear value lies: the cubic's
+                     * rounding must not lift a plateau's value a hair past it (across a
+                     * transfer function's step at that value the colour would change). */
+                    double sv = sign * split_eval(&q, s[i]);
+                    sv = sv > cm ? cm : sv;
+                    if (sv > sign * *best) *best = sign * sv;
                 }
             } else {
                 x->st->cells_blank++;
@@ -167,11 +171,11 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
 
 /* ---- average ---- */
 
-double rc_integral_ray(ray_ctx *x, double t0, double t1) {
+double rc_integral_ray(ray_ctx *x, double t0, double t1, double range[2]) {
     const vol *v = x->f->v;
     const vol_bricks *B = &v->bricks;
     int lo[3] = {0, 0, 0}, hi[3] = {B->bx - 1, B->by - 1, B->bz - 1};
-    double sum = 0;
+    double sum = 0, vlo = INFINITY, vhi = -INFINITY;
     walk wb;
     walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
     for (;;) {
@@ -181,6 +185,8 @@ double rc_integral_ray(ray_ctx *x, double t0, double t1) {
         if (te > wb.t && B->min[bi] == B->max[bi]) {
             x->st->bricks_uniform++;
             sum += (double)B->min[bi] * (te - wb.t);
+            vlo = B->min[bi] < vlo ? B->min[bi] : vlo;
+            vhi = B->min[bi] > vhi ? B->min[bi] : vhi;
         } else if (te > wb.t) {
             x->st->bricks_complex++;
             int clo[3], chi[3];
@@ -197,11 +203,18 @@ double rc_integral_ray(ray_ctx *x, double t0, double t1) {
                     cell_cubic(x, &w, c, &q);
                     x->st->cells_complex++;
                     sum += L * (q.c0 + L * (q.c1 / 2 + L * (q.c2 / 3 + L * q.c3 / 4)));
+                    double hl, hh;
+                    split_hull(&q, 0, L, &hl, &hh);
+                    vlo = hl < vlo ? hl : vlo;
+                    vhi = hh > vhi ? hh : vhi;
                 }
                 if (ce >= te || !walk_next(&w, cx)) break;
             }
         }
-        if (te >= t1 || !walk_next(&wb, ax)) return sum;
+        if (te >= t1 || !walk_next(&wb, ax)) {
+            range[0] = vlo, range[1] = vhi;
+            return sum;
+        }
     }
 }
 

@@ -310,6 +310,45 @@ static void test_value_modes(void) {
     CHECK(worst[2] <= 1e-5, "average: worst error %g", worst[2]);
 }
 
+/* A transfer function's step at the volume's largest value: MIP and average never exceed it, so
+ * no pixel may take the colour above the step. A plateau's value evaluated by the cubic (MIP) or
+ * a constant path's mean (average) must not round a hair past it: the phantom "nested" (regions
+ * of one value each) and a random sweep showed 113/255 and 220/255 off the reference that way. */
+static void test_value_step(void) {
+    char err[256];
+    vol *v = ph_new(PH_NESTED, 24, err);
+    double top = v->vmax;
+    tf_desc t;
+    memset(&t, 0, sizeof t);
+    t.ncolor = 4, t.nopacity = 4;
+    double cv[4] = {0, top, top, top + 100};
+    for (int i = 0; i < 4; i++) {
+        t.color_v[i] = t.opacity_v[i] = cv[i];
+        t.color[i][0] = i < 2 ? 0.2f : 1.0f, t.color[i][1] = 0.5f, t.color[i][2] = 0.5f;
+        t.opacity[i] = i < 2 ? 0.5 : 0.9;
+    }
+    t.unit_distance = 1;
+    mat_set ms;
+    CHECK(tf_build(&ms, &t, err) == 0, "tf_build: %s", err);
+    int above = 0, pixels = 0;
+    for (int it = 0; it < 8; it++) {
+        cam_params cp;
+        random_camera(&cp);
+        if (it < 3) cp.azimuth = 90 * it, cp.elevation = 0, cp.roll = 0; /* rays in sample planes */
+        for (int m = 0; m < 2; m++) {
+            rc_options o;
+            rc_options_default(&o);
+            o.mode = m ? RC_MODE_AVERAGE : RC_MODE_MIP;
+            float *img = render(v, &cp, &ms, &o, NULL);
+            for (int i = 0; img && i < W * H; i++, pixels++) above += img[4 * i] > 0.5f;
+            free(img);
+        }
+    }
+    CHECK(above == 0, "%d of %d MIP / average pixels coloured above the volume's largest value",
+          above, pixels);
+    vol_free(v);
+}
+
 static void test_isosurface(void) {
     vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
     int pixels = 0, mismatched = 0;
@@ -459,6 +498,7 @@ int main(void) {
     test_tf_harsh();
     test_shaded_materials();
     test_value_modes();
+    test_value_step();
     test_isosurface();
     test_clipping();
     test_clip_side();
