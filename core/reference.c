@@ -124,11 +124,14 @@ static void ref_local(const ref_ray *r, const int c[3], double t, double l[3]) {
     for (int k = 0; k < 3; k++) l[k] = (r->o[k] + t * r->d[k]) / r->sp[k] - c[k];
 }
 
-/* The value at ray parameter t, by the trilinear formula on cell c. */
+/* The value at ray parameter t, by the trilinear formula on cell c, kept within the corners'
+ * range where the formula's value lies (its rounding must not lift a plateau's value a hair
+ * past a boundary at that value: across a transfer function's step the colour would change). */
 static double ref_value(const ref_ray *r, const int c[3], const double s[8], double t) {
-    double l[3];
+    double l[3], lo = s[0], hi = s[0];
     ref_local(r, c, t, l);
-    return ref_lerp3(s, l[0], l[1], l[2]);
+    for (int i = 1; i < 8; i++) lo = fmin(lo, s[i]), hi = fmax(hi, s[i]);
+    return fmax(lo, fmin(hi, ref_lerp3(s, l[0], l[1], l[2])));
 }
 
 /* The data's gradient at parameter t in cell c: central differences of the samples at the 8
@@ -389,7 +392,7 @@ static void ref_extreme_cell(const ref_ray *r, double ta, double tb, int sign, d
 
 /* Average: the integral of the value over the cell interval (4-point Gauss-Legendre: exact for
  * the cubic). */
-static double ref_integral_cell(const ref_ray *r, double ta, double tb) {
+static double ref_integral_cell(const ref_ray *r, double ta, double tb, double range[2]) {
     static const double x[4] = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563,
                                 0.8611363115940526};
     static const double w[4] = {0.3478548451374538, 0.6521451548625461, 0.6521451548625461,
@@ -397,6 +400,7 @@ static double ref_integral_cell(const ref_ray *r, double ta, double tb) {
     int c[3];
     double s[8], sum = 0, m = 0.5 * (ta + tb), h = 0.5 * (tb - ta);
     ref_cell_at(r, ta, tb, c, s);
+    for (int i = 0; i < 8; i++) range[0] = fmin(range[0], s[i]), range[1] = fmax(range[1], s[i]);
     for (int i = 0; i < 4; i++) sum += w[i] * ref_value(r, c, s, m + h * x[i]);
     return sum * h;
 }
@@ -476,6 +480,7 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
             cam_ray_world(&f->camera, i, j, r.wo, r.wd);
             ref_acc acc = {1, {0, 0, 0}};
             double t0, t1, best = mode == RC_MODE_MINIP ? INFINITY : -INFINITY, sum = 0;
+            double range[2] = {INFINITY, -INFINITY};
             double hit = NAN;
             size_t nt = 0;
             st->rays++;
@@ -516,7 +521,7 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
                     ref_extreme_cell(&r, a, b, -1, &best);
                     break;
                 case RC_MODE_AVERAGE:
-                    sum += ref_integral_cell(&r, a, b);
+                    sum += ref_integral_cell(&r, a, b, range);
                     break;
                 case RC_MODE_ISO:
                     hit = ref_iso_cell(&r, a, b, f->opt.iso, st);
@@ -536,7 +541,8 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
                 ref_value_pixel(f, isinf(best) ? NAN : best, px);
                 break;
             case RC_MODE_AVERAGE:
-                ref_value_pixel(f, nt ? sum / (t1 - t0) : NAN, px);
+                /* The mean within the corners' range of the cells crossed, as ref_value. */
+                ref_value_pixel(f, nt ? fmax(range[0], fmin(range[1], sum / (t1 - t0))) : NAN, px);
                 break;
             case RC_MODE_ISO:
                 if (isnan(hit))

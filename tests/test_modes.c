@@ -311,9 +311,10 @@ static void test_value_modes(void) {
 }
 
 /* A transfer function's step at the volume's largest value: MIP and average never exceed it, so
- * no pixel may take the colour above the step. A plateau's value evaluated by the cubic (MIP) or
- * a constant path's mean (average) must not round a hair past it: the phantom "nested" (regions
- * of one value each) and a random sweep showed 113/255 and 220/255 off the reference that way. */
+ * no pixel may take the colour above the step, in either renderer. A plateau's value evaluated
+ * by the cubic (MIP) or a constant path's mean (average) must not round a hair past it: the
+ * phantom "nested" (regions of one value each) and a random sweep showed pixels 113/255 and
+ * 220/255 apart that way (the coherent renderer, then the reference). */
 static void test_value_step(void) {
     char err[256];
     vol *v = ph_new(PH_NESTED, 24, err);
@@ -330,22 +331,26 @@ static void test_value_step(void) {
     t.unit_distance = 1;
     mat_set ms;
     CHECK(tf_build(&ms, &t, err) == 0, "tf_build: %s", err);
-    int above = 0, pixels = 0;
+    int above[2] = {0, 0}, pixels = 0;
     for (int it = 0; it < 8; it++) {
         cam_params cp;
         random_camera(&cp);
         if (it < 3) cp.azimuth = 90 * it, cp.elevation = 0, cp.roll = 0; /* rays in sample planes */
-        for (int m = 0; m < 2; m++) {
+        for (int m = 0; m < 4; m++) {
             rc_options o;
             rc_options_default(&o);
-            o.mode = m ? RC_MODE_AVERAGE : RC_MODE_MIP;
+            o.mode = m & 1 ? RC_MODE_AVERAGE : RC_MODE_MIP;
+            o.algorithm = m & 2 ? RC_REFERENCE : RC_COHERENT;
             float *img = render(v, &cp, &ms, &o, NULL);
-            for (int i = 0; img && i < W * H; i++, pixels++) above += img[4 * i] > 0.5f;
+            for (int i = 0; img && i < W * H; i++) above[m >> 1] += img[4 * i] > 0.5f;
+            pixels += m < 2 ? W * H : 0;
             free(img);
         }
     }
-    CHECK(above == 0, "%d of %d MIP / average pixels coloured above the volume's largest value",
-          above, pixels);
+    CHECK(above[0] == 0 && above[1] == 0,
+          "MIP / average pixels coloured above the volume's largest value: %d of %d (coherent), "
+          "%d (reference)",
+          above[0], pixels, above[1]);
     vol_free(v);
 }
 
