@@ -124,14 +124,11 @@ static void ref_local(const ref_ray *r, const int c[3], double t, double l[3]) {
     for (int k = 0; k < 3; k++) l[k] = (r->o[k] + t * r->d[k]) / r->sp[k] - c[k];
 }
 
-/* The value at ray parameter t, by the trilinear formula on cell c, kept within the corners'
- * range where the formula's value lies (its rounding must not lift a plateau's value a hair
- * past a boundary at that value: across a transfer function's step the colour would change). */
+/* The value at ray parameter t, by the trilinear formula on cell c. */
 static double ref_value(const ref_ray *r, const int c[3], const double s[8], double t) {
-    double l[3], lo = s[0], hi = s[0];
+    double l[3];
     ref_local(r, c, t, l);
-    for (int i = 1; i < 8; i++) lo = fmin(lo, s[i]), hi = fmax(hi, s[i]);
-    return fmax(lo, fmin(hi, ref_lerp3(s, l[0], l[1], l[2])));
+    return ref_lerp3(s, l[0], l[1], l[2]);
 }
 
 /* The data's gradient at parameter t in cell c: central differences of the samples at the 8
@@ -384,8 +381,12 @@ static void ref_extreme_cell(const ref_ray *r, double ta, double tb, int sign, d
     double s[8], pts[4];
     ref_cell_at(r, ta, tb, c, s);
     int np = ref_turns(r, c, s, ta, tb, pts);
+    double lo = s[0], hi = s[0];
+    for (int i = 1; i < 8; i++) lo = fmin(lo, s[i]), hi = fmax(hi, s[i]);
     for (int i = 0; i < np; i++) {
-        double v = ref_value(r, c, s, pts[i]);
+        /* Within the corners' range, where the trilinear value lies: rounding must not lift a
+         * plateau's value a hair past a transfer function's step at that value. */
+        double v = fmax(lo, fmin(hi, ref_value(r, c, s, pts[i])));
         if (sign * v > sign * *best) *best = v;
     }
 }
