@@ -53,6 +53,31 @@ void cam_params_set_volume(cam_params *p, const struct vol *v) {
     }
 }
 
+/* sin and cos of an angle in degrees, exact at the multiples of 90: sin(180 * DEG) is 1.2e-16,
+ * not 0, which tilts an axis-aligned view's rays off the axis by that much, enough to carry a ray
+ * meant to lie in a plane of samples across it (and a boundary at those samples' value to the
+ * other side). The angle is reduced to within 45 of a multiple of 90 first, exactly. */
+static void sincos_deg(double deg, double *s, double *c) {
+    double r = fmod(deg, 360.0); /* exact */
+    if (r < 0) r += 360;
+    int q = (int)floor(r / 90 + 0.5);
+    double x = (r - 90.0 * q) * DEG, sx = sin(x), cx = cos(x);
+    switch (q & 3) {
+    case 0:
+        *s = sx, *c = cx;
+        break;
+    case 1:
+        *s = cx, *c = -sx;
+        break;
+    case 2:
+        *s = -sx, *c = -cx;
+        break;
+    default:
+        *s = -cx, *c = sx;
+        break;
+    }
+}
+
 /* inv = d^-1 by cofactors; -1 when d is singular (or not finite). */
 static int invert3(const double d[3][3], double inv[3][3]) {
     double c[3][3];
@@ -161,20 +186,23 @@ int cam_setup(cam *c, const cam_params *p, const double ext[3], int width, int h
     }
     double e[3], f[3], r[3], u[3];
     if (!p->explicit_eye) {
-        double A = p->azimuth, E = p->elevation, Q = p->roll * DEG;
+        double A = p->azimuth, E = p->elevation, Q = p->roll;
         if (p->view != CAM_VIEW_NONE) A += view_angles[p->view][0], E += view_angles[p->view][1];
-        A *= DEG, E *= DEG;
         if (!(isfinite(A) && isfinite(E) && isfinite(Q))) {
             snprintf(err, 256, "camera: azimuth, elevation and roll must be finite");
             return -1;
         }
-        e[0] = cos(E) * sin(A), e[1] = sin(E), e[2] = cos(E) * cos(A);
-        double u0[3] = {-sin(E) * sin(A), cos(E), -sin(E) * cos(A)}, r0[3];
+        double sA, cA, sE, cE, sQ, cQ;
+        sincos_deg(A, &sA, &cA);
+        sincos_deg(E, &sE, &cE);
+        sincos_deg(Q, &sQ, &cQ);
+        e[0] = cE * sA, e[1] = sE, e[2] = cE * cA;
+        double u0[3] = {-sE * sA, cE, -sE * cA}, r0[3];
         for (int k = 0; k < 3; k++) f[k] = -e[k];
         cross(f, u0, r0);
         for (int k = 0; k < 3; k++) {
-            u[k] = cos(Q) * u0[k] + sin(Q) * r0[k];
-            r[k] = cos(Q) * r0[k] - sin(Q) * u0[k];
+            u[k] = cQ * u0[k] + sQ * r0[k];
+            r[k] = cQ * r0[k] - sQ * u0[k];
         }
         if (sp->patient) { /* from the patient frame into the world (LPS) */
             frame_apply(e, e);
