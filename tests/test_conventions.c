@@ -1318,7 +1318,7 @@ static void run_planes(int ncases) {
 /* Does cam_setup give exactly axis-aligned vectors for angles that are multiples of 90? The
  * DESIGN formulas with cos(90 deg) = 6e-17 put axis views' centre rays ~1e-15 off the sample
  * planes, on a side decided by rounding: a noted risk, not a failure. */
-static void note_axis_exactness(void) {
+static void check_axis_exactness(void) {
     double ext[3] = {4, 6, 8};
     int inexact = 0, total = 0;
     static const double as[] = {0, 90, 180, -90};
@@ -1341,10 +1341,11 @@ static void note_axis_exactness(void) {
                         ok = 0;
                 inexact += !ok;
             }
-    fprintf(stderr,
-            "NOTE angles in multiples of 90: %d of %d cameras have view vectors that are not "
-            "exactly axis-aligned (components like 6e-17)\n",
-            inexact, total);
+    /* sincos_deg (camera.c) makes them exact: sin(180 * DEG) is 1.2e-16, not 0. */
+    CHECK(inexact == 0 && total > 0,
+          "angles in multiples of 90: %d of %d cameras have view vectors that are not exactly "
+          "axis-aligned (components like 6e-17)",
+          inexact, total);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -1877,7 +1878,7 @@ int main(void) {
     run_angles(FAM_LEVELS, 1, 350, 1);
     run_f32_boundary(80);
     run_planes(500);
-    note_axis_exactness();
+    check_axis_exactness();
     test_request();
     test_png();
     printf("max |oracle - project| per family (coherent / reference), tolerance %.0e:\n", TOL);
