@@ -31,11 +31,11 @@
  * boundaries 0.1 and 0.1f, exact in-plane rays (axis-aligned explicit cameras, dyadic spacing),
  * closed-form and hand-made in-plane cases.
  *
- * Ill-posed pixels: with angle cameras a ray can lie within ~1e-15 of a sample plane (sin/cos of
- * multiples of 90 degrees are ~6e-17), and over data sitting exactly on a material boundary the
- * answer then jumps with the side rounding picks. Such pixels are detected (compare_case) and
- * counted, not failed. Every input of the "exact in-plane" and hand-made cases is exact, so
- * those get no allowance.
+ * Ill-posed pixels: with angle cameras a ray can lie within ~1e-15 of a sample plane (the
+ * oracle's sin/cos of multiples of 90 degrees are ~6e-17; cohray's are exact,
+ * check_axis_exactness), and over data sitting exactly on a material boundary the answer then jumps
+ * with the side rounding picks. Such pixels are detected (compare_case) and counted, not failed.
+ * Every input of the "exact in-plane" and hand-made cases is exact, so those get no allowance.
  *
  * Also checked: cam_ray against the oracle's rays, opacity -> extinction, the request JSON's
  * camera/material/background fields, and the PNG path's 8-bit conversion. CONV_DIAGNOSE=1 in the
@@ -1317,7 +1317,7 @@ static void run_planes(int ncases) {
 
 /* Does cam_setup give exactly axis-aligned vectors for angles that are multiples of 90? The
  * DESIGN formulas with cos(90 deg) = 6e-17 put axis views' centre rays ~1e-15 off the sample
- * planes, on a side decided by rounding: a noted risk, not a failure. */
+ * planes, on a side decided by rounding; camera.c's sincos_deg is exact there. */
 static void check_axis_exactness(void) {
     double ext[3] = {4, 6, 8};
     int inexact = 0, total = 0;
