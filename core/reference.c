@@ -271,6 +271,16 @@ static int ref_turns(const ref_ray *r, const int c[3], const double s[8], double
     return np;
 }
 
+/* 1 when the trilinear value in the cell of corners s can cross v: some value <= v and some
+ * above, i.e. min corner <= v < max corner. An iso value at a plateau's value (the cell's
+ * largest corner) is never crossed, whatever a rounding hair in the evaluated value says (the
+ * isosurface: a random sweep found hits at such hairs over whole plateaus). */
+static int ref_crossable(const double s[8], double v) {
+    double lo = s[0], hi = s[0];
+    for (int i = 1; i < 8; i++) lo = fmin(lo, s[i]), hi = fmax(hi, s[i]);
+    return lo <= v && v < hi;
+}
+
 /* [ta, tb] cut where the value crosses any of the nb values bd (ascending cut points in out,
  * ta and tb included). */
 static int ref_cuts(const ref_ray *r, const int c[3], const double s[8], double ta, double tb,
@@ -414,7 +424,7 @@ static double ref_iso_cell(const ref_ray *r, double ta, double tb, double iso, r
     int np = ref_turns(r, c, s, ta, tb, pts);
     for (int i = 0; i + 1 < np; i++) {
         double fa = ref_value(r, c, s, pts[i]), fb = ref_value(r, c, s, pts[i + 1]);
-        if ((fa <= iso) != (fb <= iso)) {
+        if ((fa <= iso) != (fb <= iso) && ref_crossable(s, iso)) {
             st->splits_computed++;
             return ref_bisect(r, c, s, iso, pts[i], pts[i + 1]);
         }
