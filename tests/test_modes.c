@@ -311,10 +311,11 @@ static void test_value_modes(void) {
 }
 
 /* A transfer function's step at the volume's largest value: MIP and average never exceed it, so
- * no pixel may take the colour above the step, in either renderer. A plateau's value evaluated
- * by the cubic (MIP) or a constant path's mean (average) must not round a hair past it: the
- * phantom "nested" (regions of one value each) and a random sweep showed pixels 113/255 and
- * 220/255 apart that way (the coherent renderer, then the reference). */
+ * no pixel may take the colour above the step, in either renderer; an isosurface at that value
+ * is never crossed, so no pixel may hit (the reference hit 10 here, and 844 of a random case). A
+ * plateau's value evaluated by the cubic (MIP) or a constant path's mean (average) must not round a
+ * hair past it: the phantom "nested" (regions of one value each) and a random sweep showed pixels
+ * 113/255 and 220/255 apart that way (the coherent renderer, then the reference). */
 static void test_value_step(void) {
     char err[256];
     vol *v = ph_new(PH_NESTED, 24, err);
@@ -351,6 +352,25 @@ static void test_value_step(void) {
           "MIP / average pixels coloured above the volume's largest value: %d of %d (coherent), "
           "%d (reference)",
           above[0], pixels, above[1]);
+    /* Nor does the value cross an iso value equal to the largest: no surface at all. */
+    int hits[2] = {0, 0};
+    for (int it = 0; it < 6; it++) {
+        cam_params cp;
+        random_camera(&cp);
+        for (int a = 0; a < 2; a++) {
+            rc_options o;
+            rc_options_default(&o);
+            o.mode = RC_MODE_ISO;
+            o.iso = top;
+            o.algorithm = a ? RC_REFERENCE : RC_COHERENT;
+            float *img = render(v, &cp, &ms, &o, NULL);
+            for (int i = 0; img && i < W * H; i++) hits[a] += img[4 * i] > 0.01f;
+            free(img);
+        }
+    }
+    CHECK(hits[0] == 0 && hits[1] == 0,
+          "isosurface at the volume's largest value: %d (coherent), %d (reference) pixels hit",
+          hits[0], hits[1]);
     vol_free(v);
 }
 
