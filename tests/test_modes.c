@@ -111,46 +111,6 @@ static double vs_reference(const vol *v, const cam_params *cp, const mat_set *ms
     return e;
 }
 
-static void test_tf_composite(void) {
-    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
-    tally plain = {0, 0}, shaded = {0, 0}, grad = {0, 0};
-    for (int it = 0; it < 12; it++) {
-        vol *v = random_vol(types[it % 4], 14 + it % 5);
-        mat_set ms;
-        cam_params cp;
-        rc_options o;
-        rc_options_default(&o);
-        random_camera(&cp);
-        random_tf(&ms, 0);
-        double e = vs_reference(v, &cp, &ms, o);
-        plain.cases++, plain.worst = fmax(plain.worst, e);
-        /* Shading with VTK's defaults and with other coefficients: a power of 1 to 128 (the
-         * highlight's lobe narrows as 1 / sqrt(power), and the rule's checks with it). */
-        static const double power[4] = {10, 1, 40, 128};
-        o.shading.on = 1;
-        o.shading.power = power[it % 4];
-        o.shading.specular = it < 4 ? 0.2 : 0.3 + 0.1 * (it % 5);
-        o.shading.diffuse = it < 4 ? 0.7 : 0.5 + 0.05 * (it % 7);
-        e = vs_reference(v, &cp, &ms, o);
-        shaded.cases++, shaded.worst = fmax(shaded.worst, e);
-        rc_options_default(&o);
-        random_tf(&ms, 1);
-        e = vs_reference(v, &cp, &ms, o);
-        grad.cases++, grad.worst = fmax(grad.worst, e);
-        vol_free(v);
-    }
-    CHECK(plain.worst <= 0.25 / 255, "transfer functions: worst error %g (%.2f/255)", plain.worst,
-          plain.worst * 255);
-    CHECK(shaded.worst <= 0.25 / 255, "shaded transfer functions: worst error %g (%.2f/255)",
-          shaded.worst, shaded.worst * 255);
-    CHECK(grad.worst <= 0.25 / 255, "gradient opacity: worst error %g (%.2f/255)", grad.worst,
-          grad.worst * 255);
-    fprintf(stderr,
-            "  composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
-            "opacity %.3f/255 (%d cases each)\n",
-            plain.worst * 255, shaded.worst * 255, grad.worst * 255, plain.cases);
-}
-
 /* Harsher scenes than random_tf's, of the kinds a random sweep over small volumes once found
  * the coherent path off the reference by 1-10/255: a ramp up to an opacity of 1 (where
  * w = -ln(1 - a) bends like a logarithm's pole: the ramp check, ramp_bends), a gradient-opacity
@@ -166,66 +126,70 @@ static vol *plateau_vol(vol_type t, int n) {
     return v;
 }
 
-static void harsh_tf(mat_set *ms, int gradient) {
-    tf_desc t;
-    memset(&t, 0, sizeof t);
-    t.ncolor = irange(2, 5);
-    t.nopacity = irange(3, 6);
-    double v = urange(0, 40);
-    for (int i = 0; i < t.ncolor; i++, v += urange(10, 80)) {
-        t.color_v[i] = v;
-        for (int c = 0; c < 3; c++) t.color[i][c] = (float)urand();
-    }
-    v = urange(10, 60);
-    int opaque = irange(1, t.nopacity - 1); /* one point opaque, the ramps to it steep */
-    for (int i = 0; i < t.nopacity; i++, v += urange(8, 60))
-        t.opacity_v[i] = v, t.opacity[i] = i == opaque ? MAT_OPACITY_MAX : urange(0, 0.6);
-    t.unit_distance = urange(0.3, 3);
-    if (gradient) {
-        t.ngrad = 3;
-        t.grad_g[0] = 0, t.grad_f[0] = 1;
-        t.grad_g[1] = urange(0.3, 3), t.grad_f[1] = 0;
-        t.grad_g[2] = urange(10, 30), t.grad_f[2] = urange(0, 0.5);
-    }
-    char err[256];
-    if (tf_build(ms, &t, err)) fprintf(stderr, "tf: %s\n", err);
-}
-
-static void test_tf_harsh(void) {
+/* 12 random scenes, each rendered with a transfer function alone, shaded, and with gradient
+ * opacity, against the reference: the worst of each in t[0..2]. harsh: plateau volumes and
+ * random_tf_kind's harsh functions, specular powers 100, 10, 40 and 1. */
+static void tf_scenes(int harsh, tally t[3]) {
     vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
-    static const double power[4] = {100, 10, 40, 1};
-    tally plain = {0, 0}, shaded = {0, 0}, grad = {0, 0};
+    static const double power[2][4] = {{10, 1, 40, 128}, {100, 10, 40, 1}};
     for (int it = 0; it < 12; it++) {
-        vol *v = plateau_vol(types[it % 4], 14 + it % 5);
+        vol *v = (harsh ? plateau_vol : random_vol)(types[it % 4], 14 + it % 5);
         mat_set ms;
         cam_params cp;
         rc_options o;
         rc_options_default(&o);
         random_camera(&cp);
-        harsh_tf(&ms, 0);
+        random_tf_kind(&ms, 0, harsh);
         double e = vs_reference(v, &cp, &ms, o);
-        plain.cases++, plain.worst = fmax(plain.worst, e);
+        t[0].cases++, t[0].worst = fmax(t[0].worst, e);
+        /* Shading with VTK's defaults and with other coefficients: a power of 1 to 128 (the
+         * highlight's lobe narrows as 1 / sqrt(power), and the rule's checks with it). */
         o.shading.on = 1;
-        o.shading.power = power[it % 4];
-        o.shading.specular = 0.2 + 0.15 * (it % 5);
+        o.shading.power = power[harsh][it % 4];
+        if (harsh) {
+            o.shading.specular = 0.2 + 0.15 * (it % 5);
+        } else {
+            o.shading.specular = it < 4 ? 0.2 : 0.3 + 0.1 * (it % 5);
+            o.shading.diffuse = it < 4 ? 0.7 : 0.5 + 0.05 * (it % 7);
+        }
         e = vs_reference(v, &cp, &ms, o);
-        shaded.cases++, shaded.worst = fmax(shaded.worst, e);
+        t[1].cases++, t[1].worst = fmax(t[1].worst, e);
         rc_options_default(&o);
-        harsh_tf(&ms, 1);
+        random_tf_kind(&ms, 1, harsh);
         e = vs_reference(v, &cp, &ms, o);
-        grad.cases++, grad.worst = fmax(grad.worst, e);
+        t[2].cases++, t[2].worst = fmax(t[2].worst, e);
         vol_free(v);
     }
-    CHECK(plain.worst <= 0.1 / 255, "steep transfer functions: worst error %g (%.2f/255)",
-          plain.worst, plain.worst * 255);
-    CHECK(shaded.worst <= 0.5 / 255, "steep shaded transfer functions: worst error %g (%.2f/255)",
-          shaded.worst, shaded.worst * 255);
-    CHECK(grad.worst <= 0.5 / 255, "falling gradient opacity: worst error %g (%.2f/255)",
-          grad.worst, grad.worst * 255);
+}
+
+static void test_tf_composite(void) {
+    tally t[3] = {{0, 0}, {0, 0}, {0, 0}};
+    tf_scenes(0, t);
+    CHECK(t[0].worst <= 0.25 / 255, "transfer functions: worst error %g (%.2f/255)", t[0].worst,
+          t[0].worst * 255);
+    CHECK(t[1].worst <= 0.25 / 255, "shaded transfer functions: worst error %g (%.2f/255)",
+          t[1].worst, t[1].worst * 255);
+    CHECK(t[2].worst <= 0.25 / 255, "gradient opacity: worst error %g (%.2f/255)", t[2].worst,
+          t[2].worst * 255);
+    fprintf(stderr,
+            "  composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
+            "opacity %.3f/255 (%d cases each)\n",
+            t[0].worst * 255, t[1].worst * 255, t[2].worst * 255, t[0].cases);
+}
+
+static void test_tf_harsh(void) {
+    tally t[3] = {{0, 0}, {0, 0}, {0, 0}};
+    tf_scenes(1, t);
+    CHECK(t[0].worst <= 0.1 / 255, "steep transfer functions: worst error %g (%.2f/255)",
+          t[0].worst, t[0].worst * 255);
+    CHECK(t[1].worst <= 0.5 / 255, "steep shaded transfer functions: worst error %g (%.2f/255)",
+          t[1].worst, t[1].worst * 255);
+    CHECK(t[2].worst <= 0.5 / 255, "falling gradient opacity: worst error %g (%.2f/255)",
+          t[2].worst, t[2].worst * 255);
     fprintf(stderr,
             "  harsher composite vs reference, worst: tf %.3f/255, shaded %.3f/255, gradient "
             "opacity %.3f/255 (%d cases each)\n",
-            plain.worst * 255, shaded.worst * 255, grad.worst * 255, plain.cases);
+            t[0].worst * 255, t[1].worst * 255, t[2].worst * 255, t[0].cases);
 }
 
 /* Shaded materials: the material model with shading integrates the colour along the segment. */
