@@ -200,8 +200,9 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
  * off the reference (a random volume and transfer function), so every part passes the cone. */
 #define SHADE_GENTLE 0.8
 /* Gradient opacity: a part is halved at most this many times while |g| may cross a kink of
- * the factor in it (piece_part). */
-#define GRAD_KINK_DEPTH 6
+ * the factor in it (piece_part). 3: on the random cases that needed it as good as 6, for 6-11 %
+ * more instructions than without (16-29 % at 6) on the shaded presets with a rising factor. */
+#define GRAD_KINK_DEPTH 3
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
                  int smooth, int depth) {
@@ -322,7 +323,7 @@ static int piece_part(piece_ctx *pc, double a0, double h, int smooth_test, doubl
      * a part, a narrow bump in the opacity that a part's nodes and its check's can all miss
      * (a random volume and factor: 8.6/255 off the reference). The part is halved, to
      * GRAD_KINK_DEPTH levels, while |g| may cross a kink in it, which leaves the bump to parts
-     * a 64th as long as this one. */
+     * an eighth as long as this one (and to their checks). */
     if (G && x->f->mats.ngrad && depth < GRAD_KINK_DEPTH && factor_kinked(pc, a0, h))
         return piece_part(pc, a0, h / 2, smooth_test, margin, cone, depth + 1) ||
                piece_part(pc, a0 + h / 2, h / 2, smooth_test, margin, cone, depth + 1);
