@@ -194,6 +194,11 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
                       const mat_set *mats, const rc_options *opt, int width, int height,
                       cls_table *cls, char err[256]) {
     memset(f, 0, sizeof *f);
+    if (!v || !cp || !mats || !opt) {
+        /* A model with no materials is an empty mat_set (nb 0), not NULL. */
+        snprintf(err, 256, "internal: a frame needs a volume, camera, material set and options");
+        return -1;
+    }
     if (opt->algorithm == RC_FIXED && !(isfinite(opt->step) && opt->step > 0)) {
         snprintf(err, 256, "step must be > 0 for the fixed algorithm");
         return -1;

@@ -382,7 +382,23 @@ static void test_simd_levels(void) {
     if (top == RC_SIMD_BASE) fprintf(stderr, "NOTE this CPU has no AVX2: one width only\n");
 }
 
+/* A frame without a material set (or camera, options) is refused with a message, not a crash:
+ * a model with no materials is an empty mat_set. */
+static void test_frame_needs_materials(void) {
+    char err[256] = "";
+    vol *v = ph_new(PH_NESTED, 8, err);
+    cam_params cp;
+    cam_params_default(&cp);
+    rc_options o;
+    rc_options_default(&o);
+    rc_frame f;
+    CHECK(v && rc_frame_init(&f, v, &cp, NULL, &o, 4, 4, err) == -1 && err[0],
+          "rc_frame_init with no material set: refused (%s)", err);
+    vol_free(v);
+}
+
 int main(void) {
+    test_frame_needs_materials();
     test_reference_vs_quadrature();
     test_phantoms();
     test_random_volumes();
