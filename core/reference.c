@@ -551,10 +551,14 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
             case RC_MODE_MINIP:
                 ref_value_pixel(f, isinf(best) ? NAN : best, px);
                 break;
-            case RC_MODE_AVERAGE:
-                /* The mean within the corners' range of the cells crossed, as ref_value. */
-                ref_value_pixel(f, nt ? fmax(range[0], fmin(range[1], sum / (t1 - t0))) : NAN, px);
+            case RC_MODE_AVERAGE: {
+                /* The mean within the corners' range of the cells crossed (ref_extreme_cell's
+                 * reason: a constant path's mean must be that constant exactly). */
+                double mean = nt ? sum / (t1 - t0) : NAN;
+                if (range[0] <= range[1]) mean = fmax(range[0], fmin(range[1], mean));
+                ref_value_pixel(f, mean, px);
                 break;
+            }
             case RC_MODE_ISO:
                 if (isnan(hit))
                     ref_value_pixel(f, NAN, px);

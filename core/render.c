@@ -428,7 +428,8 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
              * would change). */
             double range[2];
             value = rc_integral_ray(&x, t0, t1, range) / (t1 - t0);
-            value = value < range[0] ? range[0] : value > range[1] ? range[1] : value;
+            if (range[0] <= range[1]) /* else no piece of the path had a length */
+                value = value < range[0] ? range[0] : value > range[1] ? range[1] : value;
         } else {
             /* Only the box of the bricks that are not blank can change the pixel (or, for the
              * isosurface, hold the surface). */
