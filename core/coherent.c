@@ -82,6 +82,10 @@ typedef struct piece_ctx {
     const double (*G)[3]; /* the cell's corner gradients in shading space, or NULL */
     split_cubic g[3];     /* with G: the gradient's components along the cell segment */
     double l[3];          /* the headlight in shading space (per ray; taken once per piece) */
+    /* Shading alone (piece() cuts its spans where n.l changes sign): parts are tested by
+     * shade_smooth with this margin and cone. */
+    int smooth_test;
+    double margin, cone;
 } piece_ctx;
 
 /* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
@@ -242,18 +246,25 @@ static split_cubic grad_along(const split_cubic g[3], const double e[3]) {
     return c;
 }
 
+/* The gradient m at the middle of the part [a, a + h]; returns |m|^2. */
+static double grad_mid(const piece_ctx *pc, double a, double h, double m[3]) {
+    double A = 0;
+    for (int k = 0; k < 3; k++) m[k] = split_eval(&pc->g[k], a + 0.5 * h), A += m[k] * m[k];
+    return A;
+}
+
 /* How smooth the shaded colour is on the part [a, a + h] of a span where n.l keeps its sign
  * (piece() cuts the piece where g.l changes sign, so |n.l| has no kink inside): 0 when the
  * gradient may come near zero, where the normal has no direction; 1 when it keeps clear of
- * zero; 2 when, moreover, the normal stays within the cone of tan(angle) `cone` (SHADE_GENTLE).
+ * zero (by pc->margin); 2 when, moreover, the normal stays within the cone of tan(angle)
+ * pc->cone (SHADE_GENTLE).
  * Shown along m, the gradient at the part's middle, and two directions u, v across it: |g| >=
  * g.m / |m|, and the normal's angle to m is at most atan(|g across m| / (g.m / |m|)); each
  * component is a cubic bounded by its Bernstein hull on the part. In squares and without
  * normalising (v = m x u, so |v|^2 = |m|^2 |u|^2): no square root or division, which sat on the
  * critical path of every part. */
-static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, double cone) {
-    double m[3], A = 0, lo, hi;
-    for (int k = 0; k < 3; k++) m[k] = split_eval(&pc->g[k], a + 0.5 * h), A += m[k] * m[k];
+static int shade_smooth(const piece_ctx *pc, double a, double h) {
+    double m[3], lo, hi, A = grad_mid(pc, a, h, m), margin = pc->margin, cone = pc->cone;
     double mg2 = margin * margin;
     if (!(A > mg2)) return 0;
     split_cubic gm = grad_along(pc->g, m);
@@ -283,13 +294,11 @@ static int shade_smooth(const piece_ctx *pc, double a, double h, double margin, 
  * gradient at the part's middle. */
 static int factor_kinked(const piece_ctx *pc, double a, double h) {
     const mat_set *ms = &pc->x->f->mats;
-    double hi2 = 0, A = 0, m[3], lo, hi;
+    double hi2 = 0, m[3], lo, hi, A = grad_mid(pc, a, h, m);
     for (int k = 0; k < 3; k++) {
         split_hull(&pc->g[k], a, h, &lo, &hi);
         double M = -lo > hi ? -lo : hi;
         hi2 += M * M;
-        m[k] = split_eval(&pc->g[k], a + 0.5 * h);
-        A += m[k] * m[k];
     }
     double lo2 = 0;
     if (A > 0) {
@@ -315,8 +324,7 @@ static int ramp_bends(const rule_nodes *nd, double h) {
 }
 
 /* One part [a0, a0 + h] of a varying piece (see piece_span). */
-static int piece_part(piece_ctx *pc, double a0, double h, int smooth_test, double margin,
-                      double cone, int depth) {
+static int piece_part(piece_ctx *pc, double a0, double h, int depth) {
     ray_ctx *x = pc->x;
     const double(*G)[3] = pc->G;
     /* Gradient opacity: the factor of |g| has kinks, and |g| can dip past one and back inside
@@ -325,8 +333,7 @@ static int piece_part(piece_ctx *pc, double a0, double h, int smooth_test, doubl
      * GRAD_KINK_DEPTH levels, while |g| may cross a kink in it, which leaves the bump to parts
      * an eighth as long as this one (and to their checks). */
     if (G && x->f->mats.ngrad && depth < GRAD_KINK_DEPTH && factor_kinked(pc, a0, h))
-        return piece_part(pc, a0, h / 2, smooth_test, margin, cone, depth + 1) ||
-               piece_part(pc, a0 + h / 2, h / 2, smooth_test, margin, cone, depth + 1);
+        return piece_part(pc, a0, h / 2, depth + 1) || piece_part(pc, a0 + h / 2, h / 2, depth + 1);
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
     rule_nodes nd; /* gl3 fills it */
     part_sum p = gl3(pc, a0, h, &nd);
@@ -343,7 +350,7 @@ static int piece_part(piece_ctx *pc, double a0, double h, int smooth_test, doubl
                 return 1;
             continue;
         }
-        int smooth = smooth_test ? shade_smooth(pc, a, hm, margin, cone) : 0;
+        int smooth = pc->smooth_test ? shade_smooth(pc, a, hm) : 0;
         if (smooth == 2 && !ramp_bends(&nd, hm)) {
             /* The normal within the cone: one rule, unchecked. */
             if (integ_part(x->I, p.tau, p.e)) return 1;
@@ -356,20 +363,19 @@ static int piece_part(piece_ctx *pc, double a0, double h, int smooth_test, doubl
     return 0;
 }
 
-/* The parts of [sa, sb] within a varying piece (see piece()). smooth_test: shading alone, and
- * n.l keeps its sign on [sa, sb]. Parts: with G at most PIECE_LEN long (known before any
+/* The parts of [sa, sb] within a varying piece (see piece()); with pc->smooth_test, n.l keeps
+ * its sign on [sa, sb]. Parts: with G at most PIECE_LEN long (known before any
  * node), then each of optical depth at most tau_max by its own rule's estimate (adaptive
  * parts, G, start larger: adapt() splits them where the check fails). A part cut again loses
  * its 3 nodes; a piece longer than PIECE_LEN does not first pay for a rule over its whole
  * length. */
-static int piece_span(piece_ctx *pc, double sa, double sb, int smooth_test, double margin,
-                      double cone) {
+static int piece_span(piece_ctx *pc, double sa, double sb) {
     double L = sb - sa;
     if (!(L > 0)) return 0;
     int n = pc->G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
     double h = L / n;
     for (int part = 0; part < n; part++)
-        if (piece_part(pc, sa + part * h, h, smooth_test, margin, cone, 0)) return 1;
+        if (piece_part(pc, sa + part * h, h, 0)) return 1;
     return 0;
 }
 
@@ -378,7 +384,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const rc_frame *f = x->f;
     if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
-    piece_ctx pc = {x, q, k, NULL, {{0, 0, 0, 0}}, {-x->dir[0], -x->dir[1], -x->dir[2]}};
+    piece_ctx pc = {x, q, k, NULL, {{0, 0, 0, 0}}, {-x->dir[0], -x->dir[1], -x->dir[2]}, 0, 0, 0};
     double p0[3]; /* the cell-local entry point */
     for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
     if (f->opt.shading.on || f->mats.ngrad) {
@@ -402,23 +408,25 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
      * the ray is the same combination of the components' cubics: the piece is cut at its sign
      * changes, exactly, and each span is smooth but where the gradient nears zero
      * (shade_smooth). */
-    if (!(pc.G && f->opt.shading.on && !f->mats.ngrad)) return piece_span(&pc, sa, sb, 0, 0, 0);
+    if (!(pc.G && f->opt.shading.on && !f->mats.ngrad)) return piece_span(&pc, sa, sb);
     split_cubic gl = grad_along(pc.g, pc.l);
     double gmax = 0;
     for (int c = 0; c < 8; c++) {
         double g2 = pc.G[c][0] * pc.G[c][0] + pc.G[c][1] * pc.G[c][1] + pc.G[c][2] * pc.G[c][2];
         gmax = g2 > gmax ? g2 : gmax;
     }
-    double margin = SHADE_MARGIN * sqrt(gmax), cut[3];
+    double cut[3];
     const rc_shading *sh = &f->opt.shading;
-    double cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
+    pc.smooth_test = 1;
+    pc.margin = SHADE_MARGIN * sqrt(gmax);
+    pc.cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
     int nc = split_sign_changes(&gl, sa, sb, cut);
     double from = sa;
     for (int i = 0; i < nc; i++) {
-        if (piece_span(&pc, from, cut[i], 1, margin, cone)) return 1;
+        if (piece_span(&pc, from, cut[i])) return 1;
         from = cut[i];
     }
-    return piece_span(&pc, from, sb, 1, margin, cone);
+    return piece_span(&pc, from, sb);
 }
 
 /* The segment [sa, sb] of a cell segment in slot k, however its slot is integrated. */

@@ -171,7 +171,7 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
 
 /* ---- average ---- */
 
-double rc_integral_ray(ray_ctx *x, double t0, double t1, double range[2]) {
+double rc_average_ray(ray_ctx *x, double t0, double t1) {
     const vol *v = x->f->v;
     const vol_bricks *B = &v->bricks;
     int lo[3] = {0, 0, 0}, hi[3] = {B->bx - 1, B->by - 1, B->bz - 1};
@@ -212,8 +212,13 @@ double rc_integral_ray(ray_ctx *x, double t0, double t1, double range[2]) {
             }
         }
         if (te >= t1 || !walk_next(&wb, ax)) {
-            range[0] = vlo, range[1] = vhi;
-            return sum;
+            /* The mean lies within the values along the path (vlo, vhi: their bounds), and is
+             * kept there: a constant path's mean must be that constant exactly, not a rounding
+             * hair off it (across a transfer function's step there the colour would change).
+             * vlo > vhi: no piece of the path had a length. */
+            double mean = sum / (t1 - t0);
+            if (vlo <= vhi) mean = mean < vlo ? vlo : mean > vhi ? vhi : mean;
+            return mean;
         }
     }
 }

@@ -271,13 +271,19 @@ static int ref_turns(const ref_ray *r, const int c[3], const double s[8], double
     return np;
 }
 
+/* The smallest and largest of a cell's corners: the range its trilinear value lies in. */
+static void ref_corner_range(const double s[8], double *lo, double *hi) {
+    *lo = *hi = s[0];
+    for (int i = 1; i < 8; i++) *lo = fmin(*lo, s[i]), *hi = fmax(*hi, s[i]);
+}
+
 /* 1 when the trilinear value in the cell of corners s can cross v: some value <= v and some
  * above, i.e. min corner <= v < max corner. An iso value at a plateau's value (the cell's
  * largest corner) is never crossed, whatever a rounding hair in the evaluated value says (the
  * isosurface: a random sweep found hits at such hairs over whole plateaus). */
 static int ref_crossable(const double s[8], double v) {
-    double lo = s[0], hi = s[0];
-    for (int i = 1; i < 8; i++) lo = fmin(lo, s[i]), hi = fmax(hi, s[i]);
+    double lo, hi;
+    ref_corner_range(s, &lo, &hi);
     return lo <= v && v < hi;
 }
 
@@ -352,9 +358,9 @@ static void ref_composite_cell(const ref_ray *r, double ta, double tb, ref_acc *
     const mat_set *ms = &f->mats;
     int vary_all = f->opt.shading.on || ms->ngrad > 0;
     int c[3];
-    double s[8], mn = INFINITY, mx = -INFINITY;
+    double s[8], mn, mx;
     ref_cell_at(r, ta, tb, c, s);
-    for (int i = 0; i < 8; i++) mn = fmin(mn, s[i]), mx = fmax(mx, s[i]);
+    ref_corner_range(s, &mn, &mx);
     int k0 = mat_slot_d(ms, mn);
     if (k0 == mat_slot_d(ms, mx)) {
         int m = ms->slot_mat[k0];
@@ -391,8 +397,8 @@ static void ref_extreme_cell(const ref_ray *r, double ta, double tb, int sign, d
     double s[8], pts[4];
     ref_cell_at(r, ta, tb, c, s);
     int np = ref_turns(r, c, s, ta, tb, pts);
-    double lo = s[0], hi = s[0];
-    for (int i = 1; i < 8; i++) lo = fmin(lo, s[i]), hi = fmax(hi, s[i]);
+    double lo, hi;
+    ref_corner_range(s, &lo, &hi);
     for (int i = 0; i < np; i++) {
         /* Within the corners' range, where the trilinear value lies: rounding must not lift a
          * plateau's value a hair past a transfer function's step at that value. */
@@ -410,8 +416,10 @@ static double ref_integral_cell(const ref_ray *r, double ta, double tb, double r
                                 0.3478548451374538};
     int c[3];
     double s[8], sum = 0, m = 0.5 * (ta + tb), h = 0.5 * (tb - ta);
+    double lo, hi;
     ref_cell_at(r, ta, tb, c, s);
-    for (int i = 0; i < 8; i++) range[0] = fmin(range[0], s[i]), range[1] = fmax(range[1], s[i]);
+    ref_corner_range(s, &lo, &hi);
+    range[0] = fmin(range[0], lo), range[1] = fmax(range[1], hi);
     for (int i = 0; i < 4; i++) sum += w[i] * ref_value(r, c, s, m + h * x[i]);
     return sum * h;
 }

@@ -422,14 +422,7 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
             stop = rc_extreme_ray(&x, t0, t1, sign, &value);
             if (isinf(value)) value = NAN;
         } else if (mode == RC_MODE_AVERAGE) {
-            /* The mean lies within the values along the path (range: their bounds), and is
-             * kept there: a constant path's mean must be that constant exactly, not a
-             * rounding hair off it (across a transfer function's step there the colour
-             * would change). */
-            double range[2];
-            value = rc_integral_ray(&x, t0, t1, range) / (t1 - t0);
-            if (range[0] <= range[1]) /* else no piece of the path had a length */
-                value = value < range[0] ? range[0] : value > range[1] ? range[1] : value;
+            value = rc_average_ray(&x, t0, t1);
         } else {
             /* Only the box of the bricks that are not blank can change the pixel (or, for the
              * isosurface, hold the surface). */

@@ -49,14 +49,14 @@ int rc_coherent_ray(ray_ctx *x, double t0, double t1);
 
 /* The single-value modes (modes.c). rc_extreme_ray: the ray's largest value (sign +1) or
  * smallest (sign -1) into *best, which holds the extreme so far (-inf / +inf at first); 1 when
- * nothing further along can change it. rc_integral_ray: the integral of the value over
- * [t0, t1], and in range[] bounds of the values along it (the cells' hulls). rc_iso_ray: the first
- * t where the value crosses the iso value, NaN for none. rc_fixed_ray: the fixed-step algorithm in
+ * nothing further along can change it. rc_average_ray: the mean of the value over [t0, t1]
+ * (t0 < t1), within the bounds of the values along it. rc_iso_ray: the first t where the value
+ * crosses the iso value, NaN for none. rc_fixed_ray: the fixed-step algorithm in
  * any mode: composite integrates into x->I (returns 1 when it terminated early); the others put
  * their value (the extreme, the average, the hit's t, NaN for none) in *value. rc_value_pixel /
  * rc_iso_pixel: a pixel from a value (NaN: the background) / from an isosurface hit at t. */
 int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best);
-double rc_integral_ray(ray_ctx *x, double t0, double t1, double range[2]);
+double rc_average_ray(ray_ctx *x, double t0, double t1);
 double rc_iso_ray(ray_ctx *x, double t0, double t1);
 int rc_fixed_ray(ray_ctx *x, double t0, double t1, double *value);
 void rc_value_pixel(const rc_frame *f, double v, float out[4]);
