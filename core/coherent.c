@@ -757,22 +757,22 @@ static inline int batch_segment(ray_ctx *x, batch *b, int m, double len) {
     return b->nv == PENDING || integ_depth(x->I) + b->depth >= x->I->stop ? batch_flush(x, b) : 0;
 }
 
-/* A complex cell met along [w->t, w->t + len], its first sample at index id. Exact splitting
+/* A complex cell, c, met along [t, t + len], its first sample at index id. Exact splitting
  * queues it in the batch; the paper's bisection (with its own rules, reuse included) takes it
  * at once. Returns 1 when the ray terminated. */
-static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double len) {
+static int complex_cell(ray_ctx *x, batch *b, const int c[3], double t, size_t id, double len) {
     const walk_ray *r = x->r;
     const vol *v = x->f->v;
     x->st->cells_complex++;
     if (x->f->opt.split != RC_SPLIT_EXACT) {
-        float c[8];
-        vol_cell_corners(v, w->c[0], w->c[1], w->c[2], c);
+        float cv[8];
+        vol_cell_corners(v, c[0], c[1], c[2], cv);
         double p[3];
-        for (int k = 0; k < 3; k++) p[k] = r->p0[k] + w->t * r->v[k] - w->c[k];
+        for (int k = 0; k < 3; k++) p[k] = r->p0[k] + t * r->v[k] - c[k];
         split_cubic q;
-        split_cubic_from_cell(c, p, r->v, &q);
+        split_cubic_from_cell(cv, p, r->v, &q);
         if (batch_flush(x, b)) return 1;
-        cell_at ca = {{w->c[0], w->c[1], w->c[2]}, w->t};
+        cell_at ca = {{c[0], c[1], c[2]}, t};
         return complex_bisect(x, id, &ca, &q, len);
     }
     int i = b->nc++;
@@ -783,9 +783,9 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
     __builtin_prefetch(s0 + sy);
     __builtin_prefetch(s0 + sz);
     __builtin_prefetch(s0 + sz + sy);
-    b->cell[0][i] = w->c[0], b->cell[1][i] = w->c[1], b->cell[2][i] = w->c[2];
+    b->cell[0][i] = c[0], b->cell[1][i] = c[1], b->cell[2][i] = c[2];
     b->id[i] = id;
-    b->t[i] = w->t;
+    b->t[i] = t;
     b->L[i] = len;
     b->what[b->nv] = -1 - i;
     b->len[b->nv++] = len;
@@ -794,6 +794,33 @@ static int complex_cell(ray_ctx *x, batch *b, const walk *w, size_t id, double l
 
 /* Outcome of a cell walk. */
 enum { CELLS_END = 0, CELLS_STOP = 1, CELLS_BRICK = 2 };
+
+/* One axis of the cell walk, kept in locals (registers) rather than walk.h's arrays: indexed by
+ * the axis, those went through memory on every step, a store and a reload on the loop's
+ * critical path. The arithmetic is walk_next's, so the cells and parameters are the same. */
+typedef struct cell_axis {
+    double tn, dt; /* the next crossing, and the step between crossings */
+    int c, step, lim;
+    long ds, dl, db; /* what a step adds to the sample, class-byte and brick indices */
+} cell_axis;
+
+/* Steps along axis a into the next cell: 0 inside the brick, 1 into another brick, 2 off the
+ * volume. *t becomes the crossing. */
+__attribute__((always_inline)) static inline int cell_step(cell_axis *a, double *t, size_t *id,
+                                                           long *li, size_t *bi) {
+    int old = a->c;
+    *t = a->tn;
+    a->tn += a->dt;
+    a->c += a->step;
+    if (a->c == a->lim) return 2;
+    *id += (size_t)a->ds;
+    if ((a->c >> 2) == (old >> 2)) {
+        *li += a->dl;
+        return 0;
+    }
+    *bi += (size_t)a->db;
+    return 1;
+}
 
 /* The cell walk from parameter t in mixed brick b (index bi) until t1, the volume's end, early
  * termination, or the entry into a brick that is not mixed: then *t and bc[] say where and
@@ -810,21 +837,26 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
     }
     walk w;
     walk_begin(&w, x->r, *t, 1.0, lo, hi); /* the entry cell, clamped into the brick */
-    long ds[3], dl[3], db[3];
+    long ds[3] = {1, v->nx, (long)v->nx * v->ny}, dl[3] = {1, VOL_BRICK, VOL_BRICK * VOL_BRICK};
+    long db[3] = {1, C->bx, (long)C->bx * C->by};
+    cell_axis A[3];
     for (int k = 0; k < 3; k++) {
         /* From here on the walk may leave the brick: its limits are the volume's. */
-        if (w.step[k]) w.lim[k] = w.step[k] > 0 ? n[k] : -1;
+        int s = w.step[k];
+        A[k] = (cell_axis){w.tn[k], w.dt[k], w.c[k], s, s > 0 ? n[k] : s < 0 ? -1 : w.lim[k],
+                           s * ds[k], s * dl[k], s * db[k]};
     }
-    ds[0] = w.step[0], ds[1] = w.step[1] * (long)v->nx, ds[2] = w.step[2] * (long)v->nx * v->ny;
-    dl[0] = w.step[0], dl[1] = w.step[1] * VOL_BRICK, dl[2] = w.step[2] * VOL_BRICK * VOL_BRICK;
-    db[0] = w.step[0], db[1] = w.step[1] * (long)C->bx, db[2] = w.step[2] * (long)C->bx * C->by;
+    cell_axis a0 = A[0], a1 = A[1], a2 = A[2];
+    double tc = w.t; /* where the current cell starts */
     const unsigned char *cells = cls_brick_cells(C, bi, x->scratch->cells);
     long li = cls_cell_index(w.c[0], w.c[1], w.c[2]);
     size_t id = vol_index(v, w.c[0], w.c[1], w.c[2]);
     for (;;) {
-        int ax = walk_axis(&w);
-        double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
-        double len = te - w.t;
+        /* The axis crossed next, as walk_axis() picks it. */
+        int ax = a0.tn <= a1.tn ? (a0.tn <= a2.tn ? 0 : 2) : (a1.tn <= a2.tn ? 1 : 2);
+        double tx = ax == 0 ? a0.tn : ax == 1 ? a1.tn : a2.tn;
+        double te = tx < t1 ? tx : t1;
+        double len = te - tc;
         if (len > 0) {
             unsigned k = cells[li];
             int kind = k == CLS_MIXED ? KIND_VARY : kind_of[k];
@@ -833,27 +865,25 @@ static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, do
             } else if (kind == KIND_FLAT) {
                 x->st->cells_voxel++;
                 if (batch_segment(x, bt, slot_mat[k], len)) return CELLS_STOP;
-            } else if (complex_cell(x, bt, &w, id, len)) { /* the cubic decides */
-                return CELLS_STOP;
+            } else {
+                int c[3] = {a0.c, a1.c, a2.c};
+                if (complex_cell(x, bt, c, tc, id, len)) return CELLS_STOP; /* the cubic decides */
             }
         }
         if (te >= t1) return CELLS_END;
-        int old = w.c[ax];
-        if (!walk_next(&w, ax)) return CELLS_END;
-        id += (size_t)ds[ax];
-        if ((w.c[ax] >> 2) == (old >> 2)) {
-            li += dl[ax];
-            continue;
-        }
+        int moved = ax == 0   ? cell_step(&a0, &tc, &id, &li, &bi)
+                    : ax == 1 ? cell_step(&a1, &tc, &id, &li, &bi)
+                              : cell_step(&a2, &tc, &id, &li, &bi);
+        if (moved == 0) continue;
+        if (moved == 2) return CELLS_END;
         /* Into the next brick along ax. */
-        bi += (size_t)db[ax];
         if (!walk_in[C->brick[bi]]) {
-            *t = w.t;
-            for (int k = 0; k < 3; k++) bc[k] = w.c[k] / VOL_BRICK;
+            *t = tc;
+            bc[0] = a0.c / VOL_BRICK, bc[1] = a1.c / VOL_BRICK, bc[2] = a2.c / VOL_BRICK;
             return CELLS_BRICK;
         }
         cells = cls_brick_cells(C, bi, x->scratch->cells);
-        li = cls_cell_index(w.c[0], w.c[1], w.c[2]);
+        li = cls_cell_index(a0.c, a1.c, a2.c);
     }
 }
 
