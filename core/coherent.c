@@ -797,12 +797,35 @@ enum { CELLS_END = 0, CELLS_STOP = 1, CELLS_BRICK = 2 };
 
 /* One axis of the cell walk, kept in locals (registers) rather than walk.h's arrays: indexed by
  * the axis, those went through memory on every step, a store and a reload on the loop's
- * critical path. The arithmetic is walk_next's, so the cells and parameters are the same. */
+ * critical path. The arithmetic is walk_start's and walk_next's, so the cells and parameters
+ * are the same. */
 typedef struct cell_axis {
     double tn, dt; /* the next crossing, and the step between crossings */
     int c, step, lim;
     long ds, dl, db; /* what a step adds to the sample, class-byte and brick indices */
 } cell_axis;
+
+/* What a ray's cell walks share: everything but where each starts, set once per ray (a ray
+ * enters a mixed brick from a brick that is not mixed again and again where it crosses a thin
+ * surface, and walk_begin's set-up per entry came to a quarter of the walk's instructions on
+ * the CT). */
+typedef struct cell_ray {
+    cell_axis a[3]; /* all but tn and c */
+    int n[3];       /* cells per axis */
+} cell_ray;
+
+static void cell_ray_set(cell_ray *cr, const walk_ray *r, const vol *v, const cls_table *C) {
+    long ds[3] = {1, v->nx, (long)v->nx * v->ny}, dl[3] = {1, VOL_BRICK, VOL_BRICK * VOL_BRICK};
+    long db[3] = {1, C->bx, (long)C->bx * C->by};
+    cr->n[0] = v->nx - 1, cr->n[1] = v->ny - 1, cr->n[2] = v->nz - 1;
+    for (int k = 0; k < 3; k++) {
+        int s = r->v[k] > 0 ? 1 : r->v[k] < 0 ? -1 : 0;
+        /* The walk may leave the brick it starts in: its limits are the volume's. */
+        cr->a[k] = (cell_axis){0, s > 0 ? r->inv[k] : s < 0 ? -r->inv[k] : 0, 0, s,
+                               s > 0 ? cr->n[k] : s < 0 ? -1 : 0x7fffffff, s * ds[k], s * dl[k],
+                               s * db[k]};
+    }
+}
 
 /* Steps along axis a into the next cell: 0 inside the brick, 1 into another brick, 2 off the
  * volume. *t becomes the crossing. */
@@ -825,32 +848,33 @@ __attribute__((always_inline)) static inline int cell_step(cell_axis *a, double 
 /* The cell walk from parameter t in mixed brick b (index bi) until t1, the volume's end, early
  * termination, or the entry into a brick that is not mixed: then *t and bc[] say where and
  * which (CELLS_BRICK). Segments may still wait in the batch when it returns. */
-static int walk_cells(ray_ctx *x, batch *bt, double *t, int bc[3], size_t bi, double t1) {
+static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int bc[3], size_t bi,
+                      double t1) {
     cls_table *C = x->f->cls;
-    const vol *v = x->f->v;
+    const walk_ray *r = x->r;
     const signed char *slot_mat = x->f->mats.slot_mat;
     const unsigned char *kind_of = x->f->slot_kind, *walk_in = x->f->brick_cells;
-    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
+    cell_axis a0 = cr->a[0], a1 = cr->a[1], a2 = cr->a[2];
+    cell_axis *A[3] = {&a0, &a1, &a2};
+    double tc = *t; /* where the current cell starts */
     for (int k = 0; k < 3; k++) {
-        lo[k] = bc[k] * VOL_BRICK;
-        hi[k] = lo[k] + VOL_BRICK < n[k] ? lo[k] + VOL_BRICK - 1 : n[k] - 1;
+        /* The entry cell, clamped into the brick, and the next crossing: walk_begin's and
+         * walk_start's arithmetic at scale 1. */
+        int lo = bc[k] * VOL_BRICK, n = cr->n[k];
+        int hi = lo + VOL_BRICK < n ? lo + VOL_BRICK - 1 : n - 1;
+        double p = r->p0[k] + tc * r->v[k];
+        p = p < lo - 1.0 ? lo - 1.0 : p > hi + 1.0 ? hi + 1.0 : p;
+        int f = walk_floor(p), c = f < lo ? lo : f > hi ? hi : f;
+        if (r->v[k] < 0 && c > lo && (double)c == p) c--;
+        cell_axis *a = A[k];
+        a->c = c;
+        a->tn = a->step > 0   ? (c + 1) * 1.0 * r->inv[k] + r->phase[k]
+                : a->step < 0 ? c * 1.0 * r->inv[k] + r->phase[k]
+                              : INFINITY;
     }
-    walk w;
-    walk_begin(&w, x->r, *t, 1.0, lo, hi); /* the entry cell, clamped into the brick */
-    long ds[3] = {1, v->nx, (long)v->nx * v->ny}, dl[3] = {1, VOL_BRICK, VOL_BRICK * VOL_BRICK};
-    long db[3] = {1, C->bx, (long)C->bx * C->by};
-    cell_axis A[3];
-    for (int k = 0; k < 3; k++) {
-        /* From here on the walk may leave the brick: its limits are the volume's. */
-        int s = w.step[k];
-        A[k] = (cell_axis){w.tn[k], w.dt[k], w.c[k], s, s > 0 ? n[k] : s < 0 ? -1 : w.lim[k],
-                           s * ds[k], s * dl[k], s * db[k]};
-    }
-    cell_axis a0 = A[0], a1 = A[1], a2 = A[2];
-    double tc = w.t; /* where the current cell starts */
     const unsigned char *cells = cls_brick_cells(C, bi, x->scratch->cells);
-    long li = cls_cell_index(w.c[0], w.c[1], w.c[2]);
-    size_t id = vol_index(v, w.c[0], w.c[1], w.c[2]);
+    long li = cls_cell_index(a0.c, a1.c, a2.c);
+    size_t id = vol_index(x->f->v, a0.c, a1.c, a2.c);
     for (;;) {
         /* The axis crossed next, as walk_axis() picks it. */
         int ax = a0.tn <= a1.tn ? (a0.tn <= a2.tn ? 0 : 2) : (a1.tn <= a2.tn ? 1 : 2);
@@ -905,6 +929,8 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
     const cls_table *C = x->f->cls;
     const signed char *slot_mat = x->f->mats.slot_mat;
     int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
+    cell_ray cr;
+    cell_ray_set(&cr, x->r, x->f->v, C);
     walk w;
     walk_begin(&w, x->r, t0, VOL_BRICK, lo, hi);
     for (;;) {
@@ -917,7 +943,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
                 x->st->bricks_complex++;
                 double t = w.t;
                 int b[3] = {w.c[0], w.c[1], w.c[2]};
-                int out = walk_cells(x, bt, &t, b, bi, t1);
+                int out = walk_cells(x, bt, &cr, &t, b, bi, t1);
                 if (out != CELLS_BRICK) return out == CELLS_STOP;
                 walk_start(&w, x->r, t, VOL_BRICK, b, lo, hi);
                 continue;
