@@ -131,13 +131,11 @@ static double ref_value(const ref_ray *r, const int c[3], const double s[8], dou
     return ref_lerp3(s, l[0], l[1], l[2]);
 }
 
-/* The data's gradient at parameter t in cell c: central differences of the samples at the 8
- * corners (one-sided at the volume's faces), trilinear between them. */
-static void ref_gradient(const ref_ray *r, const int c[3], double t, double g[3]) {
+/* The data's gradient at the 8 corners of cell c: central differences of the samples
+ * (one-sided at the volume's faces), per world unit of the renderer's space. */
+static void ref_corner_gradients(const ref_ray *r, const int c[3], double cg[3][8]) {
     const vol *v = r->v;
     int n[3] = {v->nx, v->ny, v->nz};
-    double l[3], cg[3][8];
-    ref_local(r, c, t, l);
     for (int i = 0; i < 8; i++) {
         int p[3] = {c[0] + (i & 1), c[1] + ((i >> 1) & 1), c[2] + ((i >> 2) & 1)};
         for (int a = 0; a < 3; a++) {
@@ -149,10 +147,22 @@ static void ref_gradient(const ref_ray *r, const int c[3], double t, double g[3]
             cg[a][i] = (fh - fl) / ((hi[a] - lo[a]) * r->sp[a]);
         }
     }
-    for (int a = 0; a < 3; a++) {
-        double x = fmin(fmax(l[0], 0), 1), y = fmin(fmax(l[1], 0), 1), z = fmin(fmax(l[2], 0), 1);
-        g[a] = ref_lerp3(cg[a], x, y, z);
-    }
+}
+
+/* The gradient at parameter t in cell c from its corner gradients: trilinear between them. */
+static void ref_gradient_in(const ref_ray *r, const int c[3], double cg[3][8], double t,
+                            double g[3]) {
+    double l[3];
+    ref_local(r, c, t, l);
+    double x = fmin(fmax(l[0], 0), 1), y = fmin(fmax(l[1], 0), 1), z = fmin(fmax(l[2], 0), 1);
+    for (int a = 0; a < 3; a++) g[a] = ref_lerp3(cg[a], x, y, z);
+}
+
+/* The data's gradient at parameter t in cell c. */
+static void ref_gradient(const ref_ray *r, const int c[3], double t, double g[3]) {
+    double cg[3][8];
+    ref_corner_gradients(r, c, cg);
+    ref_gradient_in(r, c, cg, t, g);
 }
 
 /* The piecewise-linear gradient-opacity factor, clamped. */
@@ -336,8 +346,8 @@ static void ref_steps(const ref_ray *r, const int c[3], const double s[8], int k
     }
 }
 
-static void ref_vary(const ref_ray *r, const int c[3], const double s[8], int k, double ta,
-                     double tb, ref_acc *a) {
+static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8], int k,
+                            double ta, double tb, ref_acc *a) {
     if (!(tb > ta)) return;
     int n = (int)ceil((tb - ta) * REF_STEPS);
     if (n < 16) n = 16;
@@ -348,6 +358,66 @@ static void ref_vary(const ref_ray *r, const int c[3], const double s[8], int k,
     double tau = (4 * t2 - t1) / 3;
     for (int q = 0; q < 3; q++) a->rgb[q] += a->T * (4 * e2[q] - e1[q]) / 3;
     a->T *= exp(-tau);
+}
+
+/* |g|^2 - g0^2 at parameter t of cell c (corner gradients cg), the gradient in the world. */
+static double ref_gap2(const ref_ray *r, const int c[3], double cg[3][8], double g0, double t) {
+    double g[3];
+    ref_gradient_in(r, c, cg, t, g);
+    ref_world_gradient(r->f, g);
+    return g[0] * g[0] + g[1] * g[1] + g[2] * g[2] - g0 * g0;
+}
+
+/* A varying piece [ta, tb] in slot k. With gradient opacity, the factor is piecewise linear in
+ * |g|, whose kinks the midpoint rule would smooth over (a narrow band of the factor is a bump
+ * in the opacity a few steps wide): the piece is first cut where |g| crosses a point of the
+ * factor. Those crossings are found as sign changes of |g|^2 - g_i^2 (a polynomial of degree
+ * 6 in t) on REF_GRAD_SCAN points per world unit (at least 64), then bisected; two crossings
+ * closer than a scan step can be missed, a bump narrower than 1/REF_GRAD_SCAN. */
+#define REF_GRAD_SCAN 512
+static void ref_vary(const ref_ray *r, const int c[3], const double s[8], int k, double ta,
+                     double tb, ref_acc *a) {
+    const mat_set *ms = &r->f->mats;
+    if (!(tb > ta)) return;
+    if (ms->ngrad == 0) {
+        ref_vary_smooth(r, c, s, k, ta, tb, a);
+        return;
+    }
+    double cg[3][8];
+    ref_corner_gradients(r, c, cg);
+    int n = (int)ceil((tb - ta) * REF_GRAD_SCAN);
+    if (n < 64) n = 64;
+    double h = (tb - ta) / n, from = ta, prev[MAT_MAX];
+    for (int i = 0; i < ms->ngrad; i++) prev[i] = ref_gap2(r, c, cg, ms->grad_g[i], ta);
+    for (int j = 1; j <= n; j++) {
+        double t = j == n ? tb : ta + j * h, cut[MAT_MAX];
+        int nc = 0;
+        for (int i = 0; i < ms->ngrad; i++) {
+            double d = ref_gap2(r, c, cg, ms->grad_g[i], t);
+            if ((prev[i] <= 0) != (d <= 0)) {
+                /* Bisect to the double's resolution. */
+                double lo = ta + (j - 1) * h, hi = t;
+                int below = prev[i] <= 0;
+                for (int it = 0; it < 100; it++) {
+                    double m = 0.5 * (lo + hi);
+                    if (m <= lo || m >= hi) break;
+                    if ((ref_gap2(r, c, cg, ms->grad_g[i], m) <= 0) == below)
+                        lo = m;
+                    else
+                        hi = m;
+                }
+                cut[nc++] = 0.5 * (lo + hi);
+            }
+            prev[i] = d;
+        }
+        qsort(cut, (size_t)nc, sizeof *cut, cmp_double);
+        for (int i = 0; i < nc; i++) {
+            if (cut[i] <= from) continue;
+            ref_vary_smooth(r, c, s, k, from, cut[i], a);
+            from = cut[i];
+        }
+    }
+    ref_vary_smooth(r, c, s, k, from, tb, a);
 }
 
 /* ---- the modes, per cell interval ---- */
@@ -492,6 +562,12 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
     double *ts = NULL;
     const float *bg = f->opt.background;
     rc_mode mode = f->opt.mode;
+    double diag = 0; /* the box's diagonal: a path no longer than RC_THIN of it misses */
+    for (int k = 0; k < 3; k++) {
+        double e = (n[k] - 1) * (k == 0 ? v->sx : k == 1 ? v->sy : v->sz);
+        diag += e * e;
+    }
+    double thin = RC_THIN * sqrt(diag);
     for (int j = y0; j < y1; j++)
         for (int i = 0; i < f->width; i++) {
             ref_ray r = {{0}, {0}, {0}, {0}, {v->sx, v->sy, v->sz}, v, f};
@@ -505,7 +581,7 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
             st->rays++;
             if (!ref_clip(&r, &t0, &t1)) goto out;
             st->rays_hit++;
-            if (!ref_cut(&r, &f->opt.clip, &t0, &t1)) goto out;
+            if (!ref_cut(&r, &f->opt.clip, &t0, &t1) || !(t1 - t0 > thin)) goto out;
             /* Every plane crossing inside (t0, t1), then sorted: the cell intervals. */
             size_t need = (size_t)n[0] + n[1] + n[2] + 2;
             if (need > cap) {

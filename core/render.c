@@ -292,6 +292,9 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
         double e = opt->shading.ambient + opt->shading.diffuse + opt->shading.specular;
         if (e > 1) f->stop_depth = integ_stop_depth(opt->min_transmittance / e);
     }
+    double box[3];
+    vol_extent(v, box);
+    f->thin = RC_THIN * sqrt(box[0] * box[0] + box[1] * box[1] + box[2] * box[2]);
     f->simd = rc_simd_detect();
     f->wtab = optics_wtab();
     int vary_all = opt->shading.on || f->mats.ngrad > 0;
@@ -412,6 +415,7 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
         if (in && b < t1) t1 = b;
         in = in && t0 < t1;
     }
+    in = in && t1 - t0 > f->thin;
     if (in) {
         int stop = 0;
         if (f->opt.algorithm == RC_FIXED) {

@@ -72,6 +72,15 @@ typedef struct rc_shading {
 /* Up to RC_CLIP_MAX planes keep the points x with (x - point) . normal >= 0; a crop box keeps
  * [lo, hi] per axis. World coordinates. Both cut each ray's interval exactly. */
 #define RC_CLIP_MAX 6
+
+/* A ray whose path through what is kept (the box, cut by the clip planes, the crop box and a
+ * part's box) is no longer than RC_THIN times the box's diagonal misses. In exact arithmetic
+ * a plane on a face of the box, or a crop box of zero width, leaves a path of length 0, which
+ * misses (intervals are open); rounding leaves some rays a path of 1e-15 there, which a MIP, a
+ * MinIP or an average would show at full strength, and the renderers round differently (the
+ * reference cuts in the world, the others in their own space). A composite path that short
+ * changes no pixel. Every renderer applies the same rule, each from its own numbers. */
+#define RC_THIN 1e-9
 typedef struct rc_clip {
     int nplanes;
     double point[RC_CLIP_MAX][3], normal[RC_CLIP_MAX][3]; /* normals nonzero (not unit) */
@@ -107,6 +116,7 @@ typedef struct rc_frame {
      * where the ray meets no surface; width*height floats, rows as rgba's. */
     float *depth;
     double stop_depth;  /* optical depth of early termination (integ_stop_depth) */
+    double thin;        /* RC_THIN times the box's diagonal: a shorter path misses */
     rc_simd simd;       /* the widest this CPU runs (rc_simd_detect); a test may lower it */
     const double *wtab; /* optics_wtab(): -ln(1 - a) by table */
     /* opt.clip is given in the world (the camera's space); rc_frame_init maps it into the

@@ -14,7 +14,7 @@
  *   (ramps), 0.17/255 (shaded), 0.06/255 (gradient opacity).
  * - The same on harsher scenes (test_tf_harsh: plateaus, ramps up to an opacity of 1, a
  *   gradient-opacity factor that falls and rises, specular powers to 100): 0.5/255 shaded or
- *   with gradient opacity, 0.1/255 for ramps alone. Here the worst is 0.19, 0.08 and 0.02/255;
+ *   with gradient opacity, 0.1/255 for ramps alone. Here the worst is 0.19, 0.06 and 0.02/255;
  *   before the checks they exercise (ramp_bends, the factor's kink splits, the cone on every
  *   unchecked part) it was 0.74, 1.08 and 0.13/255.
  * - MIP, MinIP, average: both are exact (the extreme at the cubic's ends and turning points; the
@@ -455,6 +455,105 @@ static void test_clip_side(void) {
     vol_free(v);
 }
 
+/* A clip plane on a face of the box, or two planes through one point facing apart, keep a path
+ * of length 0 (a crop box of zero width is refused):
+ * every ray misses (RC_THIN), in every renderer and mode. Rounding used to leave some rays a
+ * path of 1e-15 that a MIP, MinIP or average showed at full strength: a random sweep found
+ * pixels 20-255/255 off the reference that way (19 of its 159 hardest cases). Each of the six
+ * faces, and six zero slabs, in the three modes and the composite, random cameras of both
+ * projections: no pixel may differ from the background. */
+static void test_clip_face(void) {
+    vol *v = random_vol(VOL_U8, 12);
+    double ext[3];
+    vol_extent(v, ext);
+    mat_set ms;
+    random_tf(&ms, 0);
+    rc_mode modes[4] = {RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE, RC_MODE_COMPOSITE};
+    rc_algorithm algs[2] = {RC_COHERENT, RC_REFERENCE};
+    int hit[2] = {0, 0}, pixels = 0;
+    for (int it = 0; it < 12; it++) {
+        cam_params cp;
+        random_camera(&cp);
+        rc_options o;
+        rc_options_default(&o);
+        o.min_transmittance = 0;
+        int face = it % 6, axis = face / 2;
+        if (it < 6) {
+            /* The plane on the face, its normal out of the box: it keeps the face alone. */
+            o.clip.nplanes = 1;
+            for (int k = 0; k < 3; k++) o.clip.point[0][k] = 0.5 * ext[k];
+            o.clip.point[0][axis] = face % 2 ? ext[axis] : 0;
+            o.clip.normal[0][axis] = face % 2 ? urange(0.2, 2) : -urange(0.2, 2);
+        } else {
+            /* Two planes through one point with opposite normals: the slab between them has
+             * no thickness. Through a sample plane (even faces), or oblique. */
+            o.clip.nplanes = 2;
+            for (int k = 0; k < 3; k++) {
+                o.clip.point[0][k] = urange(0.3, 0.7) * ext[k];
+                o.clip.normal[0][k] = face % 2 ? urange(-1, 1) : k == axis;
+            }
+            if (face % 2 == 0) o.clip.point[0][axis] = floor(o.clip.point[0][axis]);
+            for (int k = 0; k < 3; k++)
+                o.clip.point[1][k] = o.clip.point[0][k], o.clip.normal[1][k] = -o.clip.normal[0][k];
+        }
+        for (int m = 0; m < 4; m++)
+            for (int a = 0; a < 2; a++) {
+                o.mode = modes[m];
+                o.algorithm = algs[a];
+                float *img = render(v, &cp, &ms, &o, NULL);
+                for (int i = 0; img && i < W * H; i++)
+                    for (int c = 0; c < 4; c++)
+                        if (img[4 * i + c] != o.background[c]) {
+                            hit[a]++;
+                            break;
+                        }
+                if (a == 0) pixels += W * H;
+                free(img);
+            }
+    }
+    CHECK(hit[0] == 0 && hit[1] == 0,
+          "a path of length 0: %d (coherent) and %d (reference) of %d pixels are not background",
+          hit[0], hit[1], pixels);
+    vol_free(v);
+}
+
+/* A narrow band of the gradient-opacity factor: a bump in the opacity where |g| passes through
+ * it, a small fraction of a unit long on a ray. A random sweep found the reference 9.6/255 off
+ * the coherent path here (on this phantom, transfer function and view), and fixed steps of
+ * 0.004 agreeing with the coherent path: the reference's midpoint steps smoothed the bump
+ * over. It now cuts a piece where |g| crosses a point of the factor. Within 0.5/255. */
+static void test_grad_band(void) {
+    char err[256];
+    vol *v = ph_new(PH_TANGENT, 32, err);
+    tf_desc t;
+    memset(&t, 0, sizeof t);
+    static const double cv[3] = {63.53, 148, 155.15};
+    static const float cc[3][3] = {{0.3628f, 0.3626f, 0.2312f},
+                                   {0.1864f, 0.9757f, 0.8297f},
+                                   {0.0227f, 0.6953f, 0.6556f}};
+    static const double ov[4] = {0, 81, 124.57, 142.44}, oa[4] = {0.0629, 0.2135, 0.0765, 1};
+    static const double gg[4] = {0.980886, 1.899952, 2.056429, 2.286543}, gf[4] = {0, 0.1669, 1, 0};
+    t.ncolor = 3, t.nopacity = 4, t.ngrad = 4, t.unit_distance = 1;
+    for (int i = 0; i < 3; i++) t.color_v[i] = cv[i], memcpy(t.color[i], cc[i], sizeof t.color[i]);
+    for (int i = 0; i < 4; i++) {
+        t.opacity_v[i] = ov[i], t.opacity[i] = oa[i] < 1 ? oa[i] : MAT_OPACITY_MAX;
+        t.grad_g[i] = gg[i], t.grad_f[i] = gf[i];
+    }
+    mat_set ms;
+    CHECK(v && tf_build(&ms, &t, err) == 0, "phantom / tf_build: %s", err);
+    if (!v) return;
+    cam_params cp;
+    cam_params_default(&cp);
+    cp.projection = CAM_ORTHO;
+    cp.azimuth = -111.128, cp.elevation = -79.967, cp.roll = -15.139, cp.zoom = 1.658;
+    rc_options o;
+    rc_options_default(&o);
+    double e = vs_reference(v, &cp, &ms, o);
+    printf("  narrow gradient-opacity band: coherent vs reference %.3f/255\n", e * 255);
+    CHECK(e <= 0.5 / 255, "narrow gradient-opacity band: %g (%.2f/255)", e, e * 255);
+    vol_free(v);
+}
+
 /* The fixed-step algorithm means the same in every mode (a loose check). */
 static void test_fixed_modes(void) {
     vol *v = random_vol(VOL_I16, 16);
@@ -491,6 +590,8 @@ int main(void) {
     test_isosurface();
     test_clipping();
     test_clip_side();
+    test_clip_face();
+    test_grad_band();
     test_fixed_modes();
     return CHECK_DONE();
 }
