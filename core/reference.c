@@ -23,6 +23,8 @@
 
 #define SPLIT_REF_MAX (3 * 2 * MAT_MAX + 8)
 #define REF_STEPS     96 /* midpoint steps per world unit of a varying piece (at least 16) */
+#define REF_TAU_STEP  0.01    /* ... and at most this optical depth per step */
+#define REF_STEPS_MAX 1000000 /* a bound on one piece's steps */
 
 typedef struct ref_ray {
     double o[3], d[3];   /* the renderer's space: origin and direction (unit unless sheared) */
@@ -353,6 +355,14 @@ static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8],
     if (n < 16) n = 16;
     double e1[3], e2[3], t1, t2;
     ref_steps(r, c, s, k, ta, tb, n, e1, &t1);
+    if (t1 > n * REF_TAU_STEP) {
+        /* Too coarse for the extinction: a ramp or a step to an opacity near 1 (-ln(1 - a)
+         * reaches 14 per unit distance) made steps of 96 per unit 2/255 off where a ray enters
+         * the layer, against the coherent path and fine fixed steps, which agreed. */
+        double m = ceil(t1 / REF_TAU_STEP);
+        n = m < REF_STEPS_MAX ? (int)m : REF_STEPS_MAX;
+        ref_steps(r, c, s, k, ta, tb, n, e1, &t1);
+    }
     ref_steps(r, c, s, k, ta, tb, 2 * n, e2, &t2);
     /* The midpoint rule's error goes as the step squared: extrapolate it away. */
     double tau = (4 * t2 - t1) / 3;
@@ -360,40 +370,46 @@ static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8],
     a->T *= exp(-tau);
 }
 
-/* |g|^2 - g0^2 at parameter t of cell c (corner gradients cg), the gradient in the world. */
-static double ref_gap2(const ref_ray *r, const int c[3], double cg[3][8], double g0, double t) {
+/* The functions of t whose sign changes are kinks of a varying piece's integrand, at parameter
+ * t of cell c (corner gradients cg), the gradient g in the world: i < ngrad, |g|^2 - g_i^2
+ * (the gradient-opacity factor, piecewise linear in |g|, has a kink at each g_i); with
+ * shading, i = ngrad: g . d, the ray's direction (|n . l| has a kink at a silhouette). */
+static double ref_kink(const ref_ray *r, const int c[3], double cg[3][8], int i, double t) {
+    const mat_set *ms = &r->f->mats;
     double g[3];
     ref_gradient_in(r, c, cg, t, g);
     ref_world_gradient(r->f, g);
-    return g[0] * g[0] + g[1] * g[1] + g[2] * g[2] - g0 * g0;
+    if (i < ms->ngrad) return g[0] * g[0] + g[1] * g[1] + g[2] * g[2] - ms->grad_g[i] * ms->grad_g[i];
+    return g[0] * r->wd[0] + g[1] * r->wd[1] + g[2] * r->wd[2];
 }
 
-/* A varying piece [ta, tb] in slot k. With gradient opacity, the factor is piecewise linear in
- * |g|, whose kinks the midpoint rule would smooth over (a narrow band of the factor is a bump
- * in the opacity a few steps wide): the piece is first cut where |g| crosses a point of the
- * factor. Those crossings are found as sign changes of |g|^2 - g_i^2 (a polynomial of degree
- * 6 in t) on REF_GRAD_SCAN points per world unit (at least 64), then bisected; two crossings
- * closer than a scan step can be missed, a bump narrower than 1/REF_GRAD_SCAN. */
-#define REF_GRAD_SCAN 512
+/* A varying piece [ta, tb] in slot k. With gradient opacity or shading, the integrand has kinks
+ * that the midpoint sums would smooth over (a narrow band of the factor is a bump in the
+ * opacity a few steps wide; a silhouette a crease in the light): the piece is first cut at the
+ * sign changes of ref_kink's functions (polynomials in t of degree 6 and 3), found on
+ * REF_KINK_SCAN points per world unit (at least 64) and bisected. Two sign changes closer than
+ * a scan step can be missed: a bump narrower than 1/REF_KINK_SCAN. */
+#define REF_KINK_SCAN 512
 static void ref_vary(const ref_ray *r, const int c[3], const double s[8], int k, double ta,
                      double tb, ref_acc *a) {
     const mat_set *ms = &r->f->mats;
     if (!(tb > ta)) return;
-    if (ms->ngrad == 0) {
+    int nk = ms->ngrad + (r->f->opt.shading.on ? 1 : 0);
+    if (nk == 0) {
         ref_vary_smooth(r, c, s, k, ta, tb, a);
         return;
     }
     double cg[3][8];
     ref_corner_gradients(r, c, cg);
-    int n = (int)ceil((tb - ta) * REF_GRAD_SCAN);
+    int n = (int)ceil((tb - ta) * REF_KINK_SCAN);
     if (n < 64) n = 64;
-    double h = (tb - ta) / n, from = ta, prev[MAT_MAX];
-    for (int i = 0; i < ms->ngrad; i++) prev[i] = ref_gap2(r, c, cg, ms->grad_g[i], ta);
+    double h = (tb - ta) / n, from = ta, prev[MAT_MAX + 1];
+    for (int i = 0; i < nk; i++) prev[i] = ref_kink(r, c, cg, i, ta);
     for (int j = 1; j <= n; j++) {
-        double t = j == n ? tb : ta + j * h, cut[MAT_MAX];
+        double t = j == n ? tb : ta + j * h, cut[MAT_MAX + 1];
         int nc = 0;
-        for (int i = 0; i < ms->ngrad; i++) {
-            double d = ref_gap2(r, c, cg, ms->grad_g[i], t);
+        for (int i = 0; i < nk; i++) {
+            double d = ref_kink(r, c, cg, i, t);
             if ((prev[i] <= 0) != (d <= 0)) {
                 /* Bisect to the double's resolution. */
                 double lo = ta + (j - 1) * h, hi = t;
@@ -401,7 +417,7 @@ static void ref_vary(const ref_ray *r, const int c[3], const double s[8], int k,
                 for (int it = 0; it < 100; it++) {
                     double m = 0.5 * (lo + hi);
                     if (m <= lo || m >= hi) break;
-                    if ((ref_gap2(r, c, cg, ms->grad_g[i], m) <= 0) == below)
+                    if ((ref_kink(r, c, cg, i, m) <= 0) == below)
                         lo = m;
                     else
                         hi = m;

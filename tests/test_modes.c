@@ -10,11 +10,12 @@
  *   or adaptively (shading, gradient opacity: a part's rule against its halves', or where the
  *   shading is smooth against its 7-point Gauss-Kronrod extension, to 1e-5 over the
  *   transmittance in front); the reference by Richardson-extrapolated midpoint steps (96 per
- *   unit length), error ~1e-6. Over 60 random scenes per kind the worst seen was 0.03/255
+ *   unit length, at most 0.01 of optical depth each) between the integrand's kinks (the
+ *   factor's points, silhouettes), error ~1e-6. Over 60 random scenes per kind the worst seen was 0.03/255
  *   (ramps), 0.17/255 (shaded), 0.06/255 (gradient opacity).
  * - The same on harsher scenes (test_tf_harsh: plateaus, ramps up to an opacity of 1, a
  *   gradient-opacity factor that falls and rises, specular powers to 100): 0.5/255 shaded or
- *   with gradient opacity, 0.1/255 for ramps alone. Here the worst is 0.19, 0.06 and 0.02/255;
+ *   with gradient opacity, 0.1/255 for ramps alone. Here the worst is 0.19, 0.04 and 0.02/255;
  *   before the checks they exercise (ramp_bends, the factor's kink splits, the cone on every
  *   unchecked part) it was 0.74, 1.08 and 0.13/255.
  * - MIP, MinIP, average: both are exact (the extreme at the cubic's ends and turning points; the
@@ -554,6 +555,46 @@ static void test_grad_band(void) {
     vol_free(v);
 }
 
+/* Shaded and nearly opaque: a transfer function of one opacity point at 1 (-ln(1 - a) is 14 per
+ * unit distance), so that a pixel is the shaded colour of a thin layer where its ray enters,
+ * on random volumes (smooth, and noise) and cameras. A random sweep found the reference
+ * 1.5-2.5/255 off the coherent path and fine fixed steps (which agreed) on such scenes: 96
+ * midpoint steps per unit were too coarse for that extinction, and it did not cut its pieces
+ * at silhouettes, where the light has a crease. It now takes steps of at most 0.01 in optical depth and cuts where g.d
+ * changes sign (4.2/255 here before, 0.02 now). Within 0.5/255. */
+static void test_opaque_shaded(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    double worst = 0;
+    char err[256];
+    for (int it = 0; it < 16; it++) {
+        vol *v = random_vol(types[it % 4], 10 + it % 3);
+        if (it % 2) { /* noise, every sample its own: silhouettes everywhere */
+            size_t count = (size_t)v->nx * v->ny * v->nz;
+            for (size_t i = 0; i < count; i++) vol_set(v, i, urange(0, 250));
+            vol_finish(v, err);
+        }
+        tf_desc t;
+        memset(&t, 0, sizeof t);
+        t.ncolor = t.nopacity = 1;
+        t.color_v[0] = 0, t.color[0][0] = t.color[0][1] = t.color[0][2] = 1;
+        t.opacity_v[0] = urange(0, 50), t.opacity[0] = MAT_OPACITY_MAX;
+        t.unit_distance = it % 4 < 2 ? 1 : 0.3;
+        mat_set ms;
+        CHECK(tf_build(&ms, &t, err) == 0, "tf_build: %s", err);
+        cam_params cp;
+        random_camera(&cp);
+        rc_options o;
+        rc_options_default(&o);
+        o.shading.on = 1;
+        o.shading.specular = it % 3 ? 0.5 : 0.9;
+        o.shading.power = it % 3 ? 10 : 1;
+        worst = fmax(worst, vs_reference(v, &cp, &ms, o));
+        vol_free(v);
+    }
+    printf("  opaque shaded layers: coherent vs reference, worst %.3f/255\n", worst * 255);
+    CHECK(worst <= 0.5 / 255, "opaque shaded layers: worst error %g (%.2f/255)", worst, worst * 255);
+}
+
 /* The fixed-step algorithm means the same in every mode (a loose check). */
 static void test_fixed_modes(void) {
     vol *v = random_vol(VOL_I16, 16);
@@ -592,6 +633,7 @@ int main(void) {
     test_clip_side();
     test_clip_face();
     test_grad_band();
+    test_opaque_shaded();
     test_fixed_modes();
     return CHECK_DONE();
 }
