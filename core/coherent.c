@@ -798,7 +798,8 @@ enum { CELLS_END = 0, CELLS_STOP = 1, CELLS_BRICK = 2 };
 /* One axis of the cell walk, kept in locals (registers) rather than walk.h's arrays: indexed by
  * the axis, those went through memory on every step, a store and a reload on the loop's
  * critical path. The arithmetic is walk_start's and walk_next's, so the cells and parameters
- * are the same. */
+ * are the same. It is walk.h's walk_ax with the index strides beside it, flat: with a walk_ax
+ * nested in it the compiler's code for the loop took 1.3-1.7 % more instructions. */
 typedef struct cell_axis {
     double tn, dt; /* the next crossing, and the step between crossings */
     int c, step, lim;

@@ -52,11 +52,17 @@ static void cells_of_brick(const vol *v, const int bc[3], int lo[3], int hi[3]) 
 /* ---- MIP and MinIP ---- */
 
 /* A brick the ray crosses along [t, te] that may beat the extreme: its bound (sign * its max)
- * and where. */
+ * and where; and its key in the heap of a run (the brick by index: a heap moves keys, 16
+ * bytes, not bricks). */
 typedef struct ext_brick {
     double bound, t, te;
     int c[3];
 } ext_brick;
+
+typedef struct ext_key {
+    double bound;
+    int i;
+} ext_key;
 
 /* Bricks gathered before their cells are walked: a ray through a 512^3 volume crosses at most
  * 3 * 128 of them; a longer ray is taken in runs of this many. */
@@ -77,8 +83,17 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
         if (L > 0) {
             float c[8];
             vol_cell_corners(v, w.c[0], w.c[1], w.c[2], c);
-            float cm = sign * c[0];
-            for (int k = 1; k < 8; k++) cm = sign * c[k] > cm ? sign * c[k] : cm;
+            /* A tree of pairs (three levels, not a chain of seven): about half the
+             * instructions of the loop. */
+            float l[4], h[4];
+            for (int k = 0; k < 4; k++) {
+                int a = 2 * k, b = a + 1;
+                l[k] = c[a] < c[b] ? c[a] : c[b], h[k] = c[a] < c[b] ? c[b] : c[a];
+            }
+            float l01 = l[0] < l[1] ? l[0] : l[1], l23 = l[2] < l[3] ? l[2] : l[3];
+            float h01 = h[0] > h[1] ? h[0] : h[1], h23 = h[2] > h[3] ? h[2] : h[3];
+            float lo = l01 < l23 ? l01 : l23, hi = h01 > h23 ? h01 : h23;
+            float cm = sign > 0 ? hi : -lo; /* the largest of sign * c[k] */
             if (cm > sign * *best) { /* the cell's corners bound it: it may beat best */
                 split_cubic q;
                 cell_cubic_of(x, &w, c, &q);
@@ -103,9 +118,9 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
     }
 }
 
-/* Restores the max-heap of the run's bricks by bound below position i. */
-static void heap_down(ext_brick *h, int n, int i) {
-    ext_brick e = h[i];
+/* Restores the max-heap of the run's keys by bound below position i. */
+static void heap_down(ext_key *h, int n, int i) {
+    ext_key e = h[i];
     for (;;) {
         int c = 2 * i + 1;
         if (c >= n) break;
@@ -120,17 +135,18 @@ static void heap_down(ext_brick *h, int n, int i) {
 /* The bricks of a run, highest bound first (a heap: a run holds every brick along the ray, of
  * which usually only the first few taken can beat the extreme), until none left can beat
  * *best. Returns 1 when nothing can beat it any more. */
-static int extreme_run(ray_ctx *x, ext_brick *run, int n, int sign, double *best, double top) {
-    for (int i = n / 2 - 1; i >= 0; i--) heap_down(run, n, i);
+static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, int sign,
+                       double *best, double top) {
+    for (int i = n / 2 - 1; i >= 0; i--) heap_down(key, n, i);
     while (n > 0) {
-        if (!(run[0].bound > sign * *best)) {
+        if (!(key[0].bound > sign * *best)) {
             x->st->bricks_skipped += (uint64_t)n;
             break;
         }
-        extreme_brick(x, &run[0], sign, best);
+        extreme_brick(x, &run[key[0].i], sign, best);
         if (sign * *best >= top) return 1; /* the rest cannot change it */
-        run[0] = run[--n];
-        heap_down(run, n, 0);
+        key[0] = key[--n];
+        heap_down(key, n, 0);
     }
     return 0;
 }
@@ -145,28 +161,39 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
     double top = sign > 0 ? v->vmax : -v->vmin; /* nothing beats the volume's own extreme */
     int lo[3] = {0, 0, 0}, hi[3] = {B->bx - 1, B->by - 1, B->bz - 1};
     ext_brick run[EXT_RUN];
+    ext_key key[EXT_RUN];
     int n = 0;
     walk wb;
     walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
+    /* The brick walk in locals (walk_ax), the brick's index kept by additions. */
+    walk_ax a0 = walk_ax_of(&wb, 0), a1 = walk_ax_of(&wb, 1), a2 = walk_ax_of(&wb, 2);
+    long db[3] = {wb.step[0], wb.step[1] * (long)B->bx, wb.step[2] * (long)B->bx * B->by};
+    double t = wb.t;
+    size_t bi = brick_index(B, wb.c);
     for (;;) {
-        int ax = walk_axis(&wb);
-        double te = wb.tn[ax] < t1 ? wb.tn[ax] : t1;
-        size_t bi = brick_index(B, wb.c);
+        int ax = walk_ax_pick(&a0, &a1, &a2);
+        double tx = ax == 0 ? a0.tn : ax == 1 ? a1.tn : a2.tn;
+        double te = tx < t1 ? tx : t1;
         double bound = sign > 0 ? B->max[bi] : -B->min[bi];
-        if (te > wb.t && bound > sign * *best) {
-            ext_brick *e = &run[n++];
-            e->bound = bound, e->t = wb.t, e->te = te;
-            memcpy(e->c, wb.c, sizeof e->c);
-            if (n == EXT_RUN) {
-                if (extreme_run(x, run, n, sign, best, top)) return 1;
+        if (te > t && bound > sign * *best) {
+            ext_brick *e = &run[n];
+            e->bound = bound, e->t = t, e->te = te;
+            e->c[0] = a0.c, e->c[1] = a1.c, e->c[2] = a2.c;
+            key[n] = (ext_key){bound, n};
+            if (++n == EXT_RUN) {
+                if (extreme_run(x, run, key, n, sign, best, top)) return 1;
                 n = 0;
             }
-        } else if (te > wb.t) {
+        } else if (te > t) {
             x->st->bricks_skipped++;
         }
-        if (te >= t1 || !walk_next(&wb, ax)) break;
+        if (te >= t1) break;
+        int in = ax == 0 ? walk_ax_next(&a0, &t) : ax == 1 ? walk_ax_next(&a1, &t)
+                                                            : walk_ax_next(&a2, &t);
+        if (!in) break;
+        bi += (size_t)db[ax];
     }
-    return extreme_run(x, run, n, sign, best, top);
+    return extreme_run(x, run, key, n, sign, best, top);
 }
 
 /* ---- average ---- */

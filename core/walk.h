@@ -114,4 +114,33 @@ __attribute__((always_inline)) static inline int walk_next(walk *w, int axis) {
     return w->c[axis] != w->lim[axis];
 }
 
+/* ---- a walk held in locals ----
+ *
+ * walk's arrays are indexed by the axis crossed, a value known only at run time, so a compiler
+ * keeps them in memory: a store and a reload on every step's critical path. The hottest loops
+ * copy a started walk into three walk_ax, one per axis, which stay in registers; they pick the
+ * axis as walk_axis() does and step as walk_next() does, with the same arithmetic, so the units
+ * and parameters are the same. */
+typedef struct walk_ax {
+    double tn, dt; /* as walk.tn[k], walk.dt[k] */
+    int c, step, lim;
+} walk_ax;
+
+static inline walk_ax walk_ax_of(const walk *w, int k) {
+    return (walk_ax){w->tn[k], w->dt[k], w->c[k], w->step[k], w->lim[k]};
+}
+
+/* The axis whose plane the ray crosses next (walk_axis's choice, ties included). */
+static inline int walk_ax_pick(const walk_ax *a0, const walk_ax *a1, const walk_ax *a2) {
+    return a0->tn <= a1->tn ? (a0->tn <= a2->tn ? 0 : 2) : (a1->tn <= a2->tn ? 1 : 2);
+}
+
+/* Steps along axis a (walk_ax_pick's): *t becomes the crossing; 0 when that leaves the range. */
+__attribute__((always_inline)) static inline int walk_ax_next(walk_ax *a, double *t) {
+    *t = a->tn;
+    a->tn += a->dt;
+    a->c += a->step;
+    return a->c != a->lim;
+}
+
 #endif
