@@ -137,6 +137,24 @@ static void heap_down(ext_key *h, int n, int i) {
  * *best. Returns 1 when nothing can beat it any more. */
 static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, int sign,
                        double *best, double top) {
+    if (n == 0) return 0;
+    /* The highest bound first, found by a scan: the extreme it gives usually rules out most of
+     * the rest, which are dropped before the heap is built (building it over every brick of the
+     * run was a seventh of a MIP's instructions). */
+    int hi = 0;
+    for (int i = 1; i < n; i++) hi = key[i].bound > key[hi].bound ? i : hi;
+    if (!(key[hi].bound > sign * *best)) {
+        x->st->bricks_skipped += (uint64_t)n;
+        return 0;
+    }
+    extreme_brick(x, &run[key[hi].i], sign, best);
+    if (sign * *best >= top) return 1; /* the rest cannot change it */
+    key[hi] = key[--n];
+    int m = 0;
+    for (int i = 0; i < n; i++)
+        if (key[i].bound > sign * *best) key[m++] = key[i];
+    x->st->bricks_skipped += (uint64_t)(n - m);
+    n = m;
     for (int i = n / 2 - 1; i >= 0; i--) heap_down(key, n, i);
     while (n > 0) {
         if (!(key[0].bound > sign * *best)) {
