@@ -426,7 +426,7 @@ static void ref_vary(const ref_ray *r, const int c[3], const double s[8], int k,
             }
             prev[i] = d;
         }
-        qsort(cut, (size_t)nc, sizeof *cut, cmp_double);
+        if (nc > 1) qsort(cut, (size_t)nc, sizeof *cut, cmp_double);
         for (int i = 0; i < nc; i++) {
             if (cut[i] <= from) continue;
             ref_vary_smooth(r, c, s, k, from, cut[i], a);
