@@ -822,9 +822,9 @@ static void cell_ray_set(cell_ray *cr, const walk_ray *r, const vol *v, const cl
     for (int k = 0; k < 3; k++) {
         int s = r->v[k] > 0 ? 1 : r->v[k] < 0 ? -1 : 0;
         /* The walk may leave the brick it starts in: its limits are the volume's. */
-        cr->a[k] = (cell_axis){0, s > 0 ? r->inv[k] : s < 0 ? -r->inv[k] : 0, 0, s,
-                               s > 0 ? cr->n[k] : s < 0 ? -1 : 0x7fffffff, s * ds[k], s * dl[k],
-                               s * db[k]};
+        double dt = s > 0 ? r->inv[k] : s < 0 ? -r->inv[k] : 0;
+        int lim = s > 0 ? cr->n[k] : s < 0 ? -1 : 0x7fffffff;
+        cr->a[k] = (cell_axis){0, dt, 0, s, lim, s * ds[k], s * dl[k], s * db[k]};
     }
 }
 

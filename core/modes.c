@@ -94,7 +94,8 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
             float h01 = h[0] > h[1] ? h[0] : h[1], h23 = h[2] > h[3] ? h[2] : h[3];
             float lo = l01 < l23 ? l01 : l23, hi = h01 > h23 ? h01 : h23;
             float cm = sign > 0 ? hi : -lo; /* the largest of sign * c[k] */
-            if (cm > sign * *best) { /* the cell's corners bound it: it may beat best */
+            /* The cell's corners bound it: it may beat best. */
+            if (cm > sign * *best) {
                 split_cubic q;
                 cell_cubic_of(x, &w, c, &q);
                 x->st->cells_complex++;
@@ -206,8 +207,9 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
             x->st->bricks_skipped++;
         }
         if (te >= t1) break;
-        int in = ax == 0 ? walk_ax_next(&a0, &t) : ax == 1 ? walk_ax_next(&a1, &t)
-                                                            : walk_ax_next(&a2, &t);
+        int in = ax == 0   ? walk_ax_next(&a0, &t)
+                 : ax == 1 ? walk_ax_next(&a1, &t)
+                           : walk_ax_next(&a2, &t);
         if (!in) break;
         bi += (size_t)db[ax];
     }

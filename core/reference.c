@@ -22,7 +22,7 @@
 #include "render_internal.h"
 
 #define SPLIT_REF_MAX (3 * 2 * MAT_MAX + 8)
-#define REF_STEPS     96 /* midpoint steps per world unit of a varying piece (at least 16) */
+#define REF_STEPS     96      /* midpoint steps per world unit of a varying piece (at least 16) */
 #define REF_TAU_STEP  0.01    /* ... and at most this optical depth per step */
 #define REF_STEPS_MAX 1000000 /* a bound on one piece's steps */
 
@@ -348,8 +348,8 @@ static void ref_steps(const ref_ray *r, const int c[3], const double s[8], int k
     }
 }
 
-static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8], int k,
-                            double ta, double tb, ref_acc *a) {
+static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8], int k, double ta,
+                            double tb, ref_acc *a) {
     if (!(tb > ta)) return;
     int n = (int)ceil((tb - ta) * REF_STEPS);
     if (n < 16) n = 16;
@@ -379,7 +379,8 @@ static double ref_kink(const ref_ray *r, const int c[3], double cg[3][8], int i,
     double g[3];
     ref_gradient_in(r, c, cg, t, g);
     ref_world_gradient(r->f, g);
-    if (i < ms->ngrad) return g[0] * g[0] + g[1] * g[1] + g[2] * g[2] - ms->grad_g[i] * ms->grad_g[i];
+    if (i < ms->ngrad)
+        return g[0] * g[0] + g[1] * g[1] + g[2] * g[2] - ms->grad_g[i] * ms->grad_g[i];
     return g[0] * r->wd[0] + g[1] * r->wd[1] + g[2] * r->wd[2];
 }
 

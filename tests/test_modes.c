@@ -11,8 +11,8 @@
  *   shading is smooth against its 7-point Gauss-Kronrod extension, to 1e-5 over the
  *   transmittance in front); the reference by Richardson-extrapolated midpoint steps (96 per
  *   unit length, at most 0.01 of optical depth each) between the integrand's kinks (the
- *   factor's points, silhouettes), error ~1e-6. Over 60 random scenes per kind the worst seen was 0.03/255
- *   (ramps), 0.17/255 (shaded), 0.06/255 (gradient opacity).
+ *   factor's points, silhouettes), error ~1e-6. Over 60 random scenes per kind the worst seen was
+ * 0.03/255 (ramps), 0.17/255 (shaded), 0.06/255 (gradient opacity).
  * - The same on harsher scenes (test_tf_harsh: plateaus, ramps up to an opacity of 1, a
  *   gradient-opacity factor that falls and rises, specular powers to 100): 0.5/255 shaded or
  *   with gradient opacity, 0.1/255 for ramps alone. Here the worst is 0.19, 0.04 and 0.02/255;
@@ -112,6 +112,19 @@ static double vs_reference(const vol *v, const cam_params *cp, const mat_set *ms
     return e;
 }
 
+/* vs_reference shaded, from a random camera: specular as given, the power too unless 0 (then
+ * VTK's default). */
+static double shaded_vs_reference(const vol *v, const mat_set *ms, double specular, double power) {
+    cam_params cp;
+    random_camera(&cp);
+    rc_options o;
+    rc_options_default(&o);
+    o.shading.on = 1;
+    o.shading.specular = specular;
+    if (power > 0) o.shading.power = power;
+    return vs_reference(v, &cp, ms, o);
+}
+
 /* Harsher scenes than random_tf's, of the kinds a random sweep over small volumes once found
  * the coherent path off the reference by 1-10/255: a ramp up to an opacity of 1 (where
  * w = -ln(1 - a) bends like a logarithm's pole: the ramp check, ramp_bends), a gradient-opacity
@@ -203,15 +216,8 @@ static void test_shaded_materials(void) {
     mat_set ms;
     mat_set_init(&ms, m, 3, err);
     double worst = 0;
-    for (int it = 0; it < 4; it++) {
-        cam_params cp;
-        random_camera(&cp);
-        rc_options o;
-        rc_options_default(&o);
-        o.shading.on = 1;
-        o.shading.specular = it % 2 ? 0.5 : 0;
-        worst = fmax(worst, vs_reference(v, &cp, &ms, o));
-    }
+    for (int it = 0; it < 4; it++)
+        worst = fmax(worst, shaded_vs_reference(v, &ms, it % 2 ? 0.5 : 0, 0));
     CHECK(worst <= 0.25 / 255, "shaded materials: worst error %g (%.2f/255)", worst, worst * 255);
     fprintf(stderr, "  shaded materials vs reference, worst %.3f/255\n", worst * 255);
     vol_free(v);
@@ -529,9 +535,8 @@ static void test_grad_band(void) {
     tf_desc t;
     memset(&t, 0, sizeof t);
     static const double cv[3] = {63.53, 148, 155.15};
-    static const float cc[3][3] = {{0.3628f, 0.3626f, 0.2312f},
-                                   {0.1864f, 0.9757f, 0.8297f},
-                                   {0.0227f, 0.6953f, 0.6556f}};
+    static const float cc[3][3] = {
+        {0.3628f, 0.3626f, 0.2312f}, {0.1864f, 0.9757f, 0.8297f}, {0.0227f, 0.6953f, 0.6556f}};
     static const double ov[4] = {0, 81, 124.57, 142.44}, oa[4] = {0.0629, 0.2135, 0.0765, 1};
     static const double gg[4] = {0.980886, 1.899952, 2.056429, 2.286543}, gf[4] = {0, 0.1669, 1, 0};
     t.ncolor = 3, t.nopacity = 4, t.ngrad = 4, t.unit_distance = 1;
@@ -560,8 +565,8 @@ static void test_grad_band(void) {
  * on random volumes (smooth, and noise) and cameras. A random sweep found the reference
  * 1.5-2.5/255 off the coherent path and fine fixed steps (which agreed) on such scenes: 96
  * midpoint steps per unit were too coarse for that extinction, and it did not cut its pieces
- * at silhouettes, where the light has a crease. It now takes steps of at most 0.01 in optical depth and cuts where g.d
- * changes sign (4.2/255 here before, 0.02 now). Within 0.5/255. */
+ * at silhouettes, where the light has a crease. It now takes steps of at most 0.01 in optical depth
+ * and cuts where g.d changes sign (4.2/255 here before, 0.02 now). Within 0.5/255. */
 static void test_opaque_shaded(void) {
     vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
     double worst = 0;
@@ -581,18 +586,12 @@ static void test_opaque_shaded(void) {
         t.unit_distance = it % 4 < 2 ? 1 : 0.3;
         mat_set ms;
         CHECK(tf_build(&ms, &t, err) == 0, "tf_build: %s", err);
-        cam_params cp;
-        random_camera(&cp);
-        rc_options o;
-        rc_options_default(&o);
-        o.shading.on = 1;
-        o.shading.specular = it % 3 ? 0.5 : 0.9;
-        o.shading.power = it % 3 ? 10 : 1;
-        worst = fmax(worst, vs_reference(v, &cp, &ms, o));
+        worst = fmax(worst, shaded_vs_reference(v, &ms, it % 3 ? 0.5 : 0.9, it % 3 ? 10 : 1));
         vol_free(v);
     }
     printf("  opaque shaded layers: coherent vs reference, worst %.3f/255\n", worst * 255);
-    CHECK(worst <= 0.5 / 255, "opaque shaded layers: worst error %g (%.2f/255)", worst, worst * 255);
+    CHECK(worst <= 0.5 / 255, "opaque shaded layers: worst error %g (%.2f/255)", worst,
+          worst * 255);
 }
 
 /* The fixed-step algorithm means the same in every mode (a loose check). */
