@@ -86,7 +86,19 @@ typedef struct piece_ctx {
      * shade_smooth with this margin and cone. */
     int smooth_test;
     double margin, cone;
+    double wmax; /* with gradient opacity: the slot's largest extinction (slot_wmax) */
 } piece_ctx;
+
+/* The largest extinction slot k takes (a gradient-opacity factor, at most 1, only lowers it). */
+static double slot_wmax(const mat_set *ms, int k) {
+    int m = ms->slot_mat[k];
+    if (m == MAT_GAP) return 0;
+    if (m >= 0) return ms->m[m].extinction;
+    const mat_ramp *r = &ms->ramp[k];
+    double a = r->a0 > r->a1 ? r->a0 : r->a1;
+    a = a < MAT_OPACITY_MAX ? a : MAT_OPACITY_MAX;
+    return -log1p(-a) / (ms->from_tf ? ms->unit_distance : 1);
+}
 
 /* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
  * transformed gradients is transforming the interpolated one, the map being linear), from the
@@ -207,6 +219,12 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
  * the factor in it (piece_part). 3: on the random cases that needed it as good as 6, for 6-11 %
  * more instructions than without (16-29 % at 6) on the shaded presets with a rising factor. */
 #define GRAD_KINK_DEPTH 3
+/* ... and beyond that, to GRAD_KINK_MAX levels, while the part could still hold more than
+ * GRAD_KINK_TAU of optical depth (its slot's largest extinction times its length): a bump of a
+ * nearly opaque slot is worth resolving where a faint one is not (a random case, opacity 1 and
+ * a narrow band of the factor: 1.01/255 off the reference at 3 levels, 0.03 with these). */
+#define GRAD_KINK_MAX 10
+#define GRAD_KINK_TAU 0.2
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
                  int smooth, int depth) {
@@ -332,7 +350,9 @@ static int piece_part(piece_ctx *pc, double a0, double h, int depth) {
      * (a random volume and factor: 8.6/255 off the reference). The part is halved, to
      * GRAD_KINK_DEPTH levels, while |g| may cross a kink in it, which leaves the bump to parts
      * an eighth as long as this one (and to their checks). */
-    if (G && x->f->mats.ngrad && depth < GRAD_KINK_DEPTH && factor_kinked(pc, a0, h))
+    if (G && x->f->mats.ngrad &&
+        (depth < GRAD_KINK_DEPTH || (depth < GRAD_KINK_MAX && pc->wmax * h > GRAD_KINK_TAU)) &&
+        factor_kinked(pc, a0, h))
         return piece_part(pc, a0, h / 2, depth + 1) || piece_part(pc, a0 + h / 2, h / 2, depth + 1);
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
     rule_nodes nd; /* gl3 fills it */
@@ -384,7 +404,16 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const rc_frame *f = x->f;
     if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
-    piece_ctx pc = {x, q, k, NULL, {{0, 0, 0, 0}}, {-x->dir[0], -x->dir[1], -x->dir[2]}, 0, 0, 0};
+    piece_ctx pc = {x,
+                    q,
+                    k,
+                    NULL,
+                    {{0, 0, 0, 0}},
+                    {-x->dir[0], -x->dir[1], -x->dir[2]},
+                    0,
+                    0,
+                    0,
+                    f->mats.ngrad ? slot_wmax(&f->mats, k) : 0};
     double p0[3]; /* the cell-local entry point */
     for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
     if (f->opt.shading.on || f->mats.ngrad) {

@@ -594,6 +594,44 @@ static void test_opaque_shaded(void) {
           worst * 255);
 }
 
+/* Nearly opaque with a narrow band of the gradient-opacity factor: the bump in the opacity is
+ * short and, at an opacity of 1, holds a lot of optical depth. A random sweep found the coherent
+ * path 1.01/255 off the reference (and fine fixed steps) there when it halved such parts only 3
+ * times; it now goes on while a part could hold more than GRAD_KINK_TAU. Random volumes and
+ * cameras, the band at random gradient magnitudes: 0.56/255 at 3 levels, 0.075 now; within
+ * 0.5/255. */
+static void test_opaque_grad_band(void) {
+    double worst = 0;
+    char err[256];
+    for (int it = 0; it < 12; it++) {
+        vol *v = random_vol(it % 2 ? VOL_I16 : VOL_F32, 12);
+        tf_desc t;
+        memset(&t, 0, sizeof t);
+        t.ncolor = t.nopacity = 1;
+        t.color_v[0] = 0, t.color[0][0] = t.color[0][1] = t.color[0][2] = 1;
+        t.opacity_v[0] = urange(40, 120), t.opacity[0] = MAT_OPACITY_MAX;
+        t.unit_distance = 1;
+        double g = urange(10, 60);
+        t.ngrad = 4;
+        t.grad_g[0] = g, t.grad_f[0] = 1;
+        t.grad_g[1] = g + urange(0.3, 2), t.grad_f[1] = 0;
+        t.grad_g[2] = g + urange(20, 40), t.grad_f[2] = urange(0, 0.3);
+        t.grad_g[3] = t.grad_g[2] + urange(2, 10), t.grad_f[3] = 0;
+        mat_set ms;
+        CHECK(tf_build(&ms, &t, err) == 0, "tf_build: %s", err);
+        cam_params cp;
+        random_camera(&cp);
+        rc_options o;
+        rc_options_default(&o);
+        worst = fmax(worst, vs_reference(v, &cp, &ms, o));
+        vol_free(v);
+    }
+    printf("  opaque, narrow gradient-opacity bands: coherent vs reference, worst %.3f/255\n",
+           worst * 255);
+    CHECK(worst <= 0.5 / 255, "opaque gradient-opacity bands: worst error %g (%.2f/255)", worst,
+          worst * 255);
+}
+
 /* The fixed-step algorithm means the same in every mode (a loose check). */
 static void test_fixed_modes(void) {
     vol *v = random_vol(VOL_I16, 16);
@@ -633,6 +671,7 @@ int main(void) {
     test_clip_face();
     test_grad_band();
     test_opaque_shaded();
+    test_opaque_grad_band();
     test_fixed_modes();
     return CHECK_DONE();
 }
