@@ -273,17 +273,28 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
 /* ---- isosurface ---- */
 
 /* The first crossing of the cubic q of the cell at w (length L) with the model's single
- * boundary, or NaN. */
-static double iso_cell(ray_ctx *x, const walk *w, double L) {
+ * boundary, or NaN. *side: which side of it (slot 0: value <= iso, 1: above) the ray was on
+ * before the cell, -1 where nothing came before it (the ray's entry); the side where it leaves
+ * the cell on return. A cell that starts on the other side than the ray was is crossed where
+ * it starts: the value passes iso exactly on the face between them (a cell of corners all
+ * equal to iso, then one that rises from it; each cell alone sees no crossing, and the cubic's
+ * value at the face is a rounding hair either side of iso). */
+static double iso_cell(ray_ctx *x, const walk *w, double L, int *side) {
     const mat_set *ms = &x->f->cls_model;
     float c[8];
     split_cubic q;
     cell_cubic(x, w, c, &q);
     x->st->cells_complex++;
-    int slot;
-    if (split_one_slot(&q, L, ms, &slot)) return NAN;
+    int slot, before = *side;
+    if (split_one_slot(&q, L, ms, &slot)) {
+        *side = slot;
+        return before >= 0 && slot != before ? w->t : NAN;
+    }
     split_plan plan;
-    if (split_plan_make(&q, L, ms, &plan) == 0) return NAN;
+    split_plan_make(&q, L, ms, &plan);
+    *side = plan.slot_out;
+    if (before >= 0 && plan.slot_in != before) return w->t;
+    if (plan.n == 0) return NAN;
     split_plan one = plan;
     one.n = 1; /* the first crossing only */
     double s;
@@ -297,6 +308,7 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
     const vol *v = x->f->v;
     int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
     unsigned char tmp[CLS_CELLS];
+    int side = -1; /* iso_cell's: the side of iso the ray is on, -1 before the first cell */
     walk wb;
     walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
     for (;;) {
@@ -315,11 +327,16 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
                     int cx = walk_axis(&w);
                     double ce = w.tn[cx] < te ? w.tn[cx] : te;
                     if (ce > w.t) {
-                        if (cells[cls_cell_index(w.c[0], w.c[1], w.c[2])] == CLS_MIXED) {
-                            double h = iso_cell(x, &w, ce - w.t);
+                        unsigned k = cells[cls_cell_index(w.c[0], w.c[1], w.c[2])];
+                        if (k == CLS_MIXED) {
+                            double h = iso_cell(x, &w, ce - w.t, &side);
                             if (!isnan(h)) return h;
                         } else {
+                            /* A cell on one side: crossed where it starts if the ray was on
+                             * the other (see iso_cell). */
                             x->st->cells_blank++;
+                            if (side >= 0 && (int)k != side) return w.t;
+                            side = (int)k;
                         }
                     }
                     if (ce >= te || !walk_next(&w, cx)) break;
@@ -328,6 +345,8 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
                 /* One side of the surface throughout: its distance leaps over the bricks
                  * around it that are too. */
                 x->st->bricks_skipped++;
+                if (side >= 0 && C->brick[bi] != side) return wb.t;
+                side = C->brick[bi];
                 int d = C->dist[bi];
                 if (d >= 2) {
                     double tx = INFINITY;

@@ -428,14 +428,16 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
         } else if (mode == RC_MODE_AVERAGE) {
             value = rc_average_ray(&x, t0, t1);
         } else {
-            /* Only the box of the bricks that are not blank can change the pixel (or, for the
-             * isosurface, hold the surface). */
+            /* Only the box of the bricks that are not blank can change the pixel. The
+             * isosurface walks the whole path: which side of iso the ray comes from is a
+             * brick's class outside that box, and a crossing can lie exactly on its face. */
             double o0, o1;
-            if (clip_ray(org, dir, f->cls->occ_lo, f->cls->occ_hi, &o0, &o1)) {
+            if (mode == RC_MODE_ISO) {
+                value = rc_iso_ray(&x, t0, t1);
+            } else if (clip_ray(org, dir, f->cls->occ_lo, f->cls->occ_hi, &o0, &o1)) {
                 o0 = o0 > t0 ? o0 : t0;
                 o1 = o1 < t1 ? o1 : t1;
-                if (o0 < o1 && mode == RC_MODE_ISO) value = rc_iso_ray(&x, o0, o1);
-                if (o0 < o1 && mode == RC_MODE_COMPOSITE) stop = rc_coherent_ray(&x, o0, o1);
+                if (o0 < o1) stop = rc_coherent_ray(&x, o0, o1);
             }
         }
         if (stop) st->early_terminated++;

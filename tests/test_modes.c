@@ -632,6 +632,52 @@ static void test_opaque_grad_band(void) {
           worst * 255);
 }
 
+/* An isosurface at the data's smallest value, on the phantom "tangent" (0 around a cube of 60):
+ * the surface is where the value leaves 0, and it often leaves it exactly on the face between a
+ * cell of corners all 0 and the next, where neither cell alone sees a crossing and the cubic's
+ * value at the face is a rounding hair either side. The coherent path now carries the side of
+ * iso the ray is on from cell to cell (and walks the whole path, not only the box of the mixed
+ * bricks, so that it knows it where it enters that box). Cameras outside and inside the volume:
+ * at most 0.5 % of the pixels may be a hit in one renderer and not the other, as in
+ * test_isosurface (705 of 3,696 before, 12 now). */
+static void test_iso_at_min(void) {
+    char err[256];
+    vol *v = ph_new(PH_TANGENT, 23, err);
+    CHECK(v != NULL, "phantom: %s", err);
+    if (!v) return;
+    mat_set ms;
+    memset(&ms, 0, sizeof ms);
+    int pixels = 0, mismatched = 0;
+    for (int it = 0; it < 6; it++) {
+        cam_params cp;
+        random_camera(&cp);
+        if (it % 2) {
+            cp.explicit_eye = 1, cp.up_default = 1;
+            cp.projection = CAM_PERSPECTIVE, cp.fov = 90;
+            for (int k = 0; k < 3; k++) cp.eye[k] = urange(1, 21), cp.center[k] = 11;
+            cp.eye[it % 3] = urange(19, 21.5); /* in the 0 around the cube */
+        }
+        rc_options o;
+        rc_options_default(&o);
+        o.mode = RC_MODE_ISO;
+        o.iso = 0;
+        o.shading.on = 1;
+        float da[W * H], db[W * H];
+        o.algorithm = RC_COHERENT;
+        float *a = render(v, &cp, &ms, &o, da);
+        o.algorithm = RC_REFERENCE;
+        float *b = render(v, &cp, &ms, &o, db);
+        for (int p = 0; a && b && p < W * H; p++, pixels++)
+            mismatched += isnan(da[p]) != isnan(db[p]);
+        free(a), free(b);
+    }
+    printf("  isosurface at the data's minimum: %d of %d pixels hit in one renderer only\n",
+           mismatched, pixels);
+    CHECK(mismatched * 200 <= pixels,
+          "isosurface at the minimum: %d of %d pixels differ in hitting", mismatched, pixels);
+    vol_free(v);
+}
+
 /* The fixed-step algorithm means the same in every mode (a loose check). */
 static void test_fixed_modes(void) {
     vol *v = random_vol(VOL_I16, 16);
@@ -666,6 +712,7 @@ int main(void) {
     test_value_modes();
     test_value_step();
     test_isosurface();
+    test_iso_at_min();
     test_clipping();
     test_clip_side();
     test_clip_face();
