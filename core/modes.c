@@ -144,20 +144,9 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
      * run was a seventh of a MIP's instructions). */
     int hi = 0;
     for (int i = 1; i < n; i++) hi = key[i].bound > key[hi].bound ? i : hi;
-    if (!(key[hi].bound > sign * *best)) {
-        x->st->bricks_skipped += (uint64_t)n;
-        return 0;
-    }
-    extreme_brick(x, &run[key[hi].i], sign, best);
-    if (sign * *best >= top) return 1; /* the rest cannot change it */
-    key[hi] = key[--n];
-    int m = 0;
-    for (int i = 0; i < n; i++)
-        if (key[i].bound > sign * *best) key[m++] = key[i];
-    x->st->bricks_skipped += (uint64_t)(n - m);
-    n = m;
-    for (int i = n / 2 - 1; i >= 0; i--) heap_down(key, n, i);
-    while (n > 0) {
+    ext_key k0 = key[0];
+    key[0] = key[hi], key[hi] = k0;
+    for (int heaped = 0; n > 0;) {
         if (!(key[0].bound > sign * *best)) {
             x->st->bricks_skipped += (uint64_t)n;
             break;
@@ -165,7 +154,17 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
         extreme_brick(x, &run[key[0].i], sign, best);
         if (sign * *best >= top) return 1; /* the rest cannot change it */
         key[0] = key[--n];
-        heap_down(key, n, 0);
+        if (heaped) {
+            heap_down(key, n, 0);
+            continue;
+        }
+        int m = 0;
+        for (int i = 0; i < n; i++)
+            if (key[i].bound > sign * *best) key[m++] = key[i];
+        x->st->bricks_skipped += (uint64_t)(n - m);
+        n = m;
+        for (int i = n / 2 - 1; i >= 0; i--) heap_down(key, n, i);
+        heaped = 1;
     }
     return 0;
 }
