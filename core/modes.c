@@ -51,11 +51,11 @@ static void cells_of_brick(const vol *v, const int bc[3], int lo[3], int hi[3]) 
 
 /* ---- MIP and MinIP ---- */
 
-/* A brick the ray crosses along [t, te] that may beat the extreme: its bound (sign * its max)
- * and where; and its key in the heap of a run (the brick by index: a heap moves keys, 16
- * bytes, not bricks). */
+/* A brick the ray crosses along [t, te] that may beat the extreme, and its key in the heap of
+ * a run: its bound (sign * its max) and the brick by index (a heap moves keys, 16 bytes, not
+ * bricks). */
 typedef struct ext_brick {
-    double bound, t, te;
+    double t, te;
     int c[3];
 } ext_brick;
 
@@ -189,13 +189,13 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
     double t = wb.t;
     size_t bi = brick_index(B, wb.c);
     for (;;) {
-        int ax = walk_ax_pick(&a0, &a1, &a2);
+        int ax = walk_pick(a0.tn, a1.tn, a2.tn);
         double tx = ax == 0 ? a0.tn : ax == 1 ? a1.tn : a2.tn;
         double te = tx < t1 ? tx : t1;
         double bound = sign > 0 ? B->max[bi] : -B->min[bi];
         if (te > t && bound > sign * *best) {
             ext_brick *e = &run[n];
-            e->bound = bound, e->t = t, e->te = te;
+            e->t = t, e->te = te;
             e->c[0] = a0.c, e->c[1] = a1.c, e->c[2] = a2.c;
             key[n] = (ext_key){bound, n};
             if (++n == EXT_RUN) {
@@ -278,21 +278,27 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
  * it starts: the value passes iso exactly on the face between them (a cell of corners all
  * equal to iso, then one that rises from it; each cell alone sees no crossing, and the cubic's
  * value at the face is a rounding hair either side of iso). */
+/* The ray moves to side `now` of iso (iso_cell's *side); 1 when that crosses it (a side was
+ * known, and it was the other). */
+static int iso_side(int *side, int now) {
+    int crossed = *side >= 0 && now != *side;
+    *side = now;
+    return crossed;
+}
+
 static double iso_cell(ray_ctx *x, const walk *w, double L, int *side) {
     const mat_set *ms = &x->f->cls_model;
     float c[8];
     split_cubic q;
     cell_cubic(x, w, c, &q);
     x->st->cells_complex++;
-    int slot, before = *side;
-    if (split_one_slot(&q, L, ms, &slot)) {
-        *side = slot;
-        return before >= 0 && slot != before ? w->t : NAN;
-    }
+    int slot;
+    if (split_one_slot(&q, L, ms, &slot)) return iso_side(side, slot) ? w->t : NAN;
     split_plan plan;
     split_plan_make(&q, L, ms, &plan);
+    int crossed = iso_side(side, plan.slot_in);
     *side = plan.slot_out;
-    if (before >= 0 && plan.slot_in != before) return w->t;
+    if (crossed) return w->t;
     if (plan.n == 0) return NAN;
     split_plan one = plan;
     one.n = 1; /* the first crossing only */
@@ -334,8 +340,7 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
                             /* A cell on one side: crossed where it starts if the ray was on
                              * the other (see iso_cell). */
                             x->st->cells_blank++;
-                            if (side >= 0 && (int)k != side) return w.t;
-                            side = (int)k;
+                            if (iso_side(&side, (int)k)) return w.t;
                         }
                     }
                     if (ce >= te || !walk_next(&w, cx)) break;
@@ -344,8 +349,7 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
                 /* One side of the surface throughout: its distance leaps over the bricks
                  * around it that are too. */
                 x->st->bricks_skipped++;
-                if (side >= 0 && C->brick[bi] != side) return wb.t;
-                side = C->brick[bi];
+                if (iso_side(&side, C->brick[bi])) return wb.t;
                 int d = C->dist[bi];
                 if (d >= 2) {
                     double tx = INFINITY;

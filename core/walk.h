@@ -100,9 +100,15 @@ walk_begin(walk *w, const walk_ray *r, double t, double scale, const int lo[3], 
     walk_start(w, r, t, scale, c, lo, hi);
 }
 
+/* Of three axes' next crossings, the axis crossed first (ties to the lower axis, but 2 for
+ * t0 <= t1, t2 < t0): the one choice every walk makes, array or locals. */
+static inline int walk_pick(double t0, double t1, double t2) {
+    return t0 <= t1 ? (t0 <= t2 ? 0 : 2) : (t1 <= t2 ? 1 : 2);
+}
+
 /* The axis whose plane the ray crosses next. */
 static inline int walk_axis(const walk *w) {
-    return w->tn[0] <= w->tn[1] ? (w->tn[0] <= w->tn[2] ? 0 : 2) : (w->tn[1] <= w->tn[2] ? 1 : 2);
+    return walk_pick(w->tn[0], w->tn[1], w->tn[2]);
 }
 
 /* Moves to the next unit along `axis` (from walk_axis), whose crossing ends the current one.
@@ -119,8 +125,8 @@ __attribute__((always_inline)) static inline int walk_next(walk *w, int axis) {
  * walk's arrays are indexed by the axis crossed, a value known only at run time, so a compiler
  * keeps them in memory: a store and a reload on every step's critical path. The hottest loops
  * copy a started walk into three walk_ax, one per axis, which stay in registers; they pick the
- * axis as walk_axis() does and step as walk_next() does, with the same arithmetic, so the units
- * and parameters are the same. */
+ * axis by walk_pick() as walk_axis() does and step as walk_next() does, with the same arithmetic,
+ * so the units and parameters are the same. */
 typedef struct walk_ax {
     double tn, dt; /* as walk.tn[k], walk.dt[k] */
     int c, step, lim;
@@ -130,12 +136,7 @@ static inline walk_ax walk_ax_of(const walk *w, int k) {
     return (walk_ax){w->tn[k], w->dt[k], w->c[k], w->step[k], w->lim[k]};
 }
 
-/* The axis whose plane the ray crosses next (walk_axis's choice, ties included). */
-static inline int walk_ax_pick(const walk_ax *a0, const walk_ax *a1, const walk_ax *a2) {
-    return a0->tn <= a1->tn ? (a0->tn <= a2->tn ? 0 : 2) : (a1->tn <= a2->tn ? 1 : 2);
-}
-
-/* Steps along axis a (walk_ax_pick's): *t becomes the crossing; 0 when that leaves the range. */
+/* Steps along axis a (walk_pick's): *t becomes the crossing; 0 when that leaves the range. */
 __attribute__((always_inline)) static inline int walk_ax_next(walk_ax *a, double *t) {
     *t = a->tn;
     a->tn += a->dt;
