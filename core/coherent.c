@@ -86,19 +86,7 @@ typedef struct piece_ctx {
      * shade_smooth with this margin and cone. */
     int smooth_test;
     double margin, cone;
-    double wmax; /* with gradient opacity: the slot's largest extinction (slot_wmax) */
 } piece_ctx;
-
-/* The largest extinction slot k takes (a gradient-opacity factor, at most 1, only lowers it). */
-static double slot_wmax(const mat_set *ms, int k) {
-    int m = ms->slot_mat[k];
-    if (m == MAT_GAP) return 0;
-    if (m >= 0) return ms->m[m].extinction;
-    const mat_ramp *r = &ms->ramp[k];
-    double a = r->a0 > r->a1 ? r->a0 : r->a1;
-    a = a < MAT_OPACITY_MAX ? a : MAT_OPACITY_MAX;
-    return -log1p(-a) / (ms->from_tf ? ms->unit_distance : 1);
-}
 
 /* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
  * transformed gradients is transforming the interpolated one, the map being linear), from the
@@ -215,16 +203,6 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
  * went unchecked on a gradient clear of zero alone; at a power of 100 that let a pixel 5.9/255
  * off the reference (a random volume and transfer function), so every part passes the cone. */
 #define SHADE_GENTLE 0.8
-/* Gradient opacity: a part is halved at most this many times while |g| may cross a kink of
- * the factor in it (piece_part). 3: on the random cases that needed it as good as 6, for 6-11 %
- * more instructions than without (16-29 % at 6) on the shaded presets with a rising factor. */
-#define GRAD_KINK_DEPTH 3
-/* ... and beyond that, to GRAD_KINK_MAX levels, while the part could still hold more than
- * GRAD_KINK_TAU of optical depth (its slot's largest extinction times its length): a bump of a
- * nearly opaque slot is worth resolving where a faint one is not (a random case, opacity 1 and
- * a narrow band of the factor: 1.01/255 off the reference at 3 levels, 0.03 with these). */
-#define GRAD_KINK_MAX 10
-#define GRAD_KINK_TAU 0.2
 
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
                  int smooth, int depth) {
@@ -306,29 +284,22 @@ static int shade_smooth(const piece_ctx *pc, double a, double h) {
     return A * mu * mu + mv * mv <= cone * cone * lo * lo * U ? 2 : 1;
 }
 
-/* 1 when the gradient-opacity factor may have a kink on the part [a, a + h]: one of its points
- * lies strictly inside the range that |g| may take there. |g| is bounded above by the
- * components' Bernstein hulls and below, as in shade_smooth, by its component along the
- * gradient at the part's middle. */
-static int factor_kinked(const piece_ctx *pc, double a, double h) {
+/* Where |g| crosses a point of the gradient-opacity factor on [sa, sb], into r (at most max),
+ * unsorted: between them the factor is linear in |g|, which is smooth but where g vanishes.
+ * The crossings are those of |g|^2, a polynomial of degree 6, found exactly
+ * (split_bernstein_crossings); most pieces are ruled out by its Bernstein hull alone. */
+static int factor_kinks(const piece_ctx *pc, double sa, double sb, double *r, int max) {
     const mat_set *ms = &pc->x->f->mats;
-    double hi2 = 0, m[3], lo, hi, A = grad_mid(pc, a, h, m);
-    for (int k = 0; k < 3; k++) {
-        split_hull(&pc->g[k], a, h, &lo, &hi);
-        double M = -lo > hi ? -lo : hi;
-        hi2 += M * M;
+    double B[7];
+    split_sq_bernstein(pc->g, sa, sb, B);
+    double lo = B[0], hi = B[0];
+    for (int i = 1; i < 7; i++) lo = B[i] < lo ? B[i] : lo, hi = B[i] > hi ? B[i] : hi;
+    int n = 0;
+    for (int i = 0; i < ms->ngrad && n < max; i++) {
+        double v = ms->grad_g[i] * ms->grad_g[i];
+        if (v >= lo && v < hi) n += split_bernstein_crossings(B, 6, v, sa, sb, r + n, max - n);
     }
-    double lo2 = 0;
-    if (A > 0) {
-        split_cubic gm = grad_along(pc->g, m);
-        split_hull(&gm, a, h, &lo, &hi);
-        if (lo > 0) lo2 = lo * lo / A;
-    }
-    for (int i = 0; i < ms->ngrad; i++) {
-        double g2 = ms->grad_g[i] * ms->grad_g[i];
-        if (g2 > lo2 && g2 < hi2) return 1;
-    }
-    return 0;
+    return n;
 }
 
 /* 1 when the extinctions at a part's three nodes (width h) bend by more than RAMP_BEND in
@@ -342,18 +313,9 @@ static int ramp_bends(const rule_nodes *nd, double h) {
 }
 
 /* One part [a0, a0 + h] of a varying piece (see piece_span). */
-static int piece_part(piece_ctx *pc, double a0, double h, int depth) {
+static int piece_part(piece_ctx *pc, double a0, double h) {
     ray_ctx *x = pc->x;
     const double(*G)[3] = pc->G;
-    /* Gradient opacity: the factor of |g| has kinks, and |g| can dip past one and back inside
-     * a part, a narrow bump in the opacity that a part's nodes and its check's can all miss
-     * (a random volume and factor: 8.6/255 off the reference). The part is halved, to
-     * GRAD_KINK_DEPTH levels, while |g| may cross a kink in it, which leaves the bump to parts
-     * an eighth as long as this one (and to their checks). */
-    if (G && x->f->mats.ngrad &&
-        (depth < GRAD_KINK_DEPTH || (depth < GRAD_KINK_MAX && pc->wmax * h > GRAD_KINK_TAU)) &&
-        factor_kinked(pc, a0, h))
-        return piece_part(pc, a0, h / 2, depth + 1) || piece_part(pc, a0 + h / 2, h / 2, depth + 1);
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
     rule_nodes nd; /* gl3 fills it */
     part_sum p = gl3(pc, a0, h, &nd);
@@ -395,7 +357,7 @@ static int piece_span(piece_ctx *pc, double sa, double sb) {
     int n = pc->G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
     double h = L / n;
     for (int part = 0; part < n; part++)
-        if (piece_part(pc, sa + part * h, h, 0)) return 1;
+        if (piece_part(pc, sa + part * h, h)) return 1;
     return 0;
 }
 
@@ -404,11 +366,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const rc_frame *f = x->f;
     if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
-    piece_ctx pc = {.x = x,
-                    .q = q,
-                    .k = k,
-                    .l = {-x->dir[0], -x->dir[1], -x->dir[2]},
-                    .wmax = f->mats.ngrad ? slot_wmax(&f->mats, k) : 0};
+    piece_ctx pc = {.x = x, .q = q, .k = k, .l = {-x->dir[0], -x->dir[1], -x->dir[2]}};
     double p0[3]; /* the cell-local entry point */
     for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
     if (f->opt.shading.on || f->mats.ngrad) {
@@ -426,25 +384,42 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
         }
     }
     x->st->pieces++;
-    /* Shading alone (no gradient opacity, whose factor has kinks of its own): |n.l| has a kink
-     * where g.l changes sign (a silhouette), which no rule of a few nodes integrates well and
-     * the checks found only by halving (most of a shaded frame's nodes went there). g.l along
-     * the ray is the same combination of the components' cubics: the piece is cut at its sign
-     * changes, exactly, and each span is smooth but where the gradient nears zero
-     * (shade_smooth). */
-    if (!(pc.G && f->opt.shading.on && !f->mats.ngrad)) return piece_span(&pc, sa, sb);
-    split_cubic gl = grad_along(pc.g, pc.l);
-    double gmax = 0;
-    for (int c = 0; c < 8; c++) {
-        double g2 = pc.G[c][0] * pc.G[c][0] + pc.G[c][1] * pc.G[c][1] + pc.G[c][2] * pc.G[c][2];
-        gmax = g2 > gmax ? g2 : gmax;
+    if (!pc.G) return piece_span(&pc, sa, sb);
+    /* The piece is cut where the integrand has kinks that a rule of a few nodes integrates
+     * badly, exactly, so that its spans are smooth:
+     *   - shading: |n.l| has one where g.l changes sign (a silhouette; the checks found them
+     *     only by halving, and most of a shaded frame's nodes went there). g.l along the ray is
+     *     a combination of the components' cubics;
+     *   - gradient opacity: the factor has one wherever |g| crosses one of its points, and |g|
+     *     can dip past a point and back inside a short stretch: a narrow bump of opacity that
+     *     every node can miss (a random case, opacity 0.79 and a narrow band of the factor:
+     *     1.9/255 off the reference while parts were only halved near the points). */
+    double cut[3 + 6 * MAT_MAX];
+    int nc = 0;
+    if (f->opt.shading.on) {
+        split_cubic gl = grad_along(pc.g, pc.l);
+        nc = split_sign_changes(&gl, sa, sb, cut);
     }
-    double cut[3];
-    const rc_shading *sh = &f->opt.shading;
-    pc.smooth_test = 1;
-    pc.margin = SHADE_MARGIN * sqrt(gmax);
-    pc.cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
-    int nc = split_sign_changes(&gl, sa, sb, cut);
+    if (f->mats.ngrad) {
+        nc += factor_kinks(&pc, sa, sb, cut + nc, (int)(sizeof cut / sizeof *cut) - nc);
+        for (int i = 1; i < nc; i++) /* few: insertion */
+            for (int j = i; j > 0 && cut[j] < cut[j - 1]; j--) {
+                double t = cut[j];
+                cut[j] = cut[j - 1], cut[j - 1] = t;
+            }
+    } else if (f->opt.shading.on) {
+        /* Shading alone: a span is smooth but where the gradient nears zero, which
+         * shade_smooth tells (with a factor, every part is checked). */
+        double gmax = 0;
+        for (int c = 0; c < 8; c++) {
+            double g2 = pc.G[c][0] * pc.G[c][0] + pc.G[c][1] * pc.G[c][1] + pc.G[c][2] * pc.G[c][2];
+            gmax = g2 > gmax ? g2 : gmax;
+        }
+        const rc_shading *sh = &f->opt.shading;
+        pc.smooth_test = 1;
+        pc.margin = SHADE_MARGIN * sqrt(gmax);
+        pc.cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
+    }
     double from = sa;
     for (int i = 0; i < nc; i++) {
         if (piece_span(&pc, from, cut[i])) return 1;

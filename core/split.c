@@ -2,6 +2,7 @@
 #include "split.h"
 
 #include <math.h>
+#include <string.h>
 
 int split_quadratic_roots(double a, double b, double c, double lo, double hi, double r[2]) {
     double t[2];
@@ -186,4 +187,95 @@ int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, do
     *slot_in = s0;
     bisect_rec(&b, 0, s0, L, s1, 0);
     return b.n;
+}
+
+void split_sq_bernstein(const split_cubic g[3], double a, double b, double B[7]) {
+    /* The product of two cubics' Bernstein forms: B_k = sum_{i+j=k} C(3,i) C(3,j) / C(6,k)
+     * b_i b_j (each component's b as in split_hull). */
+    static const double W[7][4] = {
+        {1, 0, 0, 0},       {0.5, 0.5, 0, 0}, {0.2, 0.6, 0.2, 0}, {0.05, 0.45, 0.45, 0.05},
+        {0, 0.2, 0.6, 0.2}, {0, 0, 0.5, 0.5}, {0, 0, 0, 1}};
+    double h = b - a;
+    for (int k = 0; k < 7; k++) B[k] = 0;
+    for (int c = 0; c < 3; c++) {
+        const split_cubic *q = &g[c];
+        double d0 = split_eval(q, a), d1 = split_deriv(q, a) * h;
+        double d2 = (q->c2 + 3 * q->c3 * a) * h * h, d3 = q->c3 * h * h * h;
+        double e[4] = {d0, d0 + d1 / 3, d0 + (2 * d1 + d2) / 3, d0 + d1 + d2 + d3};
+        for (int k = 0; k < 7; k++) {
+            int i0 = k > 3 ? k - 3 : 0, i1 = k < 3 ? k : 3;
+            double sum = 0;
+            for (int i = i0; i <= i1; i++) sum += W[k][i] * e[i] * e[k - i];
+            B[k] += sum;
+        }
+    }
+}
+
+/* The Bernstein polynomial B (degree n) at u in [0, 1], by de Casteljau. */
+static double bern_eval(const double *B, int n, double u) {
+    double t[7];
+    memcpy(t, B, (size_t)(n + 1) * sizeof *t);
+    for (int r = 1; r <= n; r++)
+        for (int i = 0; i <= n - r; i++) t[i] += u * (t[i + 1] - t[i]);
+    return t[0];
+}
+
+/* The one crossing of 0 in (0, 1) of B, whose ends lie on either side: the Illinois variant of
+ * regula falsi, which keeps the bracket and converges superlinearly. */
+static double bern_root(const double *B, int n, double tol) {
+    double lo = 0, hi = 1, flo = B[0], fhi = B[n];
+    int side = 0;
+    for (int it = 0; it < 100 && hi - lo > tol; it++) {
+        double u = (lo * fhi - hi * flo) / (fhi - flo);
+        if (!(u > lo && u < hi)) u = 0.5 * (lo + hi);
+        double f = bern_eval(B, n, u);
+        if ((f <= 0) == (flo <= 0)) {
+            lo = u, flo = f;
+            if (side == -1) fhi *= 0.5;
+            side = -1;
+        } else {
+            hi = u, fhi = f;
+            if (side == 1) flo *= 0.5;
+            side = 1;
+        }
+    }
+    return 0.5 * (lo + hi);
+}
+
+/* Crossings of B (minus v already) on [a, b] into r[*m..max): subdivides while the
+ * coefficients change side more than once. */
+static void bern_crossings(const double *B, int n, double a, double b, double tol, int depth,
+                           double *r, int *m, int max) {
+    int V = 0;
+    for (int i = 0; i < n; i++) V += (B[i] <= 0) != (B[i + 1] <= 0);
+    if (V == 0 || *m >= max) return;
+    int ends = (B[0] <= 0) != (B[n] <= 0);
+    if (V == 1) {
+        r[(*m)++] = a + (b - a) * bern_root(B, n, tol / (b - a));
+        return;
+    }
+    if (b - a <= tol || depth >= 60) {
+        if (ends) r[(*m)++] = 0.5 * (a + b);
+        return;
+    }
+    /* de Casteljau at 1/2: the left half's coefficients and the right half's. */
+    double L[7], R[7], t[7];
+    memcpy(t, B, (size_t)(n + 1) * sizeof *t);
+    L[0] = t[0], R[n] = t[n];
+    for (int k = 1; k <= n; k++) {
+        for (int i = 0; i <= n - k; i++) t[i] = 0.5 * (t[i] + t[i + 1]);
+        L[k] = t[0], R[n - k] = t[n - k];
+    }
+    double mid = 0.5 * (a + b);
+    bern_crossings(L, n, a, mid, tol, depth + 1, r, m, max);
+    bern_crossings(R, n, mid, b, tol, depth + 1, r, m, max);
+}
+
+int split_bernstein_crossings(const double *B, int n, double v, double a, double b, double *r,
+                              int max) {
+    double C[7];
+    for (int i = 0; i <= n; i++) C[i] = B[i] - v;
+    int m = 0;
+    if (b > a) bern_crossings(C, n, a, b, 1e-12 * (b - a), 0, r, &m, max);
+    return m;
 }

@@ -165,6 +165,18 @@ static inline void split_hull(const split_cubic *q, double a, double h, double *
  * shows as two roots at one point. Returns how many (0..3). */
 int split_sign_changes(const split_cubic *q, double a, double b, double r[3]);
 
+/* |g(s)|^2 = sum_k g[k](s)^2, a polynomial of degree 6, as its Bernstein coefficients on
+ * [a, b] (B[0] = |g(a)|^2, B[6] = |g(b)|^2; the curve lies within their hull). */
+void split_sq_bernstein(const split_cubic g[3], double a, double b, double B[7]);
+
+/* Where the polynomial of degree n (<= 6) with Bernstein coefficients B on [a, b] crosses v,
+ * ascending, at most max of them: Bernstein subdivision isolates each crossing (a piece whose
+ * coefficients minus v change sign once holds exactly one), then it is refined to 1e-12 of
+ * b - a. "Below" is <= v. A touch that does not cross is not a crossing; two crossings closer
+ * than 1e-12 of b - a may show as neither. Returns how many. */
+int split_bernstein_crossings(const double *B, int n, double v, double a, double b, double *r,
+                              int max);
+
 /* Roots of a + b s + c s^2 in the open interval (lo, hi), ascending. Returns how many (0..2). */
 int split_quadratic_roots(double a, double b, double c, double lo, double hi, double r[2]);
 

@@ -560,6 +560,47 @@ static void test_grad_band(void) {
     vol_free(v);
 }
 
+/* A band of the gradient-opacity factor 0.12 wide (in |g|, on a phantom whose gradients reach
+ * 30), shaded, from a random sweep: |g| passes through the band over a short stretch of a
+ * part, where the part's nodes fall either side of it. The coherent path halved such parts a
+ * few times and was 3.4/255 off the reference at the sweep's 49^2 (fixed steps of 0.002 agreed
+ * with the reference, 0.4/255), 0.65/255 at this test's 28x22; it now cuts each piece exactly
+ * where |g| crosses a point of the factor (factor_kinks): 0.04 and 0.001/255. Within 0.25/255,
+ * which the old code fails. */
+static void test_grad_band_cut(void) {
+    char err[256];
+    vol *v = ph_new(PH_TANGENT, 23, err);
+    tf_desc t;
+    memset(&t, 0, sizeof t);
+    t.ncolor = 1, t.nopacity = 3, t.ngrad = 3, t.unit_distance = 2.2048;
+    t.color_v[0] = 179.197, t.color[0][0] = 0.6905f, t.color[0][1] = 0.5051f;
+    t.color[0][2] = 0.1269f;
+    static const double ov[3] = {44, 47, 150}, oa[3] = {0.9719, 0.5749, 0.6716};
+    static const double gg[3] = {3.796755, 3.85449, 3.912225}, gf[3] = {0, 1, 0};
+    for (int i = 0; i < 3; i++) {
+        t.opacity_v[i] = ov[i], t.opacity[i] = oa[i];
+        t.grad_g[i] = gg[i], t.grad_f[i] = gf[i];
+    }
+    mat_set ms;
+    CHECK(v && tf_build(&ms, &t, err) == 0, "phantom / tf_build: %s", err);
+    if (!v) return;
+    cam_params cp;
+    cam_params_default(&cp);
+    cp.projection = CAM_ORTHO;
+    cp.explicit_eye = 1;
+    static const double eye[3] = {26.5755, 28.4920, 22.4714}, ctr[3] = {13.4000, 11.4037, 11.9777},
+                        up[3] = {0.7242, 1.4742, -0.8514};
+    memcpy(cp.eye, eye, sizeof eye), memcpy(cp.center, ctr, sizeof ctr);
+    memcpy(cp.up, up, sizeof up);
+    rc_options o;
+    rc_options_default(&o);
+    o.shading.on = 1;
+    double e = vs_reference(v, &cp, &ms, o);
+    printf("  gradient-opacity band crossed in a part: coherent vs reference %.3f/255\n", e * 255);
+    CHECK(e <= 0.25 / 255, "gradient-opacity band crossed in a part: %g (%.2f/255)", e, e * 255);
+    vol_free(v);
+}
+
 /* Shaded and nearly opaque: a transfer function of one opacity point at 1 (-ln(1 - a) is 14 per
  * unit distance), so that a pixel is the shaded colour of a thin layer where its ray enters,
  * on random volumes (smooth, and noise) and cameras. A random sweep found the reference
@@ -597,9 +638,9 @@ static void test_opaque_shaded(void) {
 /* Nearly opaque with a narrow band of the gradient-opacity factor: the bump in the opacity is
  * short and, at an opacity of 1, holds a lot of optical depth. A random sweep found the coherent
  * path 1.01/255 off the reference (and fine fixed steps) there when it halved such parts only 3
- * times; it now goes on while a part could hold more than GRAD_KINK_TAU. Random volumes and
- * cameras, the band at random gradient magnitudes: 0.56/255 at 3 levels, 0.075 now; within
- * 0.5/255. */
+ * times near the factor's points (0.56/255 here); pieces are now cut exactly where |g| crosses
+ * them (factor_kinks). Random volumes and cameras, the band at random gradient magnitudes:
+ * 0.18/255 now; within 0.5/255. */
 static void test_opaque_grad_band(void) {
     double worst = 0;
     char err[256];
@@ -717,6 +758,7 @@ int main(void) {
     test_clip_side();
     test_clip_face();
     test_grad_band();
+    test_grad_band_cut();
     test_opaque_shaded();
     test_opaque_grad_band();
     test_fixed_modes();

@@ -799,9 +799,91 @@ static void test_sign_changes(void) {
     CHECK(split_sign_changes(&cst, 0, 1, got) == 0, "a constant has no sign change");
 }
 
+/* |g|^2 of three cubics in Bernstein form (split_sq_bernstein) and its crossings of a value
+ * (split_bernstein_crossings), against direct evaluation and a fine scan: random cubics of
+ * random roots, and narrow dips, where |g|^2 passes below the value and back within 1e-4 of the
+ * segment, which the gradient-opacity cuts must not miss. */
+static double bern_at(const double B[7], double u) {
+    double t[7];
+    memcpy(t, B, sizeof t);
+    for (int r = 1; r <= 6; r++)
+        for (int i = 0; i <= 6 - r; i++) t[i] += u * (t[i + 1] - t[i]);
+    return t[0];
+}
+
+static double sq_at(const split_cubic g[3], double s) {
+    double S = 0;
+    for (int k = 0; k < 3; k++) S += split_eval(&g[k], s) * split_eval(&g[k], s);
+    return S;
+}
+
+static void test_bernstein_crossings(void) {
+    int bad_form = 0, bad = 0, cases = 0, found = 0;
+    enum { NS = 200000 };
+    for (int it = 0; it < 1500; it++) {
+        split_cubic g[3];
+        for (int k = 0; k < 3; k++)
+            g[k] = (split_cubic){urange(-3, 3), urange(-6, 6), urange(-6, 6), urange(-4, 4)};
+        double a = urange(-0.5, 0.5), b = a + urange(0.1, 2), B[7];
+        if (it % 3 == 0) { /* a narrow dip: |g|^2 = c^2 + k^2 (s - m)^2 near m */
+            double m = urange(a + 0.1 * (b - a), b - 0.1 * (b - a)), k = urange(5, 50);
+            g[0] = (split_cubic){-k * m, k, 0, 0};
+            g[1] = (split_cubic){urange(0.5, 2), 0, 0, 0};
+            g[2] = (split_cubic){0, 0, 0, 0};
+        }
+        split_sq_bernstein(g, a, b, B);
+        for (int j = 0; j <= 8; j++) {
+            double u = j / 8.0, want = sq_at(g, a + u * (b - a));
+            if (fabs(bern_at(B, u) - want) > 1e-9 * (1 + want)) bad_form++;
+        }
+        double v;
+        if (it % 3 == 0) { /* just above the dip's floor: two crossings 2e-5..4e-4 apart */
+            double c = g[1].c0, w = urange(1e-5, 2e-4) * (b - a), k = g[0].c1;
+            v = c * c + k * k * w * w;
+        } else {
+            v = sq_at(g, urange(a, b));
+        }
+        double got[12];
+        int n = split_bernstein_crossings(B, 6, v, a, b, got, 12);
+        double h = (b - a) / NS, prev = sq_at(g, a) - v, seen[12];
+        int want = 0;
+        for (int j = 1; j <= NS && want < 12; j++) {
+            double f = sq_at(g, a + j * h) - v;
+            if ((prev <= 0) != (f <= 0)) seen[want++] = a + j * h;
+            prev = f;
+        }
+        int ok = n == want;
+        for (int i = 0; ok && i < n; i++)
+            if (!(fabs(got[i] - seen[i]) <= 2 * h) || (i > 0 && got[i] < got[i - 1])) ok = 0;
+        if (!ok && bad < 3)
+            printf("  bernstein crossings: case %d [%g, %g] v %g: got %d (%.9g %.9g), scan %d "
+                   "(%.9g %.9g)\n",
+                   it, a, b, v, n, n ? got[0] : 0, n > 1 ? got[1] : 0, want, want ? seen[0] : 0,
+                   want > 1 ? seen[1] : 0);
+        bad += !ok;
+        cases++;
+        found += n;
+    }
+    printf("  bernstein crossings: %d polynomials, %d crossings\n", cases, found);
+    CHECK(bad_form == 0, "split_sq_bernstein differs from |g|^2 at %d points", bad_form);
+    CHECK(bad == 0, "split_bernstein_crossings disagrees with the scan on %d of %d", bad, cases);
+    /* A touch that does not cross, and a value outside the range. */
+    split_cubic t3[3] = {{-0.5, 1, 0, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}}; /* (s - 0.5)^2 */
+    double B[7], got[4];
+    split_sq_bernstein(t3, 0, 1, B);
+    int nt = split_bernstein_crossings(B, 6, 0, 0, 1, got, 4);
+    CHECK(nt == 0 || (nt == 2 && fabs(got[0] - 0.5) < 1e-6 && fabs(got[1] - 0.5) < 1e-6),
+          "a touch: %d", nt);
+    CHECK(split_bernstein_crossings(B, 6, 2, 0, 1, got, 4) == 0, "a value above the range");
+    nt = split_bernstein_crossings(B, 6, 0.04, 0, 1, got, 4);
+    CHECK(nt == 2 && fabs(got[0] - 0.3) < 1e-10 && fabs(got[1] - 0.7) < 1e-10,
+          "(s - 0.5)^2 = 0.04: %d (%g %g)", nt, got[0], got[1]);
+}
+
 int main(void) {
     setup_materials();
     test_sign_changes();
+    test_bernstein_crossings();
     test_cubic_from_cell();
     test_quadratic();
     test_plan_solve_random();
