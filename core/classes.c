@@ -148,50 +148,40 @@ void cls_free(cls_table *c) {
 }
 
 /* The class of every cell of brick bi into out[cls_cell_index]: the slots of each cell's min and
- * max corner. Separably, as min and max filters of width 2 along x, then y, then z over the
- * brick's (VOL_BRICK + 1)^3 samples (an edge brick's missing samples repeat the last): about a
- * third of the comparisons of taking each cell's 8 corners, and no index arithmetic per corner.
- * Integer samples are compared as integers and their slots looked up; floats go through the
- * float boundaries. */
-#define NS (VOL_BRICK + 1)
+ * max corner, which, the slot being monotone in the value, are the least and the greatest of
+ * its corners' slots. So each of the brick's (VOL_BRICK + 1)^3 samples is given its slot once
+ * (an edge brick's missing samples repeat the last; integer samples through the table, floats
+ * through the float boundaries), and the cells' least and greatest slots come from min and max
+ * filters of width 2 along x, then y, then z over those bytes, flat over rows padded to RW
+ * bytes: byte loops of fixed length that the compiler vectorises. 1.7x fewer instructions than
+ * the same filters over the values with two lookups per cell (callgrind, the bricks the CT and
+ * the MRI scenes of bench/scenes fill at 200^2: 52.7 M -> 31.0 M and 176 M -> 103 M), most of
+ * what is left the samples' slots. */
+#define NS    (VOL_BRICK + 1)
+#define RW    8         /* a row of slots, padded */
+#define PLANE (NS * RW) /* a plane of rows */
+/* The filters' lengths, multiples of 16 (no scalar tail for the vectoriser), each covering what
+ * the next one reads: the x filter's output up to PLANE * NS + 8 (read by y at +RW), y's up to
+ * 4 * PLANE + PLANE (read by z at +PLANE). */
+#define XN 224
+#define YN 208
+#define ZN (VOL_BRICK * PLANE)
 #define FILL(T, SLOT)                                                                              \
     do {                                                                                           \
-        const T *base = (const T *)v->data;                                                        \
-        T s[NS][NS][NS], lx[NS][NS][VOL_BRICK], hx[NS][NS][VOL_BRICK];                             \
-        T ly[NS][VOL_BRICK][VOL_BRICK], hy[NS][VOL_BRICK][VOL_BRICK];                              \
+        const T *base = (const T *)v->data + i0;                                                   \
+        unsigned char *o = sl;                                                                     \
         for (int k = 0; k < NS; k++)                                                               \
-            for (int j = 0; j < NS; j++) {                                                         \
-                int kk = k0 + k <= v->nz - 1 ? k0 + k : v->nz - 1;                                 \
-                int jj = j0 + j <= v->ny - 1 ? j0 + j : v->ny - 1;                                 \
-                const T *row = base + vol_index(v, i0, jj, kk);                                    \
-                if (i0 + VOL_BRICK <= v->nx - 1)                                                   \
-                    for (int i = 0; i < NS; i++) s[k][j][i] = row[i];                              \
-                else                                                                               \
-                    for (int i = 0; i < NS; i++) s[k][j][i] = row[i < in ? i : in];                \
+            for (int j = 0; j < NS; j++, o += RW) {                                                \
+                const T *row = base + zoff[k] + yoff[j];                                           \
+                if (in == VOL_BRICK) {                                                             \
+                    unsigned char s0 = SLOT(row[0]), s1 = SLOT(row[1]), s2 = SLOT(row[2]);         \
+                    unsigned char s3 = SLOT(row[3]), s4 = SLOT(row[4]);                            \
+                    o[0] = s0, o[1] = s1, o[2] = s2, o[3] = s3, o[4] = s4;                         \
+                } else                                                                             \
+                    for (int i = 0; i < NS; i++) o[i] = (unsigned char)SLOT(row[i < in ? i : in]); \
             }                                                                                      \
-        for (int k = 0; k < NS; k++)                                                               \
-            for (int j = 0; j < NS; j++)                                                           \
-                for (int i = 0; i < VOL_BRICK; i++) {                                              \
-                    T a = s[k][j][i], b = s[k][j][i + 1];                                          \
-                    lx[k][j][i] = a < b ? a : b, hx[k][j][i] = a < b ? b : a;                      \
-                }                                                                                  \
-        for (int k = 0; k < NS; k++)                                                               \
-            for (int j = 0; j < VOL_BRICK; j++)                                                    \
-                for (int i = 0; i < VOL_BRICK; i++) {                                              \
-                    T a = lx[k][j][i], b = lx[k][j + 1][i], c2 = hx[k][j][i], d = hx[k][j + 1][i]; \
-                    ly[k][j][i] = a < b ? a : b, hy[k][j][i] = c2 < d ? d : c2;                    \
-                }                                                                                  \
-        for (int k = 0; k < kn; k++)                                                               \
-            for (int j = 0; j < jn; j++)                                                           \
-                for (int i = 0; i < in; i++) {                                                     \
-                    T a = ly[k][j][i], b = ly[k + 1][j][i], c2 = hy[k][j][i], d = hy[k + 1][j][i]; \
-                    T mn = a < b ? a : b, mx = c2 < d ? d : c2;                                    \
-                    int s0 = SLOT(mn), s1 = SLOT(mx);                                              \
-                    out[(k * VOL_BRICK + j) * VOL_BRICK + i] =                                     \
-                        s0 == s1 ? (unsigned char)s0 : CLS_MIXED;                                  \
-                }                                                                                  \
     } while (0)
-#define SLOT_INT(x) c->slot_of[(int)(x)-c->slot_lo]
+#define SLOT_INT(x) slot_of[(int)(x)-slot_lo]
 #define SLOT_F32(x) slot_f(c, (x))
 
 static void classify(const cls_table *c, size_t bi, unsigned char *out) {
@@ -203,26 +193,64 @@ static void classify(const cls_table *c, size_t bi, unsigned char *out) {
     int in = v->nx - 1 - i0 < VOL_BRICK ? v->nx - 1 - i0 : VOL_BRICK;
     int jn = v->ny - 1 - j0 < VOL_BRICK ? v->ny - 1 - j0 : VOL_BRICK;
     int kn = v->nz - 1 - k0 < VOL_BRICK ? v->nz - 1 - k0 : VOL_BRICK;
-    memset(out, CLS_MIXED, CLS_CELLS);
+    /* In locals: a store of a byte may alias anything, and would have the table's pointer
+     * reloaded for every sample. */
+    const unsigned char *slot_of = c->slot_of;
+    int slot_lo = c->slot_lo;
+    unsigned char sl[XN + 16] = {0}, xl[XN], xh[XN], yl[YN], yh[YN], cl[ZN];
+    size_t yoff[NS], zoff[NS]; /* the sample rows' offsets (an edge brick repeats the last) */
+    for (int j = 0; j < NS; j++) yoff[j] = (size_t)(j0 + j < v->ny ? j0 + j : v->ny - 1) * v->nx;
+    for (int k = 0; k < NS; k++)
+        zoff[k] = (size_t)(k0 + k < v->nz ? k0 + k : v->nz - 1) * v->nx * v->ny;
     switch (v->type) {
     case VOL_U8:
         FILL(uint8_t, SLOT_INT);
-        return;
+        break;
     case VOL_U16:
         FILL(uint16_t, SLOT_INT);
-        return;
+        break;
     case VOL_I16:
         FILL(int16_t, SLOT_INT);
-        return;
+        break;
     default:
         FILL(float, SLOT_F32);
+        break;
+    }
+    /* Byte p of a filter's output stands for the cell (or edge, or face) at p: garbage where a
+     * row's padding takes part, which no cell reads. */
+    for (int p = 0; p < XN; p++) {
+        unsigned char a = sl[p], b = sl[p + 1];
+        xl[p] = a < b ? a : b, xh[p] = a < b ? b : a;
+    }
+    for (int p = 0; p < YN; p++) {
+        unsigned char a = xl[p], b = xl[p + RW], c2 = xh[p], d = xh[p + RW];
+        yl[p] = a < b ? a : b, yh[p] = c2 < d ? d : c2;
+    }
+    for (int p = 0; p < ZN; p++) {
+        unsigned char a = yl[p], b = yl[p + PLANE], c2 = yh[p], d = yh[p + PLANE];
+        unsigned char mn = a < b ? a : b, mx = c2 < d ? d : c2;
+        cl[p] = mn == mx ? mn : CLS_MIXED;
+    }
+    if (in == VOL_BRICK && jn == VOL_BRICK && kn == VOL_BRICK) {
+        for (int k = 0; k < VOL_BRICK; k++)
+            for (int j = 0; j < VOL_BRICK; j++)
+                memcpy(out + (k * VOL_BRICK + j) * VOL_BRICK, cl + k * PLANE + j * RW, VOL_BRICK);
         return;
     }
+    memset(out, CLS_MIXED, CLS_CELLS);
+    for (int k = 0; k < kn; k++)
+        for (int j = 0; j < jn; j++)
+            memcpy(out + (k * VOL_BRICK + j) * VOL_BRICK, cl + k * PLANE + j * RW, (size_t)in);
 }
 #undef FILL
 #undef SLOT_INT
 #undef SLOT_F32
 #undef NS
+#undef RW
+#undef PLANE
+#undef XN
+#undef YN
+#undef ZN
 
 const unsigned char *cls_fill_brick(cls_table *c, size_t bi, unsigned char tmp[CLS_CELLS]) {
     unsigned char expect = ST_EMPTY;
