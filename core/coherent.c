@@ -912,6 +912,13 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
     }
 }
 
+/* The least brick distance that a ray leaps from. A leap restarts the brick walk where it lands
+ * (walk_begin: a floor and a clamp per axis, on the critical path), which costs about what 3-4
+ * brick steps do, and from a distance of 2 or 3 it passes only 1 to 6 bricks. Measured against
+ * leaping from 2 (bench/ab.py, 1 thread, 512²): CT ortho 0.95, CT perspective 0.95-0.96,
+ * ct-head-bone 0.94, the MRI scenes 0.98-1.03 (noise); from 6 no better than from 4. */
+#define LEAP_MIN 4
+
 /* Where the ray leaves the cube of bricks within Chebyshev distance d - 1 of brick c, all of c's
  * kind (the brick's distance is d): per axis, the far face of that cube in the ray's direction. */
 static double leap_exit(const walk_ray *r, const int c[3], int d) {
@@ -955,9 +962,10 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
             else
                 x->st->bricks_skipped++;
             /* The bricks within distance - 1 are all of this brick's kind: one segment to
-             * where the ray leaves them. */
+             * where the ray leaves them, when that passes enough bricks to pay for the walk's
+             * restart there (LEAP_MIN). */
             int d = C->dist[bi];
-            double tx = d >= 2 ? leap_exit(x->r, w.c, d) : te;
+            double tx = d >= LEAP_MIN ? leap_exit(x->r, w.c, d) : te;
             if (tx > te) {
                 x->st->bricks_leaps++;
                 if (tx > t1) tx = t1;
