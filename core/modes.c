@@ -34,6 +34,16 @@ static void cell_cubic_of(const ray_ctx *x, const walk *w, const float c[8], spl
     split_cubic_from_cell(c, p, r->v, q);
 }
 
+/* The value at s (0 or the cell segment's length: where the ray enters or leaves the cell) by
+ * the nested lerps at that point, put on the face it lies on (split_snap), not the cubic's
+ * rounding there. */
+static double cell_face_value(const ray_ctx *x, const walk *w, const float c[8], double s) {
+    const walk_ray *r = x->r;
+    double p[3];
+    for (int k = 0; k < 3; k++) p[k] = split_snap(r->p0[k] + (w->t + s) * r->v[k] - w->c[k]);
+    return split_lerp_value(c, p);
+}
+
 /* The same, loading the corners. */
 static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic *q) {
     vol_cell_corners(x->f->v, w->c[0], w->c[1], w->c[2], c);
@@ -68,8 +78,22 @@ typedef struct ext_key {
  * 3 * 128 of them; a longer ray is taken in runs of this many. */
 #define EXT_RUN 512
 
-/* The cells of brick e: the extreme of the cubic of every cell whose corners can beat *best. */
-static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best) {
+/* The extreme so far, and where it was found when that is where the ray enters or leaves a
+ * cell: such a value is taken again at the end by the nested lerps on that face
+ * (cell_face_value), not the cubic's rounding there (a face of corners at one value, a
+ * plateau's edge, is at that value exactly, and at a transfer function's step there the side
+ * decides the colour). Once per ray, not at every value that beats the extreme so far (+4 % of
+ * a MIP's instructions). Only values a hair from the extreme can change by it. */
+typedef struct ext_best {
+    double v;
+    int face; /* 1: v is the cubic's at a cell's entry or exit, t in cell c */
+    int c[3];
+    double t;
+} ext_best;
+
+/* The cells of brick e: the extreme of the cubic of every cell whose corners can beat b->v. */
+static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, ext_best *b) {
+    double sb = sign * b->v; /* in a local: the loop keeps it in a register */
     const vol *v = x->f->v;
     int clo[3], chi[3];
     cells_of_brick(v, e->c, clo, chi);
@@ -95,7 +119,7 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
             float lo = l01 < l23 ? l01 : l23, hi = h01 > h23 ? h01 : h23;
             float cm = sign > 0 ? hi : -lo; /* the largest of sign * c[k] */
             /* The cell's corners bound it: it may beat best. */
-            if (cm > sign * *best) {
+            if (cm > sb) {
                 split_cubic q;
                 cell_cubic_of(x, &w, c, &q);
                 x->st->cells_complex++;
@@ -105,11 +129,15 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
                 if (n > 3) s[3] = r[1];
                 for (int i = 0; i < n; i++) {
                     /* Within the corners' range, where the trilinear value lies: the cubic's
-                     * rounding must not lift a plateau's value a hair past it (across a
-                     * transfer function's step at that value the colour would change). */
+                     * rounding must not lift a plateau's value a hair past it. */
                     double sv = sign * split_eval(&q, s[i]);
                     sv = sv > cm ? cm : sv;
-                    if (sv > sign * *best) *best = sign * sv;
+                    if (sv > sb) {
+                        sb = sv;
+                        b->face = i < 2;
+                        b->c[0] = w.c[0], b->c[1] = w.c[1], b->c[2] = w.c[2];
+                        b->t = w.t + s[i];
+                    }
                 }
             } else {
                 x->st->cells_blank++;
@@ -117,6 +145,7 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, double *best
         }
         if (ce >= e->te || !walk_next(&w, cx)) break;
     }
+    b->v = sign * sb;
 }
 
 /* Restores the max-heap of the run's keys by bound below position i. */
@@ -136,8 +165,9 @@ static void heap_down(ext_key *h, int n, int i) {
 /* The bricks of a run, highest bound first (a heap: a run holds every brick along the ray, of
  * which usually only the first few taken can beat the extreme), until none left can beat
  * *best. Returns 1 when nothing can beat it any more. */
-static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, int sign,
-                       double *best, double top) {
+static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, int sign, ext_best *b,
+                       double top) {
+    double *best = &b->v;
     if (n == 0) return 0;
     /* The highest bound first, found by a scan: the extreme it gives usually rules out most of
      * the rest, which are dropped before the heap is built (building it over every brick of the
@@ -151,7 +181,7 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
             x->st->bricks_skipped += (uint64_t)n;
             break;
         }
-        extreme_brick(x, &run[key[0].i], sign, best);
+        extreme_brick(x, &run[key[0].i], sign, b);
         if (sign * *best >= top) return 1; /* the rest cannot change it */
         key[0] = key[--n];
         if (heaped) {
@@ -173,7 +203,29 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
  * may hold it: the bricks are gathered first and walked from the highest max down, so the
  * extreme found early rules out the bricks (and cells) that cannot beat it, wherever they lie
  * along the ray. */
+/* b's extreme, taken again on its face (see ext_best). */
+static double ext_value(ray_ctx *x, const ext_best *b) {
+    if (!b->face) return b->v;
+    float c[8];
+    vol_cell_corners(x->f->v, b->c[0], b->c[1], b->c[2], c);
+    double lo = c[0], hi = c[0];
+    for (int k = 1; k < 8; k++) lo = c[k] < lo ? c[k] : lo, hi = c[k] > hi ? c[k] : hi;
+    walk w = {.c = {b->c[0], b->c[1], b->c[2]}, .t = b->t};
+    double v = cell_face_value(x, &w, c, 0);
+    return v < lo ? lo : v > hi ? hi : v;
+}
+
+static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b);
+
 int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
+    ext_best b = {.v = *best};
+    int stop = extreme_ray(x, t0, t1, sign, &b);
+    *best = ext_value(x, &b);
+    return stop;
+}
+
+static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) {
+    double *best = &b->v;
     const vol *v = x->f->v;
     const vol_bricks *B = &v->bricks;
     double top = sign > 0 ? v->vmax : -v->vmin; /* nothing beats the volume's own extreme */
@@ -199,7 +251,7 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
             e->c[0] = a0.c, e->c[1] = a1.c, e->c[2] = a2.c;
             key[n] = (ext_key){bound, n};
             if (++n == EXT_RUN) {
-                if (extreme_run(x, run, key, n, sign, best, top)) return 1;
+                if (extreme_run(x, run, key, n, sign, b, top)) return 1;
                 n = 0;
             }
         } else if (te > t) {
@@ -212,7 +264,7 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
         if (!in) break;
         bi += (size_t)db[ax];
     }
-    return extreme_run(x, run, key, n, sign, best, top);
+    return extreme_run(x, run, key, n, sign, b, top);
 }
 
 /* ---- average ---- */
@@ -294,8 +346,12 @@ static double iso_cell(ray_ctx *x, const walk *w, double L, int *side) {
     x->st->cells_complex++;
     int slot;
     if (split_one_slot(&q, L, ms, &slot)) return iso_side(side, slot) ? w->t : NAN;
+    /* The sides where the ray enters and leaves the cell, exactly (cell_face_value): a face of
+     * corners all at iso is at iso, "below", for this cell as for the next and at the ray's
+     * last point. */
+    q.c0 = cell_face_value(x, w, c, 0);
     split_plan plan;
-    split_plan_make(&q, L, ms, &plan);
+    split_plan_make_to(&q, L, cell_face_value(x, w, c, L), ms, &plan);
     int crossed = iso_side(side, plan.slot_in);
     *side = plan.slot_out;
     if (crossed) return w->t;

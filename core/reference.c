@@ -122,8 +122,15 @@ static double ref_lerp3(const double s[8], double x, double y, double z) {
     return e + z * (g - e);
 }
 
+/* Cell-local coordinates at ray parameter t. One within 1e-9 of a face is put on it: a ray
+ * enters and leaves a cell on its faces, where the rounding of the coordinate across the face
+ * would give a face of equal corners (a plateau's edge, an iso-value's) a value a hair above
+ * or below theirs, and a transfer function's step at that value a side by chance. */
 static void ref_local(const ref_ray *r, const int c[3], double t, double l[3]) {
-    for (int k = 0; k < 3; k++) l[k] = (r->o[k] + t * r->d[k]) / r->sp[k] - c[k];
+    for (int k = 0; k < 3; k++) {
+        double u = (r->o[k] + t * r->d[k]) / r->sp[k] - c[k];
+        l[k] = fabs(u) <= 1e-9 ? 0 : fabs(u - 1) <= 1e-9 ? 1 : u;
+    }
 }
 
 /* The value at ray parameter t, by the trilinear formula on cell c. */

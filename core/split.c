@@ -42,7 +42,8 @@ static int turning_points(const split_cubic *q, double L, double r[2]) {
     return split_quadratic_roots(q->c1, 2 * q->c2, 3 * q->c3, 0, L, r);
 }
 
-int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan) {
+static inline int plan_make(const split_cubic *q, double L, double fL, const mat_set *ms,
+                            split_plan *plan) {
     double p[4], f[4], r[2];
     int nr = turning_points(q, L, r);
     int np = 0;
@@ -50,6 +51,7 @@ int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_pla
     for (int i = 0; i < nr; i++) p[np++] = r[i];
     p[np++] = L;
     for (int i = 0; i < np; i++) f[i] = split_eval(q, p[i]);
+    if (!isnan(fL)) f[np - 1] = fL;
     int n = 0, sa = mat_slot_d(ms, f[0]);
     plan->slot_in = sa;
     for (int i = 0; i + 1 < np; i++) {
@@ -66,6 +68,15 @@ int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_pla
     plan->slot_out = sa;
     plan->n = n;
     return n;
+}
+
+int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan) {
+    return plan_make(q, L, NAN, ms, plan);
+}
+
+int split_plan_make_to(const split_cubic *q, double L, double fL, const mat_set *ms,
+                       split_plan *plan) {
+    return plan_make(q, L, fL, ms, plan);
 }
 
 /* The root of f(s) = v in [a, b], where f is monotone and changes side of v: safeguarded

@@ -72,6 +72,26 @@ split_cubic_from_cell(const float c[8], const double p[3], const double u[3], sp
     split_cubic_from_cell_d(d, p, u, q);
 }
 
+/* A cell-local coordinate within SPLIT_SNAP of a face of the cell, put on it. Where a ray
+ * enters or leaves a cell the coordinate across that face is 0 or 1 up to the rounding of
+ * p0 + t v - c; on it, the nested lerps below (and the cubic's constant term) give a face whose
+ * corners are equal exactly their value: a plateau's, a transfer function's step's, an
+ * iso-value's. Off it by a hair, they give that value a hair above or below, which decides a
+ * step's side. 1e-9 of a cell moves the point by far less than anything the image shows. */
+#define SPLIT_SNAP 1e-9
+static inline double split_snap(double p) {
+    return fabs(p) <= SPLIT_SNAP ? 0 : fabs(p - 1) <= SPLIT_SNAP ? 1 : p;
+}
+
+/* The trilinear value at cell-local p of corners c, by the nested lerps of
+ * split_cubic_from_cell's constant term (along x, then y, then z). */
+static inline double split_lerp_value(const float c[8], const double p[3]) {
+    double g[4];
+    for (int e = 0; e < 4; e++) g[e] = c[2 * e] + ((double)c[2 * e + 1] - c[2 * e]) * p[0];
+    double h0 = g[0] + (g[1] - g[0]) * p[1], h1 = g[2] + (g[3] - g[2]) * p[1];
+    return h0 + (h1 - h0) * p[2];
+}
+
 typedef struct split_crossing {
     double a, b;    /* monotone bracket holding the root */
     double fa, fb;  /* the cubic at a and b */
@@ -124,6 +144,12 @@ static inline int split_monotone(const split_cubic *q, double L) {
 
 /* Plans the segment s in [0, L]. Returns the number of crossings (plan->n). */
 int split_plan_make(const split_cubic *q, double L, const mat_set *ms, split_plan *plan);
+
+/* The same with the value at s = L given (fL: the exact value on the face the segment leaves
+ * by, split_lerp_value at the split_snap'ped exit, where the cubic's value rounds): the plan's
+ * last side is fL's. */
+int split_plan_make_to(const split_cubic *q, double L, double fL, const mat_set *ms,
+                       split_plan *plan);
 
 /* Newton stops when its step is below SPLIT_TOL of the root's bracket: the step just taken
  * then leaves a simple root off by about the square of that (1e-12 of the bracket), a double

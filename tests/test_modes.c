@@ -673,14 +673,56 @@ static void test_opaque_grad_band(void) {
           worst * 255);
 }
 
+/* MIP and MinIP on plateaus (values in steps of 40), with a transfer function's colour step at
+ * a plateau's value: the extreme along a ray that leaves or meets a plateau on a cell's face is
+ * exactly the plateau's value, and which side of the step it takes decides the pixel. The
+ * renderers evaluated the value on the face a rounding hair off it (the coordinate across the
+ * face is 0 or 1 only up to the rounding of p0 + t v - c), and a random sweep's 82 such cases
+ * were up to 255/255 apart; both now put points within 1e-9 of a face on it (split_snap, and
+ * the reference's own ref_local). Random cameras and axis-aligned ones (rays in the sample
+ * planes' directions). The renderers must agree within 1/255. */
+static void test_extreme_step_at_plateau(void) {
+    double worst = 0;
+    char err[256];
+    for (int it = 0; it < 16; it++) {
+        vol *v = plateau_vol(it % 2 ? VOL_I16 : VOL_U8, 10 + it % 3);
+        double P = 40 * (1 + it % 4); /* a plateau's value */
+        tf_desc t;
+        memset(&t, 0, sizeof t);
+        t.ncolor = 4, t.nopacity = 1, t.unit_distance = 1;
+        static const float cc[4][3] = {
+            {0.2f, 0.3f, 0.9f}, {0.2f, 0.3f, 0.9f}, {0.9f, 0.8f, 0.1f}, {1, 1, 1}};
+        double cv[4] = {0, P, P, 250};
+        for (int i = 0; i < 4; i++) t.color_v[i] = cv[i], memcpy(t.color[i], cc[i], sizeof cc[i]);
+        t.opacity_v[0] = 0, t.opacity[0] = 0.8;
+        mat_set ms;
+        CHECK(tf_build(&ms, &t, err) == 0, "tf_build: %s", err);
+        cam_params cp;
+        random_camera(&cp);
+        if (it % 4 >= 2) { /* along the axes */
+            cp.azimuth = 90.0 * (it % 4), cp.elevation = it % 8 < 4 ? 0 : 90, cp.roll = 0;
+        }
+        rc_options o;
+        rc_options_default(&o);
+        o.mode = it % 2 ? RC_MODE_MIP : RC_MODE_MINIP;
+        worst = fmax(worst, vs_reference(v, &cp, &ms, o));
+        vol_free(v);
+    }
+    printf("  MIP / MinIP with a colour step at a plateau's value: worst %.3f/255\n", worst * 255);
+    CHECK(worst <= 1.0 / 255, "extreme at a plateau's step: worst error %g (%.2f/255)", worst,
+          worst * 255);
+}
+
 /* An isosurface at the data's smallest value, on the phantom "tangent" (0 around a cube of 60):
  * the surface is where the value leaves 0, and it often leaves it exactly on the face between a
  * cell of corners all 0 and the next, where neither cell alone sees a crossing and the cubic's
  * value at the face is a rounding hair either side. The coherent path now carries the side of
  * iso the ray is on from cell to cell (and walks the whole path, not only the box of the mixed
  * bricks, so that it knows it where it enters that box). Cameras outside and inside the volume:
- * at most 0.5 % of the pixels may be a hit in one renderer and not the other, as in
- * test_isosurface (705 of 3,696 before, 12 now). */
+ * 705 of 3,696 pixels were a hit in one renderer and not the other before that, 12 after it;
+ * with the values where a ray enters and leaves a cell taken on the face exactly (split_snap,
+ * split_plan_make_to; the reference's ref_local), the last of which was a ray that leaves the
+ * volume on a face of zeros, 0. At most 1 in 2,000. */
 static void test_iso_at_min(void) {
     char err[256];
     vol *v = ph_new(PH_TANGENT, 23, err);
@@ -714,7 +756,7 @@ static void test_iso_at_min(void) {
     }
     printf("  isosurface at the data's minimum: %d of %d pixels hit in one renderer only\n",
            mismatched, pixels);
-    CHECK(mismatched * 200 <= pixels,
+    CHECK(mismatched * 2000 <= pixels,
           "isosurface at the minimum: %d of %d pixels differ in hitting", mismatched, pixels);
     vol_free(v);
 }
@@ -754,6 +796,7 @@ int main(void) {
     test_value_step();
     test_isosurface();
     test_iso_at_min();
+    test_extreme_step_at_plateau();
     test_clipping();
     test_clip_side();
     test_clip_face();

@@ -880,10 +880,46 @@ static void test_bernstein_crossings(void) {
           "(s - 0.5)^2 = 0.04: %d (%g %g)", nt, got[0], got[1]);
 }
 
+/* The exact face values: split_lerp_value is bit for bit the cubic's constant term (the same
+ * nested lerps); split_snap puts a coordinate within 1e-9 of 0 or 1 on it and leaves others;
+ * on a face of equal corners the value is theirs exactly; split_plan_make_to's plan ends on
+ * the side of the value it is given, not the cubic's rounding there. */
+static void test_face_values(void) {
+    int bad = 0;
+    for (int it = 0; it < 2000; it++) {
+        float c[8];
+        random_corners(c, it);
+        double p[3], u[3] = {urange(-1, 1), urange(-1, 1), urange(-1, 1)};
+        for (int k = 0; k < 3; k++) p[k] = urange(0, 1);
+        split_cubic q;
+        split_cubic_from_cell(c, p, u, &q);
+        bad += split_lerp_value(c, p) != q.c0;
+    }
+    CHECK(bad == 0, "split_lerp_value differs from the cubic's constant term in %d cases", bad);
+    CHECK(split_snap(1e-10) == 0 && split_snap(-1e-10) == 0 && split_snap(1 - 1e-10) == 1 &&
+              split_snap(1 + 1e-10) == 1 && split_snap(1e-8) == 1e-8 && split_snap(0.5) == 0.5,
+          "split_snap");
+    /* A face x = 1 of corners all 55 (a boundary), the far ones 10: reached a hair off x = 1 the
+     * value is 55 plus or minus a hair; on it, 55. */
+    float f[8] = {10, 55, 10, 55, 10, 55, 10, 55};
+    double on[3] = {split_snap(1 - 3e-16), 0.3, 0.7};
+    CHECK(split_lerp_value(f, on) == 55, "a face of equal corners: %.17g", split_lerp_value(f, on));
+    /* The cubic 55 - (s - 1)^2 ... rising to 55 + 1e-13 at L = 1: the plan with fL = 55 ends in
+     * 55's slot (55 is below), the plain one above it. */
+    split_cubic r = {54, 2 + 1e-13, -1, 0};
+    split_plan a, b;
+    split_plan_make(&r, 1, &MS, &a);
+    split_plan_make_to(&r, 1, 55, &MS, &b);
+    CHECK(
+        a.slot_out == slot_of(55 + 1e-13) && b.slot_out == slot_of(55) && a.slot_out != b.slot_out,
+        "split_plan_make_to: slot_out %d (plain %d), want %d", b.slot_out, a.slot_out, slot_of(55));
+}
+
 int main(void) {
     setup_materials();
     test_sign_changes();
     test_bernstein_crossings();
+    test_face_values();
     test_cubic_from_cell();
     test_quadratic();
     test_plan_solve_random();
