@@ -524,14 +524,36 @@ static void test_clip_face(void) {
     vol_free(v);
 }
 
+/* The tangent phantom of size n under transfer function t, whose opacity and gradient-opacity
+ * points are set here from (ov, oa) and (gg, gf) (n of each; an opacity of 1 is taken as
+ * MAT_OPACITY_MAX), from camera cp, shaded or not: coherent vs reference. */
+static double band_vs_reference(int size, tf_desc *t, int n, const double *ov, const double *oa,
+                                const double *gg, const double *gf, const cam_params *cp,
+                                int shaded) {
+    char err[256];
+    vol *v = ph_new(PH_TANGENT, size, err);
+    t->nopacity = t->ngrad = n;
+    for (int i = 0; i < n; i++) {
+        t->opacity_v[i] = ov[i], t->opacity[i] = oa[i] < 1 ? oa[i] : MAT_OPACITY_MAX;
+        t->grad_g[i] = gg[i], t->grad_f[i] = gf[i];
+    }
+    mat_set ms;
+    CHECK(v && tf_build(&ms, t, err) == 0, "phantom / tf_build: %s", err);
+    if (!v) return INFINITY;
+    rc_options o;
+    rc_options_default(&o);
+    o.shading.on = shaded;
+    double e = vs_reference(v, cp, &ms, o);
+    vol_free(v);
+    return e;
+}
+
 /* A narrow band of the gradient-opacity factor: a bump in the opacity where |g| passes through
  * it, a small fraction of a unit long on a ray. A random sweep found the reference 9.6/255 off
  * the coherent path here (on this phantom, transfer function and view), and fixed steps of
  * 0.004 agreeing with the coherent path: the reference's midpoint steps smoothed the bump
  * over. It now cuts a piece where |g| crosses a point of the factor. Within 0.5/255. */
 static void test_grad_band(void) {
-    char err[256];
-    vol *v = ph_new(PH_TANGENT, 32, err);
     tf_desc t;
     memset(&t, 0, sizeof t);
     static const double cv[3] = {63.53, 148, 155.15};
@@ -539,25 +561,15 @@ static void test_grad_band(void) {
         {0.3628f, 0.3626f, 0.2312f}, {0.1864f, 0.9757f, 0.8297f}, {0.0227f, 0.6953f, 0.6556f}};
     static const double ov[4] = {0, 81, 124.57, 142.44}, oa[4] = {0.0629, 0.2135, 0.0765, 1};
     static const double gg[4] = {0.980886, 1.899952, 2.056429, 2.286543}, gf[4] = {0, 0.1669, 1, 0};
-    t.ncolor = 3, t.nopacity = 4, t.ngrad = 4, t.unit_distance = 1;
+    t.ncolor = 3, t.unit_distance = 1;
     for (int i = 0; i < 3; i++) t.color_v[i] = cv[i], memcpy(t.color[i], cc[i], sizeof t.color[i]);
-    for (int i = 0; i < 4; i++) {
-        t.opacity_v[i] = ov[i], t.opacity[i] = oa[i] < 1 ? oa[i] : MAT_OPACITY_MAX;
-        t.grad_g[i] = gg[i], t.grad_f[i] = gf[i];
-    }
-    mat_set ms;
-    CHECK(v && tf_build(&ms, &t, err) == 0, "phantom / tf_build: %s", err);
-    if (!v) return;
     cam_params cp;
     cam_params_default(&cp);
     cp.projection = CAM_ORTHO;
     cp.azimuth = -111.128, cp.elevation = -79.967, cp.roll = -15.139, cp.zoom = 1.658;
-    rc_options o;
-    rc_options_default(&o);
-    double e = vs_reference(v, &cp, &ms, o);
+    double e = band_vs_reference(32, &t, 4, ov, oa, gg, gf, &cp, 0);
     printf("  narrow gradient-opacity band: coherent vs reference %.3f/255\n", e * 255);
     CHECK(e <= 0.5 / 255, "narrow gradient-opacity band: %g (%.2f/255)", e, e * 255);
-    vol_free(v);
 }
 
 /* A band of the gradient-opacity factor 0.12 wide (in |g|, on a phantom whose gradients reach
@@ -568,22 +580,13 @@ static void test_grad_band(void) {
  * where |g| crosses a point of the factor (factor_kinks): 0.04 and 0.001/255. Within 0.25/255,
  * which the old code fails. */
 static void test_grad_band_cut(void) {
-    char err[256];
-    vol *v = ph_new(PH_TANGENT, 23, err);
     tf_desc t;
     memset(&t, 0, sizeof t);
-    t.ncolor = 1, t.nopacity = 3, t.ngrad = 3, t.unit_distance = 2.2048;
+    t.ncolor = 1, t.unit_distance = 2.2048;
     t.color_v[0] = 179.197, t.color[0][0] = 0.6905f, t.color[0][1] = 0.5051f;
     t.color[0][2] = 0.1269f;
     static const double ov[3] = {44, 47, 150}, oa[3] = {0.9719, 0.5749, 0.6716};
     static const double gg[3] = {3.796755, 3.85449, 3.912225}, gf[3] = {0, 1, 0};
-    for (int i = 0; i < 3; i++) {
-        t.opacity_v[i] = ov[i], t.opacity[i] = oa[i];
-        t.grad_g[i] = gg[i], t.grad_f[i] = gf[i];
-    }
-    mat_set ms;
-    CHECK(v && tf_build(&ms, &t, err) == 0, "phantom / tf_build: %s", err);
-    if (!v) return;
     cam_params cp;
     cam_params_default(&cp);
     cp.projection = CAM_ORTHO;
@@ -592,13 +595,9 @@ static void test_grad_band_cut(void) {
                         up[3] = {0.7242, 1.4742, -0.8514};
     memcpy(cp.eye, eye, sizeof eye), memcpy(cp.center, ctr, sizeof ctr);
     memcpy(cp.up, up, sizeof up);
-    rc_options o;
-    rc_options_default(&o);
-    o.shading.on = 1;
-    double e = vs_reference(v, &cp, &ms, o);
+    double e = band_vs_reference(23, &t, 3, ov, oa, gg, gf, &cp, 1);
     printf("  gradient-opacity band crossed in a part: coherent vs reference %.3f/255\n", e * 255);
     CHECK(e <= 0.25 / 255, "gradient-opacity band crossed in a part: %g (%.2f/255)", e, e * 255);
-    vol_free(v);
 }
 
 /* Shaded and nearly opaque: a transfer function of one opacity point at 1 (-ln(1 - a) is 14 per
