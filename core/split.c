@@ -254,8 +254,10 @@ static double bern_root(const double *B, int n, double tol) {
 }
 
 /* Crossings of B (minus v already) on [a, b] into r[*m..max): subdivides while the
- * coefficients change side more than once. */
-static void bern_crossings(const double *B, int n, double a, double b, double tol, int depth,
+ * coefficients change side more than once. *budget bounds the pieces looked at: finite
+ * coefficients isolate their crossings in a few levels (a touch takes one piece per level),
+ * but coefficients that overflowed could keep both halves undecided at every level. */
+static void bern_crossings(const double *B, int n, double a, double b, double tol, int *budget,
                            double *r, int *m, int max) {
     int V = 0;
     for (int i = 0; i < n; i++) V += (B[i] <= 0) != (B[i + 1] <= 0);
@@ -265,7 +267,7 @@ static void bern_crossings(const double *B, int n, double a, double b, double to
         r[(*m)++] = a + (b - a) * bern_root(B, n, tol / (b - a));
         return;
     }
-    if (b - a <= tol || depth >= 60) {
+    if (b - a <= tol || --*budget <= 0) {
         if (ends) r[(*m)++] = 0.5 * (a + b);
         return;
     }
@@ -278,15 +280,15 @@ static void bern_crossings(const double *B, int n, double a, double b, double to
         L[k] = t[0], R[n - k] = t[n - k];
     }
     double mid = 0.5 * (a + b);
-    bern_crossings(L, n, a, mid, tol, depth + 1, r, m, max);
-    bern_crossings(R, n, mid, b, tol, depth + 1, r, m, max);
+    bern_crossings(L, n, a, mid, tol, budget, r, m, max);
+    bern_crossings(R, n, mid, b, tol, budget, r, m, max);
 }
 
 int split_bernstein_crossings(const double *B, int n, double v, double a, double b, double *r,
                               int max) {
     double C[7];
     for (int i = 0; i <= n; i++) C[i] = B[i] - v;
-    int m = 0;
-    if (b > a) bern_crossings(C, n, a, b, 1e-12 * (b - a), 0, r, &m, max);
+    int m = 0, budget = 512;
+    if (b > a) bern_crossings(C, n, a, b, 1e-12 * (b - a), &budget, r, &m, max);
     return m;
 }

@@ -875,6 +875,12 @@ static void test_bernstein_crossings(void) {
     CHECK(nt == 0 || (nt == 2 && fabs(got[0] - 0.5) < 1e-6 && fabs(got[1] - 0.5) < 1e-6),
           "a touch: %d", nt);
     CHECK(split_bernstein_crossings(B, 6, 2, 0, 1, got, 4) == 0, "a value above the range");
+    /* Coefficients that overflowed (alternating infinities, NaN) end, within max. */
+    double inf[7] = {INFINITY, -INFINITY, INFINITY, -INFINITY, INFINITY, -INFINITY, INFINITY};
+    double nan7[7] = {NAN, 1, NAN, -1, NAN, 1, NAN};
+    CHECK(split_bernstein_crossings(inf, 6, 0, 0, 1, got, 4) <= 4 &&
+              split_bernstein_crossings(nan7, 6, 0, 0, 1, got, 4) <= 4,
+          "overflowed coefficients");
     nt = split_bernstein_crossings(B, 6, 0.04, 0, 1, got, 4);
     CHECK(nt == 2 && fabs(got[0] - 0.3) < 1e-10 && fabs(got[1] - 0.7) < 1e-10,
           "(s - 0.5)^2 = 0.04: %d (%g %g)", nt, got[0], got[1]);
