@@ -650,6 +650,11 @@ void rc_reference_tile(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
                     break;
                 }
                 if (mode == RC_MODE_ISO && !isnan(hit)) break;
+                /* What is left to add is below T (a colour, with a specular highlight, below a
+                 * few): at 1e-12 nothing the images hold, however many 1/255 steps, can change.
+                 * Without it an opaque model with min_transmittance 0 integrated every step of
+                 * 0.01 in optical depth through the whole volume (a random case: 105 s). */
+                if (mode == RC_MODE_COMPOSITE && acc.T < 1e-12) break;
             }
         out:;
             float *px = rgba + ((size_t)j * f->width + i) * 4;
