@@ -82,8 +82,8 @@ typedef struct ext_key {
  * cell: such a value is taken again at the end by the nested lerps on that face
  * (cell_face_value), not the cubic's rounding there (a face of corners at one value, a
  * plateau's edge, is at that value exactly, and at a transfer function's step there the side
- * decides the colour). Once per ray, not at every value that beats the extreme so far (+4 % of
- * a MIP's instructions). Only values a hair from the extreme can change by it. */
+ * decides the colour). Once per ray: taken at every value that beat the extreme so far, it
+ * cost 4 % of a MIP's instructions. Only values a hair from the extreme can change by it. */
 typedef struct ext_best {
     double v;
     int face; /* 1: v is the cubic's at a cell's entry or exit, t in cell c */
@@ -199,10 +199,6 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
     return 0;
 }
 
-/* The extreme does not depend on the order the ray's cells are looked at, only on which cells
- * may hold it: the bricks are gathered first and walked from the highest max down, so the
- * extreme found early rules out the bricks (and cells) that cannot beat it, wherever they lie
- * along the ray. */
 /* b's extreme, taken again on its face (see ext_best). */
 static double ext_value(ray_ctx *x, const ext_best *b) {
     if (!b->face) return b->v;
@@ -217,6 +213,10 @@ static double ext_value(ray_ctx *x, const ext_best *b) {
 
 static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b);
 
+/* The extreme does not depend on the order the ray's cells are looked at, only on which cells
+ * may hold it: the bricks are gathered first and walked from the highest max down, so the
+ * extreme found early rules out the bricks (and cells) that cannot beat it, wherever they lie
+ * along the ray. */
 int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
     ext_best b = {.v = *best};
     int stop = extreme_ray(x, t0, t1, sign, &b);
