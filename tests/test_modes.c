@@ -639,7 +639,7 @@ static void test_opaque_shaded(void) {
  * path 1.01/255 off the reference (and fine fixed steps) there when it halved such parts only 3
  * times near the factor's points (0.56/255 here); pieces are now cut exactly where |g| crosses
  * them (factor_kinks). Random volumes and cameras, the band at random gradient magnitudes:
- * 0.18/255 now; within 0.5/255. */
+ * under 0.2/255 now; within 0.5/255. */
 static void test_opaque_grad_band(void) {
     double worst = 0;
     char err[256];
