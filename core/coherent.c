@@ -919,19 +919,6 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
  * ct-head-bone 0.94, the MRI scenes 0.98-1.03 (noise); from 6 no better than from 4. */
 #define LEAP_MIN 4
 
-/* Where the ray leaves the cube of bricks within Chebyshev distance d - 1 of brick c, all of c's
- * kind (the brick's distance is d): per axis, the far face of that cube in the ray's direction. */
-static double leap_exit(const walk_ray *r, const int c[3], int d) {
-    double t = INFINITY;
-    for (int k = 0; k < 3; k++) {
-        if (r->v[k] == 0) continue;
-        int face = r->v[k] > 0 ? c[k] + d : c[k] - d + 1;
-        double tk = face * (double)VOL_BRICK * r->inv[k] + r->phase[k];
-        if (tk < t) t = tk;
-    }
-    return t;
-}
-
 /* The walk of rc_coherent_ray, leaving segments in the batch. */
 static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
     const cls_table *C = x->f->cls;
@@ -965,7 +952,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
              * where the ray leaves them, when that passes enough bricks to pay for the walk's
              * restart there (LEAP_MIN). */
             int d = C->dist[bi];
-            double tx = d >= LEAP_MIN ? leap_exit(x->r, w.c, d) : te;
+            double tx = d >= LEAP_MIN ? walk_leap_exit(x->r, w.c, d, VOL_BRICK) : te;
             if (tx > te) {
                 x->st->bricks_leaps++;
                 if (tx > t1) tx = t1;

@@ -34,6 +34,12 @@ static void cell_cubic_of(const ray_ctx *x, const walk *w, const float c[8], spl
     split_cubic_from_cell(c, p, r->v, q);
 }
 
+/* The same, loading the corners. */
+static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic *q) {
+    vol_cell_corners(x->f->v, w->c[0], w->c[1], w->c[2], c);
+    cell_cubic_of(x, w, c, q);
+}
+
 /* The value at s (0 or the cell segment's length: where the ray enters or leaves the cell) by
  * the nested lerps at that point, put on the face it lies on (split_snap), not the cubic's
  * rounding there. */
@@ -44,10 +50,18 @@ static double cell_face_value(const ray_ctx *x, const walk *w, const float c[8],
     return split_lerp_value(c, p);
 }
 
-/* The same, loading the corners. */
-static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic *q) {
-    vol_cell_corners(x->f->v, w->c[0], w->c[1], w->c[2], c);
-    cell_cubic_of(x, w, c, q);
+/* The smallest and largest of a cell's corners, the range its trilinear value lies in: by a
+ * tree of pairs (three levels, not a chain of seven), about half the instructions of the MIP's
+ * cell loop. */
+static inline void corner_range(const float c[8], float *lo, float *hi) {
+    float l[4], h[4];
+    for (int k = 0; k < 4; k++) {
+        int a = 2 * k, b = a + 1;
+        l[k] = c[a] < c[b] ? c[a] : c[b], h[k] = c[a] < c[b] ? c[b] : c[a];
+    }
+    float l01 = l[0] < l[1] ? l[0] : l[1], l23 = l[2] < l[3] ? l[2] : l[3];
+    float h01 = h[0] > h[1] ? h[0] : h[1], h23 = h[2] > h[3] ? h[2] : h[3];
+    *lo = l01 < l23 ? l01 : l23, *hi = h01 > h23 ? h01 : h23;
 }
 
 /* The cell range of brick bc, and a cell walk over it from t. */
@@ -107,16 +121,8 @@ static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, ext_best *b)
         if (L > 0) {
             float c[8];
             vol_cell_corners(v, w.c[0], w.c[1], w.c[2], c);
-            /* A tree of pairs (three levels, not a chain of seven): about half the
-             * instructions of the loop. */
-            float l[4], h[4];
-            for (int k = 0; k < 4; k++) {
-                int a = 2 * k, b = a + 1;
-                l[k] = c[a] < c[b] ? c[a] : c[b], h[k] = c[a] < c[b] ? c[b] : c[a];
-            }
-            float l01 = l[0] < l[1] ? l[0] : l[1], l23 = l[2] < l[3] ? l[2] : l[3];
-            float h01 = h[0] > h[1] ? h[0] : h[1], h23 = h[2] > h[3] ? h[2] : h[3];
-            float lo = l01 < l23 ? l01 : l23, hi = h01 > h23 ? h01 : h23;
+            float lo, hi;
+            corner_range(c, &lo, &hi);
             float cm = sign > 0 ? hi : -lo; /* the largest of sign * c[k] */
             /* The cell's corners bound it: it may beat best. */
             if (cm > sb) {
@@ -164,10 +170,9 @@ static void heap_down(ext_key *h, int n, int i) {
 
 /* The bricks of a run, highest bound first (a heap: a run holds every brick along the ray, of
  * which usually only the first few taken can beat the extreme), until none left can beat
- * *best. Returns 1 when nothing can beat it any more. */
+ * b->v. Returns 1 when nothing can beat it any more. */
 static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, int sign, ext_best *b,
                        double top) {
-    double *best = &b->v;
     if (n == 0) return 0;
     /* The highest bound first, found by a scan: the extreme it gives usually rules out most of
      * the rest, which are dropped before the heap is built (building it over every brick of the
@@ -177,12 +182,12 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
     ext_key k0 = key[0];
     key[0] = key[hi], key[hi] = k0;
     for (int heaped = 0; n > 0;) {
-        if (!(key[0].bound > sign * *best)) {
+        if (!(key[0].bound > sign * b->v)) {
             x->st->bricks_skipped += (uint64_t)n;
             break;
         }
         extreme_brick(x, &run[key[0].i], sign, b);
-        if (sign * *best >= top) return 1; /* the rest cannot change it */
+        if (sign * b->v >= top) return 1; /* the rest cannot change it */
         key[0] = key[--n];
         if (heaped) {
             heap_down(key, n, 0);
@@ -190,7 +195,7 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
         }
         int m = 0;
         for (int i = 0; i < n; i++)
-            if (key[i].bound > sign * *best) key[m++] = key[i];
+            if (key[i].bound > sign * b->v) key[m++] = key[i];
         x->st->bricks_skipped += (uint64_t)(n - m);
         n = m;
         for (int i = n / 2 - 1; i >= 0; i--) heap_down(key, n, i);
@@ -202,10 +207,9 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
 /* b's extreme, taken again on its face (see ext_best). */
 static double ext_value(ray_ctx *x, const ext_best *b) {
     if (!b->face) return b->v;
-    float c[8];
+    float c[8], lo, hi;
     vol_cell_corners(x->f->v, b->c[0], b->c[1], b->c[2], c);
-    double lo = c[0], hi = c[0];
-    for (int k = 1; k < 8; k++) lo = c[k] < lo ? c[k] : lo, hi = c[k] > hi ? c[k] : hi;
+    corner_range(c, &lo, &hi);
     walk w = {.c = {b->c[0], b->c[1], b->c[2]}, .t = b->t};
     double v = cell_face_value(x, &w, c, 0);
     return v < lo ? lo : v > hi ? hi : v;
@@ -225,7 +229,6 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
 }
 
 static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) {
-    double *best = &b->v;
     const vol *v = x->f->v;
     const vol_bricks *B = &v->bricks;
     double top = sign > 0 ? v->vmax : -v->vmin; /* nothing beats the volume's own extreme */
@@ -245,7 +248,7 @@ static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) 
         double tx = ax == 0 ? a0.tn : ax == 1 ? a1.tn : a2.tn;
         double te = tx < t1 ? tx : t1;
         double bound = sign > 0 ? B->max[bi] : -B->min[bi];
-        if (te > t && bound > sign * *best) {
+        if (te > t && bound > sign * b->v) {
             ext_brick *e = &run[n];
             e->t = t, e->te = te;
             e->c[0] = a0.c, e->c[1] = a1.c, e->c[2] = a2.c;
@@ -323,13 +326,6 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
 
 /* ---- isosurface ---- */
 
-/* The first crossing of the cubic q of the cell at w (length L) with the model's single
- * boundary, or NaN. *side: which side of it (slot 0: value <= iso, 1: above) the ray was on
- * before the cell, -1 where nothing came before it (the ray's entry); the side where it leaves
- * the cell on return. A cell that starts on the other side than the ray was is crossed where
- * it starts: the value passes iso exactly on the face between them (a cell of corners all
- * equal to iso, then one that rises from it; each cell alone sees no crossing, and the cubic's
- * value at the face is a rounding hair either side of iso). */
 /* The ray moves to side `now` of iso (iso_cell's *side); 1 when that crosses it (a side was
  * known, and it was the other). */
 static int iso_side(int *side, int now) {
@@ -338,6 +334,13 @@ static int iso_side(int *side, int now) {
     return crossed;
 }
 
+/* The first crossing of the cubic q of the cell at w (length L) with the model's single
+ * boundary, or NaN. *side: which side of it (slot 0: value <= iso, 1: above) the ray was on
+ * before the cell, -1 where nothing came before it (the ray's entry); the side where it leaves
+ * the cell on return. A cell that starts on the other side than the ray was is crossed where
+ * it starts: the value passes iso exactly on the face between them (a cell of corners all
+ * equal to iso, then one that rises from it; each cell alone sees no crossing, and the cubic's
+ * value at the face is a rounding hair either side of iso). */
 static double iso_cell(ray_ctx *x, const walk *w, double L, int *side) {
     const mat_set *ms = &x->f->cls_model;
     float c[8];
@@ -408,13 +411,7 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
                 if (iso_side(&side, C->brick[bi])) return wb.t;
                 int d = C->dist[bi];
                 if (d >= 2) {
-                    double tx = INFINITY;
-                    for (int k = 0; k < 3; k++) {
-                        if (x->r->v[k] == 0) continue;
-                        int face = x->r->v[k] > 0 ? wb.c[k] + d : wb.c[k] - d + 1;
-                        double tk = face * (double)VOL_BRICK * x->r->inv[k] + x->r->phase[k];
-                        if (tk < tx) tx = tk;
-                    }
+                    double tx = walk_leap_exit(x->r, wb.c, d, VOL_BRICK);
                     if (tx >= t1) return NAN;
                     if (tx > te) {
                         x->st->bricks_leaps++;

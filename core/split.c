@@ -202,17 +202,14 @@ int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, do
 
 void split_sq_bernstein(const split_cubic g[3], double a, double b, double B[7]) {
     /* The product of two cubics' Bernstein forms: B_k = sum_{i+j=k} C(3,i) C(3,j) / C(6,k)
-     * b_i b_j (each component's b as in split_hull). */
+     * b_i b_j (each component's b from split_bernstein). */
     static const double W[7][4] = {
         {1, 0, 0, 0},       {0.5, 0.5, 0, 0}, {0.2, 0.6, 0.2, 0}, {0.05, 0.45, 0.45, 0.05},
         {0, 0.2, 0.6, 0.2}, {0, 0, 0.5, 0.5}, {0, 0, 0, 1}};
-    double h = b - a;
     for (int k = 0; k < 7; k++) B[k] = 0;
     for (int c = 0; c < 3; c++) {
-        const split_cubic *q = &g[c];
-        double d0 = split_eval(q, a), d1 = split_deriv(q, a) * h;
-        double d2 = (q->c2 + 3 * q->c3 * a) * h * h, d3 = q->c3 * h * h * h;
-        double e[4] = {d0, d0 + d1 / 3, d0 + (2 * d1 + d2) / 3, d0 + d1 + d2 + d3};
+        double e[4];
+        split_bernstein(&g[c], a, b - a, e);
         for (int k = 0; k < 7; k++) {
             int i0 = k > 3 ? k - 3 : 0, i1 = k < 3 ? k : 3;
             double sum = 0;

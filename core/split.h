@@ -174,12 +174,19 @@ int split_solve(const split_cubic *q, const mat_set *ms, const split_plan *plan,
 int split_bisect(const split_cubic *q, double L, const mat_set *ms, double e, double *s, int *to,
                  int max, int *slot_in);
 
+/* The Bernstein coefficients of cubic q on [a, a + h]: b[0] = q(a), b[3] = q(a + h). */
+static inline void split_bernstein(const split_cubic *q, double a, double h, double b[4]) {
+    double d0 = split_eval(q, a), d1 = split_deriv(q, a) * h;
+    double d2 = (q->c2 + 3 * q->c3 * a) * h * h, d3 = q->c3 * h * h * h;
+    b[0] = d0, b[1] = d0 + d1 / 3, b[2] = d0 + (2 * d1 + d2) / 3, b[3] = d0 + d1 + d2 + d3;
+}
+
 /* The Bernstein hull of cubic q on [a, a + h]: the curve lies in [*lo, *hi] there (up to
  * rounding). */
 static inline void split_hull(const split_cubic *q, double a, double h, double *lo, double *hi) {
-    double d0 = split_eval(q, a), d1 = split_deriv(q, a) * h;
-    double d2 = (q->c2 + 3 * q->c3 * a) * h * h, d3 = q->c3 * h * h * h;
-    double b0 = d0, b1 = d0 + d1 / 3, b2 = d0 + (2 * d1 + d2) / 3, b3 = d0 + d1 + d2 + d3;
+    double b[4];
+    split_bernstein(q, a, h, b);
+    double b0 = b[0], b1 = b[1], b2 = b[2], b3 = b[3];
     double l01 = b0 < b1 ? b0 : b1, l23 = b2 < b3 ? b2 : b3;
     double h01 = b0 < b1 ? b1 : b0, h23 = b2 < b3 ? b3 : b2;
     *lo = l01 < l23 ? l01 : l23, *hi = h01 < h23 ? h23 : h01;

@@ -144,4 +144,18 @@ __attribute__((always_inline)) static inline int walk_ax_next(walk_ax *a, double
     return a->c != a->lim;
 }
 
+/* Where the ray leaves the cube of units within Chebyshev distance d - 1 of unit c (units of
+ * `scale` grid units): per axis, the far face of that cube in the ray's direction. A leap over
+ * units known to be of one kind to that distance (classes.h's brick distances). */
+static inline double walk_leap_exit(const walk_ray *r, const int c[3], int d, double scale) {
+    double t = INFINITY;
+    for (int k = 0; k < 3; k++) {
+        if (r->v[k] == 0) continue;
+        int face = r->v[k] > 0 ? c[k] + d : c[k] - d + 1;
+        double tk = face * scale * r->inv[k] + r->phase[k];
+        if (tk < t) t = tk;
+    }
+    return t;
+}
+
 #endif
