@@ -105,6 +105,45 @@ static int run_one(pool *p, const scene *s, const cam_params *cp, const rc_optio
     return rc;
 }
 
+/* t(1 thread) / t(2 threads) of the coherent frame: the median of npairs alternating pairs, so
+ * a burst of load elsewhere on the machine hits both sides of a ratio; the medians of each side
+ * in *t1, *t2. warm: one frame for all renders, its cell classes filled by a render before the
+ * pairs (the server's case while a user orbits: its class tables outlive the frame); cold: a
+ * new frame per render, which fills its classes as its rays reach them (a new material set). */
+static double scaling_pairs(pool *p1, pool *p2, const scene *s, const cam_params *cp,
+                            const rc_options *o, int size, int npairs, int warm, float *img,
+                            double *t1, double *t2) {
+    double ratios[64] = {0}, t1s[64] = {0}, t2s[64] = {0};
+    rc_frame f;
+    char err[256];
+    cam_params c = *cp;
+    cam_params_set_volume(&c, s->v);
+    if (warm && rc_frame_init(&f, s->v, &c, &s->ms, o, size, size, err)) {
+        fprintf(stderr, "accuracy: %s: %s\n", s->name, err);
+        return 0;
+    }
+    result a, b;
+    if (warm) time_frame(p2, &f, img, 1, &a);
+    for (int r = 0; r < npairs; r++) {
+        if (warm) {
+            time_frame(p2, &f, img, 1, &a);
+            time_frame(p1, &f, img, 1, &b);
+        } else {
+            run_one(p2, s, cp, o, size, 1, NULL, img, &a);
+            run_one(p1, s, cp, o, size, 1, NULL, img, &b);
+        }
+        ratios[r] = b.ms / a.ms;
+        t1s[r] = b.ms;
+        t2s[r] = a.ms;
+    }
+    if (warm) rc_frame_destroy(&f);
+    qsort(ratios, (size_t)npairs, sizeof *ratios, cmp_double);
+    qsort(t1s, (size_t)npairs, sizeof *t1s, cmp_double);
+    qsort(t2s, (size_t)npairs, sizeof *t2s, cmp_double);
+    *t1 = t1s[npairs / 2], *t2 = t2s[npairs / 2];
+    return ratios[npairs / 2];
+}
+
 static void print_row(FILE *out, const char *label, const result *r) {
     fprintf(out,
             "  %-18s %9.1f ms  max %7.4f (%5.2f/255)  PSNR %6.1f dB  cells b/v/c %9llu %9llu "
@@ -249,7 +288,8 @@ int main(int argc, char **argv) {
     size_t npx = (size_t)size * size;
     float *ref = malloc(npx * 16), *img = malloc(npx * 16);
     double fixed_steps[4] = {1, 0.5, 0.25, 0.125};
-    double worst_ratio_match = 0, worst_ratio_half = 0, worst_err = 0, min_scaling = 1e9;
+    double worst_ratio_match = 0, worst_ratio_half = 0, worst_err = 0, min_scaling = 1e9,
+           min_scaling_cold = 1e9;
     int all_faster_than_half = 1;
     fprintf(j, "{\"size\": %d, \"runs\": %d, \"threads\": %d, \"scenes\": [\n", size, runs,
             pool_threads(p2));
@@ -297,7 +337,7 @@ int main(int argc, char **argv) {
             }
             o.algorithm = RC_COHERENT;
             o.split = RC_SPLIT_BISECT;
-            result bis, coh, coh1;
+            result bis, coh;
             run_one(p2, s, &cp, &o, size, runs, ref, img, &bis);
             print_row(stdout, "coherent bisect", &bis);
             json_row(j, "coherent-bisect", 0, &bis, 0);
@@ -323,31 +363,20 @@ int main(int argc, char **argv) {
                 if (fixed[nf].d.max_abs <= coh.d.max_abs) matched = nf;
                 nf++;
             }
-            /* Threads: the same coherent frame on one thread and on two, alternately, so a
-             * burst of load elsewhere on the machine hits both sides of a ratio; the median
-             * of the per-pair ratios. */
+            /* Threads: the same coherent frame on one thread and on two, alternately (see
+             * scaling()), warm and cold. */
             o.algorithm = RC_COHERENT;
-            double ratios[64] = {0}, t1s[64] = {0}, t2s[64] = {0};
             int npairs = runs < 64 ? runs : 64;
-            for (int r = 0; r < npairs; r++) {
-                result a, b;
-                run_one(p2, s, &cp, &o, size, 1, NULL, img, &a);
-                run_one(p1, s, &cp, &o, size, 1, NULL, img, &b);
-                ratios[r] = b.ms / a.ms;
-                t1s[r] = b.ms;
-                t2s[r] = a.ms;
-            }
-            qsort(ratios, (size_t)npairs, sizeof *ratios, cmp_double);
-            qsort(t1s, (size_t)npairs, sizeof *t1s, cmp_double);
-            qsort(t2s, (size_t)npairs, sizeof *t2s, cmp_double);
-            coh1 = coh;
-            coh1.ms = t1s[npairs / 2];
+            double t1w, t2w, t1c, t2c;
+            double scaling = scaling_pairs(p1, p2, s, &cp, &o, size, npairs, 1, img, &t1w, &t2w);
+            double scaling_cold =
+                scaling_pairs(p1, p2, s, &cp, &o, size, npairs, 0, img, &t1c, &t2c);
             json_row(j, "coherent", 0, &coh, 1);
             double half = fixed[1].ms / coh.ms;
-            double scaling = ratios[npairs / 2];
             if (half < 1) all_faster_than_half = 0;
             if (coh.d.max_abs > worst_err) worst_err = coh.d.max_abs;
             if (scaling < min_scaling) min_scaling = scaling;
+            if (scaling_cold < min_scaling_cold) min_scaling_cold = scaling_cold;
             if (worst_ratio_half == 0 || half < worst_ratio_half) worst_ratio_half = half;
             printf("  -> coherent max error %.5f (%.2f/255); fixed 0.5 takes %.1fx coherent's time",
                    coh.d.max_abs, coh.d.max_abs * 255, half);
@@ -367,29 +396,31 @@ int main(int argc, char **argv) {
             if (worst_ratio_match == 0 || match_ratio < worst_ratio_match)
                 worst_ratio_match = match_ratio;
             printf("  -> t(1 thread) / t(2 threads) = %.2f (median of %d alternating pairs; "
-                   "medians %.1f / %.1f ms)\n",
-                   scaling, npairs, coh1.ms, t2s[npairs / 2]);
+                   "medians %.1f / %.1f ms); cold, each frame filling its cell classes: %.2f "
+                   "(%.1f / %.1f ms)\n",
+                   scaling, npairs, t1w, t2w, scaling_cold, t1c, t2c);
             fprintf(j,
                     "    ], \"fixed_half_over_coherent\": %.3f, \"matching_fixed_step\": %g, "
                     "\"matching_fixed_over_coherent\": %.3f, \"matched\": %s, "
-                    "\"t1_over_t2\": %.3f}%s\n",
+                    "\"t1_over_t2\": %.3f, \"t1_over_t2_cold\": %.3f}%s\n",
                     half, matched >= 0 ? steps[matched] : steps[nf - 1], match_ratio,
-                    matched >= 0 ? "true" : "false", scaling, last ? "" : ",");
+                    matched >= 0 ? "true" : "false", scaling, scaling_cold, last ? "" : ",");
         }
     fprintf(
         j,
         "], \"summary\": {\"worst_coherent_max_error\": %.6g, \"min_fixed_half_over_coherent\": "
-        "%.3f, \"min_matching_fixed_over_coherent\": %.3f, \"min_t1_over_t2\": %.3f}}\n",
-        worst_err, worst_ratio_half, worst_ratio_match, min_scaling);
+        "%.3f, \"min_matching_fixed_over_coherent\": %.3f, \"min_t1_over_t2\": %.3f, "
+        "\"min_t1_over_t2_cold\": %.3f}}\n",
+        worst_err, worst_ratio_half, worst_ratio_match, min_scaling, min_scaling_cold);
     fclose(j);
     printf("\nheadline over all scenes and projections:\n"
            "  coherent max error vs reference: %.5f = %.2f/255 (target <= 1/255)\n"
            "  fixed step 0.5 time / coherent time: >= %.2f (target > 1)%s\n"
            "  accurate-enough fixed step time / coherent time: >= %.1f (target >= 5)\n"
-           "  t(1 thread) / t(2 threads): >= %.2f (target >= 1.8)\n"
+           "  t(1 thread) / t(2 threads): >= %.2f (target >= 1.85); cold frames: >= %.2f\n"
            "  JSON: %s\n",
            worst_err, worst_err * 255, worst_ratio_half, all_faster_than_half ? "" : " MISSED",
-           worst_ratio_match, min_scaling, json_path);
+           worst_ratio_match, min_scaling, min_scaling_cold, json_path);
     free(ref), free(img);
     for (int i = 0; i < n; i++) vol_free(all[i].v);
     pool_free(p1), pool_free(p2);
