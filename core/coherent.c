@@ -79,7 +79,7 @@ typedef struct piece_ctx {
     ray_ctx *x;
     const split_cubic *q; /* the value along the cell segment */
     int k;                /* its slot */
-    const double (*G)[3]; /* the cell's corner gradients in shading space, or NULL */
+    const struct rc_grad *G; /* the cell's corner gradients in shading space, or NULL */
     split_cubic g[3];     /* with G: the gradient's components along the cell segment */
     double l[3];          /* the headlight in shading space (per ray; taken once per piece) */
     /* Shading alone (piece() cuts its spans where n.l changes sign): parts are tested by
@@ -91,7 +91,7 @@ typedef struct piece_ctx {
 /* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
  * transformed gradients is transforming the interpolated one, the map being linear), from the
  * scratch's table when a ray of this tile has already shaded in that cell. */
-static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
+static const struct rc_grad *cell_gradients(ray_ctx *x, const cell_at *ca) {
     rc_scratch *s = x->scratch;
     const rc_frame *f = x->f;
     uint32_t epoch = s->coh.epoch;
@@ -101,15 +101,20 @@ static const double (*cell_gradients(ray_ctx *x, const cell_at *ca))[3] {
     struct rc_grad *e =
         &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) & (RC_GRAD_SIZE - 1)];
     if (e->epoch != epoch || e->cell != cell) {
-        optics_cell_gradients(f->v, ca->c, e->G);
-        if (f->gmap) {
-            double l[3];
-            for (int c = 0; c < 8; c++) rc_shade_space(f, x->dir, e->G[c], l);
+        double G[8][3], l[3];
+        optics_cell_gradients(f->v, ca->c, G);
+        double gmax2 = 0;
+        for (int c = 0; c < 8; c++) {
+            if (f->gmap) rc_shade_space(f, x->dir, G[c], l);
+            double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
+            gmax2 = g2 > gmax2 ? g2 : gmax2;
+            for (int a = 0; a < 3; a++) e->G[a][c] = G[c][a];
         }
+        e->gmax2 = gmax2;
         e->cell = cell;
         e->epoch = epoch;
     }
-    return (const double(*)[3])e->G;
+    return e;
 }
 
 /* Colour (shaded) and extinction at parameter s of the cell segment. */
@@ -147,7 +152,7 @@ static inline part_sum rule_sum(int n, const double *W, const double *M, double 
     for (int j = 0; j < n; j++) {
         double tj = 0;
         for (int i = 0; i < n; i++) tj += M[j * n + i] * nd->w[i];
-        double kj = h * W[j] * nd->w[j] * exp(-h * tj);
+        double kj = h * W[j] * nd->w[j] * integ_exp(-h * tj);
         p.e[0] += kj * nd->c[j][0], p.e[1] += kj * nd->c[j][1], p.e[2] += kj * nd->c[j][2];
     }
     return p;
@@ -213,7 +218,7 @@ static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule
         k = gk7(pc, a, h, gn);
     } else {
         l = gl3(pc, a, h / 2, &ln), r = gl3(pc, a + h / 2, h / 2, &rn);
-        double tl = exp(-l.tau);
+        double tl = integ_exp(-l.tau);
         k.tau = l.tau + r.tau;
         for (int c = 0; c < 3; c++) k.e[c] = l.e[c] + tl * r.e[c];
     }
@@ -315,7 +320,7 @@ static int ramp_bends(const rule_nodes *nd, double h) {
 /* One part [a0, a0 + h] of a varying piece (see piece_span). */
 static int piece_part(piece_ctx *pc, double a0, double h) {
     ray_ctx *x = pc->x;
-    const double(*G)[3] = pc->G;
+    const struct rc_grad *G = pc->G;
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
     rule_nodes nd; /* gl3 fills it */
     part_sum p = gl3(pc, a0, h, &nd);
@@ -366,7 +371,11 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const rc_frame *f = x->f;
     if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
-    piece_ctx pc = {.x = x, .q = q, .k = k, .l = {-x->dir[0], -x->dir[1], -x->dir[2]}};
+    /* Field by field: an initializer zeroes the whole struct first (a rep stos, 10 % of this
+     * function's time on the shaded MRI); g is set below wherever G is. */
+    piece_ctx pc;
+    pc.x = x, pc.q = q, pc.k = k, pc.G = NULL, pc.smooth_test = 0, pc.margin = pc.cone = 0;
+    pc.l[0] = -x->dir[0], pc.l[1] = -x->dir[1], pc.l[2] = -x->dir[2];
     double p0[3]; /* the cell-local entry point */
     for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
     if (f->opt.shading.on || f->mats.ngrad) {
@@ -377,11 +386,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
         }
         /* The trilinear gradient along the ray is a cubic per component, like the value: built
          * once per piece, each node then takes 3 Horner steps instead of 21 lerps. */
-        for (int a = 0; a < 3; a++) {
-            double gc[8];
-            for (int c = 0; c < 8; c++) gc[c] = pc.G[c][a];
-            split_cubic_from_cell_d(gc, p0, r->v, &pc.g[a]);
-        }
+        for (int a = 0; a < 3; a++) split_cubic_from_cell_d(pc.G->G[a], p0, r->v, &pc.g[a]);
     }
     x->st->pieces++;
     if (!pc.G) return piece_span(&pc, sa, sb);
@@ -410,14 +415,9 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     } else if (f->opt.shading.on) {
         /* Shading alone: a span is smooth but where the gradient nears zero, which
          * shade_smooth tells (with a factor, every part is checked). */
-        double gmax = 0;
-        for (int c = 0; c < 8; c++) {
-            double g2 = pc.G[c][0] * pc.G[c][0] + pc.G[c][1] * pc.G[c][1] + pc.G[c][2] * pc.G[c][2];
-            gmax = g2 > gmax ? g2 : gmax;
-        }
         const rc_shading *sh = &f->opt.shading;
         pc.smooth_test = 1;
-        pc.margin = SHADE_MARGIN * sqrt(gmax);
+        pc.margin = SHADE_MARGIN * sqrt(pc.G->gmax2);
         pc.cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
     }
     double from = sa;

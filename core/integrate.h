@@ -16,6 +16,59 @@
 
 #include "materials.h"
 
+/* e^y - 1 and e^y for the exponents of the inner loops (y <= 0: transmittances), inline: a
+ * call to libm's exp through its errno wrapper cost about 60 instructions, and the shaded
+ * pieces take several per part. y = k ln 2 + r with |r| <= ln 2 / 2 (ln 2 in two parts, Cody
+ * and Waite, so k ln2_hi is exact), e^r - 1 by its Taylor series to degree 12 (the remainder is
+ * below 2e-16 of e^r), times 2^k. Within a few units in the last place of libm's (checked by
+ * tests/test_integrate.c over the range). Below y = -708 (2^k would be subnormal) e^y is taken
+ * as 0, an error under 1e-307; NaN stays NaN, -inf gives 0 (and -1). Positive y beyond the
+ * range goes to libm. */
+static inline double integ_expm1_red(double r) {
+    double p = 1.0 / 479001600;
+    p = 1.0 / 39916800 + r * p;
+    p = 1.0 / 3628800 + r * p;
+    p = 1.0 / 362880 + r * p;
+    p = 1.0 / 40320 + r * p;
+    p = 1.0 / 5040 + r * p;
+    p = 1.0 / 720 + r * p;
+    p = 1.0 / 120 + r * p;
+    p = 1.0 / 24 + r * p;
+    p = 1.0 / 6 + r * p;
+    p = 0.5 + r * p;
+    return r + r * r * p;
+}
+
+/* 2^k (1 + e^r - 1) - 1 with k and r as above; only for -708 <= y <= 708. */
+static inline double integ_exp_parts(double y, double *m) {
+    const double shift = 0x1.8p52; /* adding it rounds to an integer (round to nearest) */
+    double kd = y * 1.4426950408889634 + shift;
+    kd -= shift;
+    double r = y - kd * 6.93147180369123816490e-01; /* ln2_hi: k ln2_hi is exact */
+    r -= kd * 1.90821492927058770002e-10;           /* ln2_lo */
+    union {
+        double d;
+        unsigned long long u;
+    } sc = {.u = (unsigned long long)((long long)kd + 1023) << 52};
+    *m = integ_expm1_red(r);
+    return sc.d;
+}
+
+static inline double integ_exp(double y) {
+    if (!(y >= -708.0)) return y != y ? y : 0.0;
+    if (y > 708.0) return exp(y);
+    double m, s = integ_exp_parts(y, &m);
+    return s + s * m;
+}
+
+static inline double integ_expm1(double y) {
+    if (y > -0.34657359027997264 && y < 0.34657359027997264) return integ_expm1_red(y);
+    if (!(y >= -708.0)) return y != y ? y : -1.0;
+    if (y > 708.0) return expm1(y);
+    double m, s = integ_exp_parts(y, &m);
+    return (s - 1) + s * m;
+}
+
 typedef struct integ {
     double T;          /* transmittance so far (of flushed segments) */
     double rgb[3];     /* accumulated colour */
@@ -53,7 +106,7 @@ static inline void integ_flush(integ *I) {
     if (I->m >= 0 && I->len > 0) {
         const mat *m = &I->ms->m[I->m];
         double od = m->extinction * I->len;
-        double a = -expm1(-od); /* 1 - e^{-od}, accurate for thin segments */
+        double a = -integ_expm1(-od); /* 1 - e^{-od}, accurate for thin segments */
         double k = I->T * a;
         I->rgb[0] += k * m->color[0];
         I->rgb[1] += k * m->color[1];
@@ -91,7 +144,7 @@ static inline int integ_part(integ *I, double tau, const double e[3]) {
     I->rgb[0] += I->T * e[0];
     I->rgb[1] += I->T * e[1];
     I->rgb[2] += I->T * e[2];
-    I->T *= exp(-tau);
+    I->T *= integ_exp(-tau);
     I->depth += tau;
     I->segments++;
     return I->depth >= I->stop;

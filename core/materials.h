@@ -39,6 +39,7 @@ typedef struct mat {
  * from above) and v1 (its upper bound). */
 typedef struct mat_ramp {
     double v0, v1;
+    double inv; /* 1 / (v1 - v0), 0 where v1 <= v0: a product, not a division, at every node */
     double a0, a1;
     float c0[3], c1[3];
 } mat_ramp;

@@ -58,7 +58,7 @@ static inline void optics_at(const mat_set *ms, int k, double v, double gf, floa
         a = -expm1(-ms->m[m].extinction * d);
     } else {
         const mat_ramp *r = &ms->ramp[k];
-        double u = r->v1 > r->v0 ? (v - r->v0) / (r->v1 - r->v0) : 0;
+        double u = (v - r->v0) * r->inv;
         u = u < 0 ? 0 : u > 1 ? 1 : u;
         /* In float, the colours' own precision, and into locals first (a store through rgb
          * might alias the ramp's colours and force them to be reloaded). */
@@ -71,7 +71,8 @@ static inline void optics_at(const mat_set *ms, int k, double v, double gf, floa
     a *= gf;
     if (opacity) *opacity = a;
     if (a > MAT_OPACITY_MAX) a = MAT_OPACITY_MAX;
-    *w = (wtab ? optics_w(wtab, a) : -log1p(-a)) / d;
+    double wd = wtab ? optics_w(wtab, a) : -log1p(-a);
+    *w = d == 1 ? wd : wd / d; /* a division sat on the critical path of every node */
 }
 
 /* The 8 corner gradients of cell c (its corner k at c + (k&1, k>>1&1, k>>2&1)), world units. */

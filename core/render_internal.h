@@ -19,12 +19,14 @@ struct rc_scratch {
      * (coherent.c): a direct-mapped table keyed by cell, valid for the tile's coh epoch, so
      * the next ray through a cell (the left neighbour, the row above) reuses its gradients
      * instead of gathering the 4x4x4 samples again. gepoch: the epoch last seen (a wrap of the
-     * counter clears the table). */
+     * counter clears the table). Kept as a piece reads them: by component (G[a][corner], what
+     * the gradient's cubics are built from) and with the largest squared magnitude. */
     uint32_t gepoch;
     struct rc_grad {
         uint64_t cell;
         uint32_t epoch;
-        double G[8][3];
+        double gmax2;
+        double G[3][8];
     } grad[RC_GRAD_SIZE];
 };
 

@@ -5,7 +5,8 @@
  * c (1 - e^{-w d}) T and multiplies T by e^{-w d}) on random piecewise-constant sequences;
  * merging (m, m, m is one segment; m, gap, m is m of the summed length); zero extinction adds
  * nothing; early termination (stops no earlier than the threshold, and what is left out is
- * bounded by the transmittance at the stop); the background per DESIGN.md "Pixels". */
+ * bounded by the transmittance at the stop); the background per DESIGN.md "Pixels"; the inline
+ * exponentials (integ_exp, integ_expm1) against libm's. */
 #include "../core/integrate.h"
 #include "check.h"
 
@@ -326,6 +327,38 @@ static void test_background(void) {
     CHECK_NEAR(o[1], T2 * m1->color[1] * a1 + T2 * (1 - a1) * 1, 1.2e-7, "absorber in front");
 }
 
+/* integ_exp and integ_expm1 against libm over every scale of exponent the integration meets
+ * (thin segments near 0, parts of optical depth up to a few, opaque rays to the underflow) and
+ * their edges. 4 units in the last place: each is a few roundings of a series whose remainder is
+ * below one; libm's own are within one. The worst a 2,000,000-point scan found: 1.4 (exp) and
+ * 3.4 (expm1, next to the switch to the reduced argument at |y| = ln 2 / 2). */
+static void test_exponentials(void) {
+    const double ulp = 0x1p-52;
+    double worst = 0, worst_m = 0, at = 0, at_m = 0;
+    for (int i = 0; i < 2000000; i++) {
+        int scale = i % 5;
+        double y = scale == 0   ? -urand() * 0.5
+                   : scale == 1 ? -urand() * 20
+                   : scale == 2 ? -urand() * 708
+                   : scale == 3 ? -pow(10, -urand() * 16)
+                                : -0.34657359027997264 * urange(0.999, 1.001);
+        double e = fabs(integ_exp(y) - exp(y)) / exp(y);
+        double em = fabs(integ_expm1(y) - expm1(y)) / fabs(expm1(y));
+        if (e > worst) worst = e, at = y;
+        if (em > worst_m) worst_m = em, at_m = y;
+    }
+    CHECK(worst <= 4 * ulp, "integ_exp off by %.2f ulp at %.17g", worst / ulp, at);
+    CHECK(worst_m <= 4 * ulp, "integ_expm1 off by %.2f ulp at %.17g", worst_m / ulp, at_m);
+    CHECK(integ_exp(0) == 1 && integ_expm1(0) == 0, "e^0: %g, %g", integ_exp(0), integ_expm1(0));
+    CHECK(integ_exp(-INFINITY) == 0 && integ_expm1(-INFINITY) == -1, "-inf: %g, %g",
+          integ_exp(-INFINITY), integ_expm1(-INFINITY));
+    CHECK(isnan(integ_exp(NAN)) && isnan(integ_expm1(NAN)), "NaN stays NaN");
+    CHECK(integ_exp(-800) == 0 && integ_exp(-708) > 0, "underflow: %g, %g", integ_exp(-800),
+          integ_exp(-708));
+    CHECK_NEAR(integ_exp(1) / exp(1), 1, 4 * ulp, "a positive exponent");
+    CHECK(integ_exp(709) == exp(709), "beyond the range: libm's");
+}
+
 int main(void) {
     setup();
     test_quadrature();
@@ -333,5 +366,6 @@ int main(void) {
     test_zero_extinction();
     test_early_termination();
     test_background();
+    test_exponentials();
     return CHECK_DONE();
 }
