@@ -1,7 +1,10 @@
 # cohray - volume render server. `make` builds bin/; see README.md for every target.
 CC      ?= cc
 CXX     ?= c++
-OPT     ?= -O2
+# -O3: the images are bit-identical to -O2's (no fast-math; -std=c11 contracts no FMAs) and
+# bench/ab.py measured 0.91-0.96 of -O2's time on the CT scenes and the shaded presets, 0.94-0.99
+# on the MRI. core/modes.c stays at -O2 (below): at -O3 the CT MIP took 1.10x the time, twice.
+OPT     ?= -O3
 CFLAGS  += -std=c11 $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP -I/usr/include/nifti
 CXXFLAGS+= -std=c++17 $(OPT) -g -Wall -Wextra -pthread -MMD -MP
 # dcmtk: core/dicom_load.cpp (dcmdata, plus the JPEG, JPEG-LS and RLE decoders it registers).
@@ -55,6 +58,7 @@ $(BUILD)/%.o: %.cpp | deps
 	@mkdir -p $(dir $@)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 
+$(BUILD)/core/modes.o: OPT := $(subst -O3,-O2,$(OPT))
 $(BUILD)/proto/encode.o: CFLAGS += -DCOHRAY_IMAGE_MODULE_PATH='"$(abspath $(MODULE))"'
 $(BUILD)/module/%.o: %.cpp | deps
 	@mkdir -p $(dir $@)

@@ -114,6 +114,7 @@ static double scaling_pairs(pool *p1, pool *p2, const scene *s, const cam_params
                             const rc_options *o, int size, int npairs, int warm, float *img,
                             double *t1, double *t2) {
     double ratios[64] = {0}, t1s[64] = {0}, t2s[64] = {0};
+    *t1 = *t2 = 0;
     rc_frame f;
     char err[256];
     cam_params c = *cp;

@@ -545,7 +545,7 @@ int rc_fixed_ray(ray_ctx *x, double t0, double t1, double *value) {
                 break;
             }
             float rgb[3];
-            double w, gf = 1, l[3];
+            double w, gf = 1, l[3] = {0, 0, 0};
             if (vary) rc_shade_space(f, x->dir, g, l);
             if (ms->ngrad)
                 gf = tf_gradient_factor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));

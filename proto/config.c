@@ -309,7 +309,7 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
                     where, sio_type_name(e->desc.type));
     }
     if (val[7]) {
-        double d;
+        double d = 0;
         char sub[64];
         snprintf(sub, sizeof sub, "%s.offset", where);
         cJSON tmp = *val[7];

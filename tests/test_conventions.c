@@ -834,7 +834,7 @@ static const double frag_shift[8][2] = {{1, 0}, {-1, 0}, {0, 1},  {0, -1},
                                         {1, 1}, {1, -1}, {-1, 1}, {-1, -1}};
 #define FRAG_EPS 1e-9
 
-static char fam_worst[FAM_N][2][400];
+static char fam_worst[FAM_N][2][720];
 static int fam_frag_side[FAM_N], fam_frag_between[FAM_N], fam_frag_out[FAM_N], fam_face[FAM_N];
 static int fragile_reports_left = 12;
 

@@ -1519,7 +1519,7 @@ static int16_t raw_value(int i) {
 }
 
 static int write_text(const char *dir, const char *name, const char *text) {
-    char p[600];
+    char p[4096];
     snprintf(p, sizeof p, "%s/%s", dir, name);
     return write_file(p, text, strlen(text));
 }
