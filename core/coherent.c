@@ -845,6 +845,17 @@ __attribute__((always_inline)) static inline int cell_step(cell_axis *a, double 
     return 1;
 }
 
+/* The class bytes of the bricks a ray may enter next from brick bi (one step along each axis it
+ * moves on), asked of the caches ahead: a brick's 64 bytes are one line the walk otherwise
+ * waits for at its first cell (the CT's classes are 7 MB, beyond the core's own caches). */
+static inline void prefetch_next_bricks(const cls_table *C, const cell_ray *cr, size_t bi) {
+    size_t nbricks = (size_t)C->bx * C->by * C->bz;
+    for (int k = 0; k < 3; k++) {
+        size_t nb = bi + (size_t)cr->a[k].db;
+        if (nb < nbricks) __builtin_prefetch(C->cell + nb * CLS_CELLS);
+    }
+}
+
 /* The cell walk from parameter t in mixed brick b (index bi) until t1, the volume's end, early
  * termination, or the entry into a brick that is not mixed: then *t and bc[] say where and
  * which (CELLS_BRICK). Segments may still wait in the batch when it returns. */
@@ -873,6 +884,7 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
                               : INFINITY;
     }
     const unsigned char *cells = cls_brick_cells(C, bi, x->scratch->cells);
+    prefetch_next_bricks(C, cr, bi);
     long li = cls_cell_index(a0.c, a1.c, a2.c);
     size_t id = vol_index(x->f->v, a0.c, a1.c, a2.c);
     for (;;) {
@@ -908,6 +920,7 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
             return CELLS_BRICK;
         }
         cells = cls_brick_cells(C, bi, x->scratch->cells);
+        prefetch_next_bricks(C, cr, bi);
         li = cls_cell_index(a0.c, a1.c, a2.c);
     }
 }
