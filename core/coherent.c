@@ -77,11 +77,11 @@ static const double GK_M[7][7] = {
  * s along the cell segment. */
 typedef struct piece_ctx {
     ray_ctx *x;
-    const split_cubic *q; /* the value along the cell segment */
-    int k;                /* its slot */
+    const split_cubic *q;    /* the value along the cell segment */
+    int k;                   /* its slot */
     const struct rc_grad *G; /* the cell's corner gradients in shading space, or NULL */
-    split_cubic g[3];     /* with G: the gradient's components along the cell segment */
-    double l[3];          /* the headlight in shading space (per ray; taken once per piece) */
+    split_cubic g[3];        /* with G: the gradient's components along the cell segment */
+    double l[3];             /* the headlight in shading space (per ray; taken once per piece) */
     /* Shading alone (piece() cuts its spans where n.l changes sign): parts are tested by
      * shade_smooth with this margin and cone. */
     int smooth_test;

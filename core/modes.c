@@ -217,13 +217,48 @@ static double ext_value(ray_ctx *x, const ext_best *b) {
 
 static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b);
 
+/* The value at the point of [t0, t1] nearest p (grid units): one the ray reaches, so a bound
+ * the extreme can only beat. The point is put on the faces it lies on (split_snap) and the
+ * value held to its cell's corner range, as the cell walk takes values. */
+static double value_nearest(const ray_ctx *x, const double p[3], double t0, double t1) {
+    const walk_ray *r = x->r;
+    const vol *v = x->f->v;
+    double num = 0, den = 0;
+    for (int k = 0; k < 3; k++) num += (p[k] - r->p0[k]) * r->v[k], den += r->v[k] * r->v[k];
+    double t = den > 0 ? num / den : t0;
+    t = t > t0 ? t : t0; /* also when t is NaN */
+    t = t < t1 ? t : t1;
+    int n[3] = {v->nx, v->ny, v->nz}, c[3];
+    double q[3];
+    for (int k = 0; k < 3; k++) {
+        double g = r->p0[k] + t * r->v[k];
+        int i = walk_floor(g > 0 ? g : 0);
+        c[k] = i < n[k] - 2 ? i : n[k] - 2;
+        double u = split_snap(g - c[k]);
+        q[k] = u < 0 ? 0 : u > 1 ? 1 : u;
+    }
+    float cv[8], lo, hi;
+    vol_cell_corners(v, c[0], c[1], c[2], cv);
+    corner_range(cv, &lo, &hi);
+    double val = split_lerp_value(cv, q);
+    return val < lo ? lo : val > hi ? hi : val;
+}
+
 /* The extreme does not depend on the order the ray's cells are looked at, only on which cells
  * may hold it: the bricks are gathered first and walked from the highest max down, so the
  * extreme found early rules out the bricks (and cells) that cannot beat it, wherever they lie
- * along the ray. */
+ * along the ray. The search starts from the value where the ray passes nearest the point at
+ * which the worker's previous ray (usually the neighbour to the left) found its extreme: on a
+ * coherent image nearly the extreme itself, so that from the first brick on only cells that
+ * can beat it build their cubic. A value the ray reaches is a lower bound of its extreme, so
+ * nothing that holds the extreme is ruled out; when no cell beats it, it is the extreme. */
 int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best) {
-    ext_best b = {.v = *best};
+    double seed = value_nearest(x, x->scratch->ext_at, t0, t1);
+    ext_best b = {.v = sign * seed > sign * *best ? seed : *best, .face = 0};
+    double from = b.v;
     int stop = extreme_ray(x, t0, t1, sign, &b);
+    if (b.v != from) /* found in a cell: the next ray's seed */
+        for (int k = 0; k < 3; k++) x->scratch->ext_at[k] = x->r->p0[k] + b.t * x->r->v[k];
     *best = ext_value(x, &b);
     return stop;
 }

@@ -28,6 +28,10 @@ struct rc_scratch {
         double gmax2;
         double G[3][8];
     } grad[RC_GRAD_SIZE];
+    /* MIP and MinIP (modes.c): where, in grid units, the worker's last ray found its extreme.
+     * Any point seeds the next ray (its value where this ray passes nearest is one the ray
+     * reaches), so it is never invalid, only a better or worse seed. */
+    double ext_at[3];
 };
 
 /* One ray of a tile: what its algorithm reads and writes. */

@@ -42,8 +42,9 @@
 
 enum { W = 28, H = 22 };
 
-static float *render(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
-                     float *depth) {
+/* The frame in tiles of `rows` rows on scratch s (NULL: a new one per tile). */
+static float *render_on(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
+                        float *depth, rc_scratch *s, int rows) {
     char err[256];
     rc_frame f;
     if (rc_frame_init(&f, v, cp, ms, o, W, H, err)) {
@@ -52,11 +53,21 @@ static float *render(const vol *v, const cam_params *cp, const mat_set *ms, cons
     }
     f.depth = depth;
     float *img = calloc((size_t)W * H * 4, sizeof(float));
-    rc_scratch *s = rc_scratch_new();
     rc_stats st = {0};
-    for (int y = 0; y < H; y += 5) rc_render_tile(&f, y, y + 5, img, &st, s);
-    rc_scratch_free(s);
+    for (int y = 0; y < H; y += rows) {
+        rc_scratch *t = s ? s : rc_scratch_new();
+        rc_render_tile(&f, y, y + rows, img, &st, t);
+        if (!s) rc_scratch_free(t);
+    }
     rc_frame_destroy(&f);
+    return img;
+}
+
+static float *render(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
+                     float *depth) {
+    rc_scratch *s = rc_scratch_new();
+    float *img = render_on(v, cp, ms, o, depth, s, 5);
+    rc_scratch_free(s);
     return img;
 }
 
@@ -786,6 +797,39 @@ static void test_fixed_modes(void) {
     vol_free(v);
 }
 
+/* MIP and MinIP start each ray from the value where it passes nearest the previous ray's
+ * extreme on the worker (modes.c, rc_extreme_ray): a bound, never the answer unless the ray
+ * reaches it. The image must not depend on which ray came before: tiles of one row with a new
+ * scratch each, tiles of 5 on one scratch, and one scratch left by another volume's MIP (its
+ * point outside this volume, or anywhere in it) give the same bits. */
+static void test_extreme_seed(void) {
+    int differ = 0, cases = 0;
+    for (int it = 0; it < 6; it++) {
+        vol *v = random_vol(it % 2 ? VOL_F32 : VOL_U8, 13 + it), *other = random_vol(VOL_I16, 30);
+        mat_set ms;
+        random_tf(&ms, 0);
+        cam_params cp, cq;
+        random_camera(&cp);
+        random_camera(&cq);
+        for (int m = 0; m < 2; m++, cases++) {
+            rc_options o;
+            rc_options_default(&o);
+            o.mode = m ? RC_MODE_MINIP : RC_MODE_MIP;
+            rc_scratch *s = rc_scratch_new();
+            float *a = render_on(v, &cp, &ms, &o, NULL, NULL, 1);
+            float *b = render_on(v, &cp, &ms, &o, NULL, s, 5);
+            free(render_on(other, &cq, &ms, &o, NULL, s, 3)); /* leaves its own extremes */
+            float *c = render_on(v, &cp, &ms, &o, NULL, s, 7);
+            size_t bytes = (size_t)W * H * 4 * sizeof(float);
+            differ += !a || !b || !c || memcmp(a, b, bytes) || memcmp(a, c, bytes);
+            free(a), free(b), free(c);
+            rc_scratch_free(s);
+        }
+        vol_free(v), vol_free(other);
+    }
+    CHECK(differ == 0, "%d of %d MIP/MinIP frames depend on the rays before them", differ, cases);
+}
+
 int main(void) {
     test_tf_steps_equal_materials();
     test_tf_composite();
@@ -793,6 +837,7 @@ int main(void) {
     test_shaded_materials();
     test_value_modes();
     test_value_step();
+    test_extreme_seed();
     test_isosurface();
     test_iso_at_min();
     test_extreme_step_at_plateau();
