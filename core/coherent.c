@@ -371,8 +371,8 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
     const rc_frame *f = x->f;
     if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
-    /* Field by field: an initializer zeroes the whole struct first (a rep stos, 10 % of this
-     * function's time on the shaded MRI); g is set below wherever G is. */
+    /* Field by field: an initializer would zero the whole struct first (a rep stos of 176
+     * bytes per piece); g is set below wherever G is. */
     piece_ctx pc;
     pc.x = x, pc.q = q, pc.k = k, pc.G = NULL, pc.smooth_test = 0, pc.margin = pc.cone = 0;
     pc.l[0] = -x->dir[0], pc.l[1] = -x->dir[1], pc.l[2] = -x->dir[2];

@@ -86,6 +86,7 @@ void mat_merge_gaps(mat_set *s) {
         if (s->slot_mat[k] == MAT_GAP && s->slot_mat[k + 1] == MAT_GAP) {
             /* Slot k + 1 goes; the merged slot keeps slot k's lower end and k+1's upper. */
             s->ramp[k].v1 = s->ramp[k + 1].v1;
+            s->ramp[k].inv = mat_ramp_inv(s->ramp[k].v0, s->ramp[k].v1);
             for (int j = k; j + 1 < s->nb; j++) s->bd[j] = s->bd[j + 1], s->b[j] = s->b[j + 1];
             for (int j = k + 1; j < s->nb; j++) {
                 s->slot_mat[j] = s->slot_mat[j + 1];

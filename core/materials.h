@@ -17,6 +17,8 @@
 #ifndef COHRAY_MATERIALS_H
 #define COHRAY_MATERIALS_H
 
+#include <float.h>
+
 #define MAT_MAX   32                /* materials in a request; control points per function */
 #define MAT_SLOTS (2 * MAT_MAX + 1) /* slots of the widest model (2 * MAT_MAX boundaries) */
 
@@ -39,10 +41,17 @@ typedef struct mat {
  * from above) and v1 (its upper bound). */
 typedef struct mat_ramp {
     double v0, v1;
-    double inv; /* 1 / (v1 - v0), 0 where v1 <= v0: a product, not a division, at every node */
+    double inv; /* mat_ramp_inv(v0, v1): the nodes multiply by it */
     double a0, a1;
     float c0[3], c1[3];
 } mat_ramp;
+
+/* 1 / (v1 - v0); 0 where v1 <= v0 (the value then sits at v0), and at most DBL_MAX (a slot
+ * narrower than 1e-308). */
+static inline double mat_ramp_inv(double v0, double v1) {
+    double inv = v1 > v0 ? 1 / (v1 - v0) : 0;
+    return inv <= DBL_MAX ? inv : DBL_MAX;
+}
 
 typedef struct mat_set {
     int n; /* materials, sorted by lo */

@@ -72,7 +72,7 @@ static inline void optics_at(const mat_set *ms, int k, double v, double gf, floa
     if (opacity) *opacity = a;
     if (a > MAT_OPACITY_MAX) a = MAT_OPACITY_MAX;
     double wd = wtab ? optics_w(wtab, a) : -log1p(-a);
-    *w = d == 1 ? wd : wd / d; /* a division sat on the critical path of every node */
+    *w = d == 1 ? wd : wd / d; /* no division at the usual unit distance */
 }
 
 /* The 8 corner gradients of cell c (its corner k at c + (k&1, k>>1&1, k>>2&1)), world units. */

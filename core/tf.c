@@ -143,8 +143,7 @@ int tf_build(mat_set *ms, const tf_desc *t, char err[256]) {
         int outer = k == 0 || k == ms->nb;
         mat_ramp r;
         r.v0 = lo, r.v1 = hi;
-        r.inv = hi > lo ? 1 / (hi - lo) : 0;
-        if (!isfinite(r.inv)) r.inv = DBL_MAX; /* a slot narrower than 1e-308 */
+        r.inv = mat_ramp_inv(lo, hi);
         r.a0 = outer ? opacity_at(t, lo, k == 0 ? -1 : 1) : opacity_at(t, lo, 1);
         r.a1 = outer ? r.a0 : opacity_at(t, hi, -1);
         for (int c = 0; c < 3; c++) {
