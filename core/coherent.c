@@ -812,12 +812,14 @@ typedef struct cell_axis {
 typedef struct cell_ray {
     cell_axis a[3]; /* all but tn and c */
     int n[3];       /* cells per axis */
+    size_t nbricks; /* bricks in the class table */
 } cell_ray;
 
 static void cell_ray_set(cell_ray *cr, const walk_ray *r, const vol *v, const cls_table *C) {
     long ds[3] = {1, v->nx, (long)v->nx * v->ny}, dl[3] = {1, VOL_BRICK, VOL_BRICK * VOL_BRICK};
     long db[3] = {1, C->bx, (long)C->bx * C->by};
     cr->n[0] = v->nx - 1, cr->n[1] = v->ny - 1, cr->n[2] = v->nz - 1;
+    cr->nbricks = (size_t)C->bx * C->by * C->bz;
     for (int k = 0; k < 3; k++) {
         int s = r->v[k] > 0 ? 1 : r->v[k] < 0 ? -1 : 0;
         /* The walk may leave the brick it starts in: its limits are the volume's. */
@@ -849,10 +851,9 @@ __attribute__((always_inline)) static inline int cell_step(cell_axis *a, double 
  * moves on), asked of the caches ahead: a brick's 64 bytes are one line the walk otherwise
  * waits for at its first cell (the CT's classes are 7 MB, beyond the core's own caches). */
 static inline void prefetch_next_bricks(const cls_table *C, const cell_ray *cr, size_t bi) {
-    size_t nbricks = (size_t)C->bx * C->by * C->bz;
     for (int k = 0; k < 3; k++) {
         size_t nb = bi + (size_t)cr->a[k].db;
-        if (nb < nbricks) __builtin_prefetch(C->cell + nb * CLS_CELLS);
+        if (nb < cr->nbricks) __builtin_prefetch(C->cell + nb * CLS_CELLS);
     }
 }
 

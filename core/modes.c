@@ -40,13 +40,16 @@ static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic 
     cell_cubic_of(x, w, c, q);
 }
 
-/* The value at s (0 or the cell segment's length: where the ray enters or leaves the cell) by
- * the nested lerps at that point, put on the face it lies on (split_snap), not the cubic's
- * rounding there. */
-static double cell_face_value(const ray_ctx *x, const walk *w, const float c[8], double s) {
+/* The value at ray parameter t in cell cc (corners c) by the nested lerps at that point, put on
+ * the faces it lies on (split_snap) and into the cell: where the ray enters or leaves a cell,
+ * the face's exact value, not the cubic's rounding there. */
+static double cell_value_at(const ray_ctx *x, const int cc[3], const float c[8], double t) {
     const walk_ray *r = x->r;
     double p[3];
-    for (int k = 0; k < 3; k++) p[k] = split_snap(r->p0[k] + (w->t + s) * r->v[k] - w->c[k]);
+    for (int k = 0; k < 3; k++) {
+        double u = split_snap(r->p0[k] + t * r->v[k] - cc[k]);
+        p[k] = u < 0 ? 0 : u > 1 ? 1 : u;
+    }
     return split_lerp_value(c, p);
 }
 
@@ -94,7 +97,7 @@ typedef struct ext_key {
 
 /* The extreme so far, and where it was found when that is where the ray enters or leaves a
  * cell: such a value is taken again at the end by the nested lerps on that face
- * (cell_face_value), not the cubic's rounding there (a face of corners at one value, a
+ * (cell_value_at), not the cubic's rounding there (a face of corners at one value, a
  * plateau's edge, is at that value exactly, and at a transfer function's step there the side
  * decides the colour). Once per ray: taken at every value that beat the extreme so far, it
  * cost 4 % of a MIP's instructions. Only values a hair from the extreme can change by it. */
@@ -204,22 +207,24 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
     return 0;
 }
 
+/* cell_value_at for cell cc, held to its corners' range as the cell walk holds the cubic's. */
+static double cell_value_held(const ray_ctx *x, const int cc[3], double t) {
+    float c[8], lo, hi;
+    vol_cell_corners(x->f->v, cc[0], cc[1], cc[2], c);
+    corner_range(c, &lo, &hi);
+    double v = cell_value_at(x, cc, c, t);
+    return v < lo ? lo : v > hi ? hi : v;
+}
+
 /* b's extreme, taken again on its face (see ext_best). */
 static double ext_value(ray_ctx *x, const ext_best *b) {
-    if (!b->face) return b->v;
-    float c[8], lo, hi;
-    vol_cell_corners(x->f->v, b->c[0], b->c[1], b->c[2], c);
-    corner_range(c, &lo, &hi);
-    walk w = {.c = {b->c[0], b->c[1], b->c[2]}, .t = b->t};
-    double v = cell_face_value(x, &w, c, 0);
-    return v < lo ? lo : v > hi ? hi : v;
+    return b->face ? cell_value_held(x, b->c, b->t) : b->v;
 }
 
 static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b);
 
 /* The value at the point of [t0, t1] nearest p (grid units): one the ray reaches, so a bound
- * the extreme can only beat. The point is put on the faces it lies on (split_snap) and the
- * value held to its cell's corner range, as the cell walk takes values. */
+ * the extreme can only beat (cell_value_held, in the cell that holds the point). */
 static double value_nearest(const ray_ctx *x, const double p[3], double t0, double t1) {
     const walk_ray *r = x->r;
     const vol *v = x->f->v;
@@ -229,19 +234,12 @@ static double value_nearest(const ray_ctx *x, const double p[3], double t0, doub
     t = t > t0 ? t : t0; /* also when t is NaN */
     t = t < t1 ? t : t1;
     int n[3] = {v->nx, v->ny, v->nz}, c[3];
-    double q[3];
     for (int k = 0; k < 3; k++) {
         double g = r->p0[k] + t * r->v[k];
         int i = walk_floor(g > 0 ? g : 0);
         c[k] = i < n[k] - 2 ? i : n[k] - 2;
-        double u = split_snap(g - c[k]);
-        q[k] = u < 0 ? 0 : u > 1 ? 1 : u;
     }
-    float cv[8], lo, hi;
-    vol_cell_corners(v, c[0], c[1], c[2], cv);
-    corner_range(cv, &lo, &hi);
-    double val = split_lerp_value(cv, q);
-    return val < lo ? lo : val > hi ? hi : val;
+    return cell_value_held(x, c, t);
 }
 
 /* The extreme does not depend on the order the ray's cells are looked at, only on which cells
@@ -384,12 +382,12 @@ static double iso_cell(ray_ctx *x, const walk *w, double L, int *side) {
     x->st->cells_complex++;
     int slot;
     if (split_one_slot(&q, L, ms, &slot)) return iso_side(side, slot) ? w->t : NAN;
-    /* The sides where the ray enters and leaves the cell, exactly (cell_face_value): a face of
+    /* The sides where the ray enters and leaves the cell, exactly (cell_value_at): a face of
      * corners all at iso is at iso, "below", for this cell as for the next and at the ray's
      * last point. */
-    q.c0 = cell_face_value(x, w, c, 0);
+    q.c0 = cell_value_at(x, w->c, c, w->t);
     split_plan plan;
-    split_plan_make_to(&q, L, cell_face_value(x, w, c, L), ms, &plan);
+    split_plan_make_to(&q, L, cell_value_at(x, w->c, c, w->t + L), ms, &plan);
     int crossed = iso_side(side, plan.slot_in);
     *side = plan.slot_out;
     if (crossed) return w->t;

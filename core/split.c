@@ -219,12 +219,16 @@ void split_sq_bernstein(const split_cubic g[3], double a, double b, double B[7])
     }
 }
 
-/* The Bernstein polynomial B (degree n) at u in [0, 1], by de Casteljau. */
-static double bern_eval(const double *B, int n, double u) {
+/* The Bernstein polynomial B (degree n) at u in [0, 1], by de Casteljau; with L and R (both or
+ * neither), also the coefficients of its two parts, on [0, u] and [u, 1]. */
+static double de_casteljau(const double *B, int n, double u, double *L, double *R) {
     double t[7];
     memcpy(t, B, (size_t)(n + 1) * sizeof *t);
-    for (int r = 1; r <= n; r++)
+    if (L) L[0] = t[0], R[n] = t[n];
+    for (int r = 1; r <= n; r++) {
         for (int i = 0; i <= n - r; i++) t[i] += u * (t[i + 1] - t[i]);
+        if (L) L[r] = t[0], R[n - r] = t[n - r];
+    }
     return t[0];
 }
 
@@ -236,7 +240,7 @@ static double bern_root(const double *B, int n, double tol) {
     for (int it = 0; it < 100 && hi - lo > tol; it++) {
         double u = (lo * fhi - hi * flo) / (fhi - flo);
         if (!(u > lo && u < hi)) u = 0.5 * (lo + hi);
-        double f = bern_eval(B, n, u);
+        double f = de_casteljau(B, n, u, NULL, NULL);
         if ((f <= 0) == (flo <= 0)) {
             lo = u, flo = f;
             if (side == -1) fhi *= 0.5;
@@ -268,14 +272,8 @@ static void bern_crossings(const double *B, int n, double a, double b, double to
         if (ends) r[(*m)++] = 0.5 * (a + b);
         return;
     }
-    /* de Casteljau at 1/2: the left half's coefficients and the right half's. */
-    double L[7], R[7], t[7];
-    memcpy(t, B, (size_t)(n + 1) * sizeof *t);
-    L[0] = t[0], R[n] = t[n];
-    for (int k = 1; k <= n; k++) {
-        for (int i = 0; i <= n - k; i++) t[i] = 0.5 * (t[i] + t[i + 1]);
-        L[k] = t[0], R[n - k] = t[n - k];
-    }
+    double L[7], R[7];
+    de_casteljau(B, n, 0.5, L, R);
     double mid = 0.5 * (a + b);
     bern_crossings(L, n, a, mid, tol, budget, r, m, max);
     bern_crossings(R, n, mid, b, tol, budget, r, m, max);
