@@ -558,6 +558,8 @@ static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const sp
 typedef struct batch {
     int nv, nc;
     double depth;      /* optical depth of the queued material segments (complex cells add >= 0) */
+    double room;       /* while complex cells are queued: the optical depth left to the stop */
+    size_t es, sy, sz; /* the samples' size and their strides in y and z, bytes (per ray) */
     int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
     double len[PENDING];
     /* Complex cells, by lane: */
@@ -753,17 +755,16 @@ static inline int batch_segment(ray_ctx *x, batch *b, int m, double len) {
     b->len[b->nv++] = len;
     /* Once what is queued is sure to stop the ray, stop walking: flush. */
     b->depth += x->f->mats.m[m].extinction * len;
-    return b->nv == PENDING || integ_depth(x->I) + b->depth >= x->I->stop ? batch_flush(x, b) : 0;
+    return b->nv == PENDING || b->depth >= b->room ? batch_flush(x, b) : 0;
 }
 
 /* A complex cell, c, met along [t, t + len], its first sample at index id. Exact splitting
  * queues it in the batch; the paper's bisection (with its own rules, reuse included) takes it
  * at once. Returns 1 when the ray terminated. */
 static int complex_cell(ray_ctx *x, batch *b, const int c[3], double t, size_t id, double len) {
-    const walk_ray *r = x->r;
-    const vol *v = x->f->v;
-    x->st->cells_complex++;
     if (x->f->opt.split != RC_SPLIT_EXACT) {
+        const walk_ray *r = x->r;
+        const vol *v = x->f->v;
         float cv[8];
         vol_cell_corners(v, c[0], c[1], c[2], cv);
         double p[3];
@@ -775,13 +776,14 @@ static int complex_cell(ray_ctx *x, batch *b, const int c[3], double t, size_t i
         return complex_bisect(x, id, &ca, &q, len);
     }
     int i = b->nc++;
-    size_t es = v->type == VOL_U8 ? 1 : v->type == VOL_F32 ? 4 : 2;
-    size_t sy = (size_t)v->nx * es, sz = sy * (size_t)v->ny;
-    const char *s0 = (const char *)v->data + id * es;
+    /* The ray stops once what is queued reaches this (batch_segment); while cells are queued
+     * nothing is integrated, so it is taken once per batch, not per segment. */
+    if (i == 0) b->room = x->I->stop - integ_depth(x->I);
+    const char *s0 = (const char *)x->f->v->data + id * b->es;
     __builtin_prefetch(s0);
-    __builtin_prefetch(s0 + sy);
-    __builtin_prefetch(s0 + sz);
-    __builtin_prefetch(s0 + sz + sy);
+    __builtin_prefetch(s0 + b->sy);
+    __builtin_prefetch(s0 + b->sz);
+    __builtin_prefetch(s0 + b->sz + b->sy);
     b->cell[0][i] = c[0], b->cell[1][i] = c[1], b->cell[2][i] = c[2];
     b->id[i] = id;
     b->t[i] = t;
@@ -888,6 +890,10 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
     prefetch_next_bricks(C, cr, bi);
     long li = cls_cell_index(a0.c, a1.c, a2.c);
     size_t id = vol_index(x->f->v, a0.c, a1.c, a2.c);
+    /* The cells' counts in locals, added to the stats once per walk: an increment through
+     * x->st was a load and a store per cell that the compiler could not keep in a register. */
+    uint64_t nblank = 0, nvoxel = 0, ncomplex = 0;
+    int out;
     for (;;) {
         /* walk_pick's choice, written out: through the call, GCC's code for this loop took
          * 1.3 % more instructions (CT ortho at 200²). */
@@ -899,31 +905,47 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
             unsigned k = cells[li];
             int kind = k == CLS_MIXED ? KIND_VARY : kind_of[k];
             if (kind == KIND_GAP) {
-                x->st->cells_blank++;
+                nblank++;
             } else if (kind == KIND_FLAT) {
-                x->st->cells_voxel++;
-                if (batch_segment(x, bt, slot_mat[k], len)) return CELLS_STOP;
+                nvoxel++;
+                if (batch_segment(x, bt, slot_mat[k], len)) {
+                    out = CELLS_STOP;
+                    break;
+                }
             } else {
                 int c[3] = {a0.c, a1.c, a2.c};
-                if (complex_cell(x, bt, c, tc, id, len)) return CELLS_STOP; /* the cubic decides */
+                ncomplex++;
+                if (complex_cell(x, bt, c, tc, id, len)) { /* the cubic decides */
+                    out = CELLS_STOP;
+                    break;
+                }
             }
         }
-        if (te >= t1) return CELLS_END;
+        if (te >= t1) {
+            out = CELLS_END;
+            break;
+        }
         int moved = ax == 0   ? cell_step(&a0, &tc, &id, &li, &bi)
                     : ax == 1 ? cell_step(&a1, &tc, &id, &li, &bi)
                               : cell_step(&a2, &tc, &id, &li, &bi);
         if (moved == 0) continue;
-        if (moved == 2) return CELLS_END;
+        if (moved == 2) {
+            out = CELLS_END;
+            break;
+        }
         /* Into the next brick along ax. */
         if (!walk_in[C->brick[bi]]) {
             *t = tc;
             bc[0] = a0.c / VOL_BRICK, bc[1] = a1.c / VOL_BRICK, bc[2] = a2.c / VOL_BRICK;
-            return CELLS_BRICK;
+            out = CELLS_BRICK;
+            break;
         }
         cells = cls_brick_cells(C, bi, x->scratch->cells);
         prefetch_next_bricks(C, cr, bi);
         li = cls_cell_index(a0.c, a1.c, a2.c);
     }
+    x->st->cells_blank += nblank, x->st->cells_voxel += nvoxel, x->st->cells_complex += ncomplex;
+    return out;
 }
 
 /* The least brick distance that a ray leaps from. A leap restarts the brick walk where it lands
@@ -982,9 +1004,12 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
 }
 
 int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
+    const vol *v = x->f->v;
     batch bt;
     bt.nv = bt.nc = 0;
     bt.depth = 0;
+    bt.es = v->type == VOL_U8 ? 1 : v->type == VOL_F32 ? 4 : 2;
+    bt.sy = (size_t)v->nx * bt.es, bt.sz = bt.sy * (size_t)v->ny;
     if (coherent_walk(x, &bt, t0, t1)) return 1;
     return batch_flush(x, &bt);
 }
