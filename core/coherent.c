@@ -955,52 +955,83 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
  * ct-head-bone 0.94, the MRI scenes 0.98-1.03 (noise); from 6 no better than from 4. */
 #define LEAP_MIN 4
 
-/* The walk of rc_coherent_ray, leaving segments in the batch. */
+/* The walk of rc_coherent_ray, leaving segments in the batch. The brick walk's per-axis state
+ * is held in locals (walk.h's walk_ax) and the brick's index follows it by additions, as in the
+ * cell walk: walk's arrays went through memory at every brick step, and the index took two
+ * multiplications. A (re)start (walk_begin, walk_start: after a leap, after a cell walk) loads
+ * them from a walk; the units and parameters are walk.h's. */
 static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
     const cls_table *C = x->f->cls;
     const signed char *slot_mat = x->f->mats.slot_mat;
+    const unsigned char *walk_in = x->f->brick_cells;
     int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
+    long db[3] = {1, C->bx, (long)C->bx * C->by};
     cell_ray cr;
     cell_ray_set(&cr, x->r, x->f->v, C);
+    uint64_t nskipped = 0, nuniform = 0, nmixed = 0, nleaps = 0;
+    int out = 0;
     walk w;
     walk_begin(&w, x->r, t0, VOL_BRICK, lo, hi);
+restart:;
+    walk_ax a0 = walk_ax_of(&w, 0), a1 = walk_ax_of(&w, 1), a2 = walk_ax_of(&w, 2);
+    long d0 = a0.step * db[0], d1 = a1.step * db[1], d2 = a2.step * db[2];
+    size_t bi = ((size_t)a2.c * C->by + a1.c) * C->bx + a0.c;
+    double t = w.t;
     for (;;) {
-        int ax = walk_axis(&w);
-        double te = w.tn[ax] < t1 ? w.tn[ax] : t1;
-        if (te > w.t) {
-            size_t bi = ((size_t)w.c[2] * C->by + w.c[1]) * C->bx + w.c[0];
+        int ax = walk_pick(a0.tn, a1.tn, a2.tn);
+        double tx = ax == 0 ? a0.tn : ax == 1 ? a1.tn : a2.tn;
+        double te = tx < t1 ? tx : t1;
+        if (te > t) {
             unsigned cls = C->brick[bi];
-            if (x->f->brick_cells[cls]) { /* mixed, or varying along the ray */
-                x->st->bricks_complex++;
-                double t = w.t;
-                int b[3] = {w.c[0], w.c[1], w.c[2]};
-                int out = walk_cells(x, bt, &cr, &t, b, bi, t1);
-                if (out != CELLS_BRICK) return out == CELLS_STOP;
-                walk_start(&w, x->r, t, VOL_BRICK, b, lo, hi);
-                continue;
+            if (walk_in[cls]) { /* mixed, or varying along the ray */
+                nmixed++;
+                int b[3] = {a0.c, a1.c, a2.c};
+                double tc = t;
+                int o = walk_cells(x, bt, &cr, &tc, b, bi, t1);
+                if (o != CELLS_BRICK) {
+                    out = o == CELLS_STOP;
+                    break;
+                }
+                walk_start(&w, x->r, tc, VOL_BRICK, b, lo, hi);
+                goto restart;
             }
             int m = slot_mat[cls]; /* a material, or MAT_GAP */
             if (m >= 0)
-                x->st->bricks_uniform++;
+                nuniform++;
             else
-                x->st->bricks_skipped++;
+                nskipped++;
             /* The bricks within distance - 1 are all of this brick's kind: one segment to
              * where the ray leaves them, when that passes enough bricks to pay for the walk's
              * restart there (LEAP_MIN). */
             int d = C->dist[bi];
-            double tx = d >= LEAP_MIN ? walk_leap_exit(x->r, w.c, d, VOL_BRICK) : te;
-            if (tx > te) {
-                x->st->bricks_leaps++;
-                if (tx > t1) tx = t1;
-                if (m >= 0 && batch_segment(x, bt, m, tx - w.t)) return 1;
-                if (tx >= t1) return 0;
-                walk_begin(&w, x->r, tx, VOL_BRICK, lo, hi);
-                continue;
+            int c[3] = {a0.c, a1.c, a2.c};
+            double tl = d >= LEAP_MIN ? walk_leap_exit(x->r, c, d, VOL_BRICK) : te;
+            if (tl > te) {
+                nleaps++;
+                if (tl > t1) tl = t1;
+                if (m >= 0 && batch_segment(x, bt, m, tl - t)) {
+                    out = 1;
+                    break;
+                }
+                if (tl >= t1) break;
+                walk_begin(&w, x->r, tl, VOL_BRICK, lo, hi);
+                goto restart;
             }
-            if (m >= 0 && batch_segment(x, bt, m, te - w.t)) return 1;
+            if (m >= 0 && batch_segment(x, bt, m, te - t)) {
+                out = 1;
+                break;
+            }
         }
-        if (te >= t1 || !walk_next(&w, ax)) return 0;
+        if (te >= t1) break;
+        int in = ax == 0   ? (bi += (size_t)d0, walk_ax_next(&a0, &t))
+                 : ax == 1 ? (bi += (size_t)d1, walk_ax_next(&a1, &t))
+                           : (bi += (size_t)d2, walk_ax_next(&a2, &t));
+        if (!in) break;
     }
+    rc_stats *st = x->st;
+    st->bricks_skipped += nskipped, st->bricks_uniform += nuniform;
+    st->bricks_complex += nmixed, st->bricks_leaps += nleaps;
+    return out;
 }
 
 int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
