@@ -950,10 +950,13 @@ static int walk_cells(ray_ctx *x, batch *bt, const cell_ray *cr, double *t, int 
 
 /* The least brick distance that a ray leaps from. A leap restarts the brick walk where it lands
  * (walk_begin: a floor and a clamp per axis, on the critical path), which costs about what 3-4
- * brick steps do, and from a distance of 2 or 3 it passes only 1 to 6 bricks. Measured against
+ * brick steps did, and from a distance of 2 or 3 it passes only 1 to 6 bricks. Measured against
  * leaping from 2 (bench/ab.py, 1 thread, 512²): CT ortho 0.95, CT perspective 0.95-0.96,
- * ct-head-bone 0.94, the MRI scenes 0.98-1.03 (noise); from 6 no better than from 4. */
-#define LEAP_MIN 4
+ * ct-head-bone 0.94, the MRI scenes 0.98-1.03 (noise); then from 6 no better than from 4. Once
+ * the brick walk kept its state in registers (a brick step cheaper, a restart not), from 6
+ * against 4, two runs: CT ortho 0.938 / 0.974, CT perspective 0.964 / 0.996, ct-head-bone
+ * 0.980 / 0.939, the MRI scenes 0.98-1.00; from 8 about the same (0.96-0.98 on the CT). */
+#define LEAP_MIN 6
 
 /* The walk of rc_coherent_ray, leaving segments in the batch. The brick walk's per-axis state
  * is held in locals (walk.h's walk_ax) and the brick's index follows it by additions, as in the
