@@ -229,34 +229,6 @@ void vol_warn(vol *v, const char *fmt, ...) {
 }
 
 /* One switch per cell, not per sample: this sits in the renderers' inner loop. */
-#define CORNERS(T)                                                                                 \
-    do {                                                                                           \
-        const T *p = (const T *)v->data + b;                                                       \
-        c[0] = (float)p[0], c[1] = (float)p[1];                                                    \
-        c[2] = (float)p[sy], c[3] = (float)p[sy + 1];                                              \
-        c[4] = (float)p[sz], c[5] = (float)p[sz + 1];                                              \
-        c[6] = (float)p[sz + sy], c[7] = (float)p[sz + sy + 1];                                    \
-    } while (0)
-
-void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]) {
-    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
-    size_t b = vol_index(v, i, j, k);
-    switch (v->type) {
-    case VOL_U8:
-        CORNERS(uint8_t);
-        break;
-    case VOL_U16:
-        CORNERS(uint16_t);
-        break;
-    case VOL_I16:
-        CORNERS(int16_t);
-        break;
-    default:
-        CORNERS(float);
-        break;
-    }
-}
-
 /* Min and max of each brick column's samples in one row (samples i0..i1 inclusive of column
  * a, i0 = 4a: a sample on a column boundary belongs to both), typed so that the loop is a
  * plain compare per sample. Floats are also checked for NaN and infinities (integers cannot

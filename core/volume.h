@@ -132,8 +132,35 @@ static inline size_t vol_index(const vol *v, int i, int j, int k) {
     return ((size_t)k * (size_t)v->ny + (size_t)j) * (size_t)v->nx + (size_t)i;
 }
 
-/* The 8 corner values of cell (i, j, k), 0 <= i < nx-1 etc., in the order c[x + 2y + 4z]. */
-void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]);
+/* The 8 corner values of cell (i, j, k), 0 <= i < nx-1 etc., in the order c[x + 2y + 4z].
+ * Inline: the MIP's and the isosurface's cell walks take it once per cell. */
+#define VOL_CORNERS(T)                                                                             \
+    do {                                                                                           \
+        const T *p = (const T *)v->data + b;                                                       \
+        c[0] = (float)p[0], c[1] = (float)p[1];                                                    \
+        c[2] = (float)p[sy], c[3] = (float)p[sy + 1];                                              \
+        c[4] = (float)p[sz], c[5] = (float)p[sz + 1];                                              \
+        c[6] = (float)p[sz + sy], c[7] = (float)p[sz + sy + 1];                                    \
+    } while (0)
+static inline void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]) {
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    size_t b = vol_index(v, i, j, k);
+    switch (v->type) {
+    case VOL_U8:
+        VOL_CORNERS(uint8_t);
+        break;
+    case VOL_U16:
+        VOL_CORNERS(uint16_t);
+        break;
+    case VOL_I16:
+        VOL_CORNERS(int16_t);
+        break;
+    default:
+        VOL_CORNERS(float);
+        break;
+    }
+}
+#undef VOL_CORNERS
 
 /* Box extent in world units: (n-1)*s per axis. */
 void vol_extent(const vol *v, double ext[3]);
