@@ -365,7 +365,7 @@ int main(int argc, char **argv) {
                 nf++;
             }
             /* Threads: the same coherent frame on one thread and on two, alternately (see
-             * scaling()), warm and cold. */
+             * scaling_pairs()), warm and cold. */
             o.algorithm = RC_COHERENT;
             int npairs = runs < 64 ? runs : 64;
             double t1w, t2w, t1c, t2c;

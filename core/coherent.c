@@ -968,7 +968,6 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
     const signed char *slot_mat = x->f->mats.slot_mat;
     const unsigned char *walk_in = x->f->brick_cells;
     int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
-    long db[3] = {1, C->bx, (long)C->bx * C->by};
     cell_ray cr;
     cell_ray_set(&cr, x->r, x->f->v, C);
     uint64_t nskipped = 0, nuniform = 0, nmixed = 0, nleaps = 0;
@@ -977,7 +976,7 @@ static int coherent_walk(ray_ctx *x, batch *bt, double t0, double t1) {
     walk_begin(&w, x->r, t0, VOL_BRICK, lo, hi);
 restart:;
     walk_ax a0 = walk_ax_of(&w, 0), a1 = walk_ax_of(&w, 1), a2 = walk_ax_of(&w, 2);
-    long d0 = a0.step * db[0], d1 = a1.step * db[1], d2 = a2.step * db[2];
+    long d0 = cr.a[0].db, d1 = cr.a[1].db, d2 = cr.a[2].db; /* a brick step along each axis */
     size_t bi = ((size_t)a2.c * C->by + a1.c) * C->bx + a0.c;
     double t = w.t;
     for (;;) {
@@ -1007,8 +1006,11 @@ restart:;
              * where the ray leaves them, when that passes enough bricks to pay for the walk's
              * restart there (LEAP_MIN). */
             int d = C->dist[bi];
-            int c[3] = {a0.c, a1.c, a2.c};
-            double tl = d >= LEAP_MIN ? walk_leap_exit(x->r, c, d, VOL_BRICK) : te;
+            double tl = te;
+            if (d >= LEAP_MIN) {
+                int c[3] = {a0.c, a1.c, a2.c};
+                tl = walk_leap_exit(x->r, c, d, VOL_BRICK);
+            }
             if (tl > te) {
                 nleaps++;
                 if (tl > t1) tl = t1;
@@ -1042,7 +1044,7 @@ int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
     batch bt;
     bt.nv = bt.nc = 0;
     bt.depth = 0;
-    bt.es = v->type == VOL_U8 ? 1 : v->type == VOL_F32 ? 4 : 2;
+    bt.es = vol_type_size(v->type);
     bt.sy = (size_t)v->nx * bt.es, bt.sz = bt.sy * (size_t)v->ny;
     if (coherent_walk(x, &bt, t0, t1)) return 1;
     return batch_flush(x, &bt);

@@ -228,7 +228,6 @@ void vol_warn(vol *v, const char *fmt, ...) {
     va_end(ap);
 }
 
-/* One switch per cell, not per sample: this sits in the renderers' inner loop. */
 /* Min and max of each brick column's samples in one row (samples i0..i1 inclusive of column
  * a, i0 = 4a: a sample on a column boundary belongs to both), typed so that the loop is a
  * plain compare per sample. Floats are also checked for NaN and infinities (integers cannot

@@ -133,7 +133,8 @@ static inline size_t vol_index(const vol *v, int i, int j, int k) {
 }
 
 /* The 8 corner values of cell (i, j, k), 0 <= i < nx-1 etc., in the order c[x + 2y + 4z].
- * Inline: the MIP's and the isosurface's cell walks take it once per cell. */
+ * Inline, and one switch per cell, not per sample: the MIP's and the isosurface's cell walks
+ * take it once per cell. */
 #define VOL_CORNERS(T)                                                                             \
     do {                                                                                           \
         const T *p = (const T *)v->data + b;                                                       \
