@@ -34,6 +34,15 @@ static void add_bool(cJSON *o, const char *k, int v, int *bad) {
 static void add_null(cJSON *o, const char *k, int *bad) {
     if (!cJSON_AddNullToObject(o, k)) *bad = 1;
 }
+/* The render's stats (JSON text from proto_stats_json, or NULL: null) under "stats". */
+static void add_stats(cJSON *o, const char *stats_json, int *bad) {
+    cJSON *st = stats_json ? cJSON_Parse(stats_json) : NULL;
+    if (!st) st = cJSON_CreateNull();
+    if (!st || !cJSON_AddItemToObject(o, "stats", st)) {
+        cJSON_Delete(st);
+        *bad = 1;
+    }
+}
 static void add_triple(cJSON *o, const char *k, double a, double b, double c, int n, int *bad) {
     double v[3] = {a, b, c};
     cJSON *arr = cJSON_CreateDoubleArray(v, n);
@@ -65,12 +74,7 @@ char *proto_batch_result_json(long line, const char *output, int volume_cached,
         return finish(root, bad);
     }
     add_bool(root, "volume_cached", volume_cached, &bad);
-    cJSON *st = stats_json ? cJSON_Parse(stats_json) : NULL;
-    if (!st) st = cJSON_CreateNull();
-    if (!st || !cJSON_AddItemToObject(root, "stats", st)) {
-        cJSON_Delete(st);
-        bad = 1;
-    }
+    add_stats(root, stats_json, &bad);
     return finish(root, bad);
 }
 
@@ -192,12 +196,7 @@ char *proto_render_json(const char *b64, const char *format, int width, int heig
             bad = 1;
         free(d);
     }
-    cJSON *st = stats_json ? cJSON_Parse(stats_json) : NULL;
-    if (!st) st = cJSON_CreateNull();
-    if (!st || !cJSON_AddItemToObject(root, "stats", st)) {
-        cJSON_Delete(st);
-        bad = 1;
-    }
+    add_stats(root, stats_json, &bad);
     return finish(root, bad);
 }
 

@@ -1090,33 +1090,6 @@ static int q_split(char *s, char sep, char **piece, int max) {
     }
 }
 
-/* "x,y,z" (any count; the validation checks it) -> an array of q_number()s. "" stays a string,
- * so the message shows it. */
-static cJSON *q_vector(const char *s) {
-    if (!s[0]) return cJSON_CreateString(s);
-    char *buf = strdup(s);
-    cJSON *a = buf ? cJSON_CreateArray() : NULL;
-    if (!a) {
-        free(buf);
-        return NULL;
-    }
-    for (char *p = buf;;) {
-        char *q = strchr(p, ',');
-        if (q) *q = '\0';
-        cJSON *e = q_number(p);
-        if (!e || !cJSON_AddItemToArray(a, e)) {
-            cJSON_Delete(e);
-            cJSON_Delete(a);
-            a = NULL;
-            break;
-        }
-        if (!q) break;
-        p = q + 1;
-    }
-    free(buf);
-    return a;
-}
-
 /* Adds v to object o under k; false (and v freed) when v is NULL or cannot be added. */
 static int q_add(cJSON *o, const char *k, cJSON *v) {
     if (v && cJSON_AddItemToObject(o, k, v)) return 1;
@@ -1178,11 +1151,54 @@ static int q_material(pctx *c, char *s, int idx, cJSON *arr) {
     return 0;
 }
 
+/* "A;B;..." (sep ';') -> an array of item(A), item(B), ... (q_material, q_point, q_plane: each
+ * adds its piece, modified, to the array); "x,y,z" (sep ',', q_element) -> an array of numbers.
+ * "" stays a string, so the message shows it. Returns the value, or NULL with *rc = -1 (error
+ * set) or -2 (out of memory). */
+static cJSON *q_list(pctx *c, const char *s, char sep, int (*item)(pctx *, char *, int, cJSON *),
+                     int *rc) {
+    *rc = -2;
+    if (!s[0]) return cJSON_CreateString(s);
+    char *buf = strdup(s);
+    cJSON *a = buf ? cJSON_CreateArray() : NULL;
+    if (!a) {
+        free(buf);
+        return NULL;
+    }
+    int idx = 0;
+    for (char *p = buf;; idx++) {
+        char *q = strchr(p, sep);
+        if (q) *q = '\0';
+        int e = item(c, p, idx, a);
+        if (e) {
+            *rc = e;
+            cJSON_Delete(a);
+            a = NULL;
+            break;
+        }
+        if (!q) break;
+        p = q + 1;
+    }
+    free(buf);
+    return a;
+}
+
+/* One number of a list "x,y,z" (any count; the validation checks it), added to arr. Returns 0,
+ * or -2 when out of memory. */
+static int q_element(pctx *c, char *s, int idx, cJSON *arr) {
+    (void)c, (void)idx;
+    cJSON *e = q_number(s);
+    if (e && cJSON_AddItemToArray(arr, e)) return 0;
+    cJSON_Delete(e);
+    return -2;
+}
+
 /* One control point "v,r,g,b" (any count; the validation checks it) -> an array of numbers,
  * added to arr. Returns 0, or -2 when out of memory. */
 static int q_point(pctx *c, char *s, int idx, cJSON *arr) {
-    (void)c, (void)idx;
-    cJSON *p = q_vector(s);
+    (void)idx;
+    int rc;
+    cJSON *p = q_list(c, s, ',', q_element, &rc);
     if (p && cJSON_AddItemToArray(arr, p)) return 0;
     cJSON_Delete(p);
     return -2;
@@ -1207,36 +1223,6 @@ static int q_plane(pctx *c, char *s, int idx, cJSON *arr) {
     return -2;
 }
 
-/* "A;B;..." -> an array of item(A), item(B), ... (q_material, q_point, q_plane: each adds its
- * piece, modified, to the array). "" stays a string, so the message shows it. Returns the
- * value, or NULL with *rc = -1 (error set) or -2 (out of memory). */
-static cJSON *q_list(pctx *c, const char *s, int (*item)(pctx *, char *, int, cJSON *), int *rc) {
-    *rc = -2;
-    if (!s[0]) return cJSON_CreateString(s);
-    char *buf = strdup(s);
-    cJSON *a = buf ? cJSON_CreateArray() : NULL;
-    if (!a) {
-        free(buf);
-        return NULL;
-    }
-    int idx = 0;
-    for (char *p = buf;; idx++) {
-        char *q = strchr(p, ';');
-        if (q) *q = '\0';
-        int e = item(c, p, idx, a);
-        if (e) {
-            *rc = e;
-            cJSON_Delete(a);
-            a = NULL;
-            break;
-        }
-        if (!q) break;
-        p = q + 1;
-    }
-    free(buf);
-    return a;
-}
-
 /* The JSON value of parameter i's text (see q_list for *rc). */
 static cJSON *q_value(pctx *c, int i, const char *s, int *rc) {
     *rc = -2;
@@ -1250,13 +1236,13 @@ static cJSON *q_value(pctx *c, int i, const char *s, int *rc) {
         if (strcmp(s, "false") == 0 || strcmp(s, "0") == 0) return cJSON_CreateFalse();
         return cJSON_CreateString(s); /* "reuse must be true or false (got \"yes\")" */
     case QK_VECTOR:
-        return q_vector(s);
+        return q_list(c, s, ',', q_element, rc);
     case QK_MATERIALS:
-        return q_list(c, s, q_material, rc);
+        return q_list(c, s, ';', q_material, rc);
     case QK_POINTS:
-        return q_list(c, s, q_point, rc);
+        return q_list(c, s, ';', q_point, rc);
     case QK_PLANES:
-        return q_list(c, s, q_plane, rc);
+        return q_list(c, s, ';', q_plane, rc);
     }
     return NULL;
 }

@@ -91,6 +91,18 @@ static int cancel_locked(pool *p, pool_job *j) {
     return try_complete(p, j);
 }
 
+/* With p->mu held, for a job try_complete or cancel_locked has just completed: runs its done
+ * with the lock released (done may submit, cancel or free), then takes the lock again. From
+ * the unlock on, j may already be freed or resubmitted by its owner: done and its argument are
+ * read first. */
+static void run_done_unlocked(pool *p, pool_job *j) {
+    pool_done_fn done = j->done;
+    void *arg = j->arg;
+    pthread_mutex_unlock(&p->mu);
+    if (done) done(arg);
+    pthread_mutex_lock(&p->mu);
+}
+
 /* With p->mu held. The job a free worker serves next: the smallest virtual clock among the
  * jobs with tasks (the first in submission order among equals), heavy ones only while fewer
  * than heavy_cap heavy tasks run. *prev gets its predecessor on the run list. NULL: none. */
@@ -147,14 +159,7 @@ static void *worker_main(void *arg) {
         j->running--;
         j->finished++;
         assert(j->running >= 0 && j->finished + j->skipped <= j->ntasks);
-        if (try_complete(p, j)) {
-            pool_done_fn done = j->done;
-            void *done_arg = j->arg;
-            pthread_mutex_unlock(&p->mu);
-            /* From here on j may already be freed or resubmitted by its owner. */
-            if (done) done(done_arg);
-            pthread_mutex_lock(&p->mu);
-        }
+        if (try_complete(p, j)) run_done_unlocked(p, j);
     }
     pthread_mutex_unlock(&p->mu);
     return NULL;
@@ -247,13 +252,7 @@ void pool_free(pool *p) {
     pthread_mutex_lock(&p->mu);
     while (p->head) {
         pool_job *j = p->head;
-        if (cancel_locked(p, j)) {
-            pool_done_fn done = j->done;
-            void *arg = j->arg;
-            pthread_mutex_unlock(&p->mu);
-            if (done) done(arg);
-            pthread_mutex_lock(&p->mu);
-        }
+        if (cancel_locked(p, j)) run_done_unlocked(p, j);
     }
     pthread_mutex_unlock(&p->mu);
     pthread_cond_destroy(&p->work);

@@ -12,7 +12,7 @@
 // The pure geometry is exported for Node's tests; ClipPanel is the DOM side.
 
 import { frame, vec } from './camera.js';
-import { fmtValue } from './materials.js';
+import { fmtValue } from './plot.js';
 
 const r6 = (x) => Number(x.toPrecision(6));
 

@@ -28,7 +28,8 @@ import {
     worldExtent,
 } from './camera.js';
 import { ApiError, getVolume, histogram, listPresets, listVolumes, loadVolume, serverStats } from './api.js';
-import { MaterialsEditor, colorHex, fmtValue, hexColor } from './materials.js';
+import { MaterialsEditor, colorHex, hexColor } from './materials.js';
+import { fmtValue } from './plot.js';
 import { ClipPanel } from './clip.js';
 import { SliceViews, WL_PRESETS } from './slices.js';
 import { TfEditor } from './tf.js';

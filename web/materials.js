@@ -15,6 +15,7 @@
 // round(255 v) with no gamma (README "Pixels"), so a dense material of #ff8000 shows as #ff8000.
 
 import { material } from './state.js';
+import { drawHistogram, drawIso, drawValueAxis, fmtValue } from './plot.js';
 
 const EDGE_PX = 7; // how close to an edge a press grabs it (CSS pixels)
 const LOG_MIN = -4; // the value slider spans 10^LOG_MIN .. the kind's maximum, log scale
@@ -38,27 +39,6 @@ export function el(tag, attrs = {}, ...kids) {
   }
   for (const k of kids) e.append(k);
   return e;
-}
-
-// Number text: short, without float noise (0.30000000000000004 -> 0.3).
-export function fmtValue(v) {
-  if (!Number.isFinite(v)) return String(v);
-  if (v === 0) return '0';
-  const a = Math.abs(v);
-  if (a >= 1e5 || a < 1e-3) return v.toPrecision(3);
-  return String(Number(v.toPrecision(6)));
-}
-
-// Nice tick values in [lo, hi], about n of them.
-function ticks(lo, hi, n) {
-  const span = hi - lo;
-  if (!(span > 0)) return [lo];
-  const raw = span / n;
-  const p = Math.pow(10, Math.floor(Math.log10(raw)));
-  const step = [1, 2, 5, 10].map((m) => m * p).find((s) => s >= raw) || 10 * p;
-  const out = [];
-  for (let t = Math.ceil(lo / step) * step; t <= hi + step * 1e-9; t += step) out.push(Number(t.toPrecision(12)));
-  return out;
 }
 
 // Value slider position <-> opacity or extinction.
@@ -446,18 +426,7 @@ export class MaterialsEditor {
 
     // Counts, log scale.
     if (this.hist) {
-      const n = this.hist.counts.length;
-      let max = 0;
-      for (const k of this.hist.counts) max = Math.max(max, Math.log1p(k));
-      g.fillStyle = '#6b7785';
-      const bw = (this.v2x(this.hist.hi) - this.v2x(this.hist.lo)) / n;
-      for (let b = 0; b < n; b++) {
-        const k = this.hist.counts[b];
-        if (!k) continue;
-        const h = max > 0 ? (Math.log1p(k) / max) * plotH : 0;
-        const x = this.v2x(this.hist.lo) + b * bw;
-        g.fillRect(x, top + plotH - h, Math.max(1, bw - (bw > 3 ? 0.5 : 0)), h);
-      }
+      drawHistogram(g, this.hist, (v) => this.v2x(v), top, plotH, '#6b7785');
     } else {
       g.fillStyle = '#8a94a0';
       g.font = '12px system-ui, sans-serif';
@@ -490,27 +459,8 @@ export class MaterialsEditor {
       if (x1 - x0 > 12) g.fillText(String(i + 1), x0 + 3, top + 12);
     });
 
-    if (this.iso !== null) {
-      const x = Math.round(this.v2x(this.iso)) + 0.5;
-      g.setLineDash([4, 3]);
-      g.strokeStyle = '#f2c14e';
-      g.lineWidth = 1.5;
-      g.beginPath(); g.moveTo(x, top); g.lineTo(x, top + plotH); g.stroke();
-      g.setLineDash([]);
-    }
+    if (this.iso !== null) drawIso(g, this.v2x(this.iso), top, plotH);
 
-    // Value axis.
-    g.fillStyle = '#9aa4b0';
-    g.font = '10px system-ui, sans-serif';
-    g.textBaseline = 'top';
-    const tk = ticks(this.domain[0], this.domain[1], Math.max(2, Math.floor(W / 70)));
-    for (const t of tk) {
-      const x = this.v2x(t);
-      g.fillRect(x, H - axisH, 1, 3);
-      const s = fmtValue(t);
-      const tw = g.measureText(s).width;
-      g.fillText(s, Math.min(W - tw, Math.max(0, x - tw / 2)), H - axisH + 4);
-    }
-    g.textBaseline = 'alphabetic';
+    drawValueAxis(g, this.domain, (v) => this.v2x(v), W, H, axisH);
   }
 }

@@ -12,8 +12,9 @@
 // as a dashed line. Values are the volume's data units, opacities per unit_distance world units
 // (README "What the fields mean").
 
-import { fmtValue, colorHex, hexColor, el } from './materials.js';
+import { colorHex, hexColor, el } from './materials.js';
 import { evalPoints } from './tfpresets.js';
+import { drawHistogram, drawIso, drawValueAxis, fmtValue } from './plot.js';
 
 const HIT_PX = 9;
 const MAX_POINTS = 32; // the API's limit per list
@@ -268,19 +269,7 @@ export class TfEditor {
     const { top, h } = this.plot();
     g.fillStyle = '#0b0d10';
     g.fillRect(0, 0, W, H - 16);
-    if (this.hist) {
-      const n = this.hist.counts.length;
-      let max = 0;
-      for (const k of this.hist.counts) max = Math.max(max, Math.log1p(k));
-      g.fillStyle = '#4a5360';
-      const bw = (this.v2x(this.hist.hi) - this.v2x(this.hist.lo)) / n;
-      for (let b = 0; b < n; b++) {
-        const k = this.hist.counts[b];
-        if (!k) continue;
-        const hh = max > 0 ? (Math.log1p(k) / max) * h : 0;
-        g.fillRect(this.v2x(this.hist.lo) + b * bw, top + h - hh, Math.max(1, bw - (bw > 3 ? 0.5 : 0)), hh);
-      }
-    }
+    if (this.hist) drawHistogram(g, this.hist, (v) => this.v2x(v), top, h, '#4a5360');
     // Opacity grid: 0.01, 0.1, 0.25, 0.5, 1 on the square-root scale.
     g.font = '10px system-ui, sans-serif';
     g.fillStyle = '#6b7785';
@@ -331,28 +320,8 @@ export class TfEditor {
         g.stroke();
       });
     }
-    if (this.iso !== null) {
-      const x = Math.round(this.v2x(this.iso)) + 0.5;
-      g.setLineDash([4, 3]);
-      g.strokeStyle = '#f2c14e';
-      g.lineWidth = 1.5;
-      g.beginPath(); g.moveTo(x, top); g.lineTo(x, top + h); g.stroke();
-      g.setLineDash([]);
-    }
-    // Value axis.
-    g.fillStyle = '#9aa4b0';
-    g.textBaseline = 'top';
-    const [lo, hi] = this.domain;
-    const n = Math.max(2, Math.floor(W / 70));
-    const raw = (hi - lo) / n, pw = Math.pow(10, Math.floor(Math.log10(raw)));
-    const step = [1, 2, 5, 10].map((m) => m * pw).find((s) => s >= raw) || 10 * pw;
-    for (let t = Math.ceil(lo / step) * step; t <= hi + step * 1e-9; t += step) {
-      const x = this.v2x(t), s = fmtValue(Number(t.toPrecision(12)));
-      g.fillRect(x, H - 16, 1, 3);
-      const tw = g.measureText(s).width;
-      g.fillText(s, clamp(x - tw / 2, 0, W - tw), H - 12);
-    }
-    g.textBaseline = 'alphabetic';
+    if (this.iso !== null) drawIso(g, this.v2x(this.iso), top, h);
+    drawValueAxis(g, this.domain, (v) => this.v2x(v), W, H, 16);
   }
 
   drawBar() {
