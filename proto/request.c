@@ -419,17 +419,22 @@ static int parse_material(pctx *c, const cJSON *o, int idx, mat *m) {
     return 0;
 }
 
-static int parse_materials(pctx *c, const cJSON *a, proto_request *r) {
-    char g[GOT_LEN];
+/* The length of array a, field `field`, of 1..max `what`; -1 (error set, naming the count or
+ * what a holds instead) otherwise. */
+static int array_count(pctx *c, const cJSON *a, const char *field, int max, const char *what) {
     int n = cJSON_IsArray(a) ? cJSON_GetArraySize(a) : -1;
-    if (n < 1 || n > MAT_MAX) {
-        if (n >= 0)
-            snprintf(g, sizeof g, "got %d", n);
-        else
-            got(g, a);
-        return fail(c, "materials", "materials must be an array of 1..%d materials (%s)", MAT_MAX,
-                    g);
-    }
+    if (n >= 1 && n <= max) return n;
+    char g[GOT_LEN];
+    if (n >= 0)
+        snprintf(g, sizeof g, "got %d", n);
+    else
+        got(g, a);
+    return fail(c, field, "%s must be an array of 1..%d %s (%s)", field, max, what, g);
+}
+
+static int parse_materials(pctx *c, const cJSON *a, proto_request *r) {
+    int n = array_count(c, a, "materials", MAT_MAX, "materials");
+    if (n < 0) return -1;
     int i = 0;
     for (const cJSON *e = a->child; e; e = e->next, i++)
         if (parse_material(c, e, i, &r->materials[i])) return -1;
@@ -645,17 +650,9 @@ static const char *const plane_keys[] = {"point", "normal"};
 /* "clip_planes": 1..RC_CLIP_MAX objects {point, normal}, both required, the normal of nonzero
  * finite length. */
 static int parse_clip_planes(pctx *c, const cJSON *a, rc_clip *cl) {
+    int n = array_count(c, a, "clip_planes", RC_CLIP_MAX, "planes {point, normal}");
+    if (n < 0) return -1;
     char g[GOT_LEN];
-    int n = cJSON_IsArray(a) ? cJSON_GetArraySize(a) : -1;
-    if (n < 1 || n > RC_CLIP_MAX) {
-        if (n >= 0)
-            snprintf(g, sizeof g, "got %d", n);
-        else
-            got(g, a);
-        return fail(c, "clip_planes",
-                    "clip_planes must be an array of 1..%d planes {point, normal} (%s)",
-                    RC_CLIP_MAX, g);
-    }
     int i = 0;
     for (const cJSON *o = a->child; o; o = o->next, i++) {
         char pre[64], path[64];

@@ -53,20 +53,26 @@ static int has_tasks(const pool_job *j) {
     return !j->cancelled && j->next < j->ntasks;
 }
 
+/* With p->mu held. Takes j, which follows prev on the run list (prev NULL: j is the head), off
+ * it. */
+static void unlink_after(pool *p, pool_job *prev, pool_job *j) {
+    if (prev)
+        prev->link = j->link;
+    else
+        p->head = j->link;
+    if (p->tail == j) p->tail = prev;
+    j->link = NULL;
+}
+
 /* With p->mu held. Unlinks j from the run list if it is there. O(run list), which is bounded
  * by max_jobs and only walked on cancel. */
 static void unlink_job(pool *p, pool_job *j) {
     pool_job *prev = NULL;
-    for (pool_job *q = p->head; q; prev = q, q = q->link) {
-        if (q != j) continue;
-        if (prev)
-            prev->link = j->link;
-        else
-            p->head = j->link;
-        if (p->tail == j) p->tail = prev;
-        j->link = NULL;
-        return;
-    }
+    for (pool_job *q = p->head; q; prev = q, q = q->link)
+        if (q == j) {
+            unlink_after(p, prev, j);
+            return;
+        }
 }
 
 /* With p->mu held. Decides completion at most once: both a worker finishing the last running
@@ -133,14 +139,7 @@ static void *worker_main(void *arg) {
         int heavy = (j->flags & POOL_HEAVY) != 0;
         if (heavy) p->heavy_running++;
         assert(p->heavy_running <= p->heavy_cap);
-        if (j->next == j->ntasks) { /* its last task handed out: off the run list */
-            if (prev)
-                prev->link = j->link;
-            else
-                p->head = j->link;
-            if (p->tail == j) p->tail = prev;
-            j->link = NULL;
-        }
+        if (j->next == j->ntasks) unlink_after(p, prev, j); /* its last task handed out */
         pool_task_fn fn = j->fn;
         void *fn_arg = j->arg;
         pthread_mutex_unlock(&p->mu);

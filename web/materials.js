@@ -15,7 +15,7 @@
 // round(255 v) with no gamma (README "Pixels"), so a dense material of #ff8000 shows as #ff8000.
 
 import { material } from './state.js';
-import { drawHistogram, drawIso, drawValueAxis, fmtValue } from './plot.js';
+import { drawHistogram, drawIso, drawValueAxis, fmtValue, prepareCanvas } from './plot.js';
 
 const EDGE_PX = 7; // how close to an edge a press grabs it (CSS pixels)
 const LOG_MIN = -4; // the value slider spans 10^LOG_MIN .. the kind's maximum, log scale
@@ -409,17 +409,9 @@ export class MaterialsEditor {
   }
 
   draw() {
-    const c = this.canvas;
-    const dpr = window.devicePixelRatio || 1;
-    const W = c.clientWidth, H = c.clientHeight;
-    if (!W || !H) return;
-    if (c.width !== Math.round(W * dpr) || c.height !== Math.round(H * dpr)) {
-      c.width = Math.round(W * dpr);
-      c.height = Math.round(H * dpr);
-    }
-    const g = c.getContext('2d');
-    g.setTransform(dpr, 0, 0, dpr, 0, 0);
-    g.clearRect(0, 0, W, H);
+    const p = prepareCanvas(this.canvas);
+    if (!p) return;
+    const { g, W, H } = p;
     const axisH = 16, top = 4, plotH = H - axisH - top;
     g.fillStyle = '#0b0d10';
     g.fillRect(0, 0, W, H - axisH);

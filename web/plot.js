@@ -1,5 +1,5 @@
 // plot.js - what the materials editor and the transfer-function editor draw alike over a value
-// axis: the volume's histogram as bars of log(1 + count), an isosurface's value as a dashed line,
+// axis: a canvas sized to its box, the volume's histogram as bars of log(1 + count), an isosurface's value as a dashed line,
 // and the value axis's ticks and labels. Each takes the 2D context and v2x, the editor's map
 // from a data value to a canvas x.
 
@@ -11,6 +11,22 @@ export function fmtValue(v) {
   const a = Math.abs(v);
   if (a >= 1e5 || a < 1e-3) return v.toPrecision(3);
   return String(Number(v.toPrecision(6)));
+}
+
+// Sizes canvas c's backing store to its CSS box at the device's pixel ratio and clears it; its
+// 2D context (in CSS pixels) and size, or null while it has no box (hidden).
+export function prepareCanvas(c) {
+  const dpr = window.devicePixelRatio || 1;
+  const W = c.clientWidth, H = c.clientHeight;
+  if (!W || !H) return null;
+  if (c.width !== Math.round(W * dpr) || c.height !== Math.round(H * dpr)) {
+    c.width = Math.round(W * dpr);
+    c.height = Math.round(H * dpr);
+  }
+  const g = c.getContext('2d');
+  g.setTransform(dpr, 0, 0, dpr, 0, 0);
+  g.clearRect(0, 0, W, H);
+  return { g, W, H };
 }
 
 // Nice tick values in [lo, hi], about n of them.

@@ -14,7 +14,7 @@
 
 import { colorHex, hexColor, el } from './materials.js';
 import { evalPoints } from './tfpresets.js';
-import { drawHistogram, drawIso, drawValueAxis, fmtValue } from './plot.js';
+import { drawHistogram, drawIso, drawValueAxis, fmtValue, prepareCanvas } from './plot.js';
 
 const HIT_PX = 9;
 const MAX_POINTS = 32; // the API's limit per list
@@ -248,22 +248,8 @@ export class TfEditor {
     this.drawBar();
   }
 
-  static prepare(c) {
-    const dpr = window.devicePixelRatio || 1;
-    const W = c.clientWidth, H = c.clientHeight;
-    if (!W || !H) return null;
-    if (c.width !== Math.round(W * dpr) || c.height !== Math.round(H * dpr)) {
-      c.width = Math.round(W * dpr);
-      c.height = Math.round(H * dpr);
-    }
-    const g = c.getContext('2d');
-    g.setTransform(dpr, 0, 0, dpr, 0, 0);
-    g.clearRect(0, 0, W, H);
-    return { g, W, H };
-  }
-
   drawCurve() {
-    const p = TfEditor.prepare(this.canvas);
+    const p = prepareCanvas(this.canvas);
     if (!p) return;
     const { g, W, H } = p;
     const { top, h } = this.plot();
@@ -325,7 +311,7 @@ export class TfEditor {
   }
 
   drawBar() {
-    const p = TfEditor.prepare(this.bar);
+    const p = prepareCanvas(this.bar);
     if (!p) return;
     const { g, W, H } = p;
     if (!this.tf) return;
