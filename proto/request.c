@@ -1,5 +1,5 @@
-/* request.c - the render request: JSON text or query parameters -> a validated proto_request
- * (see request.h).
+/* request.c - the render request: JSON text (a body, a batch line) -> a validated proto_request
+ * (see request.h); the query form's parameters reach the same validation through query.c.
  *
  * Every byte a user sends goes through here before anything else sees it, so the checks are
  * strict and the errors precise: each names the field at fault, both in `err` (which always
@@ -22,15 +22,17 @@
  * as a whole, then its two keys are checked as in step 4 and its "request" object goes through
  * steps 4 and 5 like a body, with "request." in front of the field paths.
  *
- * Query parameters (GET /api/render) take a detour through the same code: they are turned into
- * the cJSON object the equivalent body would parse to, numbers as numbers and anything that is
- * not a number as a string, and that object goes through steps 4 and 5 above. So the two forms
- * cannot drift apart, and a bad value is reported by the same check with the same field path.
+ * Query parameters (GET /api/render) take a detour through the same code: query.c turns them
+ * into the cJSON object the equivalent body would parse to, numbers as numbers and anything that
+ * is not a number as a string, and that object goes through steps 4 and 5 above (req_validate,
+ * request_internal.h). So the two forms cannot drift apart, and a bad value is reported by the
+ * same check with the same field path.
  *
  * Numbers are always validated through valuedouble (finite, whole where needed, in range):
  * cJSON's valueint truncates and saturates. No globals: parsing is thread-safe, except that
  * cJSON itself stores a failed parse's position in a global it never reads back for us. */
 #include "request.h"
+#include "request_internal.h"
 #include "text.h"
 
 #include <cjson/cJSON.h>
@@ -41,17 +43,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Where errors go: the caller's buffers. */
-typedef struct pctx {
-    char *err;   /* [256] */
-    char *field; /* [64] */
-} pctx;
-
-/* Records an error for `path`: field = path, err = the formatted message (which, by convention
- * in this file, starts with the path itself). Always returns -1 so callers can `return fail()`. */
-static int fail(pctx *c, const char *path, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-static int fail(pctx *c, const char *path, const char *fmt, ...) {
+int req_fail(pctx *c, const char *path, const char *fmt, ...) {
     va_list ap;
     snprintf(c->field, 64, "%s", path);
     va_start(ap, fmt);
@@ -60,8 +52,7 @@ static int fail(pctx *c, const char *path, const char *fmt, ...) {
     return -1;
 }
 
-/* prefix + "." + key ("camera.zoom"), or just key at the top level. */
-static void path_key(char out[64], const char *prefix, const char *key) {
+void req_path_key(char out[64], const char *prefix, const char *key) {
     size_t n = 0; /* by hand: truncation is fine here, and snprintf would draw warnings */
     for (const char *s = prefix; *s && n < 63; s++) out[n++] = *s;
     if (prefix[0] && n < 63) out[n++] = '.';
@@ -121,10 +112,7 @@ static int edit_distance(const char *a, const char *b) {
     return d[la][lb] > 2 ? 3 : d[la][lb];
 }
 
-/* The known key an unknown one was probably meant to be, or NULL: the same up to case or one
- * edit away ("widht" -> "width", "specularpower" -> "specular_power", not "specular"), one a
- * prefix of the other ("azim" -> "azimuth"), or two edits away. */
-static const char *typo_hint(const char *k, const char *const *keys, int nkeys) {
+const char *req_typo_hint(const char *k, const char *const *keys, int nkeys) {
     size_t kl = strlen(k);
     if (kl < 3) return NULL;
     for (int d = 0; d <= 1; d++)
@@ -160,13 +148,14 @@ static int check_keys(pctx *c, const cJSON *obj, const char *prefix, const char 
             }
         char name[48], path[64];
         proto_sanitize(name, k);
-        path_key(path, prefix, name);
+        req_path_key(path, prefix, name);
         if (idx < 0) {
-            const char *hint = typo_hint(k, keys, nkeys);
-            if (hint) return fail(c, path, "%s: unknown field (did you mean \"%s\"?)", path, hint);
-            return fail(c, path, "%s: unknown field", path);
+            const char *hint = req_typo_hint(k, keys, nkeys);
+            if (hint)
+                return req_fail(c, path, "%s: unknown field (did you mean \"%s\"?)", path, hint);
+            return req_fail(c, path, "%s: unknown field", path);
         }
-        if (seen[idx]) return fail(c, path, "%s: duplicate field", path);
+        if (seen[idx]) return req_fail(c, path, "%s: duplicate field", path);
         seen[idx] = 1;
     }
     return 0;
@@ -184,7 +173,7 @@ static int get_number(pctx *c, const cJSON *v, const char *path, double *out) {
     char g[GOT_LEN];
     if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble)) {
         got(g, v);
-        return fail(c, path, "%s must be a finite number (%s)", path, g);
+        return req_fail(c, path, "%s must be a finite number (%s)", path, g);
     }
     *out = v->valuedouble;
     return 0;
@@ -196,7 +185,7 @@ static int get_whole(pctx *c, const cJSON *v, const char *path, int lo, int hi, 
     double d = cJSON_IsNumber(v) ? v->valuedouble : NAN;
     if (!cJSON_IsNumber(v) || !isfinite(d) || d != floor(d) || d < lo || d > hi) {
         got(g, v);
-        return fail(c, path, "%s must be a whole number in %d..%d (%s)", path, lo, hi, g);
+        return req_fail(c, path, "%s must be a whole number in %d..%d (%s)", path, lo, hi, g);
     }
     *out = (int)d;
     return 0;
@@ -213,8 +202,8 @@ static int get_choice(pctx *c, const cJSON *v, const char *path, const char *con
                 return 0;
             }
     got(g, v);
-    if (n == 1) return fail(c, path, "%s must be %s (%s)", path, list, g);
-    return fail(c, path, "%s must be one of %s (%s)", path, list, g);
+    if (n == 1) return req_fail(c, path, "%s must be %s (%s)", path, list, g);
+    return req_fail(c, path, "%s must be one of %s (%s)", path, list, g);
 }
 
 /* An array of exactly n finite numbers, each in [lo, hi]. Errors name the array as the field
@@ -227,18 +216,18 @@ static int get_vec(pctx *c, const cJSON *v, const char *path, int n, double lo, 
             snprintf(g, sizeof g, "got %d", cJSON_GetArraySize(v));
         else
             got(g, v);
-        return fail(c, path, "%s must be an array of %d numbers (%s)", path, n, g);
+        return req_fail(c, path, "%s must be an array of %d numbers (%s)", path, n, g);
     }
     int i = 0;
     for (const cJSON *e = v->child; e; e = e->next, i++) {
         if (!cJSON_IsNumber(e) || !isfinite(e->valuedouble)) {
             got(g, e);
-            return fail(c, path, "%s[%d] must be a finite number (%s)", path, i, g);
+            return req_fail(c, path, "%s[%d] must be a finite number (%s)", path, i, g);
         }
         double d = e->valuedouble;
         if (d < lo || d > hi) {
             got(g, e);
-            return fail(c, path, "%s[%d] must be in [%g, %g] (%s)", path, i, lo, hi, g);
+            return req_fail(c, path, "%s[%d] must be in [%g, %g] (%s)", path, i, lo, hi, g);
         }
         out[i] = d;
     }
@@ -261,7 +250,7 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
     if (!cJSON_IsObject(o)) {
         char g[GOT_LEN];
         got(g, o);
-        return fail(c, "camera", "camera must be an object (%s)", g);
+        return req_fail(c, "camera", "camera must be an object (%s)", g);
     }
     if (check_keys(c, o, "camera", camera_keys, (int)(sizeof camera_keys / sizeof *camera_keys)))
         return -1;
@@ -278,13 +267,13 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
     if ((v = item(o, "zoom"))) {
         if (get_number(c, v, "camera.zoom", &p->zoom)) return -1;
         if (!(p->zoom > 0))
-            return fail(c, "camera.zoom", "camera.zoom must be > 0 (got %.15g)", p->zoom);
+            return req_fail(c, "camera.zoom", "camera.zoom must be > 0 (got %.15g)", p->zoom);
     }
     if ((v = item(o, "fov"))) {
         if (get_number(c, v, "camera.fov", &p->fov)) return -1;
         if (!(p->fov > 0 && p->fov < 180))
-            return fail(c, "camera.fov", "camera.fov must be in (0, 180) degrees (got %.15g)",
-                        p->fov);
+            return req_fail(c, "camera.fov", "camera.fov must be in (0, 180) degrees (got %.15g)",
+                            p->fov);
     }
 
     /* A named view: a pair of angles in the patient's frame (camera.h); the angles given with
@@ -310,17 +299,17 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
     for (int i = 0; i < 2; i++) {
         if (vecs[i]) continue;
         char path[64];
-        path_key(path, "camera", vec_names[i]);
-        return fail(c, path,
-                    "%s is required when any of camera.eye, camera.center, camera.up is given",
-                    path);
+        req_path_key(path, "camera", vec_names[i]);
+        return req_fail(c, path,
+                        "%s is required when any of camera.eye, camera.center, camera.up is given",
+                        path);
     }
     static const char *const angle_names[] = {"azimuth", "elevation", "roll", "view"};
     for (int i = 0; i < 4; i++) {
         if (!item(o, angle_names[i])) continue;
         char path[64];
-        path_key(path, "camera", angle_names[i]);
-        return fail(c, path, "%s cannot be combined with camera.eye/center/up", path);
+        req_path_key(path, "camera", angle_names[i]);
+        return req_fail(c, path, "%s cannot be combined with camera.eye/center/up", path);
     }
     double e[3], ce[3], u[3] = {0, 0, 0};
     if (get_vec(c, eye, "camera.eye", 3, -HUGE_VAL, HUGE_VAL, e) ||
@@ -332,11 +321,11 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
     double f[3] = {ce[0] - e[0], ce[1] - e[1], ce[2] - e[2]};
     double fl = sqrt(dot3(f, f)), ul = sqrt(dot3(u, u));
     if (!(fl > 0) || !isfinite(fl))
-        return fail(c, "camera.center",
-                    "camera.center must differ from camera.eye by a finite nonzero distance");
+        return req_fail(c, "camera.center",
+                        "camera.center must differ from camera.eye by a finite nonzero distance");
     if (up) {
         if (!(ul > 0) || !isfinite(ul))
-            return fail(c, "camera.up", "camera.up must be a finite nonzero vector");
+            return req_fail(c, "camera.up", "camera.up must be a finite nonzero vector");
         for (int i = 0; i < 3; i++) {
             f[i] /= fl;
             u[i] /= ul;
@@ -344,7 +333,7 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
         double x[3] = {f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2],
                        f[0] * u[1] - f[1] * u[0]};
         if (!(sqrt(dot3(x, x)) > 1e-9))
-            return fail(c, "camera.up", "camera.up must not be parallel to the view direction");
+            return req_fail(c, "camera.up", "camera.up must not be parallel to the view direction");
     }
     p->up_default = !up;
     p->explicit_eye = 1;
@@ -361,13 +350,13 @@ static int parse_camera(pctx *c, const cJSON *o, cam_params *p) {
  * that does not start with `whole` is put under it ("materials: ..."). */
 static int fail_core(pctx *c, const char *msg, const char *whole) {
     size_t w = strlen(whole);
-    if (strncmp(msg, whole, w) != 0) return fail(c, whole, "%s: %s", whole, msg);
+    if (strncmp(msg, whole, w) != 0) return req_fail(c, whole, "%s: %s", whole, msg);
     char path[64];
     size_t k = strspn(msg, "abcdefghijklmnopqrstuvwxyz_.[]0123456789");
     if (k >= sizeof path) k = sizeof path - 1;
     memcpy(path, msg, k);
     path[k] = '\0';
-    return fail(c, path, "%s", msg);
+    return req_fail(c, path, "%s", msg);
 }
 
 static const char *const material_keys[] = {"range", "color", "extinction", "opacity"};
@@ -378,39 +367,40 @@ static int parse_material(pctx *c, const cJSON *o, int idx, mat *m) {
     snprintf(pre, sizeof pre, "materials[%d]", idx);
     if (!cJSON_IsObject(o)) {
         got(g, o);
-        return fail(c, pre, "%s must be an object (%s)", pre, g);
+        return req_fail(c, pre, "%s must be an object (%s)", pre, g);
     }
     if (check_keys(c, o, pre, material_keys, (int)(sizeof material_keys / sizeof *material_keys)))
         return -1;
 
     double r[2], col[3];
-    path_key(path, pre, "range");
-    if (!(v = item(o, "range"))) return fail(c, path, "%s is required ([lo, hi])", path);
+    req_path_key(path, pre, "range");
+    if (!(v = item(o, "range"))) return req_fail(c, path, "%s is required ([lo, hi])", path);
     if (get_vec(c, v, path, 2, -HUGE_VAL, HUGE_VAL, r)) return -1;
     if (!(r[0] < r[1]))
-        return fail(c, path, "%s must have lo < hi (got [%.15g, %.15g])", path, r[0], r[1]);
+        return req_fail(c, path, "%s must have lo < hi (got [%.15g, %.15g])", path, r[0], r[1]);
 
-    path_key(path, pre, "color");
-    if (!(v = item(o, "color"))) return fail(c, path, "%s is required ([r, g, b])", path);
+    req_path_key(path, pre, "color");
+    if (!(v = item(o, "color"))) return req_fail(c, path, "%s is required ([r, g, b])", path);
     if (get_vec(c, v, path, 3, 0.0, 1.0, col)) return -1;
 
     const cJSON *ext = item(o, "extinction"), *op = item(o, "opacity");
     if (!ext == !op)
-        return fail(c, pre, "%s must have exactly one of extinction, opacity (has %s)", pre,
-                    ext ? "both" : "neither");
+        return req_fail(c, pre, "%s must have exactly one of extinction, opacity (has %s)", pre,
+                        ext ? "both" : "neither");
     double w = 0;
     if (ext) {
-        path_key(path, pre, "extinction");
+        req_path_key(path, pre, "extinction");
         if (get_number(c, ext, path, &w)) return -1;
-        if (!(w >= 0)) return fail(c, path, "%s must be >= 0 (got %.15g)", path, w);
+        if (!(w >= 0)) return req_fail(c, path, "%s must be >= 0 (got %.15g)", path, w);
     } else {
         double a = 0;
-        path_key(path, pre, "opacity");
+        req_path_key(path, pre, "opacity");
         if (get_number(c, op, path, &a)) return -1;
-        if (!(a >= 0 && a < 1)) return fail(c, path, "%s must be in [0, 1) (got %.15g)", path, a);
+        if (!(a >= 0 && a < 1))
+            return req_fail(c, path, "%s must be in [0, 1) (got %.15g)", path, a);
         w = mat_extinction_from_opacity(a);
         if (!isfinite(w) || w < 0) /* a just below 1 is fine (w ~ 37); guard anyway */
-            return fail(c, path, "%s gives no finite extinction (got %.15g)", path, a);
+            return req_fail(c, path, "%s gives no finite extinction (got %.15g)", path, a);
     }
     m->lo = r[0];
     m->hi = r[1];
@@ -429,7 +419,7 @@ static int array_count(pctx *c, const cJSON *a, const char *field, int max, cons
         snprintf(g, sizeof g, "got %d", n);
     else
         got(g, a);
-    return fail(c, field, "%s must be an array of 1..%d %s (%s)", field, max, what, g);
+    return req_fail(c, field, "%s must be an array of 1..%d %s (%s)", field, max, what, g);
 }
 
 static int parse_materials(pctx *c, const cJSON *a, proto_request *r) {
@@ -449,8 +439,8 @@ static int parse_materials(pctx *c, const cJSON *a, proto_request *r) {
             if (x->lo < y->hi && y->lo < x->hi) {
                 char path[64];
                 snprintf(path, sizeof path, "materials[%d].range", j);
-                return fail(c, path, "%s (%.15g, %.15g] overlaps materials[%d] (%.15g, %.15g]",
-                            path, x->lo, x->hi, k, y->lo, y->hi);
+                return req_fail(c, path, "%s (%.15g, %.15g] overlaps materials[%d] (%.15g, %.15g]",
+                                path, x->lo, x->hi, k, y->lo, y->hi);
             }
         }
 
@@ -486,8 +476,8 @@ static int get_points(pctx *c, const cJSON *a, const char *path, const pcol *col
             snprintf(g, sizeof g, "got %d", m);
         else
             got(g, a);
-        return fail(c, path, "%s must be an array of 1..%d points %s (%s)", path, MAT_MAX, shape,
-                    g);
+        return req_fail(c, path, "%s must be an array of 1..%d points %s (%s)", path, MAT_MAX,
+                        shape, g);
     }
     int i = 0;
     for (const cJSON *e = a->child; e; e = e->next, i++) {
@@ -497,8 +487,8 @@ static int get_points(pctx *c, const cJSON *a, const char *path, const pcol *col
         for (int k = 0; k < ncol; k++) {
             double d = out[i][k];
             if (d < col[k].lo || d > col[k].hi || (col[k].hi_open && d == col[k].hi))
-                return fail(c, pp, "%s: %s must be in [%g, %g%c (got %.15g)", pp, col[k].name,
-                            col[k].lo, col[k].hi, col[k].hi_open ? ')' : ']', d);
+                return req_fail(c, pp, "%s: %s must be in [%g, %g%c (got %.15g)", pp, col[k].name,
+                                col[k].lo, col[k].hi, col[k].hi_open ? ')' : ']', d);
         }
     }
     *n = m;
@@ -520,22 +510,23 @@ static int parse_tf(pctx *c, const cJSON *o, const cJSON *g, proto_request *r) {
     tf_desc *t = &r->tf;
     if (!cJSON_IsObject(o)) {
         got(gt, o);
-        return fail(c, "transfer_function",
-                    "transfer_function must be an object {color, opacity, unit_distance} (%s)", gt);
+        return req_fail(c, "transfer_function",
+                        "transfer_function must be an object {color, opacity, unit_distance} (%s)",
+                        gt);
     }
     if (check_keys(c, o, "transfer_function", tf_keys, (int)(sizeof tf_keys / sizeof *tf_keys)))
         return -1;
     if (!(v = item(o, "color")))
-        return fail(c, "transfer_function.color",
-                    "transfer_function.color is required ([[v, r, g, b], ...])");
+        return req_fail(c, "transfer_function.color",
+                        "transfer_function.color is required ([[v, r, g, b], ...])");
     if (get_points(c, v, "transfer_function.color", color, 4, p, &t->ncolor)) return -1;
     for (int i = 0; i < t->ncolor; i++) {
         t->color_v[i] = p[i][0];
         for (int k = 0; k < 3; k++) t->color[i][k] = (float)p[i][k + 1];
     }
     if (!(v = item(o, "opacity")))
-        return fail(c, "transfer_function.opacity",
-                    "transfer_function.opacity is required ([[v, a], ...])");
+        return req_fail(c, "transfer_function.opacity",
+                        "transfer_function.opacity is required ([[v, a], ...])");
     if (get_points(c, v, "transfer_function.opacity", opacity, 2, p, &t->nopacity)) return -1;
     for (int i = 0; i < t->nopacity; i++) {
         t->opacity_v[i] = p[i][0];
@@ -545,9 +536,9 @@ static int parse_tf(pctx *c, const cJSON *o, const cJSON *g, proto_request *r) {
     if ((v = item(o, "unit_distance"))) {
         if (get_number(c, v, "transfer_function.unit_distance", &t->unit_distance)) return -1;
         if (!(t->unit_distance > 0))
-            return fail(c, "transfer_function.unit_distance",
-                        "transfer_function.unit_distance must be > 0 (got %.15g)",
-                        t->unit_distance);
+            return req_fail(c, "transfer_function.unit_distance",
+                            "transfer_function.unit_distance must be > 0 (got %.15g)",
+                            t->unit_distance);
     }
     if (g) {
         if (get_points(c, g, "gradient_opacity", grad, 2, p, &t->ngrad)) return -1;
@@ -573,17 +564,17 @@ static int parse_mode(pctx *c, const cJSON *root, rc_options *o) {
     const cJSON *v = item(root, "mode"), *iso = item(root, "iso");
     if (v && (!cJSON_IsString(v) || !v->valuestring || rc_mode_parse(v->valuestring, &o->mode))) {
         got(g, v);
-        return fail(c, "mode",
-                    "mode must be one of composite, mip, minip, average, isosurface (%s)", g);
+        return req_fail(c, "mode",
+                        "mode must be one of composite, mip, minip, average, isosurface (%s)", g);
     }
     if (o->mode != RC_MODE_ISO) {
         if (iso)
-            return fail(c, "iso", "iso is only for mode \"isosurface\" (mode is \"%s\")",
-                        rc_mode_name(o->mode));
+            return req_fail(c, "iso", "iso is only for mode \"isosurface\" (mode is \"%s\")",
+                            rc_mode_name(o->mode));
         return 0;
     }
     if (!iso)
-        return fail(c, "iso", "iso is required for mode \"isosurface\" (the surface's value)");
+        return req_fail(c, "iso", "iso is required for mode \"isosurface\" (the surface's value)");
     return get_number(c, iso, "iso", &o->iso);
 }
 
@@ -594,17 +585,17 @@ static int parse_model(pctx *c, const cJSON *root, proto_request *r) {
     const cJSON *m = item(root, "materials"), *t = item(root, "transfer_function"),
                 *g = item(root, "gradient_opacity");
     if (m && t)
-        return fail(c, "transfer_function",
-                    "transfer_function cannot be combined with materials (give one of them)");
+        return req_fail(c, "transfer_function",
+                        "transfer_function cannot be combined with materials (give one of them)");
     if (g && !t)
-        return fail(c, "gradient_opacity",
-                    "gradient_opacity needs a transfer_function (materials have none)");
+        return req_fail(c, "gradient_opacity",
+                        "gradient_opacity needs a transfer_function (materials have none)");
     if (m) return parse_materials(c, m, r);
     if (t) return parse_tf(c, t, g, r);
     if (r->opt.mode != RC_MODE_ISO)
-        return fail(c, "materials",
-                    "materials is required (or transfer_function; only mode \"isosurface\" may "
-                    "have neither)");
+        return req_fail(c, "materials",
+                        "materials is required (or transfer_function; only mode \"isosurface\" may "
+                        "have neither)");
     memset(&r->mats, 0, sizeof r->mats);
     r->mats.slot_mat[0] = MAT_GAP;
     return 0;
@@ -622,10 +613,10 @@ static int parse_shading(pctx *c, const cJSON *v, rc_shading *s) {
     }
     if (!cJSON_IsObject(v)) {
         got(g, v);
-        return fail(c, "shading",
-                    "shading must be true, false or an object {ambient, diffuse, specular, "
-                    "specular_power} (%s)",
-                    g);
+        return req_fail(c, "shading",
+                        "shading must be true, false or an object {ambient, diffuse, specular, "
+                        "specular_power} (%s)",
+                        g);
     }
     const int nk = (int)(sizeof shading_keys / sizeof *shading_keys);
     if (check_keys(c, v, "shading", shading_keys, nk)) return -1;
@@ -633,13 +624,13 @@ static int parse_shading(pctx *c, const cJSON *v, rc_shading *s) {
     for (int i = 0; i < nk; i++) {
         const cJSON *e = item(v, shading_keys[i]);
         char path[64];
-        path_key(path, "shading", shading_keys[i]);
+        req_path_key(path, "shading", shading_keys[i]);
         if (!e) continue;
         if (get_number(c, e, path, dst[i])) return -1;
         int power = dst[i] == &s->power;
         if (power ? !(*dst[i] > 0) : !(*dst[i] >= 0))
-            return fail(c, path, "%s must be %s (got %.15g)", path, power ? "> 0" : ">= 0",
-                        *dst[i]);
+            return req_fail(c, path, "%s must be %s (got %.15g)", path, power ? "> 0" : ">= 0",
+                            *dst[i]);
     }
     s->on = 1;
     return 0;
@@ -659,19 +650,19 @@ static int parse_clip_planes(pctx *c, const cJSON *a, rc_clip *cl) {
         snprintf(pre, sizeof pre, "clip_planes[%d]", i);
         if (!cJSON_IsObject(o)) {
             got(g, o);
-            return fail(c, pre, "%s must be an object {point, normal} (%s)", pre, g);
+            return req_fail(c, pre, "%s must be an object {point, normal} (%s)", pre, g);
         }
         if (check_keys(c, o, pre, plane_keys, 2)) return -1;
         double *dst[2] = {cl->point[i], cl->normal[i]};
         for (int k = 0; k < 2; k++) {
             const cJSON *v = item(o, plane_keys[k]);
-            path_key(path, pre, plane_keys[k]);
-            if (!v) return fail(c, path, "%s is required ([x, y, z])", path);
+            req_path_key(path, pre, plane_keys[k]);
+            if (!v) return req_fail(c, path, "%s is required ([x, y, z])", path);
             if (get_vec(c, v, path, 3, -HUGE_VAL, HUGE_VAL, dst[k])) return -1;
         }
         double l = sqrt(dot3(cl->normal[i], cl->normal[i]));
         if (!(l > 0) || !isfinite(l))
-            return fail(c, path, "%s must be a nonzero vector of finite length", path);
+            return req_fail(c, path, "%s must be a nonzero vector of finite length", path);
     }
     cl->nplanes = n;
     return 0;
@@ -683,8 +674,8 @@ static int parse_crop(pctx *c, const cJSON *v, rc_clip *cl) {
     if (get_vec(c, v, "crop", 6, -HUGE_VAL, HUGE_VAL, b)) return -1;
     for (int k = 0; k < 3; k++) {
         if (!(b[2 * k] < b[2 * k + 1]))
-            return fail(c, "crop", "crop must have %c0 < %c1 (got %.15g, %.15g)", "xyz"[k],
-                        "xyz"[k], b[2 * k], b[2 * k + 1]);
+            return req_fail(c, "crop", "crop must have %c0 < %c1 (got %.15g, %.15g)", "xyz"[k],
+                            "xyz"[k], b[2 * k], b[2 * k + 1]);
         cl->crop_lo[k] = b[2 * k];
         cl->crop_hi[k] = b[2 * k + 1];
     }
@@ -717,8 +708,8 @@ static int scan_control(pctx *c, const char *what, const char *s, size_t len) {
     for (size_t i = 0; i < len; i++) {
         unsigned char ch = (unsigned char)s[i];
         if (ch < 0x20 && ch != ' ' && ch != '\t' && ch != '\n' && ch != '\r')
-            return fail(c, "", "%s: invalid JSON: control character 0x%02x at byte %zu", what, ch,
-                        i);
+            return req_fail(c, "", "%s: invalid JSON: control character 0x%02x at byte %zu", what,
+                            ch, i);
     }
     return 0;
 }
@@ -736,7 +727,7 @@ static int scan_nul_escape(pctx *c, const char *what, const char *s, size_t len)
             in_str = 0;
         } else if (s[i] == '\\' && i + 1 < len) {
             if (s[i + 1] == 'u' && i + 5 < len && strncmp(s + i + 2, "0000", 4) == 0)
-                return fail(c, "", "%s: strings must not contain \\u0000 (byte %zu)", what, i);
+                return req_fail(c, "", "%s: strings must not contain \\u0000 (byte %zu)", what, i);
             i++; /* skip the escaped character; \uXXXX's hex digits are plain characters */
         }
     }
@@ -745,37 +736,37 @@ static int scan_nul_escape(pctx *c, const char *what, const char *s, size_t len)
 
 /* Steps 4 and 5: the one validation of a request object, whichever form it came in (a JSON body,
  * or the object proto_request_parse_query() builds from query parameters). *r holds defaults. */
-static int validate_request(pctx *c, const cJSON *root, proto_request *r) {
+int req_validate(pctx *c, const cJSON *root, proto_request *r) {
     const cJSON *v;
     char g[GOT_LEN];
     int k = 0;
     if (!cJSON_IsObject(root)) {
         got(g, root);
-        return fail(c, "", "request body must be a JSON object (%s)", g);
+        return req_fail(c, "", "request body must be a JSON object (%s)", g);
     }
     if (check_keys(c, root, "", top_keys, (int)(sizeof top_keys / sizeof *top_keys))) return -1;
 
-    if (!(v = item(root, "volume"))) return fail(c, "volume", "volume is required");
+    if (!(v = item(root, "volume"))) return req_fail(c, "volume", "volume is required");
     if (!cJSON_IsString(v) || !v->valuestring) {
         got(g, v);
-        return fail(c, "volume", "volume must be a string (%s)", g);
+        return req_fail(c, "volume", "volume must be a string (%s)", g);
     }
     size_t vl = strlen(v->valuestring);
-    if (vl == 0) return fail(c, "volume", "volume must not be empty");
+    if (vl == 0) return req_fail(c, "volume", "volume must not be empty");
     if (vl >= REQ_MAX_VOLUME)
-        return fail(c, "volume", "volume must be shorter than %d bytes (got %zu)", REQ_MAX_VOLUME,
-                    vl);
+        return req_fail(c, "volume", "volume must be shorter than %d bytes (got %zu)",
+                        REQ_MAX_VOLUME, vl);
     for (size_t i = 0; i < vl; i++)
         if ((unsigned char)v->valuestring[i] < 0x20 || v->valuestring[i] == 0x7f)
-            return fail(c, "volume", "volume must not contain control characters");
+            return req_fail(c, "volume", "volume must not contain control characters");
     memcpy(r->volume, v->valuestring, vl + 1);
 
-    if (!(v = item(root, "width"))) return fail(c, "width", "width is required");
+    if (!(v = item(root, "width"))) return req_fail(c, "width", "width is required");
     if (get_whole(c, v, "width", 1, REQ_MAX_SIDE, &r->width)) return -1;
-    if (!(v = item(root, "height"))) return fail(c, "height", "height is required");
+    if (!(v = item(root, "height"))) return req_fail(c, "height", "height is required");
     if (get_whole(c, v, "height", 1, REQ_MAX_SIDE, &r->height)) return -1;
     if ((long)r->width * r->height > REQ_MAX_PIXELS)
-        return fail(c, "width", "width x height must be at most %ld pixels", REQ_MAX_PIXELS);
+        return req_fail(c, "width", "width x height must be at most %ld pixels", REQ_MAX_PIXELS);
 
     if ((v = item(root, "camera")) && parse_camera(c, v, &r->camera)) return -1;
 
@@ -790,38 +781,40 @@ static int validate_request(pctx *c, const cJSON *root, proto_request *r) {
         if (!cJSON_IsString(v) || !v->valuestring ||
             rc_algorithm_parse(v->valuestring, &r->opt.algorithm)) {
             got(g, v);
-            return fail(c, "algorithm", "algorithm must be one of coherent, fixed, reference (%s)",
-                        g);
+            return req_fail(c, "algorithm",
+                            "algorithm must be one of coherent, fixed, reference (%s)", g);
         }
     }
     if ((v = item(root, "split"))) {
         if (!cJSON_IsString(v) || !v->valuestring ||
             rc_split_parse(v->valuestring, &r->opt.split)) {
             got(g, v);
-            return fail(c, "split", "split must be one of exact, bisect (%s)", g);
+            return req_fail(c, "split", "split must be one of exact, bisect (%s)", g);
         }
     }
     if ((v = item(root, "step"))) {
         if (get_number(c, v, "step", &r->opt.step)) return -1;
-        if (!(r->opt.step > 0)) return fail(c, "step", "step must be > 0 (got %.15g)", r->opt.step);
+        if (!(r->opt.step > 0))
+            return req_fail(c, "step", "step must be > 0 (got %.15g)", r->opt.step);
     }
     if ((v = item(root, "bisect_tol"))) {
         if (get_number(c, v, "bisect_tol", &r->opt.bisect_tol)) return -1;
         if (!(r->opt.bisect_tol > 0))
-            return fail(c, "bisect_tol", "bisect_tol must be > 0 (got %.15g)", r->opt.bisect_tol);
+            return req_fail(c, "bisect_tol", "bisect_tol must be > 0 (got %.15g)",
+                            r->opt.bisect_tol);
     }
     if ((v = item(root, "min_transmittance"))) {
         double t = 0;
         if (get_number(c, v, "min_transmittance", &t)) return -1;
         if (!(t >= 0 && t < 1))
-            return fail(c, "min_transmittance", "min_transmittance must be in [0, 1) (got %.15g)",
-                        t);
+            return req_fail(c, "min_transmittance",
+                            "min_transmittance must be in [0, 1) (got %.15g)", t);
         r->opt.min_transmittance = t;
     }
     if ((v = item(root, "reuse"))) {
         if (!cJSON_IsBool(v)) {
             got(g, v);
-            return fail(c, "reuse", "reuse must be true or false (%s)", g);
+            return req_fail(c, "reuse", "reuse must be true or false (%s)", g);
         }
         r->opt.reuse = cJSON_IsTrue(v) ? 1 : 0;
     }
@@ -832,7 +825,7 @@ static int validate_request(pctx *c, const cJSON *root, proto_request *r) {
         if (!cJSON_IsString(v) || !v->valuestring ||
             proto_format_parse(v->valuestring, &r->format)) {
             got(g, v);
-            return fail(c, "format", "format must be one of png, jpeg, exr, raw (%s)", g);
+            return req_fail(c, "format", "format must be one of png, jpeg, exr, raw (%s)", g);
         }
         r->format_given = 1;
     }
@@ -866,14 +859,14 @@ static cJSON *parse_text(pctx *c, const char *what, const char *json, size_t len
     size_t i = 0;
     while (i < len && (json[i] == ' ' || json[i] == '\t' || json[i] == '\n' || json[i] == '\r'))
         i++;
-    if (i == len) return fail(c, "", "%s is empty", what), NULL;
+    if (i == len) return req_fail(c, "", "%s is empty", what), NULL;
     if (scan_control(c, what, json, len)) return NULL;
-    if (len == (size_t)-1) return fail(c, "", "%s is too large", what), NULL;
+    if (len == (size_t)-1) return req_fail(c, "", "%s is too large", what), NULL;
 
     /* cJSON wants a NUL-terminated buffer for require_null_terminated to reject trailing
      * garbage; the caller's bytes need not be. */
     char *buf = malloc(len + 1);
-    if (!buf) return fail(c, "", "%s: out of memory", what), NULL;
+    if (!buf) return req_fail(c, "", "%s: out of memory", what), NULL;
     memcpy(buf, json, len);
     buf[len] = '\0';
 
@@ -885,9 +878,9 @@ static cJSON *parse_text(pctx *c, const char *what, const char *json, size_t len
         proto_sanitize(near, buf + off);
         near[16] = '\0'; /* a short excerpt is enough to spot the place */
         if (!near[0])
-            fail(c, "", "%s: invalid JSON at byte %zu (unexpected end)", what, off);
+            req_fail(c, "", "%s: invalid JSON at byte %zu (unexpected end)", what, off);
         else
-            fail(c, "", "%s: invalid JSON at byte %zu (near \"%s\")", what, off, near);
+            req_fail(c, "", "%s: invalid JSON at byte %zu (near \"%s\")", what, off, near);
         free(buf);
         return NULL;
     }
@@ -908,7 +901,7 @@ int proto_request_parse(const char *json, size_t len, proto_request *r, char err
     proto_request_default(r);
     cJSON *root = parse_text(&c, "request body", json, len);
     if (!root) return -1;
-    int rc = validate_request(&c, root, r);
+    int rc = req_validate(&c, root, r);
     cJSON_Delete(root);
     return rc;
 }
@@ -926,12 +919,13 @@ int proto_request_parse_for(const char *json, size_t len, const char *id, proto_
     int rc = 0;
     if (cJSON_IsObject(root) && !item(root, "volume") &&
         !cJSON_AddStringToObject(root, "volume", id ? id : ""))
-        rc = fail(&c, "", "out of memory");
-    if (!rc) rc = validate_request(&c, root, r);
+        rc = req_fail(&c, "", "out of memory");
+    if (!rc) rc = req_validate(&c, root, r);
     cJSON_Delete(root);
     if (!rc && strcmp(r->volume, id ? id : "") != 0)
-        rc = fail(&c, "volume", "volume \"%.100s\" in the body differs from the path's \"%.100s\"",
-                  r->volume, id ? id : "");
+        rc = req_fail(&c, "volume",
+                      "volume \"%.100s\" in the body differs from the path's \"%.100s\"", r->volume,
+                      id ? id : "");
     return rc;
 }
 
@@ -946,34 +940,35 @@ static int validate_batch_line(pctx *c, const cJSON *root, char output[PROTO_PAT
     char g[GOT_LEN];
     if (!cJSON_IsObject(root)) {
         got(g, root);
-        return fail(c, "",
-                    "batch line must be a JSON object {\"output\": FILE, \"request\": {...}} (%s)",
-                    g);
+        return req_fail(
+            c, "", "batch line must be a JSON object {\"output\": FILE, \"request\": {...}} (%s)",
+            g);
     }
     if (check_keys(c, root, "", batch_keys, 2)) return -1;
     if ((v = item(root, "output"))) {
         if (!cJSON_IsString(v) || !v->valuestring) {
             got(g, v);
-            return fail(c, "output", "output must be a string, the image file to write (%s)", g);
+            return req_fail(c, "output", "output must be a string, the image file to write (%s)",
+                            g);
         }
         size_t n = strlen(v->valuestring);
-        if (n == 0) return fail(c, "output", "output must not be empty");
+        if (n == 0) return req_fail(c, "output", "output must not be empty");
         if (n >= PROTO_PATH_MAX)
-            return fail(c, "output", "output must be shorter than %d bytes", PROTO_PATH_MAX);
+            return req_fail(c, "output", "output must be shorter than %d bytes", PROTO_PATH_MAX);
         memcpy(output, v->valuestring, n + 1);
     }
     if (!(v = item(root, "request")))
-        return fail(c, "request", "request is required (the render request object)");
+        return req_fail(c, "request", "request is required (the render request object)");
     if (!cJSON_IsObject(v)) {
         got(g, v);
-        return fail(c, "request", "request must be a JSON object (%s)", g);
+        return req_fail(c, "request", "request must be a JSON object (%s)", g);
     }
-    if (validate_request(c, v, r) == 0) return 0;
+    if (req_validate(c, v, r) == 0) return 0;
     /* The request's own paths, under "request": the field as it sits in the line. */
     char f[64], e[256];
     snprintf(f, sizeof f, "%s", c->field);
     snprintf(e, sizeof e, "%s", c->err);
-    path_key(c->field, "request", f);
+    req_path_key(c->field, "request", f);
     snprintf(c->err, 256, "request%s%.*s", f[0] ? "." : ": ", 240, e);
     return -1;
 }
@@ -990,360 +985,6 @@ int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_
     int rc = validate_batch_line(&c, root, output, r);
     cJSON_Delete(root);
     return rc;
-}
-
-/* ---- query parameters ---------------------------------------------------------------------- */
-
-typedef enum { QK_STRING, QK_NUMBER, QK_BOOL, QK_VECTOR, QK_MATERIALS, QK_POINTS, QK_PLANES } qkind;
-
-/* The object a parameter's value goes into: the request itself (0), "camera" (1), or one of
- * the others below; qgroups[] names them. */
-#define QG_TF      2
-#define QG_SHADING 3
-static const char *const qgroups[] = {"", "camera", "transfer_function", "shading"};
-
-/* Every parameter: its name, the object it goes into, and how its text becomes a JSON value. Its
- * key in that object is its name, less the "tf_" of the transfer function's parameters. Values
- * are converted in this order, whatever the order of the parameters, so the error reported does
- * not depend on it. */
-/* clang-format off */
-static const struct qparam {
-    const char *key;
-    int group;
-    qkind kind;
-} qparams[] = {
-    {"volume", 0, QK_STRING},
-    {"width", 0, QK_NUMBER},
-    {"height", 0, QK_NUMBER},
-    {"projection", 1, QK_STRING},
-    {"azimuth", 1, QK_NUMBER},
-    {"elevation", 1, QK_NUMBER},
-    {"roll", 1, QK_NUMBER},
-    {"zoom", 1, QK_NUMBER},
-    {"fov", 1, QK_NUMBER},
-    {"eye", 1, QK_VECTOR},
-    {"center", 1, QK_VECTOR},
-    {"up", 1, QK_VECTOR},
-    {"view", 1, QK_STRING},
-    {"materials", 0, QK_MATERIALS},
-    {"background", 0, QK_VECTOR},
-    {"mode", 0, QK_STRING},
-    {"iso", 0, QK_NUMBER},
-    {"tf_color", QG_TF, QK_POINTS},
-    {"tf_opacity", QG_TF, QK_POINTS},
-    {"tf_unit_distance", QG_TF, QK_NUMBER},
-    {"gradient_opacity", 0, QK_POINTS},
-    {"shading", 0, QK_BOOL},
-    {"ambient", QG_SHADING, QK_NUMBER},
-    {"diffuse", QG_SHADING, QK_NUMBER},
-    {"specular", QG_SHADING, QK_NUMBER},
-    {"specular_power", QG_SHADING, QK_NUMBER},
-    {"clip_planes", 0, QK_PLANES},
-    {"crop", 0, QK_VECTOR},
-    {"algorithm", 0, QK_STRING},
-    {"split", 0, QK_STRING},
-    {"step", 0, QK_NUMBER},
-    {"bisect_tol", 0, QK_NUMBER},
-    {"min_transmittance", 0, QK_NUMBER},
-    {"reuse", 0, QK_BOOL},
-    {"tile_rows", 0, QK_NUMBER},
-    {"format", 0, QK_STRING},
-    {"quality", 0, QK_NUMBER},
-    {"response", 0, QK_STRING},
-    {"timeout_ms", 0, QK_NUMBER},
-};
-/* clang-format on */
-#define NQPARAMS ((int)(sizeof qparams / sizeof *qparams))
-
-/* Parameter i's key in its JSON object ("color" for tf_color). */
-static const char *qparam_json(int i) {
-    return qparams[i].group == QG_TF ? qparams[i].key + 3 : qparams[i].key;
-}
-
-/* The JSON path of parameter i: "camera.zoom", "transfer_function.color", "width". */
-static void qparam_path(char out[64], int i) {
-    path_key(out, qgroups[qparams[i].group], qparam_json(i));
-}
-
-/* A number if the text is one, else the text as a string: the validation then rejects it by the
- * field's own rule, naming the field and showing what was sent ("width must be a whole number
- * in 1..8192 (got \"12px\")"). NULL only when out of memory. */
-static cJSON *q_number(const char *s) {
-    double d;
-    return proto_number_text(s, &d) == 0 ? cJSON_CreateNumber(d) : cJSON_CreateString(s);
-}
-
-/* Cuts s (modified) at each `sep` into at most max pieces; returns how many pieces there are
- * (possibly more than max, which are then not stored). "" is no pieces. */
-static int q_split(char *s, char sep, char **piece, int max) {
-    if (!s[0]) return 0;
-    int n = 0;
-    for (char *p = s;; n++) {
-        char *q = strchr(p, sep);
-        if (q) *q = '\0';
-        if (n < max) piece[n] = p;
-        if (!q) return n + 1;
-        p = q + 1;
-    }
-}
-
-/* Adds v to object o under k; false (and v freed) when v is NULL or cannot be added. */
-static int q_add(cJSON *o, const char *k, cJSON *v) {
-    if (v && cJSON_AddItemToObject(o, k, v)) return 1;
-    cJSON_Delete(v);
-    return 0;
-}
-
-/* An array of the numbers pieces[from..to) as q_number()s; NULL when out of memory. */
-static cJSON *q_array(char *const *pieces, int from, int to) {
-    cJSON *a = cJSON_CreateArray();
-    for (int i = from; a && i < to; i++) {
-        cJSON *e = q_number(pieces[i]);
-        if (!e || !cJSON_AddItemToArray(a, e)) {
-            cJSON_Delete(e);
-            cJSON_Delete(a);
-            a = NULL;
-        }
-    }
-    return a;
-}
-
-/* One material "lo,hi,r,g,b,OPACITY" or "lo,hi,r,g,b,wEXTINCTION" (s is modified) ->
- * {"range": [lo, hi], "color": [r, g, b], "opacity" or "extinction": x}, added to arr. The count
- * is checked here (which number is which depends on it); the values by the validation. Returns
- * 0, -1 with the error set, or -2 when out of memory. */
-static int q_material(pctx *c, char *s, int idx, cJSON *arr) {
-    char *piece[6];
-    int n = q_split(s, ',', piece, 6);
-    if (n != 6) {
-        char path[64];
-        snprintf(path, sizeof path, "materials[%d]", idx);
-        return fail(c, path,
-                    "%s must be 6 numbers lo,hi,r,g,b,opacity or lo,hi,r,g,b,wEXTINCTION "
-                    "(got %d)",
-                    path, n);
-    }
-    /* The 'w' prefix: the paper's extinction w, not an opacity. A bad value is shown whole. */
-    int ext = piece[5][0] == 'w';
-    double d = 0;
-    cJSON *x = !ext                                  ? q_number(piece[5])
-               : proto_number_text(piece[5] + 1, &d) ? cJSON_CreateString(piece[5])
-                                                     : cJSON_CreateNumber(d);
-    cJSON *m = cJSON_CreateObject();
-    if (!m) {
-        cJSON_Delete(x);
-        return -2;
-    }
-    /* && stops at the first failure, so the arrays are made only when they can be added; x,
-     * made above, is freed by q_add() or here. */
-    int ok = q_add(m, "range", q_array(piece, 0, 2)) && q_add(m, "color", q_array(piece, 2, 5));
-    if (ok)
-        ok = q_add(m, ext ? "extinction" : "opacity", x);
-    else
-        cJSON_Delete(x);
-    if (!ok || !cJSON_AddItemToArray(arr, m)) {
-        cJSON_Delete(m);
-        return -2;
-    }
-    return 0;
-}
-
-/* "A;B;..." (sep ';') -> an array of item(A), item(B), ... (q_material, q_point, q_plane: each
- * adds its piece, modified, to the array); "x,y,z" (sep ',', q_element) -> an array of numbers.
- * "" stays a string, so the message shows it. Returns the value, or NULL with *rc = -1 (error
- * set) or -2 (out of memory). */
-static cJSON *q_list(pctx *c, const char *s, char sep, int (*item)(pctx *, char *, int, cJSON *),
-                     int *rc) {
-    *rc = -2;
-    if (!s[0]) return cJSON_CreateString(s);
-    char *buf = strdup(s);
-    cJSON *a = buf ? cJSON_CreateArray() : NULL;
-    if (!a) {
-        free(buf);
-        return NULL;
-    }
-    int idx = 0;
-    for (char *p = buf;; idx++) {
-        char *q = strchr(p, sep);
-        if (q) *q = '\0';
-        int e = item(c, p, idx, a);
-        if (e) {
-            *rc = e;
-            cJSON_Delete(a);
-            a = NULL;
-            break;
-        }
-        if (!q) break;
-        p = q + 1;
-    }
-    free(buf);
-    return a;
-}
-
-/* One number of a list "x,y,z" (any count; the validation checks it), added to arr. Returns 0,
- * or -2 when out of memory. */
-static int q_element(pctx *c, char *s, int idx, cJSON *arr) {
-    (void)c, (void)idx;
-    cJSON *e = q_number(s);
-    if (e && cJSON_AddItemToArray(arr, e)) return 0;
-    cJSON_Delete(e);
-    return -2;
-}
-
-/* One control point "v,r,g,b" (any count; the validation checks it) -> an array of numbers,
- * added to arr. Returns 0, or -2 when out of memory. */
-static int q_point(pctx *c, char *s, int idx, cJSON *arr) {
-    (void)idx;
-    int rc;
-    cJSON *p = q_list(c, s, ',', q_element, &rc);
-    if (p && cJSON_AddItemToArray(arr, p)) return 0;
-    cJSON_Delete(p);
-    return -2;
-}
-
-/* One clip plane "px,py,pz,nx,ny,nz" (s is modified) -> {"point": [px, py, pz], "normal":
- * [nx, ny, nz]}, added to arr. The count is checked here, the values by the validation.
- * Returns 0, -1 with the error set, or -2 when out of memory. */
-static int q_plane(pctx *c, char *s, int idx, cJSON *arr) {
-    char *piece[6];
-    int n = q_split(s, ',', piece, 6);
-    if (n != 6) {
-        char path[64];
-        snprintf(path, sizeof path, "clip_planes[%d]", idx);
-        return fail(c, path, "%s must be 6 numbers px,py,pz,nx,ny,nz (got %d)", path, n);
-    }
-    cJSON *p = cJSON_CreateObject();
-    if (p && q_add(p, "point", q_array(piece, 0, 3)) && q_add(p, "normal", q_array(piece, 3, 6)) &&
-        cJSON_AddItemToArray(arr, p))
-        return 0;
-    cJSON_Delete(p);
-    return -2;
-}
-
-/* The JSON value of parameter i's text (see q_list for *rc). */
-static cJSON *q_value(pctx *c, int i, const char *s, int *rc) {
-    *rc = -2;
-    switch (qparams[i].kind) {
-    case QK_STRING:
-        return cJSON_CreateString(s);
-    case QK_NUMBER:
-        return q_number(s);
-    case QK_BOOL:
-        if (strcmp(s, "true") == 0 || strcmp(s, "1") == 0) return cJSON_CreateTrue();
-        if (strcmp(s, "false") == 0 || strcmp(s, "0") == 0) return cJSON_CreateFalse();
-        return cJSON_CreateString(s); /* "reuse must be true or false (got \"yes\")" */
-    case QK_VECTOR:
-        return q_list(c, s, ',', q_element, rc);
-    case QK_MATERIALS:
-        return q_list(c, s, ';', q_material, rc);
-    case QK_POINTS:
-        return q_list(c, s, ';', q_point, rc);
-    case QK_PLANES:
-        return q_list(c, s, ';', q_plane, rc);
-    }
-    return NULL;
-}
-
-/* Which parameter key k is, or an error naming it (with a hint when it looks like a typo of
- * one, or like a JSON path or key, or a typo of a path: "camera.zoom" -> "zoom",
- * "transfer_function.color" and "color" -> "tf_color", "transfer" -> "tf_color"). */
-static int q_lookup(pctx *c, const char *k, int *idx) {
-    for (int i = 0; i < NQPARAMS; i++)
-        if (strcmp(k, qparams[i].key) == 0) {
-            *idx = i;
-            return 0;
-        }
-    const char *names[NQPARAMS], *paths[NQPARAMS];
-    char pbuf[NQPARAMS][64];
-    for (int i = 0; i < NQPARAMS; i++) {
-        names[i] = qparams[i].key;
-        qparam_path(pbuf[i], i);
-        paths[i] = pbuf[i];
-    }
-    const char *hint = NULL, *dot = strrchr(k, '.');
-    for (int i = 0; i < NQPARAMS && !hint; i++)
-        if (strcmp(k, paths[i]) == 0 || strcmp(k, qparam_json(i)) == 0) hint = names[i];
-    if (dot && !hint)
-        for (int i = 0; i < NQPARAMS && !hint; i++)
-            if (strcmp(dot + 1, names[i]) == 0) hint = names[i];
-    if (!hint) hint = typo_hint(k, names, NQPARAMS);
-    if (!hint) { /* close to a JSON path: "transfer" -> "tf_color" */
-        const char *p = typo_hint(k, paths, NQPARAMS);
-        for (int i = 0; p && i < NQPARAMS && !hint; i++)
-            if (p == paths[i]) hint = names[i];
-    }
-    char name[48];
-    proto_sanitize(name, k);
-    if (hint) return fail(c, name, "%s: unknown parameter (did you mean \"%s\"?)", name, hint);
-    return fail(c, name, "%s: unknown parameter", name);
-}
-
-/* The object of group g in root, made on first use, for parameter i. "shading" may already be
- * there as the boolean of shading=: true becomes the object (coefficients turn shading on, as
- * in JSON); false (or anything else) with a coefficient is a contradiction JSON cannot express,
- * so an error. NULL with *rc = -1 (error set) or -2 (out of memory). */
-static cJSON *q_group(pctx *c, cJSON *root, int g, int i, int *rc) {
-    const char *name = qgroups[g];
-    cJSON *o = cJSON_GetObjectItemCaseSensitive(root, name);
-    if (cJSON_IsObject(o)) return o;
-    if (o && !cJSON_IsTrue(o)) {
-        *rc = fail(c, name, "%s: cannot be %s when %s is given (leave it out, or give true)", name,
-                   cJSON_IsFalse(o) ? "false" : "anything but true", qparams[i].key);
-        return NULL;
-    }
-    cJSON_DeleteItemFromObjectCaseSensitive(root, name);
-    if (!q_add(root, name, o = cJSON_CreateObject())) {
-        *rc = -2;
-        return NULL;
-    }
-    return o;
-}
-
-int proto_request_parse_query(const char *const *keys, const char *const *values, int n,
-                              proto_request *r, char err[256], char field[64]) {
-    pctx c = {err, field};
-    err[0] = '\0';
-    field[0] = '\0';
-    proto_request_default(r);
-    if (n < 0 || (n > 0 && !keys)) return fail(&c, "", "query: invalid parameter list");
-
-    /* Keys first, in the order given: unknown and repeated ones are errors (a repeat is a
-     * conflict we should not settle by picking one). */
-    int given[NQPARAMS];
-    for (int i = 0; i < NQPARAMS; i++) given[i] = -1;
-    for (int j = 0; j < n; j++) {
-        const char *k = keys[j] ? keys[j] : "";
-        int idx = -1;
-        if (!k[0]) return fail(&c, "", "query: parameter %d has an empty name", j + 1);
-        if (q_lookup(&c, k, &idx)) return -1;
-        if (given[idx] >= 0) {
-            char path[64];
-            qparam_path(path, idx);
-            return fail(&c, path, "%s: parameter \"%s\" given twice", path, qparams[idx].key);
-        }
-        given[idx] = j;
-    }
-
-    /* The request object, as the JSON body would have it. */
-    int rc = 0;
-    cJSON *root = cJSON_CreateObject();
-    if (!root) rc = -2;
-    for (int i = 0; rc == 0 && i < NQPARAMS; i++) {
-        if (given[i] < 0) continue;
-        const char *s = values && values[given[i]] ? values[given[i]] : "";
-        cJSON *parent = root;
-        if (qparams[i].group && !(parent = q_group(&c, root, qparams[i].group, i, &rc))) break;
-        int vrc = -2;
-        cJSON *v = q_value(&c, i, s, &vrc);
-        if (!v)
-            rc = vrc;
-        else if (!q_add(parent, qparam_json(i), v))
-            rc = -2;
-    }
-    if (rc == 0) rc = validate_request(&c, root, r);
-    if (rc == -2) fail(&c, "", "query: out of memory");
-    cJSON_Delete(root);
-    return rc < 0 ? -1 : 0;
 }
 
 /* ---- formats ------------------------------------------------------------------------------- */
