@@ -2,6 +2,7 @@
 #include "optics.h"
 
 #include <pthread.h>
+#include <stddef.h>
 
 /* The central differences at the corners of cell c: (s[+1] - s[-1]) / (2 spacing) along each
  * axis, one-sided (s[0] - s[-1] or s[+1] - s[0], over one spacing) where the neighbour lies
@@ -26,7 +27,48 @@
         }                                                                                          \
     } while (0)
 
+/* The same for a cell whose 4x4x4 neighbourhood lies inside the volume (no index clamped):
+ * each difference is over two spacings, and the offsets are the strides. The same operations
+ * in the same order, so the same gradients, for a third of the instructions (the general
+ * form's per-axis offset tables cost more than the differences themselves). */
+#define CORNER_GRADS_INTERIOR(T)                                                                   \
+    do {                                                                                           \
+        const T *d = (const T *)v->data + at0;                                                     \
+        _Pragma("GCC unroll 8") for (int q = 0; q < 8; q++) {                                      \
+            const T *s = d + (q & 1) + (q >> 1 & 1) * sy + (q >> 2 & 1) * sz;                      \
+            g[q][0] = ((double)s[1] - (double)s[-1]) * i0;                                         \
+            g[q][1] = ((double)s[sy] - (double)s[-(ptrdiff_t)sy]) * i1;                            \
+            g[q][2] = ((double)s[sz] - (double)s[-(ptrdiff_t)sz]) * i2;                            \
+        }                                                                                          \
+    } while (0)
+
+static void interior_gradients(const vol *v, const int c[3], double g[8][3]) {
+    size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
+    size_t at0 = (size_t)c[0] + (size_t)c[1] * sy + (size_t)c[2] * sz;
+    /* 1 / ((2 - 0) * spacing), as the general form's 1 / ((idx[2] - idx[0]) * sp). */
+    double i0 = 1 / (2 * v->sx), i1 = 1 / (2 * v->sy), i2 = 1 / (2 * v->sz);
+    switch (v->type) {
+    case VOL_U8:
+        CORNER_GRADS_INTERIOR(uint8_t);
+        break;
+    case VOL_U16:
+        CORNER_GRADS_INTERIOR(uint16_t);
+        break;
+    case VOL_I16:
+        CORNER_GRADS_INTERIOR(int16_t);
+        break;
+    default:
+        CORNER_GRADS_INTERIOR(float);
+        break;
+    }
+}
+
 void optics_cell_gradients(const vol *v, const int c[3], double g[8][3]) {
+    if (c[0] >= 1 && c[0] + 2 < v->nx && c[1] >= 1 && c[1] + 2 < v->ny && c[2] >= 1 &&
+        c[2] + 2 < v->nz) {
+        interior_gradients(v, c, g);
+        return;
+    }
     int n[3] = {v->nx, v->ny, v->nz};
     size_t o[3][4], stride[3] = {1, (size_t)v->nx, (size_t)v->nx * (size_t)v->ny};
     double inv[3][2]; /* per axis, per corner side: 1 / the difference's span in world units */
