@@ -131,21 +131,24 @@ static cJSON *q_array(char *const *pieces, int from, int to) {
     return a;
 }
 
+/* Item idx of list `list` (s, modified) cut at its commas into exactly 6 pieces; 0, or -1 with
+ * the error set ("materials[1] must be 6 numbers <what> (got 5)"): which number is which depends
+ * on the count, so it is checked here, the values by the validation. */
+static int q_six(pctx *c, char *s, const char *list, int idx, const char *what, char *piece[6]) {
+    int n = q_split(s, ',', piece, 6);
+    if (n == 6) return 0;
+    char path[64];
+    snprintf(path, sizeof path, "%s[%d]", list, idx);
+    return req_fail(c, path, "%s must be 6 numbers %s (got %d)", path, what, n);
+}
+
 /* One material "lo,hi,r,g,b,OPACITY" or "lo,hi,r,g,b,wEXTINCTION" (s is modified) ->
- * {"range": [lo, hi], "color": [r, g, b], "opacity" or "extinction": x}, added to arr. The count
- * is checked here (which number is which depends on it); the values by the validation. Returns
- * 0, -1 with the error set, or -2 when out of memory. */
+ * {"range": [lo, hi], "color": [r, g, b], "opacity" or "extinction": x}, added to arr (q_six).
+ * Returns 0, -1 with the error set, or -2 when out of memory. */
 static int q_material(pctx *c, char *s, int idx, cJSON *arr) {
     char *piece[6];
-    int n = q_split(s, ',', piece, 6);
-    if (n != 6) {
-        char path[64];
-        snprintf(path, sizeof path, "materials[%d]", idx);
-        return req_fail(c, path,
-                        "%s must be 6 numbers lo,hi,r,g,b,opacity or lo,hi,r,g,b,wEXTINCTION "
-                        "(got %d)",
-                        path, n);
-    }
+    if (q_six(c, s, "materials", idx, "lo,hi,r,g,b,opacity or lo,hi,r,g,b,wEXTINCTION", piece))
+        return -1;
     /* The 'w' prefix: the paper's extinction w, not an opacity. A bad value is shown whole. */
     int ext = piece[5][0] == 'w';
     double d = 0;
@@ -225,16 +228,11 @@ static int q_point(pctx *c, char *s, int idx, cJSON *arr) {
 }
 
 /* One clip plane "px,py,pz,nx,ny,nz" (s is modified) -> {"point": [px, py, pz], "normal":
- * [nx, ny, nz]}, added to arr. The count is checked here, the values by the validation.
- * Returns 0, -1 with the error set, or -2 when out of memory. */
+ * [nx, ny, nz]}, added to arr (q_six). Returns 0, -1 with the error set, or -2 when out of
+ * memory. */
 static int q_plane(pctx *c, char *s, int idx, cJSON *arr) {
     char *piece[6];
-    int n = q_split(s, ',', piece, 6);
-    if (n != 6) {
-        char path[64];
-        snprintf(path, sizeof path, "clip_planes[%d]", idx);
-        return req_fail(c, path, "%s must be 6 numbers px,py,pz,nx,ny,nz (got %d)", path, n);
-    }
+    if (q_six(c, s, "clip_planes", idx, "px,py,pz,nx,ny,nz", piece)) return -1;
     cJSON *p = cJSON_CreateObject();
     if (p && q_add(p, "point", q_array(piece, 0, 3)) && q_add(p, "normal", q_array(piece, 3, 6)) &&
         cJSON_AddItemToArray(arr, p))
