@@ -57,20 +57,7 @@ int vol_histogram(const vol *v, uint64_t *counts, int bins) {
     double scale = span > 0 ? bins / span : 0, last = bins - 1;
     /* Small volumes are counted directly: the table costs more than it saves. */
     if (n >= ((size_t)1 << 20) && count_values(v, n, lo, scale, last, bins, counts) == 0) return 0;
-    switch (v->type) {
-    case VOL_U8:
-        COUNT(uint8_t);
-        break;
-    case VOL_U16:
-        COUNT(uint16_t);
-        break;
-    case VOL_I16:
-        COUNT(int16_t);
-        break;
-    default:
-        COUNT(float);
-        break;
-    }
+    VOL_BY_TYPE(v->type, COUNT);
     return 0;
 }
 

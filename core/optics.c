@@ -47,20 +47,7 @@ static void interior_gradients(const vol *v, const int c[3], double g[8][3]) {
     size_t at0 = (size_t)c[0] + (size_t)c[1] * sy + (size_t)c[2] * sz;
     /* 1 / ((2 - 0) * spacing), as the general form's 1 / ((idx[2] - idx[0]) * sp). */
     double i0 = 1 / (2 * v->sx), i1 = 1 / (2 * v->sy), i2 = 1 / (2 * v->sz);
-    switch (v->type) {
-    case VOL_U8:
-        CORNER_GRADS_INTERIOR(uint8_t);
-        break;
-    case VOL_U16:
-        CORNER_GRADS_INTERIOR(uint16_t);
-        break;
-    case VOL_I16:
-        CORNER_GRADS_INTERIOR(int16_t);
-        break;
-    default:
-        CORNER_GRADS_INTERIOR(float);
-        break;
-    }
+    VOL_BY_TYPE(v->type, CORNER_GRADS_INTERIOR);
 }
 
 void optics_cell_gradients(const vol *v, const int c[3], double g[8][3]) {
@@ -84,20 +71,7 @@ void optics_cell_gradients(const vol *v, const int c[3], double g[8][3]) {
         inv[a][0] = 1 / ((idx[2] - idx[0]) * sp[a]);
         inv[a][1] = 1 / ((idx[3] - idx[1]) * sp[a]);
     }
-    switch (v->type) {
-    case VOL_U8:
-        CORNER_GRADS(uint8_t);
-        break;
-    case VOL_U16:
-        CORNER_GRADS(uint16_t);
-        break;
-    case VOL_I16:
-        CORNER_GRADS(int16_t);
-        break;
-    default:
-        CORNER_GRADS(float);
-        break;
-    }
+    VOL_BY_TYPE(v->type, CORNER_GRADS);
 }
 
 static double wtab[OPTICS_WTAB + 1];

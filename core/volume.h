@@ -95,6 +95,27 @@ const char *vol_type_name(vol_type t);            /* "u8", "u16", "i16", "f32" *
 int vol_type_parse(const char *s, vol_type *out); /* 0 on success, -1 if unknown */
 size_t vol_type_size(vol_type t);
 
+/* Runs M(T) with T the C type of samples of type t (float for VOL_F32): the one switch for code
+ * written once per sample type as a macro (a cell's corners, the corner gradients, the
+ * histogram's counts), so that the type is decided once per call, not per sample. */
+#define VOL_BY_TYPE(t, M)                                                                          \
+    do {                                                                                           \
+        switch (t) {                                                                               \
+        case VOL_U8:                                                                               \
+            M(uint8_t);                                                                            \
+            break;                                                                                 \
+        case VOL_U16:                                                                              \
+            M(uint16_t);                                                                           \
+            break;                                                                                 \
+        case VOL_I16:                                                                              \
+            M(int16_t);                                                                            \
+            break;                                                                                 \
+        default:                                                                                   \
+            M(float);                                                                              \
+            break;                                                                                 \
+        }                                                                                          \
+    } while (0)
+
 /* Value of one sample (no bounds check: callers pass valid indices). */
 static inline float vol_at(const vol *v, size_t idx) {
     switch (v->type) {
@@ -146,20 +167,7 @@ static inline size_t vol_index(const vol *v, int i, int j, int k) {
 static inline void vol_cell_corners(const vol *v, int i, int j, int k, float c[8]) {
     size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
     size_t b = vol_index(v, i, j, k);
-    switch (v->type) {
-    case VOL_U8:
-        VOL_CORNERS(uint8_t);
-        break;
-    case VOL_U16:
-        VOL_CORNERS(uint16_t);
-        break;
-    case VOL_I16:
-        VOL_CORNERS(int16_t);
-        break;
-    default:
-        VOL_CORNERS(float);
-        break;
-    }
+    VOL_BY_TYPE(v->type, VOL_CORNERS);
 }
 #undef VOL_CORNERS
 
