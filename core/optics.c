@@ -29,8 +29,9 @@
 
 /* The same for a cell whose 4x4x4 neighbourhood lies inside the volume (no index clamped):
  * each difference is over two spacings, and the offsets are the strides. The same operations
- * in the same order, so the same gradients, for a third of the instructions (the general
- * form's per-axis offset tables cost more than the differences themselves). */
+ * in the same order, so the same gradients, for under half the instructions (callgrind, the
+ * shaded MRI preset: about 230 per cell against 500; the general form's per-axis offset
+ * tables cost more than the differences themselves). */
 #define CORNER_GRADS_INTERIOR(T)                                                                   \
     do {                                                                                           \
         const T *d = (const T *)v->data + at0;                                                     \
