@@ -18,6 +18,12 @@ for p in ct-head-bone:data/ct-head.nhdr mri-head:data/mri-head.nii.gz \
     [ -f "${p#*:}" ] && set -- "$@" --preset "config/presets/${p%%:*}.json" "${p#*:}"
 done
 "$BUILD"/bench/accuracy "$@"; rc=$?
+# Smooth data under a shaded transfer function that blanks nothing, where coherent's per-cell
+# rule gains least on fixed steps (docs/DESIGN.md, "Measured and not kept"): at 256^2 and down
+# to step 1/8 only (--quick), as the full table took 7 minutes at 256^2; its own JSON. Not in
+# the cost table: one scene of that weight would dominate its fit.
+"$BUILD"/bench/accuracy --no-phantoms --quick --size 256 --json bench/out/accuracy-ml-shaded.json \
+    --preset bench/ml-shaded.json phantom:ml:128 || rc=1
 # Each runs even if one before it fails; any failing fails make bench.
 set --
 for f in bench/scenes/*.json; do
