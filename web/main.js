@@ -961,6 +961,7 @@ async function start() {
 window.cohray = {
   get state() { return cloneState(state); },
   get counters() { return { ...counters, sent: renderer.sent, aborted: renderer.aborted }; },
+  get abortedSeqs() { return [...renderer.abortedSeqs]; },
   get volume() { return volEntry; },
   get histogramDomain() { return [...editor.domain]; },
   // The exact frame of the current state is on screen and nothing is on its way.

@@ -38,6 +38,10 @@ export class Renderer {
     this.previewScale = 0.5;
     this.sent = 0; // requests sent, for the tests and the stats panel
     this.aborted = 0;
+    // The numbers (X-Cohray-Seq, 1 for the first request sent) of the last requests aborted:
+    // the browser tests tell by them a frame the page gave up from one it left running, as an
+    // abort can reach the network only after the last byte came.
+    this.abortedSeqs = [];
   }
 
   bodyFor(state, kind) {
@@ -85,6 +89,8 @@ export class Renderer {
     if (!this.inflight) return;
     this.inflight.ctrl.abort();
     this.aborted++;
+    this.abortedSeqs.push(this.inflight.seq);
+    if (this.abortedSeqs.length > 1024) this.abortedSeqs.shift();
     this.inflight = null;
   }
 
@@ -101,15 +107,15 @@ export class Renderer {
 
   async send(body, key, kind, sink = null) {
     const ctrl = new AbortController();
-    const me = { key, kind, ctrl, body, t0: performance.now() };
-    this.inflight = me;
     this.sent++;
+    const me = { key, kind, ctrl, body, t0: performance.now(), seq: this.sent };
+    this.inflight = me;
     this.onBusy(me);
     try {
       // The volume in the path: a balancer in front (make cluster) sends each volume to one node.
       const res = await request(`/api/volumes/${encodeURIComponent(body.volume)}/render`, {
         method: 'POST',
-        headers: { 'Content-Type': 'application/json' },
+        headers: { 'Content-Type': 'application/json', 'X-Cohray-Seq': String(me.seq) },
         body: JSON.stringify(body),
         signal: ctrl.signal,
       });

@@ -68,7 +68,8 @@ function watch(page) {
     if (!isRender(r)) return;
     let body = null;
     try { body = JSON.parse(r.postData() || 'null'); } catch { body = null; }
-    L.renders.push({ req: r, body, start: ++L.seq, end: 0, ok: null, t: Date.now() });
+    const seq = Number(r.headers()['x-cohray-seq'] || 0);
+    L.renders.push({ req: r, body, seq, start: ++L.seq, end: 0, ok: null, t: Date.now() });
   });
   page.on('requestfinished', (r) => {
     const e = find(r);
@@ -101,17 +102,33 @@ function watch(page) {
 
 // Pairs of render requests that were in flight together: the older one completed (was not
 // aborted) after the newer one was sent, on the wire (the browser's timings: its last byte came
-// after the newer one went out; the order of the browser's events when it has no timings: an
-// aborted frame whose bytes had all come, not yet decoded, is reported finished after the next
-// one is sent). (A request whose end the browser never reported is judged by the other checks:
+// after the newer one went out). (A request whose end the browser never reported is judged by the other checks:
 // the view would not settle.)
-function overlaps(L) {
+// aborted: the X-Cohray-Seq numbers of the requests the page aborted (window.cohray.abortedSeqs):
+// such a request may still finish on the wire, its abort reaching the network after its last
+// byte (seen under load, 4 ms after the next request went out), which is not a frame left
+// running.
+function overlaps(L, aborted = []) {
   const bad = [];
-  const late = (a, b) => (a.wire && b.wire ? a.wire[1] > b.wire[0] : a.end > b.start);
+  const gaveUp = new Set(aborted);
+  // b without timings (the browser gives none for a request it dropped before sending it):
+  // against the time the test saw b's request event, which is after b went out, so a's last
+  // byte after it is an overlap for sure. The events' order alone is not: the browser reports
+  // a frame whose bytes had all come, aborted while it was decoded, finished after the next
+  // request is sent.
+  // Each request's start is the browser's wall clock when it was sent and its end that plus a
+  // span on the monotonic clock, so two requests' times carry the jitter between the clocks'
+  // readings: seen 0.3 ms (a preview aborted while it was decoded, its last byte "after" the
+  // next request went out), under load. An overlap must pass WIRE_SLACK_MS to count: a frame
+  // left running while another goes would overlap by the rest of its render, milliseconds.
+  const WIRE_SLACK_MS = 2;
+  const late = (a, b) =>
+    a.wire && b.wire ? a.wire[1] > b.wire[0] + WIRE_SLACK_MS : a.wire ? a.wire[1] > b.t : a.end > b.start;
+  const when = (e) => (e.wire ? `wire ${e.wire[0].toFixed(1)}..${e.wire[1].toFixed(1)}` : `seen ${e.t}`);
   for (const a of L.renders)
     for (const b of L.renders)
-      if (a !== b && a.start < b.start && a.ok === true && late(a, b))
-        bad.push(`#${a.start}(${a.body && a.body.width}x${a.body && a.body.height}) still open at #${b.start}`);
+      if (a !== b && a.start < b.start && a.ok === true && !gaveUp.has(a.seq) && late(a, b))
+        bad.push(`#${a.start}(${a.body && a.body.width}x${a.body && a.body.height}, ${when(a)}) still open at #${b.start}(${when(b)}${b.ok === false ? ', ' + b.failure : ''})`);
   const unended = L.renders.filter((e) => e.ok === null).length;
   if (unended > 0) bad.push(`${unended} requests never ended`);
   return bad;
@@ -1089,7 +1106,7 @@ try {
     t.ok(k !== 'none', 'bug 7: a key press shows it again (keyboard users keep it)', k);
   });
 
-  const bad = overlaps(L);
+  const bad = overlaps(L, await page.evaluate(() => window.cohray.abortedSeqs));
   t.ok(bad.length === 0, `at most one render request in flight (${L.renders.length} sent, ${L.renders.filter((e) => e.ok === false).length} aborted)`, bad.slice(0, 5).join('; '));
   t.ok(L.pageErrors.length === 0, 'no uncaught errors in the page', L.pageErrors.join(' | '));
 
@@ -1195,7 +1212,8 @@ try {
     const s2 = await state(p);
     t.ok(s2.camera.azimuth === 0 && s2.camera.elevation === 0 && s2.camera.zoom === 1, 'phone: a double tap resets the view', JSON.stringify(s2.camera));
     t.ok(PL.pageErrors.length === 0, 'phone: no page errors', PL.pageErrors.join(' | '));
-    t.ok(overlaps(PL).length === 0, 'phone: one render request at a time', overlaps(PL).join('; '));
+    const pbad = overlaps(PL, await p.evaluate(() => window.cohray.abortedSeqs));
+    t.ok(pbad.length === 0, 'phone: one render request at a time', pbad.join('; '));
     await p.screenshot({ path: join(OUT, 'phone-after-touch.png') });
     await fitCheck(p, 'phone');
     await p.screenshot({ path: join(OUT, 'phone-fit.png') });
