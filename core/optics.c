@@ -45,7 +45,7 @@
 
 static void interior_gradients(const vol *v, const int c[3], double g[8][3]) {
     size_t sy = (size_t)v->nx, sz = (size_t)v->nx * (size_t)v->ny;
-    size_t at0 = (size_t)c[0] + (size_t)c[1] * sy + (size_t)c[2] * sz;
+    size_t at0 = vol_index(v, c[0], c[1], c[2]);
     /* 1 / ((2 - 0) * spacing), as the general form's 1 / ((idx[2] - idx[0]) * sp). */
     double i0 = 1 / (2 * v->sx), i1 = 1 / (2 * v->sy), i2 = 1 / (2 * v->sz);
     VOL_BY_TYPE(v->type, CORNER_GRADS_INTERIOR);

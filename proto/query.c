@@ -117,17 +117,24 @@ static int q_add(cJSON *o, const char *k, cJSON *v) {
     return 0;
 }
 
+/* One number of a list "x,y,z" (any count; the validation checks it), added to arr. Returns 0,
+ * or -2 when out of memory. */
+static int q_element(pctx *c, char *s, int idx, cJSON *arr) {
+    (void)c, (void)idx;
+    cJSON *e = q_number(s);
+    if (e && cJSON_AddItemToArray(arr, e)) return 0;
+    cJSON_Delete(e);
+    return -2;
+}
+
 /* An array of the numbers pieces[from..to) as q_number()s; NULL when out of memory. */
 static cJSON *q_array(char *const *pieces, int from, int to) {
     cJSON *a = cJSON_CreateArray();
-    for (int i = from; a && i < to; i++) {
-        cJSON *e = q_number(pieces[i]);
-        if (!e || !cJSON_AddItemToArray(a, e)) {
-            cJSON_Delete(e);
+    for (int i = from; a && i < to; i++)
+        if (q_element(NULL, pieces[i], i, a)) {
             cJSON_Delete(a);
             a = NULL;
         }
-    }
     return a;
 }
 
@@ -204,16 +211,6 @@ static cJSON *q_list(pctx *c, const char *s, char sep, int (*item)(pctx *, char 
     }
     free(buf);
     return a;
-}
-
-/* One number of a list "x,y,z" (any count; the validation checks it), added to arr. Returns 0,
- * or -2 when out of memory. */
-static int q_element(pctx *c, char *s, int idx, cJSON *arr) {
-    (void)c, (void)idx;
-    cJSON *e = q_number(s);
-    if (e && cJSON_AddItemToArray(arr, e)) return 0;
-    cJSON_Delete(e);
-    return -2;
 }
 
 /* One control point "v,r,g,b" (any count; the validation checks it) -> an array of numbers,

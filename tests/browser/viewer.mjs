@@ -102,8 +102,8 @@ function watch(page) {
 
 // Pairs of render requests that were in flight together: the older one completed (was not
 // aborted) after the newer one was sent, on the wire (the browser's timings: its last byte came
-// after the newer one went out). (A request whose end the browser never reported is judged by the other checks:
-// the view would not settle.)
+// after the newer one went out). (A request whose end the browser never reported is judged by
+// the other checks: the view would not settle.)
 // aborted: the X-Cohray-Seq numbers of the requests the page aborted (window.cohray.abortedSeqs):
 // such a request may still finish on the wire, its abort reaching the network after its last
 // byte (seen under load, 4 ms after the next request went out), which is not a frame left
@@ -118,8 +118,7 @@ function overlaps(L, aborted = []) {
   // request is sent.
   // Each request's start is the browser's wall clock when it was sent and its end that plus a
   // span on the monotonic clock, so two requests' times carry the jitter between the clocks'
-  // readings: seen 0.3 ms (a preview aborted while it was decoded, its last byte "after" the
-  // next request went out), under load. An overlap must pass WIRE_SLACK_MS to count: a frame
+  // readings (seen 0.3 ms under load: a last byte "after" the next request went out). An overlap must pass WIRE_SLACK_MS to count: a frame
   // left running while another goes would overlap by the rest of its render, milliseconds.
   const WIRE_SLACK_MS = 2;
   const late = (a, b) =>
