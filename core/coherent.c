@@ -22,11 +22,23 @@
 #include "split.h"
 #include "tf.h"
 
-/* Where a cell segment starts: the cell and the ray parameter at its entry. */
+/* Where a cell segment starts: the cell and the ray parameter at its entry; and what shading
+ * and gradient opacity need of the cell along the ray, built by the first varying piece in it
+ * (piece()) and taken by the others: a split cell has a piece per slot it crosses, and each
+ * built the same corner gradients and cubics again. */
 typedef struct cell_at {
     int c[3];
     double t;
+    const struct rc_grad *G; /* NULL until then: the corner gradients (cell_gradients) */
+    split_cubic g[3];        /* the gradient's components along the cell segment */
 } cell_at;
+
+/* Not by an initializer, which would zero the cubics too (96 bytes per complex cell). */
+static inline void cell_at_set(cell_at *ca, int c0, int c1, int c2, double t) {
+    ca->c[0] = c0, ca->c[1] = c1, ca->c[2] = c2;
+    ca->t = t;
+    ca->G = NULL;
+}
 
 /* ---- varying pieces ----
  *
@@ -80,15 +92,17 @@ typedef struct piece_ctx {
     const split_cubic *q;    /* the value along the cell segment */
     int k;                   /* its slot */
     const struct rc_grad *G; /* the cell's corner gradients in shading space, or NULL */
-    split_cubic g[3];        /* with G: the gradient's components along the cell segment */
-    double l[3];             /* the headlight in shading space (per ray; taken once per piece) */
+    split_cubic g[3];        /* with G: the gradient's components along the cell segment
+                              * (the cell's, copied: one load less per node) */
+    double l[3];             /* the headlight in shading space (the ray's, copied: one load
+                              * less per node) */
     /* Shading alone (piece() cuts its spans where n.l changes sign): parts are tested by
      * shade_smooth with this margin and cone. */
     int smooth_test;
     double margin, cone;
 } piece_ctx;
 
-/* The corner gradients of cell ca in shading space (rc_shade_space: interpolating the corners'
+/* The corner gradients of cell ca in shading space (rc_shade_grad: interpolating the corners'
  * transformed gradients is transforming the interpolated one, the map being linear), from the
  * scratch's table when a ray of this tile has already shaded in that cell. */
 static const struct rc_grad *cell_gradients(ray_ctx *x, const cell_at *ca) {
@@ -101,16 +115,16 @@ static const struct rc_grad *cell_gradients(ray_ctx *x, const cell_at *ca) {
     struct rc_grad *e =
         &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) & (RC_GRAD_SIZE - 1)];
     if (e->epoch != epoch || e->cell != cell) {
-        double G[8][3], l[3];
+        double G[8][3];
         optics_cell_gradients(f->v, ca->c, G);
         double gmax2 = 0;
         for (int c = 0; c < 8; c++) {
-            if (f->gmap) rc_shade_space(f, x->dir, G[c], l);
+            rc_shade_grad(f, G[c]);
             double g2 = G[c][0] * G[c][0] + G[c][1] * G[c][1] + G[c][2] * G[c][2];
             gmax2 = g2 > gmax2 ? g2 : gmax2;
             for (int a = 0; a < 3; a++) e->G[a][c] = G[c][a];
         }
-        e->gmax2 = gmax2;
+        e->gmax = sqrt(gmax2);
         e->cell = cell;
         e->epoch = epoch;
     }
@@ -367,26 +381,28 @@ static int piece_span(piece_ctx *pc, double sa, double sb) {
 }
 
 /* The varying piece [sa, sb] of a cell segment in slot k. Returns 1 when the ray terminated. */
-static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa, double sb) {
+static int piece(ray_ctx *x, cell_at *ca, int k, const split_cubic *q, double sa, double sb) {
     const rc_frame *f = x->f;
     if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
     /* Field by field: an initializer would zero the whole struct first (a rep stos of 176
      * bytes per piece); g is set below wherever G is. */
     piece_ctx pc;
-    pc.x = x, pc.q = q, pc.k = k, pc.G = NULL, pc.smooth_test = 0, pc.margin = pc.cone = 0;
-    pc.l[0] = -x->dir[0], pc.l[1] = -x->dir[1], pc.l[2] = -x->dir[2];
-    double p0[3]; /* the cell-local entry point */
-    for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
+    pc.x = x, pc.q = q, pc.k = k, pc.G = NULL;
+    pc.l[0] = x->l[0], pc.l[1] = x->l[1], pc.l[2] = x->l[2];
+    pc.smooth_test = 0, pc.margin = pc.cone = 0;
     if (f->opt.shading.on || f->mats.ngrad) {
-        pc.G = cell_gradients(x, ca);
-        if (f->gmap) {
-            double g[3] = {0, 0, 0};
-            rc_shade_space(f, x->dir, g, pc.l);
+        if (!ca->G) {
+            /* The trilinear gradient along the ray is a cubic per component, like the value:
+             * built once per cell segment, each node then takes 3 Horner steps instead of 21
+             * lerps. */
+            double p0[3]; /* the cell-local entry point */
+            for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
+            ca->G = cell_gradients(x, ca);
+            for (int a = 0; a < 3; a++) split_cubic_from_cell_d(ca->G->G[a], p0, r->v, &ca->g[a]);
         }
-        /* The trilinear gradient along the ray is a cubic per component, like the value: built
-         * once per piece, each node then takes 3 Horner steps instead of 21 lerps. */
-        for (int a = 0; a < 3; a++) split_cubic_from_cell_d(pc.G->G[a], p0, r->v, &pc.g[a]);
+        pc.G = ca->G;
+        memcpy(pc.g, ca->g, sizeof pc.g);
     }
     x->st->pieces++;
     if (!pc.G) return piece_span(&pc, sa, sb);
@@ -417,7 +433,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
          * shade_smooth tells (with a factor, every part is checked). */
         const rc_shading *sh = &f->opt.shading;
         pc.smooth_test = 1;
-        pc.margin = SHADE_MARGIN * sqrt(pc.G->gmax2);
+        pc.margin = SHADE_MARGIN * pc.G->gmax;
         pc.cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
     }
     double from = sa;
@@ -429,7 +445,7 @@ static int piece(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, dou
 }
 
 /* The segment [sa, sb] of a cell segment in slot k, however its slot is integrated. */
-static int slot_segment(ray_ctx *x, const cell_at *ca, int k, const split_cubic *q, double sa,
+static int slot_segment(ray_ctx *x, cell_at *ca, int k, const split_cubic *q, double sa,
                         double sb) {
     switch (x->f->slot_kind[k]) {
     case KIND_GAP:
@@ -442,7 +458,7 @@ static int slot_segment(ray_ctx *x, const cell_at *ca, int k, const split_cubic 
 }
 
 /* Integrates the segments of a split cell: slot `cur` up to s[0], then each split's new slot. */
-static int integrate_splits(ray_ctx *x, const cell_at *ca, const split_cubic *q, int cur,
+static int integrate_splits(ray_ctx *x, cell_at *ca, const split_cubic *q, int cur,
                             const double *s, const int *to, int n, double L) {
     double prev = 0;
     for (int i = 0; i < n; i++) {
@@ -455,7 +471,7 @@ static int integrate_splits(ray_ctx *x, const cell_at *ca, const split_cubic *q,
 
 /* A complex cell, exact splitting. ca: the cell and the ray parameter at its entry, L: length in
  * the cell. */
-static int complex_exact(ray_ctx *x, uint64_t cell, const cell_at *ca, const split_cubic *q,
+static int complex_exact(ray_ctx *x, uint64_t cell, cell_at *ca, const split_cubic *q,
                          double L) {
     const mat_set *ms = &x->f->mats;
     double t = ca->t;
@@ -500,7 +516,7 @@ static int complex_exact(ray_ctx *x, uint64_t cell, const cell_at *ca, const spl
 
 /* A complex cell, the paper's bisection splitting, with its reuse: a neighbour's split point is
  * taken when the samples e/2 either side of it still show the same change of slot. */
-static int complex_bisect(ray_ctx *x, uint64_t cell, const cell_at *ca, const split_cubic *q,
+static int complex_bisect(ray_ctx *x, uint64_t cell, cell_at *ca, const split_cubic *q,
                           double L) {
     const mat_set *ms = &x->f->mats;
     double t = ca->t;
@@ -713,7 +729,8 @@ static int complex_done(ray_ctx *x, batch *b, int i, double len) {
     if (b->khi[i] == k && kind[k] != KIND_VARY)
         return kind[k] == KIND_GAP ? 0 : integ_add(x->I, x->f->mats.slot_mat[k], len);
     split_cubic q = {b->q[0][i], b->q[1][i], b->q[2][i], b->q[3][i]};
-    cell_at ca = {{b->cell[0][i], b->cell[1][i], b->cell[2][i]}, b->t[i]};
+    cell_at ca;
+    cell_at_set(&ca, b->cell[0][i], b->cell[1][i], b->cell[2][i], b->t[i]);
     if (b->khi[i] == k) return slot_segment(x, &ca, k, &q, 0, len);
     if (b->khi[i] == k + 1 && !x->f->opt.reuse && split_monotone(&q, len)) {
         /* The common split cell: one boundary within the hull, the cubic monotone. It crosses
@@ -772,7 +789,8 @@ static int complex_cell(ray_ctx *x, batch *b, const int c[3], double t, size_t i
         split_cubic q;
         split_cubic_from_cell(cv, p, r->v, &q);
         if (batch_flush(x, b)) return 1;
-        cell_at ca = {{c[0], c[1], c[2]}, t};
+        cell_at ca;
+        cell_at_set(&ca, c[0], c[1], c[2], t);
         return complex_bisect(x, id, &ca, &q, len);
     }
     int i = b->nc++;

@@ -403,7 +403,8 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
     walk_ray_set(&r, org, dir, sp);
     integ I;
     integ_begin_depth(&I, &f->mats, f->stop_depth);
-    ray_ctx x = {f, &r, dir, &I, st, s};
+    ray_ctx x = {f, &r, dir, {0, 0, 0}, &I, st, s};
+    rc_shade_light(f, dir, x.l);
     st->rays++;
     int in = clip_ray(org, dir, lo, hi, &t0, &t1);
     if (in) st->rays_hit++;

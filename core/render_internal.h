@@ -20,12 +20,12 @@ struct rc_scratch {
      * the next ray through a cell (the left neighbour, the row above) reuses its gradients
      * instead of gathering the 4x4x4 samples again. gepoch: the epoch last seen (a wrap of the
      * counter clears the table). Kept as a piece reads them: by component (G[a][corner], what
-     * the gradient's cubics are built from) and with the largest squared magnitude. */
+     * the gradient's cubics are built from) and with the largest magnitude. */
     uint32_t gepoch;
     struct rc_grad {
         uint64_t cell;
         uint32_t epoch;
-        double gmax2;
+        double gmax; /* the largest corner gradient's magnitude */
         double G[3][8];
     } grad[RC_GRAD_SIZE];
     /* MIP and MinIP (modes.c): where, in grid units, the worker's last ray found its extreme.
@@ -39,6 +39,7 @@ typedef struct ray_ctx {
     const rc_frame *f;
     const walk_ray *r;
     const double *dir; /* the ray's unit direction, world units (the headlight is -dir) */
+    double l[3];       /* the headlight in shading space (rc_shade_light) */
     integ *I;
     rc_stats *st;
     rc_scratch *scratch;
@@ -69,20 +70,21 @@ void rc_value_pixel(const rc_frame *f, double v, float out[4]);
 void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], double t,
                   float out[4]);
 
-/* The gradient g (renderer space, in place) and the headlight l (toward the eye) that shading
- * and gradient opacity take, from the ray's direction dir: in the world for a placement that
- * is not a rotation (render.h gmap), else as they are (a rotation keeps n.l and |g|). */
-static inline void rc_shade_space(const rc_frame *f, const double dir[3], double g[3],
-                                  double l[3]) {
-    if (!f->gmap) {
-        l[0] = -dir[0], l[1] = -dir[1], l[2] = -dir[2];
-        return;
-    }
+/* Shading space: where shading and gradient opacity take the gradient and the headlight (toward
+ * the eye, from the ray's direction dir): the world for a placement that is not a rotation
+ * (render.h gmap), else the renderer's space as it is (a rotation keeps n.l and |g|).
+ * rc_shade_grad maps a gradient there in place; rc_shade_light gives the headlight, once per
+ * ray (ray_ctx.l). */
+static inline void rc_shade_grad(const rc_frame *f, double g[3]) {
+    if (!f->gmap) return;
     double h[3] = {g[0], g[1], g[2]};
-    for (int k = 0; k < 3; k++) {
-        g[k] = f->gm[k][0] * h[0] + f->gm[k][1] * h[1] + f->gm[k][2] * h[2];
-        l[k] = -(f->dm[k][0] * dir[0] + f->dm[k][1] * dir[1] + f->dm[k][2] * dir[2]);
-    }
+    for (int k = 0; k < 3; k++) g[k] = f->gm[k][0] * h[0] + f->gm[k][1] * h[1] + f->gm[k][2] * h[2];
+}
+
+static inline void rc_shade_light(const rc_frame *f, const double dir[3], double l[3]) {
+    for (int k = 0; k < 3; k++)
+        l[k] = f->gmap ? -(f->dm[k][0] * dir[0] + f->dm[k][1] * dir[1] + f->dm[k][2] * dir[2])
+                       : -dir[k];
 }
 
 /* The exact reference renderer for rows [y0, y1) (reference.c). */
