@@ -141,7 +141,7 @@ static void piece_node(const piece_ctx *pc, double s, float rgb[3], double *w) {
             gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
     }
     optics_at(&f->mats, pc->k, v, gf, rgb, w, NULL, f->wtab);
-    if (f->opt.shading.on) optics_shade(&f->opt.shading, g, pc->l, rgb, rgb);
+    if (f->opt.shading.on) optics_shade(&f->opt.shading, f->spec_ipow, g, pc->l, rgb, rgb);
 }
 
 /* A part's optical depth and emitted light. */

@@ -505,7 +505,7 @@ void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], dou
         double l[3];
         rc_shade_grad(f, g);
         rc_shade_light(f, dir, l);
-        optics_shade(&f->opt.shading, g, l, rgb, rgb);
+        optics_shade(&f->opt.shading, f->spec_ipow, g, l, rgb, rgb);
     }
     out[0] = rgb[0], out[1] = rgb[1], out[2] = rgb[2], out[3] = 1;
 }
@@ -584,7 +584,7 @@ int rc_fixed_ray(ray_ctx *x, double t0, double t1, double *value) {
             if (ms->ngrad)
                 gf = tf_gradient_factor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
             optics_at(ms, slot, val, gf, rgb, &w, NULL, f->wtab);
-            if (f->opt.shading.on) optics_shade(&f->opt.shading, g, x->l, rgb, rgb);
+            if (f->opt.shading.on) optics_shade(&f->opt.shading, f->spec_ipow, g, x->l, rgb, rgb);
             double tau = w * (tb - ta), a = -expm1(-tau);
             double e[3] = {a * rgb[0], a * rgb[1], a * rgb[2]};
             if (integ_part(x->I, tau, e)) return 1;

@@ -89,16 +89,21 @@ static inline void optics_gradient(const double g[8][3], const double p[3], doub
     }
 }
 
-/* x^p for x in [0, 1]: by squaring when p is a whole number (the usual specular powers), which
- * is exact to rounding and several times cheaper than pow. */
-static inline double optics_pow(double x, double p) {
-    if (p == (double)(int)p && p >= 1 && p <= 256) {
-        int e = (int)p;
+/* The specular power p as optics_pow takes it: p itself when a whole number in [1, 256] (the
+ * usual powers), else 0. Once per frame (rc_frame.spec_ipow), not per node. */
+static inline int optics_power_int(double p) {
+    return p == (double)(int)p && p >= 1 && p <= 256 ? (int)p : 0;
+}
+
+/* x^p for x in [0, 1], ip = optics_power_int(p): by squaring when ip > 0, which is exact to
+ * rounding and several times cheaper than pow. */
+static inline double optics_pow(double x, double p, int ip) {
+    if (ip > 0) {
         double r = 1, b = x;
-        while (e) {
-            if (e & 1) r *= b;
+        while (ip) {
+            if (ip & 1) r *= b;
             b *= b;
-            e >>= 1;
+            ip >>= 1;
         }
         return r;
     }
@@ -106,16 +111,17 @@ static inline double optics_pow(double x, double p) {
 }
 
 /* Blinn-Phong with a headlight along unit direction l (toward the eye): colour c shaded by the
- * gradient g into out. Not clamped: light emitted above 1 (a specular highlight) is light, the
- * pixel is clamped when it is stored; a clamp here would put a kink into the integrand wherever
- * the shaded colour crosses 1. A zero gradient is lit head-on. */
-static inline void optics_shade(const rc_shading *sh, const double g[3], const double l[3],
+ * gradient g into out; ip = optics_power_int(sh->power). Not clamped: light emitted above 1 (a
+ * specular highlight) is light, the pixel is clamped when it is stored; a clamp here would put
+ * a kink into the integrand wherever the shaded colour crosses 1. A zero gradient is lit
+ * head-on. */
+static inline void optics_shade(const rc_shading *sh, int ip, const double g[3], const double l[3],
                                 const float c[3], float out[3]) {
     double n2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2], nl = 1;
     if (n2 > 0) nl = fabs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / sqrt(n2);
     if (nl > 1) nl = 1;
     /* The headlight's half vector is the light itself: n.h = n.l. */
-    double spec = sh->specular > 0 ? sh->specular * optics_pow(nl, sh->power) : 0;
+    double spec = sh->specular > 0 ? sh->specular * optics_pow(nl, sh->power, ip) : 0;
     double lit = sh->ambient + sh->diffuse * nl;
     float r = (float)(c[0] * lit + spec), g1 = (float)(c[1] * lit + spec);
     float b = (float)(c[2] * lit + spec);
