@@ -25,18 +25,16 @@
  * as 0, an error under 1e-307; NaN stays NaN, -inf gives 0 (and -1). Positive y beyond the
  * range goes to libm. */
 static inline double integ_expm1_red(double r) {
-    double p = 1.0 / 479001600;
-    p = 1.0 / 39916800 + r * p;
-    p = 1.0 / 3628800 + r * p;
-    p = 1.0 / 362880 + r * p;
-    p = 1.0 / 40320 + r * p;
-    p = 1.0 / 5040 + r * p;
-    p = 1.0 / 720 + r * p;
-    p = 1.0 / 120 + r * p;
-    p = 1.0 / 24 + r * p;
-    p = 1.0 / 6 + r * p;
-    p = 0.5 + r * p;
-    return r + r * r * p;
+    /* Estrin's scheme: the pairs, then the pairs of pairs, with r^2, r^4, r^8 beside them, a
+     * chain of 5 multiply-adds on the critical path instead of Horner's 11 (the exponentials
+     * of a shaded part's nodes and of every segment sit on the ray's dependent path). */
+    double r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
+    double a0 = 0.5 + r * (1.0 / 6), a1 = 1.0 / 24 + r * (1.0 / 120);
+    double a2 = 1.0 / 720 + r * (1.0 / 5040), a3 = 1.0 / 40320 + r * (1.0 / 362880);
+    double a4 = 1.0 / 3628800 + r * (1.0 / 39916800), a5 = 1.0 / 479001600;
+    double b0 = a0 + r2 * a1, b1 = a2 + r2 * a3, b2 = a4 + r2 * a5;
+    double p = (b0 + r4 * b1) + r8 * b2;
+    return r + r2 * p;
 }
 
 /* 2^k (1 + e^r - 1) - 1 with k and r as above; only for -708 <= y <= 708. */
