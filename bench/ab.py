@@ -9,7 +9,9 @@ A change's speed-up is a ratio measured in one run: each build runs as one persi
 bench/peer.py), the two render the same frames in turn - frame k with the camera turned by
 k * wiggle degrees, the order of the two swapped every frame - so that a burst of other load
 hits both. Per scene: one untimed warm-up frame each, then the median over R frames of the
-stats' time_ms.render and cpu_ms of each, and new / old (below 1: the new build is faster).
+stats' time_ms.render and cpu_ms of each, and new / old (below 1: the new build is faster); and
+the median of the frames' own ratios (frame k of both, back to back), which a slow drift of the
+machine's speed moves less.
 Prints a table and the geometric mean; needs no VTK (bench/peer.py's scene and camera helpers
 only; /usr/bin/python3 so that Debian's numpy is seen)."""
 import argparse
@@ -56,15 +58,20 @@ def main():
                     t[name][0].append(ms)
                     t[name][1].append(cpu)
             med = {n: (statistics.median(v[0]), statistics.median(v[1])) for n, v in t.items()}
-            rows.append((s["name"], med["old"], med["new"]))
+            # Frame k of the two ran back to back: their ratio cancels a drift of the machine's
+            # speed slower than a frame, which the ratio of the medians does not.
+            paired = statistics.median(n / o for o, n in zip(t["old"][0], t["new"][0]))
+            rows.append((s["name"], med["old"], med["new"], paired))
             print(f"  {s['name']:32} old {med['old'][0]:8.1f} ms  new {med['new'][0]:8.1f} ms  "
                   f"new/old {med['new'][0] / med['old'][0]:.3f} (CPU "
-                  f"{med['new'][1] / med['old'][1]:.3f})", flush=True)
+                  f"{med['new'][1] / med['old'][1]:.3f}; frame by frame {paired:.3f})", flush=True)
         old.close()
         new.close()
     if rows:
-        gm = math.exp(sum(math.log(n[0] / o[0]) for _, o, n in rows) / len(rows))
-        print(f"new / old, time: geometric mean {gm:.3f} over {len(rows)} scenes")
+        gm = math.exp(sum(math.log(n[0] / o[0]) for _, o, n, _ in rows) / len(rows))
+        gp = math.exp(sum(math.log(p) for _, _, _, p in rows) / len(rows))
+        print(f"new / old, time: geometric mean {gm:.3f} over {len(rows)} scenes "
+              f"(of the frame-by-frame ratios: {gp:.3f})")
     return 0
 
 
