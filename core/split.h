@@ -27,7 +27,7 @@ typedef struct split_cubic {
 } split_cubic;
 
 static inline double split_eval(const split_cubic *q, double s) {
-    return q->c0 + s * (q->c1 + s * (q->c2 + s * q->c3));
+    return (q->c0 + s * q->c1) + (s * s) * (q->c2 + s * q->c3);
 }
 static inline double split_deriv(const split_cubic *q, double s) {
     return q->c1 + s * (2 * q->c2 + s * 3 * q->c3);
