@@ -105,6 +105,10 @@ typedef struct piece_ctx {
 /* The corner gradients of cell ca in shading space (rc_shade_grad: interpolating the corners'
  * transformed gradients is transforming the interpolated one, the map being linear), from the
  * scratch's table when a ray of this tile has already shaded in that cell. */
+static inline struct rc_grad *grad_entry(rc_scratch *s, uint64_t cell) {
+    return &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) & (RC_GRAD_SIZE - 1)];
+}
+
 static const struct rc_grad *cell_gradients(ray_ctx *x, const cell_at *ca) {
     rc_scratch *s = x->scratch;
     const rc_frame *f = x->f;
@@ -112,8 +116,7 @@ static const struct rc_grad *cell_gradients(ray_ctx *x, const cell_at *ca) {
     if (epoch < s->gepoch) memset(s->grad, 0, sizeof s->grad); /* the epoch wrapped */
     s->gepoch = epoch;
     uint64_t cell = vol_index(f->v, ca->c[0], ca->c[1], ca->c[2]);
-    struct rc_grad *e =
-        &s->grad[(uint32_t)((cell * 0x9E3779B97F4A7C15ull) >> 52) & (RC_GRAD_SIZE - 1)];
+    struct rc_grad *e = grad_entry(s, cell);
     if (e->epoch != epoch || e->cell != cell) {
         double G[8][3];
         optics_cell_gradients(f->v, ca->c, G);
@@ -576,6 +579,8 @@ typedef struct batch {
     double depth;      /* optical depth of the queued material segments (complex cells add >= 0) */
     double room;       /* while complex cells are queued: the optical depth left to the stop */
     size_t es, sy, sz; /* the samples' size and their strides in y and z, bytes (per ray) */
+    int grads;         /* pieces will look up the cells' corner gradients (shading, gradient
+                        * opacity) */
     int what[PENDING]; /* >= 0: a segment of that material; < 0: complex cell -1 - what */
     double len[PENDING];
     /* Complex cells, by lane: */
@@ -802,6 +807,13 @@ static int complex_cell(ray_ctx *x, batch *b, const int c[3], double t, size_t i
     __builtin_prefetch(s0 + b->sy);
     __builtin_prefetch(s0 + b->sz);
     __builtin_prefetch(s0 + b->sz + b->sy);
+    if (b->grads) {
+        /* Shaded: the cell's entry in the tile's table of corner gradients, which its pieces
+         * look up at flush time (4 lines; a lookup that waited for them sat on the path to
+         * the table's hit-or-miss branch). */
+        const char *g = (const char *)grad_entry(x->scratch, id);
+        for (size_t o = 0; o < sizeof(struct rc_grad); o += 64) __builtin_prefetch(g + o);
+    }
     b->cell[0][i] = c[0], b->cell[1][i] = c[1], b->cell[2][i] = c[2];
     b->id[i] = id;
     b->t[i] = t;
@@ -1064,6 +1076,7 @@ int rc_coherent_ray(ray_ctx *x, double t0, double t1) {
     bt.depth = 0;
     bt.es = vol_type_size(v->type);
     bt.sy = (size_t)v->nx * bt.es, bt.sz = bt.sy * (size_t)v->ny;
+    bt.grads = x->f->opt.shading.on || x->f->mats.ngrad;
     if (coherent_walk(x, &bt, t0, t1)) return 1;
     return batch_flush(x, &bt);
 }
