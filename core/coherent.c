@@ -461,8 +461,8 @@ static int slot_segment(ray_ctx *x, cell_at *ca, int k, const split_cubic *q, do
 }
 
 /* Integrates the segments of a split cell: slot `cur` up to s[0], then each split's new slot. */
-static int integrate_splits(ray_ctx *x, cell_at *ca, const split_cubic *q, int cur,
-                            const double *s, const int *to, int n, double L) {
+static int integrate_splits(ray_ctx *x, cell_at *ca, const split_cubic *q, int cur, const double *s,
+                            const int *to, int n, double L) {
     double prev = 0;
     for (int i = 0; i < n; i++) {
         if (slot_segment(x, ca, cur, q, prev, s[i])) return 1;
@@ -474,8 +474,7 @@ static int integrate_splits(ray_ctx *x, cell_at *ca, const split_cubic *q, int c
 
 /* A complex cell, exact splitting. ca: the cell and the ray parameter at its entry, L: length in
  * the cell. */
-static int complex_exact(ray_ctx *x, uint64_t cell, cell_at *ca, const split_cubic *q,
-                         double L) {
+static int complex_exact(ray_ctx *x, uint64_t cell, cell_at *ca, const split_cubic *q, double L) {
     const mat_set *ms = &x->f->mats;
     double t = ca->t;
     split_plan plan;
@@ -519,8 +518,7 @@ static int complex_exact(ray_ctx *x, uint64_t cell, cell_at *ca, const split_cub
 
 /* A complex cell, the paper's bisection splitting, with its reuse: a neighbour's split point is
  * taken when the samples e/2 either side of it still show the same change of slot. */
-static int complex_bisect(ray_ctx *x, uint64_t cell, cell_at *ca, const split_cubic *q,
-                          double L) {
+static int complex_bisect(ray_ctx *x, uint64_t cell, cell_at *ca, const split_cubic *q, double L) {
     const mat_set *ms = &x->f->mats;
     double t = ca->t;
     double e = x->f->opt.bisect_tol, s[SPLIT_MAX];
