@@ -61,8 +61,32 @@ const isRender = (r) => /\/api\/(render|volumes\/[^/]+\/render)$/.test(r.url()) 
 
 // Every render request of a page, in event order: start/end sequence numbers, how it ended,
 // its JSON body, status, stats header and (for answers) the body bytes.
-function watch(page) {
-  const L = { seq: 0, renders: [], pageErrors: [] };
+async function watch(page) {
+  const L = { seq: 0, renders: [], pageErrors: [], mono: [] };
+  // The same requests' times on the browser's monotonic clock (DevTools' own Network events,
+  // one clock for every request), by X-Cohray-Seq in the order they were sent: r.timing()
+  // starts each request on the wall clock, and under load two requests' wall and monotonic
+  // readings drift apart by milliseconds (seen 5-6 ms: a last byte "after" the next request
+  // went out, which the page had only sent once it held that last byte).
+  const cdp = await page.context().newCDPSession(page);
+  const byId = new Map();
+  cdp.on('Network.requestWillBeSent', (ev) => {
+    const h = ev.request.headers || {};
+    const seq = Number(h['X-Cohray-Seq'] || h['x-cohray-seq'] || 0);
+    if (!seq || byId.has(ev.requestId)) return;
+    const m = { seq, t0: ev.timestamp * 1000, t1: null };
+    byId.set(ev.requestId, m);
+    L.mono.push(m);
+  });
+  cdp.on('Network.loadingFinished', (ev) => {
+    const m = byId.get(ev.requestId);
+    if (m) m.t1 = ev.timestamp * 1000;
+  });
+  cdp.on('Network.loadingFailed', (ev) => {
+    const m = byId.get(ev.requestId);
+    if (m) m.t1 = Infinity;
+  });
+  await cdp.send('Network.enable');
   const find = (r) => L.renders.find((e) => e.req === r);
   page.on('request', (r) => {
     if (!isRender(r)) return;
@@ -116,14 +140,31 @@ function overlaps(L, aborted = []) {
   // byte after it is an overlap for sure. The events' order alone is not: the browser reports
   // a frame whose bytes had all come, aborted while it was decoded, finished after the next
   // request is sent.
-  // Each request's start is the browser's wall clock when it was sent and its end that plus a
-  // span on the monotonic clock, so two requests' times carry the jitter between the clocks'
-  // readings (seen 0.3 ms under load: a last byte "after" the next request went out). An overlap must pass WIRE_SLACK_MS to count: a frame
+  // Times on the monotonic clock where DevTools gave them (watch()); else r.timing()'s, whose
+  // start is on the wall clock and end a span on the monotonic one, so that two requests' times
+  // carry the jitter between the clocks. An overlap must pass WIRE_SLACK_MS to count: a frame
   // left running while another goes would overlap by the rest of its render, milliseconds.
   const WIRE_SLACK_MS = 2;
+  // The monotonic times (watch()), matched to the requests in order of their X-Cohray-Seq (a
+  // reload starts the numbers again).
+  const queues = new Map();
+  for (const m of L.mono) {
+    if (!queues.has(m.seq)) queues.set(m.seq, []);
+    queues.get(m.seq).push(m);
+  }
+  for (const e of L.renders) {
+    const q = e.seq ? queues.get(e.seq) : null;
+    const m = q && q.shift();
+    e.mono = m && m.t1 !== null ? [m.t0, m.t1] : null;
+  }
   const late = (a, b) =>
-    a.wire && b.wire ? a.wire[1] > b.wire[0] + WIRE_SLACK_MS : a.wire ? a.wire[1] > b.t : a.end > b.start;
-  const when = (e) => (e.wire ? `wire ${e.wire[0].toFixed(1)}..${e.wire[1].toFixed(1)}` : `seen ${e.t}`);
+    a.mono && b.mono
+      ? a.mono[1] > b.mono[0] + WIRE_SLACK_MS
+      : a.wire && b.wire ? a.wire[1] > b.wire[0] + WIRE_SLACK_MS : a.wire ? a.wire[1] > b.t : a.end > b.start;
+  const when = (e) =>
+    e.mono
+      ? `monotonic ${e.mono[0].toFixed(1)}..${e.mono[1].toFixed(1)}`
+      : e.wire ? `wire ${e.wire[0].toFixed(1)}..${e.wire[1].toFixed(1)}` : `seen ${e.t}`;
   for (const a of L.renders)
     for (const b of L.renders)
       if (a !== b && a.start < b.start && a.ok === true && !gaveUp.has(a.seq) && late(a, b))
@@ -224,7 +265,7 @@ const origin = new URL(BASE).origin;
 const ctx = await browser.newContext({ viewport: { width: 1280, height: 800 } });
 await ctx.grantPermissions(['clipboard-read', 'clipboard-write'], { origin });
 const page = await ctx.newPage();
-const L = watch(page);
+const L = await watch(page);
 let sharedUrl = '', sharedPixels = null;
 
 try {
@@ -1112,7 +1153,7 @@ try {
   await step('phone', async () => {
     const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, deviceScaleFactor: 2, isMobile: true, hasTouch: true });
     const p = await phone.newPage();
-    const PL = watch(p);
+    const PL = await watch(p);
     await p.goto(sharedUrl || BASE + '/' + SCENE);
     await p.waitForFunction(() => window.cohray && window.cohray.counters.full >= 1, null, { timeout: WAIT });
     await settled(p, 'phone');
