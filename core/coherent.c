@@ -25,19 +25,21 @@
 /* Where a cell segment starts: the cell and the ray parameter at its entry; and what shading
  * and gradient opacity need of the cell along the ray, built by the first varying piece in it
  * (piece()) and taken by the others: a split cell has a piece per slot it crosses, and each
- * built the same corner gradients and cubics again. */
+ * built the same corner gradients and cubics again. Copied out of the tile's gradient table,
+ * not pointed into it: another cell may take that entry. */
 typedef struct cell_at {
     int c[3];
     double t;
-    const struct rc_grad *G; /* NULL until then: the corner gradients (cell_gradients) */
-    split_cubic g[3];        /* the gradient's components along the cell segment */
+    int has_g;        /* 0 until then */
+    double gmax;      /* the largest of the cell's corner gradients' magnitudes */
+    split_cubic g[3]; /* the gradient's components along the cell segment */
 } cell_at;
 
 /* Not by an initializer, which would zero the cubics too (96 bytes per complex cell). */
 static inline void cell_at_set(cell_at *ca, int c0, int c1, int c2, double t) {
     ca->c[0] = c0, ca->c[1] = c1, ca->c[2] = c2;
     ca->t = t;
-    ca->G = NULL;
+    ca->has_g = 0;
 }
 
 /* ---- varying pieces ----
@@ -89,13 +91,13 @@ static const double GK_M[7][7] = {
  * s along the cell segment. */
 typedef struct piece_ctx {
     ray_ctx *x;
-    const split_cubic *q;    /* the value along the cell segment */
-    int k;                   /* its slot */
-    const struct rc_grad *G; /* the cell's corner gradients in shading space, or NULL */
-    split_cubic g[3];        /* with G: the gradient's components along the cell segment
-                              * (the cell's, copied: one load less per node) */
-    double l[3];             /* the headlight in shading space (the ray's, copied: one load
-                              * less per node) */
+    const split_cubic *q; /* the value along the cell segment */
+    int k;                /* its slot */
+    int grad;             /* 1: with the gradient (shading, gradient opacity) */
+    split_cubic g[3];     /* with grad: the gradient's components along the cell segment
+                           * (the cell's, copied: one load less per node) */
+    double l[3];          /* the headlight in shading space (the ray's, copied: one load
+                           * less per node) */
     /* Shading alone (piece() cuts its spans where n.l changes sign): parts are tested by
      * shade_smooth with this margin and cone. */
     int smooth_test;
@@ -138,7 +140,7 @@ static const struct rc_grad *cell_gradients(ray_ctx *x, const cell_at *ca) {
 static void piece_node(const piece_ctx *pc, double s, float rgb[3], double *w) {
     const rc_frame *f = pc->x->f;
     double v = split_eval(pc->q, s), g[3], gf = 1;
-    if (pc->G) {
+    if (pc->grad) {
         for (int a = 0; a < 3; a++) g[a] = split_eval(&pc->g[a], s);
         if (f->mats.ngrad)
             gf = tf_gradient_factor(&f->mats, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
@@ -337,7 +339,7 @@ static int ramp_bends(const rule_nodes *nd, double h) {
 /* One part [a0, a0 + h] of a varying piece (see piece_span). */
 static int piece_part(piece_ctx *pc, double a0, double h) {
     ray_ctx *x = pc->x;
-    const struct rc_grad *G = pc->G;
+    int G = pc->grad;
     double tau_max = G ? 4 * PIECE_TAU : PIECE_TAU;
     rule_nodes nd; /* gl3 fills it */
     part_sum p = gl3(pc, a0, h, &nd);
@@ -368,15 +370,15 @@ static int piece_part(piece_ctx *pc, double a0, double h) {
 }
 
 /* The parts of [sa, sb] within a varying piece (see piece()); with pc->smooth_test, n.l keeps
- * its sign on [sa, sb]. Parts: with G at most PIECE_LEN long (known before any
+ * its sign on [sa, sb]. Parts: with the gradient at most PIECE_LEN long (known before any
  * node), then each of optical depth at most tau_max by its own rule's estimate (adaptive
- * parts, G, start larger: adapt() splits them where the check fails). A part cut again loses
- * its 3 nodes; a piece longer than PIECE_LEN does not first pay for a rule over its whole
- * length. */
+ * parts, with the gradient, start larger: adapt() splits them where the check fails). A part cut
+ * again loses its 3 nodes; a piece longer than PIECE_LEN does not first pay for a rule over its
+ * whole length. */
 static int piece_span(piece_ctx *pc, double sa, double sb) {
     double L = sb - sa;
     if (!(L > 0)) return 0;
-    int n = pc->G && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
+    int n = pc->grad && L > PIECE_LEN ? (int)ceil(L / PIECE_LEN) : 1;
     double h = L / n;
     for (int part = 0; part < n; part++)
         if (piece_part(pc, sa + part * h, h)) return 1;
@@ -391,24 +393,26 @@ static int piece(ray_ctx *x, cell_at *ca, int k, const split_cubic *q, double sa
     /* Field by field: an initializer would zero the whole struct first (a rep stos of 176
      * bytes per piece); g is set below wherever G is. */
     piece_ctx pc;
-    pc.x = x, pc.q = q, pc.k = k, pc.G = NULL;
+    pc.x = x, pc.q = q, pc.k = k, pc.grad = 0;
     pc.l[0] = x->l[0], pc.l[1] = x->l[1], pc.l[2] = x->l[2];
     pc.smooth_test = 0, pc.margin = pc.cone = 0;
     if (f->opt.shading.on || f->mats.ngrad) {
-        if (!ca->G) {
+        if (!ca->has_g) {
             /* The trilinear gradient along the ray is a cubic per component, like the value:
              * built once per cell segment, each node then takes 3 Horner steps instead of 21
              * lerps. */
             double p0[3]; /* the cell-local entry point */
             for (int a = 0; a < 3; a++) p0[a] = r->p0[a] + ca->t * r->v[a] - ca->c[a];
-            ca->G = cell_gradients(x, ca);
-            for (int a = 0; a < 3; a++) split_cubic_from_cell_d(ca->G->G[a], p0, r->v, &ca->g[a]);
+            const struct rc_grad *e = cell_gradients(x, ca);
+            for (int a = 0; a < 3; a++) split_cubic_from_cell_d(e->G[a], p0, r->v, &ca->g[a]);
+            ca->gmax = e->gmax;
+            ca->has_g = 1;
         }
-        pc.G = ca->G;
+        pc.grad = 1;
         memcpy(pc.g, ca->g, sizeof pc.g);
     }
     x->st->pieces++;
-    if (!pc.G) return piece_span(&pc, sa, sb);
+    if (!pc.grad) return piece_span(&pc, sa, sb);
     /* The piece is cut where the integrand has kinks that a rule of a few nodes integrates
      * badly, exactly, so that its spans are smooth:
      *   - shading: |n.l| has one where g.l changes sign (a silhouette; the checks found them
@@ -436,7 +440,7 @@ static int piece(ray_ctx *x, cell_at *ca, int k, const split_cubic *q, double sa
          * shade_smooth tells (with a factor, every part is checked). */
         const rc_shading *sh = &f->opt.shading;
         pc.smooth_test = 1;
-        pc.margin = SHADE_MARGIN * pc.G->gmax;
+        pc.margin = SHADE_MARGIN * ca->gmax;
         pc.cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
     }
     double from = sa;
