@@ -929,6 +929,37 @@ int proto_request_parse_for(const char *json, size_t len, const char *id, proto_
     return rc;
 }
 
+/* cohray-render's request: a preset's "name" taken off, and the size from the command line set
+ * over the text's own, before the one validation. */
+int proto_request_parse_cli(const char *json, size_t len, int preset, int width, int height,
+                            proto_request *r, char err[256], char field[64]) {
+    pctx c = {err, field};
+    err[0] = '\0';
+    field[0] = '\0';
+    proto_request_default(r);
+    cJSON *root = parse_text(&c, preset ? "preset" : "request body", json, len);
+    if (!root) return -1;
+    int rc = 0;
+    if (cJSON_IsObject(root)) {
+        cJSON *name = preset ? cJSON_GetObjectItemCaseSensitive(root, "name") : NULL;
+        if (name && !cJSON_IsString(name))
+            rc = req_fail(&c, "name", "name must be a string (the preset's title)");
+        else if (name)
+            cJSON_DeleteItemFromObjectCaseSensitive(root, "name");
+        const char *key[2] = {"width", "height"};
+        int val[2] = {width, height};
+        for (int i = 0; i < 2 && !rc; i++) {
+            if (val[i] <= 0) continue;
+            cJSON_DeleteItemFromObjectCaseSensitive(root, key[i]);
+            if (!cJSON_AddNumberToObject(root, key[i], val[i]))
+                rc = req_fail(&c, "", "out of memory");
+        }
+    }
+    if (!rc) rc = req_validate(&c, root, r);
+    cJSON_Delete(root);
+    return rc;
+}
+
 /* ---- batch lines ----------------------------------------------------------------------------- */
 
 static const char *const batch_keys[] = {"output", "request"};

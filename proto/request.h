@@ -59,6 +59,13 @@ int proto_request_parse(const char *json, size_t len, proto_request *r, char err
 int proto_request_parse_for(const char *json, size_t len, const char *id, proto_request *r,
                             char err[256], char field[64]);
 
+/* cohray-render's single request: as proto_request_parse(), except that with `preset` the text
+ * is a viewer preset (presets.h), whose "name" (a string) is taken off, and that width and
+ * height > 0 set the image size over the text's own ("width is required" when neither gives
+ * one). Returns 0 or -1 like proto_request_parse(). Thread-safe. */
+int proto_request_parse_cli(const char *json, size_t len, int preset, int width, int height,
+                            proto_request *r, char err[256], char field[64]);
+
 /* One line of a cohray-render batch (README "Batch mode"): a JSON object
  *   {"output": "FILE", "request": {...}}
  * where "request" (required) is a request exactly as proto_request_parse() takes it and "output"

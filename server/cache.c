@@ -1068,6 +1068,28 @@ int cache_get(cache *c, const char *id, cache_info *out) {
     return e ? 0 : -1;
 }
 
+int cache_entry_spec(cache *c, const char *id, char *out, size_t n, char err[256]) {
+    if (!c || !id || !out || n == 0) {
+        set_err(err, "cache_entry_spec: bad arguments");
+        return -1;
+    }
+    int nf, rc = -1;
+    pthread_mutex_lock(&c->mu);
+    entry *e = lookup(c, id, 0, err, &nf);
+    if (e && (e->has_raw || e->resample || e->spacing[0] > 0 || e->spacing[1] > 0 ||
+              e->spacing[2] > 0)) {
+        set_err(err, "volume '%.100s': its catalog entry sets how to read it, which a spec cannot say",
+                id);
+    } else if (e && strlen(e->source) >= n) {
+        set_err(err, "volume '%.100s': its source is longer than %zu bytes", id, n - 1);
+    } else if (e) {
+        memcpy(out, e->source, strlen(e->source) + 1);
+        rc = 0;
+    }
+    pthread_mutex_unlock(&c->mu);
+    return rc;
+}
+
 void cache_get_stats(cache *c, cache_stats *s) {
     if (!s) return;
     memset(s, 0, sizeof *s);

@@ -127,6 +127,12 @@ int cache_list(cache *c, cache_info *out, int max);
 /* One entry. Returns 0, or -1 if the id is unknown. */
 int cache_get(cache *c, const char *id, cache_info *out);
 
+/* The spec entry `id` loads from, into out (n bytes): a file's path, a DICOM series as
+ * "DIR#series=UID", a phantom's spec (vol_load takes each). Returns 0, or -1 with err: an unknown
+ * id, or an entry whose configuration says how to read it (raw layout, spacing, resampling).
+ * For cohray-render --data-dir, which names volumes as the server does. Thread-safe. */
+int cache_entry_spec(cache *c, const char *id, char *out, size_t n, char err[256]);
+
 /* Adds a catalog entry from the configuration (before serving, on the thread that made the
  * cache): `path` is relative to data_dir and must resolve (symlinks and ".." followed) to a
  * file or directory inside it; "DIR#series=ID" names one series of a DICOM directory. raw (may be

@@ -42,11 +42,17 @@ static void usage(FILE *f) {
     fprintf(
         f,
         "usage: cohray-render [options] [REQUEST.json | -]\n"
+        "       cohray-render [options] --preset PRESET.json\n"
         "       cohray-render [options] --batch FILE|-\n"
         "Renders a cohray request (JSON, the body POST /api/render takes) and prints its\n"
         "stats as JSON. Reads stdin when REQUEST is - or missing.\n"
         "  -o FILE          write the image (format: the request's \"format\", else from\n"
         "                   FILE's extension .png .jpg .jpeg .exr .raw, else png)\n"
+        "  --preset FILE    render a viewer preset (config/presets/*.json): a request\n"
+        "                   with a \"name\" and mostly without a size (give --size)\n"
+        "  --size WxH       the image size, over the request's or preset's own\n"
+        "  --data-dir DIR   a \"volume\" that names no file is a volume id, as the server\n"
+        "                   names the files of DIR (\"ct-head\" for ct-head.nhdr)\n"
         "  --batch FILE|-   render many requests in one process, one JSON object per line:\n"
         "                     {\"output\": \"a.png\", \"request\": {...}}\n"
         "                   (\"output\" optional, chosen as with -o; blank lines and lines\n"
@@ -242,8 +248,38 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
     return json;
 }
 
-static int render_one(const char *in, const char *out, const char *stats_path, int threads,
-                      int tile_rows, int quiet) {
+/* Where cohray-render finds volumes by id (--data-dir): the server's catalog of that directory,
+ * which never loads anything here. */
+typedef struct vol_ids {
+    const char *dir; /* NULL: volumes are paths and phantoms only */
+    cache *c;
+} vol_ids;
+
+/* A "volume" that names no file or directory and is no phantom, looked up as an id: replaced by
+ * the spec its entry loads from. Returns 0, or -1 with err. */
+static int resolve_volume(const vol_ids *ids, char volume[REQ_MAX_VOLUME], char err[256]) {
+    struct stat st;
+    if (!strncmp(volume, "phantom:", 8) || stat(volume, &st) == 0) return 0;
+    if (!ids->c) {
+        if (strspn(volume, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
+            strlen(volume))
+            return 0; /* a spec the loader reads (a series, a raw description) or reports */
+        snprintf(err, 256, "%.180s: no such file (a volume id? --data-dir DIR finds those)",
+                 volume);
+        return -1;
+    }
+    char spec[REQ_MAX_VOLUME], e[256];
+    if (cache_entry_spec(ids->c, volume, spec, sizeof spec, e) != 0) {
+        snprintf(err, 256, "%.100s: no such file, and no volume of %.100s has that id", volume,
+                 ids->dir);
+        return -1;
+    }
+    memcpy(volume, spec, strlen(spec) + 1);
+    return 0;
+}
+
+static int render_one(pool *p, const char *in, int preset, const int size[2], const vol_ids *ids,
+                      const char *out, const char *stats_path, int tile_rows, int quiet) {
     char err[256] = "", field[64] = "";
     FILE *f = (!in || !strcmp(in, "-")) ? stdin : fopen(in, "rb");
     if (!f) {
@@ -258,10 +294,16 @@ static int render_one(const char *in, const char *out, const char *stats_path, i
         return 1;
     }
     proto_request req;
-    int rc = proto_request_parse(body, len, &req, err, field);
+    int rc = proto_request_parse_cli(body, len, preset, size[0], size[1], &req, err, field);
     free(body);
     if (rc) {
-        fprintf(stderr, "cohray-render: bad request: %s\n", err);
+        fprintf(stderr, "cohray-render: bad %s: %s%s\n", preset ? "preset" : "request", err,
+                !strcmp(field, "width") || !strcmp(field, "height") ? " (or give --size WxH)"
+                                                                     : "");
+        return 1;
+    }
+    if (resolve_volume(ids, req.volume, err)) {
+        fprintf(stderr, "cohray-render: volume: %s\n", err);
         return 1;
     }
     double t0 = clk_now();
@@ -271,12 +313,6 @@ static int render_one(const char *in, const char *out, const char *stats_path, i
         return 1;
     }
     double load_ms = (clk_now() - t0) * 1e3;
-    pool *p = pool_new(threads, 0, err);
-    if (!p) {
-        fprintf(stderr, "cohray-render: %s\n", err);
-        vol_free(v);
-        return 1;
-    }
     int status = 1;
     char *json = render_request(p, &req, v, NULL, out, tile_rows, !quiet, t0, load_ms, err, field);
     if (!json) {
@@ -292,7 +328,6 @@ static int render_one(const char *in, const char *out, const char *stats_path, i
         }
     }
     free(json);
-    pool_free(p);
     vol_free(v);
     return status;
 }
@@ -433,6 +468,7 @@ static long count_requests(FILE *f) {
 
 typedef struct batch {
     const char *name; /* the batch file as given, "stdin" for - */
+    const vol_ids *ids;
     FILE *results;
     pool *p;
     vol_table vols;
@@ -487,7 +523,9 @@ static void batch_line(batch *b, long line, const char *text, size_t len, int to
     }
     double t0 = clk_now(), load_ms = 0;
     int cached = 0;
-    kept *k = table_get(&b->vols, req.volume, b->quiet, &cached, &load_ms, err);
+    kept *k = resolve_volume(b->ids, req.volume, err)
+                  ? NULL
+                  : table_get(&b->vols, req.volume, b->quiet, &cached, &load_ms, err);
     if (!k) {
         line_failed(b, line, output, err, "request.volume");
         return;
@@ -507,16 +545,16 @@ static void batch_line(batch *b, long line, const char *text, size_t len, int to
     table_trim(&b->vols);
 }
 
-static int run_batch(const char *path, const char *stats_path, int threads, int tile_rows,
-                     int quiet, size_t cache_bytes) {
+static int run_batch(pool *p, const char *path, const vol_ids *ids, const char *stats_path,
+                     int tile_rows, int quiet, size_t cache_bytes) {
     const int from_stdin = !strcmp(path, "-");
     FILE *f = from_stdin ? stdin : fopen(path, "rb");
     if (!f) {
         fprintf(stderr, "cohray-render: %s: cannot open: %m\n", path);
         return 1;
     }
-    char err[256];
-    batch b = {.name = from_stdin ? "stdin" : path, .tile_rows = tile_rows, .quiet = quiet};
+    batch b = {.name = from_stdin ? "stdin" : path, .ids = ids, .tile_rows = tile_rows,
+               .quiet = quiet};
     b.vols.budget = cache_bytes;
     b.results = stats_path ? fopen(stats_path, "w") : stdout;
     if (!b.results) {
@@ -524,13 +562,7 @@ static int run_batch(const char *path, const char *stats_path, int threads, int 
         if (f != stdin) fclose(f);
         return 1;
     }
-    b.p = pool_new(threads, 0, err);
-    if (!b.p) {
-        fprintf(stderr, "cohray-render: %s\n", err);
-        if (f != stdin) fclose(f);
-        if (b.results != stdout) fclose(b.results);
-        return 1;
-    }
+    b.p = p;
     b.total = count_requests(f);
     b.start = clk_now();
     char *buf = NULL;
@@ -554,7 +586,6 @@ static int run_batch(const char *path, const char *stats_path, int threads, int 
                 b.done);
     free(buf);
     table_free(&b.vols);
-    pool_free(b.p);
     if (f != stdin) fclose(f);
     if (b.results != stdout && fclose(b.results) != 0) {
         fprintf(stderr, "cohray-render: %s: cannot write: %m\n", stats_path);
@@ -563,9 +594,20 @@ static int run_batch(const char *path, const char *stats_path, int threads, int 
     return status;
 }
 
+/* "WxH" with each side a whole number >= 1 (the request's checks bound them). */
+static int parse_size(const char *s, int size[2]) {
+    char w[16];
+    const char *x = strchr(s, 'x');
+    if (!x || x == s || (size_t)(x - s) >= sizeof w) return -1;
+    memcpy(w, s, (size_t)(x - s));
+    w[x - s] = '\0';
+    return parse_int(w, 1, 1 << 20, &size[0]) || parse_int(x + 1, 1, 1 << 20, &size[1]) ? -1 : 0;
+}
+
 int main(int argc, char **argv) {
-    const char *in = NULL, *out = NULL, *stats_path = NULL, *batch_path = NULL;
-    int threads = 0, tile_rows = 8, quiet = 0, cache_mib = DEFAULT_CACHE;
+    const char *in = NULL, *out = NULL, *stats_path = NULL, *batch_path = NULL, *preset = NULL;
+    int threads = 0, tile_rows = 8, quiet = 0, cache_mib = DEFAULT_CACHE, size[2] = {0, 0};
+    vol_ids ids = {NULL, NULL};
     stack_set_reader(enc_stack_reader()); /* image stacks: the image module, through proto/ */
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -591,6 +633,15 @@ int main(int argc, char **argv) {
                 fprintf(stderr, "cohray-render: --tile-rows must be a whole number >= 1\n");
                 return 2;
             }
+        } else if (!strcmp(a, "--preset") && i + 1 < argc) {
+            preset = argv[++i];
+        } else if (!strcmp(a, "--size") && i + 1 < argc) {
+            if (parse_size(argv[++i], size)) {
+                fprintf(stderr, "cohray-render: --size must be WIDTHxHEIGHT, e.g. 512x512\n");
+                return 2;
+            }
+        } else if (!strcmp(a, "--data-dir") && i + 1 < argc) {
+            ids.dir = argv[++i];
         } else if (!strcmp(a, "--stats") && i + 1 < argc) {
             stats_path = argv[++i];
         } else if (!strcmp(a, "--quiet")) {
@@ -607,13 +658,31 @@ int main(int argc, char **argv) {
             return 2;
         }
     }
-    if (batch_path && (in || out)) {
+    if (batch_path && (in || out || preset || size[0])) {
         fprintf(stderr, "cohray-render: --batch takes its requests and outputs from its lines; "
-                        "give no REQUEST or -o with it\n");
+                        "give no REQUEST, --preset, --size or -o with it\n");
         return 2;
     }
-    if (batch_path)
-        return run_batch(batch_path, stats_path, threads, tile_rows, quiet,
-                         (size_t)cache_mib << 20);
-    return render_one(in, out, stats_path, threads, tile_rows, quiet);
+    if (preset && in) {
+        fprintf(stderr, "cohray-render: give a REQUEST or a --preset, not both\n");
+        return 2;
+    }
+    char err[256];
+    pool *p = pool_new(threads, 0, err);
+    if (!p) {
+        fprintf(stderr, "cohray-render: %s\n", err);
+        return 1;
+    }
+    if (ids.dir && !(ids.c = cache_new(p, ids.dir, 0, err))) {
+        fprintf(stderr, "cohray-render: --data-dir %s: %s\n", ids.dir, err);
+        pool_free(p);
+        return 1;
+    }
+    int status = batch_path ? run_batch(p, batch_path, &ids, stats_path, tile_rows, quiet,
+                                        (size_t)cache_mib << 20)
+                            : render_one(p, preset ? preset : in, preset != NULL, size, &ids, out,
+                                         stats_path, tile_rows, quiet);
+    cache_free(ids.c);
+    pool_free(p);
+    return status;
 }

@@ -238,6 +238,24 @@ static void test_catalog(pool *p) {
     }
     CHECK(cache_list(c, in, 2) == 8, "cache_list returns the total even when max is smaller");
     CHECK(cache_get(c, "link", &in[0]) == -1, "symlink out of the dir is unknown");
+    /* What cohray-render --data-dir loads for an id: the file's real path (an alias's target). */
+    char spec[512], want_spec[600];
+    snprintf(want_spec, sizeof want_spec, "/good8.nrrd");
+    CHECK(cache_entry_spec(c, "good8", spec, sizeof spec, err) == 0 && spec[0] == '/' &&
+              strlen(spec) > strlen(want_spec) &&
+              !strcmp(spec + strlen(spec) - strlen(want_spec), want_spec),
+          "good8's spec: %s", spec);
+    char alias_spec[512];
+    CHECK(cache_entry_spec(c, "alias", alias_spec, sizeof alias_spec, err) == 0 &&
+              !strcmp(alias_spec, spec),
+          "alias's spec %s, want %s", alias_spec, spec);
+    CHECK(cache_entry_spec(c, "phantom:ml", spec, sizeof spec, err) == 0 &&
+              !strcmp(spec, "phantom:ml"),
+          "phantom's spec %s", spec);
+    CHECK(cache_entry_spec(c, "link", spec, sizeof spec, err) == -1 && strstr(err, "unknown"),
+          "link's spec: %s", err);
+    CHECK(cache_entry_spec(c, "good8", spec, 4, err) == -1 && strstr(err, "longer than 3"),
+          "a short buffer: %s", err);
 
     /* Load the good files; a second acquire of a loaded one completes at once. */
     const vol *v = acquire_wait(c, "good8");
@@ -756,6 +774,17 @@ static void test_series(pool *p) {
                   strstr(gi.error, "g0001.dcm to g0003.dcm"),
               "gap5 error: %s", gi.error);
         CHECK(cache_entry_resample(c, "gap5", 1, err) == 0, "%s", err);
+        char spec[512];
+        CHECK(cache_entry_spec(c, "gap5", spec, sizeof spec, err) == -1 &&
+                  strstr(err, "sets how to read it"),
+              "gap5's spec (resampled): %s", err);
+        CHECK(cache_entry_spec(c, "study-4-sag-t2", spec, sizeof spec, err) == 0 &&
+                  strstr(spec, "/study#series=1.2.3.40"),
+              "series 4's spec: %s", spec);
+        vol *v4s = vol_load(spec, NULL, err);
+        CHECK(v4s && v4s->nz == 3 && memcmp(v4s->data, b->data, b->bytes) == 0,
+              "series 4 from its spec: %s", v4s ? "" : err);
+        vol_free(v4s);
         g = acquire_wait(c, "gap5");
         CHECK(g && g->nz == 4 && g->nwarn >= 1, "gap5 resampled: %d slices", g ? g->nz : -1);
         CHECK(cache_get(c, "gap5", &gi) == 0 && gi.place.nwarn >= 1 &&

@@ -77,5 +77,51 @@ sed "s|$T/placed.nrrd|phantom:ml:16|" "$T/view.json" > "$T/view-plain.json"
 "$R" --quiet "$T/view-plain.json" -o "$T/view2.png" > /dev/null 2> "$T/view-err.txt"
 ok test $? -eq 1
 ok has "$T/view-err.txt" 'camera.view "superior" needs a volume with a patient orientation'
+# A viewer preset (a "name", no size) with a volume id from --data-dir: the id is the file's name
+# without its extension, as the server names it; the image equals the request with the path.
+mkdir "$T/data"
+cp "$T/placed.nrrd" "$T/data/head.nrrd"
+printf '{"name": "A head", "volume": "head", "camera": {"azimuth": 30},
+ "materials": [{"range": [100, 255], "color": [1, 0.8, 0.6], "extinction": 0.2}]}\n' > "$T/p.json"
+ok "$R" --quiet --data-dir "$T/data" --size 24x20 --preset "$T/p.json" -o "$T/p.raw" > "$T/p-st.json"
+ok has "$T/p-st.json" '"width":24,"height":20'
+printf '{"volume": "%s", "width": 24, "height": 20, "camera": {"azimuth": 30},
+ "materials": [{"range": [100, 255], "color": [1, 0.8, 0.6], "extinction": 0.2}]}\n' \
+    "$T/data/head.nrrd" > "$T/p-path.json"
+ok "$R" --quiet "$T/p-path.json" -o "$T/p-path.raw" > /dev/null
+ok cmp -s "$T/p.raw" "$T/p-path.raw"
+# --size over a request's own size; a preset without a size, an unknown id, an id without
+# --data-dir, a "name" in a plain request and a bad --size are errors that say what to give.
+ok "$R" --quiet --size 8x6 "$T/p-path.json" -o "$T/s.raw" > /dev/null
+ok test "$(wc -c < "$T/s.raw")" -eq $((8 * 6 * 16))
+"$R" --quiet --data-dir "$T/data" --preset "$T/p.json" > /dev/null 2> "$T/e1.txt"
+ok test $? -eq 1
+ok has "$T/e1.txt" 'width is required (or give --size WxH)'
+sed 's/"head"/"hed"/' "$T/p.json" > "$T/p-bad.json"
+"$R" --quiet --data-dir "$T/data" --size 8x8 --preset "$T/p-bad.json" > /dev/null 2> "$T/e2.txt"
+ok test $? -eq 1
+ok has "$T/e2.txt" "hed: no such file, and no volume of $T/data has that id"
+"$R" --quiet --size 8x8 --preset "$T/p.json" > /dev/null 2> "$T/e3.txt"
+ok test $? -eq 1
+ok has "$T/e3.txt" 'head: no such file (a volume id? --data-dir DIR finds those)'
+"$R" --quiet --data-dir "$T/data" --size 8x8 "$T/p.json" > /dev/null 2> "$T/e4.txt"
+ok test $? -eq 1
+ok has "$T/e4.txt" 'name: unknown field'
+for s in 8 x8 8x 0x8 8x8x8; do
+    "$R" --quiet --size "$s" --preset "$T/p.json" > /dev/null 2>&1
+    ok test $? -eq 2
+done
+"$R" --quiet --size 8x8 --preset "$T/p.json" "$T/p-path.json" > /dev/null 2>&1
+ok test $? -eq 2
+# Batch lines take ids from --data-dir too; a line with an unknown id fails alone.
+printf '{"output": "%s", "request": %s}\n{"request": %s}\n' "$T/b1.raw" \
+    "$(sed 's/"name": "A head", //; s/"camera"/"width": 24, "height": 20, "camera"/' "$T/p.json" |
+       tr -d '\n')" \
+    "$(sed 's/"name": "A head", //; s/"camera"/"width": 8, "height": 8, "camera"/' "$T/p-bad.json" |
+       tr -d '\n')" > "$T/b.jsonl"
+"$R" --quiet --data-dir "$T/data" --batch "$T/b.jsonl" > "$T/b-res.txt" 2> /dev/null
+ok test $? -eq 1
+ok cmp -s "$T/b1.raw" "$T/p-path.raw"
+ok grep -q '"line":2,.*"field":"request.volume"' "$T/b-res.txt"
 echo "test_cli.sh: $pass passed, $fail failed"
 [ "$fail" -eq 0 ]

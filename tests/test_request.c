@@ -1218,6 +1218,51 @@ static void test_batch_line(void) {
     batch_reject(__LINE__, "{\"request\": []}", "request", "request must be a JSON object");
 }
 
+/* cohray-render's parse: a preset's name taken off, --size over the text's size; anything else as
+ * the plain parse, strict as ever. */
+static void cli_reject(int line, const char *json, int preset, int w, int h, const char *want_field,
+                       const char *want) {
+    char err[256], field[64];
+    proto_request r;
+    int rc = proto_request_parse_cli(json, strlen(json), preset, w, h, &r, err, field);
+    CHECK(rc == -1 && !strcmp(field, want_field) && strstr(err, want),
+          "line %d: rc %d field '%s' err '%s' (want '%s': '%s')", line, rc, field, err,
+          want_field, want);
+}
+
+static void test_cli(void) {
+    const char *body = "{\"volume\":\"phantom:ml:16\",\"width\":8,\"height\":4,\"materials\":"
+                       "[{\"range\":[0.5,1],\"color\":[1,1,1],\"opacity\":0.5}]}";
+    const char *preset = "{\"name\":\"Soft\",\"volume\":\"phantom:ml:16\",\"materials\":"
+                         "[{\"range\":[0.5,1],\"color\":[1,1,1],\"opacity\":0.5}]}";
+    char err[256], field[64];
+    proto_request direct, r;
+    CHECK(proto_request_parse(body, strlen(body), &direct, err, field) == 0, "direct: %s", err);
+    int rc = proto_request_parse_cli(body, strlen(body), 0, 0, 0, &r, err, field);
+    CHECK(rc == 0 && memcmp(&r, &direct, sizeof r) == 0, "no size, not a preset: rc %d %s", rc,
+          err);
+    rc = proto_request_parse_cli(preset, strlen(preset), 1, 8, 4, &r, err, field);
+    CHECK(rc == 0 && memcmp(&r, &direct, sizeof r) == 0, "preset at 8x4: rc %d %s", rc, err);
+    rc = proto_request_parse_cli(body, strlen(body), 0, 30, 20, &r, err, field);
+    CHECK(rc == 0 && r.width == 30 && r.height == 20, "size over the body's: rc %d %dx%d %s", rc,
+          r.width, r.height, err);
+    rc = proto_request_parse_cli(body, strlen(body), 1, 0, 5, &r, err, field);
+    CHECK(rc == 0 && r.width == 8 && r.height == 5, "a preset with a size, height given: %dx%d %s",
+          r.width, r.height, err);
+    cli_reject(__LINE__, preset, 1, 0, 0, "width", "width is required");
+    cli_reject(__LINE__, preset, 0, 8, 4, "name", "name: unknown field");
+    cli_reject(__LINE__, "{\"name\":3,\"volume\":\"phantom:ml\"}", 1, 8, 4, "name",
+               "name must be a string");
+    cli_reject(__LINE__, "{\"id\":\"x\",\"volume\":\"phantom:ml\"}", 1, 8, 4, "id",
+               "id: unknown field");
+    cli_reject(__LINE__, body, 0, 70000, 4, "width", "width must be");
+    cli_reject(__LINE__, "{\"volume\":\"phantom:ml\",\"width\":8,\"width\":9}", 0, 8, 4, "width",
+               "width: duplicate field");
+    cli_reject(__LINE__, "{\"volume\":\"a\\u0000b\"}", 1, 8, 4, "", "must not contain \\u0000");
+    cli_reject(__LINE__, "{\"name\":\"x\"} trailing", 1, 8, 4, "", "preset: invalid JSON");
+    cli_reject(__LINE__, "[]", 1, 8, 4, "", "request body must be a JSON object");
+}
+
 int main(void) {
     test_example();
     test_defaults();
@@ -1240,5 +1285,6 @@ int main(void) {
     test_stats_render();
     test_render_json_depth();
     test_batch_line();
+    test_cli();
     return CHECK_DONE();
 }
