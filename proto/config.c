@@ -13,10 +13,11 @@
 #include <cjson/cJSON.h>
 #include <errno.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "../core/errmsg.h"
 
 #define CONFIG_MAX_BYTES (1 << 20) /* a config file is a few hundred bytes */
 
@@ -42,65 +43,61 @@ void proto_config_default(proto_config *c) {
     c->max_connections_per_ip = 64;
 }
 
-static int fail(char err[256], const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static int fail(char err[256], const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err, 256, fmt, ap);
-    va_end(ap);
-    return -1;
-}
-
 /* ---- --listen ------------------------------------------------------------------------------ */
 
 int proto_config_listen_parse(const char *s, char host[64], int *port, char err[256]) {
     char show[48];
     if (!s || !s[0])
-        return fail(err, "listen address is empty (want host:port, e.g. 127.0.0.1:8080)");
+        return errmsg_set(err, "listen address is empty (want host:port, e.g. 127.0.0.1:8080)");
     proto_sanitize(show, s);
 
     const char *h = s, *he, *colon; /* host is [h, he); colon before the port */
     if (s[0] == '[') {
         h = s + 1;
         he = strchr(h, ']');
-        if (!he) return fail(err, "listen address \"%s\": missing ']'", show);
-        if (he == h) return fail(err, "listen address \"%s\": empty IPv6 address", show);
+        if (!he) return errmsg_set(err, "listen address \"%s\": missing ']'", show);
+        if (he == h) return errmsg_set(err, "listen address \"%s\": empty IPv6 address", show);
         for (const char *p = h; p < he; p++)
             if (!strchr("0123456789abcdefABCDEF:.", *p))
-                return fail(err, "listen address \"%s\": not an IPv6 address in brackets", show);
+                return errmsg_set(err, "listen address \"%s\": not an IPv6 address in brackets",
+                                  show);
         if (!memchr(h, ':', (size_t)(he - h)))
-            return fail(err, "listen address \"%s\": brackets are for IPv6 addresses", show);
+            return errmsg_set(err, "listen address \"%s\": brackets are for IPv6 addresses", show);
         colon = he + 1;
         if (*colon != ':')
-            return fail(err, "listen address \"%s\": want [ipv6]:port, e.g. [::1]:8080", show);
+            return errmsg_set(err, "listen address \"%s\": want [ipv6]:port, e.g. [::1]:8080",
+                              show);
     } else {
         colon = strrchr(s, ':');
         if (!colon)
-            return fail(err, "listen address \"%s\": missing :port (e.g. 127.0.0.1:8080)", show);
+            return errmsg_set(err, "listen address \"%s\": missing :port (e.g. 127.0.0.1:8080)",
+                              show);
         he = colon;
         if (memchr(s, ':', (size_t)(he - s)))
-            return fail(err, "listen address \"%s\": an IPv6 address goes in brackets ([::1]:8080)",
-                        show);
+            return errmsg_set(
+                err, "listen address \"%s\": an IPv6 address goes in brackets ([::1]:8080)", show);
         if (he == s)
-            return fail(err,
-                        "listen address \"%s\": missing host (127.0.0.1:%s for this machine only, "
-                        "0.0.0.0:%s for every interface)",
-                        show, colon + 1, colon + 1);
+            return errmsg_set(
+                err,
+                "listen address \"%s\": missing host (127.0.0.1:%s for this machine only, "
+                "0.0.0.0:%s for every interface)",
+                show, colon + 1, colon + 1);
         for (const char *p = s; p < he; p++)
             if (!strchr("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789.-", *p))
-                return fail(err, "listen address \"%s\": host must be a name or an address", show);
+                return errmsg_set(err, "listen address \"%s\": host must be a name or an address",
+                                  show);
     }
     if ((size_t)(he - h) >= 64)
-        return fail(err, "listen address \"%s\": host longer than 63 characters", show);
+        return errmsg_set(err, "listen address \"%s\": host longer than 63 characters", show);
 
     const char *ps = colon + 1;
     size_t pl = strlen(ps);
-    if (pl == 0) return fail(err, "listen address \"%s\": missing port after ':'", show);
+    if (pl == 0) return errmsg_set(err, "listen address \"%s\": missing port after ':'", show);
     if (pl > 5 || strspn(ps, "0123456789") != pl)
-        return fail(err, "listen address \"%s\": port must be a number in 0..65535", show);
+        return errmsg_set(err, "listen address \"%s\": port must be a number in 0..65535", show);
     long p = strtol(ps, NULL, 10);
     if (p > 65535)
-        return fail(err, "listen address \"%s\": port must be a number in 0..65535", show);
+        return errmsg_set(err, "listen address \"%s\": port must be a number in 0..65535", show);
 
     memcpy(host, h, (size_t)(he - h));
     host[he - h] = '\0';
@@ -124,8 +121,8 @@ static int scan_text(const char *path, const char *s, size_t len, int after_pars
         for (size_t i = 0; i < len; i++) {
             unsigned char ch = (unsigned char)s[i];
             if (ch < 0x20 && ch != '\t' && ch != '\n' && ch != '\r')
-                return fail(err, "%s:%d: invalid JSON: control character 0x%02x", path,
-                            line_of(s, i), ch);
+                return errmsg_set(err, "%s:%d: invalid JSON: control character 0x%02x", path,
+                                  line_of(s, i), ch);
         }
         return 0;
     }
@@ -137,7 +134,8 @@ static int scan_text(const char *path, const char *s, size_t len, int after_pars
             in_str = 0;
         } else if (s[i] == '\\' && i + 1 < len) {
             if (s[i + 1] == 'u' && i + 5 < len && strncmp(s + i + 2, "0000", 4) == 0)
-                return fail(err, "%s:%d: strings must not contain \\u0000", path, line_of(s, i));
+                return errmsg_set(err, "%s:%d: strings must not contain \\u0000", path,
+                                  line_of(s, i));
             i++;
         }
     }
@@ -169,8 +167,8 @@ static int get_whole(const char *path, const cJSON *v, double lo, double hi, dou
     if (!isfinite(d) || d != floor(d) || d < lo || d > hi) {
         char g[64];
         got(g, v);
-        return fail(err, "%s: %s must be a whole number in %.0f..%.0f (%s)", path, v->string, lo,
-                    hi, g);
+        return errmsg_set(err, "%s: %s must be a whole number in %.0f..%.0f (%s)", path, v->string,
+                          lo, hi, g);
     }
     *out = d;
     return 0;
@@ -181,16 +179,16 @@ static int get_dir(const char *path, const cJSON *v, char *out, size_t cap, char
     char g[64];
     if (!cJSON_IsString(v) || !v->valuestring) {
         got(g, v);
-        return fail(err, "%s: %s must be a string (%s)", path, v->string, g);
+        return errmsg_set(err, "%s: %s must be a string (%s)", path, v->string, g);
     }
     size_t n = strlen(v->valuestring);
-    if (n == 0) return fail(err, "%s: %s must not be empty", path, v->string);
+    if (n == 0) return errmsg_set(err, "%s: %s must not be empty", path, v->string);
     if (n >= cap)
-        return fail(err, "%s: %s must be shorter than %zu bytes (got %zu)", path, v->string, cap,
-                    n);
+        return errmsg_set(err, "%s: %s must be shorter than %zu bytes (got %zu)", path, v->string,
+                          cap, n);
     for (size_t i = 0; i < n; i++)
         if ((unsigned char)v->valuestring[i] < 0x20 || v->valuestring[i] == 0x7f)
-            return fail(err, "%s: %s must not contain control characters", path, v->string);
+            return errmsg_set(err, "%s: %s must not contain control characters", path, v->string);
     memcpy(out, v->valuestring, n + 1);
     return 0;
 }
@@ -206,9 +204,9 @@ static int get_triple(const char *path, const char *where, const cJSON *v, int w
         out[a] = d;
     }
     if (ok) return 0;
-    return fail(err, "%s: %s.%s must be %s", path, where, v->string,
-                whole ? "3 whole numbers in 2..16384 ([nx, ny, nz])"
-                      : "3 finite numbers > 0 ([sx, sy, sz])");
+    return errmsg_set(err, "%s: %s.%s must be %s", path, where, v->string,
+                      whole ? "3 whole numbers in 2..16384 ([nx, ny, nz])"
+                            : "3 finite numbers > 0 ([sx, sy, sz])");
 }
 
 /* One "volumes" entry (index i) into *e. */
@@ -220,7 +218,7 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
     char where[32];
     snprintf(where, sizeof where, "volumes[%d]", i);
     memset(e, 0, sizeof *e);
-    if (!cJSON_IsObject(o)) return fail(err, "%s: %s must be an object", path, where);
+    if (!cJSON_IsObject(o)) return errmsg_set(err, "%s: %s must be an object", path, where);
     const cJSON *val[NKEYS] = {0};
     for (const cJSON *it = o->child; it; it = it->next) {
         int k = -1;
@@ -229,15 +227,16 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
         char name[48];
         proto_sanitize(name, it->string ? it->string : "");
         if (k < 0)
-            return fail(err,
-                        "%s: %s.%s: unknown key (known: id, path, spacing, format, dims, type, "
-                        "endian, offset, resample, series)",
-                        path, where, name);
-        if (val[k]) return fail(err, "%s: %s.%s: given twice", path, where, name);
+            return errmsg_set(
+                err,
+                "%s: %s.%s: unknown key (known: id, path, spacing, format, dims, type, "
+                "endian, offset, resample, series)",
+                path, where, name);
+        if (val[k]) return errmsg_set(err, "%s: %s.%s: given twice", path, where, name);
         val[k] = it;
     }
     for (int j = 0; j < 2; j++) {
-        if (!val[j]) return fail(err, "%s: %s.%s is required", path, where, keys[j]);
+        if (!val[j]) return errmsg_set(err, "%s: %s.%s is required", path, where, keys[j]);
         char *dst = j == 0 ? e->id : e->path;
         size_t cap = j == 0 ? sizeof e->id : sizeof e->path;
         char sub[64];
@@ -249,7 +248,7 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
     if (val[2] && get_triple(path, where, val[2], 0, e->spacing, err)) return -1;
     if (val[8]) {
         if (!cJSON_IsBool(val[8]))
-            return fail(err, "%s: %s.resample must be true or false", path, where);
+            return errmsg_set(err, "%s: %s.resample must be true or false", path, where);
         e->resample = cJSON_IsTrue(val[8]);
     }
     if (val[9]) {
@@ -264,49 +263,50 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
                  strspn(val[9]->valuestring, "0123456789.") == strlen(val[9]->valuestring))
             snprintf(id, sizeof id, "%s", val[9]->valuestring);
         else
-            return fail(err,
-                        "%s: %s.series must be a SeriesNumber (a whole number) or a "
-                        "SeriesInstanceUID (a string of digits and dots)",
-                        path, where);
+            return errmsg_set(err,
+                              "%s: %s.series must be a SeriesNumber (a whole number) or a "
+                              "SeriesInstanceUID (a string of digits and dots)",
+                              path, where);
         size_t used = strlen(e->path);
         if (used + strlen("#series=") + strlen(id) >= sizeof e->path)
-            return fail(err, "%s: %s.path is too long with the series", path, where);
+            return errmsg_set(err, "%s: %s.path is too long with the series", path, where);
         snprintf(e->path + used, sizeof e->path - used, "#series=%s", id);
     }
     if (val[3]) {
         if (!cJSON_IsString(val[3]) || strcmp(val[3]->valuestring, "raw") != 0) {
             char g[64];
             got(g, val[3]);
-            return fail(err,
-                        "%s: %s.format must be \"raw\" (other formats are known by their "
-                        "file; %s)",
-                        path, where, g);
+            return errmsg_set(err,
+                              "%s: %s.format must be \"raw\" (other formats are known by their "
+                              "file; %s)",
+                              path, where, g);
         }
         e->raw = 1;
     }
     if (!e->raw) {
         for (int j = 4; j < 8; j++)
             if (val[j])
-                return fail(err, "%s: %s.%s is only for \"format\": \"raw\"", path, where, keys[j]);
+                return errmsg_set(err, "%s: %s.%s is only for \"format\": \"raw\"", path, where,
+                                  keys[j]);
         return 0;
     }
     double dims[3];
-    if (!val[4]) return fail(err, "%s: %s.dims is required for a raw file", path, where);
+    if (!val[4]) return errmsg_set(err, "%s: %s.dims is required for a raw file", path, where);
     if (get_triple(path, where, val[4], 1, dims, err)) return -1;
     for (int a = 0; a < 3; a++) e->desc.dims[a] = (int)dims[a];
     if (!val[5] || !cJSON_IsString(val[5]) || sio_type_parse(val[5]->valuestring, &e->desc.type))
-        return fail(err,
-                    "%s: %s.type is required for a raw file: one of u8, i8, u16, i16, u32, "
-                    "i32, u64, i64, f32, f64",
-                    path, where);
+        return errmsg_set(err,
+                          "%s: %s.type is required for a raw file: one of u8, i8, u16, i16, u32, "
+                          "i32, u64, i64, f32, f64",
+                          path, where);
     if (val[6]) {
         const char *s = cJSON_IsString(val[6]) ? val[6]->valuestring : "";
         if (strcmp(s, "little") && strcmp(s, "big"))
-            return fail(err, "%s: %s.endian must be \"little\" or \"big\"", path, where);
+            return errmsg_set(err, "%s: %s.endian must be \"little\" or \"big\"", path, where);
         e->desc.big_endian = !strcmp(s, "big");
     } else if (sio_size(e->desc.type) > 1) {
-        return fail(err, "%s: %s.endian is required for %s samples (\"little\" or \"big\")", path,
-                    where, sio_type_name(e->desc.type));
+        return errmsg_set(err, "%s: %s.endian is required for %s samples (\"little\" or \"big\")",
+                          path, where, sio_type_name(e->desc.type));
     }
     if (val[7]) {
         double d = 0;
@@ -321,18 +321,18 @@ static int get_volume(const char *path, int i, const cJSON *o, proto_volume_entr
 }
 
 static int get_volumes(const char *path, const cJSON *v, proto_config *c, char err[256]) {
-    if (!cJSON_IsArray(v)) return fail(err, "%s: volumes must be an array of objects", path);
+    if (!cJSON_IsArray(v)) return errmsg_set(err, "%s: volumes must be an array of objects", path);
     int n = cJSON_GetArraySize(v);
     if (n > PROTO_MAX_VOLUMES)
-        return fail(err, "%s: volumes has %d entries, at most %d are allowed", path, n,
-                    PROTO_MAX_VOLUMES);
+        return errmsg_set(err, "%s: volumes has %d entries, at most %d are allowed", path, n,
+                          PROTO_MAX_VOLUMES);
     int i = 0;
     for (const cJSON *it = v->child; it; it = it->next, i++) {
         if (get_volume(path, i, it, &c->volumes[i], err)) return -1;
         for (int j = 0; j < i; j++)
             if (!strcmp(c->volumes[j].id, c->volumes[i].id))
-                return fail(err, "%s: volumes[%d].id \"%s\" is also volumes[%d]'s", path, i,
-                            c->volumes[i].id, j);
+                return errmsg_set(err, "%s: volumes[%d].id \"%s\" is also volumes[%d]'s", path, i,
+                                  c->volumes[i].id, j);
     }
     c->nvolumes = n;
     return 0;
@@ -367,8 +367,8 @@ static int get_seconds(const char *path, const cJSON *v, double lo, double hi, d
     if (!isfinite(d) || d < lo || d > hi) {
         char g[64];
         got(g, v);
-        return fail(err, "%s: %s must be a number of seconds in %g..%g (%s)", path, v->string, lo,
-                    hi, g);
+        return errmsg_set(err, "%s: %s must be a number of seconds in %g..%g (%s)", path, v->string,
+                          lo, hi, g);
     }
     *out = d;
     return 0;
@@ -379,34 +379,34 @@ static int get_token(const char *path, const cJSON *v, proto_config *c, char err
     char g[64];
     if (!cJSON_IsString(v) || !v->valuestring) {
         got(g, v);
-        return fail(err, "%s: admin_token must be a string (%s)", path, g);
+        return errmsg_set(err, "%s: admin_token must be a string (%s)", path, g);
     }
     size_t n = strlen(v->valuestring);
     if (n < 16 || n >= sizeof c->admin_token)
-        return fail(err, "%s: admin_token must be 16..%zu characters (got %zu)", path,
-                    sizeof c->admin_token - 1, n);
+        return errmsg_set(err, "%s: admin_token must be 16..%zu characters (got %zu)", path,
+                          sizeof c->admin_token - 1, n);
     for (size_t i = 0; i < n; i++)
         if (v->valuestring[i] <= 0x20 || v->valuestring[i] >= 0x7f)
-            return fail(err, "%s: admin_token must be printable ASCII without spaces", path);
+            return errmsg_set(err, "%s: admin_token must be printable ASCII without spaces", path);
     snprintf(c->admin_token, sizeof c->admin_token, "%s", v->valuestring);
     return 0;
 }
 
 /* "hosts": names for the Host check. */
 static int get_hosts(const char *path, const cJSON *v, proto_config *c, char err[256]) {
-    if (!cJSON_IsArray(v)) return fail(err, "%s: hosts must be an array of names", path);
+    if (!cJSON_IsArray(v)) return errmsg_set(err, "%s: hosts must be an array of names", path);
     int n = cJSON_GetArraySize(v);
     if (n > PROTO_MAX_HOSTS)
-        return fail(err, "%s: hosts: at most %d names (got %d)", path, PROTO_MAX_HOSTS, n);
+        return errmsg_set(err, "%s: hosts: at most %d names (got %d)", path, PROTO_MAX_HOSTS, n);
     int i = 0;
     for (const cJSON *h = v->child; h; h = h->next, i++) {
         size_t len = cJSON_IsString(h) && h->valuestring ? strlen(h->valuestring) : 0;
         if (len == 0 || len >= sizeof c->hosts[0])
-            return fail(err, "%s: hosts[%d] must be a name of 1..255 bytes", path, i);
+            return errmsg_set(err, "%s: hosts[%d] must be a name of 1..255 bytes", path, i);
         for (size_t k = 0; k < len; k++) {
             unsigned char ch = (unsigned char)h->valuestring[k];
             if (ch <= 0x20 || ch >= 0x7f || ch == '/')
-                return fail(err, "%s: hosts[%d] must be a host name or address", path, i);
+                return errmsg_set(err, "%s: hosts[%d] must be a host name or address", path, i);
         }
         snprintf(c->hosts[i], sizeof c->hosts[i], "%s", h->valuestring);
     }
@@ -423,10 +423,10 @@ static int apply(const char *path, int k, const cJSON *v, proto_config *c, char 
         char e[256];
         if (!cJSON_IsString(v) || !v->valuestring) {
             got(g, v);
-            return fail(err, "%s: listen must be a string \"host:port\" (%s)", path, g);
+            return errmsg_set(err, "%s: listen must be a string \"host:port\" (%s)", path, g);
         }
         if (proto_config_listen_parse(v->valuestring, c->listen_host, &c->listen_port, e))
-            return fail(err, "%s: listen: %s", path, e);
+            return errmsg_set(err, "%s: listen: %s", path, e);
         return 0;
     }
     case 1:
@@ -457,8 +457,9 @@ static int apply(const char *path, int k, const cJSON *v, proto_config *c, char 
         d = cJSON_IsNumber(v) ? v->valuedouble : NAN;
         if (!isfinite(d) || d < 0 || d > 86400) {
             got(g, v);
-            return fail(err, "%s: shutdown_timeout_s must be a number of seconds in 0..86400 (%s)",
-                        path, g);
+            return errmsg_set(err,
+                              "%s: shutdown_timeout_s must be a number of seconds in 0..86400 (%s)",
+                              path, g);
         }
         c->shutdown_timeout_s = d;
         return 0;
@@ -493,12 +494,12 @@ static int apply(const char *path, int k, const cJSON *v, proto_config *c, char 
     case 19:
         return get_hosts(path, v, c, err);
     }
-    return fail(err, "%s: internal error: key %d", path, k);
+    return errmsg_set(err, "%s: internal error: key %d", path, k);
 }
 
 int proto_config_load(const char *path, proto_config *c, char err[256]) {
     err[0] = '\0';
-    if (!path || !path[0]) return fail(err, "config file: no path given");
+    if (!path || !path[0]) return errmsg_set(err, "config file: no path given");
     size_t len = 0;
     char *buf = proto_read_file(path, CONFIG_MAX_BYTES, "a config file", &len, err);
     if (!buf) return -1;
@@ -513,13 +514,13 @@ int proto_config_load(const char *path, proto_config *c, char err[256]) {
          * end of the text, so there we name the last line with text and hedge. */
         size_t off = end && end >= buf && end <= buf + len ? (size_t)(end - buf) : len;
         if (off < len) {
-            fail(err, "%s:%d: invalid JSON", path, line_of(buf, off));
+            errmsg_set(err, "%s:%d: invalid JSON", path, line_of(buf, off));
         } else {
             size_t last = len;
             while (last > 0 && strchr(" \t\r\n", buf[last - 1])) last--;
-            fail(err, "%s:%d: invalid JSON (%s)", path, line_of(buf, last ? last - 1 : 0),
-                 last ? "at or before the end: a missing or extra ',', '}' or ']'?"
-                      : "the file is empty");
+            errmsg_set(err, "%s:%d: invalid JSON (%s)", path, line_of(buf, last ? last - 1 : 0),
+                       last ? "at or before the end: a missing or extra ',', '}' or ']'?"
+                            : "the file is empty");
         }
         free(buf);
         return -1;
@@ -534,7 +535,7 @@ int proto_config_load(const char *path, proto_config *c, char err[256]) {
         char g[64];
         got(g, root);
         cJSON_Delete(root);
-        return fail(err, "%s: must hold a JSON object (%s)", path, g);
+        return errmsg_set(err, "%s: must hold a JSON object (%s)", path, g);
     }
 
     /* Keys first (unknown, repeated), then the values in the file's order into a copy. */
@@ -548,10 +549,10 @@ int proto_config_load(const char *path, proto_config *c, char err[256]) {
         char name[48];
         proto_sanitize(name, k);
         if (idx < 0)
-            rc = fail(err, "%s: %s: unknown key (README \"Configuration\" lists the keys)", path,
-                      name);
+            rc = errmsg_set(err, "%s: %s: unknown key (README \"Configuration\" lists the keys)",
+                            path, name);
         else if (seen[idx]++)
-            rc = fail(err, "%s: %s: given twice", path, name);
+            rc = errmsg_set(err, "%s: %s: given twice", path, name);
     }
     for (const cJSON *it = root->child; it && rc == 0; it = it->next) {
         int idx = 0;

@@ -22,13 +22,13 @@
 #include <dlfcn.h>
 #include <errno.h>
 #include <pthread.h>
-#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
 
+#include "../core/errmsg.h"
 #include "../core/image.h"
 #include "../core/stack_load.h"
 #include "encode_codecs.h"
@@ -36,15 +36,6 @@
 #ifndef COHRAY_IMAGE_MODULE_PATH
 #define COHRAY_IMAGE_MODULE_PATH "cohray-image.so"
 #endif
-
-static void set_err(char *err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void set_err(char *err, const char *fmt, ...) {
-    if (!err) return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err, 256, fmt, ap);
-    va_end(ap);
-}
 
 /* ---- the image module ----------------------------------------------------------------------- */
 
@@ -88,7 +79,7 @@ static void module_open(void) {
 /* The module, or NULL with err (256 bytes; may be NULL) saying why and what to do. */
 static const enc_module *need_module(char *err) {
     pthread_once(&module_once, module_open);
-    if (!module) set_err(err, "%s", module_error);
+    if (!module) errmsg_set(err, "%s", module_error);
     return module;
 }
 
@@ -155,7 +146,7 @@ static int encode_8bit(enc_format fmt, const float *rgba, int width, int height,
             if (img_to_u8(rgba[i * 4 + 3]) != 255) nch = 4;
     uint8_t *u8 = malloc(n * (size_t)nch);
     if (!u8) {
-        set_err(err, "encode %s: out of memory (%zu pixels)", fmt_name(fmt), n);
+        errmsg_set(err, "encode %s: out of memory (%zu pixels)", fmt_name(fmt), n);
         return -1;
     }
     img_to_u8_buf(rgba, n, nch, u8);
@@ -163,7 +154,7 @@ static int encode_8bit(enc_format fmt, const float *rgba, int width, int height,
     int rc = fmt == ENC_PNG ? enc_png_write(u8, width, height, nch, 8, out, out_len, e)
                             : enc_jpeg_write(u8, width, height, quality, out, out_len, e);
     free(u8);
-    if (rc) set_err(err, "%s", e);
+    if (rc) errmsg_set(err, "%s", e);
     return rc;
 }
 
@@ -175,19 +166,19 @@ int enc_encode_grey_png(const unsigned char *grey, int width, int height, unsign
                         size_t *out_len, char err[256]) {
     if (err) err[0] = '\0';
     if (!out || !out_len || !grey) {
-        set_err(err, "encode png: NULL buffer");
+        errmsg_set(err, "encode png: NULL buffer");
         return -1;
     }
     *out = NULL;
     *out_len = 0;
     if (width < 1 || height < 1 || width > ENC_MAX_DIM || height > ENC_MAX_DIM) {
-        set_err(err, "encode png: image size %dx%d out of range (1..%d per side)", width, height,
-                ENC_MAX_DIM);
+        errmsg_set(err, "encode png: image size %dx%d out of range (1..%d per side)", width, height,
+                   ENC_MAX_DIM);
         return -1;
     }
     char e[256] = "";
     int rc = enc_png_write(grey, width, height, 1, 8, out, out_len, e);
-    if (rc) set_err(err, "%s", e);
+    if (rc) errmsg_set(err, "%s", e);
     return rc;
 }
 
@@ -200,34 +191,34 @@ int enc_encode_depth(enc_format fmt, const float *rgba, const float *depth, int 
                      int quality, unsigned char **out, size_t *out_len, char err[256]) {
     if (err) err[0] = '\0';
     if (!out || !out_len) {
-        set_err(err, "encode: NULL output pointer");
+        errmsg_set(err, "encode: NULL output pointer");
         return -1;
     }
     *out = NULL;
     *out_len = 0;
     if (fmt != ENC_PNG && fmt != ENC_JPEG && fmt != ENC_EXR && fmt != ENC_RAW) {
-        set_err(err, "encode: unknown format %d", (int)fmt);
+        errmsg_set(err, "encode: unknown format %d", (int)fmt);
         return -1;
     }
     if (!rgba) {
-        set_err(err, "encode %s: NULL pixel buffer", fmt_name(fmt));
+        errmsg_set(err, "encode %s: NULL pixel buffer", fmt_name(fmt));
         return -1;
     }
     const int maxdim = fmt == ENC_JPEG ? ENC_MAX_DIM_JPEG : ENC_MAX_DIM;
     if (width < 1 || height < 1 || width > maxdim || height > maxdim) {
-        set_err(err, "encode %s: image size %dx%d out of range (1..%d per side)", fmt_name(fmt),
-                width, height, maxdim);
+        errmsg_set(err, "encode %s: image size %dx%d out of range (1..%d per side)", fmt_name(fmt),
+                   width, height, maxdim);
         return -1;
     }
     /* Quality means something only to JPEG; other formats ignore it (the server may pass its
      * default for every format). */
     if (fmt == ENC_JPEG && (quality < 1 || quality > 100)) {
-        set_err(err, "encode jpeg: quality %d out of range 1..100", quality);
+        errmsg_set(err, "encode jpeg: quality %d out of range 1..100", quality);
         return -1;
     }
     size_t n;
     if (pixel_count(width, height, &n)) {
-        set_err(err, "encode %s: %dx%d pixels overflow size_t", fmt_name(fmt), width, height);
+        errmsg_set(err, "encode %s: %dx%d pixels overflow size_t", fmt_name(fmt), width, height);
         return -1;
     }
     if (fmt == ENC_PNG || fmt == ENC_JPEG)
@@ -236,14 +227,14 @@ int enc_encode_depth(enc_format fmt, const float *rgba, const float *depth, int 
         char e[256];
         const enc_module *m = need_module(e);
         int rc = m ? m->encode_exr(rgba, depth, width, height, out, out_len, e) : -1;
-        if (rc) set_err(err, "%s", e);
+        if (rc) errmsg_set(err, "%s", e);
         return rc;
     }
     /* Raw: straight into the caller's buffer, the format picked for speed. */
     const size_t len = n * 4 * sizeof(float);
     unsigned char *p = malloc(len);
     if (!p) {
-        set_err(err, "encode raw: out of memory (%zu bytes)", len);
+        errmsg_set(err, "encode raw: out of memory (%zu bytes)", len);
         return -1;
     }
     copy_f32_le(p, (const unsigned char *)rgba, n * 4);
@@ -257,23 +248,24 @@ int enc_encode_depth(enc_format fmt, const float *rgba, const float *depth, int 
 static int decode_raw(const unsigned char *data, size_t len, float **rgba, int w, int h,
                       char *err) {
     if (w < 1 || h < 1 || w > ENC_MAX_DIM || h > ENC_MAX_DIM) {
-        set_err(err, "decode raw: image size %dx%d out of range (1..%d per side)", w, h,
-                ENC_MAX_DIM);
+        errmsg_set(err, "decode raw: image size %dx%d out of range (1..%d per side)", w, h,
+                   ENC_MAX_DIM);
         return -1;
     }
     size_t n;
     if (pixel_count(w, h, &n)) {
-        set_err(err, "decode raw: %dx%d pixels overflow size_t", w, h);
+        errmsg_set(err, "decode raw: %dx%d pixels overflow size_t", w, h);
         return -1;
     }
     size_t want = n * 4 * sizeof(float);
     if (len != want) {
-        set_err(err, "decode raw: %zu bytes, expected %zu for %dx%d float RGBA", len, want, w, h);
+        errmsg_set(err, "decode raw: %zu bytes, expected %zu for %dx%d float RGBA", len, want, w,
+                   h);
         return -1;
     }
     float *p = malloc(want);
     if (!p) {
-        set_err(err, "decode raw: out of memory (%zu bytes)", want);
+        errmsg_set(err, "decode raw: out of memory (%zu bytes)", want);
         return -1;
     }
     copy_f32_le((unsigned char *)p, data, n * 4);
@@ -285,24 +277,24 @@ int enc_decode(const unsigned char *data, size_t len, int fmt_hint, float **rgba
                int *height, char err[256]) {
     if (err) err[0] = '\0';
     if (!rgba || !width || !height) {
-        set_err(err, "decode: NULL output pointer");
+        errmsg_set(err, "decode: NULL output pointer");
         return -1;
     }
     *rgba = NULL;
     if (!data || len == 0) {
-        set_err(err, "decode: no input bytes");
+        errmsg_set(err, "decode: no input bytes");
         return -1;
     }
     if (fmt_hint == ENC_RAW) return decode_raw(data, len, rgba, *width, *height, err);
     /* Any other hint (a format or -1) leaves the choice to the bytes, as the header says. */
     if (fmt_hint < -1 || fmt_hint > ENC_RAW) {
-        set_err(err, "decode: unknown format hint %d", fmt_hint);
+        errmsg_set(err, "decode: unknown format hint %d", fmt_hint);
         return -1;
     }
     char e[256];
     const enc_module *m = need_module(e);
     int rc = m ? m->decode(data, len, rgba, width, height, e) : -1;
-    if (rc) set_err(err, "%s", e);
+    if (rc) errmsg_set(err, "%s", e);
     return rc;
 }
 
@@ -310,18 +302,18 @@ int enc_decode_depth(const unsigned char *data, size_t len, float **depth, int *
                      char err[256]) {
     if (err) err[0] = '\0';
     if (!depth || !width || !height) {
-        set_err(err, "decode depth: NULL output pointer");
+        errmsg_set(err, "decode depth: NULL output pointer");
         return -1;
     }
     *depth = NULL;
     if (!data || len == 0) {
-        set_err(err, "decode depth: no input bytes");
+        errmsg_set(err, "decode depth: no input bytes");
         return -1;
     }
     char e[256];
     const enc_module *m = need_module(e);
     int rc = m ? m->decode_depth(data, len, depth, width, height, e) : -1;
-    if (rc) set_err(err, "%s", e);
+    if (rc) errmsg_set(err, "%s", e);
     return rc;
 }
 
@@ -330,16 +322,16 @@ int enc_decode_depth(const unsigned char *data, size_t len, float **depth, int *
 int enc_write_file(const char *path, const unsigned char *data, size_t len, char err[256]) {
     if (err) err[0] = '\0';
     if (!path || !*path) {
-        set_err(err, "write: no file name");
+        errmsg_set(err, "write: no file name");
         return -1;
     }
     if (!data && len) {
-        set_err(err, "write %s: NULL data", path);
+        errmsg_set(err, "write %s: NULL data", path);
         return -1;
     }
     FILE *f = fopen(path, "wb");
     if (!f) {
-        set_err(err, "write %s: %s", path, strerror(errno));
+        errmsg_set(err, "write %s: %s", path, strerror(errno));
         return -1;
     }
     errno = 0;
@@ -353,9 +345,9 @@ int enc_write_file(const char *path, const unsigned char *data, size_t len, char
          * (a device such as /dev/full, a FIFO, a symlink), and the caller has the error. */
         const char *why = strerror(e ? e : EIO);
         if (put != len)
-            set_err(err, "write %s: %s (%zu of %zu bytes written)", path, why, put, len);
+            errmsg_set(err, "write %s: %s (%zu of %zu bytes written)", path, why, put, len);
         else
-            set_err(err, "write %s: %s (on close; %zu bytes)", path, why, len);
+            errmsg_set(err, "write %s: %s (on close; %zu bytes)", path, why, len);
         return -1;
     }
     return 0;
@@ -370,45 +362,46 @@ int enc_write_slices(const char *path, int width, int height, int pages, vol_typ
                      int channels, const void *data, char err[256]) {
     if (err) err[0] = '\0';
     if (!path || !*path) {
-        set_err(err, "write slices: no file name");
+        errmsg_set(err, "write slices: no file name");
         return -1;
     }
     const int png = name_ends(path, ".png");
     if (!png && !name_ends(path, ".tif") && !name_ends(path, ".tiff")) {
-        set_err(err, "write %s: the name must end in .png, .tif or .tiff", path);
+        errmsg_set(err, "write %s: the name must end in .png, .tif or .tiff", path);
         return -1;
     }
     if (width < 1 || height < 1 || width > ENC_MAX_DIM || height > ENC_MAX_DIM) {
-        set_err(err, "write %s: image size %dx%d out of range (1..%d per side)", path, width,
-                height, ENC_MAX_DIM);
+        errmsg_set(err, "write %s: image size %dx%d out of range (1..%d per side)", path, width,
+                   height, ENC_MAX_DIM);
         return -1;
     }
     if (pages < 1 || (png && pages != 1)) {
-        set_err(err, "write %s: %d pages (%s)", path, pages,
-                png ? "a PNG holds exactly one; use .tif for several" : "need at least 1");
+        errmsg_set(err, "write %s: %d pages (%s)", path, pages,
+                   png ? "a PNG holds exactly one; use .tif for several" : "need at least 1");
         return -1;
     }
     if (channels < 1 || channels > 4) {
-        set_err(err, "write %s: %d channels (1 grey, 2 grey+alpha, 3 RGB, 4 RGBA)", path, channels);
+        errmsg_set(err, "write %s: %d channels (1 grey, 2 grey+alpha, 3 RGB, 4 RGBA)", path,
+                   channels);
         return -1;
     }
     if (type != VOL_U8 && type != VOL_U16 && type != VOL_I16 && type != VOL_F32) {
-        set_err(err, "write %s: unknown sample type %d", path, (int)type);
+        errmsg_set(err, "write %s: unknown sample type %d", path, (int)type);
         return -1;
     }
     if (png && type != VOL_U8 && type != VOL_U16) {
-        set_err(err, "write %s: PNG holds 8- or 16-bit unsigned samples, not %s (use .tif)", path,
-                vol_type_name(type));
+        errmsg_set(err, "write %s: PNG holds 8- or 16-bit unsigned samples, not %s (use .tif)",
+                   path, vol_type_name(type));
         return -1;
     }
     if (!data) {
-        set_err(err, "write %s: NULL data", path);
+        errmsg_set(err, "write %s: NULL data", path);
         return -1;
     }
     const size_t page_bytes =
         (size_t)width * (size_t)height * (size_t)channels * vol_type_size(type);
     if ((size_t)pages > SIZE_MAX / page_bytes) {
-        set_err(err, "write %s: %d pages of %zu bytes overflow size_t", path, pages, page_bytes);
+        errmsg_set(err, "write %s: %d pages of %zu bytes overflow size_t", path, pages, page_bytes);
         return -1;
     }
     char e[256];
@@ -417,7 +410,7 @@ int enc_write_slices(const char *path, int width, int height, int pages, vol_typ
         unsigned char *b = NULL;
         size_t len = 0;
         if (enc_png_write(data, width, height, channels, type == VOL_U16 ? 16 : 8, &b, &len, e)) {
-            set_err(err, "write %s: %s", path, e);
+            errmsg_set(err, "write %s: %s", path, e);
             return -1;
         }
         int rc = enc_write_file(path, b, len, err);
@@ -426,7 +419,7 @@ int enc_write_slices(const char *path, int width, int height, int pages, vol_typ
     }
     const enc_module *m = need_module(e);
     int rc = m ? m->write_tiff(path, width, height, pages, type, channels, data, e) : -1;
-    if (rc) set_err(err, "%s", e);
+    if (rc) errmsg_set(err, "%s", e);
     return rc;
 }
 

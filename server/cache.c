@@ -21,7 +21,6 @@
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -29,6 +28,7 @@
 #include <time.h>
 
 #include "../core/classes.h"
+#include "../core/errmsg.h"
 #include "../core/dicom_load.h"
 #include "../core/load.h"
 #include "../core/sample_io.h"
@@ -95,15 +95,6 @@ struct cache {
     uint64_t hits, misses, loads, load_failures, evictions;
     int max_phantom_n; /* largest "phantom:NAME:N" accepted */
 };
-
-static void set_err(char *err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void set_err(char *err, const char *fmt, ...) {
-    if (!err) return;
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(err, 256, fmt, ap);
-    va_end(ap);
-}
 
 /* Samples, the two brick arrays, the histogram and the struct itself (its placement and
  * warnings). Saturates at SIZE_MAX instead of wrapping, which only makes the budget evict
@@ -230,12 +221,12 @@ static int add_series(cache *c, const char *id, const char *real) {
 static int scan_dir(cache *c, const char *data_dir, char err[256]) {
     char *root = realpath(data_dir, NULL);
     if (!root) {
-        set_err(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
+        errmsg_set(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
         return -1;
     }
     DIR *d = opendir(root);
     if (!d) {
-        set_err(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
+        errmsg_set(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
         free(root);
         return -1;
     }
@@ -263,7 +254,7 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
         nn++;
     }
     closedir(d);
-    if (rc) set_err(err, "cache: out of memory scanning %.200s", data_dir);
+    if (rc) errmsg_set(err, "cache: out of memory scanning %.200s", data_dir);
     if (nn) qsort(names, nn, sizeof *names, cmp_names);
 
     /* A file is inside when its real path is root + "/" + something: a symlink may point
@@ -301,7 +292,7 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
             int added = S_ISDIR(st.st_mode) && dicom_dir_probe(real) ? add_series(c, id, real) : 0;
             entry *e = added ? NULL : entry_new(c, id, real);
             if (added < 0 || (!added && (!e || catalog_add(c, e) != 0))) {
-                set_err(err, "cache: out of memory scanning %.200s", data_dir);
+                errmsg_set(err, "cache: out of memory scanning %.200s", data_dir);
                 rc = -1;
             }
         }
@@ -324,7 +315,7 @@ static entry *lookup(cache *c, const char *id, int add, char err[256], int *not_
     }
     *not_found = 1; /* until an entry turns up */
     if (len >= CACHE_ID_MAX || strncmp(id, PH_PREFIX, strlen(PH_PREFIX)) != 0) {
-        set_err(err, "volume '%.100s': unknown volume (see GET /api/volumes)", id);
+        errmsg_set(err, "volume '%.100s': unknown volume (see GET /api/volumes)", id);
         return NULL;
     }
     ph_kind kind;
@@ -339,16 +330,16 @@ static entry *lookup(cache *c, const char *id, int add, char err[256], int *not_
         snprintf(base, sizeof base, "%.*s", colon ? (int)(colon - id) : 0, id);
         if (colon && ph_parse(base, &kind, &n, perr) == 1) {
             const char *d = colon + 1;
-            set_err(err, "volume '%.100s': phantom size %.20s%s must be a whole number in 2..%d",
-                    id, d, strlen(d) > 20 ? "..." : "", c->max_phantom_n);
+            errmsg_set(err, "volume '%.100s': phantom size %.20s%s must be a whole number in 2..%d",
+                       id, d, strlen(d) > 20 ? "..." : "", c->max_phantom_n);
             return NULL;
         }
-        set_err(err, "volume '%.100s': %.140s", id, perr);
+        errmsg_set(err, "volume '%.100s': %.140s", id, perr);
         return NULL;
     }
     if (n > c->max_phantom_n) {
-        set_err(err, "volume '%.100s': phantom size %d is over this server's limit (2..%d)", id, n,
-                c->max_phantom_n);
+        errmsg_set(err, "volume '%.100s': phantom size %d is over this server's limit (2..%d)", id,
+                   n, c->max_phantom_n);
         return NULL;
     }
     /* One entry per distinct volume, whatever the spelling ("phantom:ml:064", "phantom:ml:128"):
@@ -364,13 +355,13 @@ static entry *lookup(cache *c, const char *id, int add, char err[256], int *not_
         return e;
     }
     if (!add) {
-        set_err(err, "volume '%.100s': unknown volume (see GET /api/volumes)", id);
+        errmsg_set(err, "volume '%.100s': unknown volume (see GET /api/volumes)", id);
         return NULL;
     }
     *not_found = 0;
     e = entry_new(c, canon, canon);
     if (!e || catalog_add(c, e) != 0) {
-        set_err(err, "volume '%.100s': out of memory", id);
+        errmsg_set(err, "volume '%.100s': out of memory", id);
         return NULL;
     }
     return e;
@@ -535,10 +526,10 @@ static size_t estimate(cache *c, const entry *e) {
  * leave no room now), with err. */
 static cr_code make_room(cache *c, const char *id, size_t need, victims *vs, char err[256]) {
     if (need > c->budget) {
-        set_err(err,
-                "volume '%.100s': needs %.0f MiB, more than this server's volume cache budget "
-                "of %.0f MiB",
-                id, need / MIB, c->budget / MIB);
+        errmsg_set(err,
+                   "volume '%.100s': needs %.0f MiB, more than this server's volume cache budget "
+                   "of %.0f MiB",
+                   id, need / MIB, c->budget / MIB);
         return CR_ETOOBIG;
     }
     for (;;) {
@@ -550,10 +541,10 @@ static cr_code make_room(cache *c, const char *id, size_t need, victims *vs, cha
             if (e->state == ST_LOADED && e->refs == 0 && (!lru || e->used < lru->used)) lru = e;
         }
         if (!lru || victims_push(vs, (unloaded){lru->v, lru->classes}) != 0) {
-            set_err(err,
-                    "volume '%.100s': the volume cache is full (%.0f MiB in use or loading of "
-                    "%.0f MiB; this one needs %.0f MiB): try again",
-                    id, held / MIB, c->budget / MIB, need / MIB);
+            errmsg_set(err,
+                       "volume '%.100s': the volume cache is full (%.0f MiB in use or loading of "
+                       "%.0f MiB; this one needs %.0f MiB): try again",
+                       id, held / MIB, c->budget / MIB, need / MIB);
             return CR_EBUSY;
         }
         unload(c, lru);
@@ -660,12 +651,12 @@ static void load_done(void *arg) {
 
 cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[256]) {
     if (!p) {
-        set_err(err, "cache: no worker pool to load volumes on");
+        errmsg_set(err, "cache: no worker pool to load volumes on");
         return NULL;
     }
     cache *c = calloc(1, sizeof *c);
     if (!c) {
-        set_err(err, "cache: out of memory");
+        errmsg_set(err, "cache: out of memory");
         return NULL;
     }
     int rc = pthread_mutex_init(&c->mu, NULL);
@@ -675,7 +666,7 @@ cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[25
     }
     if (rc) {
         free(c);
-        set_err(err, "cache: mutex/condvar init: %s", strerror(rc));
+        errmsg_set(err, "cache: mutex/condvar init: %s", strerror(rc));
         return NULL;
     }
     c->pool = p;
@@ -684,7 +675,7 @@ cache *cache_new(pool *p, const char *data_dir, size_t budget_bytes, char err[25
     for (size_t i = 0; i < sizeof builtin_ids / sizeof builtin_ids[0]; i++) {
         entry *e = entry_new(c, builtin_ids[i], builtin_ids[i]);
         if (!e || catalog_add(c, e) != 0) {
-            set_err(err, "cache: out of memory");
+            errmsg_set(err, "cache: out of memory");
             cache_free(c);
             return NULL;
         }
@@ -727,7 +718,7 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
     if (out) *out = NULL;
     if (!c || !id || !out) {
         *code = CR_EINVAL;
-        set_err(err, "cache_acquire: bad arguments");
+        errmsg_set(err, "cache_acquire: bad arguments");
         return -1;
     }
     /* Allocated before locking, so the lock is never held across malloc for nothing. */
@@ -736,7 +727,7 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
         w = malloc(sizeof *w);
         if (!w) {
             *code = CR_ENOMEM;
-            set_err(err, "volume '%.100s': out of memory", id);
+            errmsg_set(err, "volume '%.100s': out of memory", id);
             return -1;
         }
         w->fn = fn;
@@ -760,7 +751,7 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
             pthread_mutex_unlock(&c->mu);
             free(w);
             *code = CR_EBUSY;
-            set_err(err, "volume '%.100s': too many references", e->id);
+            errmsg_set(err, "volume '%.100s': too many references", e->id);
             return -1;
         }
         e->refs++;
@@ -783,7 +774,8 @@ int cache_acquire(cache *c, const char *id, const vol **out, cache_ready_fn fn, 
             (c->in_flight == INT_MAX ||
              pool_submit_flags(c->pool, &e->job, 1, load_task, load_done, e, POOL_HEAVY) != 0)) {
             rc = CR_EBUSY;
-            set_err(err, "volume '%.100s': server busy, cannot queue the load (try again)", e->id);
+            errmsg_set(err, "volume '%.100s': server busy, cannot queue the load (try again)",
+                       e->id);
         }
         if (rc != CR_OK) {
             pthread_mutex_unlock(&c->mu);
@@ -881,7 +873,7 @@ void cache_classes_release(cache *c, const vol *v, cls_table *t) {
 
 cr_code cache_evict(cache *c, const char *id, char err[256]) {
     if (!c || !id) {
-        set_err(err, "cache_evict: bad arguments");
+        errmsg_set(err, "cache_evict: bad arguments");
         return CR_EINVAL;
     }
     int nf;
@@ -892,13 +884,13 @@ cr_code cache_evict(cache *c, const char *id, char err[256]) {
         return CR_ENOENT;
     }
     if (e->state != ST_LOADED) {
-        set_err(err, "volume '%.100s': not loaded%s", e->id,
-                e->state == ST_LOADING ? " (loading)" : "");
+        errmsg_set(err, "volume '%.100s': not loaded%s", e->id,
+                   e->state == ST_LOADING ? " (loading)" : "");
         pthread_mutex_unlock(&c->mu);
         return CR_ENOENT;
     }
     if (e->refs > 0) {
-        set_err(err, "volume '%.100s': in use (%d references)", e->id, e->refs);
+        errmsg_set(err, "volume '%.100s': in use (%d references)", e->id, e->refs);
         pthread_mutex_unlock(&c->mu);
         return CR_EINUSE;
     }
@@ -949,24 +941,24 @@ static void fill_info(const cache *c, const entry *e, cache_info *out) {
 int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *path,
                     const vol_raw_desc *raw, const double spacing[3], char err[256]) {
     if (!c || !id || !path) {
-        set_err(err, "cache_add_entry: bad arguments");
+        errmsg_set(err, "cache_add_entry: bad arguments");
         return -1;
     }
     if (!safe_name(id) || strlen(id) >= CACHE_ID_MAX ||
         !strncmp(id, PH_PREFIX, strlen(PH_PREFIX))) {
-        set_err(err,
-                "volume entry '%.100s': id must be 1..%d of [A-Za-z0-9._-], not starting "
-                "with '.'",
-                id, CACHE_ID_MAX - 1);
+        errmsg_set(err,
+                   "volume entry '%.100s': id must be 1..%d of [A-Za-z0-9._-], not starting "
+                   "with '.'",
+                   id, CACHE_ID_MAX - 1);
         return -1;
     }
     if (!data_dir) {
-        set_err(err, "volume entry '%.100s': no data directory to find %.100s in", id, path);
+        errmsg_set(err, "volume entry '%.100s': no data directory to find %.100s in", id, path);
         return -1;
     }
     char *root = realpath(data_dir, NULL);
     if (!root) {
-        set_err(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
+        errmsg_set(err, "cache: data directory %.200s: %s", data_dir, strerror(errno));
         return -1;
     }
     char full[PATH_MAX], dir[PATH_MAX];
@@ -987,37 +979,38 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
     int rc = -1;
     struct stat st;
     if (path[0] == '/')
-        set_err(err, "volume entry '%.100s': path %.100s must be relative to the data directory",
-                id, path);
+        errmsg_set(err, "volume entry '%.100s': path %.100s must be relative to the data directory",
+                   id, path);
     else if (!real)
-        set_err(err, "volume entry '%.100s': %.100s in %.100s: %s", id, path, data_dir,
-                strerror(errno));
+        errmsg_set(err, "volume entry '%.100s': %.100s in %.100s: %s", id, path, data_dir,
+                   strerror(errno));
     else if (!sio_under(root, real))
-        set_err(err, "volume entry '%.100s': %.100s lies outside the data directory %.100s", id,
-                path, data_dir);
+        errmsg_set(err, "volume entry '%.100s': %.100s lies outside the data directory %.100s", id,
+                   path, data_dir);
     else if (strlen(real) >= SOURCE_MAX || stat(series ? full : real, &st) != 0 ||
              !(S_ISREG(st.st_mode) || S_ISDIR(st.st_mode)))
-        set_err(err, "volume entry '%.100s': %.100s is not a file or directory", id, path);
+        errmsg_set(err, "volume entry '%.100s': %.100s is not a file or directory", id, path);
     else if (series && !S_ISDIR(st.st_mode))
-        set_err(err, "volume entry '%.100s': %.100s: a series is named, but this is no directory",
-                id, path);
+        errmsg_set(err,
+                   "volume entry '%.100s': %.100s: a series is named, but this is no directory", id,
+                   path);
     else if (!raw && !vol_load_supported(real))
-        set_err(err,
-                "volume entry '%.100s': %.100s: unknown format (give \"format\": \"raw\" "
-                "with dims and type for a headerless file)",
-                id, path);
+        errmsg_set(err,
+                   "volume entry '%.100s': %.100s: unknown format (give \"format\": \"raw\" "
+                   "with dims and type for a headerless file)",
+                   id, path);
     else
         rc = 0;
     if (rc == 0) {
         pthread_mutex_lock(&c->mu);
         entry *e = find_id(c, id);
         if (e && e->state != ST_NONE) {
-            set_err(err, "volume entry '%.100s': already loaded", id);
+            errmsg_set(err, "volume entry '%.100s': already loaded", id);
             rc = -1;
         } else if (!e) {
             e = entry_new(c, id, real);
             if (!e || catalog_add(c, e) != 0) {
-                set_err(err, "volume entry '%.100s': out of memory", id);
+                errmsg_set(err, "volume entry '%.100s': out of memory", id);
                 e = NULL;
                 rc = -1;
             }
@@ -1037,14 +1030,14 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
 
 int cache_entry_resample(cache *c, const char *id, int on, char err[256]) {
     if (!c || !id) {
-        set_err(err, "cache_entry_resample: bad arguments");
+        errmsg_set(err, "cache_entry_resample: bad arguments");
         return -1;
     }
     pthread_mutex_lock(&c->mu);
     entry *e = find_id(c, id);
     if (e) e->resample = on != 0;
     pthread_mutex_unlock(&c->mu);
-    if (!e) set_err(err, "volume entry '%.100s': no such entry", id);
+    if (!e) errmsg_set(err, "volume entry '%.100s': no such entry", id);
     return e ? 0 : -1;
 }
 
@@ -1070,7 +1063,7 @@ int cache_get(cache *c, const char *id, cache_info *out) {
 
 int cache_entry_spec(cache *c, const char *id, char *out, size_t n, char err[256]) {
     if (!c || !id || !out || n == 0) {
-        set_err(err, "cache_entry_spec: bad arguments");
+        errmsg_set(err, "cache_entry_spec: bad arguments");
         return -1;
     }
     int nf, rc = -1;
@@ -1078,10 +1071,11 @@ int cache_entry_spec(cache *c, const char *id, char *out, size_t n, char err[256
     entry *e = lookup(c, id, 0, err, &nf);
     if (e && (e->has_raw || e->resample || e->spacing[0] > 0 || e->spacing[1] > 0 ||
               e->spacing[2] > 0)) {
-        set_err(err, "volume '%.100s': its catalog entry sets how to read it, which a spec cannot say",
-                id);
+        errmsg_set(
+            err, "volume '%.100s': its catalog entry sets how to read it, which a spec cannot say",
+            id);
     } else if (e && strlen(e->source) >= n) {
-        set_err(err, "volume '%.100s': its source is longer than %zu bytes", id, n - 1);
+        errmsg_set(err, "volume '%.100s': its source is longer than %zu bytes", id, n - 1);
     } else if (e) {
         memcpy(out, e->source, strlen(e->source) + 1);
         rc = 0;

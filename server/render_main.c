@@ -298,8 +298,7 @@ static int render_one(pool *p, const char *in, int preset, const int size[2], co
     free(body);
     if (rc) {
         fprintf(stderr, "cohray-render: bad %s: %s%s\n", preset ? "preset" : "request", err,
-                !strcmp(field, "width") || !strcmp(field, "height") ? " (or give --size WxH)"
-                                                                     : "");
+                !strcmp(field, "width") || !strcmp(field, "height") ? " (or give --size WxH)" : "");
         return 1;
     }
     if (resolve_volume(ids, req.volume, err)) {
@@ -553,8 +552,8 @@ static int run_batch(pool *p, const char *path, const vol_ids *ids, const char *
         fprintf(stderr, "cohray-render: %s: cannot open: %m\n", path);
         return 1;
     }
-    batch b = {.name = from_stdin ? "stdin" : path, .ids = ids, .tile_rows = tile_rows,
-               .quiet = quiet};
+    batch b = {
+        .name = from_stdin ? "stdin" : path, .ids = ids, .tile_rows = tile_rows, .quiet = quiet};
     b.vols.budget = cache_bytes;
     b.results = stats_path ? fopen(stats_path, "w") : stdout;
     if (!b.results) {

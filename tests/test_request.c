@@ -1226,8 +1226,8 @@ static void cli_reject(int line, const char *json, int preset, int w, int h, con
     proto_request r;
     int rc = proto_request_parse_cli(json, strlen(json), preset, w, h, &r, err, field);
     CHECK(rc == -1 && !strcmp(field, want_field) && strstr(err, want),
-          "line %d: rc %d field '%s' err '%s' (want '%s': '%s')", line, rc, field, err,
-          want_field, want);
+          "line %d: rc %d field '%s' err '%s' (want '%s': '%s')", line, rc, field, err, want_field,
+          want);
 }
 
 static void test_cli(void) {
