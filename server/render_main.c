@@ -261,9 +261,11 @@ static int resolve_volume(const vol_ids *ids, char volume[REQ_MAX_VOLUME], char 
     struct stat st;
     if (!strncmp(volume, "phantom:", 8) || stat(volume, &st) == 0) return 0;
     if (!ids->c) {
-        if (strspn(volume, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
+        /* A name like the server's ids ("ct-head"), not a file name or a path: the loader's
+         * own message is clearer for those. */
+        if (strspn(volume, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-") !=
             strlen(volume))
-            return 0; /* a spec the loader reads (a series, a raw description) or reports */
+            return 0;
         snprintf(err, 256, "%.180s: no such file (a volume id? --data-dir DIR finds those)",
                  volume);
         return -1;
