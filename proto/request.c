@@ -939,10 +939,18 @@ int proto_request_parse_cli(const char *json, size_t len, int preset, int width,
     proto_request_default(r);
     cJSON *root = parse_text(&c, preset ? "preset" : "request body", json, len);
     if (!root) return -1;
-    int rc = 0;
-    if (cJSON_IsObject(root)) {
+    int rc = 0, names = 0;
+    char g[GOT_LEN];
+    if (preset && !cJSON_IsObject(root)) {
+        got(g, root);
+        rc = req_fail(&c, "", "preset must be a JSON object (%s)", g);
+    } else if (cJSON_IsObject(root)) {
         cJSON *name = preset ? cJSON_GetObjectItemCaseSensitive(root, "name") : NULL;
-        if (name && !cJSON_IsString(name))
+        for (const cJSON *it = root->child; preset && it; it = it->next)
+            names += it->string && !strcmp(it->string, "name");
+        if (names > 1)
+            rc = req_fail(&c, "name", "name: duplicate field");
+        else if (name && !cJSON_IsString(name))
             rc = req_fail(&c, "name", "name must be a string (the preset's title)");
         else if (name)
             cJSON_DeleteItemFromObjectCaseSensitive(root, "name");

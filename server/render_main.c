@@ -249,38 +249,59 @@ static char *render_request(pool *p, const proto_request *req, const vol *v, cls
 }
 
 /* Where cohray-render finds volumes by id (--data-dir): the server's catalog of that directory,
- * which never loads anything here. */
+ * scanned the first time a request names a volume that is no file (cache_new; it never loads
+ * anything here). */
 typedef struct vol_ids {
     const char *dir; /* NULL: volumes are paths and phantoms only */
-    cache *c;
+    pool *p;
+    cache *c; /* NULL until needed */
 } vol_ids;
 
-/* A "volume" that names no file or directory and is no phantom, looked up as an id: replaced by
- * the spec its entry loads from. Returns 0, or -1 with err. */
-static int resolve_volume(const vol_ids *ids, char volume[REQ_MAX_VOLUME], char err[256]) {
-    struct stat st;
-    if (!strncmp(volume, "phantom:", 8) || stat(volume, &st) == 0) return 0;
-    if (!ids->c) {
-        /* A name like the server's ids ("ct-head"), not a file name or a path: the loader's
-         * own message is clearer for those. */
-        if (strspn(volume, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-") !=
-            strlen(volume))
+/* Whether s could be one of the server's ids (a file's name without its extension; `dots`: with
+ * dots allowed, as the ids of names like scan.v2.nrrd have them). */
+static int id_like(const char *s, int dots) {
+    if (!s[0] || s[0] == '.') return 0;
+    for (; *s; s++) {
+        char ch = *s;
+        if (!((ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
+              ch == '_' || ch == '-' || (dots && ch == '.')))
             return 0;
+    }
+    return 1;
+}
+
+/* A "volume" that names no file or directory and could be an id, looked up as one: replaced by
+ * the spec its entry loads from. Anything else (a path, a phantom, "DIR#series=3") goes to the
+ * loader as it is. Returns 0, or -1 with err. */
+static int resolve_volume(vol_ids *ids, char volume[REQ_MAX_VOLUME], char err[256]) {
+    struct stat st;
+    if (stat(volume, &st) == 0 || !id_like(volume, 1)) return 0;
+    if (!ids->dir) {
+        if (!id_like(volume, 0)) return 0; /* x.nrrd: the loader's "cannot open" says more */
         snprintf(err, 256, "%.180s: no such file (a volume id? --data-dir DIR finds those)",
                  volume);
         return -1;
     }
-    char spec[REQ_MAX_VOLUME], e[256];
+    char e[256];
+    if (!ids->c && !(ids->c = cache_new(ids->p, ids->dir, 0, e))) {
+        snprintf(err, 256, "%.60s: %.190s", volume, e);
+        return -1;
+    }
+    char spec[REQ_MAX_VOLUME];
+    cache_info info;
     if (cache_entry_spec(ids->c, volume, spec, sizeof spec, e) != 0) {
-        snprintf(err, 256, "%.100s: no such file, and no volume of %.100s has that id", volume,
-                 ids->dir);
+        if (cache_get(ids->c, volume, &info) == 0)
+            snprintf(err, 256, "%.250s", e);
+        else
+            snprintf(err, 256, "%.100s: no such file, and no volume of %.100s has that id", volume,
+                     ids->dir);
         return -1;
     }
     memcpy(volume, spec, strlen(spec) + 1);
     return 0;
 }
 
-static int render_one(pool *p, const char *in, int preset, const int size[2], const vol_ids *ids,
+static int render_one(pool *p, const char *in, int preset, const int size[2], vol_ids *ids,
                       const char *out, const char *stats_path, int tile_rows, int quiet) {
     char err[256] = "", field[64] = "";
     FILE *f = (!in || !strcmp(in, "-")) ? stdin : fopen(in, "rb");
@@ -299,8 +320,9 @@ static int render_one(pool *p, const char *in, int preset, const int size[2], co
     int rc = proto_request_parse_cli(body, len, preset, size[0], size[1], &req, err, field);
     free(body);
     if (rc) {
+        int no_size = !size[0] && strstr(err, " is required");
         fprintf(stderr, "cohray-render: bad %s: %s%s\n", preset ? "preset" : "request", err,
-                !strcmp(field, "width") || !strcmp(field, "height") ? " (or give --size WxH)" : "");
+                no_size ? " (or give --size WxH)" : "");
         return 1;
     }
     if (resolve_volume(ids, req.volume, err)) {
@@ -336,7 +358,8 @@ static int render_one(pool *p, const char *in, int preset, const int size[2], co
 /* ---- batch ------------------------------------------------------------------------------------
  */
 
-/* The volumes a batch keeps, by spec (the request's "volume" as written), least recently used
+/* The volumes a batch keeps, by spec (the request's "volume" as written, or the spec its id
+ * resolved to with --data-dir), least recently used
  * first out once their footprint passes the budget. */
 typedef struct kept {
     char spec[REQ_MAX_VOLUME];
@@ -469,7 +492,7 @@ static long count_requests(FILE *f) {
 
 typedef struct batch {
     const char *name; /* the batch file as given, "stdin" for - */
-    const vol_ids *ids;
+    vol_ids *ids;
     FILE *results;
     pool *p;
     vol_table vols;
@@ -546,8 +569,8 @@ static void batch_line(batch *b, long line, const char *text, size_t len, int to
     table_trim(&b->vols);
 }
 
-static int run_batch(pool *p, const char *path, const vol_ids *ids, const char *stats_path,
-                     int tile_rows, int quiet, size_t cache_bytes) {
+static int run_batch(pool *p, const char *path, vol_ids *ids, const char *stats_path, int tile_rows,
+                     int quiet, size_t cache_bytes) {
     const int from_stdin = !strcmp(path, "-");
     FILE *f = from_stdin ? stdin : fopen(path, "rb");
     if (!f) {
@@ -595,20 +618,23 @@ static int run_batch(pool *p, const char *path, const vol_ids *ids, const char *
     return status;
 }
 
-/* "WxH" with each side a whole number >= 1 (the request's checks bound them). */
+/* "WxH" with each side a whole number in 1..REQ_MAX_SIDE (the request's own check of the pixel
+ * count follows). */
 static int parse_size(const char *s, int size[2]) {
     char w[16];
     const char *x = strchr(s, 'x');
     if (!x || x == s || (size_t)(x - s) >= sizeof w) return -1;
     memcpy(w, s, (size_t)(x - s));
     w[x - s] = '\0';
-    return parse_int(w, 1, 1 << 20, &size[0]) || parse_int(x + 1, 1, 1 << 20, &size[1]) ? -1 : 0;
+    return parse_int(w, 1, REQ_MAX_SIDE, &size[0]) || parse_int(x + 1, 1, REQ_MAX_SIDE, &size[1])
+               ? -1
+               : 0;
 }
 
 int main(int argc, char **argv) {
     const char *in = NULL, *out = NULL, *stats_path = NULL, *batch_path = NULL, *preset = NULL;
     int threads = 0, tile_rows = 8, quiet = 0, cache_mib = DEFAULT_CACHE, size[2] = {0, 0};
-    vol_ids ids = {NULL, NULL};
+    vol_ids ids = {NULL, NULL, NULL};
     stack_set_reader(enc_stack_reader()); /* image stacks: the image module, through proto/ */
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -638,11 +664,19 @@ int main(int argc, char **argv) {
             preset = argv[++i];
         } else if (!strcmp(a, "--size") && i + 1 < argc) {
             if (parse_size(argv[++i], size)) {
-                fprintf(stderr, "cohray-render: --size must be WIDTHxHEIGHT, e.g. 512x512\n");
+                fprintf(stderr,
+                        "cohray-render: --size must be WIDTHxHEIGHT, each in 1..%d, e.g. "
+                        "512x512\n",
+                        REQ_MAX_SIDE);
                 return 2;
             }
         } else if (!strcmp(a, "--data-dir") && i + 1 < argc) {
+            struct stat st;
             ids.dir = argv[++i];
+            if (stat(ids.dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
+                fprintf(stderr, "cohray-render: --data-dir %s: not a directory\n", ids.dir);
+                return 2;
+            }
         } else if (!strcmp(a, "--stats") && i + 1 < argc) {
             stats_path = argv[++i];
         } else if (!strcmp(a, "--quiet")) {
@@ -674,11 +708,7 @@ int main(int argc, char **argv) {
         fprintf(stderr, "cohray-render: %s\n", err);
         return 1;
     }
-    if (ids.dir && !(ids.c = cache_new(p, ids.dir, 0, err))) {
-        fprintf(stderr, "cohray-render: --data-dir %s: %s\n", ids.dir, err);
-        pool_free(p);
-        return 1;
-    }
+    ids.p = p;
     int status = batch_path ? run_batch(p, batch_path, &ids, stats_path, tile_rows, quiet,
                                         (size_t)cache_mib << 20)
                             : render_one(p, preset ? preset : in, preset != NULL, size, &ids, out,

@@ -107,7 +107,22 @@ ok has "$T/e3.txt" 'head: no such file (a volume id? --data-dir DIR finds those)
 "$R" --quiet --data-dir "$T/data" --size 8x8 "$T/p.json" > /dev/null 2> "$T/e4.txt"
 ok test $? -eq 1
 ok has "$T/e4.txt" 'name: unknown field'
-for s in 8 x8 8x 0x8 8x8x8; do
+"$R" --quiet --data-dir "$T/nodir" --size 8x8 --preset "$T/p.json" > /dev/null 2> "$T/e5.txt"
+ok test $? -eq 2
+ok has "$T/e5.txt" "nodir: not a directory"
+# With --data-dir a phantom and a spec that is no id reach the loader; a missing file's name
+# (ids may hold dots) is said to be neither.
+sed 's|"head"|"phantom:ml:16"|' "$T/p.json" > "$T/p-ph.json"
+ok "$R" --quiet --data-dir "$T/data" --size 8x8 --preset "$T/p-ph.json" > /dev/null
+sed 's|"head"|"gone.nrrd"|' "$T/p.json" > "$T/p-gone.json"
+"$R" --quiet --data-dir "$T/data" --size 8x8 --preset "$T/p-gone.json" > /dev/null 2> "$T/e6.txt"
+ok test $? -eq 1
+ok has "$T/e6.txt" "gone.nrrd: no such file, and no volume of $T/data has that id"
+sed "s|\"head\"|\"$T/data#series=3\"|" "$T/p.json" > "$T/p-series.json"
+"$R" --quiet --data-dir "$T/data" --size 8x8 --preset "$T/p-series.json" > /dev/null 2> "$T/e7.txt"
+ok test $? -eq 1
+ok test "$(grep -c 'has that id' "$T/e7.txt")" -eq 0
+for s in 8 x8 8x 0x8 8x8x8 9000x8; do
     "$R" --quiet --size "$s" --preset "$T/p.json" > /dev/null 2>&1
     ok test $? -eq 2
 done

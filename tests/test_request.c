@@ -1260,7 +1260,10 @@ static void test_cli(void) {
                "width: duplicate field");
     cli_reject(__LINE__, "{\"volume\":\"a\\u0000b\"}", 1, 8, 4, "", "must not contain \\u0000");
     cli_reject(__LINE__, "{\"name\":\"x\"} trailing", 1, 8, 4, "", "preset: invalid JSON");
-    cli_reject(__LINE__, "[]", 1, 8, 4, "", "request body must be a JSON object");
+    cli_reject(__LINE__, "[]", 1, 8, 4, "", "preset must be a JSON object");
+    cli_reject(__LINE__, "[]", 0, 8, 4, "", "request body must be a JSON object");
+    cli_reject(__LINE__, "{\"name\":\"a\",\"name\":\"b\",\"volume\":\"phantom:ml\"}", 1, 8, 4,
+               "name", "name: duplicate field");
 }
 
 int main(void) {
