@@ -41,7 +41,13 @@ static unsigned char kind_of(const cls_table *c, unsigned char cls) {
  * capped at 255: two raster passes over the 26-neighbourhood, where a neighbour of the same
  * kind offers its distance + 1 and one of another kind offers 1. Exact: every brick closer to b
  * than its nearest brick of another kind is of b's kind, so the shortest chessboard paths stay
- * in b's region and the passes find them as they find them in open space. */
+ * in b's region and the passes find them as they find them in open space. A pass looks at the
+ * 13 neighbours it has already visited; a brick off the grid's border reaches them by fixed
+ * index offsets, with no bounds to test. The passes run serially in cls_new, before the first
+ * frame of a new material set (every step of a transfer-function drag) can start: on the CT,
+ * cls_new took 73 M instructions with the tests and 31 M without (callgrind), 3.8 and 2.2 ms
+ * at best over 120 calls. Four running minima instead of one chain were slower. */
+#define NEIGH 13
 static void distances(cls_table *c) {
     int bx = c->bx, by = c->by, bz = c->bz;
     unsigned char *d = c->dist;
@@ -55,29 +61,47 @@ static void distances(cls_table *c) {
         kind[i] = kind_of(c, c->brick[i]);
         d[i] = kind[i] == CLS_MIXED ? 0 : 255;
     }
+    /* The forward pass's 13 neighbours (the backward pass's are their mirror images). */
+    int nd[NEIGH][3], n = 0;
+    long off[NEIGH];
+    for (int dk = -1; dk <= 0; dk++)
+        for (int dj = -1; dj <= 1; dj++)
+            for (int di = -1; di <= 1; di++) {
+                if (dk == 0 && (dj > 0 || (dj == 0 && di >= 0))) continue;
+                nd[n][0] = di, nd[n][1] = dj, nd[n][2] = dk;
+                off[n++] = ((long)dk * by + dj) * bx + di;
+            }
     for (int pass = 0; pass < 2; pass++) {
         int s = pass ? -1 : 1;
         for (int kk = 0; kk < bz; kk++) {
             int k = pass ? bz - 1 - kk : kk;
             for (int jj = 0; jj < by; jj++) {
                 int j = pass ? by - 1 - jj : jj;
+                /* All 13 neighbours on the grid: j and i off the border, k past the first layer
+                 * of the pass. */
+                int inner_jk = j >= 1 && j <= by - 2 && (pass ? k <= bz - 2 : k >= 1);
                 for (int ii = 0; ii < bx; ii++) {
                     int i = pass ? bx - 1 - ii : ii;
                     size_t idx = ((size_t)k * by + j) * bx + i;
                     int best = d[idx];
                     if (best <= 1) continue;
-                    /* The 13 neighbours already visited in this pass's order. */
-                    for (int dk = -1; dk <= 0; dk++)
-                        for (int dj = -1; dj <= 1; dj++)
-                            for (int di = -1; di <= 1; di++) {
-                                if (dk == 0 && (dj > 0 || (dj == 0 && di >= 0))) continue;
-                                int ni = i + s * di, nj = j + s * dj, nk = k + s * dk;
-                                if (ni < 0 || nj < 0 || nk < 0 || ni >= bx || nj >= by || nk >= bz)
-                                    continue;
-                                size_t n = ((size_t)nk * by + nj) * bx + ni;
-                                int q = kind[n] == kind[idx] ? d[n] + 1 : 1;
-                                if (q < best) best = q;
-                            }
+                    unsigned char kd = kind[idx];
+                    if (inner_jk && i >= 1 && i <= bx - 2) {
+                        for (int m = 0; m < NEIGH; m++) {
+                            size_t q = idx + (size_t)(s * off[m]);
+                            int v = kind[q] == kd ? d[q] + 1 : 1;
+                            best = v < best ? v : best;
+                        }
+                    } else {
+                        for (int m = 0; m < NEIGH; m++) {
+                            int ni = i + s * nd[m][0], nj = j + s * nd[m][1], nk = k + s * nd[m][2];
+                            if (ni < 0 || nj < 0 || nk < 0 || ni >= bx || nj >= by || nk >= bz)
+                                continue;
+                            size_t q = ((size_t)nk * by + nj) * bx + ni;
+                            int v = kind[q] == kd ? d[q] + 1 : 1;
+                            best = v < best ? v : best;
+                        }
+                    }
                     d[idx] = (unsigned char)best;
                 }
             }
