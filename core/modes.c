@@ -67,13 +67,15 @@ static inline void corner_range(const float c[8], float *lo, float *hi) {
     *lo = l01 < l23 ? l01 : l23, *hi = h01 > h23 ? h01 : h23;
 }
 
-/* The cell range of brick bc, and a cell walk over it from t. */
-static void cells_of_brick(const vol *v, const int bc[3], int lo[3], int hi[3]) {
-    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1};
+/* A cell walk over the cells of brick bc (an edge brick has fewer), from parameter t. */
+static void brick_cell_walk(const ray_ctx *x, const int bc[3], double t, walk *w) {
+    const vol *v = x->f->v;
+    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
     for (int k = 0; k < 3; k++) {
         lo[k] = bc[k] * VOL_BRICK;
         hi[k] = lo[k] + VOL_BRICK < n[k] ? lo[k] + VOL_BRICK - 1 : n[k] - 1;
     }
+    walk_begin(w, x->r, t, 1.0, lo, hi);
 }
 
 /* ---- MIP and MinIP ---- */
@@ -112,11 +114,9 @@ typedef struct ext_best {
 static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, ext_best *b) {
     double sb = sign * b->v; /* in a local: the loop keeps it in a register */
     const vol *v = x->f->v;
-    int clo[3], chi[3];
-    cells_of_brick(v, e->c, clo, chi);
     x->st->bricks_complex++;
     walk w;
-    walk_begin(&w, x->r, e->t, 1.0, clo, chi);
+    brick_cell_walk(x, e->c, e->t, &w);
     for (;;) {
         int cx = walk_axis(&w);
         double ce = w.tn[cx] < e->te ? w.tn[cx] : e->te;
@@ -323,10 +323,8 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
             vhi = B->min[bi] > vhi ? B->min[bi] : vhi;
         } else if (te > wb.t) {
             x->st->bricks_complex++;
-            int clo[3], chi[3];
-            cells_of_brick(v, wb.c, clo, chi);
             walk w;
-            walk_begin(&w, x->r, wb.t, 1.0, clo, chi);
+            brick_cell_walk(x, wb.c, wb.t, &w);
             for (;;) {
                 int cx = walk_axis(&w);
                 double ce = w.tn[cx] < te ? w.tn[cx] : te;
@@ -416,10 +414,8 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
             if (C->brick[bi] == CLS_MIXED) {
                 x->st->bricks_complex++;
                 const unsigned char *cells = cls_brick_cells((cls_table *)C, bi, tmp);
-                int clo[3], chi[3];
-                cells_of_brick(v, wb.c, clo, chi);
                 walk w;
-                walk_begin(&w, x->r, wb.t, 1.0, clo, chi);
+                brick_cell_walk(x, wb.c, wb.t, &w);
                 for (;;) {
                     int cx = walk_axis(&w);
                     double ce = w.tn[cx] < te ? w.tn[cx] : te;
