@@ -460,9 +460,10 @@ typedef struct pcol {
 } pcol;
 
 /* An array of 1..MAT_MAX control points, each an array of ncol (<= 4) finite numbers within
- * their columns' ranges: "transfer_function.color": [[v, r, g, b], ...]. Point i's column k goes
- * to out[i][k]. The array is the field for its own shape, point i ("...opacity[2]") for
- * anything wrong inside it. The order of the values is left to tf_build(). */
+ * their columns' ranges: "transfer_function.color": [[v, r, g, b], ...]; a NULL a is the field
+ * missing, which is an error (every caller's field is required). Point i's column k goes to
+ * out[i][k]. The array is the field for its own shape, point i ("...opacity[2]") for anything
+ * wrong inside it. The order of the values is left to tf_build(). */
 static int get_points(pctx *c, const cJSON *a, const char *path, const pcol *col, int ncol,
                       double out[][4], int *n) {
     char g[GOT_LEN], shape[48];
@@ -470,6 +471,7 @@ static int get_points(pctx *c, const cJSON *a, const char *path, const pcol *col
     for (int k = 0; k < ncol; k++)
         sl += (size_t)snprintf(shape + sl, sizeof shape - sl, "%s%s", k ? ", " : "[", col[k].name);
     snprintf(shape + sl, sizeof shape - sl, "]");
+    if (!a) return req_fail(c, path, "%s is required ([%s, ...])", path, shape);
     int m = cJSON_IsArray(a) ? cJSON_GetArraySize(a) : -1;
     if (m < 1 || m > MAT_MAX) {
         if (m >= 0)
@@ -516,18 +518,14 @@ static int parse_tf(pctx *c, const cJSON *o, const cJSON *g, proto_request *r) {
     }
     if (check_keys(c, o, "transfer_function", tf_keys, (int)(sizeof tf_keys / sizeof *tf_keys)))
         return -1;
-    if (!(v = item(o, "color")))
-        return req_fail(c, "transfer_function.color",
-                        "transfer_function.color is required ([[v, r, g, b], ...])");
-    if (get_points(c, v, "transfer_function.color", color, 4, p, &t->ncolor)) return -1;
+    if (get_points(c, item(o, "color"), "transfer_function.color", color, 4, p, &t->ncolor))
+        return -1;
     for (int i = 0; i < t->ncolor; i++) {
         t->color_v[i] = p[i][0];
         for (int k = 0; k < 3; k++) t->color[i][k] = (float)p[i][k + 1];
     }
-    if (!(v = item(o, "opacity")))
-        return req_fail(c, "transfer_function.opacity",
-                        "transfer_function.opacity is required ([[v, a], ...])");
-    if (get_points(c, v, "transfer_function.opacity", opacity, 2, p, &t->nopacity)) return -1;
+    if (get_points(c, item(o, "opacity"), "transfer_function.opacity", opacity, 2, p, &t->nopacity))
+        return -1;
     for (int i = 0; i < t->nopacity; i++) {
         t->opacity_v[i] = p[i][0];
         t->opacity[i] = p[i][1];
@@ -893,13 +891,20 @@ static cJSON *parse_text(pctx *c, const char *what, const char *json, size_t len
     return root;
 }
 
+/* What every parse starts with: no error yet, *r at its defaults, the text parsed (NULL with the
+ * error in c when it is not JSON that may be read). */
+static cJSON *parse_begin(pctx *c, proto_request *r, const char *what, const char *json,
+                          size_t len) {
+    c->err[0] = '\0';
+    c->field[0] = '\0';
+    proto_request_default(r);
+    return parse_text(c, what, json, len);
+}
+
 int proto_request_parse(const char *json, size_t len, proto_request *r, char err[256],
                         char field[64]) {
     pctx c = {err, field};
-    err[0] = '\0';
-    field[0] = '\0';
-    proto_request_default(r);
-    cJSON *root = parse_text(&c, "request body", json, len);
+    cJSON *root = parse_begin(&c, r, "request body", json, len);
     if (!root) return -1;
     int rc = req_validate(&c, root, r);
     cJSON_Delete(root);
@@ -911,10 +916,7 @@ int proto_request_parse(const char *json, size_t len, proto_request *r, char err
 int proto_request_parse_for(const char *json, size_t len, const char *id, proto_request *r,
                             char err[256], char field[64]) {
     pctx c = {err, field};
-    err[0] = '\0';
-    field[0] = '\0';
-    proto_request_default(r);
-    cJSON *root = parse_text(&c, "request body", json, len);
+    cJSON *root = parse_begin(&c, r, "request body", json, len);
     if (!root) return -1;
     int rc = 0;
     if (cJSON_IsObject(root) && !item(root, "volume") &&
@@ -934,10 +936,7 @@ int proto_request_parse_for(const char *json, size_t len, const char *id, proto_
 int proto_request_parse_cli(const char *json, size_t len, int preset, int width, int height,
                             proto_request *r, char err[256], char field[64]) {
     pctx c = {err, field};
-    err[0] = '\0';
-    field[0] = '\0';
-    proto_request_default(r);
-    cJSON *root = parse_text(&c, preset ? "preset" : "request body", json, len);
+    cJSON *root = parse_begin(&c, r, preset ? "preset" : "request body", json, len);
     if (!root) return -1;
     int rc = 0, names = 0;
     char g[GOT_LEN];
@@ -1015,11 +1014,8 @@ static int validate_batch_line(pctx *c, const cJSON *root, char output[PROTO_PAT
 int proto_batch_line_parse(const char *json, size_t len, char output[PROTO_PATH_MAX],
                            proto_request *r, char err[256], char field[64]) {
     pctx c = {err, field};
-    err[0] = '\0';
-    field[0] = '\0';
     output[0] = '\0';
-    proto_request_default(r);
-    cJSON *root = parse_text(&c, "batch line", json, len);
+    cJSON *root = parse_begin(&c, r, "batch line", json, len);
     if (!root) return -1;
     int rc = validate_batch_line(&c, root, output, r);
     cJSON_Delete(root);

@@ -320,7 +320,8 @@ static int render_one(pool *p, const char *in, int preset, const int size[2], vo
     int rc = proto_request_parse_cli(body, len, preset, size[0], size[1], &req, err, field);
     free(body);
     if (rc) {
-        int no_size = !size[0] && strstr(err, " is required");
+        int no_size = !size[0] && (!strcmp(field, "width") || !strcmp(field, "height")) &&
+                      strstr(err, " is required");
         fprintf(stderr, "cohray-render: bad %s: %s%s\n", preset ? "preset" : "request", err,
                 no_size ? " (or give --size WxH)" : "");
         return 1;

@@ -319,9 +319,9 @@ static void test_transfer_function(void) {
     /* The object. */
     BAD(M, "\"transfer_function\": [[0, 1, 1, 1]]", "transfer_function", "object");
     BAD(M, "\"transfer_function\": {\"opacity\": [[0, 0.5]]}", "transfer_function.color",
-        "required");
+        "transfer_function.color is required ([[v, r, g, b], ...])");
     BAD(M, "\"transfer_function\": {\"color\": [[0, 1, 1, 1]]}", "transfer_function.opacity",
-        "required");
+        "transfer_function.opacity is required ([[v, a], ...])");
     BAD(M, TF_OK ", \"colour\": []}", "transfer_function.colour", "did you mean \"color\"");
     BAD(M, TF_OK ", \"unit_distance\": 1, \"unit_distance\": 2}", "transfer_function.unit_distance",
         "duplicate");
