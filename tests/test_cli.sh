@@ -97,6 +97,13 @@ ok test "$(wc -c < "$T/s.raw")" -eq $((8 * 6 * 16))
 "$R" --quiet --data-dir "$T/data" --preset "$T/p.json" > /dev/null 2> "$T/e1.txt"
 ok test $? -eq 1
 ok has "$T/e1.txt" 'width is required (or give --size WxH)'
+printf '{"name": "x", "volume": "phantom:ml:16"}\n' > "$T/p-nomat.json"
+"$R" --quiet --preset "$T/p-nomat.json" > /dev/null 2> "$T/e1b.txt"
+ok test $? -eq 1
+ok has "$T/e1b.txt" 'width is required (or give --size WxH)'
+"$R" --quiet --size 8x8 --preset "$T/p-nomat.json" > /dev/null 2> "$T/e1c.txt"
+ok has "$T/e1c.txt" 'materials is required'
+ok test "$(grep -c -- '--size' "$T/e1c.txt")" -eq 0
 sed 's/"head"/"hed"/' "$T/p.json" > "$T/p-bad.json"
 "$R" --quiet --data-dir "$T/data" --size 8x8 --preset "$T/p-bad.json" > /dev/null 2> "$T/e2.txt"
 ok test $? -eq 1
