@@ -228,6 +228,10 @@ static part_sum gk7(const piece_ctx *pc, double a, double h, const rule_nodes *g
  * off the reference (a random volume and transfer function), so every part passes the cone. */
 #define SHADE_GENTLE 0.8
 
+double rc_shade_cone(const rc_shading *sh) {
+    return SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
+}
+
 static int adapt(const piece_ctx *pc, double a, double h, part_sum g, const rule_nodes *gn,
                  int smooth, int depth) {
     integ *I = pc->x->I;
@@ -391,7 +395,7 @@ static int piece(ray_ctx *x, cell_at *ca, int k, const split_cubic *q, double sa
     if (!(sb - sa > 0)) return 0;
     const walk_ray *r = x->r;
     /* Field by field: an initializer would zero the whole struct first (a rep stos of 176
-     * bytes per piece); g is set below wherever G is. */
+     * bytes per piece); g is set below wherever grad is. */
     piece_ctx pc;
     pc.x = x, pc.q = q, pc.k = k, pc.grad = 0;
     pc.l[0] = x->l[0], pc.l[1] = x->l[1], pc.l[2] = x->l[2];
@@ -438,10 +442,9 @@ static int piece(ray_ctx *x, cell_at *ca, int k, const split_cubic *q, double sa
     } else if (f->opt.shading.on) {
         /* Shading alone: a span is smooth but where the gradient nears zero, which
          * shade_smooth tells (with a factor, every part is checked). */
-        const rc_shading *sh = &f->opt.shading;
         pc.smooth_test = 1;
         pc.margin = SHADE_MARGIN * ca->gmax;
-        pc.cone = SHADE_GENTLE / sqrt(sh->specular > 0 && sh->power > 1 ? sh->power : 1);
+        pc.cone = f->shade_cone;
     }
     double from = sa;
     for (int i = 0; i < nc; i++) {

@@ -298,6 +298,7 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
     f->simd = rc_simd_detect();
     f->wtab = optics_wtab();
     f->spec_ipow = optics_power_int(opt->shading.power);
+    f->shade_cone = rc_shade_cone(&opt->shading);
     int vary_all = opt->shading.on || f->mats.ngrad > 0;
     for (int k = 0; k <= f->mats.nb; k++) {
         int m = f->mats.slot_mat[k];

@@ -120,6 +120,7 @@ typedef struct rc_frame {
     rc_simd simd;       /* the widest this CPU runs (rc_simd_detect); a test may lower it */
     const double *wtab; /* optics_wtab(): -ln(1 - a) by table */
     int spec_ipow;      /* optics_power_int(opt.shading.power) */
+    double shade_cone;  /* the shaded parts' unchecked cone (coherent.c), once per frame */
     /* opt.clip is given in the world (the camera's space); rc_frame_init maps it into the
      * renderer's: the planes, and the crop box as a box when the world is the renderer's space,
      * else as six more planes (a placed volume's box need not be aligned with the world's). */

@@ -50,6 +50,10 @@ typedef struct ray_ctx {
  * every slot that is not a gap). */
 enum { KIND_GAP = 0, KIND_FLAT = 1, KIND_VARY = 2 };
 
+/* The tangent of the cone within which a shaded part's normal is taken by one rule unchecked
+ * (coherent.c, SHADE_GENTLE): a frame's constant, rc_frame.shade_cone. */
+double rc_shade_cone(const rc_shading *sh);
+
 /* The coherent algorithm along the ray's clipped interval [t0, t1] (coherent.c). Returns 1 when
  * the ray terminated early. */
 int rc_coherent_ray(ray_ctx *x, double t0, double t1);
