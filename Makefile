@@ -28,6 +28,8 @@ FAULT_WRAP := -Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc
 
 LIB_OBJ := $(CORE_SRC:%.c=$(BUILD)/%.o) $(CORE_CXX:%.cpp=$(BUILD)/%.o) $(PROTO_SRC:%.c=$(BUILD)/%.o) \
            $(PROTO_CXX:%.cpp=$(BUILD)/%.o) $(SERVER_LIB_SRC:%.c=$(BUILD)/%.o)
+MODES_V3 := $(BUILD)/core/modes_v3.o
+LIB_OBJ += $(MODES_V3)
 LIB     := $(BUILD)/libcohray.a
 
 TEST_SRC  := $(wildcard tests/test_*.c)
@@ -59,6 +61,14 @@ $(BUILD)/%.o: %.cpp | deps
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 
 $(BUILD)/core/modes.o: OPT := $(subst -O3,-O2,$(OPT))
+# core/modes.c a second time, for x86-64-v3 (AVX2, BMI2), its ray functions named *_v3, which
+# render.c calls where the CPU runs them (rc_frame.simd); the images are bit-identical (-std=c11
+# fuses no multiply-add). At -O3, which is slower than -O2 for the first build but not here:
+# bench/ab.py, 1 thread, 384^2, against the first build alone: CT MIP 0.83-0.89, MinIP 0.89,
+# average 0.94, isosurfaces 0.93-0.99.
+$(MODES_V3): core/modes.c | deps
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -DMODES_V3 -march=x86-64-v3 -c $< -o $@
 $(BUILD)/proto/encode.o: CFLAGS += -DCOHRAY_IMAGE_MODULE_PATH='"$(abspath $(MODULE))"'
 $(BUILD)/module/%.o: %.cpp | deps
 	@mkdir -p $(dir $@)

@@ -11,7 +11,18 @@
  * single boundary iso (rc_traversal_model), so bricks and cells on one side of it are passed by
  * the brick walk's leaps, a complex cell's cubic is checked by its Bernstein hull and, where it
  * may cross, planned and solved as the composite path does (split.c).
- * The fixed-step algorithm's versions (samples at the steps' midpoints) are here too. */
+ * The fixed-step algorithm's versions (samples at the steps' midpoints) are here too.
+ *
+ * Built twice (Makefile): as itself, for any x86-64, and with MODES_V3 for x86-64-v3 (AVX2,
+ * BMI2), where its ray functions are named *_v3; render.c calls those when the CPU runs them
+ * (rc_frame.simd). Both do the same operations in the same order (-std=c11 fuses no multiply-add),
+ * so the images are bit-identical; the second build at -O3, the first at -O2 (Makefile). */
+#ifdef MODES_V3
+#define rc_extreme_ray rc_extreme_ray_v3
+#define rc_average_ray rc_average_ray_v3
+#define rc_iso_ray     rc_iso_ray_v3
+#define rc_fixed_ray   rc_fixed_ray_v3
+#endif
 #include <math.h>
 #include <string.h>
 
@@ -456,6 +467,8 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
 
 /* ---- colours of the single-value modes ---- */
 
+/* Once per pixel, not per cell: in the first build only. */
+#ifndef MODES_V3
 void rc_value_pixel(const rc_frame *f, double v, float out[4]) {
     const float *bg = f->opt.background;
     if (isnan(v)) {
@@ -505,6 +518,7 @@ void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], dou
     }
     out[0] = rgb[0], out[1] = rgb[1], out[2] = rgb[2], out[3] = 1;
 }
+#endif
 
 /* ---- the fixed-step versions ---- */
 

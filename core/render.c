@@ -346,9 +346,8 @@ void rc_traversal_model(const mat_set *mats, const rc_options *opt, mat_set *out
 
 rc_simd rc_simd_detect(void) {
     __builtin_cpu_init();
-    if (__builtin_cpu_supports("avx512f")) return RC_SIMD_AVX512;
-    if (__builtin_cpu_supports("avx2")) return RC_SIMD_AVX2;
-    return RC_SIMD_BASE;
+    if (!__builtin_cpu_supports("x86-64-v3")) return RC_SIMD_BASE; /* modes.c's second build */
+    return __builtin_cpu_supports("avx512f") ? RC_SIMD_AVX512 : RC_SIMD_AVX2;
 }
 
 void rc_frame_destroy(rc_frame *f) {
@@ -393,6 +392,9 @@ static int clip_cut(const rc_frame *f, const double org[3], const double dir[3],
     return *t0 < *t1;
 }
 
+/* modes.c's ray function `name` for frame f: its x86-64-v3 build where the CPU runs it. */
+#define MODES(f, name) ((f)->simd >= RC_SIMD_AVX2 ? name##_v3 : name)
+
 /* One ray of a frame in its mode, into px (and its depth). */
 static void render_ray(const rc_frame *f, const double org[3], const double dir[3], float *px,
                        float *depth, double *vout, rc_stats *st, rc_scratch *s) {
@@ -422,21 +424,21 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
     if (in) {
         int stop = 0;
         if (f->opt.algorithm == RC_FIXED) {
-            stop = rc_fixed_ray(&x, t0, t1, &value) && mode == RC_MODE_COMPOSITE;
+            stop = MODES(f, rc_fixed_ray)(&x, t0, t1, &value) && mode == RC_MODE_COMPOSITE;
         } else if (mode == RC_MODE_MIP || mode == RC_MODE_MINIP) {
             int sign = mode == RC_MODE_MIP ? 1 : -1;
             value = sign * -INFINITY;
-            stop = rc_extreme_ray(&x, t0, t1, sign, &value);
+            stop = MODES(f, rc_extreme_ray)(&x, t0, t1, sign, &value);
             if (isinf(value)) value = NAN;
         } else if (mode == RC_MODE_AVERAGE) {
-            value = rc_average_ray(&x, t0, t1);
+            value = MODES(f, rc_average_ray)(&x, t0, t1);
         } else {
             /* Only the box of the bricks that are not blank can change the pixel. The
              * isosurface walks the whole path: which side of iso the ray comes from is a
              * brick's class outside that box, and a crossing can lie exactly on its face. */
             double o0, o1;
             if (mode == RC_MODE_ISO) {
-                value = rc_iso_ray(&x, t0, t1);
+                value = MODES(f, rc_iso_ray)(&x, t0, t1);
             } else if (clip_ray(org, dir, f->cls->occ_lo, f->cls->occ_hi, &o0, &o1)) {
                 o0 = o0 > t0 ? o0 : t0;
                 o1 = o1 < t1 ? o1 : t1;

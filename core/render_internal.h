@@ -70,6 +70,12 @@ int rc_extreme_ray(ray_ctx *x, double t0, double t1, int sign, double *best);
 double rc_average_ray(ray_ctx *x, double t0, double t1);
 double rc_iso_ray(ray_ctx *x, double t0, double t1);
 int rc_fixed_ray(ray_ctx *x, double t0, double t1, double *value);
+/* The four ray functions built again for x86-64-v3 (modes.c's second build, Makefile): the same
+ * results, bit for bit, for a CPU that runs them (rc_frame.simd at RC_SIMD_AVX2 or above). */
+int rc_extreme_ray_v3(ray_ctx *x, double t0, double t1, int sign, double *best);
+double rc_average_ray_v3(ray_ctx *x, double t0, double t1);
+double rc_iso_ray_v3(ray_ctx *x, double t0, double t1);
+int rc_fixed_ray_v3(ray_ctx *x, double t0, double t1, double *value);
 void rc_value_pixel(const rc_frame *f, double v, float out[4]);
 void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], double t,
                   float out[4]);

@@ -10,6 +10,7 @@
 #include "../core/image.h"
 #include "../core/phantom.h"
 #include "../core/render.h"
+#include "../core/tf.h"
 #include "check.h"
 
 static uint64_t rng = 88172645463325252ull;
@@ -337,7 +338,9 @@ static void test_frame_errors(void) {
 }
 
 /* Every vector width the CPU runs gives the same image, bit for bit: the batch kernels do the
- * scalar path's operations in the same order (no fused multiply-add). Each sample type. */
+ * scalar path's operations in the same order (no fused multiply-add), and so does modes.c's
+ * x86-64-v3 build (rc_frame.simd picks it). Each sample type, each mode, the fixed algorithm
+ * too (shaded: its gradients), both projections. */
 static void test_simd_levels(void) {
     vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
     rc_simd top = rc_simd_detect();
@@ -347,21 +350,46 @@ static void test_simd_levels(void) {
         mat m[3] = {{20, 70, {0.3f, 0.9f, 0.2f}, 0.2},
                     {70, 120, {0.9f, 0.3f, 0.2f}, 0.5},
                     {120, 200, {1, 1, 1}, 1.5}};
-        mat_set ms;
+        mat_set ms, ramp;
         char err[256];
         mat_set_init(&ms, m, 3, err);
-        for (int p = 0; p < 2; p++) {
+        /* The single-value modes' colour by ramps, so that it follows the value (a material's
+         * colour is one per range). */
+        tf_desc td = {.ncolor = 3,
+                      .color_v = {0, 90, 200},
+                      .color = {{0, 0, 1}, {0, 1, 0}, {1, 0, 0}},
+                      .nopacity = 2,
+                      .opacity_v = {10, 200},
+                      .opacity = {0.1, 0.9},
+                      .unit_distance = 1};
+        CHECK(tf_build(&ramp, &td, err) == 0, "tf: %s", err);
+        for (int p = 0; p < 2 * 7; p++) {
             cam_params cp;
             cam_params_default(&cp);
-            cp.projection = p ? CAM_PERSPECTIVE : CAM_ORTHO;
-            cp.azimuth = 31 + 40 * t, cp.elevation = 22 - 11 * t;
+            cp.projection = p % 2 ? CAM_PERSPECTIVE : CAM_ORTHO;
+            cp.azimuth = 31 + 40 * t + 7 * p, cp.elevation = 22 - 11 * t;
             rc_options o;
             rc_options_default(&o);
+            /* Composite, then MIP, MinIP, average, isosurface (shaded), then the fixed
+             * algorithm composite and MIP. */
+            rc_mode modes[7] = {RC_MODE_COMPOSITE, RC_MODE_MIP, RC_MODE_MINIP,
+                                RC_MODE_AVERAGE,   RC_MODE_ISO, RC_MODE_COMPOSITE,
+                                RC_MODE_MIP};
+            int mi = p / 2;
+            o.mode = modes[mi];
+            o.iso = 95.5;
+            o.shading.on = mi == 4 || mi == 5;
+            if (mi >= 5) o.algorithm = RC_FIXED, o.step = 0.37;
             enum { W = 64, H = 48 };
             float *img[3] = {NULL, NULL, NULL};
             for (int level = 0; level <= (int)top; level++) {
                 rc_frame f;
-                if (rc_frame_init(&f, v, &cp, &ms, &o, W, H, err)) continue;
+                const mat_set *fm =
+                    o.mode == RC_MODE_COMPOSITE || o.mode == RC_MODE_ISO ? &ms : &ramp;
+                if (rc_frame_init(&f, v, &cp, fm, &o, W, H, err)) {
+                    CHECK(0, "frame: %s", err);
+                    continue;
+                }
                 f.simd = (rc_simd)level;
                 img[level] = calloc((size_t)W * H * 4, sizeof(float));
                 rc_scratch *s = rc_scratch_new();
@@ -374,11 +402,17 @@ static void test_simd_levels(void) {
                     if (memcmp(img[0], img[level], (size_t)W * H * 4 * sizeof(float))) differ++;
                 }
             }
+            /* Something to compare: pixels that are not all the background. */
+            int lit = 0;
+            for (size_t i = 0; img[0] && i < (size_t)W * H * 4 && !lit; i++)
+                lit = img[0][i] != img[0][i % 4];
+            CHECK(lit, "type %d, case %d: the image is one colour", t, p);
             for (int level = 0; level < 3; level++) free(img[level]);
         }
         vol_free(v);
     }
     CHECK(differ == 0, "%d of %d images differ between vector widths", differ, compared);
+    CHECK(compared == 4 * 2 * 7 * (int)top, "%d images compared", compared);
     if (top == RC_SIMD_BASE) fprintf(stderr, "NOTE this CPU has no AVX2: one width only\n");
 }
 
