@@ -404,11 +404,9 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
     vol_extent(v, hi);
     rc_mode mode = f->opt.mode;
     walk_ray r;
-    walk_ray_set(&r, org, dir, sp);
     integ I;
     integ_begin_depth(&I, &f->mats, f->stop_depth);
     ray_ctx x = {f, &r, dir, {0, 0, 0}, &I, st, s};
-    rc_shade_light(f, dir, x.l);
     st->rays++;
     int in = clip_ray(org, dir, lo, hi, &t0, &t1);
     if (in) st->rays_hit++;
@@ -422,6 +420,10 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
     }
     in = in && t1 - t0 > f->thin;
     if (in) {
+        /* Only for a ray that meets the volume: on the CT's orthographic views two rays in
+         * three miss it. */
+        walk_ray_set(&r, org, dir, sp);
+        rc_shade_light(f, dir, x.l);
         int stop = 0;
         if (f->opt.algorithm == RC_FIXED) {
             stop = MODES(f, rc_fixed_ray)(&x, t0, t1, &value) && mode == RC_MODE_COMPOSITE;
