@@ -134,13 +134,17 @@ FUZZ_NAMES := nrrd mhd nifti dicom stack request config
 FUZZ_BIN   := $(FUZZ_NAMES:%=$(FUZZ_DIR)/fuzz_%)
 FUZZ_OBJ   := $(patsubst %.c,$(FUZZ_DIR)/obj/%.o,$(CORE_SRC) proto/request.c proto/config.c proto/text.c \
                 proto/encode.c proto/encode_png.c proto/encode_jpeg.c) \
-              $(patsubst %.cpp,$(FUZZ_DIR)/obj/%.o,$(CORE_CXX) proto/encode_oiio.cpp)
+              $(patsubst %.cpp,$(FUZZ_DIR)/obj/%.o,$(CORE_CXX) proto/encode_oiio.cpp) \
+              $(FUZZ_DIR)/obj/core/modes_v3.o
 .PHONY: fuzz
 fuzz: $(FUZZ_BIN)
 $(FUZZ_DIR)/obj/proto/encode.o: FUZZ_CFLAGS += -DCOHRAY_IMAGE_STATIC
 $(FUZZ_DIR)/obj/%.o: %.c | deps
 	@mkdir -p $(dir $@)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@
+$(FUZZ_DIR)/obj/core/modes_v3.o: core/modes.c | deps
+	@mkdir -p $(dir $@)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) -DMODES_V3 -march=x86-64-v3 -c $< -o $@
 $(FUZZ_DIR)/obj/%.o: %.cpp | deps
 	@mkdir -p $(dir $@)
 	$(FUZZ_CXX) $(FUZZ_CXXFLAGS) -c $< -o $@

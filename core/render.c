@@ -346,7 +346,16 @@ void rc_traversal_model(const mat_set *mats, const rc_options *opt, mat_set *out
 
 rc_simd rc_simd_detect(void) {
     __builtin_cpu_init();
-    if (!__builtin_cpu_supports("x86-64-v3")) return RC_SIMD_BASE; /* modes.c's second build */
+    /* The AVX2 level is x86-64-v3, which modes.c's second build needs. Clang 14 (the fuzz
+     * builds) does not know that name, nor F16C, LZCNT or MOVBE, which every CPU with the four
+     * it does know also has. */
+#ifdef __clang__
+    int v3 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi") &&
+             __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("fma");
+#else
+    int v3 = __builtin_cpu_supports("x86-64-v3");
+#endif
+    if (!v3) return RC_SIMD_BASE;
     return __builtin_cpu_supports("avx512f") ? RC_SIMD_AVX512 : RC_SIMD_AVX2;
 }
 
