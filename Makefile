@@ -1,11 +1,15 @@
 # cohray - volume render server. `make` builds bin/; see README.md for every target.
 CC      ?= cc
 CXX     ?= c++
-# -O3: the images are bit-identical to -O2's (no fast-math; -std=c11 contracts no FMAs) and
+# -ffp-contract=off: no multiply-add is fused (GCC's -std=c11 fuses none anyway, clang would),
+# so that the code built for x86-64-v3 and AVX-512 (core/modes.c's second build, the batch
+# kernels) gives the images of the x86-64 build bit for bit.
+# -O3: the images are bit-identical to -O2's (no fast-math, no contraction) and
 # bench/ab.py measured 0.91-0.96 of -O2's time on the CT scenes and the shaded presets, 0.94-0.99
 # on the MRI. core/modes.c stays at -O2 (below): at -O3 the CT MIP took 1.10x the time, twice.
 OPT     ?= -O3
-CFLAGS  += -std=c11 $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP -I/usr/include/nifti
+CFLAGS  += -std=c11 -ffp-contract=off $(OPT) -g -Wall -Wextra -pthread -D_GNU_SOURCE -MMD -MP \
+           -I/usr/include/nifti
 CXXFLAGS+= -std=c++17 $(OPT) -g -Wall -Wextra -pthread -MMD -MP
 # dcmtk: core/dicom_load.cpp (dcmdata, plus the JPEG, JPEG-LS and RLE decoders it registers).
 DCMTK_LIBS := -ldcmjpeg -lijg8 -lijg12 -lijg16 -ldcmjpls -ldcmtkcharls -ldcmimage -ldcmimgle \
@@ -62,8 +66,8 @@ $(BUILD)/%.o: %.cpp | deps
 
 $(BUILD)/core/modes.o: OPT := $(subst -O3,-O2,$(OPT))
 # core/modes.c a second time, for x86-64-v3 (AVX2, BMI2), its ray functions named *_v3, which
-# render.c calls where the CPU runs them (rc_frame.simd); the images are bit-identical (-std=c11
-# fuses no multiply-add). At -O3, which is slower than -O2 for the first build but not here:
+# render.c calls where the CPU runs them (rc_frame.simd); the images are bit-identical
+# (-ffp-contract=off). At -O3, which is slower than -O2 for the first build but not here:
 # bench/ab.py, 1 thread, 384^2, against the first build alone: CT MIP 0.83-0.89, MinIP 0.89,
 # average 0.94, isosurfaces 0.93-0.99.
 $(MODES_V3): core/modes.c | deps
@@ -123,7 +127,7 @@ tsan: | deps
 # The image module's code is linked in, not opened (COHRAY_IMAGE_STATIC), so it is instrumented.
 FUZZ_CC    ?= clang
 FUZZ_SAN   := -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer
-FUZZ_CFLAGS := -std=c11 -O1 -g -pthread -D_GNU_SOURCE -I/usr/include/nifti $(FUZZ_SAN) \
+FUZZ_CFLAGS := -std=c11 -ffp-contract=off -O1 -g -pthread -D_GNU_SOURCE -I/usr/include/nifti $(FUZZ_SAN) \
                -fsanitize=fuzzer-no-link -MMD -MP
 FUZZ_CXX   ?= clang++
 FUZZ_CXXFLAGS := -std=c++17 -O1 -g -pthread $(FUZZ_SAN) -fsanitize=fuzzer-no-link -MMD -MP

@@ -15,8 +15,9 @@
  *
  * Built twice (Makefile): as itself, for any x86-64, and with MODES_V3 for x86-64-v3 (AVX2,
  * BMI2), where its ray functions are named *_v3; render.c calls those when the CPU runs them
- * (rc_frame.simd). Both do the same operations in the same order (-std=c11 fuses no multiply-add),
- * so the images are bit-identical; the second build at -O3, the first at -O2 (Makefile). */
+ * (rc_frame.simd). Both do the same operations in the same order (-ffp-contract=off: no fused
+ * multiply-add), so the images are bit-identical; the second build at -O3, the first at -O2
+ * (Makefile). */
 #ifdef MODES_V3
 #define rc_extreme_ray rc_extreme_ray_v3
 #define rc_average_ray rc_average_ray_v3

@@ -30,10 +30,10 @@
 #include "volume.h"
 
 typedef enum { RC_COHERENT = 0, RC_FIXED, RC_REFERENCE } rc_algorithm;
-/* The vector width the coherent renderer's arithmetic runs at; every level computes the same
- * operations in the same order (no fused multiply-add), so the images are the same. */
-/* What the CPU runs: any x86-64; x86-64-v3 (AVX2, BMI2: the batch kernels' AVX2 and modes.c's
- * second build); that and AVX-512F. */
+/* The vector width the renderer's arithmetic runs at, the widest the CPU runs: any x86-64;
+ * x86-64-v3 (AVX2, BMI2: the batch kernels' AVX2 and modes.c's second build); that and AVX-512F.
+ * Every level computes the same operations in the same order (no fused multiply-add: the
+ * Makefile's -ffp-contract=off), so the images are the same. */
 typedef enum { RC_SIMD_BASE = 0, RC_SIMD_AVX2, RC_SIMD_AVX512 } rc_simd;
 typedef enum { RC_SPLIT_EXACT = 0, RC_SPLIT_BISECT } rc_split;
 

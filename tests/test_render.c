@@ -363,23 +363,22 @@ static void test_simd_levels(void) {
                       .opacity = {0.1, 0.9},
                       .unit_distance = 1};
         CHECK(tf_build(&ramp, &td, err) == 0, "tf: %s", err);
-        for (int p = 0; p < 2 * 7; p++) {
+        for (int p = 0; p < 2 * 10; p++) {
             cam_params cp;
             cam_params_default(&cp);
             cp.projection = p % 2 ? CAM_PERSPECTIVE : CAM_ORTHO;
             cp.azimuth = 31 + 40 * t + 7 * p, cp.elevation = 22 - 11 * t;
             rc_options o;
             rc_options_default(&o);
-            /* Composite, then MIP, MinIP, average, isosurface (shaded), then the fixed
-             * algorithm composite and MIP. */
-            rc_mode modes[7] = {RC_MODE_COMPOSITE, RC_MODE_MIP, RC_MODE_MINIP,
-                                RC_MODE_AVERAGE,   RC_MODE_ISO, RC_MODE_COMPOSITE,
-                                RC_MODE_MIP};
-            int mi = p / 2;
+            /* Each mode (the composite shaded with the fixed algorithm, the isosurface with
+             * both), coherent and then fixed. */
+            rc_mode modes[5] = {RC_MODE_COMPOSITE, RC_MODE_MIP, RC_MODE_MINIP, RC_MODE_AVERAGE,
+                                RC_MODE_ISO};
+            int mi = p / 2 % 5, fixed = p >= 10;
             o.mode = modes[mi];
             o.iso = 95.5;
-            o.shading.on = mi == 4 || mi == 5;
-            if (mi >= 5) o.algorithm = RC_FIXED, o.step = 0.37;
+            o.shading.on = o.mode == RC_MODE_ISO || (fixed && o.mode == RC_MODE_COMPOSITE);
+            if (fixed) o.algorithm = RC_FIXED, o.step = 0.37;
             enum { W = 64, H = 48 };
             float *img[3] = {NULL, NULL, NULL};
             for (int level = 0; level <= (int)top; level++) {
@@ -412,7 +411,7 @@ static void test_simd_levels(void) {
         vol_free(v);
     }
     CHECK(differ == 0, "%d of %d images differ between vector widths", differ, compared);
-    CHECK(compared == 4 * 2 * 7 * (int)top, "%d images compared", compared);
+    CHECK(compared == 4 * 2 * 10 * (int)top, "%d images compared", compared);
     if (top == RC_SIMD_BASE) fprintf(stderr, "NOTE this CPU has no AVX2: one width only\n");
 }
 
