@@ -344,7 +344,7 @@ static void test_frame_errors(void) {
 static void test_simd_levels(void) {
     vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
     rc_simd top = rc_simd_detect();
-    int compared = 0, differ = 0;
+    int compared = 0, differ = 0, vdiffer = 0;
     for (int t = 0; t < 4; t++) {
         vol *v = random_vol(types[t], 17, 15, 13, 0, 200, 1);
         mat m[3] = {{20, 70, {0.3f, 0.9f, 0.2f}, 0.2},
@@ -381,6 +381,10 @@ static void test_simd_levels(void) {
             if (fixed) o.algorithm = RC_FIXED, o.step = 0.37;
             enum { W = 64, H = 48 };
             float *img[3] = {NULL, NULL, NULL};
+            /* The MIP's and MinIP's extremes as doubles too (rc_frame.value): a difference in
+             * the last bit of a value, which a colour may not show. */
+            double *val[3] = {NULL, NULL, NULL};
+            int extreme = o.mode == RC_MODE_MIP || o.mode == RC_MODE_MINIP;
             for (int level = 0; level <= (int)top; level++) {
                 rc_frame f;
                 const mat_set *fm =
@@ -391,6 +395,7 @@ static void test_simd_levels(void) {
                 }
                 f.simd = (rc_simd)level;
                 img[level] = calloc((size_t)W * H * 4, sizeof(float));
+                if (extreme) f.value = val[level] = calloc((size_t)W * H, sizeof(double));
                 rc_scratch *s = rc_scratch_new();
                 rc_stats st = {0};
                 for (int y = 0; y < H; y += 8) rc_render_tile(&f, y, y + 8, img[level], &st, s);
@@ -399,6 +404,8 @@ static void test_simd_levels(void) {
                 if (level > 0) {
                     compared++;
                     if (memcmp(img[0], img[level], (size_t)W * H * 4 * sizeof(float))) differ++;
+                    if (extreme && memcmp(val[0], val[level], (size_t)W * H * sizeof(double)))
+                        vdiffer++;
                 }
             }
             /* Something to compare: pixels that are not all the background. */
@@ -406,11 +413,12 @@ static void test_simd_levels(void) {
             for (size_t i = 0; img[0] && i < (size_t)W * H * 4 && !lit; i++)
                 lit = img[0][i] != img[0][i % 4];
             CHECK(lit, "type %d, case %d: the image is one colour", t, p);
-            for (int level = 0; level < 3; level++) free(img[level]);
+            for (int level = 0; level < 3; level++) free(img[level]), free(val[level]);
         }
         vol_free(v);
     }
     CHECK(differ == 0, "%d of %d images differ between vector widths", differ, compared);
+    CHECK(vdiffer == 0, "%d MIP or MinIP frames' values differ between vector widths", vdiffer);
     CHECK(compared == 4 * 2 * 10 * (int)top, "%d images compared", compared);
     if (top == RC_SIMD_BASE) fprintf(stderr, "NOTE this CPU has no AVX2: one width only\n");
 }
