@@ -152,8 +152,7 @@ static entry *find_id(cache *c, const char *id) {
     return NULL;
 }
 
-/* Ids are names, and names this restrictive can never be paths or need escaping. */
-static int safe_name(const char *s) {
+int cache_safe_name(const char *s) {
     if (!*s || *s == '.') return 0;
     for (; *s; s++) {
         char ch = *s;
@@ -236,7 +235,7 @@ static int scan_dir(cache *c, const char *data_dir, char err[256]) {
     struct dirent *de;
     while ((de = readdir(d))) {
         const char *name = de->d_name;
-        if (!safe_name(name)) continue;
+        if (!cache_safe_name(name)) continue;
         if (nn == cap) {
             size_t ncap = cap ? cap * 2 : 32;
             char **nb = ncap < SIZE_MAX / sizeof *nb ? realloc(names, ncap * sizeof *nb) : NULL;
@@ -944,7 +943,7 @@ int cache_add_entry(cache *c, const char *data_dir, const char *id, const char *
         errmsg_set(err, "cache_add_entry: bad arguments");
         return -1;
     }
-    if (!safe_name(id) || strlen(id) >= CACHE_ID_MAX ||
+    if (!cache_safe_name(id) || strlen(id) >= CACHE_ID_MAX ||
         !strncmp(id, PH_PREFIX, strlen(PH_PREFIX))) {
         errmsg_set(err,
                    "volume entry '%.100s': id must be 1..%d of [A-Za-z0-9._-], not starting "

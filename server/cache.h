@@ -127,6 +127,11 @@ int cache_list(cache *c, cache_info *out, int max);
 /* One entry. Returns 0, or -1 if the id is unknown. */
 int cache_get(cache *c, const char *id, cache_info *out);
 
+/* 1 when s is a name the catalog may hold (an id, or a file name in the data directory):
+ * letters, digits, '.', '_' and '-', not starting with '.'. Names this restrictive can never
+ * be paths or need escaping. Thread-safe. */
+int cache_safe_name(const char *s);
+
 /* The spec entry `id` loads from, into out (n bytes): a file's path, a DICOM series as
  * "DIR#series=UID", a phantom's spec (vol_load takes each). Returns 0, or -1 with err: an unknown
  * id, or an entry whose configuration says how to read it (raw layout, spacing, resampling).

@@ -257,27 +257,14 @@ typedef struct vol_ids {
     cache *c; /* NULL until needed */
 } vol_ids;
 
-/* Whether s could be one of the server's ids (a file's name without its extension; `dots`: with
- * dots allowed, as the ids of names like scan.v2.nrrd have them). */
-static int id_like(const char *s, int dots) {
-    if (!s[0] || s[0] == '.') return 0;
-    for (; *s; s++) {
-        char ch = *s;
-        if (!((ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
-              ch == '_' || ch == '-' || (dots && ch == '.')))
-            return 0;
-    }
-    return 1;
-}
-
 /* A "volume" that names no file or directory and could be an id, looked up as one: replaced by
  * the spec its entry loads from. Anything else (a path, a phantom, "DIR#series=3") goes to the
  * loader as it is. Returns 0, or -1 with err. */
 static int resolve_volume(vol_ids *ids, char volume[REQ_MAX_VOLUME], char err[256]) {
     struct stat st;
-    if (stat(volume, &st) == 0 || !id_like(volume, 1)) return 0;
+    if (stat(volume, &st) == 0 || !cache_safe_name(volume)) return 0;
     if (!ids->dir) {
-        if (!id_like(volume, 0)) return 0; /* x.nrrd: the loader's "cannot open" says more */
+        if (strchr(volume, '.')) return 0; /* x.nrrd: the loader's "cannot open" says more */
         snprintf(err, 256, "%.180s: no such file (a volume id? --data-dir DIR finds those)",
                  volume);
         return -1;
