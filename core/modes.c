@@ -5,8 +5,9 @@
  * (walk.h at scale VOL_BRICK) are gathered with the volume's brick min/max and taken best bound
  * first: a brick that cannot beat the extreme so far is passed whole, and a cell likewise by
  * its corners; the ray stops once the extreme is the volume's own.
- * Average: the exact integral of the cubic over every cell the ray crosses (closed form), a
- * brick of one value throughout taken whole, divided by the length of the ray's path.
+ * Average: the exact integral of the cubic over every cell the ray crosses (the 2-point
+ * Gauss-Legendre rule, exact for a cubic), a brick of one value throughout taken whole, divided
+ * by the length of the ray's path.
  * Isosurface: the first root of v(s) - iso, exact: the frame's cell classes are those of the
  * single boundary iso (rc_traversal_model), so bricks and cells on one side of it are passed by
  * the brick walk's leaps, a complex cell's cubic is checked by its Bernstein hull and, where it
@@ -317,53 +318,95 @@ static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) 
 
 /* ---- average ---- */
 
+/* The 2-point Gauss-Legendre nodes on [0, 1], (1 -+ 1/sqrt(3)) / 2: the rule is exact for a
+ * cubic, which the trilinear value along a ray in a cell is. */
+#define GL2_U0 0.21132486540518711775
+#define GL2_U1 0.78867513459481288225
+
+/* The mean of the trilinear value over [t0, t1]: per cell the 2-point rule at two nested lerps
+ * (about half the instructions of the cubic's coefficients and hull), a uniform brick by its
+ * value times its length. The cell walk runs on across bricks that are not uniform (a start per
+ * brick was a seventh of the instructions) and hands back to the brick walk at a uniform one,
+ * restarted in that brick (walk_start: the brick is known, so no floor can put it back in the
+ * brick it left). */
 double rc_average_ray(ray_ctx *x, double t0, double t1) {
     const vol *v = x->f->v;
     const vol_bricks *B = &v->bricks;
+    const walk_ray *r = x->r;
     int lo[3] = {0, 0, 0}, hi[3] = {B->bx - 1, B->by - 1, B->bz - 1};
-    double sum = 0, vlo = INFINITY, vhi = -INFINITY;
+    int chi[3] = {v->nx - 2, v->ny - 2, v->nz - 2};
+    /* The range of the bricks the path crosses (vlo, vhi) bounds the mean, so that it never
+     * rounds past the volume's own extremes; the nodes' (nlo, nhi) says when every value taken
+     * was one: the path is then constant, and its mean is that value exactly (the rule is
+     * exact), not a rounding hair off it, which across a transfer function's step there would
+     * change the colour. */
+    double sum = 0, vlo = INFINITY, vhi = -INFINITY, nlo = INFINITY, nhi = -INFINITY;
+    uint64_t ncells = 0, nuniform = 0, nbricks = 0;
     walk wb;
-    walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
+    walk_begin(&wb, r, t0, VOL_BRICK, lo, hi);
     for (;;) {
         int ax = walk_axis(&wb);
         double te = wb.tn[ax] < t1 ? wb.tn[ax] : t1;
         size_t bi = brick_index(B, wb.c);
-        if (te > wb.t && B->min[bi] == B->max[bi]) {
-            x->st->bricks_uniform++;
-            sum += (double)B->min[bi] * (te - wb.t);
-            vlo = B->min[bi] < vlo ? B->min[bi] : vlo;
-            vhi = B->min[bi] > vhi ? B->min[bi] : vhi;
-        } else if (te > wb.t) {
-            x->st->bricks_complex++;
+        if (te > wb.t && B->min[bi] != B->max[bi]) {
+            nbricks++;
+            vlo = B->min[bi] < vlo ? B->min[bi] : vlo, vhi = B->max[bi] > vhi ? B->max[bi] : vhi;
             walk w;
             brick_cell_walk(x, wb.c, wb.t, &w);
+            walk_start(&w, r, w.t, 1.0, w.c, lo, chi); /* on past the brick */
+            int done = 0;
             for (;;) {
                 int cx = walk_axis(&w);
-                double ce = w.tn[cx] < te ? w.tn[cx] : te;
+                double ce = w.tn[cx] < t1 ? w.tn[cx] : t1;
                 double L = ce - w.t;
                 if (L > 0) {
                     float c[8];
-                    split_cubic q;
-                    cell_cubic(x, &w, c, &q);
-                    x->st->cells_complex++;
-                    sum += L * (q.c0 + L * (q.c1 / 2 + L * (q.c2 / 3 + L * q.c3 / 4)));
-                    double hl, hh;
-                    split_hull(&q, 0, L, &hl, &hh);
-                    vlo = hl < vlo ? hl : vlo;
-                    vhi = hh > vhi ? hh : vhi;
+                    vol_cell_corners(v, w.c[0], w.c[1], w.c[2], c);
+                    double pa[3], pb[3];
+                    for (int k = 0; k < 3; k++) {
+                        double q = r->p0[k] + w.t * r->v[k] - w.c[k], d = L * r->v[k];
+                        pa[k] = q + GL2_U0 * d, pb[k] = q + GL2_U1 * d;
+                    }
+                    double va = split_lerp_value(c, pa), vb = split_lerp_value(c, pb);
+                    sum += 0.5 * L * (va + vb);
+                    double a = va < vb ? va : vb, b = va < vb ? vb : va;
+                    nlo = a < nlo ? a : nlo, nhi = b > nhi ? b : nhi;
+                    ncells++;
                 }
-                if (ce >= te || !walk_next(&w, cx)) break;
+                int old = w.c[cx];
+                if (ce >= t1 || !walk_next(&w, cx)) {
+                    done = 1;
+                    break;
+                }
+                if (w.c[cx] / VOL_BRICK == old / VOL_BRICK) continue;
+                int bc[3] = {w.c[0] / VOL_BRICK, w.c[1] / VOL_BRICK, w.c[2] / VOL_BRICK};
+                size_t nb = brick_index(B, bc);
+                if (B->min[nb] != B->max[nb]) {
+                    nbricks++;
+                    vlo = B->min[nb] < vlo ? B->min[nb] : vlo;
+                    vhi = B->max[nb] > vhi ? B->max[nb] : vhi;
+                    continue;
+                }
+                walk_start(&wb, r, w.t, VOL_BRICK, bc, lo, hi);
+                break;
             }
+            if (!done) continue;
+        } else {
+            if (te > wb.t) {
+                nuniform++;
+                double u = B->min[bi];
+                sum += u * (te - wb.t);
+                vlo = u < vlo ? u : vlo, vhi = u > vhi ? u : vhi;
+                nlo = u < nlo ? u : nlo, nhi = u > nhi ? u : nhi;
+            }
+            if (te < t1 && walk_next(&wb, ax)) continue;
         }
-        if (te >= t1 || !walk_next(&wb, ax)) {
-            /* The mean lies within the values along the path (vlo, vhi: their bounds), and is
-             * kept there: a constant path's mean must be that constant exactly, not a rounding
-             * hair off it (across a transfer function's step there the colour would change).
-             * vlo > vhi: no piece of the path had a length. */
-            double mean = sum / (t1 - t0);
-            if (vlo <= vhi) mean = mean < vlo ? vlo : mean > vhi ? vhi : mean;
-            return mean;
-        }
+        x->st->cells_complex += ncells, x->st->bricks_uniform += nuniform;
+        x->st->bricks_complex += nbricks;
+        if (nlo > nhi) return 0; /* no piece of the path had a length */
+        if (nlo == nhi) return nlo;
+        double mean = sum / (t1 - t0);
+        return mean < vlo ? vlo : mean > vhi ? vhi : mean;
     }
 }
 
