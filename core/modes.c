@@ -80,15 +80,46 @@ static inline void corner_range(const float c[8], float *lo, float *hi) {
     *lo = l01 < l23 ? l01 : l23, *hi = h01 > h23 ? h01 : h23;
 }
 
-/* A cell walk over the cells of brick bc (an edge brick has fewer), from parameter t. */
-static void brick_cell_walk(const ray_ctx *x, const int bc[3], double t, walk *w) {
+/* What every cell walk of one ray shares: walk_start's choices per axis, which depend on the
+ * ray's direction alone, made once per ray so that a walk's start in a brick costs only its
+ * entry cell and first crossings (brick_cell_walk, about an eighth of a MIP's instructions
+ * when it took walk_begin's whole set-up per brick). */
+typedef struct cell_walks {
+    int step[3], last[3]; /* last: the volume's last cell per axis */
+    double dt[3];
+} cell_walks;
+
+static void cell_walks_set(const ray_ctx *x, cell_walks *cw) {
     const vol *v = x->f->v;
-    int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, lo[3], hi[3];
+    const walk_ray *r = x->r;
+    int n[3] = {v->nx, v->ny, v->nz};
     for (int k = 0; k < 3; k++) {
-        lo[k] = bc[k] * VOL_BRICK;
-        hi[k] = lo[k] + VOL_BRICK < n[k] ? lo[k] + VOL_BRICK - 1 : n[k] - 1;
+        cw->step[k] = r->v[k] > 0 ? 1 : r->v[k] < 0 ? -1 : 0;
+        cw->dt[k] = r->v[k] > 0 ? r->inv[k] : r->v[k] < 0 ? -r->inv[k] : 0;
+        cw->last[k] = n[k] - 2;
     }
-    walk_begin(w, x->r, t, 1.0, lo, hi);
+}
+
+/* A cell walk over the cells of brick bc (an edge brick has fewer), from parameter t: the cells
+ * and crossings of walk_begin at scale 1 restricted to the brick, by the same arithmetic. */
+static void brick_cell_walk(const ray_ctx *x, const cell_walks *cw, const int bc[3], double t,
+                            walk *w) {
+    const walk_ray *r = x->r;
+    w->t = t;
+    for (int k = 0; k < 3; k++) {
+        int lo = bc[k] * VOL_BRICK, hi = lo + VOL_BRICK - 1;
+        hi = hi < cw->last[k] ? hi : cw->last[k];
+        double p = r->p0[k] + t * r->v[k];
+        p = p < lo - 1.0 ? lo - 1.0 : p > hi + 1.0 ? hi + 1.0 : p;
+        int f = walk_floor(p), c = f < lo ? lo : f > hi ? hi : f;
+        int s = cw->step[k];
+        if (s < 0 && c > lo && (double)c == p) c--; /* on a plane, moving down */
+        w->c[k] = c, w->step[k] = s, w->dt[k] = cw->dt[k];
+        w->lim[k] = s > 0 ? hi + 1 : s < 0 ? lo - 1 : 0x7fffffff;
+        w->tn[k] = s > 0   ? (c + 1) * 1.0 * r->inv[k] + r->phase[k]
+                   : s < 0 ? c * 1.0 * r->inv[k] + r->phase[k]
+                           : INFINITY;
+    }
 }
 
 /* ---- MIP and MinIP ---- */
@@ -124,12 +155,13 @@ typedef struct ext_best {
 } ext_best;
 
 /* The cells of brick e: the extreme of the cubic of every cell whose corners can beat b->v. */
-static void extreme_brick(ray_ctx *x, const ext_brick *e, int sign, ext_best *b) {
+static void extreme_brick(ray_ctx *x, const cell_walks *cw, const ext_brick *e, int sign,
+                          ext_best *b) {
     double sb = sign * b->v; /* in a local: the loop keeps it in a register */
     const vol *v = x->f->v;
     x->st->bricks_complex++;
     walk w;
-    brick_cell_walk(x, e->c, e->t, &w);
+    brick_cell_walk(x, cw, e->c, e->t, &w);
     for (;;) {
         int cx = walk_axis(&w);
         double ce = w.tn[cx] < e->te ? w.tn[cx] : e->te;
@@ -187,8 +219,8 @@ static void heap_down(ext_key *h, int n, int i) {
 /* The bricks of a run, highest bound first (a heap: a run holds every brick along the ray, of
  * which usually only the first few taken can beat the extreme), until none left can beat
  * b->v. Returns 1 when nothing can beat it any more. */
-static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, int sign, ext_best *b,
-                       double top) {
+static int extreme_run(ray_ctx *x, const cell_walks *cw, const ext_brick *run, ext_key *key, int n,
+                       int sign, ext_best *b, double top) {
     if (n == 0) return 0;
     /* The highest bound first, found by a scan: the extreme it gives usually rules out most of
      * the rest, which are dropped before the heap is built (building it over every brick of the
@@ -202,7 +234,7 @@ static int extreme_run(ray_ctx *x, const ext_brick *run, ext_key *key, int n, in
             x->st->bricks_skipped += (uint64_t)n;
             break;
         }
-        extreme_brick(x, &run[key[0].i], sign, b);
+        extreme_brick(x, cw, &run[key[0].i], sign, b);
         if (sign * b->v >= top) return 1; /* the rest cannot change it */
         key[0] = key[--n];
         if (heaped) {
@@ -282,6 +314,8 @@ static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) 
     ext_brick run[EXT_RUN];
     ext_key key[EXT_RUN];
     int n = 0;
+    cell_walks cw;
+    cell_walks_set(x, &cw);
     walk wb;
     walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
     /* The brick walk in locals (walk_ax), the brick's index kept by additions. */
@@ -300,7 +334,7 @@ static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) 
             e->c[0] = a0.c, e->c[1] = a1.c, e->c[2] = a2.c;
             key[n] = (ext_key){bound, n};
             if (++n == EXT_RUN) {
-                if (extreme_run(x, run, key, n, sign, b, top)) return 1;
+                if (extreme_run(x, &cw, run, key, n, sign, b, top)) return 1;
                 n = 0;
             }
         } else if (te > t) {
@@ -313,7 +347,7 @@ static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) 
         if (!in) break;
         bi += (size_t)db[ax];
     }
-    return extreme_run(x, run, key, n, sign, b, top);
+    return extreme_run(x, &cw, run, key, n, sign, b, top);
 }
 
 /* ---- average ---- */
@@ -342,6 +376,8 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
      * change the colour. */
     double sum = 0, vlo = INFINITY, vhi = -INFINITY, nlo = INFINITY, nhi = -INFINITY;
     uint64_t ncells = 0, nuniform = 0, nbricks = 0;
+    cell_walks cw;
+    cell_walks_set(x, &cw);
     walk wb;
     walk_begin(&wb, r, t0, VOL_BRICK, lo, hi);
     for (;;) {
@@ -352,7 +388,7 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
             nbricks++;
             vlo = B->min[bi] < vlo ? B->min[bi] : vlo, vhi = B->max[bi] > vhi ? B->max[bi] : vhi;
             walk w;
-            brick_cell_walk(x, wb.c, wb.t, &w);
+            brick_cell_walk(x, &cw, wb.c, wb.t, &w);
             walk_start(&w, r, w.t, 1.0, w.c, lo, chi); /* on past the brick */
             int done = 0;
             for (;;) {
@@ -459,6 +495,8 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
     int lo[3] = {0, 0, 0}, hi[3] = {C->bx - 1, C->by - 1, C->bz - 1};
     unsigned char tmp[CLS_CELLS];
     int side = -1; /* iso_cell's: the side of iso the ray is on, -1 before the first cell */
+    cell_walks cw;
+    cell_walks_set(x, &cw);
     walk wb;
     walk_begin(&wb, x->r, t0, VOL_BRICK, lo, hi);
     for (;;) {
@@ -470,7 +508,7 @@ double rc_iso_ray(ray_ctx *x, double t0, double t1) {
                 x->st->bricks_complex++;
                 const unsigned char *cells = cls_brick_cells((cls_table *)C, bi, tmp);
                 walk w;
-                brick_cell_walk(x, wb.c, wb.t, &w);
+                brick_cell_walk(x, &cw, wb.c, wb.t, &w);
                 for (;;) {
                     int cx = walk_axis(&w);
                     double ce = w.tn[cx] < te ? w.tn[cx] : te;
