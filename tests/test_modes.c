@@ -292,6 +292,57 @@ static void test_value_modes(void) {
     CHECK(worst[2] <= 1e-5, "average: worst error %g", worst[2]);
 }
 
+/* The average's cell walk runs on across bricks whose samples vary and hands back to the brick
+ * walk at a brick of one value (modes.c, rc_average_ray). Volumes of one value in a slab, a
+ * bar and a box, random elsewhere, so that rays cross both kinds of brick, in and out, along
+ * sample planes (azimuth 0, 90, 180 at elevation 0) and obliquely: coherent vs reference to
+ * 1e-5 (both exact), and the frames must have crossed both kinds (the stats' uniform and
+ * varying bricks), each sample type. */
+static void test_average_bricks(void) {
+    vol_type types[4] = {VOL_U8, VOL_U16, VOL_I16, VOL_F32};
+    double worst = 0;
+    uint64_t uniform = 0, varying = 0;
+    for (int it = 0; it < 8; it++) {
+        char err[256];
+        int n = 21 + it % 3;
+        vol *v =
+            vol_new(n, n + 2, n - 1, types[it % 4], urange(0.8, 1.2), 1, urange(0.8, 1.2), err);
+        double c = floor(urange(60, 180));
+        size_t idx = 0;
+        for (int k = 0; k < v->nz; k++)
+            for (int j = 0; j < v->ny; j++)
+                for (int i = 0; i < v->nx; i++, idx++) {
+                    int flat = i <= 8 || (j >= 12 && k <= 8) || (i >= 12 && i <= 16 && k >= 12);
+                    vol_set(v, idx, flat ? c : urange(0, 250));
+                }
+        vol_finish(v, err);
+        mat_set ms;
+        random_tf(&ms, 0);
+        cam_params cp;
+        random_camera(&cp);
+        if (it < 3) cp.azimuth = 90 * it, cp.elevation = 0, cp.roll = 0;
+        rc_options o;
+        rc_options_default(&o);
+        o.mode = RC_MODE_AVERAGE;
+        worst = fmax(worst, vs_reference(v, &cp, &ms, o));
+        rc_frame f;
+        if (rc_frame_init(&f, v, &cp, &ms, &o, W, H, err) == 0) {
+            float *img = calloc((size_t)W * H * 4, sizeof(float));
+            rc_stats st = {0};
+            rc_scratch *s = rc_scratch_new();
+            rc_render_tile(&f, 0, H, img, &st, s);
+            uniform += st.bricks_uniform, varying += st.bricks_complex;
+            rc_scratch_free(s);
+            free(img);
+            rc_frame_destroy(&f);
+        }
+        vol_free(v);
+    }
+    CHECK(worst <= 1e-5, "average across uniform and varying bricks: worst error %g", worst);
+    CHECK(uniform > 0 && varying > 0, "the frames crossed %llu uniform and %llu varying bricks",
+          (unsigned long long)uniform, (unsigned long long)varying);
+}
+
 /* A transfer function's step at the volume's largest value: MIP and average never exceed it, so
  * no pixel may take the colour above the step, in either renderer; an isosurface at that value
  * is never crossed, so no pixel may hit (the reference hit 10 here, and 844 of a random case). A
@@ -837,6 +888,7 @@ int main(void) {
     test_shaded_materials();
     test_value_modes();
     test_value_step();
+    test_average_bricks();
     test_extreme_seed();
     test_isosurface();
     test_iso_at_min();
