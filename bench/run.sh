@@ -5,8 +5,9 @@
 # presets' views), then large volumes (bench/large.c: load GB/s and render time from 128^3 to a
 # 1 GiB 512x512x2048, made in bench/out/large/ and removed after; served by cohray-server from
 # BIN), then cohray-server's latency and throughput under load (bench/latency.c, which starts
-# the server from BIN), then a pool behind nginx (bench/cluster.sh) and cohray-mpi against its
-# rank count (bench/mpi.sh); JSON into bench/out/.
+# the server from BIN) and the viewer's final frame per preset (bench/final_frame.py), then a
+# pool behind nginx (bench/cluster.sh) and cohray-mpi against its rank count (bench/mpi.sh);
+# JSON into bench/out/.
 BUILD=${1:-build}
 BIN=${2:-bin}   # kept before `set --` below clears the arguments
 mkdir -p bench/out
@@ -40,6 +41,9 @@ done
 [ $# -gt 0 ] && { "$BUILD"/bench/cost "$@" || rc=1; }
 COHRAY_BIN="$BIN" "$BUILD"/bench/large || rc=1
 COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1
+# The viewer's final frame per preset (bench/final_frame.py; numpy for bench/peer.py's camera
+# wiggle, which it borrows).
+sh scripts/deps.sh python3-numpy && /usr/bin/python3 bench/final_frame.py --bin "$BIN" || rc=1
 # A pool of 3 nodes behind nginx: volume-id hashing against round robin.
 sh bench/cluster.sh "$BIN" || rc=1
 # Sort-last over MPI: time per frame against the rank count.
