@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """final_frame.py - the viewer's final frame, the one it asks for when a drag ends, per preset.
 
-usage: /usr/bin/python3 bench/final_frame.py [--bin BIN] [--size N] [--runs R] [--threads T]
+usage: python3 bench/final_frame.py [--bin BIN] [--size N] [--runs R] [--threads T]
                                              [--wiggle DEG] [--json FILE]
 
 Starts BIN/cohray-server (T worker threads, a free port on 127.0.0.1, data/ and
@@ -14,8 +14,7 @@ time_ms.render, .encode, .total - the server's own time for the request, HTTP in
 the client's wall time, and the issue's goals: total <= 150 ms for the CT presets without
 shading, <= 250 ms for mri-head, at 512x512 on a 2-core machine (the shaded presets have none:
 printed for reference). Times move with the machine's load: read `cores` (the server's CPU time
-over the frames' wall time, near T when nothing else ran).
-/usr/bin/python3 so that Debian's numpy is seen (bench/peer.py's camera wiggle)."""
+over the frames' wall time, near T when nothing else ran). Plain Python: no numpy, no VTK."""
 import argparse
 import json
 import os
@@ -28,7 +27,7 @@ import urllib.error
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import peer  # noqa: E402  (wiggle)
+from turn import wiggle  # noqa: E402
 
 GOALS = {"ct-head-bone": 150, "ct-head-skin": 150, "mri-head": 250}
 
@@ -94,7 +93,7 @@ def main():
             frames, err = [], None
             cpu0, wall = 0.0, 0.0
             for k in range(-2, a.runs):
-                req = dict(preset, camera=peer.wiggle(preset["camera"], a.wiggle * max(k, 0),
+                req = dict(preset, camera=wiggle(preset["camera"], a.wiggle * max(k, 0),
                                                       [0, 0, 1]))
                 if k == 0:
                     cpu0, t0 = server_cpu_s(srv.pid), time.perf_counter()

@@ -28,6 +28,9 @@ import time
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from turn import wiggle  # noqa: E402  (also bench/ab.py's and bench/final_frame.py's)
+
 # ---------------------------------------------------------------------------------------------
 # Volumes: the samples exactly as cohray loads them (file index axes, x fastest, origin 0,
 # spacing from the file, NIfTI scaling applied), for the formats the scenes use.
@@ -199,24 +202,6 @@ def view_of(camera, ext, place):
             "up": norm(place.vector(u)), "R": R,
             "parallel_scale": R / zoom,  # half the view height
             "view_angle": fov / zoom}    # degrees, vertical
-
-
-def wiggle(camera, deg, default_up):
-    """The camera turned by deg about the vertical: azimuth + deg, or for an explicit eye the
-    eye rotated about the centre around the up axis (given, else default_up) by deg."""
-    c = dict(camera)
-    if deg == 0:
-        return c
-    if "eye" in c:
-        k = norm(np.array(c["up"] if "up" in c else default_up, float))
-        ctr = np.array(c["center"], float)
-        v = np.array(c["eye"], float) - ctr
-        t = math.radians(deg)
-        v = v * math.cos(t) + np.cross(k, v) * math.sin(t) + k * np.dot(k, v) * (1 - math.cos(t))
-        c["eye"] = [float(x) for x in ctr + v]
-    else:
-        c["azimuth"] = c.get("azimuth", 0.0) + deg
-    return c
 
 
 # ---------------------------------------------------------------------------------------------
