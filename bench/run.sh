@@ -41,8 +41,8 @@ done
 [ $# -gt 0 ] && { "$BUILD"/bench/cost "$@" || rc=1; }
 COHRAY_BIN="$BIN" "$BUILD"/bench/large || rc=1
 COHRAY_BIN="$BIN" "$BUILD"/bench/latency || rc=1
-# The viewer's final frame per preset.
-python3 bench/final_frame.py --bin "$BIN" || rc=1
+# The viewer's final frame per preset (plain Python 3: Debian's, installed when missing).
+sh scripts/deps.sh python3 && /usr/bin/python3 bench/final_frame.py --bin "$BIN" || rc=1
 # A pool of 3 nodes behind nginx: volume-id hashing against round robin.
 sh bench/cluster.sh "$BIN" || rc=1
 # Sort-last over MPI: time per frame against the rank count.
