@@ -2,7 +2,7 @@
 """final_frame.py - the viewer's final frame, the one it asks for when a drag ends, per preset.
 
 usage: python3 bench/final_frame.py [--bin BIN] [--size N] [--runs R] [--threads T]
-                                             [--wiggle DEG] [--json FILE]
+                                    [--wiggle DEG] [--json FILE]
 
 Starts BIN/cohray-server (T worker threads, a free port on 127.0.0.1, data/ and
 config/presets/) and POSTs each preset of config/presets/ whose volume data/ holds to
@@ -60,8 +60,10 @@ def post(url, req):
         with urllib.request.urlopen(r, timeout=300) as resp:
             resp.read()
             stats = json.loads(resp.headers["X-Cohray-Stats"])
-    except urllib.error.HTTPError as e:
+    except urllib.error.HTTPError as e:  # the request refused: the preset is skipped
         return None, e.read().decode(errors="replace")
+    except (urllib.error.URLError, OSError) as e:  # the server gone: nothing more to measure
+        sys.exit(f"final_frame: POST /api/render failed: {e}")
     return ((time.perf_counter() - t0) * 1000, stats), None
 
 
@@ -74,6 +76,8 @@ def main():
     ap.add_argument("--wiggle", type=float, default=0.3, help="degrees per frame")
     ap.add_argument("--json", default="bench/out/final-frame.json")
     a = ap.parse_args()
+    if a.runs < 1 or a.size < 1 or a.threads < 1:
+        ap.error("--runs, --size and --threads take a whole number of at least 1")
     os.chdir(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
     srv, url = start_server(a.bin, a.threads)
     rows = []
@@ -93,8 +97,8 @@ def main():
             frames, err = [], None
             cpu0, wall = 0.0, 0.0
             for k in range(-2, a.runs):
-                req = dict(preset, camera=wiggle(preset["camera"], a.wiggle * max(k, 0),
-                                                      [0, 0, 1]))
+                cam = wiggle(preset["camera"], a.wiggle * max(k, 0), [0, 0, 1])
+                req = dict(preset, camera=cam)
                 if k == 0:
                     cpu0, t0 = server_cpu_s(srv.pid), time.perf_counter()
                 res, err = post(url, req)
