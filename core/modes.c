@@ -357,6 +357,12 @@ static int extreme_ray(ray_ctx *x, double t0, double t1, int sign, ext_best *b) 
 #define GL2_U0 0.21132486540518711775
 #define GL2_U1 0.78867513459481288225
 
+/* Widens the range [*lo, *hi] to hold [a, b]. */
+static inline void widen(double *lo, double *hi, double a, double b) {
+    *lo = a < *lo ? a : *lo;
+    *hi = b > *hi ? b : *hi;
+}
+
 /* The mean of the trilinear value over [t0, t1]: per cell the 2-point rule at two nested lerps
  * (about half the instructions of the cubic's coefficients and hull), a uniform brick by its
  * value times its length. The cell walk runs on across bricks that are not uniform (a start per
@@ -386,7 +392,7 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
         size_t bi = brick_index(B, wb.c);
         if (te > wb.t && B->min[bi] != B->max[bi]) {
             nbricks++;
-            vlo = B->min[bi] < vlo ? B->min[bi] : vlo, vhi = B->max[bi] > vhi ? B->max[bi] : vhi;
+            widen(&vlo, &vhi, B->min[bi], B->max[bi]);
             walk w;
             brick_cell_walk(x, &cw, wb.c, wb.t, &w);
             walk_start(&w, r, w.t, 1.0, w.c, lo, chi); /* on past the brick */
@@ -405,8 +411,7 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
                     }
                     double va = split_lerp_value(c, pa), vb = split_lerp_value(c, pb);
                     sum += 0.5 * L * (va + vb);
-                    double a = va < vb ? va : vb, b = va < vb ? vb : va;
-                    nlo = a < nlo ? a : nlo, nhi = b > nhi ? b : nhi;
+                    widen(&nlo, &nhi, va < vb ? va : vb, va < vb ? vb : va);
                     ncells++;
                 }
                 int old = w.c[cx];
@@ -419,8 +424,7 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
                 size_t nb = brick_index(B, bc);
                 if (B->min[nb] != B->max[nb]) {
                     nbricks++;
-                    vlo = B->min[nb] < vlo ? B->min[nb] : vlo;
-                    vhi = B->max[nb] > vhi ? B->max[nb] : vhi;
+                    widen(&vlo, &vhi, B->min[nb], B->max[nb]);
                     continue;
                 }
                 walk_start(&wb, r, w.t, VOL_BRICK, bc, lo, hi);
@@ -432,8 +436,8 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
                 nuniform++;
                 double u = B->min[bi];
                 sum += u * (te - wb.t);
-                vlo = u < vlo ? u : vlo, vhi = u > vhi ? u : vhi;
-                nlo = u < nlo ? u : nlo, nhi = u > nhi ? u : nhi;
+                widen(&vlo, &vhi, u, u);
+                widen(&nlo, &nhi, u, u);
             }
             if (te < t1 && walk_next(&wb, ax)) continue;
         }
