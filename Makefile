@@ -70,9 +70,10 @@ $(BUILD)/core/modes.o: OPT := $(subst -O3,-O2,$(OPT))
 # (-ffp-contract=off). At -O3, which is slower than -O2 for the first build but not here:
 # bench/ab.py, 1 thread, 384^2, against the first build alone: CT MIP 0.83-0.89, MinIP 0.89,
 # average 0.94, isosurfaces 0.93-0.99.
+MODES_V3_FLAGS := -DMODES_V3 -march=x86-64-v3
 $(MODES_V3): core/modes.c | deps
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS) -DMODES_V3 -march=x86-64-v3 -c $< -o $@
+	$(CC) $(CFLAGS) $(MODES_V3_FLAGS) -c $< -o $@
 $(BUILD)/proto/encode.o: CFLAGS += -DCOHRAY_IMAGE_MODULE_PATH='"$(abspath $(MODULE))"'
 $(BUILD)/module/%.o: %.cpp | deps
 	@mkdir -p $(dir $@)
@@ -148,7 +149,7 @@ $(FUZZ_DIR)/obj/%.o: %.c | deps
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@
 $(FUZZ_DIR)/obj/core/modes_v3.o: core/modes.c | deps
 	@mkdir -p $(dir $@)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) -DMODES_V3 -march=x86-64-v3 -c $< -o $@
+	$(FUZZ_CC) $(FUZZ_CFLAGS) $(MODES_V3_FLAGS) -c $< -o $@
 $(FUZZ_DIR)/obj/%.o: %.cpp | deps
 	@mkdir -p $(dir $@)
 	$(FUZZ_CXX) $(FUZZ_CXXFLAGS) -c $< -o $@

@@ -377,9 +377,9 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
     int chi[3] = {v->nx - 2, v->ny - 2, v->nz - 2};
     /* The range of the bricks the path crosses (vlo, vhi) bounds the mean, so that it never
      * rounds past the volume's own extremes; the nodes' (nlo, nhi) says when every value taken
-     * was one: the path is then constant, and its mean is that value exactly (the rule is
-     * exact), not a rounding hair off it, which across a transfer function's step there would
-     * change the colour. */
+     * was one: the mean is then that value exactly (the rule is exact), so a constant path's
+     * mean is its value, not a rounding hair off it, which across a transfer function's step
+     * there would change the colour. */
     double sum = 0, vlo = INFINITY, vhi = -INFINITY, nlo = INFINITY, nhi = -INFINITY;
     uint64_t ncells = 0, nuniform = 0, nbricks = 0;
     cell_walks cw;
@@ -395,7 +395,8 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
             widen(&vlo, &vhi, B->min[bi], B->max[bi]);
             walk w;
             brick_cell_walk(x, &cw, wb.c, wb.t, &w);
-            walk_start(&w, r, w.t, 1.0, w.c, lo, chi); /* on past the brick */
+            for (int k = 0; k < 3; k++) /* on past the brick: the volume's limits */
+                w.lim[k] = w.step[k] > 0 ? chi[k] + 1 : w.step[k] < 0 ? -1 : w.lim[k];
             int done = 0;
             for (;;) {
                 int cx = walk_axis(&w);
