@@ -162,10 +162,6 @@ int rc_frame_init_part(rc_frame *f, const vol *v, const rc_part *part, const cam
         snprintf(err, 256, "algorithm: a part of a volume renders with coherent only");
         return -1;
     }
-    if (opt->mode == RC_MODE_AVERAGE) {
-        snprintf(err, 256, "mode: average does not combine across parts");
-        return -1;
-    }
     for (int k = 0; k < 3; k++)
         if (!(isfinite(part->whole_ext[k]) && isfinite(part->offset[k]) &&
               part->lo[k] <= part->hi[k])) {
@@ -406,7 +402,7 @@ static int clip_cut(const rc_frame *f, const double org[3], const double dir[3],
 
 /* One ray of a frame in its mode, into px (and its depth). */
 static void render_ray(const rc_frame *f, const double org[3], const double dir[3], float *px,
-                       float *depth, double *vout, rc_stats *st, rc_scratch *s) {
+                       float *depth, double *vout, double *pout, rc_stats *st, rc_scratch *s) {
     const vol *v = f->v;
     double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3], t0 = 0, t1 = 0;
     double value = NAN;
@@ -443,6 +439,7 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
             if (isinf(value)) value = NAN;
         } else if (mode == RC_MODE_AVERAGE) {
             value = MODES(f, rc_average_ray)(&x, t0, t1);
+            if (pout) *pout = t1 - t0;
         } else {
             /* Only the box of the bricks that are not blank can change the pixel. The
              * isosurface walks the whole path: which side of iso the ray comes from is a
@@ -506,15 +503,17 @@ static int render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
     for (int j = y0; j < y1; j++) {
         float *row = rgba + (size_t)j * f->width * 4;
         float *drow = f->depth ? f->depth + (size_t)j * f->width : NULL;
-        double *vrow = f->value && (f->opt.mode == RC_MODE_MIP || f->opt.mode == RC_MODE_MINIP)
-                           ? f->value + (size_t)j * f->width
-                           : NULL;
+        rc_mode m = f->opt.mode;
+        int valued = m == RC_MODE_MIP || m == RC_MODE_MINIP || m == RC_MODE_AVERAGE;
+        double *vrow = f->value && valued ? f->value + (size_t)j * f->width : NULL;
+        double *prow = f->path && m == RC_MODE_AVERAGE ? f->path + (size_t)j * f->width : NULL;
         for (int i = 0; i < f->width; i++) {
             if (cancelled(f)) return j - y0;
             double org[3], dir[3];
             cam_ray(c, i, j, org, dir);
+            if (prow) prow[i] = 0; /* a ray that meets nothing has no path */
             render_ray(f, org, dir, row + (size_t)i * 4, drow ? drow + i : NULL,
-                       vrow ? vrow + i : NULL, st, s);
+                       vrow ? vrow + i : NULL, prow ? prow + i : NULL, st, s);
         }
     }
     return y1 - y0;

@@ -149,10 +149,13 @@ typedef struct rc_frame {
      * thread while tiles run; rc_render_tile then stops at the next ray (coherent, fixed) or
      * row (reference) and reports how far it got. Borrowed; must outlive the frame's tiles. */
     const atomic_int *cancel;
-    /* Optional output (the caller's, may be NULL): RC_MODE_MIP / RC_MODE_MINIP write each
-     * pixel's extreme value, NaN where the ray meets none; width*height doubles, rows as rgba's.
-     * Sort-last rendering combines these across parts (core/sortlast.h). */
+    /* Optional outputs (the caller's, may be NULL), width*height doubles, rows as rgba's:
+     * RC_MODE_MIP / RC_MODE_MINIP write each pixel's extreme value into value, RC_MODE_AVERAGE
+     * its mean, NaN where the ray meets none; RC_MODE_AVERAGE writes into path the length of
+     * the path (world units) the mean is taken over, 0 where none. Sort-last rendering
+     * combines these across parts (core/sortlast.h). */
     double *value;
+    double *path;
     /* A part of a larger volume (rc_frame_init_part): rays are cut to part_lo..part_hi. */
     int part;
     double part_lo[3], part_hi[3];

@@ -60,8 +60,27 @@ static void over(float acc[4], const float p[4]) {
     acc[3] = (float)(1 - t1 * (1 - (double)p[3]));
 }
 
+/* The mean over the parts' paths: each part's mean weighted by its path's length. The parts'
+ * integrals were each the sum of their cells' (the cuts lie on cell planes), so this is the
+ * whole path's mean up to rounding; parts that all took one value give it exactly (a plateau
+ * stays at its value, as in the whole render). NaN when no part met the ray. */
+static double path_mean(int n, const double *const *value, const double *const *path, long q) {
+    double sum = 0, len = 0, one = NAN;
+    int same = 1;
+    for (int p = 0; p < n; p++) {
+        double v = value[p][q], l = path[p][q];
+        if (isnan(v) || !(l > 0)) continue;
+        if (isnan(one)) one = v;
+        same = same && v == one;
+        sum += v * l, len += l;
+    }
+    if (!(len > 0)) return NAN;
+    return same ? one : sum / len;
+}
+
 void sl_combine(const rc_frame *f, int n, const float *const *rgba, const float *const *depth,
-                const double *const *value, long first, long npix, float *acc) {
+                const double *const *value, const double *const *path, long first, long npix,
+                float *acc) {
     rc_mode mode = f->opt.mode;
     for (long q = 0; q < npix; q++) {
         long g = first + q;
@@ -74,6 +93,10 @@ void sl_combine(const rc_frame *f, int n, const float *const *rgba, const float 
                 if (isnan(best) || (mode == RC_MODE_MIP ? v > best : v < best)) best = v;
             }
             rc_value_color(f, best, a);
+            continue;
+        }
+        if (mode == RC_MODE_AVERAGE) {
+            rc_value_color(f, path_mean(n, value, path, q), a);
             continue;
         }
         if (mode == RC_MODE_ISO) {

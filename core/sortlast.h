@@ -14,6 +14,8 @@
  *   composite      (C1, T1) o (C2, T2) = (C1 + T1 C2, T1 T2), with C the premultiplied colour
  *                  and T = 1 - alpha of a part's pixel (emission-absorption is exactly this);
  *   MIP / MinIP    the largest / smallest of the parts' values, then coloured once;
+ *   average        the parts' means weighted by their paths' lengths (each part's integral
+ *                  is the sum of its own cells', the cuts lying on cell planes), coloured once;
  *   isosurface     the part's pixel with the nearest hit (depth along the ray).
  * Then the background, once: RGB += T bg, alpha = 1 - T (1 - bg alpha) (DESIGN.md "Pixels").
  * The result equals the whole-volume render up to float rounding and early termination (each
@@ -50,12 +52,14 @@ int sl_ascending(const rc_frame *f, int i, int j);
 
 /* The parts' pixels combined in place into acc. n parts of npix pixels each: part p's RGBA in
  * rgba[p] (npix*4 floats, over a transparent background), for the isosurface its depth in
- * depth[p], for MIP / MinIP its values in value[p] (NULL otherwise); parts given in slab order
- * (p = 0 lowest z). The pixels are pixels first..first+npix-1 of f's image (row-major), so that
- * a compositor may take a band of rows. acc: npix*4 floats, premultiplied over transparent. f
- * is any part's frame (for the camera, the mode and the colours). */
+ * depth[p], for MIP / MinIP / average its values in value[p] and for the average its paths'
+ * lengths in path[p] (rc_frame.value and .path; NULL where the mode has none); parts given in
+ * slab order (p = 0 lowest z). The pixels are pixels first..first+npix-1 of f's image
+ * (row-major), so that a compositor may take a band of rows. acc: npix*4 floats, premultiplied
+ * over transparent. f is any part's frame (for the camera, the mode and the colours). */
 void sl_combine(const rc_frame *f, int n, const float *const *rgba, const float *const *depth,
-                const double *const *value, long first, long npix, float *acc);
+                const double *const *value, const double *const *path, long first, long npix,
+                float *acc);
 
 /* The background, once, over npix premultiplied pixels in place. */
 void sl_background(float *px, long npix, const float bg[4]);

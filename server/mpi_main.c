@@ -7,12 +7,12 @@
  * shared sample plane at each cut and one ghost plane for gradients) over a transparent
  * background, the whole image. Compositing is direct send: the image is cut into N bands of
  * rows, rank b receives every rank's pixels of band b (one MPI_Alltoallv), combines them in each
- * pixel's visibility order with the emission-absorption operator (or the extreme, or the
- * nearest isosurface hit), applies the background once, and rank 0 gathers the bands, encodes
- * the image (the request's format, or the output's extension) and prints one JSON line: ranks,
- * the slowest rank's render time, the wait for the slowest part (the slabs cost differently),
- * the compositing time after it (exchange, combine, gather) and its share of the frame, each the
- * slowest rank's, medians over --repeat K frames.
+ * pixel's visibility order with the emission-absorption operator (or the extreme, the mean
+ * weighted by the parts' path lengths, or the nearest isosurface hit), applies the background once,
+ * and rank 0 gathers the bands, encodes the image (the request's format, or the output's extension)
+ * and prints one JSON line: ranks, the slowest rank's render time, the wait for the slowest part
+ * (the slabs cost differently), the compositing time after it (exchange, combine, gather) and its
+ * share of the frame, each the slowest rank's, medians over --repeat K frames.
  *
  * --batch FILE: one {"output", "request"} per line as cohray-render's batch, each rank keeping
  * its slab of the last volume for the next line. A phantom's slab is generated alone
@@ -92,7 +92,7 @@ static int cmp_double(const void *a, const void *b) {
 
 typedef struct bufs {
     float *rgba, *depth, *rrgba, *rdepth, *acc, *img;
-    double *value, *rvalue;
+    double *value, *rvalue, *path, *rpath;
 } bufs;
 
 /* One frame: render the part, exchange the bands, combine, gather on rank 0 (into b->img).
@@ -108,7 +108,7 @@ static int frame(const rc_frame *f, const proto_request *req, int threads, bufs 
     double t1 = clk_now();
     *wait_s = t1 - tr;
     int sc[3][256], sd[3][256], rc_[3][256], rd[3][256];
-    size_t el[3] = {4 * sizeof(float), sizeof(float), sizeof(double)};
+    size_t el[3] = {4 * sizeof(float), sizeof(float), sizeof(double)}; /* rgba, depth, values */
     int y_me = (int)((long)me * H / n), rows_me = (int)((long)(me + 1) * H / n) - y_me;
     for (int p = 0; p < n; p++) {
         int y0 = (int)((long)p * H / n), rows = (int)((long)(p + 1) * H / n) - y0;
@@ -123,18 +123,22 @@ static int frame(const rc_frame *f, const proto_request *req, int threads, bufs 
     if (req->opt.mode == RC_MODE_ISO &&
         mc_alltoallv(b->depth, sc[1], sd[1], b->rdepth, rc_[1], rd[1], err))
         return -1;
-    if ((req->opt.mode == RC_MODE_MIP || req->opt.mode == RC_MODE_MINIP) &&
+    rc_mode m = req->opt.mode;
+    if ((m == RC_MODE_MIP || m == RC_MODE_MINIP || m == RC_MODE_AVERAGE) &&
         mc_alltoallv(b->value, sc[2], sd[2], b->rvalue, rc_[2], rd[2], err))
         return -1;
+    if (m == RC_MODE_AVERAGE && mc_alltoallv(b->path, sc[2], sd[2], b->rpath, rc_[2], rd[2], err))
+        return -1;
     const float *prgba[256], *pdepth[256];
-    const double *pvalue[256];
+    const double *pvalue[256], *ppath[256];
     long np = (long)rows_me * W;
     for (int p = 0; p < n; p++) {
         prgba[p] = b->rrgba + (size_t)p * np * 4;
         pdepth[p] = b->rdepth + (size_t)p * np;
         pvalue[p] = b->rvalue + (size_t)p * np;
+        ppath[p] = b->rpath + (size_t)p * np;
     }
-    sl_combine(f, n, prgba, pdepth, pvalue, (long)y_me * W, np, b->acc);
+    sl_combine(f, n, prgba, pdepth, pvalue, ppath, (long)y_me * W, np, b->acc);
     sl_background(b->acc, np, req->opt.background);
     int gc[256], gd[256];
     for (int p = 0; p < n; p++) {
@@ -216,7 +220,7 @@ static int slab_get(slab_state *st, const char *spec, char err[256]) {
 
 static void bufs_free(bufs *b) {
     free(b->rgba), free(b->depth), free(b->value), free(b->rrgba), free(b->rdepth);
-    free(b->rvalue), free(b->acc), free(b->img);
+    free(b->rvalue), free(b->path), free(b->rpath), free(b->acc), free(b->img);
     memset(b, 0, sizeof *b);
 }
 
@@ -245,13 +249,16 @@ static int run_request(slab_state *st, const proto_request *req, const char *out
         b.rrgba = calloc(band * 4 * n, sizeof(float));
         b.rdepth = calloc(band * n, sizeof(float));
         b.rvalue = calloc(band * n, sizeof(double));
+        b.path = calloc(npix, sizeof(double));
+        b.rpath = calloc(band * n, sizeof(double));
         b.acc = calloc(band * 4, sizeof(float));
         if (me == 0) b.img = calloc(npix * 4, sizeof(float));
         f.depth = b.depth;
         f.value = b.value;
+        f.path = b.path;
     }
-    ok = have_frame && b.rgba && b.depth && b.value && b.rrgba && b.rdepth && b.rvalue && b.acc &&
-         (me != 0 || b.img);
+    ok = have_frame && b.rgba && b.depth && b.value && b.rrgba && b.rdepth && b.rvalue && b.path &&
+         b.rpath && b.acc && (me != 0 || b.img);
     if (have_frame && !ok)
         snprintf(err, 256, "out of memory for a %dx%d frame", req->width, req->height);
     double rs[MAX_REPEAT], cs[MAX_REPEAT], ts[MAX_REPEAT], ws[MAX_REPEAT];

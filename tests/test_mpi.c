@@ -1,8 +1,8 @@
 /* test_mpi.c - cohray-mpi against cohray-render: the same requests rendered by one process and
  * sort-last over `mpirun -np 2` and `mpirun -np 4 --oversubscribe` (the machine has 2 cores),
- * both projections, composite (materials; a shaded transfer function), MIP, MinIP and the
- * isosurface, and a NRRD placed in patient space (each rank reads its slab alone), compared as raw
- * linear floats (format "raw": W*H*4 float32).
+ * both projections, composite (materials; a shaded transfer function), MIP, MinIP, the average
+ * and the isosurface, and a NRRD placed in patient space (each rank reads its slab alone), compared
+ * as raw linear floats (format "raw": W*H*4 float32).
  *
  * Tolerance 1/255 per channel (the issue's bound; an 8-bit image then differs by at most one
  * step): the parts stop at min_transmittance each (1/512, never less exact than the whole ray),
@@ -58,10 +58,11 @@ int main(void) {
                                "1], \"opacity\": 0.5}]";
     static const char tf[] = "\"transfer_function\": {\"color\": [[0, 0.1, 0.2, 1], [1, 1, 0.8, "
                              "0.3]], \"opacity\": [[0.1, 0], [1, 0.4]]}";
-    char sc[9][1024];
-    const char *names[9] = {"composite ortho",  "composite persp", "shaded tf persp",
-                            "mip ortho",        "minip persp",     "isosurface ortho",
-                            "isosurface persp", "composite side",  "placed nrrd persp"};
+    char sc[10][1024];
+    const char *names[10] = {"composite ortho",  "composite persp", "shaded tf persp",
+                             "mip ortho",        "minip persp",     "isosurface ortho",
+                             "isosurface persp", "composite side",  "placed nrrd persp",
+                             "average persp"};
     snprintf(sc[0], 1024,
              "\"volume\": \"phantom:ml:40\", \"camera\": {\"azimuth\": 30, \"elevation\": 25}, %s",
              mats);
@@ -114,11 +115,15 @@ int main(void) {
                  "{\"range\": [120, 255], \"color\": [0.9, 0.9, 1], \"opacity\": 0.6}]",
                  np);
     }
+    snprintf(sc[9], 1024,
+             "\"volume\": \"phantom:nested:40\", \"mode\": \"average\", \"camera\": "
+             "{\"projection\": \"perspective\", \"azimuth\": 25, \"elevation\": 35}, %s",
+             tf);
     /* Looking along the cut planes (rays in the planes z = const of the cuts). */
     snprintf(sc[7], 1024, "\"volume\": \"phantom:ml:40\", \"camera\": {\"azimuth\": 90}, %s", mats);
     const int W = 72, H = 56;
     const int nps[2] = {2, 4};
-    for (int s = 0; s < 9; s++) {
+    for (int s = 0; s < 10; s++) {
         char req[1400], path[300], cmd[1400];
         snprintf(req, sizeof req, "{%s, \"width\": %d, \"height\": %d, \"format\": \"raw\"}", sc[s],
                  W, H);
@@ -174,7 +179,7 @@ int main(void) {
                     "\"format\": \"raw\"}}\n",
                     dir, sc[0], W, H);
             fprintf(f,
-                    "{\"output\": \"%s/bx.raw\", \"request\": {%s, \"mode\": \"average\", "
+                    "{\"output\": \"%s/bx.raw\", \"request\": {%s, \"algorithm\": \"fixed\", "
                     "\"width\": %d, \"height\": %d}}\n",
                     dir, sc[0], W, H);
             fprintf(f,
@@ -202,8 +207,8 @@ int main(void) {
         snprintf(out, sizeof out, "%s/batch.out", dir);
         f = fopen(out, "r");
         if (f) text[fread(text, 1, sizeof text - 1, f)] = '\0', fclose(f);
-        CHECK(strstr(text, "\"line\": 2") && strstr(text, "\"field\":\"request.mode\""),
-              "batch: the bad line is not reported naming request.mode: %s", text);
+        CHECK(strstr(text, "\"line\": 2") && strstr(text, "\"field\":\"request.algorithm\""),
+              "batch: the bad line is not reported naming request.algorithm: %s", text);
     }
     char rm[400];
     snprintf(rm, sizeof rm, "rm -rf %s", dir);

@@ -3,8 +3,8 @@
  * combined with sl_combine and the background applied once, against the whole volume rendered
  * in one frame. Random volumes of every sample type, random cameras in both projections, placed
  * (rotated, sheared) and unplaced, transfer functions with and without shading and gradient
- * opacity, MIP, MinIP and isosurfaces. Slabs of phantoms and NRRDs read alone hold exactly the
- * whole's slices.
+ * opacity, MIP, MinIP, average and isosurfaces. Slabs of phantoms and NRRDs read alone hold exactly
+ * the whole's slices.
  *
  * Tolerances, and why:
  * - Composite without early termination: 2e-5 for plain transfer functions. The parts integrate
@@ -18,6 +18,9 @@
  *   never less exact); the pixels then differ by at most about 1/512 plus rounding.
  * - MIP / MinIP: 1e-5 (the extreme of the extremes is the extreme; the colour is computed once
  *   from the same double value).
+ * - Average: 1e-5 on the colour and 1e-9 of the data's range on the mean (the parts' integrals
+ *   are sums over their own cells, the cuts on cell planes: only rounding differs); a ray
+ *   through a plateau keeps its value exactly.
  * - Isosurface: depths to 1e-6 of the box size and colours to 1e-4 on all but 0.5 % of the
  *   pixels: a ray grazing the surface (a double root), or a root on a cut plane, may be a hit
  *   in one rendering and a miss in the other by rounding (test_modes.c allows the same). */
@@ -44,20 +47,22 @@ enum { W = 30, H = 24 };
 
 typedef struct out {
     float *rgba, *depth;
-    double *value;
+    double *value, *path;
 } out;
 
 static void out_free(out *o) {
-    free(o->rgba), free(o->depth), free(o->value);
+    free(o->rgba), free(o->depth), free(o->value), free(o->path);
 }
 
 static int render_frame(rc_frame *f, out *o) {
     o->rgba = calloc((size_t)NPIX * 4, sizeof(float));
     o->depth = calloc((size_t)NPIX, sizeof(float));
     o->value = calloc((size_t)NPIX, sizeof(double));
-    if (!o->rgba || !o->depth || !o->value) return -1;
+    o->path = calloc((size_t)NPIX, sizeof(double));
+    if (!o->rgba || !o->depth || !o->value || !o->path) return -1;
     f->depth = o->depth;
     f->value = o->value;
+    f->path = o->path;
     rc_scratch *s = rc_scratch_new();
     rc_stats st = {0};
     for (int y = 0; y < H; y += 7) rc_render_tile(f, y, y + 7, o->rgba, &st, s);
@@ -79,7 +84,8 @@ static int render_whole(const vol *v, const cam_params *cp, const mat_set *ms, c
     return rc;
 }
 
-/* The same in n slabs, combined; res->depth is the nearest part's for the isosurface. */
+/* The same in n slabs, combined; res->depth is the nearest part's for the isosurface, and
+ * res->value the combined mean for the average. */
 static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms, const rc_options *o,
                         int n, out *res) {
     char err[256];
@@ -89,7 +95,7 @@ static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms, c
     memset(po.background, 0, sizeof po.background);
     out parts[8];
     const float *rgba[8], *depth[8];
-    const double *value[8];
+    const double *value[8], *path[8];
     rc_frame f0;
     memset(&f0, 0, sizeof f0);
     int rc = 0;
@@ -104,6 +110,7 @@ static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms, c
              render_frame(&f, &parts[r]);
         if (rc) fprintf(stderr, "part %d of %d: %s\n", r, n, err);
         rgba[r] = parts[r].rgba, depth[r] = parts[r].depth, value[r] = parts[r].value;
+        path[r] = parts[r].path;
         if (!rc && r == 0)
             f0 = f;
         else if (!rc)
@@ -113,8 +120,22 @@ static int render_parts(const vol *v, const cam_params *cp, const mat_set *ms, c
     if (!rc) {
         res->rgba = calloc((size_t)NPIX * 4, sizeof(float));
         res->depth = calloc((size_t)NPIX, sizeof(float));
-        sl_combine(&f0, n, rgba, depth, value, 0, NPIX, res->rgba);
+        sl_combine(&f0, n, rgba, depth, value, path, 0, NPIX, res->rgba);
         sl_background(res->rgba, NPIX, o->background);
+        if (o->mode == RC_MODE_AVERAGE) {
+            /* The test's own weighting of the parts' means, and their paths' total. */
+            res->value = calloc((size_t)NPIX, sizeof(double));
+            res->path = calloc((size_t)NPIX, sizeof(double));
+            for (long q = 0; res->value && res->path && q < NPIX; q++) {
+                double sum = 0, len = 0;
+                for (int r = 0; r < n; r++)
+                    if (parts[r].path[q] > 0 && !isnan(parts[r].value[q]))
+                        sum += parts[r].value[q] * parts[r].path[q], len += parts[r].path[q];
+                res->value[q] = len > 0 ? sum / len : NAN;
+                res->path[q] = len;
+            }
+            rc = !res->value || !res->path;
+        }
         for (long q = 0; q < NPIX; q++) {
             float d = NAN;
             for (int r = 0; r < n; r++)
@@ -233,6 +254,55 @@ static void test_extremes(void) {
     printf("sortlast MIP/MinIP: 16 cases, worst %.2g\n", worst);
 }
 
+/* The average: the parts' means weighted by their paths give the whole's. Besides the colours,
+ * the parts' paths must add up to the whole's (each ray cut exactly at the slabs' planes) and
+ * their weighted mean (render_parts) must be the whole's mean. */
+static void test_average(void) {
+    double worst = 0, worst_mean = 0, worst_path = 0;
+    long met = 0;
+    for (int it = 0; it < 16; it++) {
+        vol *v;
+        cam_params cp;
+        mat_set ms;
+        rc_options o;
+        scene(&v, &cp, &ms, &o, it);
+        o.shading.on = 0;
+        o.mode = RC_MODE_AVERAGE;
+        int n = 2 + it % 5;
+        double ext[3];
+        vol_extent(v, ext);
+        double diag = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
+        out a = {0}, b = {0};
+        int ok =
+            render_whole(v, &cp, &ms, &o, &a) == 0 && render_parts(v, &cp, &ms, &o, n, &b) == 0;
+        double e = ok ? maxdiff(a.rgba, b.rgba, NPIX * 4) : INFINITY;
+        CHECK(e <= 1e-5, "average scene %d, %d parts: colour %.3g", it, n, e);
+        worst = fmax(worst, e);
+        double dpath = 0, dmean = 0;
+        long hit = 0;
+        for (long q = 0; ok && q < NPIX; q++) {
+            /* NaN (a part's mean missing where the whole has one) fails, as fmax would not. */
+            double dp = fabs(b.path[q] - a.path[q]), dm = fabs(b.value[q] - a.value[q]);
+            dpath = !(dp <= dpath) ? dp : dpath;
+            if (!(a.path[q] > 0)) continue;
+            hit++;
+            dmean = !(dm <= dmean) ? dm : dmean;
+        }
+        CHECK(ok && dpath <= 1e-9 * diag,
+              "average scene %d: the parts' paths add up to the whole's within %.3g", it, dpath);
+        CHECK(ok && dmean <= 1e-9 * 250, "average scene %d: the weighted mean is off by %.3g", it,
+              dmean);
+        CHECK(hit > NPIX / 10, "average scene %d: only %ld rays meet the volume (vacuous)", it,
+              hit);
+        worst_mean = fmax(worst_mean, dmean), worst_path = fmax(worst_path, dpath);
+        met += hit;
+        out_free(&a), out_free(&b);
+        vol_free(v);
+    }
+    printf("sortlast average: 16 cases (%ld rays met), worst colour %.2g, mean %.2g, path %.2g\n",
+           met, worst, worst_mean, worst_path);
+}
+
 static void test_iso(void) {
     int cases = 0;
     long bad_total = 0;
@@ -302,11 +372,10 @@ static void test_slabs(void) {
     CHECK(sv && rc_frame_init_part(&f, sv, &sl.part, &cp, &ms, &o, 8, 8, err) == -1 &&
               strstr(err, "algorithm"),
           "a reference part accepted");
-    o.algorithm = RC_COHERENT;
-    o.mode = RC_MODE_AVERAGE;
+    o.algorithm = RC_FIXED;
     CHECK(sv && rc_frame_init_part(&f, sv, &sl.part, &cp, &ms, &o, 8, 8, err) == -1 &&
-              strstr(err, "mode"),
-          "an average part accepted");
+              strstr(err, "algorithm"),
+          "a fixed-step part accepted");
     /* A phantom's slab generated alone holds exactly the slices of the whole. */
     for (int kind = 0; kind < 3; kind++) {
         vol *w = ph_new((ph_kind)kind, 21, err), *a = ph_new_slab((ph_kind)kind, 21, 6, 13, err);
@@ -373,6 +442,7 @@ int main(void) {
     test_nrrd_slab();
     test_composite();
     test_extremes();
+    test_average();
     test_iso();
     return CHECK_DONE();
 }
