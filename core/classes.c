@@ -110,6 +110,57 @@ static void distances(cls_table *c) {
     free(kind);
 }
 
+/* The bricks that are not blank but touch a blank one (any of their 26 neighbours) or the grid's
+ * border, into c->edge: a ray's first brick that is not blank, and its last, are among them (it
+ * enters the first from a blank brick, through a face, an edge or a corner, or from outside;
+ * likewise it leaves the last). The blank bricks are dilated by one along x, then y, then z (byte
+ * loops the compiler vectorises), and the edge is what the dilation reaches of the rest. Two
+ * passes over it, one to count and one to fill, so that the list takes no more than it holds.
+ * Returns -1 when out of memory. */
+static int edge_bricks(cls_table *c) {
+    int bx = c->bx, by = c->by, bz = c->bz;
+    size_t nb = (size_t)bx * by * bz, sy = (size_t)bx, sz = (size_t)bx * by;
+    unsigned char *a = malloc(nb), *t = malloc(nb);
+    if (!a || !t) {
+        free(a), free(t);
+        return -1;
+    }
+    for (size_t i = 0; i < nb; i++) a[i] = kind_of(c, c->brick[i]) == KIND_BLANK;
+    for (size_t r = 0; r < nb; r += sy)
+        for (int i = 0; i < bx; i++)
+            t[r + i] = a[r + i] | (i > 0 ? a[r + i - 1] : 0) | (i + 1 < bx ? a[r + i + 1] : 0);
+    for (int k = 0; k < bz; k++)
+        for (int j = 0; j < by; j++)
+            for (size_t r = k * sz + j * sy, i = 0; i < (size_t)bx; i++)
+                a[r + i] =
+                    t[r + i] | (j > 0 ? t[r + i - sy] : 0) | (j + 1 < by ? t[r + i + sy] : 0);
+    for (int k = 0; k < bz; k++)
+        for (size_t q = k * sz; q < (k + 1) * sz; q++)
+            t[q] = a[q] | (k > 0 ? a[q - sz] : 0) | (k + 1 < bz ? a[q + sz] : 0);
+    /* a: 1 for an edge brick (t now marks the bricks within one of a blank one). */
+    size_t n = 0;
+    for (int k = 0; k < bz; k++)
+        for (int j = 0; j < by; j++)
+            for (int i = 0; i < bx; i++) {
+                size_t q = k * sz + j * sy + i;
+                int border =
+                    i == 0 || j == 0 || k == 0 || i == bx - 1 || j == by - 1 || k == bz - 1;
+                a[q] = kind_of(c, c->brick[q]) != KIND_BLANK && (t[q] || border);
+                n += a[q];
+            }
+    free(t);
+    c->edge = malloc((n ? n : 1) * sizeof *c->edge);
+    if (!c->edge) {
+        free(a);
+        return -1;
+    }
+    for (size_t q = 0; q < nb; q++)
+        if (a[q]) c->edge[c->nedge++] = (uint32_t)q;
+    free(a);
+    c->bytes += n * sizeof *c->edge;
+    return 0;
+}
+
 cls_table *cls_new(const vol *v, const mat_set *ms, char err[256]) {
     cls_table *c = calloc(1, sizeof *c);
     if (!c) goto oom;
@@ -153,6 +204,7 @@ cls_table *cls_new(const vol *v, const mat_set *ms, char err[256]) {
                 }
             }
     distances(c);
+    if (edge_bricks(c)) goto oom;
     return c;
 oom:
     cls_free(c);
@@ -168,6 +220,7 @@ void cls_free(cls_table *c) {
     free(c->state);
     free(c->cell);
     free(c->slot_of);
+    free(c->edge);
     free(c);
 }
 

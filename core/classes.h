@@ -9,7 +9,9 @@
  *   - per brick that is not mixed: the Chebyshev distance, in bricks, to the nearest brick of
  *     another kind (another material, blank, or mixed; capped at 255), so a ray crosses empty
  *     space, and space in one material, in a few leaps; built at once;
- *   - the box of the bricks that are not blank, that rays are clipped to;
+ *   - the box of the bricks that are not blank, that rays are clipped to, and the list of
+ *     those of them that touch a blank brick or the border (where a ray can first enter, or
+ *     last leave, what is not blank: core/occupancy.h projects them per frame);
  *   - per cell, the same slot-or-CLS_MIXED byte, stored brick by brick (the 64 cells of a brick
  *     in one cache line), filled lazily: the first ray to enter a mixed brick classifies its
  *     cells (a per-brick atomic state; a thread that finds another one filling the brick
@@ -26,6 +28,7 @@
 
 #include <stdatomic.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "materials.h"
 #include "volume.h"
@@ -43,10 +46,12 @@ typedef struct cls_table {
     int bx, by, bz;                    /* the volume's brick grid */
     unsigned char *brick;              /* per brick: its slot, or CLS_MIXED */
     unsigned char *dist;               /* per brick: 0 when mixed, else distance (>= 1) */
-    double occ_lo[3], occ_hi[3];       /* world box of the bricks not blank (lo > hi: none) */
-    unsigned char *cell;               /* CLS_CELLS per brick, brick-major; see cls_cell_index */
-    atomic_uchar *state;               /* per brick: cells not filled / being filled / ready */
-    unsigned char *slot_of;            /* integer volumes: slot_of[value - slot_lo]; else NULL */
+    double occ_lo[3], occ_hi[3]; /* box of the bricks not blank, renderer space (lo > hi: none) */
+    uint32_t *edge;              /* the bricks not blank that touch a blank one or the */
+    size_t nedge;                /* border, by index, ascending */
+    unsigned char *cell;         /* CLS_CELLS per brick, brick-major; see cls_cell_index */
+    atomic_uchar *state;         /* per brick: cells not filled / being filled / ready */
+    unsigned char *slot_of;      /* integer volumes: slot_of[value - slot_lo]; else NULL */
     int slot_lo;
     size_t bytes;
 } cls_table;

@@ -306,16 +306,19 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
      * other modes walk the volume's own brick min/max. */
     if (opt->algorithm != RC_COHERENT || !rc_uses_classes(opt->mode)) return 0;
     rc_traversal_model(mats, opt, &f->cls_model);
-    if (cls && cls_matches(cls, v, &f->cls_model)) {
-        f->cls = cls;
-        return 0;
-    }
-    if (cls) {
+    if (cls && !cls_matches(cls, v, &f->cls_model)) {
         snprintf(err, 256, "internal: the cell classes given were built for other materials");
         return -1;
     }
-    if (!(f->cls = cls_new(v, &f->cls_model, err))) return -1;
-    f->own_cls = 1;
+    if (cls) {
+        f->cls = cls;
+    } else {
+        if (!(f->cls = cls_new(v, &f->cls_model, err))) return -1;
+        f->own_cls = 1;
+    }
+    /* Out of memory for the map is no error: the rays walk from the occupied box instead. */
+    occ_init(&f->occ, opt->mode == RC_MODE_COMPOSITE && !part ? f->cls : NULL, v, &f->camera, width,
+             height);
     return 0;
 }
 
@@ -356,6 +359,7 @@ rc_simd rc_simd_detect(void) {
 }
 
 void rc_frame_destroy(rc_frame *f) {
+    occ_destroy(&f->occ);
     if (f->own_cls) cls_free(f->cls);
     f->cls = NULL;
     f->own_cls = 0;
@@ -401,8 +405,9 @@ static int clip_cut(const rc_frame *f, const double org[3], const double dir[3],
 #define MODES(f, name) ((f)->simd >= RC_SIMD_AVX2 ? name##_v3 : name)
 
 /* One ray of a frame in its mode, into px (and its depth). */
-static void render_ray(const rc_frame *f, const double org[3], const double dir[3], float *px,
-                       float *depth, double *vout, double *pout, rc_stats *st, rc_scratch *s) {
+static void render_ray(const rc_frame *f, const occ_map *om, int i, int j, const double org[3],
+                       const double dir[3], float *px, float *depth, double *vout, double *pout,
+                       rc_stats *st, rc_scratch *s) {
     const vol *v = f->v;
     double sp[3] = {v->sx, v->sy, v->sz}, lo[3] = {0, 0, 0}, hi[3], t0 = 0, t1 = 0;
     double value = NAN;
@@ -450,6 +455,7 @@ static void render_ray(const rc_frame *f, const double org[3], const double dir[
             } else if (clip_ray(org, dir, f->cls->occ_lo, f->cls->occ_hi, &o0, &o1)) {
                 o0 = o0 > t0 ? o0 : t0;
                 o1 = o1 < t1 ? o1 : t1;
+                if (om) occ_clip(om, i, j, &o0, &o1);
                 if (o0 < o1) stop = rc_coherent_ray(&x, o0, o1);
             }
         }
@@ -494,6 +500,7 @@ static int render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
         return y1 - y0;
     }
     const cam *c = &f->camera;
+    const occ_map *om = occ_ready((occ_map *)&f->occ); /* the map's own state is atomic */
     coh_reset(&s->coh);
     /* Every ray comes from the camera formula itself, not from the previous ray plus a
      * constant: summed increments drift in the last bits, and a ray that the formula puts
@@ -512,7 +519,7 @@ static int render_rows(const rc_frame *f, int y0, int y1, float *rgba, rc_stats 
             double org[3], dir[3];
             cam_ray(c, i, j, org, dir);
             if (prow) prow[i] = 0; /* a ray that meets nothing has no path */
-            render_ray(f, org, dir, row + (size_t)i * 4, drow ? drow + i : NULL,
+            render_ray(f, om, i, j, org, dir, row + (size_t)i * 4, drow ? drow + i : NULL,
                        vrow ? vrow + i : NULL, prow ? prow + i : NULL, st, s);
         }
     }

@@ -3,7 +3,8 @@
  * Classes: every brick's and every cell's class equals one computed here from its corners by
  * brute force; the Chebyshev distances (to the nearest brick of another kind) equal a
  * brute-force search over the brick grid; the
- * occupied box holds every brick that is not blank. Sharing: images rendered with a shared
+ * occupied box holds every brick that is not blank; the edge list holds exactly the bricks that
+ * are not blank and touch a blank one or the border. Sharing: images rendered with a shared
  * table (cold, then warm) are bit-identical to images with the frame's own table; a table is
  * only reused for the same volume and the same boundaries and material slots (a colour or
  * extinction change reuses it, a moved boundary or another volume does not); two threads
@@ -70,7 +71,8 @@ static void check_table(const vol *v, const mat_set *ms) {
     cls_table *c = cls_new(v, ms, err);
     CHECK(c != NULL, "cls_new: %s", err);
     if (!c) return;
-    int bad_brick = 0, bad_cell = 0, bad_dist = 0, bad_box = 0, mixed = 0;
+    int bad_brick = 0, bad_cell = 0, bad_dist = 0, bad_box = 0, bad_edge = 0, mixed = 0;
+    size_t nedge = 0;
     unsigned char tmp[CLS_CELLS];
     int ncell[3] = {v->nx - 1, v->ny - 1, v->nz - 1};
     for (int bk = 0; bk < c->bz; bk++)
@@ -117,6 +119,31 @@ static void check_table(const vol *v, const mat_set *ms) {
                         if (lo < c->occ_lo[a] || hc * sp[a] > c->occ_hi[a]) bad_box++;
                     }
                 }
+                /* An edge brick: not blank, and a blank brick among its 26 neighbours or on
+                 * the grid's border (c->edge is ascending: a binary search finds it). */
+                int edge = 0;
+                for (int dk = -1; !blank && dk <= 1; dk++)
+                    for (int dj = -1; dj <= 1; dj++)
+                        for (int di = -1; di <= 1; di++) {
+                            int i = bi + di, j = bj + dj, k = bk + dk;
+                            if (i < 0 || j < 0 || k < 0 || i >= c->bx || j >= c->by || k >= c->bz) {
+                                edge = 1;
+                                continue;
+                            }
+                            int oc = c->brick[((size_t)k * c->by + j) * c->bx + i];
+                            edge |= oc != CLS_MIXED && ms->slot_mat[oc] < 0;
+                        }
+                size_t lo = 0, hi = c->nedge;
+                while (lo < hi) {
+                    size_t m = (lo + hi) / 2;
+                    if (c->edge[m] < b)
+                        lo = m + 1;
+                    else
+                        hi = m;
+                }
+                int listed = lo < c->nedge && c->edge[lo] == b;
+                if (listed != edge) bad_edge++;
+                nedge += edge;
                 if (want != CLS_MIXED) continue;
                 mixed++;
                 const unsigned char *cells = cls_brick_cells(c, b, tmp);
@@ -140,6 +167,9 @@ static void check_table(const vol *v, const mat_set *ms) {
     CHECK(bad_dist == 0, "%d brick distances differ from the brute-force Chebyshev distance",
           bad_dist);
     CHECK(bad_box == 0, "%d bricks outside the occupied box", bad_box);
+    CHECK(bad_edge == 0 && nedge == c->nedge && nedge > 0,
+          "%d bricks wrongly in or out of the edge list (%zu listed, %zu by brute force)", bad_edge,
+          c->nedge, nedge);
     CHECK(mixed > 0, "the volume must hold mixed bricks");
     cls_free(c);
 }

@@ -1,12 +1,12 @@
 #!/bin/sh
-# test_tsan.sh BUILD BIN - the tests of the code threads share (cell classes, pool, jobs, the
-# cache, the server) built with ThreadSanitizer into BUILD-tsan and run; any report of a data
-# race fails the run (halt_on_error). `make tsan` runs this alone; `make test` runs it with the
-# other test scripts. Skipped inside `make asan` (COHRAY_SANITIZED): the plain run covers it, and
-# the two sanitizers cannot share a build. Ends with "N passed, N failed".
+# test_tsan.sh BUILD BIN - the tests of the code threads share (cell classes, the occupancy map,
+# pool, jobs, the cache, the server) built with ThreadSanitizer into BUILD-tsan and run; any
+# report of a data race fails the run (halt_on_error). `make tsan` runs this alone; `make test`
+# runs it with the other test scripts. Skipped inside `make asan` (COHRAY_SANITIZED): the plain
+# run covers it, and the two sanitizers cannot share a build. Ends with "N passed, N failed".
 BUILD=${1:-build}
 TB="$BUILD-tsan"
-TESTS="test_classes test_pool test_job test_cache test_server"
+TESTS="test_classes test_occupancy test_pool test_job test_cache test_server"
 if [ -n "${COHRAY_SANITIZED:-}" ]; then
     echo "test_tsan.sh: covered by the plain make test (skipped under another sanitizer)"
     echo "test_tsan.sh: 0 passed, 0 failed"
