@@ -114,49 +114,56 @@ static void distances(cls_table *c) {
  * border, into c->edge: a ray's first brick that is not blank, and its last, are among them (it
  * enters the first from a blank brick, through a face, an edge or a corner, or from outside;
  * likewise it leaves the last). The blank bricks are dilated by one along x, then y, then z (byte
- * loops the compiler vectorises), and the edge is what the dilation reaches of the rest. Two
- * passes over it, one to count and one to fill, so that the list takes no more than it holds.
- * Returns -1 when out of memory. */
+ * loops the compiler vectorises), and the edge is what the dilation reaches of the rest. Counted
+ * first, so that the list takes no more than it holds. Returns -1 when out of memory. */
 static int edge_bricks(cls_table *c) {
     int bx = c->bx, by = c->by, bz = c->bz;
     size_t nb = (size_t)bx * by * bz, sy = (size_t)bx, sz = (size_t)bx * by;
-    unsigned char *a = malloc(nb), *t = malloc(nb);
-    if (!a || !t) {
-        free(a), free(t);
+    unsigned char *blank = malloc(nb), *a = malloc(nb), *t = malloc(nb);
+    if (!blank || !a || !t) {
+        free(blank), free(a), free(t);
         return -1;
     }
-    for (size_t i = 0; i < nb; i++) a[i] = kind_of(c, c->brick[i]) == KIND_BLANK;
-    for (size_t r = 0; r < nb; r += sy)
-        for (int i = 0; i < bx; i++)
-            t[r + i] = a[r + i] | (i > 0 ? a[r + i - 1] : 0) | (i + 1 < bx ? a[r + i + 1] : 0);
+    for (size_t i = 0; i < nb; i++) blank[i] = kind_of(c, c->brick[i]) == KIND_BLANK;
+    /* Along x (a row's ends apart, so that the inner loop has no tests), then y, then z. */
+    for (size_t r = 0; r < nb; r += sy) {
+        const unsigned char *b = blank + r;
+        unsigned char *o = t + r;
+        o[0] = b[0] | (bx > 1 ? b[1] : 0);
+        for (int i = 1; i + 1 < bx; i++) o[i] = b[i - 1] | b[i] | b[i + 1];
+        if (bx > 1) o[bx - 1] = b[bx - 2] | b[bx - 1];
+    }
     for (int k = 0; k < bz; k++)
-        for (int j = 0; j < by; j++)
-            for (size_t r = k * sz + j * sy, i = 0; i < (size_t)bx; i++)
-                a[r + i] =
-                    t[r + i] | (j > 0 ? t[r + i - sy] : 0) | (j + 1 < by ? t[r + i + sy] : 0);
+        for (int j = 0; j < by; j++) {
+            const unsigned char *m = t + k * sz + j * sy, *lo = j > 0 ? m - sy : m;
+            const unsigned char *hi = j + 1 < by ? m + sy : m;
+            unsigned char *o = a + k * sz + j * sy;
+            for (int i = 0; i < bx; i++) o[i] = lo[i] | m[i] | hi[i];
+        }
+    for (int k = 0; k < bz; k++) {
+        const unsigned char *m = a + k * sz, *lo = k > 0 ? m - sz : m;
+        const unsigned char *hi = k + 1 < bz ? m + sz : m;
+        unsigned char *o = t + k * sz;
+        for (size_t q = 0; q < sz; q++) o[q] = lo[q] | m[q] | hi[q];
+    }
+    /* t: a blank brick within one; the grid's border counts as blank beyond it. */
     for (int k = 0; k < bz; k++)
-        for (size_t q = k * sz; q < (k + 1) * sz; q++)
-            t[q] = a[q] | (k > 0 ? a[q - sz] : 0) | (k + 1 < bz ? a[q + sz] : 0);
-    /* a: 1 for an edge brick (t now marks the bricks within one of a blank one). */
-    size_t n = 0;
-    for (int k = 0; k < bz; k++)
-        for (int j = 0; j < by; j++)
-            for (int i = 0; i < bx; i++) {
-                size_t q = k * sz + j * sy + i;
-                int border =
-                    i == 0 || j == 0 || k == 0 || i == bx - 1 || j == by - 1 || k == bz - 1;
-                a[q] = kind_of(c, c->brick[q]) != KIND_BLANK && (t[q] || border);
-                n += a[q];
+        for (int j = 0; j < by; j++) {
+            unsigned char *o = t + k * sz + j * sy;
+            if (k == 0 || j == 0 || k == bz - 1 || j == by - 1) {
+                memset(o, 1, (size_t)bx);
+            } else {
+                o[0] = o[bx - 1] = 1;
             }
-    free(t);
+        }
+    size_t n = 0;
+    for (size_t q = 0; q < nb; q++) n += !blank[q] && t[q];
     c->edge = malloc((n ? n : 1) * sizeof *c->edge);
-    if (!c->edge) {
-        free(a);
-        return -1;
-    }
-    for (size_t q = 0; q < nb; q++)
-        if (a[q]) c->edge[c->nedge++] = (uint32_t)q;
-    free(a);
+    if (c->edge)
+        for (size_t q = 0; q < nb; q++)
+            if (!blank[q] && t[q]) c->edge[c->nedge++] = (uint32_t)q;
+    free(blank), free(a), free(t);
+    if (!c->edge) return -1;
     c->bytes += n * sizeof *c->edge;
     return 0;
 }
