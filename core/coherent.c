@@ -340,6 +340,33 @@ static int ramp_bends(const rule_nodes *nd, double h) {
     return fabs(nd->w[0] - 2 * nd->w[1] + nd->w[2]) * h > RAMP_BEND;
 }
 
+/* 1 when the part [a0, a0 + h] of a ramp comes near the pole of its extinction: w = -ln(1 - a)
+ * grows without bound as the opacity a nears 1 (the ramp of a transfer function's point at
+ * opacity 1), and a rule of three nodes, all inside the part, misses most of the layer where it
+ * does. Measured with x = 1 - a over the part (a is linear in the value, the value within its
+ * Bernstein hull): where x falls by more than POLE_RATIO across it, the pole lies within about
+ * the part's own length of it, and the part is checked (adapt(), which halves it toward the
+ * pole). Where x stays within that ratio, -ln x is smooth enough across the part for the rule.
+ * ramp_bends() alone, a test of the bend times the part's length, let short parts near the
+ * pole through: a random transfer function with a point at opacity 1 put a pixel 1.3/255 off a
+ * fine fixed-step rendering (bench/sweep.py, seed 1401559), now 0.15/255. Only the ramps that
+ * reach RC_POLE_OPACITY (rc_frame.slot_pole) pay for the hull. */
+#define POLE_RATIO 2.0
+static int near_pole(const piece_ctx *pc, double a0, double h) {
+    const rc_frame *f = pc->x->f;
+    if (!f->slot_pole[pc->k]) return 0;
+    const mat_ramp *r = &f->mats.ramp[pc->k];
+    double lo, hi;
+    split_hull(pc->q, a0, h, &lo, &hi);
+    double u0 = (lo - r->v0) * r->inv, u1 = (hi - r->v0) * r->inv;
+    u0 = u0 < 0 ? 0 : u0 > 1 ? 1 : u0;
+    u1 = u1 < 0 ? 0 : u1 > 1 ? 1 : u1;
+    double x0 = 1 - (r->a0 + (r->a1 - r->a0) * u0), x1 = 1 - (r->a0 + (r->a1 - r->a0) * u1);
+    double xmin = x0 < x1 ? x0 : x1, xmax = x0 < x1 ? x1 : x0;
+    if (xmin < 1 - MAT_OPACITY_MAX) xmin = 1 - MAT_OPACITY_MAX; /* the opacity's cap */
+    return xmax > POLE_RATIO * xmin;
+}
+
 /* One part [a0, a0 + h] of a varying piece (see piece_span). */
 static int piece_part(piece_ctx *pc, double a0, double h) {
     ray_ctx *x = pc->x;
@@ -356,12 +383,13 @@ static int piece_part(piece_ctx *pc, double a0, double h) {
         if (!G) {
             /* A part whose extinction bends is checked as a smooth shaded part is; elsewhere
              * the rule alone is far inside the bound. */
-            if (ramp_bends(&nd, hm) ? adapt(pc, a, hm, p, &nd, 1, 0) : integ_part(x->I, p.tau, p.e))
+            if (ramp_bends(&nd, hm) || near_pole(pc, a, hm) ? adapt(pc, a, hm, p, &nd, 1, 0)
+                                                            : integ_part(x->I, p.tau, p.e))
                 return 1;
             continue;
         }
         int smooth = pc->smooth_test ? shade_smooth(pc, a, hm) : 0;
-        if (smooth == 2 && !ramp_bends(&nd, hm)) {
+        if (smooth == 2 && !ramp_bends(&nd, hm) && !near_pole(pc, a, hm)) {
             /* The normal within the cone: one rule, unchecked. */
             if (integ_part(x->I, p.tau, p.e)) return 1;
         } else if (adapt(pc, a, hm, p, &nd, smooth, 0)) {

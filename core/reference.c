@@ -355,9 +355,45 @@ static void ref_steps(const ref_ray *r, const int c[3], const double s[8], int k
     }
 }
 
+/* 1 - a (the opacity per unit distance) at parameter t of a varying piece in slot k: from the
+ * extinction, w = -ln(1 - a) / d. */
+static double ref_clear(const ref_ray *r, const int c[3], const double s[8], int k, double t) {
+    double rgb[3], w;
+    ref_point(r, c, k, ref_value(r, c, s, t), t, rgb, &w);
+    const mat_set *ms = &r->f->mats;
+    return exp(-w * (ms->from_tf ? ms->unit_distance : 1));
+}
+
+/* Where the opacity nears 1, w = -ln(1 - a) has a logarithmic pole, and midpoint steps with
+ * Richardson's extrapolation (which assumes a smooth integrand) lose a few per cent of the
+ * layer next to it: a random transfer function with a point at opacity 1 put the reference
+ * 0.3/255 off fine fixed steps. So a piece whose 1 - a, at its ends and middle, spans more than
+ * REF_POLE_RATIO is halved (the half toward the pole again and again, down to the opacity's
+ * cap, where w is flat), each half integrated on its own scale. */
+#define REF_POLE_RATIO 4.0
+#define REF_POLE_DEPTH 60
+static void ref_vary_smooth_at(const ref_ray *r, const int c[3], const double s[8], int k,
+                               double ta, double tb, ref_acc *a, int depth);
+
 static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8], int k, double ta,
                             double tb, ref_acc *a) {
+    ref_vary_smooth_at(r, c, s, k, ta, tb, a, 0);
+}
+
+static void ref_vary_smooth_at(const ref_ray *r, const int c[3], const double s[8], int k,
+                               double ta, double tb, ref_acc *a, int depth) {
     if (!(tb > ta)) return;
+    double tm = 0.5 * (ta + tb);
+    if (depth < REF_POLE_DEPTH && tm > ta && tm < tb) {
+        double x0 = ref_clear(r, c, s, k, ta), x1 = ref_clear(r, c, s, k, tm);
+        double x2 = ref_clear(r, c, s, k, tb);
+        double lo = fmin(x0, fmin(x1, x2)), hi = fmax(x0, fmax(x1, x2));
+        if (hi > REF_POLE_RATIO * lo) {
+            ref_vary_smooth_at(r, c, s, k, ta, tm, a, depth + 1);
+            ref_vary_smooth_at(r, c, s, k, tm, tb, a, depth + 1);
+            return;
+        }
+    }
     int n = (int)ceil((tb - ta) * REF_STEPS);
     if (n < 16) n = 16;
     double e1[3], e2[3], t1, t2;

@@ -299,6 +299,8 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
     for (int k = 0; k <= f->mats.nb; k++) {
         int m = f->mats.slot_mat[k];
         f->slot_kind[k] = m == MAT_GAP ? KIND_GAP : m >= 0 && !vary_all ? KIND_FLAT : KIND_VARY;
+        f->slot_pole[k] =
+            m == MAT_RAMP && fmax(f->mats.ramp[k].a0, f->mats.ramp[k].a1) >= RC_POLE_OPACITY;
     }
     for (int c = 0; c < 256; c++)
         f->brick_cells[c] = c == CLS_MIXED || (c <= f->mats.nb && f->slot_kind[c] == KIND_VARY);

@@ -139,6 +139,9 @@ typedef struct rc_frame {
     /* Per slot: how it is integrated (render_internal.h KIND_*), and per brick class (a slot or
      * CLS_MIXED): 1 when a ray walks its cells. */
     unsigned char slot_kind[MAT_SLOTS];
+    /* 1 for a transfer function's ramp whose opacity reaches RC_POLE_OPACITY: its extinction
+     * -ln(1 - a) may near its pole at a = 1 (coherent.c near_pole). */
+    unsigned char slot_pole[MAT_SLOTS];
     unsigned char brick_cells[256];
     /* RC_COHERENT in the modes that use them (rc_uses_classes): the cell classes of cls_model
      * (rc_traversal_model), borrowed from the caller (rc_frame_init_shared) or owned (own_cls).

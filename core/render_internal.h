@@ -50,6 +50,10 @@ typedef struct ray_ctx {
  * every slot that is not a gap). */
 enum { KIND_GAP = 0, KIND_FLAT = 1, KIND_VARY = 2 };
 
+/* A ramp whose opacity reaches this is watched for its extinction's pole (rc_frame.slot_pole):
+ * below it, 1 - a stays within a factor 2 of its smallest over the whole ramp. */
+#define RC_POLE_OPACITY 0.5
+
 /* The tangent of the cone within which a shaded part's normal is taken by one rule unchecked
  * (coherent.c, SHADE_GENTLE): a frame's constant, rc_frame.shade_cone. */
 double rc_shade_cone(const rc_shading *sh);

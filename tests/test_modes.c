@@ -217,6 +217,56 @@ static void test_tf_harsh(void) {
             t[0].worst * 255, t[1].worst * 255, t[2].worst * 255, t[0].cases);
 }
 
+/* Ramps into an opacity of 1 seen closely: w = -ln(1 - a) has a pole there, and near it a part
+ * short against the layer (a ray crossing a cell near a corner) holds a lot of optical depth
+ * in a shape no three-node rule follows. Noise volumes, two points at opacity 1 (one as the
+ * last, so that the ramp ends there) with steep ramps between, cameras zoomed in (many short
+ * cell segments per ray), both projections, with and without shading. The bound is the harsh
+ * scenes', 0.1/255 (shaded 0.5/255); the worst seen is 0.04/255. Without near_pole (coherent.c)
+ * these scenes reach 0.15/255, and without the reference's halving toward the pole 0.23/255; a
+ * random sweep had found a pixel 1.3/255 off (bench/sweep.py, seed 1401559). */
+static void test_tf_pole(void) {
+    tally t[2] = {{0, 0}, {0, 0}};
+    for (int it = 0; it < 16; it++) {
+        vol *v = random_vol(it % 2 ? VOL_U8 : VOL_F32, 11 + it % 4);
+        size_t n = (size_t)v->nx * v->ny * v->nz;
+        char err[256];
+        for (size_t i = 0; i < n; i++) vol_set(v, i, urange(0, 250) * 0.4 + vol_at(v, i) * 0.6);
+        vol_finish(v, err);
+        tf_desc d;
+        memset(&d, 0, sizeof d);
+        d.ncolor = 2;
+        d.color_v[0] = 0, d.color_v[1] = 250;
+        for (int c = 0; c < 3; c++) d.color[0][c] = (float)urand(), d.color[1][c] = (float)urand();
+        double p = urange(20, 60);
+        d.nopacity = 5;
+        double ov[5] = {p, p + urange(5, 30), p + urange(35, 60), p + urange(65, 90), 250};
+        double oa[5] = {0, 1, urange(0, 0.5), 1, urange(0.3, 0.9)};
+        for (int i = 0; i < 5; i++) d.opacity_v[i] = ov[i], d.opacity[i] = oa[i];
+        d.unit_distance = urange(0.5, 5);
+        mat_set ms;
+        if (tf_build(&ms, &d, err)) fprintf(stderr, "tf: %s\n", err);
+        cam_params cp;
+        random_camera(&cp);
+        cp.zoom = urange(1.5, 3);
+        rc_options o;
+        rc_options_default(&o);
+        double e = vs_reference(v, &cp, &ms, o);
+        t[0].cases++, t[0].worst = fmax(t[0].worst, e);
+        o.shading.on = 1;
+        e = vs_reference(v, &cp, &ms, o);
+        t[1].cases++, t[1].worst = fmax(t[1].worst, e);
+        vol_free(v);
+    }
+    CHECK(t[0].worst <= 0.1 / 255, "ramps to opacity 1: worst error %g (%.2f/255)", t[0].worst,
+          t[0].worst * 255);
+    CHECK(t[1].worst <= 0.5 / 255, "shaded ramps to opacity 1: worst error %g (%.2f/255)",
+          t[1].worst, t[1].worst * 255);
+    fprintf(stderr,
+            "  ramps to opacity 1 vs reference, worst: %.3f/255, shaded %.3f/255 (%d each)\n",
+            t[0].worst * 255, t[1].worst * 255, t[0].cases);
+}
+
 /* Shaded materials: the material model with shading integrates the colour along the segment. */
 static void test_shaded_materials(void) {
     char err[256];
@@ -885,6 +935,7 @@ int main(void) {
     test_tf_steps_equal_materials();
     test_tf_composite();
     test_tf_harsh();
+    test_tf_pole();
     test_shaded_materials();
     test_value_modes();
     test_value_step();
