@@ -68,6 +68,13 @@ static vol *blobs(vol_type t, int n, int placed, int big, double at[3]) {
     return v;
 }
 
+/* One material over (lo, 250]. */
+static void one_material(mat_set *ms, double lo, double w) {
+    char err[256];
+    mat m = {lo, 250, {1, 0.8f, 0.6f}, w};
+    if (mat_set_init(ms, &m, 1, err)) fprintf(stderr, "materials: %s\n", err);
+}
+
 static int blank(const cls_table *c, size_t bi) {
     unsigned b = c->brick[bi];
     return b != CLS_MIXED && !(c->material_slots >> b & 1);
@@ -232,9 +239,8 @@ static void test_threads(void) {
     char err[256];
     double at[3];
     vol *v = blobs(VOL_I16, 48, 1, 0, at);
-    mat m = {30, 250, {1, 0.8f, 0.6f}, 0.05};
     mat_set ms;
-    if (mat_set_init(&ms, &m, 1, err)) fprintf(stderr, "materials: %s\n", err);
+    one_material(&ms, 30, 0.05);
     cam_params cp;
     cam_params_default(&cp);
     cp.projection = CAM_PERSPECTIVE, cp.azimuth = 33, cp.elevation = 21;
@@ -277,9 +283,8 @@ static void test_not_built(void) {
     char err[256];
     double at[3];
     vol *v = blobs(VOL_U8, 40, 0, 0, at);
-    mat m = {40, 250, {1, 1, 1}, 0.1};
     mat_set ms;
-    if (mat_set_init(&ms, &m, 1, err)) fprintf(stderr, "materials: %s\n", err);
+    one_material(&ms, 40, 0.1);
     cam_params cp;
     cam_params_default(&cp);
     rc_options o;

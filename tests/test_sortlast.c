@@ -192,6 +192,14 @@ static void scene(vol **v, cam_params *cp, mat_set *ms, rc_options *o, int it) {
     o->shading.on = it % 3 == 1;
 }
 
+/* scene() unshaded in mode m, and the number of parts for case it. */
+static int scene_in(vol **v, cam_params *cp, mat_set *ms, rc_options *o, int it, rc_mode m) {
+    scene(v, cp, ms, o, it);
+    o->shading.on = 0;
+    o->mode = m;
+    return 2 + it % 5;
+}
+
 static double maxdiff(const float *a, const float *b, long n) {
     double m = 0;
     for (long i = 0; i < n; i++) m = fmax(m, fabs((double)a[i] - b[i]));
@@ -238,10 +246,7 @@ static void test_extremes(void) {
         cam_params cp;
         mat_set ms;
         rc_options o;
-        scene(&v, &cp, &ms, &o, it);
-        o.shading.on = 0;
-        o.mode = it % 2 ? RC_MODE_MINIP : RC_MODE_MIP;
-        int n = 2 + it % 5;
+        int n = scene_in(&v, &cp, &ms, &o, it, it % 2 ? RC_MODE_MINIP : RC_MODE_MIP);
         out a = {0}, b = {0};
         int ok =
             render_whole(v, &cp, &ms, &o, &a) == 0 && render_parts(v, &cp, &ms, &o, n, &b) == 0;
@@ -265,10 +270,7 @@ static void test_average(void) {
         cam_params cp;
         mat_set ms;
         rc_options o;
-        scene(&v, &cp, &ms, &o, it);
-        o.shading.on = 0;
-        o.mode = RC_MODE_AVERAGE;
-        int n = 2 + it % 5;
+        int n = scene_in(&v, &cp, &ms, &o, it, RC_MODE_AVERAGE);
         double ext[3];
         vol_extent(v, ext);
         double diag = sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]);
