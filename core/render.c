@@ -318,7 +318,8 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
         if (!(f->cls = cls_new(v, &f->cls_model, err))) return -1;
         f->own_cls = 1;
     }
-    /* Out of memory for the map is no error: the rays walk from the occupied box instead. */
+    /* Composite on a whole volume: the first tile builds the occupancy map (a frame too small
+     * for it, or out of memory for it, walks from the occupied box instead). */
     occ_init(&f->occ, opt->mode == RC_MODE_COMPOSITE && !part ? f->cls : NULL, v, &f->camera, width,
              height);
     return 0;
