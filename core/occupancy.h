@@ -16,7 +16,8 @@
  * enter: such a frame's rays get no lower bound, only the upper one. A clip plane or crop box
  * only moves a ray's start later along the same line, which keeps both bounds. Conservative by
  * construction (the sphere holds the brick, the rectangle holds the sphere's image); the tests
- * check it against an exact brick walk.
+ * check it against an exact brick walk. The isosurface uses it too: under its classes the
+ * bricks that are not blank are those the surface may pass through.
  *
  * Distances are the ray parameter of cam_ray (a world length): from the image plane along the
  * view direction for an orthographic camera, from the eye for a perspective one.

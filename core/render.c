@@ -318,10 +318,10 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
         if (!(f->cls = cls_new(v, &f->cls_model, err))) return -1;
         f->own_cls = 1;
     }
-    /* Composite on a whole volume: the first tile builds the occupancy map (a frame too small
-     * for it, or out of memory for it, walks from the occupied box instead). */
-    occ_init(&f->occ, opt->mode == RC_MODE_COMPOSITE && !part ? f->cls : NULL, v, &f->camera, width,
-             height);
+    /* Composite and isosurface on a whole volume: the first tile builds the occupancy map (a
+     * frame too small for it, or out of memory for it, walks from the occupied box, or the
+     * box, instead). */
+    occ_init(&f->occ, !part ? f->cls : NULL, v, &f->camera, width, height);
     return 0;
 }
 
@@ -449,12 +449,18 @@ static void render_ray(const rc_frame *f, const occ_map *om, int i, int j, const
             value = MODES(f, rc_average_ray)(&x, t0, t1);
             if (pout) *pout = t1 - t0;
         } else {
-            /* Only the box of the bricks that are not blank can change the pixel. The
-             * isosurface walks the whole path: which side of iso the ray comes from is a
-             * brick's class outside that box, and a crossing can lie exactly on its face. */
+            /* Composite: only the box of the bricks that are not blank can change the pixel,
+             * and within it the occupancy map's interval. The isosurface is not clipped to that
+             * box (which side of iso the ray comes from is a brick's class outside it, and a
+             * crossing can lie exactly on its face), only to the map's interval: the bricks in
+             * front of its first brick the surface may pass through (mixed) lie all on one
+             * side, as two bricks on either side cannot touch (they share samples), so the
+             * walk starts on the side it would have reached there. */
             double o0, o1;
             if (mode == RC_MODE_ISO) {
-                value = MODES(f, rc_iso_ray)(&x, t0, t1);
+                double a = t0, b = t1;
+                if (om) occ_clip(om, i, j, &a, &b);
+                if (a < b) value = MODES(f, rc_iso_ray)(&x, a, b);
             } else if (clip_ray(org, dir, f->cls->occ_lo, f->cls->occ_hi, &o0, &o1)) {
                 o0 = o0 > t0 ? o0 : t0;
                 o1 = o1 < t1 ? o1 : t1;

@@ -149,8 +149,9 @@ typedef struct rc_frame {
     mat_set cls_model;
     cls_table *cls;
     int own_cls;
-    /* Composite with the classes, a whole volume: where each block of pixels' rays can meet
-     * what is not blank (occupancy.h), built by the first tile; OCC_OFF otherwise. */
+    /* Composite and isosurface with the classes, a whole volume: where each block of pixels'
+     * rays can meet what is not blank (occupancy.h), built by the first tile; OCC_OFF
+     * otherwise. */
     occ_map occ;
     /* Optional (NULL after rc_frame_init): set by the caller to a flag it may raise from any
      * thread while tiles run; rc_render_tile then stops at the next ray (coherent, fixed) or

@@ -6,8 +6,10 @@
  * eye inside the volume) and image sizes that are not multiples of the block: every pixel's
  * ray is walked brick by brick here (walk.h, the clipped box), and the first brick that is not
  * blank must begin at or after its block's lower bound and the last must end at or before its
- * upper bound. No tolerance: a bound that cuts a brick off is a wrong image. Then the composite
- * images with and without the map must be equal (the walk starts later on the same bricks; seen
+ * upper bound. No tolerance: a bound that cuts a brick off is a wrong image. Then the images
+ * (composite, and for one frame in six the shaded isosurface, whose classes make the bricks the
+ * surface may pass through the ones that are not blank) with and without the map must be equal
+ * (the walk starts later on the same bricks; seen
  * bit-identical, held to 1e-6 since the walk's parameters are sums that may round differently
  * from another start). A map that prunes nothing would pass both: the test also requires that
  * it moves the start of an eighth of the rays from an eye outside that meet something (these
@@ -174,6 +176,13 @@ static void test_bounds(void) {
         rc_options o;
         rc_options_default(&o);
         o.min_transmittance = 0;
+        if (it % 6 == 5) {
+            /* The isosurface: its classes make every brick the surface may pass through "not
+             * blank", and the walk starts on the side the bricks before the first such lie. */
+            o.mode = RC_MODE_ISO;
+            o.iso = urange(30, 150);
+            o.shading.on = 1;
+        }
         /* Some large enough that a pixel is small against the bounds' margins. */
         int big = it % 4 == 3, W = (big ? 150 : 33) + irange(0, 30),
             H = (big ? 120 : 27) + irange(0, 30);
