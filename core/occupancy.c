@@ -10,14 +10,13 @@
 #define OCC_REL    1e-9
 #define OCC_PIXELS 0.5
 
-void occ_init(occ_map *m, const cls_table *t, const vol *v, const cam *c, int width, int height) {
+void occ_init(occ_map *m, const cls_table *t, const cam *c) {
     memset(m, 0, sizeof *m);
-    int worth = t && t->nedge > 0 && (double)width * height >= (double)t->nedge;
+    int worth = t && t->nedge > 0 && (double)c->width * c->height >= (double)t->nedge;
     atomic_init(&m->state, worth ? OCC_TODO : OCC_OFF);
     if (!worth) return;
-    m->cls = t, m->v = v, m->c = *c;
-    m->width = width, m->height = height;
-    m->bw = (width + OCC_BLOCK - 1) / OCC_BLOCK, m->bh = (height + OCC_BLOCK - 1) / OCC_BLOCK;
+    m->cls = t, m->c = *c;
+    m->bw = (c->width + OCC_BLOCK - 1) / OCC_BLOCK, m->bh = (c->height + OCC_BLOCK - 1) / OCC_BLOCK;
 }
 
 void occ_destroy(occ_map *m) {
@@ -74,9 +73,9 @@ static int extent(const cam *c, double x, double y, double z, double R, double a
 /* Returns -1 when out of memory. */
 static int build(occ_map *m) {
     const cls_table *t = m->cls;
-    const vol *v = m->v;
+    const vol *v = t->v;
     const cam *c = &m->c;
-    int width = m->width, height = m->height, bw = m->bw;
+    int width = c->width, height = c->height, bw = m->bw;
     size_t nb = (size_t)m->bw * m->bh;
     m->lo = malloc(nb * sizeof *m->lo);
     m->hi = malloc(nb * sizeof *m->hi);

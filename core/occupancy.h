@@ -42,21 +42,18 @@
 
 typedef struct occ_map {
     atomic_int state;     /* OCC_OFF, or OCC_TODO -> OCC_BUILDING -> OCC_READY (or OCC_OFF) */
-    const cls_table *cls; /* borrowed */
-    const vol *v;         /* borrowed */
-    cam c;
-    int width, height;
-    int bw, bh;      /* blocks across and down */
-    double *lo, *hi; /* per block: bounds of the ray parameter (lo > hi: nothing to meet) */
+    const cls_table *cls; /* borrowed (and its volume) */
+    cam c;                /* the frame's, image size included */
+    int bw, bh;           /* blocks across and down */
+    double *lo, *hi;      /* per block: bounds of the ray parameter (lo > hi: nothing to meet) */
 } occ_map;
 
 enum { OCC_OFF = 0, OCC_TODO, OCC_BUILDING, OCC_READY };
 
-/* A map to be built for the rays of camera c (a width x height image) through volume v under
- * classes t; or, with t NULL, none (OCC_OFF). Also OCC_OFF when not worth it: an image of fewer
- * pixels than t has edge bricks, where projecting them would cost more than the rays' blank
- * steps. */
-void occ_init(occ_map *m, const cls_table *t, const vol *v, const cam *c, int width, int height);
+/* A map to be built for the rays of camera c through the volume of classes t; or, with t NULL,
+ * none (OCC_OFF). Also OCC_OFF when not worth it: an image of fewer pixels than t has edge
+ * bricks, where projecting them would cost more than the rays' blank steps. */
+void occ_init(occ_map *m, const cls_table *t, const cam *c);
 void occ_destroy(occ_map *m);
 
 /* The built map (built now by the caller when no thread has started it), or NULL while another

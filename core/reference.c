@@ -223,9 +223,10 @@ static void ref_shade(const rc_shading *sh, const double g[3], const double d[3]
     for (int q = 0; q < 3; q++) rgb[q] = rgb[q] * (sh->ambient + sh->diffuse * nl) + spec;
 }
 
-/* Colour and extinction at parameter t (value val, slot k) with gradient opacity and shading. */
+/* Colour and extinction at parameter t (value val, slot k) with gradient opacity and shading;
+ * the opacity (per unit distance, at most MAT_OPACITY_MAX) in *opacity when not NULL. */
 static void ref_point(const ref_ray *r, const int c[3], int k, double val, double t, double rgb[3],
-                      double *w) {
+                      double *w, double *opacity) {
     const rc_frame *f = r->f;
     const mat_set *ms = &f->mats;
     double a, g[3] = {0, 0, 0};
@@ -235,7 +236,9 @@ static void ref_point(const ref_ray *r, const int c[3], int k, double val, doubl
         ref_world_gradient(f, g);
     }
     if (ms->ngrad) a *= ref_gfactor(ms, sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]));
-    *w = -log(1 - fmin(a, MAT_OPACITY_MAX)) / (ms->from_tf ? ms->unit_distance : 1);
+    a = fmin(a, MAT_OPACITY_MAX);
+    if (opacity) *opacity = a;
+    *w = -log(1 - a) / (ms->from_tf ? ms->unit_distance : 1);
     if (f->opt.shading.on) ref_shade(&f->opt.shading, g, r->wd, rgb);
 }
 
@@ -347,7 +350,7 @@ static void ref_steps(const ref_ray *r, const int c[3], const double s[8], int k
     *tau = 0;
     for (int i = 0; i < n; i++) {
         double t = ta + (i + 0.5) * h, rgb[3], w;
-        ref_point(r, c, k, ref_value(r, c, s, t), t, rgb, &w);
+        ref_point(r, c, k, ref_value(r, c, s, t), t, rgb, &w, NULL);
         double tr = exp(-w * h);
         for (int q = 0; q < 3; q++) e[q] += T * (1 - tr) * rgb[q];
         T *= tr;
@@ -355,13 +358,11 @@ static void ref_steps(const ref_ray *r, const int c[3], const double s[8], int k
     }
 }
 
-/* 1 - a (the opacity per unit distance) at parameter t of a varying piece in slot k: from the
- * extinction, w = -ln(1 - a) / d. */
+/* 1 - a (a: the opacity per unit distance) at parameter t of a varying piece in slot k. */
 static double ref_clear(const ref_ray *r, const int c[3], const double s[8], int k, double t) {
-    double rgb[3], w;
-    ref_point(r, c, k, ref_value(r, c, s, t), t, rgb, &w);
-    const mat_set *ms = &r->f->mats;
-    return exp(-w * (ms->from_tf ? ms->unit_distance : 1));
+    double rgb[3], w, a;
+    ref_point(r, c, k, ref_value(r, c, s, t), t, rgb, &w, &a);
+    return 1 - a;
 }
 
 /* Where the opacity nears 1, w = -ln(1 - a) has a logarithmic pole, and midpoint steps with

@@ -321,7 +321,7 @@ static int frame_init(rc_frame *f, const vol *v, const rc_part *part, const cam_
     /* Composite and isosurface on a whole volume: the first tile builds the occupancy map (a
      * frame too small for it, or out of memory for it, walks from the occupied box, or the
      * box, instead). */
-    occ_init(&f->occ, !part ? f->cls : NULL, v, &f->camera, width, height);
+    occ_init(&f->occ, !part ? f->cls : NULL, &f->camera);
     return 0;
 }
 

@@ -120,10 +120,9 @@ static int frame(const rc_frame *f, const proto_request *req, int threads, bufs 
         }
     }
     if (mc_alltoallv(b->rgba, sc[0], sd[0], b->rrgba, rc_[0], rd[0], err)) return -1;
-    if (req->opt.mode == RC_MODE_ISO &&
-        mc_alltoallv(b->depth, sc[1], sd[1], b->rdepth, rc_[1], rd[1], err))
-        return -1;
     rc_mode m = req->opt.mode;
+    if (m == RC_MODE_ISO && mc_alltoallv(b->depth, sc[1], sd[1], b->rdepth, rc_[1], rd[1], err))
+        return -1;
     if ((m == RC_MODE_MIP || m == RC_MODE_MINIP || m == RC_MODE_AVERAGE) &&
         mc_alltoallv(b->value, sc[2], sd[2], b->rvalue, rc_[2], rd[2], err))
         return -1;
