@@ -410,7 +410,7 @@ double rc_average_ray(ray_ctx *x, double t0, double t1) {
                         double q = r->p0[k] + w.t * r->v[k] - w.c[k], d = L * r->v[k];
                         pa[k] = q + GL2_U0 * d, pb[k] = q + GL2_U1 * d;
                     }
-                    double va = split_lerp_value(c, pa), vb = split_lerp_value(c, pb);
+                    double va = split_lerp_inside(c, pa), vb = split_lerp_inside(c, pb);
                     sum += 0.5 * L * (va + vb);
                     widen(&nlo, &nhi, va < vb ? va : vb, va < vb ? vb : va);
                     ncells++;

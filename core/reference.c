@@ -112,14 +112,22 @@ static void ref_cell_at(const ref_ray *r, double ta, double tb, int c[3], double
             vol_at(v, vol_index(v, c[0] + (i & 1), c[1] + ((i >> 1) & 1), c[2] + ((i >> 2) & 1)));
 }
 
+/* u + x (w - u), and w itself at x = 1, where that formula rounds to a hair off w. */
+static double ref_lerp(double u, double w, double x) {
+    return x == 1 ? w : u + x * (w - u);
+}
+
 /* Nested lerps at local point (x, y, z), not the sum of eight weighted corners: a lerp between
- * equal values returns that value exactly, so a ray inside a face or along an edge whose
- * samples sit exactly on a boundary stays on it (the weighted sum rounds to a hair either way). */
+ * equal values returns that value exactly, and each lerp returns its ends exactly, so a ray
+ * inside a face or along an edge whose samples sit exactly on a boundary stays on it, on the
+ * face's far side (a coordinate of 1) as on its near (the weighted sum rounds to a hair either
+ * way; a lerp at 1 did, on a face the ray leaves through: a random sweep's isosurface at a
+ * plateau's value found its edge by chance). */
 static double ref_lerp3(const double s[8], double x, double y, double z) {
-    double a = s[0] + x * (s[1] - s[0]), b = s[2] + x * (s[3] - s[2]);
-    double c0 = s[4] + x * (s[5] - s[4]), d = s[6] + x * (s[7] - s[6]);
-    double e = a + y * (b - a), g = c0 + y * (d - c0);
-    return e + z * (g - e);
+    double a = ref_lerp(s[0], s[1], x), b = ref_lerp(s[2], s[3], x);
+    double c0 = ref_lerp(s[4], s[5], x), d = ref_lerp(s[6], s[7], x);
+    double e = ref_lerp(a, b, y), g = ref_lerp(c0, d, y);
+    return ref_lerp(e, g, z);
 }
 
 /* Cell-local coordinates at ray parameter t. One within 1e-9 of a face is put on it: a ray

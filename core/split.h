@@ -83,13 +83,33 @@ static inline double split_snap(double p) {
     return fabs(p) <= SPLIT_SNAP ? 0 : fabs(p - 1) <= SPLIT_SNAP ? 1 : p;
 }
 
+/* a + (b - a) p, and with `ends` b itself at p = 1, where the formula rounds to a hair off b
+ * (a = 884.6..., b = -1024: 1 ulp above). */
+__attribute__((always_inline)) static inline double split_lerp(double a, double b, double p,
+                                                               int ends) {
+    return ends && p == 1 ? b : a + (b - a) * p;
+}
+
 /* The trilinear value at cell-local p of corners c, by the nested lerps of
- * split_cubic_from_cell's constant term (along x, then y, then z). */
-static inline double split_lerp_value(const float c[8], const double p[3]) {
+ * split_cubic_from_cell's constant term (along x, then y, then z); with `ends` (a constant)
+ * each exact at both ends, so that a face whose corners are equal has their value exactly on
+ * both its sides, the far one (p = 1, a snapped exit, where the cubic rounds) as well as the
+ * near. */
+__attribute__((always_inline)) static inline double split_lerps(const float c[8], const double p[3],
+                                                                int ends) {
     double g[4];
-    for (int e = 0; e < 4; e++) g[e] = c[2 * e] + ((double)c[2 * e + 1] - c[2 * e]) * p[0];
-    double h0 = g[0] + (g[1] - g[0]) * p[1], h1 = g[2] + (g[3] - g[2]) * p[1];
-    return h0 + (h1 - h0) * p[2];
+    for (int e = 0; e < 4; e++) g[e] = split_lerp(c[2 * e], c[2 * e + 1], p[0], ends);
+    double h0 = split_lerp(g[0], g[1], p[1], ends), h1 = split_lerp(g[2], g[3], p[1], ends);
+    return split_lerp(h0, h1, p[2], ends);
+}
+
+/* The value on a cell's faces and at its ends (exact there), and inside it (a point off its
+ * faces, where the test at 1 would only cost: 19 % of the average mode's instructions). */
+static inline double split_lerp_value(const float c[8], const double p[3]) {
+    return split_lerps(c, p, 1);
+}
+static inline double split_lerp_inside(const float c[8], const double p[3]) {
+    return split_lerps(c, p, 0);
 }
 
 typedef struct split_crossing {

@@ -834,18 +834,17 @@ static void test_extreme_step_at_plateau(void) {
  * with the values where a ray enters and leaves a cell taken on the face exactly (split_snap,
  * split_plan_make_to; the reference's ref_local), the last of which was a ray that leaves the
  * volume on a face of zeros, 0. At most 1 in 2,000. */
-static void test_iso_at_min(void) {
-    char err[256];
-    vol *v = ph_new(PH_TANGENT, 23, err);
-    CHECK(v != NULL, "phantom: %s", err);
-    if (!v) return;
+/* The pixels of an isosurface at iso on v, with shading, in `frames` random cameras (odd ones
+ * perspective, from an eye inside the volume when inside) that are a hit in one renderer and
+ * not the other: added to *mismatched, the pixels compared to *pixels. */
+static void iso_hit_mismatches(const vol *v, double iso, int frames, int inside, int *pixels,
+                               int *mismatched) {
     mat_set ms;
     memset(&ms, 0, sizeof ms);
-    int pixels = 0, mismatched = 0;
-    for (int it = 0; it < 6; it++) {
+    for (int it = 0; it < frames; it++) {
         cam_params cp;
         random_camera(&cp);
-        if (it % 2) {
+        if (it % 2 && inside) {
             cp.explicit_eye = 1, cp.up_default = 1;
             cp.projection = CAM_PERSPECTIVE, cp.fov = 90;
             for (int k = 0; k < 3; k++) cp.eye[k] = urange(1, 21), cp.center[k] = 11;
@@ -854,22 +853,77 @@ static void test_iso_at_min(void) {
         rc_options o;
         rc_options_default(&o);
         o.mode = RC_MODE_ISO;
-        o.iso = 0;
+        o.iso = iso;
         o.shading.on = 1;
         float da[W * H], db[W * H];
         o.algorithm = RC_COHERENT;
         float *a = render(v, &cp, &ms, &o, da);
         o.algorithm = RC_REFERENCE;
         float *b = render(v, &cp, &ms, &o, db);
-        for (int p = 0; a && b && p < W * H; p++, pixels++)
-            mismatched += isnan(da[p]) != isnan(db[p]);
+        CHECK(a && b, "isosurface at %g: a frame failed", iso);
+        for (int p = 0; a && b && p < W * H; p++, (*pixels)++)
+            *mismatched += isnan(da[p]) != isnan(db[p]);
         free(a), free(b);
     }
+}
+
+static void test_iso_at_min(void) {
+    char err[256];
+    vol *v = ph_new(PH_TANGENT, 23, err);
+    CHECK(v != NULL, "phantom: %s", err);
+    if (!v) return;
+    int pixels = 0, mismatched = 0;
+    iso_hit_mismatches(v, 0, 6, 1, &pixels, &mismatched);
     printf("  isosurface at the data's minimum: %d of %d pixels hit in one renderer only\n",
            mismatched, pixels);
     CHECK(mismatched * 2000 <= pixels,
           "isosurface at the minimum: %d of %d pixels differ in hitting", mismatched, pixels);
     vol_free(v);
+}
+
+/* The same at a plateau whose value is not 0, met from above: random values from 100 to 3000
+ * (int16) or -60.3 to 2999.7 (float) in the first layers along y (int16) or z (float), a
+ * plateau of -1024 (-511.7) in the last one or three, and iso at the plateau's value. A ray that
+ * starts above iso crosses it where it passes into the plateau, on the face between the two (or
+ * where it leaves the volume on a face of the plateau). A lerp a + (b - a) p at p = 1 gives b only
+ * up to rounding (exactly when b is 0, a + -a, or a and b are samples, as along x), and after the
+ * lerps along x, 884.6... + (-1024 - 884.6...) may land a hair above -1024: a ray leaving a cell on
+ * a face of the plateau's corners saw a hair above iso there. The reference, which looks at each
+ * cell alone, then missed the crossing; the coherent path, which carries the side from cell to
+ * cell, only where the ray leaves the volume on that face (a random sweep: 18 of 1600 pixels, seed
+ * 1460386 of bench/sweep.py). With the lerps exact at both ends (split_lerp, ref_lerp) the two
+ * agree. */
+static void test_iso_at_plateau(void) {
+    char err[256];
+    int pixels = 0, mismatched = 0;
+    for (int it = 0; it < 4; it++) {
+        vol_type t = it % 2 ? VOL_F32 : VOL_I16;
+        double plateau = t == VOL_I16 ? -1024 : -511.7, lo = t == VOL_I16 ? 100 : -60.3;
+        int layers = it < 2 ? 1 : 3; /* of the plateau: where a ray passes into it, or leaves */
+        vol *v = vol_new(12, 10 + it, 11, t, 1, urange(0.8, 1.2), 1, err);
+        CHECK(v != NULL, "volume: %s", err);
+        if (!v) continue;
+        size_t idx = 0;
+        for (int k = 0; k < v->nz; k++)
+            for (int j = 0; j < v->ny; j++)
+                for (int i = 0; i < v->nx; i++, idx++)
+                    vol_set(v, idx,
+                            (it % 2 ? k < v->nz - layers : j < v->ny - layers)
+                                ? floor(urange(0, 2900)) + lo
+                                : plateau);
+        if (vol_finish(v, err)) {
+            CHECK(0, "volume: %s", err);
+            vol_free(v);
+            continue;
+        }
+        iso_hit_mismatches(v, (float)plateau, 6, 0, &pixels, &mismatched);
+        vol_free(v);
+    }
+    printf("  isosurface at a plateau of -1024 or -511.7, from above: %d of %d pixels hit in one "
+           "renderer only\n",
+           mismatched, pixels);
+    CHECK(mismatched * 2000 <= pixels,
+          "isosurface at a plateau's value: %d of %d pixels differ in hitting", mismatched, pixels);
 }
 
 /* The fixed-step algorithm means the same in every mode (a loose check). */
@@ -943,6 +997,7 @@ int main(void) {
     test_extreme_seed();
     test_isosurface();
     test_iso_at_min();
+    test_iso_at_plateau();
     test_extreme_step_at_plateau();
     test_clipping();
     test_clip_side();
