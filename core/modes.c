@@ -593,7 +593,10 @@ void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], dou
             double q = r->p0[k] + t * r->v[k];
             c[k] = walk_floor(q);
             c[k] = c[k] < 0 ? 0 : c[k] > n[k] - 1 ? n[k] - 1 : c[k];
-            p[k] = q - c[k];
+            /* On a face when within rounding of it (split_snap): a hit there, on a face whose
+             * corners' gradients vanish, has the gradient 0 (shaded as README says), not a
+             * hair's gradient whose direction the far face's corners decide. */
+            p[k] = split_snap(q - c[k]);
             p[k] = p[k] < 0 ? 0 : p[k] > 1 ? 1 : p[k];
         }
         optics_cell_gradients(v, c, G);

@@ -260,7 +260,13 @@ static int cmp_double(const void *a, const void *b) {
 /* Bisection for the point in [lo, hi] where "value <= v" changes. */
 static double ref_bisect(const ref_ray *r, const int c[3], const double s[8], double v, double lo,
                          double hi) {
-    int below_lo = ref_value(r, c, s, lo) <= v;
+    double flo = ref_value(r, c, s, lo), fhi = ref_value(r, c, s, hi);
+    /* An end exactly at v is the crossing (the value leaves v there, the bracket says on which
+     * side): bisected, it came out where the coordinates stop being put on the face (ref_local,
+     * 1e-9 inside), and a gradient that vanishes on the face had a direction there. */
+    if (flo == v) return lo;
+    if (fhi == v) return hi;
+    int below_lo = flo <= v;
     for (int it = 0; it < 200 && hi - lo > 0; it++) {
         double m = 0.5 * (lo + hi);
         if (m <= lo || m >= hi) break;

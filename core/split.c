@@ -85,6 +85,12 @@ int split_plan_make_to(const split_cubic *q, double L, double fL, const mat_set 
 static double solve_one(const split_cubic *q, double v, const split_crossing *c, double x,
                         int *iters) {
     double a = c->a, b = c->b;
+    /* The value exactly v at the bracket's "below" end (f <= v there): the root is that end,
+     * exactly. An isosurface at a plateau's value, left on a cell's face, is hit on the face,
+     * where Newton's tolerance put it up to 1e-7 of a cell inside, and a gradient that
+     * vanishes on the face shaded it by a direction it has only off it (a random sweep: 39/255
+     * against the reference, which bisects to the face). */
+    if (c->up ? c->fa == v : c->fb == v) return c->up ? a : b;
     double lo = a, hi = b; /* invariant: below at lo and above at hi when up, reversed else */
     double tol = SPLIT_TOL * (b - a) + 1e-300;
     if (!(x > lo && x < hi)) {

@@ -926,6 +926,75 @@ static void test_iso_at_plateau(void) {
           "isosurface at a plateau's value: %d of %d pixels differ in hitting", mismatched, pixels);
 }
 
+/* An isosurface at the smallest value, where that value is one layer (z = k0) between values
+ * mirrored about it (s(i, j, k0 - d) = s(i, j, k0 + d), random above it): the surface is the
+ * layer, and on it every corner's gradient vanishes (the central differences across it are
+ * equal samples, those along it a constant), so its shading is the zero gradient's (README:
+ * n.l taken as 1, ambient + diffuse + specular: 0.8 here, white). A ray meets the layer where
+ * the value falls to iso exactly on a cell's face. Newton's tolerance put the coherent path's
+ * hit up to 1e-7 of a cell off it, and the reference's bisection stopped 1e-9 off, where its
+ * coordinates stop being put on the face: each shaded it by the hair's gradient there, whose
+ * direction the corners off the layer decide (a random sweep: 39/255 between the two). Both
+ * now take a bracket's end at iso exactly as the root, and the coherent path snaps the hit's
+ * cell coordinates as the reference does: every hit is 0.8 to rounding. */
+static void test_iso_vanishing_gradient(void) {
+    char err[256];
+    int hits = 0, pixels = 0;
+    double worst = 0;
+    for (int it = 0; it < 4; it++) {
+        vol_type t = it % 2 ? VOL_F32 : VOL_I16;
+        int nz = 11, k0 = 5;
+        vol *v = vol_new(12, 10 + it, nz, t, 1, urange(0.8, 1.2), 1, err);
+        CHECK(v != NULL, "volume: %s", err);
+        if (!v) continue;
+        for (int d = 0; d <= k0; d++)
+            for (int j = 0; j < v->ny; j++)
+                for (int i = 0; i < v->nx; i++) {
+                    double x = d == 0 ? -300.5 : floor(urange(-200, 900)) + (it % 2 ? 0.25 : 0);
+                    vol_set(v, vol_index(v, i, j, k0 - d), x);
+                    vol_set(v, vol_index(v, i, j, k0 + d), x);
+                }
+        if (vol_finish(v, err)) {
+            CHECK(0, "volume: %s", err);
+            vol_free(v);
+            continue;
+        }
+        mat_set ms;
+        memset(&ms, 0, sizeof ms);
+        for (int c = 0; c < 4; c++) {
+            cam_params cp;
+            random_camera(&cp);
+            /* facing the layer (A = E = 0 looks along -z) */
+            cp.azimuth = urange(-50, 50) + (c % 2 ? 180 : 0), cp.elevation = urange(-40, 40);
+            cp.zoom = urange(1.5, 2.2);
+            rc_options o;
+            rc_options_default(&o);
+            o.mode = RC_MODE_ISO;
+            o.iso = t == VOL_I16 ? -300 : -300.5; /* int16 stores -300.5 as -300 */
+            o.shading.on = 1;
+            o.shading.ambient = 0.3, o.shading.diffuse = 0.4, o.shading.specular = 0.1;
+            for (int alg = 0; alg < 2; alg++) {
+                o.algorithm = alg ? RC_REFERENCE : RC_COHERENT;
+                float depth[W * H];
+                float *img = render(v, &cp, &ms, &o, depth);
+                CHECK(img != NULL, "isosurface on a vanishing gradient: a frame failed");
+                for (int p = 0; img && p < W * H; p++, pixels++) {
+                    if (isnan(depth[p])) continue;
+                    hits++;
+                    for (int q = 0; q < 3; q++) worst = fmax(worst, fabs(img[4 * p + q] - 0.8));
+                }
+                free(img);
+            }
+        }
+        vol_free(v);
+    }
+    printf("  isosurface on a layer of vanishing gradient: %d hits of %d pixels, worst %.5f off "
+           "the zero gradient's shade\n", hits, pixels, worst);
+    CHECK(hits * 4 >= pixels, "isosurface on a vanishing gradient: only %d hits of %d", hits,
+          pixels);
+    CHECK(worst <= 1e-6, "isosurface on a vanishing gradient: a hit %g off the shade 0.8", worst);
+}
+
 /* The fixed-step algorithm means the same in every mode (a loose check). */
 static void test_fixed_modes(void) {
     vol *v = random_vol(VOL_I16, 16);
@@ -998,6 +1067,7 @@ int main(void) {
     test_isosurface();
     test_iso_at_min();
     test_iso_at_plateau();
+    test_iso_vanishing_gradient();
     test_extreme_step_at_plateau();
     test_clipping();
     test_clip_side();
