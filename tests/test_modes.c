@@ -881,8 +881,8 @@ static void test_iso_at_min(void) {
     vol_free(v);
 }
 
-/* The same at a plateau whose value is not 0, met from above: random values from 100 to 3000
- * (int16) or -60.3 to 2999.7 (float) in the first layers along y (int16) or z (float), a
+/* The same at a plateau whose value is not 0, met from above: random values from 100 to 2999
+ * (int16) or -60.3 to 2838.7 (float) in the first layers along y (int16) or z (float), a
  * plateau of -1024 (-511.7) in the last one or three, and iso at the plateau's value. A ray that
  * starts above iso crosses it where it passes into the plateau, on the face between the two (or
  * where it leaves the volume on a face of the plateau). A lerp a + (b - a) p at p = 1 gives b only
@@ -989,7 +989,8 @@ static void test_iso_vanishing_gradient(void) {
         vol_free(v);
     }
     printf("  isosurface on a layer of vanishing gradient: %d hits of %d pixels, worst %.5f off "
-           "the zero gradient's shade\n", hits, pixels, worst);
+           "the zero gradient's shade\n",
+           hits, pixels, worst);
     CHECK(hits * 4 >= pixels, "isosurface on a vanishing gradient: only %d hits of %d", hits,
           pixels);
     CHECK(worst <= 1e-6, "isosurface on a vanishing gradient: a hit %g off the shade 0.8", worst);
