@@ -629,11 +629,28 @@ typedef struct batch {
     int32_t klo[BATCH], khi[BATCH]; /* boundaries below lo and below hi: one slot if equal */
 } batch;
 
+/* a where m is 0, b where m is all ones: a select by bits, which GCC 12 vectorizes where it
+ * takes a conditional for control flow (and then leaves the AVX2 kernels scalar). */
+static inline double lane_pick(uint64_t m, double a, double b) {
+    uint64_t ua, ub;
+    memcpy(&ua, &a, sizeof ua);
+    memcpy(&ub, &b, sizeof ub);
+    uint64_t r = (ua & ~m) | (ub & m);
+    double d;
+    memcpy(&d, &r, sizeof d);
+    return d;
+}
+
 /* The cubics (split_cubic_from_cell), hulls and slots (split_one_slot) of the lanes in use, for
  * the ray P(t) = p0 + t u (grid units); lanes past b->nc up to a whole vector hold stale
- * numbers, computed and ignored. */
-__attribute__((always_inline)) static inline void
-batch_lanes(batch *b, const walk_ray *r, const double *bd, int nb, int corners_are_float) {
+ * numbers, computed and ignored. `faces` (a constant): the ray may lie in a cell's far face
+ * (the volume's last sample plane, where its cells are the ones below it), and a lerp at a
+ * coordinate of exactly 1 is taken from its far end, as split_cubic_from_cell does; without
+ * it, the near end's formula alone (bit for bit the same elsewhere), which the other rays take:
+ * the selects cost 3-4 % of the instructions of a whole composite frame. */
+__attribute__((always_inline)) static inline void batch_lanes(batch *b, const walk_ray *r,
+                                                              const double *bd, int nb,
+                                                              int corners_are_float, int faces) {
     /* The lanes in use, rounded up to whole vectors of the widest kind (a batch flushed at a
      * ray's end or termination is a third empty on the CT, on average). */
     int n = (b->nc + BATCH_ROUND - 1) / BATCH_ROUND * BATCH_ROUND;
@@ -650,21 +667,28 @@ batch_lanes(batch *b, const walk_ray *r, const double *bd, int nb, int corners_a
         double t = b->t[i];
         double X0 = P0 + t * X1 - b->cell[0][i], Y0 = P1 + t * Y1 - b->cell[1][i];
         double Z0 = P2 + t * Z1 - b->cell[2][i];
+        /* A coordinate exactly 1: that lerp from its far end (all ones), else its near. */
+        uint64_t xe = -(uint64_t)(X0 == 1), ye = -(uint64_t)(Y0 == 1), ze = -(uint64_t)(Z0 == 1);
+#define PICK(m, a, b) (faces ? lane_pick(m, a, b) : (a))
+        double x0 = PICK(xe, X0, 0), y0 = PICK(ye, Y0, 0), z0 = PICK(ze, Z0, 0);
         /* x lerps of the four edges (y, z), as polynomials in s */
         double d00 = c[1] - c[0], d10 = c[3] - c[2], d01 = c[5] - c[4], d11 = c[7] - c[6];
-        double g000 = c[0] + d00 * X0, g001 = d00 * X1;
-        double g100 = c[2] + d10 * X0, g101 = d10 * X1;
-        double g010 = c[4] + d01 * X0, g011 = d01 * X1;
-        double g110 = c[6] + d11 * X0, g111 = d11 * X1;
+        double g000 = PICK(xe, c[0], c[1]) + d00 * x0, g001 = d00 * X1;
+        double g100 = PICK(xe, c[2], c[3]) + d10 * x0, g101 = d10 * X1;
+        double g010 = PICK(xe, c[4], c[5]) + d01 * x0, g011 = d01 * X1;
+        double g110 = PICK(xe, c[6], c[7]) + d11 * x0, g111 = d11 * X1;
         /* y lerps of the two faces z */
         double D00 = g100 - g000, D01 = g101 - g001;
-        double h00 = g000 + D00 * Y0, h01 = g001 + D00 * Y1 + D01 * Y0, h02 = D01 * Y1;
+        double h00 = PICK(ye, g000, g100) + D00 * y0, h02 = D01 * Y1;
+        double h01 = PICK(ye, g001, g101) + D00 * Y1 + D01 * y0;
         double D10 = g110 - g010, D11 = g111 - g011;
-        double h10 = g010 + D10 * Y0, h11 = g011 + D10 * Y1 + D11 * Y0, h12 = D11 * Y1;
+        double h10 = PICK(ye, g010, g110) + D10 * y0, h12 = D11 * Y1;
+        double h11 = PICK(ye, g011, g111) + D10 * Y1 + D11 * y0;
         /* z lerp */
         double E0 = h10 - h00, E1 = h11 - h01, E2 = h12 - h02;
-        double q0 = h00 + E0 * Z0, q1 = h01 + E0 * Z1 + E1 * Z0;
-        double q2 = h02 + E1 * Z1 + E2 * Z0, q3 = E2 * Z1;
+        double q0 = PICK(ze, h00, h10) + E0 * z0, q1 = PICK(ze, h01, h11) + E0 * Z1 + E1 * z0;
+        double q2 = PICK(ze, h02, h12) + E1 * Z1 + E2 * z0, q3 = E2 * Z1;
+#undef PICK
         b->q[0][i] = q0, b->q[1][i] = q1, b->q[2][i] = q2, b->q[3][i] = q3;
         /* Bernstein coefficients on [0, L] */
         double L = b->L[i];
@@ -700,7 +724,11 @@ batch_lanes(batch *b, const walk_ray *r, const double *bd, int nb, int corners_a
 #define BATCH_KERNEL(name, is_float, ...)                                                          \
     KERNEL_ATTRS(__VA_ARGS__)                                                                      \
     static void name(batch *b, const walk_ray *r, const double *bd, int nb) {                      \
-        batch_lanes(b, r, bd, nb, is_float);                                                       \
+        batch_lanes(b, r, bd, nb, is_float, 0);                                                    \
+    }                                                                                              \
+    KERNEL_ATTRS(__VA_ARGS__)                                                                      \
+    static void name##_faces(batch *b, const walk_ray *r, const double *bd, int nb) {              \
+        batch_lanes(b, r, bd, nb, is_float, 1);                                                    \
     }
 BATCH_KERNEL(batch_int_avx512, 0, target("avx512f"), )
 BATCH_KERNEL(batch_f32_avx512, 1, target("avx512f"), )
@@ -713,15 +741,22 @@ static void batch_cubics(const rc_frame *f, batch *b, const walk_ray *r) {
     int fl = f->v->type == VOL_F32;
     const double *bd = f->mats.bd;
     int nb = f->mats.nb;
+    /* A ray in the volume's last sample plane along an axis it does not move along. */
+    const vol *v = f->v;
+    int faces = (r->v[0] == 0 && r->p0[0] == v->nx - 1) ||
+                (r->v[1] == 0 && r->p0[1] == v->ny - 1) || (r->v[2] == 0 && r->p0[2] == v->nz - 1);
     switch (f->simd) {
     case RC_SIMD_AVX512:
-        (fl ? batch_f32_avx512 : batch_int_avx512)(b, r, bd, nb);
+        (faces ? (fl ? batch_f32_avx512_faces : batch_int_avx512_faces)
+               : (fl ? batch_f32_avx512 : batch_int_avx512))(b, r, bd, nb);
         return;
     case RC_SIMD_AVX2:
-        (fl ? batch_f32_avx2 : batch_int_avx2)(b, r, bd, nb);
+        (faces ? (fl ? batch_f32_avx2_faces : batch_int_avx2_faces)
+               : (fl ? batch_f32_avx2 : batch_int_avx2))(b, r, bd, nb);
         return;
     default:
-        (fl ? batch_f32_base : batch_int_base)(b, r, bd, nb);
+        (faces ? (fl ? batch_f32_base_faces : batch_int_base_faces)
+               : (fl ? batch_f32_base : batch_int_base))(b, r, bd, nb);
         return;
     }
 }

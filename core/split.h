@@ -40,36 +40,53 @@ static inline double split_deriv(const split_cubic *q, double s) {
  * Hxyz. Its constant term is then exactly the nested-lerp value at the entry point, and a lerp
  * between equal samples stays exactly constant: a ray in a face or along an edge whose samples sit
  * on a material boundary sees exactly the boundary value, not a rounding hair above or below it
- * (which would flip the material of the whole segment). */
-__attribute__((always_inline)) static inline void
-split_cubic_from_cell_d(const double c[8], const double p[3], const double u[3], split_cubic *q) {
-    double X0 = p[0], X1 = u[0], Y0 = p[1], Y1 = u[1], Z0 = p[2], Z1 = u[2];
+ * (which would flip the material of the whole segment).
+ * With `ends` (a constant), a coordinate exactly 1 (the ray in the cell's far face: the volume's
+ * last sample plane, whose cells are the ones below it; or entering through that face) takes
+ * its lerp from the far end, G1 + (G1 - G0)(p - 1), the same polynomial, whose constant term is
+ * then G1 exactly: G0 + (G1 - G0) 1 rounds to a hair off G1, which decides the side of a boundary
+ * that the face's samples sit on. Elsewhere, and without it, the near end's formula. */
+__attribute__((always_inline)) static inline void split_cubic_lerps(const double c[8],
+                                                                    const double p[3],
+                                                                    const double u[3],
+                                                                    split_cubic *q, int ends) {
+    int xe = ends && p[0] == 1, ye = ends && p[1] == 1, ze = ends && p[2] == 1;
+    double X0 = xe ? 0 : p[0], X1 = u[0], Y0 = ye ? 0 : p[1], Y1 = u[1];
+    double Z0 = ze ? 0 : p[2], Z1 = u[2];
     double h[2][3]; /* per z face: the quadratic after the x and y lerps */
     for (int z = 0; z < 2; z++) {
         double g[2][2]; /* per y edge: the linear poly after the x lerp */
         for (int y = 0; y < 2; y++) {
-            double lo = c[2 * y + 4 * z], d = c[1 + 2 * y + 4 * z] - lo;
-            g[y][0] = lo + d * X0;
+            double lo = c[2 * y + 4 * z], hi = c[1 + 2 * y + 4 * z], d = hi - lo;
+            g[y][0] = (xe ? hi : lo) + d * X0;
             g[y][1] = d * X1;
         }
         double D0 = g[1][0] - g[0][0], D1 = g[1][1] - g[0][1];
-        h[z][0] = g[0][0] + D0 * Y0;
-        h[z][1] = g[0][1] + D0 * Y1 + D1 * Y0;
+        h[z][0] = (ye ? g[1][0] : g[0][0]) + D0 * Y0;
+        h[z][1] = (ye ? g[1][1] : g[0][1]) + D0 * Y1 + D1 * Y0;
         h[z][2] = D1 * Y1;
     }
     double D0 = h[1][0] - h[0][0], D1 = h[1][1] - h[0][1], D2 = h[1][2] - h[0][2];
-    q->c0 = h[0][0] + D0 * Z0;
-    q->c1 = h[0][1] + D0 * Z1 + D1 * Z0;
-    q->c2 = h[0][2] + D1 * Z1 + D2 * Z0;
+    q->c0 = (ze ? h[1][0] : h[0][0]) + D0 * Z0;
+    q->c1 = (ze ? h[1][1] : h[0][1]) + D0 * Z1 + D1 * Z0;
+    q->c2 = (ze ? h[1][2] : h[0][2]) + D1 * Z1 + D2 * Z0;
     q->c3 = D2 * Z1;
 }
 
-/* The same for float corners (the samples; widening to double is exact). */
+/* A gradient component's cubic: the near end's formula (a hair at a far face decides no side
+ * there, and the test at 1 was 2 % of the shaded presets' instructions). */
+__attribute__((always_inline)) static inline void
+split_cubic_from_cell_d(const double c[8], const double p[3], const double u[3], split_cubic *q) {
+    split_cubic_lerps(c, p, u, q, 0);
+}
+
+/* The value's cubic, for float corners (the samples; widening to double is exact): exact at
+ * both ends. */
 __attribute__((always_inline)) static inline void
 split_cubic_from_cell(const float c[8], const double p[3], const double u[3], split_cubic *q) {
     double d[8];
     for (int k = 0; k < 8; k++) d[k] = c[k];
-    split_cubic_from_cell_d(d, p, u, q);
+    split_cubic_lerps(d, p, u, q, 1);
 }
 
 /* A cell-local coordinate within SPLIT_SNAP of a face of the cell, put on it. Where a ray

@@ -7,7 +7,8 @@
  *   - its own ray/box clipping (slabs, in double; perspective rays start at the eye, t >= 0);
  *   - its own cell walk: every x/y/z sample plane the ray crosses is a cut, each interval
  *     between cuts lies in one cell, whose trilinear value is evaluated directly from its 8
- *     samples (lerp form, so a constant cell is exactly its value);
+ *     samples (lerp form, so a constant cell is exactly its value, and each lerp exact at both
+ *     ends, so a face whose samples are equal is exactly their value on either side of it);
  *   - its own splitting: inside each interval the value along the ray is a cubic in t; the
  *     oracle fits that cubic through 4 samples of the interpolant only to locate its extrema,
  *     adds them to 33 uniform samples, so consecutive samples bound monotone pieces; every
@@ -230,14 +231,21 @@ typedef struct {
     double c[8]; /* corners c[x + 2y + 4z] */
 } or_cell;
 
+/* a + l (b - a), and b itself at l = 1: the formula rounds there to a hair off b, and a ray in
+ * the volume's last sample plane (whose cells are the ones below it, at l = 1) over samples
+ * sitting exactly on a boundary would see them a hair above or below it. */
+static double or_lerp(double a, double b, double l) {
+    return l == 1 ? b : a + l * (b - a);
+}
+
 static double or_eval(const or_cell *C, double t) {
     double l[3];
     for (int k = 0; k < 3; k++) l[k] = (C->o[k] + t * C->d[k] - C->ci[k] * C->V->s[k]) / C->V->s[k];
     const double *c = C->c;
-    double x00 = c[0] + l[0] * (c[1] - c[0]), x10 = c[2] + l[0] * (c[3] - c[2]);
-    double x01 = c[4] + l[0] * (c[5] - c[4]), x11 = c[6] + l[0] * (c[7] - c[6]);
-    double y0 = x00 + l[1] * (x10 - x00), y1 = x01 + l[1] * (x11 - x01);
-    return y0 + l[2] * (y1 - y0);
+    double x00 = or_lerp(c[0], c[1], l[0]), x10 = or_lerp(c[2], c[3], l[0]);
+    double x01 = or_lerp(c[4], c[5], l[0]), x11 = or_lerp(c[6], c[7], l[0]);
+    double y0 = or_lerp(x00, x10, l[1]), y1 = or_lerp(x01, x11, l[1]);
+    return or_lerp(y0, y1, l[2]);
 }
 
 /* t in (a, b) where "value > bnd" switches; pa is the predicate at a. */

@@ -887,9 +887,10 @@ static void test_bernstein_crossings(void) {
 }
 
 /* The exact face values: split_lerp_value is bit for bit the cubic's constant term (the same
- * nested lerps); split_snap puts a coordinate within 1e-9 of 0 or 1 on it and leaves others;
- * on a face of equal corners the value is theirs exactly; split_plan_make_to's plan ends on
- * the side of the value it is given, not the cubic's rounding there. */
+ * nested lerps) inside the cell, and both are a far face's value exactly; split_snap puts a
+ * coordinate within 1e-9 of 0 or 1 on it and leaves others; on a face of equal corners the value is
+ * theirs exactly; split_plan_make_to's plan ends on the side of the value it is given, not the
+ * cubic's rounding there. */
 static void test_face_values(void) {
     int bad = 0;
     for (int it = 0; it < 2000; it++) {
@@ -902,6 +903,38 @@ static void test_face_values(void) {
         bad += split_lerp_value(c, p) != q.c0;
     }
     CHECK(bad == 0, "split_lerp_value differs from the cubic's constant term in %d cases", bad);
+    /* A ray in a far face (coordinate 1 along axis a, not moving along it) whose four corners
+     * are all V, the other four random: the value, and the whole cubic, are V exactly (the
+     * lerps at 1 from their far end). The near end's g0 + (g1 - g0) 1 rounds a hair off V in
+     * some of these (counted: the cases are not vacuous). */
+    int off = 0, rounds = 0;
+    for (int it = 0; it < 2000; it++) {
+        int a = it % 3, bit = 1 << a;
+        float c[8], V = it % 2 ? -1024.0f : 55.0f;
+        random_corners(c, it);
+        for (int k = 0; k < 8; k++)
+            if (k & bit) c[k] = V;
+        double p[3], u[3];
+        for (int k = 0; k < 3; k++) p[k] = urange(0, 1), u[k] = urange(-1, 1);
+        p[a] = 1, u[a] = 0;
+        split_cubic q;
+        split_cubic_from_cell(c, p, u, &q);
+        off += q.c0 != V || q.c1 != 0 || q.c2 != 0 || q.c3 != 0 || split_lerp_value(c, p) != V;
+        /* The near end's formula along axis a, after exact lerps along the others. */
+        double lo[8], pw[3] = {p[0], p[1], p[2]};
+        pw[a] = 0;
+        for (int k = 0; k < 8; k++) lo[k] = c[k & ~bit];
+        float lf[8];
+        for (int k = 0; k < 8; k++) lf[k] = (float)lo[k];
+        double g0 = split_lerp_value(lf, pw);
+        rounds += g0 + (V - g0) * 1.0 != V;
+    }
+    printf("  a ray in a far face of equal corners: %d of 2000 off its value (the near end's "
+           "formula: %d)\n",
+           off, rounds);
+    CHECK(off == 0, "a ray in a far face of equal corners: %d of 2000 cubics not exactly its value",
+          off);
+    CHECK(rounds > 0, "no case where the near end's formula rounds: the check above is vacuous");
     CHECK(split_snap(1e-10) == 0 && split_snap(-1e-10) == 0 && split_snap(1 - 1e-10) == 1 &&
               split_snap(1 + 1e-10) == 1 && split_snap(1e-8) == 1e-8 && split_snap(0.5) == 0.5,
           "split_snap");
