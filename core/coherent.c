@@ -647,7 +647,7 @@ static inline double lane_pick(uint64_t m, double a, double b) {
  * (the volume's last sample plane, where its cells are the ones below it), and a lerp at a
  * coordinate of exactly 1 is taken from its far end, as split_cubic_from_cell does; without
  * it, the near end's formula alone (bit for bit the same elsewhere), which the other rays take:
- * the selects cost 3-4 % of the instructions of a whole composite frame. */
+ * the selects, taken by every ray, cost 3-4 % of the instructions of a composite frame. */
 __attribute__((always_inline)) static inline void batch_lanes(batch *b, const walk_ray *r,
                                                               const double *bd, int nb,
                                                               int corners_are_float, int faces) {
