@@ -300,13 +300,27 @@ void cam_ray_world(const cam *c, double i, double j, double org[3], double dir[3
     }
 }
 
+void cam_to_space(const cam *c, const double p[3], double q[3]) {
+    if (!c->mapped) {
+        for (int k = 0; k < 3; k++) q[k] = p[k];
+        return;
+    }
+    double o[3] = {p[0] - c->origin[0], p[1] - c->origin[1], p[2] - c->origin[2]};
+    for (int k = 0; k < 3; k++)
+        q[k] = c->inv[k][0] * o[0] + c->inv[k][1] * o[1] + c->inv[k][2] * o[2];
+}
+
+void cam_to_world(const cam *c, const double q[3], double p[3]) {
+    for (int k = 0; k < 3; k++)
+        p[k] = c->mapped ? c->origin[k] + c->d[k][0] * q[0] + c->d[k][1] * q[1] + c->d[k][2] * q[2]
+                         : q[k];
+}
+
 void cam_ray(const cam *c, double i, double j, double org[3], double dir[3]) {
     cam_ray_world(c, i, j, org, dir);
     if (!c->mapped) return;
-    double o[3] = {org[0] - c->origin[0], org[1] - c->origin[1], org[2] - c->origin[2]};
-    double d[3] = {dir[0], dir[1], dir[2]};
-    for (int k = 0; k < 3; k++) {
-        org[k] = c->inv[k][0] * o[0] + c->inv[k][1] * o[1] + c->inv[k][2] * o[2];
+    double o[3] = {org[0], org[1], org[2]}, d[3] = {dir[0], dir[1], dir[2]};
+    cam_to_space(c, o, org);
+    for (int k = 0; k < 3; k++)
         dir[k] = c->inv[k][0] * d[0] + c->inv[k][1] * d[1] + c->inv[k][2] * d[2];
-    }
 }

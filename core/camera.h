@@ -100,6 +100,12 @@ void cam_ray(const cam *c, double i, double j, double org[3], double dir[3]);
 /* The same ray in the world, unmapped (tests, and whoever needs world positions). */
 void cam_ray_world(const cam *c, double i, double j, double org[3], double dir[3]);
 
+/* A point between the world (p) and the renderer's space (q), through the camera's placement
+ * (the identity when it maps nothing): cam_to_space is what cam_ray does to a ray's origin,
+ * cam_to_world its inverse. q and p may not alias. */
+void cam_to_space(const cam *c, const double p[3], double q[3]);
+void cam_to_world(const cam *c, const double q[3], double p[3]);
+
 struct vol;
 /* Fills p->space from volume v's placement (volume.h vol_orient): every frame of v is set up
  * with it (server/job.c, the benchmarks). A volume without one leaves the space zero. */

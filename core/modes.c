@@ -53,16 +53,22 @@ static void cell_cubic(const ray_ctx *x, const walk *w, float c[8], split_cubic 
     cell_cubic_of(x, w, c, q);
 }
 
-/* The value at ray parameter t in cell cc (corners c) by the nested lerps at that point, put on
- * the faces it lies on (split_snap) and into the cell: where the ray enters or leaves a cell,
- * the face's exact value, not the cubic's rounding there. */
-static double cell_value_at(const ray_ctx *x, const int cc[3], const float c[8], double t) {
-    const walk_ray *r = x->r;
-    double p[3];
+/* The cell-local coordinates in cell cc of ray r's point at parameter t, put on the faces it
+ * lies on (split_snap) and into the cell: where a ray enters or leaves a cell, or meets a
+ * surface on a face, the point is on the face exactly, not a rounding hair off it. */
+static void cell_local(const walk_ray *r, const int cc[3], double t, double p[3]) {
     for (int k = 0; k < 3; k++) {
         double u = split_snap(r->p0[k] + t * r->v[k] - cc[k]);
         p[k] = u < 0 ? 0 : u > 1 ? 1 : u;
     }
+}
+
+/* The value at ray parameter t in cell cc (corners c) by the nested lerps at that point
+ * (cell_local): where the ray enters or leaves a cell, the face's exact value, not the cubic's
+ * rounding there. */
+static double cell_value_at(const ray_ctx *x, const int cc[3], const float c[8], double t) {
+    double p[3];
+    cell_local(x->r, cc, t, p);
     return split_lerp_value(c, p);
 }
 
@@ -590,15 +596,13 @@ void rc_iso_pixel(const rc_frame *f, const walk_ray *r, const double dir[3], dou
         int n[3] = {v->nx - 1, v->ny - 1, v->nz - 1}, c[3];
         double p[3], G[8][3], g[3];
         for (int k = 0; k < 3; k++) {
-            double q = r->p0[k] + t * r->v[k];
-            c[k] = walk_floor(q);
+            c[k] = walk_floor(r->p0[k] + t * r->v[k]);
             c[k] = c[k] < 0 ? 0 : c[k] > n[k] - 1 ? n[k] - 1 : c[k];
-            /* On a face when within rounding of it (split_snap): a hit there, on a face whose
-             * corners' gradients vanish, has the gradient 0 (shaded as README says), not a
-             * hair's gradient whose direction the far face's corners decide. */
-            p[k] = split_snap(q - c[k]);
-            p[k] = p[k] < 0 ? 0 : p[k] > 1 ? 1 : p[k];
         }
+        /* On a face when within rounding of it: a hit there, on a face whose corners' gradients
+         * vanish, has the gradient 0 (shaded as README says), not a hair's gradient whose
+         * direction the far face's corners decide. */
+        cell_local(r, c, t, p);
         optics_cell_gradients(v, c, G);
         optics_gradient(G, p, g);
         double l[3];

@@ -30,22 +30,11 @@ static double dot3(const double a[3], const double b[3]) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
-/* The world point of renderer-space point q. */
-static void to_world(const cam *c, const double q[3], double p[3]) {
-    for (int k = 0; k < 3; k++)
-        p[k] = c->mapped ? c->origin[k] + c->d[k][0] * q[0] + c->d[k][1] * q[1] + c->d[k][2] * q[2]
-                         : q[k];
-}
-
 /* 1 when the camera's eye lies in the volume's box (renderer space), or within a hair of it. */
 static int eye_inside(const cam *c, const vol *v) {
     double q[3], ext[3];
     vol_extent(v, ext);
-    for (int k = 0; k < 3; k++)
-        q[k] = c->mapped ? c->inv[k][0] * (c->eye[0] - c->origin[0]) +
-                               c->inv[k][1] * (c->eye[1] - c->origin[1]) +
-                               c->inv[k][2] * (c->eye[2] - c->origin[2])
-                         : c->eye[k];
+    cam_to_space(c, c->eye, q);
     int in = 1;
     for (int k = 0; k < 3; k++) {
         double tol = OCC_REL * (ext[0] + ext[1] + ext[2]);
@@ -110,7 +99,7 @@ static int build(occ_map *m) {
         double q[3] = {(ix + 0.5) * VOL_BRICK * sp[0], (iy + 0.5) * VOL_BRICK * sp[1],
                        (iz + 0.5) * VOL_BRICK * sp[2]},
                p[3], d[3];
-        to_world(c, q, p);
+        cam_to_world(c, q, p);
         for (int k = 0; k < 3; k++) d[k] = p[k] - c->eye[k];
         double x = dot3(d, c->right), y = dot3(d, c->up), z = dot3(d, c->fwd);
         /* The ray parameter over the sphere: along the view (orthographic), or the distance

@@ -388,14 +388,6 @@ static double ref_clear(const ref_ray *r, const int c[3], const double s[8], int
 #define REF_POLE_RATIO 4.0
 #define REF_POLE_DEPTH 60
 static void ref_vary_smooth_at(const ref_ray *r, const int c[3], const double s[8], int k,
-                               double ta, double tb, ref_acc *a, int depth);
-
-static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8], int k, double ta,
-                            double tb, ref_acc *a) {
-    ref_vary_smooth_at(r, c, s, k, ta, tb, a, 0);
-}
-
-static void ref_vary_smooth_at(const ref_ray *r, const int c[3], const double s[8], int k,
                                double ta, double tb, ref_acc *a, int depth) {
     if (!(tb > ta)) return;
     double tm = 0.5 * (ta + tb);
@@ -426,6 +418,11 @@ static void ref_vary_smooth_at(const ref_ray *r, const int c[3], const double s[
     double tau = (4 * t2 - t1) / 3;
     for (int q = 0; q < 3; q++) a->rgb[q] += a->T * (4 * e2[q] - e1[q]) / 3;
     a->T *= exp(-tau);
+}
+
+static void ref_vary_smooth(const ref_ray *r, const int c[3], const double s[8], int k, double ta,
+                            double tb, ref_acc *a) {
+    ref_vary_smooth_at(r, c, s, k, ta, tb, a, 0);
 }
 
 /* The functions of t whose sign changes are kinks of a varying piece's integrand, at parameter

@@ -105,11 +105,8 @@ static void map_plane(rc_frame *f, const double P[3], const double n[3]) {
         memcpy(m, n, 3 * sizeof *m);
         return;
     }
-    double d[3] = {P[0] - c->origin[0], P[1] - c->origin[1], P[2] - c->origin[2]};
-    for (int k = 0; k < 3; k++) {
-        q[k] = c->inv[k][0] * d[0] + c->inv[k][1] * d[1] + c->inv[k][2] * d[2];
-        m[k] = c->d[0][k] * n[0] + c->d[1][k] * n[1] + c->d[2][k] * n[2];
-    }
+    cam_to_space(c, P, q);
+    for (int k = 0; k < 3; k++) m[k] = c->d[0][k] * n[0] + c->d[1][k] * n[1] + c->d[2][k] * n[2];
 }
 
 static void frame_space(rc_frame *f, const rc_clip *cl) {
